@@ -1,0 +1,312 @@
+"""Exact footprints, swept footprints, bounding-circle covers and overlap depth.
+
+Shapely carries the exact geometry (verification); circle covers carry the
+smooth approximation the overlap stage optimises over (the paper's bounding
+circles). A cover always contains its shape.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPoint
+from shapely.geometry import Polygon as ShapelyPolygon
+from shapely.geometry.base import BaseGeometry
+
+from cdviz.world import Box, Circle, Pose, Shape
+
+# --------------------------------------------------------------------------- poses
+
+
+def rotation(theta: float) -> np.ndarray:
+    """2x2 rotation matrix R(theta)."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def transform_points(points: np.ndarray, pose: Pose | Sequence[float]) -> np.ndarray:
+    """Body-frame points (N, 2) to world points (N, 2): R(theta) p + (x, y)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    return points @ rotation(pose[2]).T + np.array([pose[0], pose[1]])
+
+
+def wrap_angle(theta: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (theta + math.pi) % (2 * math.pi) - math.pi
+
+
+# --------------------------------------------------------------------------- footprints
+
+
+def body_vertices(shape: Shape) -> np.ndarray:
+    """Vertices of the shape's polygon in the body frame (N, 2), counter-clockwise.
+
+    A circle gives its circumscribing polygon (so it contains the true disk).
+    """
+    return np.asarray(shape.body_polygon().exterior.coords[:-1], dtype=float)
+
+
+def footprint(shape: Shape, pose: Pose | Sequence[float]) -> ShapelyPolygon:
+    """The shape placed at a pose, as a shapely polygon (circles circumscribed)."""
+    return ShapelyPolygon(transform_points(body_vertices(shape), pose))
+
+
+@lru_cache(maxsize=256)
+def convex_parts(shape: Shape) -> tuple[np.ndarray, ...]:
+    """Convex pieces (body frame, each (N, 2)) whose union is the shape."""
+    polygon = shape.body_polygon()
+    if isinstance(shape, (Circle, Box)) or polygon.equals(polygon.convex_hull):
+        return (body_vertices(shape),)
+    triangles = shapely.constrained_delaunay_triangles(polygon)
+    return tuple(
+        np.asarray(t.exterior.coords[:-1], dtype=float) for t in shapely.get_parts(triangles)
+    )
+
+
+def swept_footprint(
+    shape: Shape,
+    pose_a: Pose | Sequence[float],
+    pose_b: Pose | Sequence[float],
+    max_angle: float = 0.05,
+) -> BaseGeometry:
+    """The area the shape covers moving from pose_a to pose_b.
+
+    The motion interpolates x, y and theta linearly (theta along the shorter way).
+    It is split into pieces that turn at most ``max_angle`` [rad]; each convex
+    part's hull at the two ends of a piece is grown by the arc's sagitta, so the
+    result contains the true swept area.
+    """
+    a = np.asarray(pose_a, dtype=float)
+    b = np.asarray(pose_b, dtype=float)
+    dtheta = wrap_angle(float(b[2] - a[2]))
+    pieces = max(1, math.ceil(abs(dtheta) / max_angle))
+    step_angle = abs(dtheta) / pieces
+    geoms: list[BaseGeometry] = []
+    for part in convex_parts(shape):
+        radius = float(np.max(np.linalg.norm(part, axis=1)))
+        grow = radius * (1.0 - math.cos(step_angle / 2))
+        for k in range(pieces):
+            s0, s1 = k / pieces, (k + 1) / pieces
+            p0 = (a[0] + s0 * (b[0] - a[0]), a[1] + s0 * (b[1] - a[1]), a[2] + s0 * dtheta)
+            p1 = (a[0] + s1 * (b[0] - a[0]), a[1] + s1 * (b[1] - a[1]), a[2] + s1 * dtheta)
+            hull = MultiPoint(
+                np.vstack([transform_points(part, p0), transform_points(part, p1)])
+            ).convex_hull
+            geoms.append(hull.buffer(grow, quad_segs=2) if grow > 1e-12 else hull)
+    return shapely.union_all(geoms)
+
+
+def swept_path(shape: Shape, poses: np.ndarray, max_angle: float = 0.05) -> list[BaseGeometry]:
+    """Swept footprints between consecutive poses (T + 1, 3): a list of T geometries."""
+    poses = np.asarray(poses, dtype=float)
+    if len(poses) == 1:
+        return [footprint(shape, poses[0])]
+    return [
+        swept_footprint(shape, poses[k], poses[k + 1], max_angle) for k in range(len(poses) - 1)
+    ]
+
+
+# --------------------------------------------------------------------------- circle covers
+
+
+@dataclass(frozen=True)
+class CircleCover:
+    """Circles (in the body frame) whose union contains a shape."""
+
+    centers: tuple[tuple[float, float], ...]
+    """Circle centres in the body frame [m]."""
+    radii: tuple[float, ...]
+    """Circle radii [m]."""
+
+    @property
+    def count(self) -> int:
+        return len(self.radii)
+
+    @property
+    def centers_array(self) -> np.ndarray:
+        return np.asarray(self.centers, dtype=float).reshape(-1, 2)  # (K, 2)
+
+    @property
+    def radii_array(self) -> np.ndarray:
+        return np.asarray(self.radii, dtype=float)  # (K,)
+
+    def at(self, pose: Pose | Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """World centres (K, 2) and radii (K,) with the body at a pose."""
+        return transform_points(self.centers_array, pose), self.radii_array
+
+    def union(self, pose: Pose | Sequence[float] = (0.0, 0.0, 0.0)) -> BaseGeometry:
+        """The cover as a shapely geometry (each disk slightly circumscribed)."""
+        centers, radii = self.at(pose)
+        n = 64
+        scale = (1.0 + 1e-9) / math.cos(math.pi / n)
+        return shapely.union_all(
+            [shapely.Point(c).buffer(r * scale, quad_segs=n // 4) for c, r in zip(centers, radii)]
+        )
+
+
+def min_enclosing_circle(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """The minimum enclosing circle of points (N, 2): centre (2,) and radius [m]."""
+    geometry = MultiPoint(np.asarray(points, dtype=float).reshape(-1, 2))
+    circle = shapely.minimum_bounding_circle(geometry)
+    radius = float(shapely.minimum_bounding_radius(geometry))
+    center = (
+        np.asarray(circle.centroid.coords[0])
+        if not circle.is_empty
+        else np.asarray(geometry.geoms[0].coords[0])
+    )
+    # shapely's circle is a polygon; re-grow the radius so every point is inside exactly.
+    radius = max(radius, float(np.max(np.linalg.norm(points - center, axis=1))))
+    return center, radius * (1.0 + 1e-9) + 1e-12
+
+
+def _kmeans_centres(points: np.ndarray, count: int, iterations: int = 30) -> np.ndarray:
+    """Deterministic k-means (farthest-point start) over sample points (N, 2)."""
+    centres = [points[np.argmin(points[:, 0] + 1e-3 * points[:, 1])]]
+    for _ in range(1, count):
+        dist = np.min(
+            np.linalg.norm(points[:, None, :] - np.asarray(centres)[None], axis=2), axis=1
+        )
+        centres.append(points[int(np.argmax(dist))])
+    c = np.asarray(centres, dtype=float)
+    for _ in range(iterations):
+        labels = np.argmin(np.linalg.norm(points[:, None, :] - c[None], axis=2), axis=1)
+        moved = np.array(
+            [
+                points[labels == k].mean(axis=0) if np.any(labels == k) else c[k]
+                for k in range(count)
+            ]
+        )
+        if np.allclose(moved, c, atol=1e-9):
+            break
+        c = moved
+    return c
+
+
+@lru_cache(maxsize=256)
+def circle_cover(shape: Shape, count: int = 2) -> CircleCover:
+    """A cover of the shape by up to ``count`` circles.
+
+    The shape is split into the Voronoi cells of ``count`` k-means centres of its
+    area; each piece gets its minimum enclosing circle. The pieces cover the
+    shape and each circle contains its piece, so the cover contains the shape.
+    More circles fit tighter. A circle is its own one-circle cover.
+    """
+    if count < 1:
+        raise ValueError(f"a cover needs at least one circle, got count={count}")
+    if isinstance(shape, Circle):
+        return CircleCover(centers=((0.0, 0.0),), radii=(shape.radius,))
+    polygon = shape.body_polygon()
+    vertices = body_vertices(shape)
+    if count == 1:
+        c, r = min_enclosing_circle(vertices)
+        return CircleCover(centers=((float(c[0]), float(c[1])),), radii=(r,))
+    # Sample the area on a grid to place the centres where the mass is.
+    xmin, ymin, xmax, ymax = polygon.bounds
+    n = 40
+    gx, gy = np.meshgrid(np.linspace(xmin, xmax, n), np.linspace(ymin, ymax, n))
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    inside = grid[shapely.contains_xy(polygon, grid[:, 0], grid[:, 1])]
+    samples = np.vstack([inside, vertices]) if len(inside) else vertices
+    centres = _kmeans_centres(samples, min(count, len(samples)))
+    cells = shapely.voronoi_polygons(
+        MultiPoint(centres), extend_to=shapely.box(xmin - 1, ymin - 1, xmax + 1, ymax + 1)
+    )
+    circles: list[tuple[tuple[float, float], float]] = []
+    for cell in shapely.get_parts(cells):
+        piece = polygon.intersection(cell)
+        if piece.is_empty or piece.area <= 1e-12:
+            continue
+        coords = np.vstack(
+            [
+                np.asarray(p.exterior.coords)
+                for p in shapely.get_parts(piece)
+                if p.geom_type == "Polygon"
+            ]
+        )
+        c, r = min_enclosing_circle(coords)
+        circles.append(((float(c[0]), float(c[1])), r))
+    circles.sort()
+    return CircleCover(centers=tuple(c for c, _ in circles), radii=tuple(r for _, r in circles))
+
+
+def cover_excess(shape: Shape, cover: CircleCover) -> float:
+    """How much area the cover adds beyond the shape, as a fraction of the shape's area."""
+    return float(cover.union().difference(shape.body_polygon()).area / shape.area)
+
+
+def default_cover(shape: Shape) -> CircleCover:
+    """The cover the planner uses by default: tight enough, few circles.
+
+    Circles stay one circle; elongated or non-convex shapes get 2-4 circles,
+    the fewest whose extra area stays under 60 % of the shape's (the paper's
+    rectangle bounded by two circles).
+    """
+    if isinstance(shape, Circle):
+        return circle_cover(shape, 1)
+    best = circle_cover(shape, 1)
+    for count in (1, 2, 3, 4):
+        cover = circle_cover(shape, count)
+        best = cover
+        if cover_excess(shape, cover) <= 0.6:
+            break
+    return best
+
+
+# --------------------------------------------------------------------------- overlap depth
+
+
+def pair_depths(
+    centers_a: np.ndarray, radii_a: np.ndarray, centers_b: np.ndarray, radii_b: np.ndarray
+) -> np.ndarray:
+    """The paper's overlap depth L = (r_a + r_b) - |c_a - c_b|, clipped at 0, per pair (Na, Nb)."""
+    d = np.linalg.norm(
+        np.asarray(centers_a).reshape(-1, 1, 2) - np.asarray(centers_b).reshape(1, -1, 2), axis=2
+    )
+    return np.maximum(0.0, np.add.outer(np.asarray(radii_a), np.asarray(radii_b)) - d)
+
+
+def overlap_depth(
+    cover_a: CircleCover,
+    pose_a: Pose | Sequence[float],
+    cover_b: CircleCover,
+    pose_b: Pose | Sequence[float],
+) -> float:
+    """Summed overlap depth over every circle pair of two covers at their poses [m]."""
+    ca, ra = cover_a.at(pose_a)
+    cb, rb = cover_b.at(pose_b)
+    return float(np.sum(pair_depths(ca, ra, cb, rb)))
+
+
+# --------------------------------------------------------------------------- meshes
+
+
+def extrude(shape: Shape, height: float):  # -> trimesh.Trimesh
+    """The shape extruded along z from 0 to ``height`` (body frame), for drawing."""
+    import trimesh
+
+    return trimesh.creation.extrude_polygon(shape.body_polygon(), height)
+
+
+__all__ = [
+    "CircleCover",
+    "body_vertices",
+    "circle_cover",
+    "convex_parts",
+    "cover_excess",
+    "default_cover",
+    "extrude",
+    "footprint",
+    "min_enclosing_circle",
+    "overlap_depth",
+    "pair_depths",
+    "rotation",
+    "swept_footprint",
+    "swept_path",
+    "transform_points",
+    "wrap_angle",
+]
