@@ -77,6 +77,33 @@ class RobotModel:
         xs = np.asarray(rollout(np.asarray(x0, dtype=float), controls.T)).T  # (T, 3)
         return np.vstack([np.asarray(x0, dtype=float).reshape(1, 3), xs])
 
+    def densify(self, states: np.ndarray, controls: np.ndarray, substeps: int = 4) -> np.ndarray:
+        """Poses between the states, for checks between samples: (T * substeps + 1, 3).
+
+        ``omni`` and ``unicycle`` integrate the same constant control over each
+        step in ``substeps`` RK4 pieces (the motion the robot really makes);
+        ``dct`` has no motion between steps, so its poses are interpolated
+        linearly in x, y and theta. The given states are kept exactly.
+        """
+        states = np.asarray(states, dtype=float).reshape(-1, 3)
+        controls = np.asarray(controls, dtype=float).reshape(-1, self.nu)
+        if len(controls) == 0 or substeps <= 1:
+            return states.copy()
+        fractions = np.arange(1, substeps) / substeps  # (substeps - 1,)
+        if self.name == "dct":
+            delta = states[1:] - states[:-1]  # (T, 3)
+            inner = states[:-1, None, :] + fractions[None, :, None] * delta[:, None, :]
+        else:
+            piece = _rk4_step(self.name, self.dt / substeps).mapaccum(substeps - 1)
+            inner = np.stack(
+                [
+                    np.asarray(piece(x, np.tile(u[:, None], (1, substeps - 1)))).T
+                    for x, u in zip(states[:-1], controls, strict=True)
+                ]
+            )  # (T, substeps - 1, 3)
+        dense = np.concatenate([states[:-1, None, :], inner], axis=1).reshape(-1, 3)
+        return np.vstack([dense, states[-1:]])
+
 
 def _continuous_rhs(name: str) -> tuple[cs.SX, cs.SX, cs.SX]:
     x = cs.SX.sym("x", 3)

@@ -145,7 +145,10 @@ class CircleCover:
         n = 64
         scale = (1.0 + 1e-9) / math.cos(math.pi / n)
         return shapely.union_all(
-            [shapely.Point(c).buffer(r * scale, quad_segs=n // 4) for c, r in zip(centers, radii, strict=True)]
+            [
+                shapely.Point(c).buffer(r * scale, quad_segs=n // 4)
+                for c, r in zip(centers, radii, strict=True)
+            ]
         )
 
 
