@@ -1,0 +1,141 @@
+"""Figures: the right files, of the right size, from worlds and plans."""
+
+from __future__ import annotations
+
+import sys
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from cdviz.errors import CdvizError
+from cdviz.render import PlanView, figure, render
+from cdviz.world import load_world
+
+image = pytest.importorskip("matplotlib.image")
+
+
+@pytest.fixture(scope="module")
+def world():
+    return load_world("tutorial")
+
+
+@pytest.fixture(scope="module")
+def plan_dict(world):
+    """A hand-made Plan JSON v1 dict: a wavy path and one displaced obstacle."""
+    xs = np.linspace(world.robot.start[0], world.robot.goal[0], 41)
+    states = [[float(x), 0.3 * float(np.sin(x)), 0.0] for x in xs]
+    return {
+        "format": "cdviz.plan",
+        "version": 1,
+        "world": world.name,
+        "objective": "mcd",
+        "states": states,
+        "controls": [[0.0, 0.0, 0.0]] * (len(states) - 1),
+        "displaced": [
+            {"id": "c1", "from": [4.0, 0.2, 0.0], "to": [4.0, 1.4, 0.0], "distance": 1.2}
+        ],
+        "metrics": {"displaced_count": 1, "total_displacement": 1.2, "path_length": 8.1},
+        "verified": True,
+    }
+
+
+def _png_shape(path):
+    return image.imread(path).shape
+
+
+@pytest.mark.parametrize("size", [(640, 480), (1001, 333)])
+def test_png_of_a_world_alone_has_the_requested_pixel_size(tmp_path, world, size):
+    out = render(world, None, tmp_path / "world.png", size=size)
+    assert out.stat().st_size > 1000
+    height, width = _png_shape(out)[:2]
+    assert (width, height) == size
+
+
+@pytest.mark.parametrize("stage", ["both", "overlap", "displaced"])
+def test_png_of_a_plan_has_the_requested_size_for_every_stage(tmp_path, world, plan_dict, stage):
+    out = render(world, plan_dict, tmp_path / f"{stage}.png", size=(1200, 500), stage=stage)
+    height, width = _png_shape(out)[:2]
+    assert (width, height) == (1200, 500)
+    # Not a blank canvas: a drawing has many distinct colours.
+    pixels = image.imread(out)[..., :3].reshape(-1, 3)
+    assert len(np.unique(np.round(pixels, 2), axis=0)) > 10
+
+
+def test_svg_is_valid_xml_with_the_size_in_points(tmp_path, world, plan_dict):
+    out = render(world, plan_dict, tmp_path / "plan.svg", size=(1000, 400), dpi=100)
+    root = ET.parse(out).getroot()
+    assert root.tag == "{http://www.w3.org/2000/svg}svg"
+    assert root.attrib["width"] == "720pt"  # 1000 px * 72 / 100
+    assert root.attrib["height"] == "288pt"
+
+
+def test_both_stages_draw_two_panels_and_one_stage_draws_one(world, plan_dict):
+    assert len(figure(world, plan_dict, stage="both").axes) == 2
+    assert len(figure(world, plan_dict, stage="overlap").axes) == 1
+    assert len(figure(world, None, stage="both").axes) == 1
+
+
+def test_displaced_panel_draws_the_obstacle_at_its_new_pose(world, plan_dict):
+    """The cyan patch sits at the plan's `to` pose, a faint one at the `from` pose."""
+    from matplotlib.colors import to_rgba
+
+    from cdviz.render import DISPLACED
+
+    ax = figure(world, plan_dict, stage="displaced").axes[0]
+    cyan = [p for p in ax.patches if p.get_facecolor()[:3] == to_rgba(DISPLACED)[:3]]
+    assert len(cyan) == 1
+    assert cyan[0].center == pytest.approx((4.0, 1.4))
+    faint = [p for p in ax.patches if getattr(p, "center", None) == pytest.approx((4.0, 0.2))]
+    assert faint and faint[0].get_alpha() < 0.5
+
+
+def test_overlap_panel_highlights_the_overlapped_obstacle_only(world, plan_dict):
+    from matplotlib.colors import to_rgba
+
+    from cdviz.render import OVERLAPPED
+
+    ax = figure(world, plan_dict, stage="overlap").axes[0]
+    red = [p for p in ax.patches if p.get_facecolor()[:3] == to_rgba(OVERLAPPED)[:3]]
+    assert len(red) == 1
+    assert red[0].center == pytest.approx((4.0, 0.2))
+
+
+def test_title_carries_objective_and_metrics(world, plan_dict):
+    title = figure(world, plan_dict).get_suptitle()
+    assert "mcd" in title
+    assert "1 displaced" in title
+    assert "1.20 m" in title
+    assert "verified" in title
+
+
+def test_plan_objects_with_to_dict_are_read_like_dicts(world, plan_dict):
+    class FakePlan:
+        def to_dict(self):
+            return plan_dict
+
+    view = PlanView.of(FakePlan())
+    assert view.states.shape == (41, 3)
+    assert view.displaced[0][0] == "c1"
+    assert view.displaced[0][2] == (4.0, 1.4, 0.0)
+
+
+def test_bad_inputs_raise_cdviz_errors_that_name_the_problem(tmp_path, world, plan_dict):
+    with pytest.raises(CdvizError, match=r"\.jpg"):
+        render(world, None, tmp_path / "x.jpg")
+    with pytest.raises(CdvizError, match="stage"):
+        render(world, plan_dict, tmp_path / "x.png", stage="middle")
+    with pytest.raises(CdvizError, match="states"):
+        render(world, {"states": []}, tmp_path / "x.png")
+    with pytest.raises(CdvizError, match=r"displaced\[0\]"):
+        render(world, {**plan_dict, "displaced": [{"id": "c1"}]}, tmp_path / "x.png")
+
+
+def test_missing_matplotlib_gives_the_install_hint(monkeypatch, world, tmp_path):
+    for name in list(sys.modules):
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # makes `import matplotlib` fail
+    with pytest.raises(CdvizError, match=r"pip install 'cdviz\[plot\]'"):
+        render(world, None, tmp_path / "x.png")
+    assert not (tmp_path / "x.png").exists()
