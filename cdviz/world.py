@@ -36,6 +36,8 @@ MAX_POLYGON_VERTICES = 256
 """Most vertices a polygon shape may hold."""
 MAX_COORDINATE = 1.0e4
 """Largest absolute coordinate accepted [m]."""
+MIN_POLYGON_AREA = 1.0e-9
+"""Smallest area a polygon shape may have [m^2]."""
 CIRCLE_SEGMENTS = 64
 """Segments of the polygon that stands for a circle in shapely checks."""
 
@@ -158,6 +160,13 @@ class Robot:
     goal: Pose = (1.0, 0.0, 0.0)
     """Goal pose (x [m], y [m], theta [rad])."""
 
+    def __hash__(self) -> int:
+        # limits is a dict, so the generated hash would fail; hash its items instead
+        # (robots key caches of built solvers).
+        return hash(
+            (self.shape, self.model, tuple(sorted(self.limits.items())), self.start, self.goal)
+        )
+
 
 @dataclass(frozen=True)
 class Obstacle:
@@ -278,7 +287,10 @@ class _Reader:
     ) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(path, value, "expected a number")
-        number = float(value)
+        try:
+            number = float(value)
+        except OverflowError:  # an integer too large for a float
+            raise self.fail(path, value, f"expected |value| <= {limit:g}") from None
         if not math.isfinite(number):
             raise self.fail(path, value, "expected a finite number (no NaN or infinity)")
         if abs(number) > limit:
@@ -352,11 +364,23 @@ class _Reader:
             for p in (self.vector(v, f"{path}.vertices[{k}]", 2) for k, v in enumerate(vertices))
         )
         polygon = ShapelyPolygon(points)
-        if polygon.area <= 1e-9:
-            raise self.fail(f"{path}.vertices", vertices, "the polygon must have non-zero area")
+        # A bow tie has zero signed area but is a self-intersection, so judge the
+        # area by the hull: zero hull area means the points are collinear.
+        if polygon.convex_hull.area <= MIN_POLYGON_AREA:
+            raise self.fail(
+                f"{path}.vertices",
+                vertices,
+                f"the polygon must have non-zero area (> {MIN_POLYGON_AREA:g} m^2)",
+            )
         if not polygon.is_valid:
             reason = shapely.is_valid_reason(polygon)
             raise self.fail(f"{path}.vertices", vertices, f"the polygon must be simple ({reason})")
+        if polygon.area <= MIN_POLYGON_AREA:
+            raise self.fail(
+                f"{path}.vertices",
+                vertices,
+                f"the polygon must have non-zero area (> {MIN_POLYGON_AREA:g} m^2)",
+            )
         return Polygon(vertices=points)
 
 
@@ -564,28 +588,44 @@ def world_to_dict(world: World) -> dict[str, Any]:
 
 
 def loads_world(text: str | bytes, source: str = "<world>") -> World:
-    """Parse a world from JSON text, with the size cap and JSON errors reported as WorldError."""
-    if len(text) > MAX_FILE_BYTES:
+    """Parse a world from JSON text, with the size cap and JSON errors reported as WorldError.
+
+    Python's json module accepts the non-standard literals ``NaN``, ``Infinity``
+    and ``-Infinity``; they are decoded to marked non-finite numbers so that
+    validation rejects them with the path of the field that holds them.
+    """
+    size = len(text.encode("utf-8", "surrogatepass")) if isinstance(text, str) else len(text)
+    if size > MAX_FILE_BYTES:
         raise WorldError(
-            source, "", f"{len(text)} bytes", f"world files are capped at {MAX_FILE_BYTES} bytes"
+            source, "<file>", f"{size} bytes", f"world files are capped at {MAX_FILE_BYTES} bytes"
         )
     try:
-        data = json.loads(text, parse_constant=_reject_constant)
+        data = json.loads(text, parse_constant=_JsonConstant)
     except UnicodeDecodeError as error:
         raise WorldError(
-            source, "", "undecodable bytes", f"expected UTF-8 JSON ({error.reason})"
+            source, "<file>", "undecodable bytes", f"expected UTF-8 JSON ({error.reason})"
         ) from error
     except json.JSONDecodeError as error:
         raise WorldError(
             source, f"line {error.lineno} column {error.colno}", error.msg, "expected valid JSON"
         ) from error
-    except ValueError as error:  # NaN / Infinity literals
-        raise WorldError(source, "", str(error), "JSON numbers must be finite") from error
+    except (ValueError, RecursionError) as error:  # e.g. integers past Python's digit cap
+        raise WorldError(source, "<file>", str(error)[:60], "expected valid JSON") from error
     return parse_world(data, source)
 
 
-def _reject_constant(name: str) -> float:
-    raise ValueError(name)
+class _JsonConstant(float):
+    """A ``NaN`` / ``Infinity`` literal from the JSON text; shows as written."""
+
+    literal: str
+
+    def __new__(cls, name: str) -> _JsonConstant:
+        number = super().__new__(cls, name)
+        number.literal = name
+        return number
+
+    def __repr__(self) -> str:
+        return self.literal
 
 
 def dumps_world(world: World) -> str:
@@ -608,7 +648,7 @@ def world_path(name_or_path: str | Path) -> Path:
         return shipped
     raise WorldError(
         str(name_or_path),
-        "",
+        "<file>",
         str(name_or_path),
         f"no such file, and no shipped world of that name (shipped: {', '.join(shipped_worlds())})",
     )
@@ -617,6 +657,18 @@ def world_path(name_or_path: str | Path) -> Path:
 def shipped_worlds() -> list[str]:
     """Names of the worlds that ship with cdviz."""
     return sorted(p.stem for p in _worlds_dir().glob("*.json"))
+
+
+def world_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of world format v1, shipped as package data.
+
+    The schema states the structure (fields, types, enums, caps); the geometric
+    rules (simple polygons, start and goal free of fixed obstacles) are only
+    checked by :func:`parse_world`.
+    """
+    text = resources.files("cdviz.schema").joinpath("world.schema.json").read_text("utf-8")
+    schema: dict[str, Any] = json.loads(text)
+    return schema
 
 
 def _worlds_dir() -> Path:
@@ -628,14 +680,28 @@ def _worlds_dir() -> Path:
 
 
 def load_world(name_or_path: str | Path) -> World:
-    """Load and validate a world from a file path or a shipped world's name."""
+    """Load and validate a world from a file path or a shipped world's name.
+
+    Raises:
+        WorldError: the file is missing, unreadable, too large or not a valid world.
+    """
     path = world_path(name_or_path)
-    size = path.stat().st_size
-    if size > MAX_FILE_BYTES:
+    source = str(name_or_path)
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise WorldError(
+                source,
+                "<file>",
+                f"{size} bytes",
+                f"world files are capped at {MAX_FILE_BYTES} bytes",
+            )
+        text = path.read_bytes()
+    except OSError as error:
         raise WorldError(
-            str(path), "", f"{size} bytes", f"world files are capped at {MAX_FILE_BYTES} bytes"
-        )
-    return loads_world(path.read_bytes(), str(name_or_path))
+            source, "<file>", error.strerror or str(error), "expected a readable file"
+        ) from error
+    return loads_world(text, source)
 
 
 def save_world(world: World, path: str | Path) -> None:
@@ -644,6 +710,17 @@ def save_world(world: World, path: str | Path) -> None:
 
 
 __all__ = [
+    "FORMAT",
+    "MAX_COORDINATE",
+    "MAX_FILE_BYTES",
+    "MAX_OBSTACLES",
+    "MAX_POLYGON_VERTICES",
+    "MIN_POLYGON_AREA",
+    "MODELS",
+    "MOTIONS",
+    "OBJECTIVES",
+    "SHAPE_TYPES",
+    "VERSION",
     "Box",
     "Circle",
     "Obstacle",
@@ -661,5 +738,6 @@ __all__ = [
     "save_world",
     "shipped_worlds",
     "world_path",
+    "world_schema",
     "world_to_dict",
 ]
