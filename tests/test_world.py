@@ -1,0 +1,632 @@
+"""World format v1: validation errors name file, field and value; load/save round-trips."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from cdviz import world as W
+from cdviz.dynamics import LIMIT_NAMES
+from cdviz.errors import CdvizError, WorldError
+from cdviz.world import Box, Circle, Obstacle, PlannerSettings, Polygon, Robot, World
+
+SOURCE = "bad-world.json"
+WORLDS_DIR = Path(__file__).resolve().parent.parent / "worlds"
+SHIPPED = sorted(WORLDS_DIR.glob("*.json"))
+
+Mutation = Callable[[dict[str, Any]], object]
+
+
+def _set(path: list[Any], value: object) -> Mutation:
+    """A mutation that sets data[path[0]][path[1]]... = value."""
+
+    def mutate(data: dict[str, Any]) -> None:
+        target: Any = data
+        for key in path[:-1]:
+            target = target[key]
+        target[path[-1]] = value
+
+    return mutate
+
+
+def _delete(path: list[Any]) -> Mutation:
+    def mutate(data: dict[str, Any]) -> None:
+        target: Any = data
+        for key in path[:-1]:
+            target = target[key]
+        del target[path[-1]]
+
+    return mutate
+
+
+def _rejection(text: str) -> WorldError:
+    with pytest.raises(WorldError) as info:
+        W.loads_world(text, SOURCE)
+    return info.value
+
+
+def _assert_names(error: WorldError, field: str, shown_value: str, allowed: str) -> None:
+    """The one-line message names the file, the field path, the value found and what is allowed."""
+    message = str(error)
+    assert "\n" not in message
+    assert error.source == SOURCE
+    assert error.field == field
+    assert message.startswith(f"{SOURCE}: {field}: found ")
+    assert f"found {shown_value}" in message
+    assert allowed in message
+
+
+# Each case: (error class, mutation of tutorial.json, field path, value as shown, allowed text).
+CASES: list[tuple[str, Mutation, str, str, str]] = [
+    ("wrong format", _set(["format"], "cdviz.map"), "format", "'cdviz.map'", "'cdviz.world'"),
+    ("wrong version", _set(["version"], 2), "version", "2", "version 1"),
+    ("version is a bool", _set(["version"], True), "version", "True", "version 1"),
+    ("missing field", _delete(["robot", "start"]), "robot.start", "'<missing>'", "required"),
+    ("missing top field", _delete(["bounds"]), "bounds", "'<missing>'", "required"),
+    (
+        "unknown field",
+        _set(["obstacles", 1, "colour"], "red"),
+        "obstacles[1].colour",
+        "'colour'",
+        "unknown field",
+    ),
+    (
+        "unknown shape field",
+        _set(["obstacles", 0, "shape", "size"], [1, 1]),
+        "obstacles[0].shape.size",
+        "[1, 1]",
+        "only 'radius'",
+    ),
+    (
+        "wrong type: string for number",
+        _set(["obstacles", 0, "shape", "radius"], "big"),
+        "obstacles[0].shape.radius",
+        "'big'",
+        "expected a number",
+    ),
+    (
+        "wrong type: string for bool",
+        _set(["obstacles", 3, "movable"], "no"),
+        "obstacles[3].movable",
+        "'no'",
+        "expected true or false",
+    ),
+    (
+        "wrong type: object for list",
+        _set(["obstacles"], {"o1": 1}),
+        "obstacles",
+        "{'o1': 1}",
+        "expected a list",
+    ),
+    (
+        "wrong type: pose length",
+        _set(["obstacles", 2, "pose"], [1, 2]),
+        "obstacles[2].pose",
+        "[1, 2]",
+        "list of 3 numbers",
+    ),
+    (
+        "radius zero",
+        _set(["obstacles", 0, "shape", "radius"], 0),
+        "obstacles[0].shape.radius",
+        "0",
+        "> 0",
+    ),
+    (
+        "radius negative",
+        _set(["obstacles", 0, "shape", "radius"], -0.5),
+        "obstacles[0].shape.radius",
+        "-0.5",
+        "> 0",
+    ),
+    (
+        "box size zero",
+        _set(["obstacles", 1, "shape", "size"], [0.8, 0]),
+        "obstacles[1].shape.size[1]",
+        "0.0",
+        "> 0",
+    ),
+    (
+        "polygon with 2 vertices",
+        _set(["obstacles", 2, "shape", "vertices"], [[0, 0], [1, 0]]),
+        "obstacles[2].shape.vertices",
+        "'2 vertices'",
+        "3 to 256 vertices",
+    ),
+    (
+        "polygon with zero area",
+        _set(["obstacles", 2, "shape", "vertices"], [[0, 0], [1, 1], [2, 2]]),
+        "obstacles[2].shape.vertices",
+        "[[0, 0], [1, 1], [2, 2]]",
+        "non-zero area",
+    ),
+    (
+        "self-intersecting polygon (bow tie)",
+        _set(["obstacles", 2, "shape", "vertices"], [[0, 0], [1, 1], [1, 0], [0, 1]]),
+        "obstacles[2].shape.vertices",
+        "[[0, 0], [1, 1], [1, 0], [0, 1]]",
+        "must be simple (Self-intersection",
+    ),
+    (
+        "duplicate ids",
+        _set(["obstacles", 2, "id"], "c1"),
+        "obstacles[2].id",
+        "'c1'",
+        "unique (obstacles[0] has it too)",
+    ),
+    (
+        "unknown shape type",
+        _set(["obstacles", 1, "shape", "type"], "ellipse"),
+        "obstacles[1].shape.type",
+        "'ellipse'",
+        "allowed values are circle, box, polygon",
+    ),
+    (
+        "unknown model",
+        _set(["robot", "model"], "car"),
+        "robot.model",
+        "'car'",
+        "allowed values are omni, dct, unicycle",
+    ),
+    (
+        "unknown motion",
+        _set(["obstacles", 0, "motion"], "fly"),
+        "obstacles[0].motion",
+        "'fly'",
+        "allowed values are rigid, translate, rotate",
+    ),
+    (
+        "unknown limit for the model",
+        _set(["robot", "limits"], {"turn": 1.0}),
+        "robot.limits.turn",
+        "'turn'",
+        "has limits u, v, w",
+    ),
+    (
+        "unknown objective",
+        _set(["planner", "objective"], "fastest"),
+        "planner.objective",
+        "'fastest'",
+        "allowed values are mcd, mcr, shortest",
+    ),
+    ("weight zero", _set(["obstacles", 1, "weight"], 0), "obstacles[1].weight", "0", "> 0"),
+    (
+        "weight negative",
+        _set(["obstacles", 1, "weight"], -2),
+        "obstacles[1].weight",
+        "-2",
+        "> 0",
+    ),
+    (
+        "start outside bounds",
+        _set(["robot", "start"], [-1, 0, 0]),
+        "robot.start",
+        "[-1.0, 0.0, 0.0]",
+        "inside bounds",
+    ),
+    (
+        "goal outside bounds",
+        _set(["robot", "goal"], [9, 3.5, 0]),
+        "robot.goal",
+        "[9.0, 3.5, 0.0]",
+        "inside bounds",
+    ),
+    (
+        "footprint pokes out of bounds",
+        _set(["robot", "goal"], [9.9, 0, 0]),
+        "robot.goal",
+        "[9.9, 0.0, 0.0]",
+        "footprint must lie inside bounds",
+    ),
+    (
+        "start inside a fixed obstacle",
+        _set(["robot", "start"], [4, 2, 0]),
+        "robot.start",
+        "[4.0, 2.0, 0.0]",
+        "overlaps fixed obstacle 'wall' (obstacles[3])",
+    ),
+    (
+        "goal inside a fixed obstacle",
+        _set(["robot", "goal"], [4.2, 1.2, 0.5]),
+        "robot.goal",
+        "[4.2, 1.2, 0.5]",
+        "overlaps fixed obstacle 'wall'",
+    ),
+    (
+        "empty bounds",
+        _set(["bounds"], [0, 0, 0, 5]),
+        "bounds",
+        "[0, 0, 0, 5]",
+        "xmin < xmax",
+    ),
+    (
+        "coordinate past the cap",
+        _set(["obstacles", 0, "pose"], [4, 1e5, 0]),
+        "obstacles[0].pose[1]",
+        "100000.0",
+        "|value| <= 10000",
+    ),
+    (
+        "integer too large for a float",
+        _set(["obstacles", 0, "shape", "radius"], 10**400),
+        "obstacles[0].shape.radius",
+        "1000",
+        "|value| <= 10000",
+    ),
+    (
+        "horizon not an integer",
+        _set(["planner", "horizon"], 2.5),
+        "planner.horizon",
+        "2.5",
+        "integer in [2, 200]",
+    ),
+    (
+        "empty object",
+        lambda data: data.clear(),
+        "format",
+        "'<missing>'",
+        "required",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("mutate", "field", "shown", "allowed"),
+    [case[1:] for case in CASES],
+    ids=[case[0] for case in CASES],
+)
+def test_corrupted_tutorial_is_rejected_naming_file_field_and_value(
+    tutorial_data: dict[str, Any], mutate: Mutation, field: str, shown: str, allowed: str
+) -> None:
+    """Each kind of corruption gets one WorldError naming file, field path, value and rule."""
+    mutate(tutorial_data)
+    _assert_names(_rejection(json.dumps(tutorial_data)), field, shown, allowed)
+
+
+def test_not_json_names_line_and_column() -> None:
+    """Text that is not JSON is reported with the line and column of the syntax error."""
+    error = _rejection('{\n  "format": "cdviz.world",\n  "version" 1\n}')
+    _assert_names(error, "line 3 column 13", "\"Expecting ':' delimiter\"", "expected valid JSON")
+
+
+def test_top_level_array_is_rejected() -> None:
+    """A JSON document that is not an object is named as the top level."""
+    _assert_names(_rejection("[1, 2]"), "<top level>", "[1, 2]", "expected a JSON object")
+
+
+def test_undecodable_bytes_are_rejected() -> None:
+    """Bytes that are not UTF-8 JSON raise WorldError, not UnicodeDecodeError."""
+    with pytest.raises(WorldError) as info:
+        W.loads_world(b'{"name": "\xff\xfe\xfa"}', SOURCE)
+    assert info.value.source == SOURCE
+
+
+@pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity"])
+def test_non_finite_literal_is_rejected_with_its_field(
+    tutorial_data: dict[str, Any], literal: str
+) -> None:
+    """Python's json accepts NaN/Infinity; loads_world rejects them at their field path."""
+    tutorial_data["obstacles"][3]["pose"][1] = "@@"
+    text = json.dumps(tutorial_data).replace('"@@"', literal)
+    assert literal in text and json.loads(text)  # the stdlib really does accept it
+    error = _rejection(text)
+    _assert_names(error, "obstacles[3].pose[1]", literal, "finite number")
+
+
+def test_overflowing_number_is_rejected_as_not_finite(tutorial_data: dict[str, Any]) -> None:
+    """1e999 decodes to inf in Python; it is rejected at its field path."""
+    tutorial_data["planner"]["dt"] = "@@"
+    text = json.dumps(tutorial_data).replace('"@@"', "1e999")
+    _assert_names(_rejection(text), "planner.dt", "inf", "finite number")
+
+
+def test_nan_in_python_data_is_rejected(tutorial_data: dict[str, Any]) -> None:
+    """parse_world on already-decoded data rejects float('nan') too."""
+    tutorial_data["robot"]["start"][2] = math.nan
+    with pytest.raises(WorldError) as info:
+        W.parse_world(tutorial_data, SOURCE)
+    assert info.value.field == "robot.start[2]"
+    assert "nan" in str(info.value)
+
+
+def test_file_past_size_cap_is_rejected(tmp_path: Path, tutorial_data: dict[str, Any]) -> None:
+    """A file larger than MAX_FILE_BYTES is refused before it is parsed, naming the file."""
+    tutorial_data["description"] = "x" * W.MAX_FILE_BYTES
+    path = tmp_path / "huge.json"
+    path.write_text(json.dumps(tutorial_data))
+    with pytest.raises(WorldError) as info:
+        W.load_world(path)
+    assert info.value.source == str(path)
+    assert f"capped at {W.MAX_FILE_BYTES} bytes" in str(info.value)
+    assert str(path.stat().st_size) in str(info.value)
+    with pytest.raises(WorldError, match="capped at"):
+        W.loads_world(path.read_text(), SOURCE)
+
+
+def test_obstacle_count_past_cap_is_rejected(tutorial_data: dict[str, Any]) -> None:
+    """More than MAX_OBSTACLES obstacles is refused, naming the count and the cap."""
+    tutorial_data["obstacles"] = [
+        {"id": f"o{k}", "shape": {"type": "circle", "radius": 0.1}, "pose": [5, 0, 0]}
+        for k in range(W.MAX_OBSTACLES + 1)
+    ]
+    error = _rejection(json.dumps(tutorial_data))
+    _assert_names(
+        error, "obstacles", f"'{W.MAX_OBSTACLES + 1} obstacles'", f"at most {W.MAX_OBSTACLES}"
+    )
+
+
+def test_obstacle_count_at_cap_is_accepted(tutorial_data: dict[str, Any]) -> None:
+    """Exactly MAX_OBSTACLES obstacles is still a valid world (the cap is inclusive)."""
+    tutorial_data["obstacles"] = [
+        {"id": f"o{k}", "shape": {"type": "circle", "radius": 0.01}, "pose": [5, 0, 0]}
+        for k in range(W.MAX_OBSTACLES)
+    ]
+    assert len(W.loads_world(json.dumps(tutorial_data), SOURCE).obstacles) == W.MAX_OBSTACLES
+
+
+def test_missing_file_and_unknown_name_are_world_errors(tmp_path: Path) -> None:
+    """A path that does not exist and an unknown world name raise WorldError listing the shipped worlds."""
+    for argument in (str(tmp_path / "nope.json"), "no-such-world"):
+        with pytest.raises(WorldError) as info:
+            W.load_world(argument)
+        assert info.value.source == argument
+        assert "tutorial" in str(info.value)
+
+
+def test_world_error_is_a_cdviz_error() -> None:
+    """WorldError derives from the package's root exception."""
+    assert issubclass(WorldError, CdvizError)
+
+
+# --------------------------------------------------------------------------- valid input
+
+
+def test_defaults_fill_optional_fields(tutorial_data: dict[str, Any]) -> None:
+    """Omitted movable, motion, weight, max_displacement, model and planner take the documented defaults."""
+    del tutorial_data["planner"]
+    del tutorial_data["robot"]["model"]
+    del tutorial_data["name"]
+    world = W.loads_world(json.dumps(tutorial_data), "some/dir/my-room.json")
+    c1 = world.obstacle("c1")
+    assert (c1.movable, c1.motion, c1.weight, c1.max_displacement) == (True, "rigid", 1.0, None)
+    assert world.robot.model == "omni"
+    assert world.planner == PlannerSettings()
+    assert world.name == "my-room"
+    assert world.obstacle("wall").movable is False
+
+
+def test_clockwise_polygon_is_accepted(tutorial_data: dict[str, Any]) -> None:
+    """Vertex order is free: a clockwise polygon is valid and keeps its area."""
+    tutorial_data["obstacles"][2]["shape"]["vertices"] = [[0, 0], [0, 1], [1, 1], [1, 0]]
+    shape = W.loads_world(json.dumps(tutorial_data), SOURCE).obstacle("p1").shape
+    assert isinstance(shape, Polygon)
+    assert shape.area == pytest.approx(1.0)
+
+
+def test_shipped_world_loads_by_name() -> None:
+    """'tutorial' resolves to the shipped file and loads the same world as its path."""
+    path = W.world_path("tutorial")
+    assert path.name == "tutorial.json" and path.is_file()
+    assert "tutorial" in W.shipped_worlds()
+    by_name = W.load_world("tutorial")
+    assert by_name == W.load_world(path)
+    assert by_name.name == "tutorial"
+    assert len(by_name.movable) == 3 and [o.id for o in by_name.fixed] == ["wall"]
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_every_shipped_world_validates(path: Path) -> None:
+    """Every file in worlds/ is a valid world whose dict form round-trips unchanged."""
+    world = W.load_world(path)
+    assert W.parse_world(json.loads(W.dumps_world(world)), str(path)) == world
+
+
+def test_save_and_load_round_trip(tmp_path: Path) -> None:
+    """save_world then load_world gives an equal world."""
+    world = W.load_world("tutorial")
+    W.save_world(world, tmp_path / "copy.json")
+    assert W.load_world(tmp_path / "copy.json") == world
+
+
+def test_worlds_are_hashable() -> None:
+    """Equal worlds hash equal (robots with limits too), so they can key caches."""
+    a = W.load_world("tutorial")
+    b = W.loads_world(W.dumps_world(a), "copy")
+    assert hash(a) == hash(b)
+    robot = Robot(shape=Circle(0.3), limits={"u": 1.0})
+    assert hash(robot) == hash(Robot(shape=Circle(0.3), limits={"u": 1.0}))
+
+
+# --------------------------------------------------------------------------- round trip
+
+finite = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False, allow_infinity=False)
+angle = st.floats(min_value=-math.pi, max_value=math.pi, allow_nan=False)
+size = st.floats(min_value=0.05, max_value=1.0)
+
+
+@st.composite
+def convex_polygons(draw: st.DrawFn) -> Polygon:
+    """Convex polygons: sorted angles on a circle of random radii (always simple)."""
+    n = draw(st.integers(3, 8))
+    angles = sorted(
+        draw(st.lists(st.floats(0, 2 * math.pi - 1e-3), min_size=n, max_size=n, unique=True))
+    )
+    radius = draw(size)
+    vertices = tuple((radius * math.cos(a), radius * math.sin(a)) for a in angles)
+    shapely_polygon = Polygon(vertices=vertices).body_polygon()
+    assume(shapely_polygon.is_valid and shapely_polygon.convex_hull.area > 1e-3)
+    return Polygon(vertices=vertices)
+
+
+shapes = st.one_of(
+    st.builds(Circle, radius=size),
+    st.builds(Box, size=st.tuples(size, size)),
+    convex_polygons(),
+)
+
+
+@st.composite
+def worlds(draw: st.DrawFn) -> World:
+    """Valid worlds: start and goal at the ends, obstacles (some fixed) in the middle."""
+    model = draw(st.sampled_from(W.MODELS))
+    limit_keys = draw(st.lists(st.sampled_from(LIMIT_NAMES[model]), unique=True, max_size=3))
+    robot_shape = draw(
+        st.one_of(
+            st.builds(Circle, radius=st.floats(0.05, 0.4)),
+            st.builds(Box, size=st.tuples(st.floats(0.05, 0.5), st.floats(0.05, 0.5))),
+        )
+    )
+    robot = Robot(
+        shape=robot_shape,
+        model=model,
+        limits={k: draw(st.floats(0.01, 10.0)) for k in limit_keys},
+        start=(draw(st.floats(1.0, 2.0)), draw(st.floats(1.0, 9.0)), draw(angle)),
+        goal=(draw(st.floats(18.0, 19.0)), draw(st.floats(1.0, 9.0)), draw(angle)),
+    )
+    n = draw(st.integers(0, 6))
+    obstacles = tuple(
+        Obstacle(
+            id=f"o{k}-{draw(st.text('abc', max_size=3))}",
+            shape=draw(shapes),
+            pose=(draw(st.floats(5.0, 15.0)), draw(st.floats(0.0, 10.0)), draw(angle)),
+            movable=draw(st.booleans()),
+            motion=draw(st.sampled_from(W.MOTIONS)),
+            weight=draw(st.floats(0.01, 100.0)),
+            max_displacement=draw(st.none() | st.floats(0.0, 50.0)),
+        )
+        for k in range(n)
+    )
+    planner = PlannerSettings(
+        objective=draw(st.sampled_from(W.OBJECTIVES)),
+        horizon=draw(st.integers(2, 200)),
+        dt=draw(st.floats(1e-3, 10.0)),
+        M_x=draw(st.floats(0.0, 100.0)),
+        M_i=draw(st.floats(0.0, 100.0)),
+        M_u=draw(st.floats(0.0, 100.0)),
+        M_g=draw(st.floats(0.0, 100.0)),
+    )
+    return World(
+        name=draw(st.text(max_size=10)),
+        description=draw(st.text(max_size=20)),
+        bounds=(0.0, 0.0, 20.0, 10.0),
+        robot=robot,
+        obstacles=obstacles,
+        planner=planner,
+    )
+
+
+@settings(max_examples=60, deadline=None)
+@given(worlds())
+def test_world_round_trips_through_json(world: World) -> None:
+    """world_to_dict -> JSON text -> parse_world gives back an equal world."""
+    text = json.dumps(W.world_to_dict(world))
+    assert W.parse_world(json.loads(text), "generated") == world
+    assert W.loads_world(W.dumps_world(world), "generated") == world
+
+
+# --------------------------------------------------------------------------- schema
+
+
+def test_schema_is_draft_2020_12_and_matches_the_constants() -> None:
+    """The shipped schema is JSON whose enums, consts and caps agree with cdviz.world."""
+    schema = W.world_schema()
+    assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
+    assert schema["properties"]["format"]["const"] == W.FORMAT
+    assert schema["properties"]["version"]["const"] == W.VERSION
+    assert schema["required"] == ["format", "version", "bounds", "robot", "obstacles"]
+    defs = schema["$defs"]
+    assert tuple(defs["robot"]["properties"]["model"]["enum"]) == W.MODELS
+    assert tuple(defs["obstacle"]["properties"]["motion"]["enum"]) == W.MOTIONS
+    assert tuple(defs["shape"]["properties"]["type"]["enum"]) == W.SHAPE_TYPES
+    assert tuple(defs["planner"]["properties"]["objective"]["enum"]) == W.OBJECTIVES
+    assert schema["properties"]["obstacles"]["maxItems"] == W.MAX_OBSTACLES
+    assert defs["polygon"]["properties"]["vertices"]["maxItems"] == W.MAX_POLYGON_VERTICES
+    assert defs["coordinate"]["maximum"] == W.MAX_COORDINATE
+    # Field lists agree with the dataclasses (every field is in the schema).
+    assert set(defs["planner"]["properties"]) == set(PlannerSettings.__dataclass_fields__)
+    obstacle_fields = set(Obstacle.__dataclass_fields__)
+    assert set(defs["obstacle"]["properties"]) == obstacle_fields
+    assert set(defs["robot"]["properties"]) == set(Robot.__dataclass_fields__)
+
+
+def test_schema_limit_names_match_dynamics() -> None:
+    """The schema's per-model limit names are those of cdviz.dynamics.LIMIT_NAMES."""
+    found: dict[str, tuple[str, ...]] = {}
+    for rule in W.world_schema()["$defs"]["robot"]["allOf"]:
+        names = tuple(rule["then"]["properties"]["limits"]["propertyNames"]["enum"])
+        condition = json.dumps(rule["if"])
+        for model in W.MODELS:
+            if f'"const": "{model}"' in condition:
+                found[model] = names
+    assert found == LIMIT_NAMES
+
+
+# Cases whose rule the schema can state (the rest are geometric: parse_world only).
+SCHEMA_CASES = {
+    "wrong format",
+    "wrong version",
+    "missing field",
+    "missing top field",
+    "unknown field",
+    "unknown shape field",
+    "wrong type: string for number",
+    "wrong type: string for bool",
+    "wrong type: object for list",
+    "wrong type: pose length",
+    "radius zero",
+    "radius negative",
+    "box size zero",
+    "polygon with 2 vertices",
+    "unknown shape type",
+    "unknown model",
+    "unknown motion",
+    "unknown limit for the model",
+    "unknown objective",
+    "weight zero",
+    "weight negative",
+    "coordinate past the cap",
+    "integer too large for a float",
+    "horizon not an integer",
+    "empty object",
+}
+
+
+def _validator() -> Any:
+    jsonschema_module = pytest.importorskip("jsonschema")
+    schema = W.world_schema()
+    jsonschema_module.Draft202012Validator.check_schema(schema)
+    return jsonschema_module.Draft202012Validator(schema)
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_shipped_world_satisfies_schema(path: Path) -> None:
+    """Every file in worlds/ validates against the shipped JSON Schema."""
+    errors = list(_validator().iter_errors(json.loads(path.read_text())))
+    assert errors == []
+
+
+@pytest.mark.parametrize(
+    "mutate",
+    [case[1] for case in CASES if case[0] in SCHEMA_CASES],
+    ids=[case[0] for case in CASES if case[0] in SCHEMA_CASES],
+)
+def test_schema_rejects_structural_corruptions(
+    tutorial_data: dict[str, Any], mutate: Mutation
+) -> None:
+    """Corruptions that parse_world rejects for structure are also schema violations."""
+    mutate(tutorial_data)
+    assert list(_validator().iter_errors(tutorial_data)) != []
+
+
+@settings(max_examples=30, deadline=None)
+@given(worlds())
+def test_generated_worlds_satisfy_schema(world: World) -> None:
+    """What world_to_dict writes is valid under the schema."""
+    assert list(_validator().iter_errors(W.world_to_dict(world))) == []
