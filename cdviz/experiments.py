@@ -1,0 +1,828 @@
+"""The paper's experiments on the shipped reconstructions: tables, figures and a report.
+
+:func:`run_experiments` solves each experiment with :func:`cdviz.plan.solve`
+(the world's planner settings changed with :func:`dataclasses.replace`),
+draws one figure per experiment with :mod:`cdviz.render`, and writes
+
+- ``results.json``: every raw number, the settings used, the paper's numbers;
+- ``report.md``: each table beside the paper's numbers, the ratio ours/paper
+  for every time, the machine, and whether each trend agrees with the paper;
+- ``figures/<key>.png`` and ``plans/<key>.json``.
+
+Run it as ``python -m cdviz.experiments --out DIR [--quick]`` (or
+``cdviz experiments --out DIR``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime as dt
+import json
+import math
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cdviz.errors import CdvizError
+from cdviz.world import PlannerSettings, World, load_world
+
+FORMAT = "cdviz.experiments"
+VERSION = 1
+
+Solver = Callable[[World, PlannerSettings], Any]
+"""Something that solves a world: ``solve(world, settings) -> Plan`` (or a Plan JSON dict)."""
+
+PAPER_MACHINE = (
+    "Intel Core i7-10510U CPU @ 1.80GHz x 8, 16 GB RAM, Ubuntu 18.04 LTS; overlap stage "
+    "with FORCESPRO (its time is 'essentially the code generation time'), displacement "
+    "stage with MATLAB fmincon (about 1 s per overlapping obstacle)"
+)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One solve: a world, the settings changed from its planner, the paper's numbers."""
+
+    key: str
+    """Unique name; also the figure and plan file names."""
+    group: str
+    """The table it belongs to (``GROUPS``)."""
+    world: str
+    """Shipped world name (or file stem under ``worlds_dir``)."""
+    label: str
+    """Row label, in the paper's notation."""
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    """Fields of :class:`PlannerSettings` replaced in the world's planner."""
+    weights: str = "file"
+    """Obstacle weights: ``file`` as in the world, ``equal`` all set to 1."""
+    paper: Mapping[str, Any] = field(default_factory=dict)
+    """The paper's numbers for this row (same names as the metrics)."""
+
+
+GROUPS: dict[str, str] = {
+    "table1": "Table 1: MCD, L-shaped robot, abcd",
+    "table2": "Table 2: MCR, L-shaped robot, abcd",
+    "disk": "Circular robot, abcd-disk: minimum displacement vs fewest obstacles",
+    "scenes": "roomba and world19: solution size and time",
+    "weights": "two-rooms: MCR with equal vs object-specific weights (the Discussion)",
+    "quick": "Quick check: tutorial, shortest path vs MCD",
+}
+
+FULL: tuple[Experiment, ...] = (
+    # Table 1. The text: "We set M_x=4.07 and use M_i=0.3, M_i=0.5 and M_i=0.7"; the
+    # table's column says M_x. The shortest path ignores the movable obstacles; the
+    # text says it displaces 13 obstacles.
+    Experiment(
+        "t1_shortest",
+        "table1",
+        "abcd",
+        "shortest path",
+        {"objective": "shortest", "horizon": 21},
+        paper={"overlap_stage_s": 3.75, "total_displacement": 21.71, "displaced_count": 13},
+    ),
+    Experiment(
+        "t1_L11_Mi0.7",
+        "table1",
+        "abcd",
+        "L=11, M_i=0.7",
+        {"objective": "mcd", "horizon": 11, "M_i": 0.7},
+        paper={"overlap_stage_s": 6.98, "total_displacement": 19.52},
+    ),
+    Experiment(
+        "t1_L21_Mi0.3",
+        "table1",
+        "abcd",
+        "L=21, M_i=0.3",
+        {"objective": "mcd", "horizon": 21, "M_i": 0.3},
+        paper={"overlap_stage_s": 13.35, "total_displacement": 20.01},
+    ),
+    Experiment(
+        "t1_L21_Mi0.5",
+        "table1",
+        "abcd",
+        "L=21, M_i=0.5",
+        {"objective": "mcd", "horizon": 21, "M_i": 0.5},
+        paper={"overlap_stage_s": 13.34, "total_displacement": 18.63},
+    ),
+    Experiment(
+        "t1_L21_Mi0.7",
+        "table1",
+        "abcd",
+        "L=21, M_i=0.7",
+        {"objective": "mcd", "horizon": 21, "M_i": 0.7},
+        paper={"overlap_stage_s": 13.38, "total_displacement": 17.72},
+    ),
+    # Table 2. The text: M_x=0.5, M_i=0.5 gives 12 obstacles, M_i=0.7 gives 9; the
+    # table's rows say M_x=0.5 and M_x=0.9.
+    Experiment(
+        "t2_shortest",
+        "table2",
+        "abcd",
+        "shortest path",
+        {"objective": "shortest", "horizon": 10},
+        paper={"overlap_stage_s": 3.69, "displaced_count": 13},
+    ),
+    Experiment(
+        "t2_L10_Mi0.5",
+        "table2",
+        "abcd",
+        "L=10, M_i=0.5",
+        {"objective": "mcr", "horizon": 10, "M_i": 0.5},
+        paper={"overlap_stage_s": 6.87, "displaced_count": 12},
+    ),
+    Experiment(
+        "t2_L10_Mi0.9",
+        "table2",
+        "abcd",
+        "L=10, M_i=0.9",
+        {"objective": "mcr", "horizon": 10, "M_i": 0.9},
+        paper={"overlap_stage_s": 6.91, "displaced_count": 9},
+    ),
+    # The circular robot: "13 obstacles are displaced with the combined displacement
+    # magnitude being 3.45 m. An 8-obstacle solution ... 6.61 m".
+    Experiment(
+        "disk_mcd",
+        "disk",
+        "abcd-disk",
+        "MCD (minimum displacement)",
+        {"objective": "mcd"},
+        paper={"displaced_count": 13, "total_displacement": 3.45},
+    ),
+    Experiment(
+        "disk_mcr",
+        "disk",
+        "abcd-disk",
+        "MCR (fewest obstacles)",
+        {"objective": "mcr"},
+        paper={"displaced_count": 8, "total_displacement": 6.61},
+    ),
+    # "While the overlap stage takes 10.2 seconds for [roomba], the computation time for
+    # [world19] is 13.2 seconds"; 2-obstacle and 8-obstacle MCD solutions.
+    Experiment(
+        "roomba_mcd",
+        "scenes",
+        "roomba",
+        "roomba, MCD",
+        {"objective": "mcd"},
+        paper={"overlap_stage_s": 10.2, "displaced_count": 2},
+    ),
+    Experiment(
+        "world19_mcd",
+        "scenes",
+        "world19",
+        "world19, MCD",
+        {"objective": "mcd"},
+        paper={"overlap_stage_s": 13.2, "displaced_count": 8},
+    ),
+    # The Discussion: 17 obstacles, 6 large and heavy. Equal weights: "a large object
+    # must be removed"; heavy ones weighted 10: "removes two smaller obstacles".
+    Experiment(
+        "rooms_equal",
+        "weights",
+        "two-rooms",
+        "MCR, all weights 1",
+        {"objective": "mcr"},
+        weights="equal",
+        paper={"displaced_count": 1, "heavy_displaced": 1},
+    ),
+    Experiment(
+        "rooms_weighted",
+        "weights",
+        "two-rooms",
+        "MCR, heavy weights 10",
+        {"objective": "mcr"},
+        paper={"displaced_count": 2, "heavy_displaced": 0},
+    ),
+)
+
+QUICK: tuple[Experiment, ...] = (
+    Experiment("quick_shortest", "quick", "tutorial", "shortest path", {"objective": "shortest"}),
+    Experiment("quick_mcd", "quick", "tutorial", "MCD", {"objective": "mcd"}),
+)
+
+# Numbers copied from each row's result, and the metrics they come from.
+_METRICS = (
+    "reached_goal",
+    "goal_error",
+    "displaced_count",
+    "total_displacement",
+    "total_rotation",
+    "path_length",
+    "overlap_stage_s",
+    "displacement_stage_s",
+)
+
+
+# --------------------------------------------------------------------------- running
+
+
+def machine_info() -> dict[str, Any]:
+    """Where the experiments ran: platform, CPU model, cores, Python and library versions."""
+    cpu = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        usable = os.cpu_count() or 0
+
+    def version(module: str) -> str:
+        try:
+            return str(__import__(module).__version__)
+        except (ImportError, AttributeError):
+            return "not installed"
+
+    return {
+        "platform": platform.platform(),
+        "cpu": cpu,
+        "cores": os.cpu_count() or 0,
+        "usable_cores": usable,
+        "python": platform.python_version(),
+        "casadi": version("casadi"),
+        "numpy": version("numpy"),
+        "shapely": version("shapely"),
+        "matplotlib": version("matplotlib"),
+        "cdviz": version("cdviz"),
+    }
+
+
+def _load(name: str, worlds_dir: Path | None) -> World:
+    if worlds_dir is None:
+        return load_world(name)
+    return load_world(Path(worlds_dir) / f"{name}.json")
+
+
+def _prepare(world: World, experiment: Experiment) -> tuple[World, PlannerSettings]:
+    """The world with the experiment's weights, and the planner settings to solve with."""
+    unknown = set(experiment.settings) - {f.name for f in dataclasses.fields(PlannerSettings)}
+    if unknown:
+        raise CdvizError(f"experiment {experiment.key}: unknown settings {sorted(unknown)}")
+    settings = dataclasses.replace(world.planner, **experiment.settings)
+    if experiment.weights == "equal":
+        world = dataclasses.replace(
+            world, obstacles=tuple(dataclasses.replace(o, weight=1.0) for o in world.obstacles)
+        )
+    elif experiment.weights != "file":
+        raise CdvizError(
+            f"experiment {experiment.key}: weights {experiment.weights!r}; allowed: file, equal"
+        )
+    return world, settings
+
+
+def _heavy_ids(world: World) -> set[str]:
+    """Movable obstacles that are heavier than the rest (weight > 1 in the world file)."""
+    return {o.id for o in world.movable if o.weight > 1.0}
+
+
+def run_one(
+    experiment: Experiment,
+    *,
+    worlds_dir: Path | None = None,
+    solve: Solver | None = None,
+) -> tuple[dict[str, Any], World | None, Any]:
+    """Solve one experiment.
+
+    Returns:
+        The result record (settings, our numbers, the paper's, ratios, status),
+        the world as drawn (original weights), and the plan (None if it failed).
+    """
+    record: dict[str, Any] = {
+        "key": experiment.key,
+        "group": experiment.group,
+        "world": experiment.world,
+        "label": experiment.label,
+        "weights": experiment.weights,
+        "paper": dict(experiment.paper),
+        "status": "ok",
+        "error": "",
+    }
+    try:
+        original = _load(experiment.world, worlds_dir)
+    except CdvizError as error:
+        record.update(status="missing world", error=str(error))
+        return record, None, None
+    world, settings = _prepare(original, experiment)
+    record["settings"] = dataclasses.asdict(settings)
+    record["obstacles"] = len(world.obstacles)
+    record["movable"] = len(world.movable)
+    if solve is None:
+        from cdviz.plan import solve as plan_solve
+
+        solve = plan_solve
+    started = time.perf_counter()
+    try:
+        plan = solve(world, settings)
+    except CdvizError as error:
+        record.update(status="solve failed", error=f"{type(error).__name__}: {error}")
+        record["wall_s"] = time.perf_counter() - started
+        return record, original, None
+    record["wall_s"] = time.perf_counter() - started
+    data = plan.to_dict() if hasattr(plan, "to_dict") else dict(plan)
+    metrics = data.get("metrics", {})
+    ours: dict[str, Any] = {k: metrics[k] for k in _METRICS if k in metrics}
+    # Extra timings (build vs MPC loop) when the plan carries them.
+    for key, value in metrics.items():
+        if key.endswith("_s") and key not in ours and isinstance(value, (int, float)):
+            ours[key] = value
+    displaced = [str(d["id"]) for d in data.get("displaced", [])]
+    heavy = _heavy_ids(original)
+    ours["displaced_ids"] = displaced
+    ours["heavy_displaced"] = sum(1 for d in displaced if d in heavy)
+    ours["light_displaced"] = len(displaced) - ours["heavy_displaced"]
+    ours.setdefault("displaced_count", len(displaced))
+    ours["verified"] = bool(data.get("verified", False))
+    ours["problems"] = [str(p) for p in data.get("problems", [])]
+    record["ours"] = ours
+    record["ratio"] = {
+        key: ours[key] / paper
+        for key, paper in experiment.paper.items()
+        if key.endswith("_s") and isinstance(ours.get(key), (int, float)) and paper > 0
+    }
+    if not ours["verified"]:
+        record["status"] = "unverified"
+    return record, original, plan
+
+
+def _figure_size(world: World, panels: int) -> tuple[int, int]:
+    xmin, ymin, xmax, ymax = world.bounds
+    aspect = (xmax - xmin) / (ymax - ymin)
+    width = 1600
+    height = int(min(1400, max(360, width / panels / aspect + 140)))
+    return width, height
+
+
+def run_experiments(
+    out_dir: str | Path,
+    *,
+    quick: bool = False,
+    worlds_dir: str | Path | None = None,
+    solve: Solver | None = None,
+    experiments: Sequence[Experiment] | None = None,
+    figures: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run the paper's experiments and write report.md, results.json, figures and plans.
+
+    Args:
+        out_dir: directory to write into (created).
+        quick: run only the small ``QUICK`` set (tutorial: shortest vs MCD).
+        worlds_dir: read ``<name>.json`` worlds from here instead of the shipped ones.
+        solve: the planner, ``solve(world, settings) -> Plan``; :func:`cdviz.plan.solve`
+            by default.
+        experiments: run these instead of ``FULL`` / ``QUICK``.
+        figures: draw one figure per experiment (needs matplotlib).
+        log: called with one line per finished experiment.
+
+    Returns:
+        The results (what ``results.json`` holds).
+    """
+    out = Path(out_dir)
+    (out / "plans").mkdir(parents=True, exist_ok=True)
+    chosen = tuple(experiments) if experiments is not None else QUICK if quick else FULL
+    keys = [e.key for e in chosen]
+    if len(set(keys)) != len(keys):
+        raise CdvizError(f"experiment keys must be unique, got {keys}")
+    started = time.perf_counter()
+    records: list[dict[str, Any]] = []
+    for experiment in chosen:
+        record, world, plan = run_one(
+            experiment,
+            worlds_dir=None if worlds_dir is None else Path(worlds_dir),
+            solve=solve,
+        )
+        if plan is not None:
+            data = plan.to_dict() if hasattr(plan, "to_dict") else dict(plan)
+            (out / "plans" / f"{experiment.key}.json").write_text(json.dumps(data, indent=1))
+            record["plan"] = f"plans/{experiment.key}.json"
+        if figures and world is not None and plan is not None:
+            from cdviz.render import render
+
+            drawn = dataclasses.replace(world, name=f"{world.name} [{experiment.label}]")
+            path = render(
+                drawn, plan, out / "figures" / f"{experiment.key}.png", size=_figure_size(world, 2)
+            )
+            record["figure"] = str(path.relative_to(out))
+        records.append(record)
+        if log is not None:
+            log(_log_line(record))
+    results = {
+        "format": FORMAT,
+        "version": VERSION,
+        "quick": quick,
+        "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        "elapsed_s": time.perf_counter() - started,
+        "machine": machine_info(),
+        "paper_machine": PAPER_MACHINE,
+        "experiments": records,
+        "checks": trend_checks(records),
+    }
+    (out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
+    (out / "report.md").write_text(report_markdown(results))
+    return results
+
+
+def _log_line(record: Mapping[str, Any]) -> str:
+    ours = record.get("ours")
+    if not ours:
+        return f"{record['key']}: {record['status']} {record['error']}"
+    return (
+        f"{record['key']}: {record['status']}, {ours.get('displaced_count')} displaced, "
+        f"{_num(ours.get('total_displacement'))} m, overlap stage "
+        f"{_num(ours.get('overlap_stage_s'))} s, wall {_num(record.get('wall_s'))} s"
+    )
+
+
+# --------------------------------------------------------------------------- trends
+
+
+@dataclass(frozen=True)
+class _Trend:
+    statement: str
+    keys: tuple[str, ...]
+    holds: Callable[[Mapping[str, Mapping[str, Any]]], bool]
+    why: str
+    """What may explain it going the other way (said only when it does)."""
+
+
+def _value(ours: Mapping[str, Mapping[str, Any]], key: str, name: str) -> float:
+    return float(ours[key][name])
+
+
+_LOCAL = (
+    "the overlap stage is a local method (receding-horizon NMPC from one initial guess), "
+    "so small changes of weight or world move it to a different local optimum; our world "
+    "is a reconstruction, not the paper's"
+)
+
+TRENDS: tuple[_Trend, ...] = (
+    _Trend(
+        "every MCD row displaces less in total than the shortest path",
+        ("t1_shortest", "t1_L11_Mi0.7", "t1_L21_Mi0.3", "t1_L21_Mi0.5", "t1_L21_Mi0.7"),
+        lambda r: all(
+            _value(r, k, "total_displacement") < _value(r, "t1_shortest", "total_displacement")
+            for k in ("t1_L11_Mi0.7", "t1_L21_Mi0.3", "t1_L21_Mi0.5", "t1_L21_Mi0.7")
+        ),
+        _LOCAL,
+    ),
+    _Trend(
+        "with L=21, a larger M_i gives less total displacement (paper: 20.01 > 18.63 > 17.72 m)",
+        ("t1_L21_Mi0.3", "t1_L21_Mi0.5", "t1_L21_Mi0.7"),
+        lambda r: (
+            _value(r, "t1_L21_Mi0.3", "total_displacement")
+            >= _value(r, "t1_L21_Mi0.5", "total_displacement")
+            >= _value(r, "t1_L21_Mi0.7", "total_displacement")
+        ),
+        _LOCAL,
+    ),
+    _Trend(
+        "the shorter look-ahead L=11 displaces more than L=21 at M_i=0.7 (paper: 19.52 > 17.72 m)",
+        ("t1_L11_Mi0.7", "t1_L21_Mi0.7"),
+        lambda r: (
+            _value(r, "t1_L11_Mi0.7", "total_displacement")
+            > _value(r, "t1_L21_Mi0.7", "total_displacement")
+        ),
+        "a shorter horizon is not always worse for a local method: it commits later to a "
+        "side of each obstacle; " + _LOCAL,
+    ),
+    _Trend(
+        "the overlap stage takes longer with L=21 than with L=11 (paper: 13.4 s vs 7.0 s)",
+        ("t1_L11_Mi0.7", "t1_L21_Mi0.7"),
+        lambda r: (
+            _value(r, "t1_L21_Mi0.7", "overlap_stage_s")
+            > _value(r, "t1_L11_Mi0.7", "overlap_stage_s")
+        ),
+        "our time is dominated by the number of MPC steps and solver iterations, not by "
+        "code generation as the paper's is",
+    ),
+    _Trend(
+        "every MCR row displaces fewer obstacles than the shortest path (paper: 12, 9 < 13)",
+        ("t2_shortest", "t2_L10_Mi0.5", "t2_L10_Mi0.9"),
+        lambda r: all(
+            _value(r, k, "displaced_count") < _value(r, "t2_shortest", "displaced_count")
+            for k in ("t2_L10_Mi0.5", "t2_L10_Mi0.9")
+        ),
+        "the MCR surrogate h(L) = eta L / (L + eps) is nearly a step: its gradient vanishes "
+        "away from an obstacle's edge, so the NMPC sees little reason to avoid a new "
+        "obstacle until it touches it; " + _LOCAL,
+    ),
+    _Trend(
+        "a larger M_i in MCR displaces no more obstacles (paper: 12 at 0.5, 9 at 0.9)",
+        ("t2_L10_Mi0.5", "t2_L10_Mi0.9"),
+        lambda r: (
+            _value(r, "t2_L10_Mi0.9", "displaced_count")
+            <= _value(r, "t2_L10_Mi0.5", "displaced_count")
+        ),
+        _LOCAL,
+    ),
+    _Trend(
+        "abcd-disk: MCD displaces less in total than MCR (paper: 3.45 m < 6.61 m)",
+        ("disk_mcd", "disk_mcr"),
+        lambda r: (
+            _value(r, "disk_mcd", "total_displacement")
+            < _value(r, "disk_mcr", "total_displacement")
+        ),
+        _LOCAL,
+    ),
+    _Trend(
+        "abcd-disk: MCR displaces fewer obstacles than MCD (paper: 8 < 13)",
+        ("disk_mcd", "disk_mcr"),
+        lambda r: (
+            _value(r, "disk_mcr", "displaced_count") < _value(r, "disk_mcd", "displaced_count")
+        ),
+        _LOCAL,
+    ),
+    _Trend(
+        "two-rooms, equal weights: the MCR solution displaces a heavy (large) obstacle",
+        ("rooms_equal",),
+        lambda r: _value(r, "rooms_equal", "heavy_displaced") >= 1,
+        "if a path through small obstacles alone is as cheap in overlap count, equal weights "
+        "need not pick the large one; " + _LOCAL,
+    ),
+    _Trend(
+        "two-rooms, heavy ones weighted 10: the MCR solution displaces no heavy obstacle",
+        ("rooms_weighted",),
+        lambda r: _value(r, "rooms_weighted", "heavy_displaced") == 0,
+        "weight 10 makes a heavy overlap cost ten light ones; a route that touches more "
+        "than ten light obstacles would still prefer a heavy one; " + _LOCAL,
+    ),
+    _Trend(
+        "quick check: MCD displaces no more in total than the shortest path",
+        ("quick_shortest", "quick_mcd"),
+        lambda r: (
+            _value(r, "quick_mcd", "total_displacement")
+            <= _value(r, "quick_shortest", "total_displacement") + 1e-9
+        ),
+        _LOCAL,
+    ),
+)
+
+
+def trend_checks(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """For each paper trend whose rows ran: does it hold in our numbers?"""
+    ours = {r["key"]: r["ours"] for r in records if r.get("ours")}
+    present = {r["key"] for r in records}
+    checks: list[dict[str, Any]] = []
+    for trend in TRENDS:
+        if not set(trend.keys) <= present:
+            continue
+        if not set(trend.keys) <= set(ours):
+            holds: bool | None = None
+        else:
+            try:
+                holds = bool(trend.holds(ours))
+            except (KeyError, TypeError, ValueError):
+                holds = None
+        checks.append(
+            {
+                "statement": trend.statement,
+                "keys": list(trend.keys),
+                "holds": holds,
+                "why_not": "" if holds else trend.why,
+            }
+        )
+    return checks
+
+
+# --------------------------------------------------------------------------- report
+
+
+def _num(value: Any, digits: int = 2) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "—"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        # Short times and ratios keep two significant digits or more.
+        if value != 0 and abs(value) < 0.01:
+            digits += 2
+        elif value != 0 and abs(value) < 1:
+            digits += 1
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+# Columns: header, where the number comes from ("ours", "paper", "ratio" or "row"), its name.
+_Column = tuple[str, str, str]
+_TIME = [
+    ("overlap stage [s]", "ours", "overlap_stage_s"),
+    ("paper overlap stage [s]", "paper", "overlap_stage_s"),
+    ("ratio ours/paper", "ratio", "overlap_stage_s"),
+]
+_DISPLACEMENT = [
+    ("total displacement [m]", "ours", "total_displacement"),
+    ("paper total displacement [m]", "paper", "total_displacement"),
+]
+_COUNT = [
+    ("displaced", "ours", "displaced_count"),
+    ("paper displaced", "paper", "displaced_count"),
+]
+_TAIL = [
+    ("displacement stage [s]", "ours", "displacement_stage_s"),
+    ("wall [s]", "row", "wall_s"),
+    ("verified", "ours", "verified"),
+]
+COLUMNS: dict[str, list[_Column]] = {
+    "table1": [*_TIME, *_DISPLACEMENT, *_COUNT[:1], *_TAIL],
+    "table2": [*_TIME, *_COUNT, ("total displacement [m]", "ours", "total_displacement"), *_TAIL],
+    "disk": [*_COUNT, *_DISPLACEMENT, ("overlap stage [s]", "ours", "overlap_stage_s"), *_TAIL],
+    "scenes": [*_COUNT, *_TIME, ("total displacement [m]", "ours", "total_displacement"), *_TAIL],
+    "weights": [
+        *_COUNT,
+        ("heavy displaced", "ours", "heavy_displaced"),
+        ("paper heavy displaced", "paper", "heavy_displaced"),
+        ("light displaced", "ours", "light_displaced"),
+        ("total displacement [m]", "ours", "total_displacement"),
+        ("overlap stage [s]", "ours", "overlap_stage_s"),
+        *_TAIL,
+    ],
+    "quick": [
+        ("overlap stage [s]", "ours", "overlap_stage_s"),
+        ("total displacement [m]", "ours", "total_displacement"),
+        ("displaced", "ours", "displaced_count"),
+        ("path length [m]", "ours", "path_length"),
+        *_TAIL,
+    ],
+}
+"""The report's table columns per group: (header, source, name) with source one of
+``ours``, ``paper``, ``ratio`` (ours/paper) or ``row`` (the record itself)."""
+
+
+def _cell(record: Mapping[str, Any], source: str, name: str) -> str:
+    if source == "row":
+        return _num(record.get(name))
+    return _num(record.get(source, {}).get(name))
+
+
+def _settings_cell(record: Mapping[str, Any]) -> str:
+    s = record.get("settings")
+    if not s:
+        return "—"
+    return f"{s['objective']}, L={s['horizon']}, M_x={s['M_x']:g}, M_i={s['M_i']:g}"
+
+
+def _table(group: str, records: Sequence[Mapping[str, Any]]) -> list[str]:
+    columns = COLUMNS[group]
+    header = ["experiment", "settings", *(c[0] for c in columns)]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in records:
+        label = f"{r['label']} (`{r['key']}`)"
+        if r["status"] not in ("ok",):
+            label += f" **{r['status']}**"
+        cells = [label, _settings_cell(r), *(_cell(r, src, name) for _, src, name in columns)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+_INTRO = """\
+## Read this first
+
+- **The worlds are reconstructions.** The paper publishes no world files; `abcd`,
+  `abcd-disk`, `roomba`, `world19` and `two-rooms` were rebuilt by hand from its figures and
+  text (obstacle counts, sizes and positions are close, not equal). Numbers can only agree
+  in trend and order of magnitude, not digit for digit.
+- **Times are not like for like.** The paper's overlap-stage time is, in its words,
+  "essentially the code generation time" of FORCESPRO on the machine below; ours is
+  CasADi building (or loading) the NLP plus the receding-horizon MPC loop, on this machine.
+  Every time has its ratio ours/paper.
+- **M_x or M_i?** Tables 1 and 2 label the varied weight "M_x", but the text says M_i was
+  varied (Table 1: "We set M_x=4.07 and use M_i=0.3, M_i=0.5 and M_i=0.7"; Table 2:
+  "We use M_x=0.5, M_i=0.5 ... increased to M_i=0.7"). We vary M_i and keep each world's
+  M_x. Table 2's last row says 0.9 where the text says 0.7 gave the 9-obstacle solution; we
+  run 0.9, the table's value.
+- **Other inconsistencies in the paper:** the MCR figure's caption calls (a)-(b) a
+  13-obstacle solution where the text says 12; the circular-robot caption calls the
+  8-obstacle solution the one "with smaller displacement magnitude" where the text says
+  it is greater (6.61 m vs 3.45 m). We compare with the text.
+- The shortest-path rows ignore the movable obstacles in the overlap stage (no overlap
+  cost); the displacement stage then clears whatever that path crosses. The paper does not
+  give its horizon; we use L=21 in Table 1 and L=10 in Table 2.
+"""
+
+
+def report_markdown(results: Mapping[str, Any]) -> str:
+    """The Markdown report of a results dict (as written to ``results.json``)."""
+    records = results["experiments"]
+    m = results["machine"]
+    lines = [
+        "# cdviz: the paper's experiments",
+        "",
+        f"Generated by `python -m cdviz.experiments` (`cdviz experiments`) on "
+        f"{results['created']} in {results['elapsed_s']:.1f} s"
+        + (" (quick run: one small experiment, not the paper's)." if results["quick"] else "."),
+        "Raw numbers: `results.json`; plans: `plans/`; figures: `figures/`.",
+        "",
+        _INTRO,
+        "## Machine",
+        "",
+        "| | this run | the paper |",
+        "|---|---|---|",
+        f"| platform | {m['platform']} | Ubuntu 18.04 LTS |",
+        f"| CPU | {m['cpu']} | Intel Core i7-10510U @ 1.80GHz |",
+        f"| cores | {m['cores']} ({m['usable_cores']} usable by this process) | 8 |",
+        f"| software | Python {m['python']}, CasADi {m['casadi']}, numpy {m['numpy']}, "
+        f"shapely {m['shapely']}, cdviz {m['cdviz']} | MATLAB R2021a, FORCESPRO, fmincon |",
+        "",
+    ]
+    checks = results.get("checks", [])
+    for group, title in GROUPS.items():
+        rows = [r for r in records if r["group"] == group]
+        if not rows:
+            continue
+        lines += [f"## {title}", "", *_table(group, rows), ""]
+        failed = [r for r in rows if r["error"] or r.get("ours", {}).get("problems")]
+        for r in failed:
+            problems = "; ".join(r.get("ours", {}).get("problems", [])) or r["error"]
+            lines.append(f"- `{r['key']}` {r['status']}: {problems}")
+        keys = {r["key"] for r in rows}
+        for c in checks:
+            if not set(c["keys"]) <= keys:
+                continue
+            if c["holds"] is None:
+                lines.append(f"- Trend *{c['statement']}*: not checked (a row failed).")
+            elif c["holds"]:
+                lines.append(f"- Trend *{c['statement']}*: **agrees** with the paper.")
+            else:
+                lines.append(
+                    f"- Trend *{c['statement']}*: **goes the other way here.** "
+                    f"Possible reason: {c['why_not']}."
+                )
+        for r in rows:
+            ids = r.get("ours", {}).get("displaced_ids")
+            if ids is not None:
+                lines.append(f"- `{r['key']}` displaced: {', '.join(ids) or 'none'}.")
+        lines.append("")
+        for r in rows:
+            if r.get("figure"):
+                lines += [f"![{r['label']}]({r['figure']})", ""]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m cdviz.experiments --out DIR [--quick] [--worlds DIR]``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m cdviz.experiments",
+        description="Run the paper's experiments on the shipped worlds; write a report.",
+    )
+    parser.add_argument("--out", required=True, type=Path, help="output directory")
+    parser.add_argument("--quick", action="store_true", help="one small experiment only")
+    parser.add_argument("--worlds", type=Path, default=None, help="read worlds from this dir")
+    parser.add_argument(
+        "--only", nargs="+", default=None, metavar="KEY", help="run only these experiment keys"
+    )
+    args = parser.parse_args(argv)
+    chosen = None
+    if args.only:
+        known = {e.key: e for e in (*FULL, *QUICK)}
+        missing = [k for k in args.only if k not in known]
+        if missing:
+            parser.error(f"unknown experiment keys {missing}; known: {', '.join(known)}")
+        chosen = [known[k] for k in args.only]
+    try:
+        results = run_experiments(
+            args.out,
+            quick=args.quick,
+            worlds_dir=args.worlds,
+            experiments=chosen,
+            log=lambda line: print(line, file=sys.stderr, flush=True),
+        )
+    except CdvizError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    bad = [r["key"] for r in results["experiments"] if r["status"] != "ok"]
+    print(f"wrote {args.out / 'report.md'} and {args.out / 'results.json'}")
+    if bad:
+        print(f"not ok: {', '.join(bad)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+__all__ = [
+    "FULL",
+    "GROUPS",
+    "QUICK",
+    "Experiment",
+    "machine_info",
+    "report_markdown",
+    "run_experiments",
+    "run_one",
+    "trend_checks",
+]
+
+if __name__ == "__main__":
+    raise SystemExit(main())

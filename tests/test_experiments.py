@@ -1,0 +1,220 @@
+"""Experiments: the report says what the JSON says, and trends are judged honestly."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from cdviz import experiments as ex
+from cdviz.errors import CdvizError
+from cdviz.world import load_world
+
+# Report headers -> metric names, written out here independently of the module's table
+# definitions, so a column that prints the wrong number is caught.
+METRIC_OF_HEADER = {
+    "overlap stage [s]": "overlap_stage_s",
+    "total displacement [m]": "total_displacement",
+    "displaced": "displaced_count",
+    "heavy displaced": "heavy_displaced",
+    "light displaced": "light_displaced",
+    "path length [m]": "path_length",
+    "displacement stage [s]": "displacement_stage_s",
+    "verified": "verified",
+}
+
+
+def parse_tables(markdown: str) -> dict[str, dict[str, str]]:
+    """Every table row of the report, by the experiment key in its first cell: header -> cell."""
+    rows: dict[str, dict[str, str]] = {}
+    lines = markdown.splitlines()
+    for k, line in enumerate(lines[:-1]):
+        if not (line.startswith("| experiment |") and lines[k + 1].startswith("|---")):
+            continue
+        header = [c.strip() for c in line.strip("|").split("|")]
+        for body in lines[k + 2 :]:
+            if not body.startswith("|"):
+                break
+            cells = [c.strip() for c in body.strip("|").split("|")]
+            key = re.search(r"\(`([^`]+)`\)", cells[0]).group(1)
+            assert key not in rows, f"{key} appears in two tables"
+            rows[key] = dict(zip(header, cells, strict=True))
+    return rows
+
+
+def expected(record: dict, header: str):
+    """The JSON number a report column should show, or None when the column is not a number."""
+    if header == "ratio ours/paper":
+        return record.get("ratio", {}).get("overlap_stage_s")
+    if header == "wall [s]":
+        return record.get("wall_s")
+    if header.startswith("paper "):
+        return record["paper"].get(METRIC_OF_HEADER[header.removeprefix("paper ")])
+    return record.get("ours", {}).get(METRIC_OF_HEADER[header])
+
+
+def assert_cell_matches(cell: str, value, where: str) -> None:
+    """A printed number equals the JSON value to the digits it shows."""
+    if value is None:
+        assert cell == "—", where
+    elif isinstance(value, bool):
+        assert cell == ("yes" if value else "no"), where
+    else:
+        decimals = len(cell.split(".")[1]) if "." in cell else 0
+        assert abs(float(cell) - value) <= 0.5 * 10**-decimals + 1e-12, (where, cell, value)
+
+
+def assert_report_matches_json(report: str, results: dict) -> int:
+    rows = parse_tables(report)
+    assert set(rows) == {r["key"] for r in results["experiments"]}
+    checked = 0
+    for record in results["experiments"]:
+        for header, cell in rows[record["key"]].items():
+            if header in ("experiment", "settings"):
+                continue
+            assert_cell_matches(cell, expected(record, header), f"{record['key']} / {header}")
+            checked += 1
+    return checked
+
+
+def _record(key, group, paper, ours, wall=1.0):
+    exp = {e.key: e for e in ex.FULL}[key]
+    ratio = {k: ours[k] / v for k, v in paper.items() if k.endswith("_s") and k in ours and v > 0}
+    return {
+        "key": key,
+        "group": group,
+        "world": exp.world,
+        "label": exp.label,
+        "weights": exp.weights,
+        "paper": dict(paper),
+        "status": "ok",
+        "error": "",
+        "settings": {"objective": "mcr", "horizon": 10, "M_x": 0.5, "M_i": 0.5},
+        "ours": {"verified": True, "problems": [], "displaced_ids": [], **ours},
+        "ratio": ratio,
+        "wall_s": wall,
+    }
+
+
+def _results(records):
+    return {
+        "quick": False,
+        "created": "2026-01-01T00:00:00+00:00",
+        "elapsed_s": 1.0,
+        "machine": ex.machine_info(),
+        "experiments": records,
+        "checks": ex.trend_checks(records),
+    }
+
+
+def test_report_numbers_and_ratios_match_the_records():
+    """Without a solver: hand-made Table 2 records print as themselves, ratios ours/paper."""
+    records = [
+        _record(
+            "t2_shortest",
+            "table2",
+            {"overlap_stage_s": 3.69, "displaced_count": 13},
+            {"overlap_stage_s": 0.4567, "displaced_count": 11, "total_displacement": 12.345},
+        ),
+        _record(
+            "t2_L10_Mi0.5",
+            "table2",
+            {"overlap_stage_s": 6.87, "displaced_count": 12},
+            {"overlap_stage_s": 1.234, "displaced_count": 9, "total_displacement": 15.5},
+        ),
+    ]
+    report = ex.report_markdown(_results(records))
+    assert assert_report_matches_json(report, _results(records)) >= 2 * 8
+    row = parse_tables(report)["t2_shortest"]
+    assert float(row["ratio ours/paper"]) == pytest.approx(0.4567 / 3.69, abs=1e-3)
+    assert row["paper overlap stage [s]"] == "3.69"
+
+
+def test_a_trend_against_the_paper_is_reported_as_such():
+    """MCR touching more obstacles than the shortest path must be called out, with a reason."""
+    records = [
+        _record("t2_shortest", "table2", {}, {"displaced_count": 10}),
+        _record("t2_L10_Mi0.5", "table2", {}, {"displaced_count": 12}),
+        _record("t2_L10_Mi0.9", "table2", {}, {"displaced_count": 8}),
+    ]
+    checks = {c["statement"]: c for c in ex.trend_checks(records)}
+    fewer = next(c for s, c in checks.items() if s.startswith("every MCR row"))
+    monotone = next(c for s, c in checks.items() if s.startswith("a larger M_i in MCR"))
+    assert fewer["holds"] is False and fewer["why_not"]
+    assert monotone["holds"] is True
+    report = ex.report_markdown(_results(records))
+    assert "goes the other way here" in report
+    assert "**agrees** with the paper" in report
+
+
+def test_a_failed_row_is_shown_not_hidden(tmp_path):
+    """A world that is not there gives a row marked 'missing world', and no trend verdict."""
+    results = ex.run_experiments(
+        tmp_path,
+        worlds_dir=tmp_path / "no-worlds",
+        experiments=[e for e in ex.FULL if e.group == "disk"],
+    )
+    assert [r["status"] for r in results["experiments"]] == ["missing world"] * 2
+    report = (tmp_path / "report.md").read_text()
+    assert report.count("**missing world**") == 2
+    assert all(c["holds"] is None for c in results["checks"])
+    assert "not checked" in report
+
+
+def test_prepare_replaces_settings_and_can_equalise_weights():
+    world = load_world("tutorial")
+    heavy = ex.dataclasses.replace(
+        world, obstacles=tuple(ex.dataclasses.replace(o, weight=10.0) for o in world.obstacles)
+    )
+    exp = ex.Experiment("k", "quick", "tutorial", "x", {"horizon": 7, "M_i": 0.9}, "equal")
+    prepared, settings = ex._prepare(heavy, exp)
+    assert (settings.horizon, settings.M_i, settings.M_x) == (7, 0.9, world.planner.M_x)
+    assert {o.weight for o in prepared.obstacles} == {1.0}
+    with pytest.raises(CdvizError, match="M_q"):
+        ex._prepare(world, ex.Experiment("k", "quick", "tutorial", "x", {"M_q": 1}))
+
+
+def test_every_paper_row_has_a_table_and_paper_numbers():
+    assert len({e.key for e in ex.FULL}) == len(ex.FULL)
+    for e in ex.FULL:
+        assert e.group in ex.COLUMNS
+        assert e.paper, e.key
+    # The paper's Table 1 and 2 numbers, copied.
+    t1 = {e.label: e.paper for e in ex.FULL if e.group == "table1"}
+    assert t1["L=21, M_i=0.7"] == {"overlap_stage_s": 13.38, "total_displacement": 17.72}
+    t2 = {e.label: e.paper for e in ex.FULL if e.group == "table2"}
+    assert t2["L=10, M_i=0.9"] == {"overlap_stage_s": 6.91, "displaced_count": 9}
+
+
+def test_machine_info_names_the_machine():
+    info = ex.machine_info()
+    assert info["cores"] >= 1
+    assert info["cpu"]
+    assert info["python"].count(".") == 2
+    assert info["casadi"] != "not installed"
+
+
+def test_quick_run_end_to_end_writes_a_consistent_report(tmp_path):
+    """The real solver on tutorial: report.md, results.json and figures, all in agreement."""
+    pytest.importorskip("cdviz.plan")
+    pytest.importorskip("matplotlib")
+    from matplotlib.image import imread
+
+    assert ex.main(["--out", str(tmp_path), "--quick"]) == 0
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["quick"] is True
+    assert [r["key"] for r in results["experiments"]] == ["quick_shortest", "quick_mcd"]
+    report = (tmp_path / "report.md").read_text()
+    assert assert_report_matches_json(report, results) >= 2 * 7
+    assert "reconstructions" in report
+    assert results["machine"]["cpu"] in report
+    for record in results["experiments"]:
+        assert record["status"] == "ok", record
+        figure = tmp_path / record["figure"]
+        assert f"]({record['figure']})" in report
+        assert imread(figure).shape[1] == 1600
+        plan = json.loads((tmp_path / record["plan"]).read_text())
+        assert plan["metrics"]["total_displacement"] == record["ours"]["total_displacement"]
+    assert Path(tmp_path / "plans").is_dir()
