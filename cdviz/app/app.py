@@ -1,0 +1,319 @@
+"""The editor app: wires state, scene, editing, panels, the solve worker and playback.
+
+``EditorApp(server, world)`` builds everything on a running viser server (tests
+start one on port 0); :func:`serve` is what ``cdviz serve`` calls.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+import webbrowser
+from pathlib import Path
+from typing import Any
+
+import viser
+
+from cdviz.app.animation import Animator
+from cdviz.app.editing import Editor
+from cdviz.app.meshes import scene_glb
+from cdviz.app.panels import EditPanel, FilesPanel, PlaybackPanel, ResultsPanel, SolvePanel
+from cdviz.app.planview import PlanView, plan_view, results_markdown
+from cdviz.app.scene import SceneView
+from cdviz.app.solver_worker import SolveFn, SolveJob, SolveOutcome, SolverWorker
+from cdviz.app.state import EditorState, Snapshot
+from cdviz.errors import CdvizError, WorldError
+from cdviz.world import World, dumps_world, load_world, loads_world
+
+MAX_UPLOAD_BYTES = 2_000_000
+"""Largest world upload accepted [bytes]."""
+
+STAGE_SPANS: dict[str, tuple[float, float]] = {
+    "overlap": (0.0, 80.0),
+    "displace": (80.0, 95.0),
+    "verify": (95.0, 100.0),
+}
+"""Where each solver stage's progress lands on the bar [%]."""
+
+
+class EditorApp:
+    """The cdviz editor on a viser server.
+
+    Args:
+        server: a running viser server; the scene and GUI are shared by all its clients.
+        world: the world to start with.
+        solve_fn: the solver, ``solve_fn(world, settings, *, progress, cancel) -> Plan``;
+            :func:`cdviz.plan.solve` when None.
+    """
+
+    def __init__(
+        self, server: viser.ViserServer, world: World, *, solve_fn: SolveFn | None = None
+    ) -> None:
+        self.server = server
+        self.state = EditorState(world)
+        self._plan_lock = threading.RLock()
+        self.plan: Any | None = None
+        """The last plan shown (a :class:`cdviz.plan.Plan`), None when stale or absent."""
+        self.plan_view: PlanView | None = None
+        self.plan_revision: int | None = None
+        """The revision the shown plan was solved for."""
+        self.last_outcome: SolveOutcome | None = None
+        """The last solve outcome that belonged to the current revision."""
+        self.last_error: str = ""
+        """The last import / edit error shown to a user."""
+
+        server.gui.configure_theme(control_width="large", dark_mode=False)
+        self.view = SceneView(server, on_click=self._clicked)
+        self.solve_panel = SolvePanel(server, world.planner, self._set_settings, self.request_solve)
+        self.results = ResultsPanel(server)
+        self.playback = PlaybackPanel(server, self._play, self._pause, self._set_speed, self._seek)
+        self.edit_panel = EditPanel(
+            server,
+            on_select=self._select,
+            on_set=lambda name, value: self.editor.set_selected(name, value, None),
+            on_add=lambda kind: self.editor.add(kind, None),
+            on_delete=lambda: self.editor.delete(None),
+            on_undo=self.undo,
+        )
+        self.files = FilesPanel(
+            server, self._export_world, self._export_plan, self._export_glb, self.import_bytes
+        )
+        self.editor = Editor(server, self.state, self.view, self.notify, self._refresh_edit_panel)
+        self.animator = Animator(self.view, on_time=self.playback.show_time)
+        self.worker = SolverWorker(self._solved, self._progress, solve_fn)
+        self.state.on_change(self._changed)
+        self.view.sync(world, None)
+        self._refresh_edit_panel()
+        self._frame_camera(world)
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def close(self) -> None:
+        self.worker.close()
+        self.animator.close()
+
+    def _frame_camera(self, world: World) -> None:
+        xmin, ymin, xmax, ymax = world.bounds
+        cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
+        span = max(xmax - xmin, ymax - ymin)
+        self.server.initial_camera.look_at = (cx, cy, 0.0)
+        self.server.initial_camera.position = (cx, cy - 0.75 * span, 0.85 * span)
+        self.server.initial_camera.up = (0.0, 0.0, 1.0)
+
+    # ------------------------------------------------------------------ notifications
+
+    def notify(self, client: viser.ClientHandle | None, title: str, body: str) -> None:
+        """Show a red notification to one client (all when None)."""
+        self.last_error = body
+        clients = [client] if client is not None else list(self.server.get_clients().values())
+        for c in clients:
+            c.add_notification(title, body, color="red", auto_close_seconds=10.0)
+
+    # ------------------------------------------------------------------ state changes
+
+    def _changed(self, snap: Snapshot, label: str) -> None:
+        with self._plan_lock:
+            if self.plan_view is not None:
+                self.animator.clear()
+                self.view.clear_plan()
+                self.plan = self.plan_view = self.plan_revision = None
+                self.files.export_plan.disabled = True
+                self.results.show(f"World changed ({label}); the last plan no longer applies.")
+        self.editor.refresh(snap.world)
+        self.solve_panel.show_settings(snap.settings)
+        self._refresh_edit_panel()
+        if self.solve_panel.solve_on_edit.value:
+            self.request_solve()
+
+    def _refresh_edit_panel(self) -> None:
+        world = self.state.world
+        selected = self.editor.selected if hasattr(self, "editor") else None
+        obstacle = None
+        if selected is not None:
+            try:
+                obstacle = world.obstacle(selected)
+            except KeyError:
+                obstacle = None
+        self.edit_panel.show([o.id for o in world.obstacles], obstacle, self.state.can_undo)
+
+    def _clicked(self, oid: str) -> None:
+        self.editor.select(oid)
+
+    def _select(self, oid: str | None) -> None:
+        self.editor.select(oid)
+
+    def _set_settings(self, changes: dict[str, Any]) -> None:
+        outcome = self.state.set_settings(**changes)
+        if not outcome.accepted:
+            self.notify(None, "Setting refused", outcome.message)
+            self.solve_panel.show_settings(self.state.world.planner)
+
+    def undo(self) -> None:
+        self.state.undo()
+
+    # ------------------------------------------------------------------ solving
+
+    def request_solve(self) -> SolveJob:
+        """Queue a solve of the world as it is now (cancels a stale one)."""
+        snap = self.state.snapshot()
+        job = SolveJob(snap.world, snap.settings, snap.revision)
+        self.solve_panel.show_progress(0.0, f"Solving revision {snap.revision} ...")
+        self.solve_panel.progress.animated = True
+        self.worker.submit(job)
+        return job
+
+    def _progress(self, job: SolveJob, stage: str, fraction: float) -> None:
+        if job.revision != self.state.revision:
+            return
+        low, high = STAGE_SPANS.get(stage, (0.0, 100.0))
+        self.solve_panel.show_progress(low + (high - low) * min(max(fraction, 0.0), 1.0))
+
+    def _solved(self, outcome: SolveOutcome) -> None:
+        with self._plan_lock:
+            job = outcome.job
+            if job.revision != self.state.revision:
+                return  # a newer edit exists; its own solve (if any) will report
+            self.last_outcome = outcome
+            self.solve_panel.progress.animated = False
+            if outcome.plan is None:
+                kind = "cancelled" if outcome.cancelled else "failed"
+                self.solve_panel.show_progress(0.0, f"Solve {kind}.")
+                self.results.show(
+                    f"**Solver failure** (the edited world is kept):\n\n`{outcome.error}`"
+                )
+                return
+            data = outcome.plan.to_dict()
+            view = plan_view(job.world, data)
+            self.plan, self.plan_view, self.plan_revision = outcome.plan, view, job.revision
+            self.view.show_plan(job.world, view)
+            self.animator.load(view, play=True)
+            self.files.export_plan.disabled = False
+            verdict = "verified" if view.verified else "UNVERIFIED"
+            self.solve_panel.show_progress(
+                100.0, f"Solved revision {job.revision} in {outcome.elapsed_s:.2f} s ({verdict})."
+            )
+            self.results.show(results_markdown(view, {"solve (app)": outcome.elapsed_s}))
+
+    # ------------------------------------------------------------------ playback
+
+    def _play(self) -> None:
+        self.animator.play()
+
+    def _pause(self) -> None:
+        self.animator.pause()
+
+    def _set_speed(self, speed: float) -> None:
+        self.animator.speed = speed
+
+    def _seek(self, fraction: float) -> None:
+        self.animator.seek(fraction)
+
+    # ------------------------------------------------------------------ files
+
+    def world_json(self) -> str:
+        return dumps_world(self.state.world)
+
+    def _export_world(self, client: viser.ClientHandle) -> None:
+        world = self.state.world
+        client.send_file_download(
+            f"{world.name}.json", self.world_json().encode(), save_immediately=True
+        )
+
+    def _export_plan(self, client: viser.ClientHandle) -> None:
+        with self._plan_lock:
+            plan = self.plan
+        if plan is None:
+            self.notify(client, "No plan", "Solve first; edits make the last plan stale.")
+            return
+        text = json.dumps(plan.to_dict(), indent=2) + "\n"
+        client.send_file_download(
+            f"{self.state.world.name}-plan.json", text.encode(), save_immediately=True
+        )
+
+    def _export_glb(self, client: viser.ClientHandle) -> None:
+        with self._plan_lock:
+            moves = self.plan_view.moves if self.plan_view is not None else ()
+        world = self.state.world
+        client.send_file_download(
+            f"{world.name}.glb", scene_glb(world, moves), save_immediately=True
+        )
+
+    def import_bytes(self, client: viser.ClientHandle | None, name: str, content: bytes) -> bool:
+        """Replace the world with an uploaded one; on any problem, say so and keep the world."""
+        try:
+            if len(content) > MAX_UPLOAD_BYTES:
+                raise WorldError(
+                    name,
+                    "",
+                    f"{len(content)} bytes",
+                    f"uploads are capped at {MAX_UPLOAD_BYTES} bytes",
+                )
+            world = loads_world(content, name or "upload")
+        except WorldError as error:
+            self.notify(client, "Import refused", str(error))
+            return False
+        outcome = self.state.replace(world, f"import {name}")
+        if not outcome.accepted:
+            self.notify(client, "Import refused", outcome.message)
+            return False
+        self.editor.select(None)
+        self._frame_camera(world)
+        return True
+
+
+def _check_port_free(host: str, port: int) -> None:
+    if port == 0:
+        return
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+        try:
+            probe.bind((host, port))
+        except OSError as error:
+            raise CdvizError(
+                f"port {port} on {host} is taken ({error.strerror}); "
+                f"pick another with --port, e.g. --port {port + 1}"
+            ) from error
+
+
+def serve(
+    world: str | Path = "abcd",
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    *,
+    open_browser: bool = False,
+) -> None:
+    """Run the editor until interrupted (Ctrl-C).
+
+    Args:
+        world: a shipped world's name or a path to a world JSON file.
+        host: interface to bind; 127.0.0.1 keeps it local.
+        port: TCP port; a clear :class:`CdvizError` if it is taken.
+        open_browser: open the URL in the default browser.
+
+    Raises:
+        WorldError: the world cannot be loaded.
+        CdvizError: the port is taken.
+    """
+    loaded = load_world(world)
+    _check_port_free(host, port)
+    server = viser.ViserServer(host=host, port=port, verbose=False)
+    if port != 0 and server.get_port() != port:  # viser moves to the next free port
+        server.stop()
+        raise CdvizError(f"port {port} on {host} is taken; pick another with --port")
+    app = EditorApp(server, loaded)
+    url = f"http://{host}:{server.get_port()}"
+    print(f"cdviz editor on {url}  (world {loaded.name!r}; Ctrl-C stops it)", flush=True)
+    if open_browser:
+        webbrowser.open(url)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.close()
+        server.stop()
+
+
+__all__ = ["MAX_UPLOAD_BYTES", "EditorApp", "serve"]

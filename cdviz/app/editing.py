@@ -1,0 +1,254 @@
+"""Editing: selection, transform gizmos (x, y, yaw) and the edits they make.
+
+One gizmo follows the selected obstacle (so 53 gizmos do not clutter the
+view); two more sit on the start and the goal. While a gizmo is dragged its
+mesh follows live; at the end of the drag the new pose is committed through
+:meth:`cdviz.app.state.EditorState.apply`. A refused edit snaps the gizmo and
+the mesh back and tells the client why.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import viser
+
+from cdviz.app.meshes import OBSTACLE_HEIGHT, marker_length, wxyz_yaw, yaw_wxyz
+from cdviz.app.scene import SceneView
+from cdviz.app.state import EditorState, EditOutcome
+from cdviz.world import Box, Circle, Obstacle, Polygon, Pose, World
+
+PLANAR_AXES = (True, True, False)
+"""x, y, the xy-plane square and rotation about z."""
+
+
+def _pose_of(handle: viser.TransformControlsHandle) -> Pose:
+    x, y, _z = (float(v) for v in handle.position)
+    return (x, y, wxyz_yaw(handle.wxyz))
+
+
+# ---------------------------------------------------------------------- pure edits
+
+
+def move_obstacle(oid: str, pose: Pose) -> Callable[[World], World]:
+    def edit(world: World) -> World:
+        return world.replace_obstacle(dataclasses.replace(world.obstacle(oid), pose=pose))
+
+    return edit
+
+
+def set_obstacle(oid: str, **changes: Any) -> Callable[[World], World]:
+    def edit(world: World) -> World:
+        return world.replace_obstacle(dataclasses.replace(world.obstacle(oid), **changes))
+
+    return edit
+
+
+def move_robot(which: str, pose: Pose) -> Callable[[World], World]:
+    def edit(world: World) -> World:
+        return dataclasses.replace(world, robot=dataclasses.replace(world.robot, **{which: pose}))
+
+    return edit
+
+
+def delete_obstacle(oid: str) -> Callable[[World], World]:
+    def edit(world: World) -> World:
+        world.obstacle(oid)  # KeyError if it is gone already
+        return dataclasses.replace(
+            world, obstacles=tuple(o for o in world.obstacles if o.id != oid)
+        )
+
+    return edit
+
+
+def new_obstacle(world: World, kind: str) -> Obstacle:
+    """A movable obstacle of ``kind`` near the middle of the bounds, with a fresh id."""
+    xmin, ymin, xmax, ymax = world.bounds
+    size = max(0.2, min(xmax - xmin, ymax - ymin) / 12)
+    shapes = {
+        "circle": Circle(radius=size / 2),
+        "box": Box(size=(size, size)),
+        "polygon": Polygon(
+            vertices=((-size / 2, -size / 2), (size / 2, -size / 2), (0.0, size / 2))
+        ),
+    }
+    if kind not in shapes:
+        raise ValueError(f"unknown obstacle kind {kind!r}; allowed: {', '.join(shapes)}")
+    ids = {o.id for o in world.obstacles}
+    k = len(world.obstacles) + 1
+    while f"{kind}{k}" in ids:
+        k += 1
+    # Put it between start and goal, nudged sideways so it is visible.
+    sx, sy, _ = world.robot.start
+    gx, gy, _ = world.robot.goal
+    x = min(max((sx + gx) / 2, xmin + size), xmax - size)
+    y = min(max((sy + gy) / 2 + size, ymin + size), ymax - size)
+    return Obstacle(id=f"{kind}{k}", shape=shapes[kind], pose=(x, y, 0.0))
+
+
+def add_obstacle(obstacle: Obstacle) -> Callable[[World], World]:
+    def edit(world: World) -> World:
+        return dataclasses.replace(world, obstacles=(*world.obstacles, obstacle))
+
+    return edit
+
+
+# ---------------------------------------------------------------------- the editor
+
+
+class Editor:
+    """Selection and gizmos over a :class:`SceneView`, committing to an :class:`EditorState`."""
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        state: EditorState,
+        view: SceneView,
+        notify: Callable[[viser.ClientHandle | None, str, str], None],
+        on_selection: Callable[[], None],
+    ) -> None:
+        self.server = server
+        self.state = state
+        self.view = view
+        self._notify = notify
+        self._on_selection = on_selection
+        self._lock = threading.RLock()
+        self.selected: str | None = None
+        self.drag_events = 0
+        """Gizmo events received from browsers (tests check that a drag arrived)."""
+        self.obstacle_gizmo: viser.TransformControlsHandle | None = None
+        world = state.world
+        self.start_gizmo = self._robot_gizmo("start", world)
+        self.goal_gizmo = self._robot_gizmo("goal", world)
+
+    def _gizmo_scale(self, world: World) -> float:
+        return max(0.5, 1.5 * marker_length(world))
+
+    def _robot_gizmo(self, which: str, world: World) -> viser.TransformControlsHandle:
+        pose = getattr(world.robot, which)
+        gizmo = self.server.scene.add_transform_controls(
+            f"/gizmos/{which}",
+            scale=self._gizmo_scale(world),
+            active_axes=PLANAR_AXES,
+            depth_test=False,
+            position=(pose[0], pose[1], 0.05),
+            wxyz=yaw_wxyz(pose[2]),
+        )
+
+        @gizmo.on_update
+        def _(event: viser.TransformControlsEvent) -> None:
+            if event.client is None:
+                return
+            self.drag_events += 1
+            pose = _pose_of(event.target)
+            if event.phase == "end":
+                self.commit(move_robot(which, pose), f"move {which}", event.client)
+            elif which == "start":
+                self.view.set_robot_pose(pose)
+            else:
+                self.view.set_goal_pose(pose)
+
+        return gizmo
+
+    # ------------------------------------------------------------------ selection
+
+    def select(self, oid: str | None) -> None:
+        """Put the obstacle gizmo on ``oid`` (None removes it)."""
+        with self._lock:
+            world = self.state.world
+            if oid is not None and oid not in {o.id for o in world.obstacles}:
+                oid = None
+            self.selected = oid
+            if self.obstacle_gizmo is not None:
+                self.obstacle_gizmo.remove()
+                self.obstacle_gizmo = None
+            if oid is not None:
+                o = world.obstacle(oid)
+                gizmo = self.server.scene.add_transform_controls(
+                    "/gizmos/obstacle",
+                    scale=max(self._gizmo_scale(world), 1.4 * o.shape.extent),
+                    active_axes=PLANAR_AXES,
+                    depth_test=False,
+                    position=(o.pose[0], o.pose[1], OBSTACLE_HEIGHT + 0.02),
+                    wxyz=yaw_wxyz(o.pose[2]),
+                )
+                self._wire_obstacle_gizmo(gizmo, oid)
+                self.obstacle_gizmo = gizmo
+            self.view.sync(world, oid)
+        self._on_selection()
+
+    def _wire_obstacle_gizmo(self, gizmo: viser.TransformControlsHandle, oid: str) -> None:
+        @gizmo.on_update
+        def _(event: viser.TransformControlsEvent) -> None:
+            if event.client is None:
+                return
+            self.drag_events += 1
+            pose = _pose_of(event.target)
+            if event.phase == "end":
+                self.commit(move_obstacle(oid, pose), f"move {oid}", event.client)
+            else:
+                self.view.set_obstacle_pose(oid, pose)
+
+    def obstacle_gizmo_handler(self, oid: str) -> Callable[[Pose], EditOutcome]:
+        """What the end of a drag of ``oid``'s gizmo does, callable without a browser."""
+        return lambda pose: self.commit(move_obstacle(oid, pose), f"move {oid}", None)
+
+    # ------------------------------------------------------------------ edits
+
+    def commit(
+        self, edit: Callable[[World], World], label: str, client: viser.ClientHandle | None
+    ) -> EditOutcome:
+        """Apply an edit; when refused, restore the scene and gizmos and say why."""
+        outcome = self.state.apply(edit, label)
+        if not outcome.accepted:
+            self._notify(client, "Edit refused", outcome.message)
+            self.refresh(self.state.world)
+        return outcome
+
+    def refresh(self, world: World) -> None:
+        """Put the gizmos and scene back on the world's poses (after any change)."""
+        with self._lock, self.server.atomic():
+            start, goal = world.robot.start, world.robot.goal
+            for gizmo, pose in ((self.start_gizmo, start), (self.goal_gizmo, goal)):
+                gizmo.position = (pose[0], pose[1], 0.05)
+                gizmo.wxyz = yaw_wxyz(pose[2])
+            if self.selected is not None and self.selected not in {o.id for o in world.obstacles}:
+                self.selected = None
+                if self.obstacle_gizmo is not None:
+                    self.obstacle_gizmo.remove()
+                    self.obstacle_gizmo = None
+            if self.selected is not None and self.obstacle_gizmo is not None:
+                o = world.obstacle(self.selected)
+                self.obstacle_gizmo.position = (o.pose[0], o.pose[1], OBSTACLE_HEIGHT + 0.02)
+                self.obstacle_gizmo.wxyz = yaw_wxyz(o.pose[2])
+            self.view.sync(world, self.selected)
+
+    def set_selected(self, field: str, value: Any, client: viser.ClientHandle | None) -> None:
+        if self.selected is not None:
+            self.commit(set_obstacle(self.selected, **{field: value}), f"set {field}", client)
+
+    def add(self, kind: str, client: viser.ClientHandle | None) -> EditOutcome:
+        obstacle = new_obstacle(self.state.world, kind)
+        outcome = self.commit(add_obstacle(obstacle), f"add {kind}", client)
+        if outcome.accepted:
+            self.select(obstacle.id)
+        return outcome
+
+    def delete(self, client: viser.ClientHandle | None) -> EditOutcome | None:
+        if self.selected is None:
+            return None
+        return self.commit(delete_obstacle(self.selected), f"delete {self.selected}", client)
+
+
+__all__ = [
+    "Editor",
+    "add_obstacle",
+    "delete_obstacle",
+    "move_obstacle",
+    "move_robot",
+    "new_obstacle",
+    "set_obstacle",
+]

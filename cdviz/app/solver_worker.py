@@ -1,0 +1,179 @@
+"""The solve worker: one thread that runs the two-stage solver off the GUI threads.
+
+It is generic: it calls ``solve_fn(world, settings, progress=..., cancel=...)``
+(by default :func:`cdviz.plan.solve`). Submitting a job cancels the one in
+flight, and only the newest pending job is kept, so a burst of edits ends in
+one solve of the latest world.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from cdviz.world import PlannerSettings, World
+
+try:
+    from cdviz.overlap import CancelToken
+except ImportError:  # the solver is not installed yet: a token with the same contract
+
+    class CancelToken:  # type: ignore[no-redef]
+        """Thread-safe cancel flag (the interface of :class:`cdviz.overlap.CancelToken`)."""
+
+        def __init__(self) -> None:
+            self._event = threading.Event()
+
+        def cancel(self) -> None:
+            self._event.set()
+
+        @property
+        def cancelled(self) -> bool:
+            return self._event.is_set()
+
+
+SolveFn = Callable[..., Any]
+"""``solve_fn(world, settings, *, progress, cancel) -> Plan`` (see :func:`cdviz.plan.solve`)."""
+
+
+def default_solve(world: World, settings: PlannerSettings, *, progress, cancel) -> Any:
+    """:func:`cdviz.plan.solve`, imported when the first solve runs."""
+    from cdviz.plan import solve
+
+    return solve(world, settings, progress=progress, cancel=cancel)
+
+
+@dataclass(frozen=True)
+class SolveJob:
+    """One solve request: the world and settings of one revision."""
+
+    world: World
+    settings: PlannerSettings
+    revision: int
+    submitted_at: float = field(default_factory=time.perf_counter)
+    """``time.perf_counter()`` when it was submitted."""
+
+
+@dataclass(frozen=True)
+class SolveOutcome:
+    """What a job produced: a plan, or an error (a message and its traceback)."""
+
+    job: SolveJob
+    plan: Any | None
+    error: str = ""
+    detail: str = ""
+    cancelled: bool = False
+    elapsed_s: float = 0.0
+
+
+class SolverWorker:
+    """Runs solves one at a time in a daemon thread.
+
+    Args:
+        on_done: called in the worker thread with each finished (or failed) job.
+        on_progress: called with (job, stage, fraction 0..1) while a job runs.
+        solve_fn: the solver; :func:`default_solve` when None.
+    """
+
+    def __init__(
+        self,
+        on_done: Callable[[SolveOutcome], None],
+        on_progress: Callable[[SolveJob, str, float], None] | None = None,
+        solve_fn: SolveFn | None = None,
+    ) -> None:
+        self.solve_fn = solve_fn or default_solve
+        self.on_done = on_done
+        self.on_progress = on_progress
+        self._cond = threading.Condition()
+        self._pending: SolveJob | None = None
+        self._running: SolveJob | None = None
+        self._token: CancelToken | None = None
+        self._stop = False
+        self.received: list[tuple[int, PlannerSettings]] = []
+        """(revision, settings) of every job the solver was called with, in order."""
+        self._thread = threading.Thread(target=self._run, name="cdviz-solver", daemon=True)
+        self._thread.start()
+
+    @property
+    def busy(self) -> bool:
+        with self._cond:
+            return self._running is not None or self._pending is not None
+
+    def submit(self, job: SolveJob) -> None:
+        """Queue a job; it replaces any pending one and cancels the one running."""
+        with self._cond:
+            self._pending = job
+            if self._token is not None:
+                self._token.cancel()
+            self._cond.notify()
+
+    def cancel(self) -> None:
+        """Drop the pending job and cancel the running one."""
+        with self._cond:
+            self._pending = None
+            if self._token is not None:
+                self._token.cancel()
+
+    def close(self) -> None:
+        with self._cond:
+            self._stop = True
+            self._pending = None
+            if self._token is not None:
+                self._token.cancel()
+            self._cond.notify()
+        self._thread.join(timeout=5)
+
+    def wait_idle(self, timeout: float = 60.0) -> bool:
+        """Block until no job is pending or running (True) or the timeout passes."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while self._running is not None or self._pending is not None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(min(left, 0.1))
+        return True
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while self._pending is None and not self._stop:
+                    self._cond.wait()
+                if self._stop:
+                    return
+                job, self._pending = self._pending, None
+                token = CancelToken()
+                self._running, self._token = job, token
+            self.received.append((job.revision, job.settings))
+            start = time.perf_counter()
+
+            def progress(stage: str, fraction: float, job: SolveJob = job) -> None:
+                if self.on_progress is not None:
+                    self.on_progress(job, stage, fraction)
+
+            try:
+                plan = self.solve_fn(job.world, job.settings, progress=progress, cancel=token)
+                outcome = SolveOutcome(
+                    job, plan, cancelled=token.cancelled, elapsed_s=time.perf_counter() - start
+                )
+            except Exception as error:  # any solver failure is shown, never raised in the GUI
+                outcome = SolveOutcome(
+                    job,
+                    None,
+                    error=f"{type(error).__name__}: {error}",
+                    detail=traceback.format_exc(),
+                    cancelled=token.cancelled,
+                    elapsed_s=time.perf_counter() - start,
+                )
+            try:
+                self.on_done(outcome)
+            finally:
+                with self._cond:
+                    self._running, self._token = None, None
+                    self._cond.notify_all()
+
+
+__all__ = ["CancelToken", "SolveJob", "SolveOutcome", "SolverWorker", "default_solve"]
