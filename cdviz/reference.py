@@ -1,0 +1,1018 @@
+"""Global references on a grid: exact MCR and resolution-optimal MCD.
+
+The two-stage planner is local. These solvers give the best answer on a
+discretised configuration space, so a user can see how far a local plan is
+from it.
+
+**The discretisation.** A grid over x and y with spacing ``resolution``,
+aligned so the start is a node, and for a non-circular robot ``headings``
+evenly spaced headings starting at the start heading. Edges join the 8
+neighbours in x, y at one heading (straight translations) and neighbouring
+headings at one x, y (turns in place); the goal joins the nearby grid nodes
+with a straight swept motion checked directly with shapely.
+
+**What a node and an edge carry.** The set of *items* the robot's footprint
+overlaps there. For MCR an item is a movable obstacle; for MCD an item is one
+candidate pose of one movable obstacle. The footprint is the shapely footprint
+the verification uses (circles circumscribed by 64-gons), checked through
+configuration-space obstacles: a point ``(x, y)`` at heading theta overlaps an
+obstacle iff it lies inside the Minkowski sum of the obstacle's convex parts
+and the robot's reflected convex parts at theta. Translations are exact
+(segment against that sum); turns in place use hulls of the parts at the ends
+of short pieces grown by the arc's sagitta plus the sagitta of
+:func:`cdviz.geometry.swept_footprint`'s own pieces, so every set is a
+superset of what ``swept_footprint`` would report (conservative). A circular
+robot uses the sum with a disk of the 64-gon's circumscribed radius, also
+conservative. Fixed obstacles and the world bounds block nodes and edges.
+
+**The search.** Labels are (node, item set) with the set a Python int bitset.
+Nodes with the same set joined by edges that add nothing are contracted into
+one region first, so the search runs over regions. Best-first by cost with
+dominance pruning (a label is dropped when its region already holds a label
+whose set is a subset): the first label to reach the goal is optimal on this
+discretisation (Hauser's exact MCR). A greedy pass (one label per region) runs
+first and gives an upper bound for pruning and the answer if the exact search
+runs out of time; then the smallest cost still open is a valid lower bound.
+
+**MCD.** Each movable obstacle gets a small set of candidate poses: its own
+pose (cost 0) and pushes in ``directions`` directions at ``distances``
+(rotations for ``motion="rotate"`` obstacles), each kept only if it stays in
+bounds, respects ``max_displacement`` and adds no overlap with fixed
+obstacles or with other obstacles at their original poses. The label's set
+holds every (obstacle, candidate) pair the path so far overlaps; its cost is,
+summed over obstacles, the cheapest candidate the path has not ruled out.
+So the search minimises, over grid paths and one candidate per obstacle, the
+summed displacement distance [m] subject to every obstacle clearing the whole
+path at its candidate. It does not model two displaced obstacles landing on
+each other (checked afterwards; the next cheapest compatible candidates are
+tried) nor displacements off the candidate set.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import shapely
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order, connected_components
+from shapely.geometry import MultiPoint
+from shapely.geometry import Polygon as ShapelyPolygon
+from shapely.geometry.base import BaseGeometry
+
+from cdviz.errors import CdvizError
+from cdviz.geometry import (
+    convex_parts,
+    footprint,
+    swept_footprint,
+    transform_points,
+    wrap_angle,
+)
+from cdviz.world import CIRCLE_SEGMENTS, Circle, Obstacle, World
+
+Method = Literal["exact", "greedy"]
+CostKind = Literal["weight", "count"]
+
+OVERLAP_AREA = 1e-9
+"""An intersection larger than this counts as an overlap [m^2] (as the displacement stage)."""
+SWEPT_MAX_ANGLE = 0.05
+"""The largest turn of one piece in :func:`cdviz.geometry.swept_footprint` [rad]."""
+TURN_SAGITTA = 0.005
+"""Turns in place are split into pieces whose arc sagitta is at most this [m]."""
+_EPS = 1e-9
+
+# Straight moves at one heading: +x, +y, +x+y, +x-y (edges are undirected).
+_DIRECTIONS: tuple[tuple[int, int], ...] = ((1, 0), (0, 1), (1, 1), (1, -1))
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceResult:
+    """A reference solution on a grid (exact or greedy, MCR or MCD)."""
+
+    objective: str
+    """``mcr`` (fewest / lightest obstacles) or ``mcd`` (least summed displacement)."""
+    method: str
+    """``exact`` (best-first with dominance) or ``greedy`` (one label per region)."""
+    status: str
+    """``optimal``, ``time_limit`` (best found, with a lower bound), ``greedy`` or ``infeasible``."""
+    message: str
+    """One human line."""
+    path: np.ndarray
+    """Robot poses start .. goal (N, 3); consecutive poses are grid edges; empty if infeasible."""
+    obstacle_ids: tuple[str, ...]
+    """Movable obstacles the path overlaps (MCR: to remove; MCD: to displace)."""
+    cost: float
+    """MCR: summed weight (or count); MCD: summed candidate displacement [m]; inf if none."""
+    lower_bound: float
+    """A proven lower bound on the optimal cost on this discretisation."""
+    optimal: bool
+    """Whether ``cost`` is proven optimal on this discretisation."""
+    nodes_expanded: int
+    """Labels popped and expanded by the searches (greedy plus exact)."""
+    labels: int
+    """Labels created by the searches."""
+    elapsed_s: float
+    """Wall time of the whole call [s]."""
+    build_s: float
+    """Time spent rasterising and contracting the grid [s]."""
+    resolution: float
+    """Grid spacing in x and y [m]."""
+    headings: int
+    """Headings per grid point (1 for circular robots)."""
+    grid_nodes: int
+    """Grid nodes (x, y, heading), blocked ones included."""
+    regions: int
+    """Regions the search ran over after contraction."""
+    cost_kind: str = "weight"
+    """MCR: ``weight`` (sum of obstacle weights) or ``count``; MCD: ``distance``."""
+    greedy_cost: float = math.inf
+    """Cost the greedy pass found (the upper bound the exact search started from)."""
+    targets: tuple[tuple[str, tuple[float, float, float]], ...] = ()
+    """MCD: (obstacle id, new pose) per displaced obstacle; MCR: ()."""
+    conflicts: tuple[tuple[str, str], ...] = ()
+    """MCD: pairs of displaced obstacles whose chosen candidates still overlap."""
+
+    @property
+    def feasible(self) -> bool:
+        return len(self.path) > 0
+
+    @property
+    def gap_bound(self) -> float:
+        """(cost - lower bound) / lower bound; 0 when optimal, inf when the bound is 0."""
+        if self.optimal:
+            return 0.0
+        if self.lower_bound <= 0:
+            return math.inf if self.cost > 0 else 0.0
+        return (self.cost - self.lower_bound) / self.lower_bound
+
+    def to_dict(self) -> dict[str, Any]:
+        def num(v: float) -> float | None:
+            return None if not math.isfinite(v) else float(v)
+
+        return {
+            "objective": self.objective,
+            "method": self.method,
+            "status": self.status,
+            "message": self.message,
+            "path": np.asarray(self.path).tolist(),
+            "obstacle_ids": list(self.obstacle_ids),
+            "cost": num(self.cost),
+            "cost_kind": self.cost_kind,
+            "lower_bound": num(self.lower_bound),
+            "optimal": self.optimal,
+            "greedy_cost": num(self.greedy_cost),
+            "nodes_expanded": self.nodes_expanded,
+            "labels": self.labels,
+            "elapsed_s": self.elapsed_s,
+            "build_s": self.build_s,
+            "resolution": self.resolution,
+            "headings": self.headings,
+            "grid_nodes": self.grid_nodes,
+            "regions": self.regions,
+            "targets": [[i, list(p)] for i, p in self.targets],
+            "conflicts": [list(c) for c in self.conflicts],
+        }
+
+
+# --------------------------------------------------------------------------- grid
+
+
+@dataclass(frozen=True)
+class _Grid:
+    xs: np.ndarray  # (NX,)
+    ys: np.ndarray  # (NY,)
+    thetas: np.ndarray  # (K,)
+    h: float
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return (len(self.thetas), len(self.xs), len(self.ys))
+
+    @property
+    def size(self) -> int:
+        k, nx, ny = self.shape
+        return k * nx * ny
+
+    def pose(self, node: int) -> tuple[float, float, float]:
+        k, rest = divmod(int(node), len(self.xs) * len(self.ys))
+        i, j = divmod(rest, len(self.ys))
+        return (float(self.xs[i]), float(self.ys[j]), float(self.thetas[k]))
+
+    def index_range(self, bounds: Sequence[float], pad: int = 0) -> tuple[int, int, int, int]:
+        """Index ranges [i0, i1) x [j0, j1) of grid points inside bounds (minx, miny, maxx, maxy)."""
+        i0 = max(0, int(np.searchsorted(self.xs, bounds[0] - _EPS)) - pad)
+        i1 = min(len(self.xs), int(np.searchsorted(self.xs, bounds[2] + _EPS, "right")) + pad)
+        j0 = max(0, int(np.searchsorted(self.ys, bounds[1] - _EPS)) - pad)
+        j1 = min(len(self.ys), int(np.searchsorted(self.ys, bounds[3] + _EPS, "right")) + pad)
+        return i0, i1, j0, j1
+
+
+def _make_grid(world: World, resolution: float, headings: int) -> _Grid:
+    if not resolution > 0:
+        raise CdvizError(f"resolution must be > 0 [m], got {resolution}")
+    if headings < 1 or headings == 2:
+        raise CdvizError(f"headings must be 1 or >= 3, got {headings}")
+    xmin, ymin, xmax, ymax = world.bounds
+    sx, sy, st = world.robot.start
+    i0, i1 = math.ceil((xmin - sx) / resolution), math.floor((xmax - sx) / resolution)
+    j0, j1 = math.ceil((ymin - sy) / resolution), math.floor((ymax - sy) / resolution)
+    xs = sx + resolution * np.arange(i0, i1 + 1)
+    ys = sy + resolution * np.arange(j0, j1 + 1)
+    if len(xs) * len(ys) * headings > 20_000_000:
+        raise CdvizError(
+            f"a grid of {len(xs)} x {len(ys)} x {headings} nodes is too large; "
+            "use a coarser resolution or fewer headings"
+        )
+    thetas = st + 2 * math.pi * np.arange(headings) / headings
+    return _Grid(xs=xs, ys=ys, thetas=thetas, h=resolution)
+
+
+# --------------------------------------------------------------------------- c-space geometry
+
+
+def _circumscribed_radius(shape: Circle) -> float:
+    """Radius of a disk holding the shape's 64-gon at any rotation [m]."""
+    return shape.radius / math.cos(math.pi / CIRCLE_SEGMENTS) * (1 + 1e-9)
+
+
+def _buffer_out(geometry: BaseGeometry, distance: float, quad_segs: int = 8) -> BaseGeometry:
+    """A buffer that contains the true Minkowski sum with a disk (shapely's is inscribed)."""
+    if distance <= 0:
+        return geometry
+    return geometry.buffer(distance / math.cos(math.pi / (4 * quad_segs)), quad_segs=quad_segs)
+
+
+def _hull(points: np.ndarray) -> ShapelyPolygon:
+    return MultiPoint(np.asarray(points).reshape(-1, 2)).convex_hull
+
+
+class _Robot:
+    """The robot's footprint as seen from configuration space."""
+
+    def __init__(self, world: World, grid: _Grid):
+        self.shape = world.robot.shape
+        self.grid = grid
+        self.circle = isinstance(self.shape, Circle)
+        self.parts = convex_parts(self.shape)  # body frame, each (n, 2)
+        self.radius = _circumscribed_radius(self.shape) if isinstance(self.shape, Circle) else 0.0
+        k = len(grid.thetas)
+        dtheta = 2 * math.pi / k if k > 1 else 0.0
+        # Turn pieces: sagitta of the farthest part point <= TURN_SAGITTA.
+        extent = max(float(np.max(np.linalg.norm(p, axis=1))) for p in self.parts)
+        step = 2 * math.acos(max(-1.0, 1 - TURN_SAGITTA / max(extent, 1e-9)))
+        self.turn_pieces = max(1, math.ceil(dtheta / step)) if k > 1 else 0
+        piece = dtheta / self.turn_pieces if k > 1 else 0.0
+        swept_step = dtheta / max(1, math.ceil(dtheta / SWEPT_MAX_ANGLE)) if k > 1 else 0.0
+        self.turn_grow = [
+            float(np.max(np.linalg.norm(p, axis=1)))
+            * ((1 - math.cos(piece / 2)) + (1 - math.cos(swept_step / 2)))
+            + 1e-9
+            for p in self.parts
+        ]
+        self.dtheta = dtheta
+
+    def rotated(self, theta: float) -> list[np.ndarray]:
+        c, s = math.cos(theta), math.sin(theta)
+        rot = np.array([[c, -s], [s, c]])
+        return [p @ rot.T for p in self.parts]
+
+    def cspace(self, obstacle_parts: Sequence[np.ndarray], k: int) -> list[BaseGeometry]:
+        """Convex pieces whose union is the set of (x, y) at heading k that overlap."""
+        if self.circle:
+            return [_buffer_out(_hull(p), self.radius) for p in obstacle_parts]
+        robot = self.rotated(float(self.grid.thetas[k]))
+        return [_hull(p[:, None, :] - q[None, :, :]) for p in obstacle_parts for q in robot]
+
+    def cspace_turn(self, obstacle_parts: Sequence[np.ndarray], k: int) -> list[BaseGeometry]:
+        """Pieces holding every (x, y) whose turn in place from heading k to k + 1 overlaps."""
+        pieces: list[BaseGeometry] = []
+        t0 = float(self.grid.thetas[k])
+        for m in range(self.turn_pieces):
+            a = self.rotated(t0 + self.dtheta * m / self.turn_pieces)
+            b = self.rotated(t0 + self.dtheta * (m + 1) / self.turn_pieces)
+            for qa, qb, grow in zip(a, b, self.turn_grow, strict=True):
+                q = np.vstack([qa, qb])
+                for p in obstacle_parts:
+                    pieces.append(_buffer_out(_hull(p[:, None, :] - q[None, :, :]), grow, 4))
+        return pieces
+
+    def offsets(self, k: int, turn: bool = False) -> tuple[float, float, float, float]:
+        """Bounding box of the footprint (or the turn's sweep) relative to the origin."""
+        if self.circle:
+            r = self.radius
+            return (-r, -r, r, r)
+        t0 = float(self.grid.thetas[k])
+        angles = [t0]
+        if turn:
+            angles = [t0 + self.dtheta * m / 16 for m in range(17)]
+        pts = np.vstack([q for a in angles for q in self.rotated(a)])
+        g = max(self.turn_grow) if turn else 0.0
+        return (
+            float(pts[:, 0].min()) - g,
+            float(pts[:, 1].min()) - g,
+            float(pts[:, 0].max()) + g,
+            float(pts[:, 1].max()) + g,
+        )
+
+
+def _obstacle_parts(obstacle: Obstacle, pose: Sequence[float] | None = None) -> list[np.ndarray]:
+    pose = obstacle.pose if pose is None else pose
+    return [transform_points(p, pose) for p in convex_parts(obstacle.shape)]
+
+
+def _raster(grid: _Grid, pieces: Sequence[BaseGeometry]) -> tuple[tuple[int, ...], np.ndarray]:
+    """Grid points (x, y) strictly inside the union of pieces: index box and (ni, nj) mask."""
+    bounds = np.array([p.bounds for p in pieces])
+    box = (bounds[:, 0].min(), bounds[:, 1].min(), bounds[:, 2].max(), bounds[:, 3].max())
+    i0, i1, j0, j1 = grid.index_range(box)
+    mask = np.zeros((max(0, i1 - i0), max(0, j1 - j0)), dtype=bool)
+    if mask.size == 0:
+        return (i0, i1, j0, j1), mask
+    gx, gy = np.meshgrid(grid.xs[i0:i1], grid.ys[j0:j1], indexing="ij")
+    for piece in pieces:
+        pb = piece.bounds
+        sel = (gx >= pb[0] - _EPS) & (gx <= pb[2] + _EPS) & (gy >= pb[1] - _EPS)
+        sel &= gy <= pb[3] + _EPS
+        sel &= ~mask
+        if np.any(sel):
+            shapely.prepare(piece)
+            mask[sel] = shapely.contains_xy(piece, gx[sel], gy[sel])
+            # `mask[sel] = ...` overwrote only cells that were False, so OR holds.
+    return (i0, i1, j0, j1), mask
+
+
+def _crossings(
+    grid: _Grid, pieces: Sequence[BaseGeometry], box: tuple[int, ...], inside: np.ndarray
+) -> list[tuple[int, int, int]]:
+    """Straight edges (direction, i, j) that cross the pieces with neither end inside.
+
+    Only such edges can hit the region without a node showing it (thin slivers
+    between grid points); every other edge's set is the union of its end nodes'.
+    """
+    h = grid.h
+    i0, i1, j0, j1 = box
+    pad = 2
+    a0, a1, b0, b1 = (
+        max(0, i0 - pad),
+        min(len(grid.xs), i1 + pad),
+        max(0, j0 - pad),
+        min(len(grid.ys), j1 + pad),
+    )
+    full = np.zeros((a1 - a0, b1 - b0), dtype=bool)
+    if inside.size:
+        full[i0 - a0 : i1 - a0, j0 - b0 : j1 - b0] = inside
+    gx, gy = np.meshgrid(grid.xs[a0:a1], grid.ys[b0:b1], indexing="ij")
+    near = np.zeros_like(full)
+    for piece in pieces:
+        grown = piece.buffer(0.8 * h, quad_segs=2)  # inscribed 0.74 h >= half a diagonal
+        shapely.prepare(grown)
+        near |= shapely.contains_xy(grown, gx, gy)
+    near &= ~full
+    out: list[tuple[int, int, int]] = []
+    ni, nj = full.shape
+    for d, (di, dj) in enumerate(_DIRECTIONS):
+        ia = np.arange(max(0, -di), ni - max(0, di))
+        ja = np.arange(max(0, -dj), nj - max(0, dj))
+        if len(ia) == 0 or len(ja) == 0:
+            continue
+        A = np.ix_(ia, ja)
+        B = np.ix_(ia + di, ja + dj)
+        cand = (near[A] | near[B]) & ~full[A] & ~full[B]
+        if not np.any(cand):
+            continue
+        ci, cj = np.nonzero(cand)
+        ii, jj = ia[ci], ja[cj]
+        coords = np.stack(
+            [
+                np.stack([gx[ii, jj], gy[ii, jj]], axis=1),
+                np.stack([gx[ii + di, jj + dj], gy[ii + di, jj + dj]], axis=1),
+            ],
+            axis=1,
+        )  # (E, 2, 2)
+        lines = shapely.linestrings(coords)
+        hit = np.zeros(len(lines), dtype=bool)
+        for piece in pieces:
+            hit |= shapely.intersects(lines, piece)
+        for i, j in zip(ii[hit], jj[hit], strict=True):
+            out.append((d, int(i) + a0, int(j) + b0))
+    return out
+
+
+# --------------------------------------------------------------------------- graph
+
+
+@dataclass
+class _Graph:
+    """The contracted grid: regions, their item sets and the edges between them."""
+
+    grid: _Grid
+    n_items: int
+    comp: np.ndarray  # (N,) region of each grid node (-1 blocked)
+    comp_mask: list[int]  # item set of each region
+    adj: list[list[tuple[int, int, int, int]]]  # region -> (region, extra set, node a, node b)
+    intra: Any  # csr adjacency of edges inside regions
+    start_node: int
+    goal_region: int
+    goal_pose: tuple[float, float, float]
+    n_regions: int
+    build_s: float = 0.0
+    node_free: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+
+def _words(n_items: int) -> int:
+    return max(1, (n_items + 63) // 64)
+
+
+def _to_int(row: np.ndarray) -> int:
+    return int.from_bytes(np.ascontiguousarray(row, dtype="<u8").tobytes(), "little")
+
+
+def _build_graph(
+    world: World,
+    grid: _Grid,
+    items: Sequence[list[np.ndarray]],
+    cancel: Callable[[], bool] | None = None,
+) -> _Graph:
+    """Rasterise items (each a list of world convex parts) and fixed obstacles; contract."""
+    t0 = time.perf_counter()
+    robot = _Robot(world, grid)
+    K, NX, NY = grid.shape
+    N = grid.size
+    W = _words(len(items))
+    node_words = np.zeros((K, NX, NY, W), dtype=np.uint64)
+    turn_words = np.zeros((K, NX, NY, W), dtype=np.uint64)
+    extras: dict[tuple[int, int], int] = {}  # (direction, node a) -> items crossed, not at ends
+    fixed_parts = [_obstacle_parts(o) for o in world.fixed]
+
+    # Bounds: the footprint's bounding box inside the world box.
+    xmin, ymin, xmax, ymax = world.bounds
+    free = np.zeros((K, NX, NY), dtype=bool)
+    turn_free = np.zeros((K, NX, NY), dtype=bool)
+    for k in range(K):
+        for target, turn in ((free, False), (turn_free, True)):
+            if turn and K == 1:
+                continue
+            ox0, oy0, ox1, oy1 = robot.offsets(k, turn)
+            okx = (grid.xs + ox0 >= xmin - _EPS) & (grid.xs + ox1 <= xmax + _EPS)
+            oky = (grid.ys + oy0 >= ymin - _EPS) & (grid.ys + oy1 <= ymax + _EPS)
+            target[k] = okx[:, None] & oky[None, :]
+    blocked_edges: set[tuple[int, int]] = set()
+
+    def node_index(k: int, i: int, j: int) -> int:
+        return (k * NX + i) * NY + j
+
+    for k in range(K):
+        for parts in fixed_parts:
+            pieces = robot.cspace(parts, k)
+            (i0, i1, j0, j1), inside = _raster(grid, pieces)
+            free[k, i0:i1, j0:j1] &= ~inside
+            for d, i, j in _crossings(grid, pieces, (i0, i1, j0, j1), inside):
+                blocked_edges.add((d, node_index(k, i, j)))
+            if K > 1:
+                (i0, i1, j0, j1), inside = _raster(grid, robot.cspace_turn(parts, k))
+                turn_free[k, i0:i1, j0:j1] &= ~inside
+        for b, parts in enumerate(items):
+            if cancel is not None and cancel():
+                raise CdvizError("cancelled")
+            word, bit = divmod(b, 64)
+            pieces = robot.cspace(parts, k)
+            (i0, i1, j0, j1), inside = _raster(grid, pieces)
+            if inside.size:
+                node_words[k, i0:i1, j0:j1, word] |= inside.astype(np.uint64) << np.uint64(bit)
+            for d, i, j in _crossings(grid, pieces, (i0, i1, j0, j1), inside):
+                key = (d, node_index(k, i, j))
+                extras[key] = extras.get(key, 0) | (1 << b)
+            if K > 1:
+                (i0, i1, j0, j1), inside = _raster(grid, robot.cspace_turn(parts, k))
+                if inside.size:
+                    turn_words[k, i0:i1, j0:j1, word] |= inside.astype(np.uint64) << np.uint64(bit)
+
+    flat_free = free.reshape(N)
+    words = node_words.reshape(N, W)
+    # Region keys: nodes with equal item sets.
+    key_view = np.ascontiguousarray(words).view(np.dtype((np.void, 8 * W))).reshape(N)
+    _, key = np.unique(key_view, return_inverse=True)
+    key = key.reshape(N)
+
+    idx = np.arange(N).reshape(K, NX, NY)
+    edge_a: list[np.ndarray] = []
+    edge_b: list[np.ndarray] = []
+    edge_kind: list[np.ndarray] = []  # direction 0..3, 4 = turn
+    for d, (di, dj) in enumerate(_DIRECTIONS):
+        ia = slice(max(0, -di), NX - max(0, di))
+        ja = slice(max(0, -dj), NY - max(0, dj))
+        ib = slice(max(0, -di) + di, NX - max(0, di) + di)
+        jb = slice(max(0, -dj) + dj, NY - max(0, dj) + dj)
+        a = idx[:, ia, ja].ravel()
+        b = idx[:, ib, jb].ravel()
+        ok = flat_free[a] & flat_free[b]
+        a, b = a[ok], b[ok]
+        if blocked_edges:
+            bl = np.array([n for dd, n in blocked_edges if dd == d], dtype=np.int64)
+            if len(bl):
+                keep = ~np.isin(a, bl)
+                a, b = a[keep], b[keep]
+        edge_a.append(a)
+        edge_b.append(b)
+        edge_kind.append(np.full(len(a), d, dtype=np.int8))
+    turn_extra_rows = np.zeros((0, W), dtype=np.uint64)
+    if K > 1:
+        a = idx.ravel()
+        b = idx[(np.arange(K) + 1) % K].ravel()
+        ok = flat_free[a] & flat_free[b] & turn_free.reshape(N)
+        a, b = a[ok], b[ok]
+        edge_a.append(a)
+        edge_b.append(b)
+        edge_kind.append(np.full(len(a), 4, dtype=np.int8))
+        turn_extra_rows = turn_words.reshape(N, W)[a] & ~(words[a] | words[b])
+    A = np.concatenate(edge_a)
+    B = np.concatenate(edge_b)
+    kind = np.concatenate(edge_kind)
+    has_extra = np.zeros(len(A), dtype=bool)
+    extra_of: dict[int, int] = {}  # edge index -> extra items
+    if extras:
+        lookup = {}
+        starts = np.cumsum([0] + [len(x) for x in edge_a])
+        for d in range(len(_DIRECTIONS)):
+            seg = A[starts[d] : starts[d + 1]]
+            pos = {int(n): starts[d] + m for m, n in enumerate(seg)}
+            lookup[d] = pos
+        for (d, n), m in extras.items():
+            e = lookup[d].get(n)
+            if e is not None:
+                extra = m & ~(_to_int(words[n]) | _to_int(words[B[e]]))
+                if extra:
+                    has_extra[e] = True
+                    extra_of[int(e)] = extra
+    if K > 1:
+        start_turn = len(A) - len(turn_extra_rows)
+        nz = np.nonzero(np.any(turn_extra_rows != 0, axis=1))[0]
+        for m in nz:
+            has_extra[start_turn + m] = True
+            extra_of[int(start_turn + m)] = _to_int(turn_extra_rows[m])
+
+    intra = (key[A] == key[B]) & ~has_extra
+    graph = coo_matrix(
+        (np.ones(int(intra.sum()), dtype=np.int8), (A[intra], B[intra])), shape=(N, N)
+    ).tocsr()
+    _, comp = connected_components(graph, directed=False)
+    comp = comp.astype(np.int64)
+    comp[~flat_free] = -1
+    # Renumber regions densely over free nodes.
+    used, comp_dense = np.unique(comp[flat_free], return_inverse=True)
+    comp_full = np.full(N, -1, dtype=np.int64)
+    comp_full[flat_free] = comp_dense
+    n_regions = len(used)
+    rep_node = np.zeros(n_regions, dtype=np.int64)
+    rep_node[comp_dense] = np.nonzero(flat_free)[0]
+    comp_mask = [_to_int(words[n]) for n in rep_node]
+
+    adj: list[list[tuple[int, int, int, int]]] = [[] for _ in range(n_regions + 1)]
+    inter = ~intra
+    ia_, ib_ = A[inter], B[inter]
+    ca, cb = comp_full[ia_], comp_full[ib_]
+    plain = ~has_extra[inter]
+    # Plain inter-region edges: one representative per ordered region pair.
+    pa = np.concatenate([ca[plain], cb[plain]])
+    pb = np.concatenate([cb[plain], ca[plain]])
+    na = np.concatenate([ia_[plain], ib_[plain]])
+    nb = np.concatenate([ib_[plain], ia_[plain]])
+    if len(pa):
+        pair = pa * (n_regions + 1) + pb
+        _, first = np.unique(pair, return_index=True)
+        for m in first:
+            adj[int(pa[m])].append((int(pb[m]), 0, int(na[m]), int(nb[m])))
+    seen: set[tuple[int, int, int]] = set()
+    for e in np.nonzero(has_extra)[0]:
+        extra = extra_of[int(e)]
+        a, b = int(A[e]), int(B[e])
+        for u, v in ((a, b), (b, a)):
+            triple = (int(comp_full[u]), int(comp_full[v]), extra)
+            if triple not in seen:
+                seen.add(triple)
+                adj[triple[0]].append((triple[1], extra, u, v))
+    del kind
+
+    # The goal joins nearby grid nodes by one straight swept motion, checked with shapely.
+    goal = tuple(float(v) for v in world.robot.goal)
+    goal_region = n_regions
+    item_geoms = [shapely.union_all([ShapelyPolygon(p) for p in parts]) for parts in items]
+    tree = shapely.STRtree(item_geoms) if item_geoms else None
+    fixed_geoms = [footprint(o.shape, o.pose) for o in world.fixed]
+    box = shapely.box(*world.bounds).buffer(1e-9)
+    gi0, gi1, gj0, gj1 = grid.index_range(
+        (
+            goal[0] - 1.5 * grid.h,
+            goal[1] - 1.5 * grid.h,
+            goal[0] + 1.5 * grid.h,
+            goal[1] + 1.5 * grid.h,
+        )
+    )
+    if K == 1:
+        ks = [0]
+    else:
+        rel = np.array([wrap_angle(float(t) - goal[2]) for t in grid.thetas])
+        ks = list(np.argsort(np.abs(rel))[:2])
+    for k in ks:
+        for i in range(gi0, gi1):
+            for j in range(gj0, gj1):
+                n = node_index(int(k), i, j)
+                if not flat_free[n]:
+                    continue
+                swept = swept_footprint(world.robot.shape, grid.pose(n), goal)
+                if not box.contains(swept):
+                    continue
+                if any(swept.intersection(f).area > OVERLAP_AREA for f in fixed_geoms):
+                    continue
+                mask = 0
+                if tree is not None:
+                    for q in tree.query(swept, predicate="intersects"):
+                        if swept.intersection(item_geoms[int(q)]).area > OVERLAP_AREA:
+                            mask |= 1 << int(q)
+                adj[int(comp_full[n])].append((goal_region, mask, n, -1))
+
+    start_node = node_index(
+        0,
+        int(np.argmin(np.abs(grid.xs - world.robot.start[0]))),
+        int(np.argmin(np.abs(grid.ys - world.robot.start[1]))),
+    )
+    intra_sym = (graph + graph.T).tocsr()
+    return _Graph(
+        grid=grid,
+        n_items=len(items),
+        comp=comp_full,
+        comp_mask=comp_mask + [0],
+        adj=adj,
+        intra=intra_sym,
+        start_node=start_node,
+        goal_region=goal_region,
+        goal_pose=(goal[0], goal[1], goal[2]),
+        n_regions=n_regions,
+        build_s=time.perf_counter() - t0,
+        node_free=flat_free,
+    )
+
+
+# --------------------------------------------------------------------------- search
+
+
+@dataclass
+class _SearchOut:
+    labels_path: list[tuple[int, int, int]]  # (region, node a, node b) per hop; first is start
+    items: int
+    cost: float
+    lower_bound: float
+    exhausted: bool
+    found: bool
+    expanded: int
+    created: int
+
+
+def _search(
+    graph: _Graph,
+    cost_of: Callable[[int], float],
+    *,
+    greedy: bool,
+    deadline: float,
+    upper_bound: float = math.inf,
+    cancel: Callable[[], bool] | None = None,
+) -> _SearchOut:
+    """Best-first search over (region, item set) labels.
+
+    ``cost_of`` must be monotone (a superset never costs less) and inf for an
+    infeasible set. Exact: a label is dropped when its region holds a label
+    with a subset of its items. Greedy: a region keeps one label, the first
+    settled. Labels that cannot beat ``upper_bound`` are dropped.
+    """
+    start_region = int(graph.comp[graph.start_node])
+    if start_region < 0:
+        return _SearchOut([], 0, math.inf, math.inf, True, False, 0, 0)
+    s0 = graph.comp_mask[start_region]
+    c0 = cost_of(s0)
+    lab_set: list[int] = [s0]
+    lab_region: list[int] = [start_region]
+    lab_parent: list[int] = [-1]
+    lab_edge: list[tuple[int, int]] = [(-1, graph.start_node)]
+    alive: list[bool] = [True]
+    front: dict[int, list[int]] = {start_region: [0]}
+    closed: set[int] = set()
+    heap: list[tuple[float, int, int]] = [(c0, 0, 0)]
+    expanded = 0
+    found = -1
+    comp_mask = graph.comp_mask
+    adj = graph.adj
+    goal = graph.goal_region
+    check = 0
+    timed_out = False
+    while heap:
+        cost, hops, lab = heapq.heappop(heap)
+        if not alive[lab]:
+            continue
+        if cost >= upper_bound:
+            # Every open label costs at least the bound: nothing can beat it.
+            heap.clear()
+            break
+        region = lab_region[lab]
+        if region == goal:
+            found = lab
+            break
+        if greedy:
+            if region in closed:
+                continue
+            closed.add(region)
+        check += 1
+        if check >= 256:
+            check = 0
+            if time.perf_counter() > deadline or (cancel is not None and cancel()):
+                heapq.heappush(heap, (cost, hops, lab))
+                timed_out = True
+                break
+        expanded += 1
+        s = lab_set[lab]
+        for nxt, extra, na, nb in adj[region]:
+            s2 = s | comp_mask[nxt] | extra
+            c2 = cost if s2 == s else cost_of(s2)
+            if c2 >= upper_bound or c2 == math.inf:
+                continue
+            labs = front.get(nxt)
+            if labs is None:
+                labs = front[nxt] = []
+            elif greedy:
+                if nxt in closed:
+                    continue
+                old = labs[0]
+                oc = cost_of(lab_set[old])
+                if oc < c2 or (oc == c2 and lab_set[old] & ~s2 == 0):
+                    continue
+                alive[old] = False
+                labs.clear()
+            else:
+                dominated = False
+                for other in labs:
+                    if lab_set[other] & ~s2 == 0:
+                        dominated = True
+                        break
+                if dominated:
+                    continue
+                keep = []
+                for other in labs:
+                    if s2 & ~lab_set[other] == 0:
+                        alive[other] = False
+                    else:
+                        keep.append(other)
+                labs[:] = keep
+            new = len(lab_set)
+            lab_set.append(s2)
+            lab_region.append(nxt)
+            lab_parent.append(lab)
+            lab_edge.append((na, nb))
+            alive.append(True)
+            labs.append(new)
+            heapq.heappush(heap, (c2, hops + 1, new))
+    # What is still open bounds the optimum from below.
+    while heap and not alive[heap[0][2]]:
+        heapq.heappop(heap)
+    open_min = heap[0][0] if heap else math.inf
+    exhausted = not heap and not timed_out
+    if found < 0:
+        return _SearchOut(
+            [], 0, math.inf, min(open_min, upper_bound), exhausted, False, expanded, len(lab_set)
+        )
+    chain = []
+    lab = found
+    while lab >= 0:
+        chain.append((lab_region[lab], *lab_edge[lab]))
+        lab = lab_parent[lab]
+    chain.reverse()
+    best = cost_of(lab_set[found])
+    return _SearchOut(chain, lab_set[found], best, best, True, True, expanded, len(lab_set))
+
+
+def _node_path(graph: _Graph, chain: list[tuple[int, int, int]]) -> np.ndarray:
+    """Grid poses along a label chain: walk inside each region between its entry and exit."""
+    nodes: list[int] = []
+    entry = graph.start_node
+    for hop in range(1, len(chain)):
+        _, exit_node, next_entry = chain[hop]
+        nodes.extend(_walk(graph, entry, exit_node))
+        entry = next_entry
+    poses = np.array([graph.grid.pose(n) for n in nodes] + [graph.goal_pose], dtype=float)
+    # Continuous headings: unwrap along the path, the goal on the short way.
+    poses[:, 2] = np.unwrap(poses[:, 2])
+    return poses
+
+
+def _walk(graph: _Graph, a: int, b: int) -> list[int]:
+    if a == b:
+        return [a]
+    order, pred = breadth_first_order(graph.intra, a, directed=False, return_predecessors=True)
+    path = [b]
+    while path[-1] != a:
+        p = int(pred[path[-1]])
+        if p < 0:
+            raise CdvizError("internal: region walk lost its way")
+        path.append(p)
+    path.reverse()
+    return path
+
+
+# --------------------------------------------------------------------------- MCR
+
+
+def _default_headings(world: World) -> int:
+    return 1 if isinstance(world.robot.shape, Circle) else 16
+
+
+def _movable_items(world: World) -> list[list[np.ndarray]]:
+    return [_obstacle_parts(o) for o in world.movable]
+
+
+def solve_mcr(
+    world: World,
+    resolution: float = 0.1,
+    *,
+    headings: int | None = None,
+    method: Method = "exact",
+    cost: CostKind = "weight",
+    time_limit: float = 60.0,
+    cancel: Callable[[], bool] | None = None,
+) -> ReferenceResult:
+    """Fewest (``cost="count"``) or lightest (``cost="weight"``) obstacles to remove.
+
+    Args:
+        world: the problem.
+        resolution: grid spacing in x and y [m].
+        headings: headings per grid point; default 1 for a circular robot, else 16.
+        method: ``exact`` (a greedy pass, then best-first with dominance) or ``greedy``.
+        cost: ``weight`` sums obstacle weights; ``count`` counts obstacles.
+        time_limit: wall-time budget for the searches [s]; the best cover found and a
+            lower bound are returned when it runs out.
+        cancel: a callable returning True to stop early (treated as the time limit).
+
+    Returns:
+        A :class:`ReferenceResult` with the path, the obstacles to remove and the bound.
+    """
+    t0 = time.perf_counter()
+    if method not in ("exact", "greedy"):
+        raise CdvizError(f"unknown method {method!r}; allowed: exact, greedy")
+    if cost not in ("weight", "count"):
+        raise CdvizError(f"unknown cost {cost!r}; allowed: weight, count")
+    k = _default_headings(world) if headings is None else headings
+    grid = _make_grid(world, resolution, k)
+    movable = world.movable
+    graph = _build_graph(world, grid, _movable_items(world), cancel)
+    weights = [1.0 if cost == "count" else float(o.weight) for o in movable]
+
+    if cost == "count":
+
+        def cost_of(s: int) -> float:
+            return float(s.bit_count())
+
+    else:
+        cache: dict[int, float] = {}
+
+        def cost_of(s: int) -> float:
+            v = cache.get(s)
+            if v is None:
+                v, rest = 0.0, s
+                while rest:
+                    low = rest & -rest
+                    v += weights[low.bit_length() - 1]
+                    rest ^= low
+                cache[s] = v
+            return v
+
+    return _finish(
+        world,
+        graph,
+        cost_of,
+        method=method,
+        time_limit=time_limit,
+        t0=t0,
+        objective="mcr",
+        cost_kind=cost,
+        decode=lambda s: (tuple(movable[b].id for b in _bits(s)), (), ()),
+        cancel=cancel,
+    )
+
+
+def _bits(s: int) -> list[int]:
+    out = []
+    while s:
+        low = s & -s
+        out.append(low.bit_length() - 1)
+        s ^= low
+    return out
+
+
+def _finish(
+    world: World,
+    graph: _Graph,
+    cost_of: Callable[[int], float],
+    *,
+    method: str,
+    time_limit: float,
+    t0: float,
+    objective: str,
+    cost_kind: str,
+    decode: Callable[[int], tuple[tuple[str, ...], tuple, tuple]],
+    cancel: Callable[[], bool] | None,
+) -> ReferenceResult:
+    deadline = t0 + time_limit
+    g = _search(graph, cost_of, greedy=True, deadline=deadline, cancel=cancel)
+    expanded, created = g.expanded, g.created
+    best = g
+    status = "greedy"
+    lower = 0.0
+    optimal = False
+    if method == "exact":
+        if not g.found and g.exhausted:
+            best, lower, optimal = g, math.inf, True
+        else:
+            e = _search(
+                graph,
+                cost_of,
+                greedy=False,
+                deadline=deadline,
+                upper_bound=g.cost if g.found else math.inf,
+                cancel=cancel,
+            )
+            expanded += e.expanded
+            created += e.created
+            if e.found:
+                best, lower, optimal = e, e.cost, True
+            elif e.exhausted:
+                # Nothing beats the greedy cover: it is optimal.
+                lower, optimal = g.cost, True
+            else:
+                lower = min(e.lower_bound, g.cost)
+        status = "optimal" if optimal else "time_limit"
+    if not best.found:
+        status = "infeasible" if optimal or method == "greedy" else "time_limit"
+        if method == "greedy" and not g.exhausted:
+            status = "time_limit"
+        return ReferenceResult(
+            objective=objective,
+            method=method,
+            status=status,
+            message="no grid path to the goal even with every movable obstacle gone"
+            if status == "infeasible"
+            else "the time limit ran out before any path was found",
+            path=np.zeros((0, 3)),
+            obstacle_ids=(),
+            cost=math.inf,
+            lower_bound=lower if method == "exact" else 0.0,
+            optimal=status == "infeasible",
+            nodes_expanded=expanded,
+            labels=created,
+            elapsed_s=time.perf_counter() - t0,
+            build_s=graph.build_s,
+            resolution=graph.grid.h,
+            headings=len(graph.grid.thetas),
+            grid_nodes=graph.grid.size,
+            regions=graph.n_regions,
+            cost_kind=cost_kind,
+            greedy_cost=g.cost,
+        )
+    path = _node_path(graph, best.labels_path)
+    ids, targets, conflicts = decode(best.items)
+    if status == "optimal":
+        message = f"optimal on this grid: cost {best.cost:g}"
+    elif status == "time_limit":
+        message = f"time limit: best cost {best.cost:g}, lower bound {lower:g}"
+    else:
+        message = f"greedy: cost {best.cost:g} (no optimality claim)"
+    return ReferenceResult(
+        objective=objective,
+        method=method,
+        status=status,
+        message=message,
+        path=path,
+        obstacle_ids=ids,
+        cost=best.cost,
+        lower_bound=lower,
+        optimal=optimal,
+        nodes_expanded=expanded,
+        labels=created,
+        elapsed_s=time.perf_counter() - t0,
+        build_s=graph.build_s,
+        resolution=graph.grid.h,
+        headings=len(graph.grid.thetas),
+        grid_nodes=graph.grid.size,
+        regions=graph.n_regions,
+        cost_kind=cost_kind,
+        greedy_cost=g.cost,
+        targets=targets,
+        conflicts=conflicts,
+    )
+
+
+__all__ = ["ReferenceResult", "solve_mcr"]
