@@ -11,6 +11,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
@@ -19,6 +20,9 @@ from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
 from cdviz.world import Box, Circle, Pose, Shape
+
+if TYPE_CHECKING:
+    import trimesh
 
 # --------------------------------------------------------------------------- poses
 
@@ -38,6 +42,16 @@ def transform_points(points: np.ndarray, pose: Pose | Sequence[float]) -> np.nda
 def wrap_angle(theta: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     return (theta + math.pi) % (2 * math.pi) - math.pi
+
+
+def compose(T_a_b: Pose | Sequence[float], T_b_c: Pose | Sequence[float]) -> Pose:
+    """The pose of frame c in frame a, given b in a and c in b (rigid transforms in SE(2)).
+
+    ``transform_points(p, compose(T_a_b, T_b_c)) == transform_points(transform_points(p, T_b_c), T_a_b)``.
+    The angle is summed, not wrapped.
+    """
+    x, y = transform_points(np.array([T_b_c[0], T_b_c[1]]), T_a_b)[0]
+    return (float(x), float(y), float(T_a_b[2]) + float(T_b_c[2]))
 
 
 # --------------------------------------------------------------------------- footprints
@@ -61,11 +75,17 @@ def convex_parts(shape: Shape) -> tuple[np.ndarray, ...]:
     """Convex pieces (body frame, each (N, 2)) whose union is the shape."""
     polygon = shape.body_polygon()
     if isinstance(shape, (Circle, Box)) or polygon.equals(polygon.convex_hull):
-        return (body_vertices(shape),)
-    triangles = shapely.constrained_delaunay_triangles(polygon)
-    return tuple(
-        np.asarray(t.exterior.coords[:-1], dtype=float) for t in shapely.get_parts(triangles)
-    )
+        parts = [body_vertices(shape)]
+    else:
+        triangles = shapely.constrained_delaunay_triangles(polygon)
+        parts = [
+            np.asarray(t.exterior.coords[:-1], dtype=float)
+            for t in shapely.get_parts(triangles)
+            if t.area > 0.0
+        ]
+    for part in parts:
+        part.setflags(write=False)  # cached and shared: callers must not mutate them
+    return tuple(parts)
 
 
 def swept_footprint(
@@ -76,10 +96,14 @@ def swept_footprint(
 ) -> BaseGeometry:
     """The area the shape covers moving from pose_a to pose_b.
 
-    The motion interpolates x, y and theta linearly (theta along the shorter way).
-    It is split into pieces that turn at most ``max_angle`` [rad]; each convex
-    part's hull at the two ends of a piece is grown by the arc's sagitta, so the
-    result contains the true swept area.
+    The motion interpolates x, y and theta linearly (theta along the shorter way;
+    a half turn, |dtheta| = pi, goes the way wrap_angle picks). It is split into
+    pieces that turn at most ``max_angle`` [rad]. Each convex part's hull at the
+    two ends of a piece is grown by ``r * dtheta**2 / 8`` (r: the part's largest
+    distance from the body origin), a bound on how far a body point strays from
+    the straight chord between its end positions; the buffer is grown further so
+    that its polygonal corners still circumscribe the exact offset. So the result
+    contains the true swept area.
     """
     a = np.asarray(pose_a, dtype=float)
     b = np.asarray(pose_b, dtype=float)
@@ -87,9 +111,12 @@ def swept_footprint(
     pieces = max(1, math.ceil(abs(dtheta) / max_angle))
     step_angle = abs(dtheta) / pieces
     geoms: list[BaseGeometry] = []
+    quad_segs = 2
+    corner = 1.0 / math.cos(math.pi / (4 * quad_segs))  # inscribed buffer arcs -> circumscribed
     for part in convex_parts(shape):
         radius = float(np.max(np.linalg.norm(part, axis=1)))
-        grow = radius * (1.0 - math.cos(step_angle / 2))
+        # |R(s d) p - ((1 - s) p + s R(d) p)| <= s (1 - s) / 2 * |p| d^2 <= |p| d^2 / 8
+        grow = radius * step_angle**2 / 8 * corner
         for k in range(pieces):
             s0, s1 = k / pieces, (k + 1) / pieces
             p0 = (a[0] + s0 * (b[0] - a[0]), a[1] + s0 * (b[1] - a[1]), a[2] + s0 * dtheta)
@@ -97,7 +124,7 @@ def swept_footprint(
             hull = MultiPoint(
                 np.vstack([transform_points(part, p0), transform_points(part, p1)])
             ).convex_hull
-            geoms.append(hull.buffer(grow, quad_segs=2) if grow > 1e-12 else hull)
+            geoms.append(hull.buffer(grow, quad_segs=quad_segs) if grow > 0.0 else hull)
     return shapely.union_all(geoms)
 
 
@@ -153,8 +180,19 @@ class CircleCover:
 
 
 def min_enclosing_circle(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """The minimum enclosing circle of points (N, 2): centre (2,) and radius [m]."""
-    geometry = MultiPoint(np.asarray(points, dtype=float).reshape(-1, 2))
+    """The minimum enclosing circle of points (N, 2): centre (2,) and radius [m].
+
+    Every point lies inside the returned circle (the radius is grown by a relative
+    1e-9 above the largest distance); the radius is within that margin of the
+    minimum.
+
+    Raises:
+        ValueError: for no points.
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(points) == 0:
+        raise ValueError("min_enclosing_circle needs at least one point")
+    geometry = MultiPoint(points)
     circle = shapely.minimum_bounding_circle(geometry)
     radius = float(shapely.minimum_bounding_radius(geometry))
     center = (
@@ -288,7 +326,7 @@ def overlap_depth(
 # --------------------------------------------------------------------------- meshes
 
 
-def extrude(shape: Shape, height: float):  # -> trimesh.Trimesh
+def extrude(shape: Shape, height: float) -> trimesh.Trimesh:
     """The shape extruded along z from 0 to ``height`` (body frame), for drawing."""
     import trimesh
 
@@ -299,6 +337,7 @@ __all__ = [
     "CircleCover",
     "body_vertices",
     "circle_cover",
+    "compose",
     "convex_parts",
     "cover_excess",
     "default_cover",
