@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 
 import casadi as cs
 import numpy as np
@@ -105,6 +106,22 @@ class RobotModel:
         return np.vstack([dense, states[-1:]])
 
 
+def continuous_dynamics(name: str) -> cs.Function:
+    """The continuous-time model ``xdot = f(x, u)`` of ``omni`` or ``unicycle``.
+
+    ``omni`` is the paper's body-velocity model (x' = u cos th - v sin th,
+    y' = u sin th + v cos th, th' = w); ``unicycle`` drives forward at v and turns
+    at w. ``dct`` is discrete only and has no continuous form.
+
+    Raises:
+        ValueError: for ``dct`` or an unknown name.
+    """
+    if name not in ("omni", "unicycle"):
+        raise ValueError(f"model {name!r} has no continuous form; allowed: omni, unicycle")
+    x, u, xdot = _continuous_rhs(name)
+    return cs.Function(f"{name}_rhs", [x, u], [xdot], ["x", "u"], ["xdot"])
+
+
 def _continuous_rhs(name: str) -> tuple[cs.SX, cs.SX, cs.SX]:
     x = cs.SX.sym("x", 3)
     theta = x[2]
@@ -121,6 +138,7 @@ def _continuous_rhs(name: str) -> tuple[cs.SX, cs.SX, cs.SX]:
     return x, u, xdot
 
 
+@lru_cache(maxsize=64)
 def _rk4_step(name: str, dt: float) -> cs.Function:
     x, u, xdot = _continuous_rhs(name)
     f = cs.Function(f"{name}_rhs", [x, u], [xdot])
@@ -152,17 +170,36 @@ def robot_model(
 
     Args:
         name: ``omni``, ``dct`` or ``unicycle``.
-        dt: step [s].
-        limits: overrides of :data:`DEFAULT_LIMITS` for this model.
+        dt: step [s], > 0.
+        limits: overrides of :data:`DEFAULT_LIMITS` for this model, each > 0.
+
+    Raises:
+        ValueError: for an unknown model or limit name, dt <= 0 or a limit <= 0.
     """
     if name not in LIMIT_NAMES:
         raise ValueError(f"unknown robot model {name!r}; allowed: {', '.join(LIMIT_NAMES)}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a finite number > 0 [s], got {dt!r}")
     merged = dict(DEFAULT_LIMITS[name])
     for key, value in (limits or {}).items():
         if key not in merged:
             raise ValueError(f"model {name!r} has no limit {key!r}; allowed: {', '.join(merged)}")
+        if not (math.isfinite(float(value)) and float(value) > 0):
+            raise ValueError(
+                f"limit {key!r} of model {name!r} must be finite and > 0, got {value!r}"
+            )
         merged[key] = float(value)
     step = _dct_step() if name == "dct" else _rk4_step(name, dt)
     return RobotModel(
         name=name, dt=dt, step=step, u_max=tuple(merged[k] for k in LIMIT_NAMES[name])
     )
+
+
+__all__ = [
+    "CONTROL_NAMES",
+    "DEFAULT_LIMITS",
+    "LIMIT_NAMES",
+    "RobotModel",
+    "continuous_dynamics",
+    "robot_model",
+]
