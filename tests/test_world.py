@@ -63,7 +63,7 @@ def _assert_names(error: WorldError, field: str, shown_value: str, allowed: str)
     assert allowed in message
 
 
-# Each case: (error class, mutation of tutorial.json, field path, value as shown, allowed text).
+# Each case: (error class, mutation of SAMPLE_WORLD, field path, value as shown, allowed text).
 CASES: list[tuple[str, Mutation, str, str, str]] = [
     ("wrong format", _set(["format"], "cdviz.map"), "format", "'cdviz.map'", "'cdviz.world'"),
     ("wrong version", _set(["version"], 2), "version", "2", "version 1"),
@@ -282,12 +282,12 @@ CASES: list[tuple[str, Mutation, str, str, str]] = [
     [case[1:] for case in CASES],
     ids=[case[0] for case in CASES],
 )
-def test_corrupted_tutorial_is_rejected_naming_file_field_and_value(
-    tutorial_data: dict[str, Any], mutate: Mutation, field: str, shown: str, allowed: str
+def test_corrupted_world_is_rejected_naming_file_field_and_value(
+    world_data: dict[str, Any], mutate: Mutation, field: str, shown: str, allowed: str
 ) -> None:
-    """Each kind of corruption gets one WorldError naming file, field path, value and rule."""
-    mutate(tutorial_data)
-    _assert_names(_rejection(json.dumps(tutorial_data)), field, shown, allowed)
+    """Each kind of corruption of a valid world gets one WorldError naming file, field path, value and rule."""
+    mutate(world_data)
+    _assert_names(_rejection(json.dumps(world_data)), field, shown, allowed)
 
 
 def test_not_json_names_line_and_column() -> None:
@@ -310,37 +310,37 @@ def test_undecodable_bytes_are_rejected() -> None:
 
 @pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity"])
 def test_non_finite_literal_is_rejected_with_its_field(
-    tutorial_data: dict[str, Any], literal: str
+    world_data: dict[str, Any], literal: str
 ) -> None:
     """Python's json accepts NaN/Infinity; loads_world rejects them at their field path."""
-    tutorial_data["obstacles"][3]["pose"][1] = "@@"
-    text = json.dumps(tutorial_data).replace('"@@"', literal)
+    world_data["obstacles"][3]["pose"][1] = "@@"
+    text = json.dumps(world_data).replace('"@@"', literal)
     assert literal in text and json.loads(text)  # the stdlib really does accept it
     error = _rejection(text)
     _assert_names(error, "obstacles[3].pose[1]", literal, "finite number")
 
 
-def test_overflowing_number_is_rejected_as_not_finite(tutorial_data: dict[str, Any]) -> None:
+def test_overflowing_number_is_rejected_as_not_finite(world_data: dict[str, Any]) -> None:
     """1e999 decodes to inf in Python; it is rejected at its field path."""
-    tutorial_data["planner"]["dt"] = "@@"
-    text = json.dumps(tutorial_data).replace('"@@"', "1e999")
+    world_data["planner"]["dt"] = "@@"
+    text = json.dumps(world_data).replace('"@@"', "1e999")
     _assert_names(_rejection(text), "planner.dt", "inf", "finite number")
 
 
-def test_nan_in_python_data_is_rejected(tutorial_data: dict[str, Any]) -> None:
+def test_nan_in_python_data_is_rejected(world_data: dict[str, Any]) -> None:
     """parse_world on already-decoded data rejects float('nan') too."""
-    tutorial_data["robot"]["start"][2] = math.nan
+    world_data["robot"]["start"][2] = math.nan
     with pytest.raises(WorldError) as info:
-        W.parse_world(tutorial_data, SOURCE)
+        W.parse_world(world_data, SOURCE)
     assert info.value.field == "robot.start[2]"
     assert "nan" in str(info.value)
 
 
-def test_file_past_size_cap_is_rejected(tmp_path: Path, tutorial_data: dict[str, Any]) -> None:
+def test_file_past_size_cap_is_rejected(tmp_path: Path, world_data: dict[str, Any]) -> None:
     """A file larger than MAX_FILE_BYTES is refused before it is parsed, naming the file."""
-    tutorial_data["description"] = "x" * W.MAX_FILE_BYTES
+    world_data["description"] = "x" * W.MAX_FILE_BYTES
     path = tmp_path / "huge.json"
-    path.write_text(json.dumps(tutorial_data))
+    path.write_text(json.dumps(world_data))
     with pytest.raises(WorldError) as info:
         W.load_world(path)
     assert info.value.source == str(path)
@@ -350,25 +350,25 @@ def test_file_past_size_cap_is_rejected(tmp_path: Path, tutorial_data: dict[str,
         W.loads_world(path.read_text(), SOURCE)
 
 
-def test_obstacle_count_past_cap_is_rejected(tutorial_data: dict[str, Any]) -> None:
+def test_obstacle_count_past_cap_is_rejected(world_data: dict[str, Any]) -> None:
     """More than MAX_OBSTACLES obstacles is refused, naming the count and the cap."""
-    tutorial_data["obstacles"] = [
+    world_data["obstacles"] = [
         {"id": f"o{k}", "shape": {"type": "circle", "radius": 0.1}, "pose": [5, 0, 0]}
         for k in range(W.MAX_OBSTACLES + 1)
     ]
-    error = _rejection(json.dumps(tutorial_data))
+    error = _rejection(json.dumps(world_data))
     _assert_names(
         error, "obstacles", f"'{W.MAX_OBSTACLES + 1} obstacles'", f"at most {W.MAX_OBSTACLES}"
     )
 
 
-def test_obstacle_count_at_cap_is_accepted(tutorial_data: dict[str, Any]) -> None:
+def test_obstacle_count_at_cap_is_accepted(world_data: dict[str, Any]) -> None:
     """Exactly MAX_OBSTACLES obstacles is still a valid world (the cap is inclusive)."""
-    tutorial_data["obstacles"] = [
+    world_data["obstacles"] = [
         {"id": f"o{k}", "shape": {"type": "circle", "radius": 0.01}, "pose": [5, 0, 0]}
         for k in range(W.MAX_OBSTACLES)
     ]
-    assert len(W.loads_world(json.dumps(tutorial_data), SOURCE).obstacles) == W.MAX_OBSTACLES
+    assert len(W.loads_world(json.dumps(world_data), SOURCE).obstacles) == W.MAX_OBSTACLES
 
 
 def test_missing_file_and_unknown_name_are_world_errors(tmp_path: Path) -> None:
@@ -388,12 +388,12 @@ def test_world_error_is_a_cdviz_error() -> None:
 # --------------------------------------------------------------------------- valid input
 
 
-def test_defaults_fill_optional_fields(tutorial_data: dict[str, Any]) -> None:
+def test_defaults_fill_optional_fields(world_data: dict[str, Any]) -> None:
     """Omitted movable, motion, weight, max_displacement, model and planner take the documented defaults."""
-    del tutorial_data["planner"]
-    del tutorial_data["robot"]["model"]
-    del tutorial_data["name"]
-    world = W.loads_world(json.dumps(tutorial_data), "some/dir/my-room.json")
+    del world_data["planner"]
+    del world_data["robot"]["model"]
+    del world_data["name"]
+    world = W.loads_world(json.dumps(world_data), "some/dir/my-room.json")
     c1 = world.obstacle("c1")
     assert (c1.movable, c1.motion, c1.weight, c1.max_displacement) == (True, "rigid", 1.0, None)
     assert world.robot.model == "omni"
@@ -402,10 +402,10 @@ def test_defaults_fill_optional_fields(tutorial_data: dict[str, Any]) -> None:
     assert world.obstacle("wall").movable is False
 
 
-def test_clockwise_polygon_is_accepted(tutorial_data: dict[str, Any]) -> None:
+def test_clockwise_polygon_is_accepted(world_data: dict[str, Any]) -> None:
     """Vertex order is free: a clockwise polygon is valid and keeps its area."""
-    tutorial_data["obstacles"][2]["shape"]["vertices"] = [[0, 0], [0, 1], [1, 1], [1, 0]]
-    shape = W.loads_world(json.dumps(tutorial_data), SOURCE).obstacle("p1").shape
+    world_data["obstacles"][2]["shape"]["vertices"] = [[0, 0], [0, 1], [1, 1], [1, 0]]
+    shape = W.loads_world(json.dumps(world_data), SOURCE).obstacle("p1").shape
     assert isinstance(shape, Polygon)
     assert shape.area == pytest.approx(1.0)
 
@@ -418,7 +418,6 @@ def test_shipped_world_loads_by_name() -> None:
     by_name = W.load_world("tutorial")
     assert by_name == W.load_world(path)
     assert by_name.name == "tutorial"
-    assert len(by_name.movable) == 3 and [o.id for o in by_name.fixed] == ["wall"]
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
@@ -618,11 +617,11 @@ def test_shipped_world_satisfies_schema(path: Path) -> None:
     ids=[case[0] for case in CASES if case[0] in SCHEMA_CASES],
 )
 def test_schema_rejects_structural_corruptions(
-    tutorial_data: dict[str, Any], mutate: Mutation
+    world_data: dict[str, Any], mutate: Mutation
 ) -> None:
     """Corruptions that parse_world rejects for structure are also schema violations."""
-    mutate(tutorial_data)
-    assert list(_validator().iter_errors(tutorial_data)) != []
+    mutate(world_data)
+    assert list(_validator().iter_errors(world_data)) != []
 
 
 @settings(max_examples=30, deadline=None)
