@@ -1,0 +1,194 @@
+"""The cdviz command: help lists the commands, validate and info report worlds and bad files."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from cdviz import cli
+from cdviz.world import shipped_worlds
+
+REPO = Path(__file__).resolve().parent.parent
+SHIPPED = sorted((REPO / "worlds").glob("*.json"))
+
+
+def run(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
+    """Run the real command line in a fresh interpreter."""
+    return subprocess.run(
+        [sys.executable, "-m", "cdviz", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=120,
+        check=False,
+    )
+
+
+def test_help_lists_the_commands() -> None:
+    """`cdviz --help` exits 0 and names every subcommand."""
+    result = run("--help")
+    assert result.returncode == 0
+    for command in ("validate", "info"):
+        assert command in result.stdout
+
+
+def test_console_script_module_runs() -> None:
+    """`python -m cdviz.cli` is the same entry point (what the console script calls)."""
+    result = subprocess.run(
+        [sys.executable, "-m", "cdviz.cli", "validate", "tutorial"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("OK tutorial:")
+
+
+def test_no_command_is_a_usage_error() -> None:
+    """`cdviz` with no command prints usage to stderr and exits 2."""
+    result = run()
+    assert result.returncode == 2
+    assert "usage: cdviz" in result.stderr
+
+
+def test_validate_every_shipped_world() -> None:
+    """`cdviz validate worlds/*.json` exits 0 with exactly one OK line per world and no stderr."""
+    result = run("validate", *[str(p.relative_to(REPO)) for p in SHIPPED])
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert len(lines) == len(SHIPPED)
+    for line, path in zip(lines, SHIPPED, strict=True):
+        assert line.startswith(f"OK worlds/{path.name}: ")
+    assert result.stderr == ""
+
+
+def _negative_radius(data: dict[str, Any]) -> None:
+    """Set the first circle's radius to -1 (every shipped world has a circle or a box)."""
+    for k, obstacle in enumerate(data["obstacles"]):
+        if obstacle["shape"]["type"] == "circle":
+            obstacle["shape"]["radius"] = -1
+            data["_field"] = f"obstacles[{k}].shape.radius"
+            return
+    for k, obstacle in enumerate(data["obstacles"]):
+        if obstacle["shape"]["type"] == "box":
+            obstacle["shape"]["size"] = [-1, 1]
+            data["_field"] = f"obstacles[{k}].shape.size[0]"
+            return
+    raise AssertionError("no circle or box obstacle to corrupt")
+
+
+def test_corrupted_shipped_world_gets_one_error_line(tmp_path: Path) -> None:
+    """A shipped world with a negative radius: exit 2, one stderr line naming file, field, value."""
+    data = json.loads((REPO / "worlds" / "tutorial.json").read_text())
+    _negative_radius(data)
+    field = data.pop("_field")
+    path = tmp_path / "tutorial-corrupt.json"
+    path.write_text(json.dumps(data))
+    result = run("validate", str(path))
+    assert result.returncode == 2
+    assert result.stdout == ""
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith(f"error: {path}: {field}: found -1")
+    assert "expected a number > 0" in lines[0]
+
+
+def test_validate_reports_each_file_and_fails_if_any_is_bad(tmp_path: Path) -> None:
+    """Good and bad files together: an OK line per good one, an error line per bad one, exit 2."""
+    not_json = tmp_path / "not-json.json"
+    not_json.write_text("{ this is not json")
+    nan = tmp_path / "nan.json"
+    data = json.loads((REPO / "worlds" / "tutorial.json").read_text())
+    data["robot"]["goal"][0] = "@@"
+    nan.write_text(json.dumps(data).replace('"@@"', "NaN"))
+    missing = tmp_path / "missing.json"
+    result = run("validate", "tutorial", str(not_json), str(nan), str(missing), "tutorial")
+    assert result.returncode == 2
+    ok_lines = result.stdout.splitlines()
+    assert len(ok_lines) == 2 and all(line.startswith("OK tutorial:") for line in ok_lines)
+    errors = result.stderr.splitlines()
+    assert len(errors) == 3
+    assert errors[0].startswith(f"error: {not_json}: line 1 column 3: found ")
+    assert errors[1].startswith(f"error: {nan}: robot.goal[0]: found NaN; ")
+    assert errors[2].startswith(f"error: {missing}: <file>: found ")
+    assert "no such file" in errors[2]
+
+
+def test_info_prints_the_summary_table() -> None:
+    """`cdviz info tutorial` prints one row per summary item, with counts that match the file."""
+    result = run("info", "tutorial")
+    assert result.returncode == 0, result.stderr
+    rows = {}
+    for line in result.stdout.splitlines():
+        label, _, value = line.partition("  ")
+        rows[label.strip()] = value.strip()
+    for label in (
+        "name",
+        "bounds",
+        "robot shape",
+        "robot model",
+        "start",
+        "goal",
+        "obstacles",
+        "shape types",
+        "planner",
+    ):
+        assert label in rows, label
+    data = json.loads((REPO / "worlds" / "tutorial.json").read_text())
+    obstacles = data["obstacles"]
+    movable = [o for o in obstacles if o.get("movable", True)]
+    assert rows["name"] == data["name"]
+    assert rows["obstacles"].startswith(
+        f"{len(obstacles)}: {len(movable)} movable, {len(obstacles) - len(movable)} fixed"
+    )
+    assert rows["robot model"].startswith(data["robot"].get("model", "omni"))
+
+
+def test_info_on_a_bad_world_is_one_error_line(tmp_path: Path) -> None:
+    """`cdviz info` on an invalid world exits 2 with the same one-line error as validate."""
+    path = tmp_path / "bad.json"
+    path.write_text('{"format": "cdviz.world", "version": 7}')
+    result = run("info", str(path))
+    assert result.returncode == 2
+    assert result.stderr.splitlines() == [
+        f"error: {path}: bounds: found '<missing>'; this field is required"
+    ]
+
+
+# --------------------------------------------------------------------------- in process
+
+
+@pytest.mark.parametrize("name", shipped_worlds())
+def test_info_rows_for_every_shipped_world(name: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """main(["info", name]) returns 0 and prints heavy-obstacle counts that match the world."""
+    from cdviz.world import load_world
+
+    assert cli.main(["info", name]) == 0
+    out = capsys.readouterr().out
+    world = load_world(name)
+    heavy = sum(1 for o in world.movable if o.weight > 1)
+    assert f"{heavy} heavy" in out
+    assert all(len(line) <= 140 for line in out.splitlines())
+
+
+def test_describe_shape() -> None:
+    """Shapes read as a short phrase with units."""
+    from cdviz.world import Box, Circle, Polygon
+
+    assert cli.describe_shape(Circle(0.5)) == "circle r=0.5 m"
+    assert cli.describe_shape(Box(size=(0.6, 0.4))) == "box 0.6 x 0.4 m"
+    square = Polygon(vertices=((0, 0), (1, 0), (1, 1), (0, 1)))
+    assert cli.describe_shape(square) == "polygon, 4 vertices, area 1 m^2"
+
+
+def test_parser_has_one_function_per_command() -> None:
+    """build_parser registers validate and info, each dispatching to its _cmd_ function."""
+    parser = cli.build_parser()
+    assert parser.parse_args(["validate", "a", "b"]).func is cli._cmd_validate
+    assert parser.parse_args(["info", "a"]).func is cli._cmd_info
