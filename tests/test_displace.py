@@ -1,0 +1,353 @@
+"""Stage 2 on hand-made trajectories (straight lines, arcs) through hand-made worlds.
+
+Every check of "clear" here uses exact shapely geometry built from
+cdviz.geometry.swept_path, not the stage's own pieces or claims.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from cdviz.displace import (
+    _convex,
+    _Pairs,
+    _rot,
+    run_displacement_stage,
+    swept_pieces,
+)
+from cdviz.errors import CancelledError
+from cdviz.geometry import footprint, swept_path, wrap_angle
+from cdviz.world import Box, Circle, Obstacle, Polygon, Robot, World
+
+ROBOT = Box((0.6, 0.4))  # half height 0.2
+
+
+def straight(x0: float = 1.0, x1: float = 9.0, y: float = 0.0, n: int = 81) -> np.ndarray:
+    xs = np.linspace(x0, x1, n)
+    return np.column_stack([xs, np.full(n, y), np.zeros(n)])  # (n, 3)
+
+
+def arc(cx: float, cy: float, radius: float, a0: float, a1: float, n: int = 120) -> np.ndarray:
+    a = np.linspace(a0, a1, n)
+    return np.column_stack(
+        [cx + radius * np.cos(a), cy + radius * np.sin(a), a + math.pi / 2]
+    )  # (n, 3), heading along the arc
+
+
+def world(*obstacles: Obstacle, bounds=(0.0, -4.0, 10.0, 4.0), robot=ROBOT) -> World:
+    return World(
+        name="hand",
+        bounds=bounds,
+        robot=Robot(shape=robot, start=(1.0, 0.0, 0.0), goal=(9.0, 0.0, 0.0)),
+        obstacles=tuple(obstacles),
+    )
+
+
+def displaced(w: World, result) -> World:
+    for d in result.displacements:
+        w = w.replace_obstacle(dataclasses.replace(w.obstacle(d.id), pose=d.to_pose))
+    return w
+
+
+def assert_clear(w: World, poses: np.ndarray, result) -> None:
+    """Exact check of the stage's result: path clear, no overlaps, in bounds, limits kept."""
+    final = displaced(w, result)
+    sweep = shapely.union_all(swept_path(w.robot.shape, poses))
+    unresolved = {oid for oid, _ in result.unresolved}
+    box = shapely.box(*w.bounds)
+    polys = {o.id: footprint(o.shape, o.pose) for o in final.obstacles}
+    for d in result.displacements:
+        o = final.obstacle(d.id)
+        poly = polys[d.id]
+        assert sweep.intersection(poly).area <= 1e-9, d.id
+        assert box.buffer(1e-9).contains(poly), d.id
+        for other, other_poly in polys.items():
+            if other != d.id:
+                assert poly.intersection(other_poly).area <= 1e-9, (d.id, other)
+        if o.max_displacement is not None:
+            assert d.distance <= o.max_displacement + 1e-9
+        if o.motion == "translate":
+            assert d.rotation <= 1e-9
+        if o.motion == "rotate":
+            assert d.distance <= 1e-9
+        assert d.distance == pytest.approx(
+            math.hypot(d.to_pose[0] - d.from_pose[0], d.to_pose[1] - d.from_pose[1])
+        )
+        assert d.rotation == pytest.approx(abs(wrap_angle(d.to_pose[2] - d.from_pose[2])))
+    # Whatever is neither displaced nor reported must not be in the way.
+    moved = {d.id for d in result.displacements}
+    for o in final.obstacles:
+        if o.id not in moved and o.id not in unresolved:
+            assert sweep.intersection(polys[o.id]).area <= 1e-9, o.id
+
+
+def test_circle_on_a_straight_path_moves_exactly_to_the_side():
+    """A circle astride a straight path moves straight sideways, by the analytic optimum."""
+    w = world(Obstacle("c", Circle(0.5), (5.0, 0.1, 0.0)))
+    poses = straight()
+    result = run_displacement_stage(w, poses)
+    assert not result.unresolved
+    (d,) = result.displacements
+    # Clear of the band |y| <= 0.2: the centre goes to y = 0.2 + r, i.e. moves 0.6 m.
+    assert d.to_pose[0] == pytest.approx(5.0, abs=1e-6)
+    assert d.distance == pytest.approx(0.6, abs=3e-3)  # margin + buffer resolution
+    assert d.distance >= 0.6
+    assert_clear(w, poses, result)
+
+
+def test_translating_box_moves_by_the_analytic_optimum():
+    """A box that may only translate leaves a straight path along the shorter side."""
+    w = world(Obstacle("b", Box((1.0, 0.6)), (5.0, -0.3, 0.0), motion="translate"))
+    poses = straight()
+    result = run_displacement_stage(w, poses)
+    (d,) = result.displacements
+    # Top edge at y = 0 must go below -0.2: move down 0.2 (up would be 0.8).
+    assert d.rotation == 0.0
+    assert d.to_pose[1] == pytest.approx(-0.5, abs=3e-3)
+    assert d.distance >= 0.2
+    assert_clear(w, poses, result)
+
+
+def test_rigid_box_turning_costs_no_more_than_translating():
+    """With rotation allowed the optimum is no worse than the translation-only one."""
+    obstacle = Obstacle("b", Box((1.6, 0.3)), (5.0, 0.3, 0.4))
+    poses = arc(5.0, -4.0, 4.2, 2.2, 0.9)
+    costs = {}
+    for motion in ("translate", "rigid"):
+        w = world(dataclasses.replace(obstacle, motion=motion))
+        result = run_displacement_stage(w, poses)
+        assert not result.unresolved
+        assert_clear(w, poses, result)
+        (d,) = result.displacements
+        q = footprint(obstacle.shape, d.to_pose).exterior.coords
+        p = footprint(obstacle.shape, obstacle.pose).exterior.coords
+        costs[motion] = float(np.sum((np.asarray(q) - np.asarray(p)) ** 2))
+    assert costs["rigid"] <= costs["translate"] * (1 + 1e-6)
+
+
+def test_rotate_only_rod_turns_about_its_origin():
+    """A rod pinned at its centre across the path swings out of it without moving."""
+    w = world(Obstacle("rod", Box((2.0, 0.1)), (5.0, 0.6, math.pi / 2), motion="rotate"))
+    poses = straight()
+    result = run_displacement_stage(w, poses)
+    assert not result.unresolved
+    (d,) = result.displacements
+    assert d.distance == 0.0
+    assert 1.0 < d.rotation < math.pi / 2  # a large swing, but short of a half turn
+    assert_clear(w, poses, result)
+
+
+def test_rotation_cannot_clear_a_rod_pinned_on_the_path():
+    """A rod whose pivot lies on the path cannot be cleared by turning: reported by id."""
+    w = world(Obstacle("rod", Box((2.0, 0.1)), (5.0, 0.0, 1.0), motion="rotate"))
+    result = run_displacement_stage(w, straight())
+    assert not result.displacements
+    assert [oid for oid, _ in result.unresolved] == ["rod"]
+
+
+def test_max_displacement_too_small_is_reported():
+    """An obstacle that cannot clear the path within max_displacement is named, not moved."""
+    w = world(
+        Obstacle("c", Circle(0.5), (5.0, 0.0, 0.0), max_displacement=0.3),
+        Obstacle("b", Box((0.8, 0.8)), (7.0, 0.0, 0.0), max_displacement=0.2),
+    )
+    result = run_displacement_stage(w, straight())
+    reasons = dict(result.unresolved)
+    assert set(reasons) == {"c", "b"}
+    assert "max_displacement" in reasons["c"] and "max_displacement" in reasons["b"]
+    assert not result.displacements
+
+
+def test_max_displacement_is_honoured_when_it_suffices():
+    """A bound that allows clearing is respected exactly (the side is chosen within it)."""
+    w = world(Obstacle("c", Circle(0.5), (5.0, 0.0, 0.0), max_displacement=0.75))
+    poses = straight()
+    result = run_displacement_stage(w, poses)
+    assert not result.unresolved
+    assert result.displacements[0].distance <= 0.75
+    assert_clear(w, poses, result)
+
+
+def test_fixed_obstacle_on_the_path_is_reported():
+    """A fixed obstacle the path runs through cannot be moved and is reported."""
+    w = world(Obstacle("wall", Box((0.4, 0.4)), (5.0, 0.0, 0.0), movable=False))
+    result = run_displacement_stage(w, straight())
+    assert not result.displacements
+    assert [oid for oid, _ in result.unresolved] == ["wall"]
+    assert result.overlapped == ("wall",)
+
+
+def test_displaced_obstacles_avoid_each_other_fixed_ones_and_bounds():
+    """Crowded: walls beside the path, neighbours, a bound; nothing ends up overlapping."""
+    w = world(
+        Obstacle("c1", Circle(0.45), (4.0, 0.15, 0.0)),
+        Obstacle("c2", Circle(0.45), (4.0, -1.0, 0.0)),  # beside the path, not on it
+        Obstacle("c3", Circle(0.45), (4.9, 0.0, 0.0)),
+        Obstacle("b1", Box((0.6, 0.6)), (6.0, 0.1, 0.2)),
+        Obstacle("p1", Polygon(((-0.4, -0.4), (0.5, -0.3), (0.0, 0.6))), (7.0, -0.1, 0.0)),
+        Obstacle("wall", Box((4.0, 0.3)), (5.0, 0.85, 0.0), movable=False),
+        bounds=(0.0, -1.6, 10.0, 1.6),
+    )
+    poses = straight()
+    result = run_displacement_stage(w, poses)
+    assert not result.unresolved, result.unresolved
+    assert {d.id for d in result.displacements} == {"c1", "c3", "b1", "p1"}
+    assert_clear(w, poses, result)
+
+
+def test_no_free_place_is_reported():
+    """A circle in a corridor with no room beside the path cannot be cleared: reported."""
+    w = world(
+        Obstacle("c", Circle(0.5), (5.0, 0.0, 0.0)),
+        bounds=(0.0, -0.6, 10.0, 0.6),
+    )
+    result = run_displacement_stage(w, straight())
+    assert [oid for oid, _ in result.unresolved] == ["c"]
+
+
+def test_arc_with_polygons_of_every_motion():
+    """An arc through polygons, boxes and circles: every result passes the exact check."""
+    w = world(
+        Obstacle(
+            "p",
+            Polygon(((-0.5, -0.3), (0.6, -0.4), (0.2, 0.1), (0.5, 0.6), (-0.4, 0.4))),
+            (3.2, 1.8, 0.3),
+        ),
+        Obstacle("b", Box((0.9, 0.5)), (5.0, 2.9, -0.5), motion="translate"),
+        Obstacle("c", Circle(0.4), (7.0, 2.0, 0.0)),
+        Obstacle("r", Box((1.2, 0.2)), (6.0, 2.9, 0.0), motion="rotate"),
+        bounds=(0.0, -1.0, 10.0, 5.0),
+    )
+    poses = arc(5.0, -0.5, 3.2, 2.6, 0.5)
+    result = run_displacement_stage(w, poses)
+    assert not result.unresolved, result.unresolved
+    assert len(result.displacements) >= 3
+    assert_clear(w, poses, result)
+
+
+def test_robot_polygon_and_circle_robots():
+    """Non-convex and circular robots sweep correctly: results are clear of the true sweep."""
+    for robot in (
+        Polygon(((-0.3, -0.3), (0.3, -0.3), (0.3, -0.1), (-0.1, -0.1), (-0.1, 0.3), (-0.3, 0.3))),
+        Circle(0.25),
+    ):
+        w = world(
+            Obstacle("c", Circle(0.4), (4.0, 0.2, 0.0)),
+            Obstacle("b", Box((0.5, 0.5)), (6.0, -0.2, 0.5)),
+            robot=robot,
+        )
+        poses = straight()
+        poses[:, 2] = np.linspace(0.0, 2.0, len(poses))  # turning while it drives
+        result = run_displacement_stage(w, poses)
+        assert not result.unresolved
+        assert_clear(w, poses, result)
+
+
+def test_cancel_raises():
+    """A cancelled token stops the stage with CancelledError."""
+
+    class Cancelled:
+        cancelled = True
+
+    w = world(Obstacle("c", Circle(0.5), (5.0, 0.0, 0.0)))
+    with pytest.raises(CancelledError):
+        run_displacement_stage(w, straight(), cancel=Cancelled())
+
+
+def test_progress_counts_the_overlapped_obstacles():
+    """progress(done, total) ends at (total, total) with total = overlapped movable obstacles."""
+    calls = []
+    w = world(
+        Obstacle("c", Circle(0.5), (5.0, 0.0, 0.0)),
+        Obstacle("far", Circle(0.5), (5.0, 3.0, 0.0)),
+    )
+    run_displacement_stage(w, straight(), progress=lambda k, n: calls.append((k, n)))
+    assert calls[-1] == (1, 1)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.lists(st.tuples(st.floats(-1.5, 1.5), st.floats(-0.3, 0.3)), min_size=1, max_size=6),
+    st.floats(-0.6, 0.6),
+)
+def test_swept_pieces_contain_the_true_sweep(offsets, turn):
+    """The stage's convex pieces contain geometry.swept_path's area (so clear of them is clear)."""
+    poses = np.array([[2.0 * k, dy, dth * (1 + turn)] for k, (dth, dy) in enumerate(offsets)])
+    shape = Polygon(((-0.3, -0.2), (0.4, -0.2), (0.4, 0.3), (0.1, 0.0), (-0.3, 0.3)))
+    truth = shapely.union_all(swept_path(shape, poses))
+    for slack in (0.0, 1e-4):
+        pieces = shapely.union_all(swept_pieces(shape, poses, slack=slack))
+        assert truth.difference(pieces).area <= 1e-12
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.floats(-1.0, 1.0),
+    st.floats(-1.0, 1.0),
+    st.floats(-math.pi, math.pi),
+    st.floats(-2.0, 2.0),
+    st.floats(-2.0, 2.0),
+)
+def test_separating_axis_distance_bounds_the_true_distance_and_its_gradient(dx, dy, dtheta, bx, by):
+    """The SAT value is <= the true distance when apart, = -depth-ish when overlapping
+    (never positive then), and its analytic gradient matches finite differences."""
+    part = _convex(np.array([[-0.5, -0.2], [0.5, -0.2], [0.3, 0.3], [-0.4, 0.25]]))
+    piece = _convex(np.array([[0.0, 0.0], [0.7, 0.1], [0.5, 0.6], [0.1, 0.5]]) + (bx, by))
+    pairs = _Pairs([part], [piece], [(0, 0)])
+    c0 = np.array([0.2, -0.1])
+    theta0 = 0.3
+
+    def sd(t):
+        value, grad = pairs.distance(_rot(theta0 + t[2]), c0 + t[:2])
+        return float(value[0]), grad[0]
+
+    t = np.array([dx, dy, dtheta])
+    value, grad = sd(t)
+    a = shapely.Polygon(part.vertices @ _rot(theta0 + dtheta).T + c0 + t[:2])
+    b = shapely.Polygon(piece.vertices)
+    true = a.distance(b)
+    if true > 0:
+        assert value <= true + 1e-9
+    else:
+        assert value <= 1e-9
+    # The max over axes is piecewise smooth; compare where the active axis is stable.
+    h = 1e-6
+    numeric = np.array([(sd(t + h * e)[0] - sd(t - h * e)[0]) / (2 * h) for e in np.eye(3)])
+    kinks = [abs(sd(t + 1e-4 * e)[1] - sd(t - 1e-4 * e)[1]).max() for e in np.eye(3)]
+    if max(kinks) < 1e-3:
+        np.testing.assert_allclose(grad, numeric, atol=1e-5)
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10_000))
+def test_random_fields_on_random_arcs_are_cleared_or_reported(seed):
+    """Random circles, boxes and polygons on a random arc: each overlapped one is either
+    displaced to an exactly clear pose or reported; nothing is silently left in the way."""
+    rng = np.random.default_rng(seed)
+    obstacles = []
+    for k in range(10):
+        kind = k % 3
+        pose = (float(rng.uniform(2, 8)), float(rng.uniform(-2.5, 2.5)), float(rng.uniform(-3, 3)))
+        if kind == 0:
+            shape = Circle(float(rng.uniform(0.2, 0.5)))
+        elif kind == 1:
+            shape = Box((float(rng.uniform(0.2, 0.9)), float(rng.uniform(0.2, 0.9))))
+        else:
+            shape = Polygon(((-0.3, -0.3), (0.4, -0.2), (0.1, 0.4)))
+        poly = footprint(shape, pose)
+        if any(poly.intersects(footprint(o.shape, o.pose)) for o in obstacles):
+            continue
+        motion = ("rigid", "translate", "rotate")[int(rng.integers(0, 3))] if kind else "rigid"
+        obstacles.append(Obstacle(f"o{k}", shape, pose, motion=motion))
+    w = world(*obstacles)
+    radius = float(rng.uniform(4, 8))
+    poses = arc(5.0, -radius, radius + float(rng.uniform(-1, 1)), 2.1, 1.0)
+    result = run_displacement_stage(w, poses)
+    assert_clear(w, poses, result)
