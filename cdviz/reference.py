@@ -61,8 +61,7 @@ import numpy as np
 import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
-from shapely.geometry import MultiPoint
-from shapely.geometry import Polygon as ShapelyPolygon
+from scipy.spatial import ConvexHull
 from shapely.geometry.base import BaseGeometry
 
 from cdviz.errors import CdvizError
@@ -243,15 +242,116 @@ def _circumscribed_radius(shape: Circle) -> float:
     return shape.radius / math.cos(math.pi / CIRCLE_SEGMENTS) * (1 + 1e-9)
 
 
-def _buffer_out(geometry: BaseGeometry, distance: float, quad_segs: int = 8) -> BaseGeometry:
-    """A buffer that contains the true Minkowski sum with a disk (shapely's is inscribed)."""
-    if distance <= 0:
-        return geometry
-    return geometry.buffer(distance / math.cos(math.pi / (4 * quad_segs)), quad_segs=quad_segs)
+def _hull_ccw(points: np.ndarray) -> np.ndarray:
+    """Convex hull vertices (m, 2), counter-clockwise; m >= 3 or a single point."""
+    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
+    if len(pts) == 1:
+        return pts
+    return pts[ConvexHull(pts).vertices]
 
 
-def _hull(points: np.ndarray) -> ShapelyPolygon:
-    return MultiPoint(np.asarray(points).reshape(-1, 2)).convex_hull
+@dataclass(frozen=True)
+class _Piece:
+    """A convex polygon (or a point) grown by a disk: {p : dist(p, hull) < rho}."""
+
+    verts: np.ndarray  # (m, 2) counter-clockwise, world frame; m == 1 is a point
+    rho: float  # [m]; 0 means the open polygon itself
+
+
+class _Pieces:
+    """Pieces stacked for vectorised tests (vertices padded to one count)."""
+
+    def __init__(self, pieces: Sequence[_Piece], grow: float = 0.0):
+        m = max(len(p.verts) for p in pieces)
+        P = len(pieces)
+        self.V = np.zeros((P, m, 2))
+        self.valid = np.zeros((P, m), dtype=bool)
+        for n, p in enumerate(pieces):
+            k = len(p.verts)
+            self.V[n, :k] = p.verts
+            self.V[n, k:] = p.verts[-1]
+            self.valid[n, :k] = True
+        # Edge from each valid vertex to the next valid one (wrapping per piece).
+        nxt = np.zeros((P, m, 2))
+        for n, p in enumerate(pieces):
+            k = len(p.verts)
+            nxt[n, :k] = np.roll(p.verts, -1, axis=0)
+            nxt[n, k:] = p.verts[-1]
+        self.E = nxt - self.V  # (P, m, 2)
+        self.L2 = np.maximum(np.sum(self.E**2, axis=2), 1e-300)  # (P, m)
+        self.rho = np.array([p.rho for p in pieces]) + grow  # (P,)
+        self.polygon = np.array([len(p.verts) >= 3 for p in pieces])  # (P,)
+        lo = self.V.min(axis=1) - self.rho[:, None]
+        hi = self.V.max(axis=1) + self.rho[:, None]
+        self.bounds = (
+            float(lo[:, 0].min()),
+            float(lo[:, 1].min()),
+            float(hi[:, 0].max()),
+            float(hi[:, 1].max()),
+        )
+
+    def _dist(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Inside flags and distances (n, P) of points (n, 2) to each piece's polygon."""
+        rel = pts[:, None, None, :] - self.V[None]  # (n, P, m, 2)
+        ex, ey = self.E[..., 0], self.E[..., 1]
+        cross = ex * rel[..., 1] - ey * rel[..., 0]  # (n, P, m)
+        inside = np.all((cross > 0) | ~self.valid, axis=2) & self.polygon
+        t = np.clip((rel[..., 0] * ex + rel[..., 1] * ey) / self.L2, 0.0, 1.0)
+        d = np.hypot(rel[..., 0] - t * ex, rel[..., 1] - t * ey)
+        d = np.where(self.valid, d, np.inf).min(axis=2)
+        return inside, d
+
+    def contains(self, pts: np.ndarray) -> np.ndarray:
+        """Points (n, 2) strictly inside the union of the pieces."""
+        if len(pts) == 0:
+            return np.zeros(0, dtype=bool)
+        inside, d = self._dist(pts)
+        return np.any(inside | (d < self.rho), axis=1)
+
+    def hits_segments(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        """Segments p0 -> p1 ((E, 2) each) that meet the closed union (touching counts)."""
+        if len(p0) == 0:
+            return np.zeros(0, dtype=bool)
+        nx, ny = self.E[..., 1], -self.E[..., 0]  # outward normals, counter-clockwise
+        r0 = p0[:, None, None, :] - self.V[None]
+        r1 = p1[:, None, None, :] - self.V[None]
+        s0 = r0[..., 0] * nx + r0[..., 1] * ny
+        s1 = r1[..., 0] * nx + r1[..., 1] * ny
+        separated = np.any((s0 > 0) & (s1 > 0) & self.valid & self.polygon[:, None], axis=2)
+        d = p1 - p0  # (E, 2)
+        side = -d[:, None, None, 1] * (-r0[..., 0]) + d[:, None, None, 0] * (-r0[..., 1])
+        pos = np.all((side > 0) | ~self.valid, axis=2)
+        neg = np.all((side < 0) | ~self.valid, axis=2)
+        separated |= pos | neg
+        hit = ~separated  # (E, P)
+        # Disjoint convex sets: the closest pair has a vertex of one of them.
+        _, d0 = self._dist(p0)
+        _, d1 = self._dist(p1)
+        dd = np.sum(d * d, axis=1)[:, None, None]
+        rel = -r0  # vertices relative to p0
+        t = np.clip(
+            (rel[..., 0] * d[:, None, None, 0] + rel[..., 1] * d[:, None, None, 1])
+            / np.maximum(dd, 1e-300),
+            0,
+            1,
+        )
+        dv = np.hypot(rel[..., 0] - t * d[:, None, None, 0], rel[..., 1] - t * d[:, None, None, 1])
+        dv = np.where(self.valid, dv, np.inf).min(axis=2)
+        dist = np.minimum(np.minimum(d0, d1), dv)
+        hit |= dist <= self.rho
+        return np.any(hit, axis=1)
+
+
+@dataclass(frozen=True)
+class _Item:
+    """One obstacle at one pose: what a bit of a node's set stands for."""
+
+    obstacle: Obstacle
+    pose: tuple[float, float, float]
+
+    @property
+    def geometry(self) -> BaseGeometry:
+        return footprint(self.obstacle.shape, self.pose)
 
 
 class _Robot:
@@ -278,31 +378,52 @@ class _Robot:
             for p in self.parts
         ]
         self.dtheta = dtheta
+        # Reflected robot parts per heading, and per turn piece the reflected hull of
+        # the part at both ends of the piece (with its sagitta growth).
+        self.neg: list[list[np.ndarray]] = []
+        self.neg_turn: list[list[tuple[np.ndarray, float]]] = []
+        for kk in range(k):
+            t0 = float(grid.thetas[kk])
+            self.neg.append([_hull_ccw(-q) for q in self.rotated(t0)])
+            turn: list[tuple[np.ndarray, float]] = []
+            for m in range(self.turn_pieces):
+                a = self.rotated(t0 + dtheta * m / self.turn_pieces)
+                b = self.rotated(t0 + dtheta * (m + 1) / self.turn_pieces)
+                for qa, qb, grow in zip(a, b, self.turn_grow, strict=True):
+                    turn.append((_hull_ccw(-np.vstack([qa, qb])), grow))
+            self.neg_turn.append(turn)
 
     def rotated(self, theta: float) -> list[np.ndarray]:
         c, s = math.cos(theta), math.sin(theta)
         rot = np.array([[c, -s], [s, c]])
         return [p @ rot.T for p in self.parts]
 
-    def cspace(self, obstacle_parts: Sequence[np.ndarray], k: int) -> list[BaseGeometry]:
-        """Convex pieces whose union is the set of (x, y) at heading k that overlap."""
+    def cspace(self, item: _Item, k: int, turn: bool = False) -> list[_Piece]:
+        """Pieces whose union holds every (x, y) where the robot at heading k overlaps
+        the item (``turn``: where turning in place from heading k to k + 1 overlaps)."""
+        shape, pose = item.obstacle.shape, item.pose
+        centre = np.array(pose[:2], dtype=float)
+        if isinstance(shape, Circle):
+            rc = _circumscribed_radius(shape)
+            if self.circle:
+                return [_Piece(centre[None, :], rc + self.radius)]
+            if turn:
+                return [_Piece(q + centre, rc + g) for q, g in self.neg_turn[k]]
+            return [_Piece(q + centre, rc) for q in self.neg[k]]
+        parts = [transform_points(p, pose) for p in convex_parts(shape)]
         if self.circle:
-            return [_buffer_out(_hull(p), self.radius) for p in obstacle_parts]
-        robot = self.rotated(float(self.grid.thetas[k]))
-        return [_hull(p[:, None, :] - q[None, :, :]) for p in obstacle_parts for q in robot]
-
-    def cspace_turn(self, obstacle_parts: Sequence[np.ndarray], k: int) -> list[BaseGeometry]:
-        """Pieces holding every (x, y) whose turn in place from heading k to k + 1 overlaps."""
-        pieces: list[BaseGeometry] = []
-        t0 = float(self.grid.thetas[k])
-        for m in range(self.turn_pieces):
-            a = self.rotated(t0 + self.dtheta * m / self.turn_pieces)
-            b = self.rotated(t0 + self.dtheta * (m + 1) / self.turn_pieces)
-            for qa, qb, grow in zip(a, b, self.turn_grow, strict=True):
-                q = np.vstack([qa, qb])
-                for p in obstacle_parts:
-                    pieces.append(_buffer_out(_hull(p[:, None, :] - q[None, :, :]), grow, 4))
-        return pieces
+            return [_Piece(_hull_ccw(p), self.radius) for p in parts]
+        if turn:
+            return [
+                _Piece(_hull_ccw(p[:, None, :] + q[None, :, :]), g)
+                for q, g in self.neg_turn[k]
+                for p in parts
+            ]
+        return [
+            _Piece(_hull_ccw(p[:, None, :] + q[None, :, :]), 0.0)
+            for q in self.neg[k]
+            for p in parts
+        ]
 
     def offsets(self, k: int, turn: bool = False) -> tuple[float, float, float, float]:
         """Bounding box of the footprint (or the turn's sweep) relative to the origin."""
@@ -323,87 +444,59 @@ class _Robot:
         )
 
 
-def _obstacle_parts(obstacle: Obstacle, pose: Sequence[float] | None = None) -> list[np.ndarray]:
-    pose = obstacle.pose if pose is None else pose
-    return [transform_points(p, pose) for p in convex_parts(obstacle.shape)]
+def _rasterise(
+    grid: _Grid, pieces: Sequence[_Piece], edges: bool
+) -> tuple[tuple[int, int, int, int], np.ndarray, list[tuple[int, int, int]]]:
+    """Grid points strictly inside the union of pieces, and the straight edges that
+    meet it with neither end inside (thin slivers between grid points).
 
-
-def _raster(grid: _Grid, pieces: Sequence[BaseGeometry]) -> tuple[tuple[int, ...], np.ndarray]:
-    """Grid points (x, y) strictly inside the union of pieces: index box and (ni, nj) mask."""
-    bounds = np.array([p.bounds for p in pieces])
-    box = (bounds[:, 0].min(), bounds[:, 1].min(), bounds[:, 2].max(), bounds[:, 3].max())
-    i0, i1, j0, j1 = grid.index_range(box)
-    mask = np.zeros((max(0, i1 - i0), max(0, j1 - j0)), dtype=bool)
-    if mask.size == 0:
-        return (i0, i1, j0, j1), mask
-    gx, gy = np.meshgrid(grid.xs[i0:i1], grid.ys[j0:j1], indexing="ij")
-    for piece in pieces:
-        pb = piece.bounds
-        sel = (gx >= pb[0] - _EPS) & (gx <= pb[2] + _EPS) & (gy >= pb[1] - _EPS)
-        sel &= gy <= pb[3] + _EPS
-        sel &= ~mask
-        if np.any(sel):
-            shapely.prepare(piece)
-            mask[sel] = shapely.contains_xy(piece, gx[sel], gy[sel])
-            # `mask[sel] = ...` overwrote only cells that were False, so OR holds.
-    return (i0, i1, j0, j1), mask
-
-
-def _crossings(
-    grid: _Grid, pieces: Sequence[BaseGeometry], box: tuple[int, ...], inside: np.ndarray
-) -> list[tuple[int, int, int]]:
-    """Straight edges (direction, i, j) that cross the pieces with neither end inside.
-
-    Only such edges can hit the region without a node showing it (thin slivers
-    between grid points); every other edge's set is the union of its end nodes'.
+    Returns the index box [i0, i1) x [j0, j1), the (ni, nj) mask over it and the
+    crossing edges as (direction, i, j) of their first node. Every other edge's
+    set is the union of its end nodes' sets.
     """
-    h = grid.h
-    i0, i1, j0, j1 = box
-    pad = 2
-    a0, a1, b0, b1 = (
-        max(0, i0 - pad),
-        min(len(grid.xs), i1 + pad),
-        max(0, j0 - pad),
-        min(len(grid.ys), j1 + pad),
-    )
-    full = np.zeros((a1 - a0, b1 - b0), dtype=bool)
-    if inside.size:
-        full[i0 - a0 : i1 - a0, j0 - b0 : j1 - b0] = inside
-    gx, gy = np.meshgrid(grid.xs[a0:a1], grid.ys[b0:b1], indexing="ij")
-    near = np.zeros_like(full)
-    for piece in pieces:
-        grown = piece.buffer(0.8 * h, quad_segs=2)  # inscribed 0.74 h >= half a diagonal
-        shapely.prepare(grown)
-        near |= shapely.contains_xy(grown, gx, gy)
-    near &= ~full
-    out: list[tuple[int, int, int]] = []
-    ni, nj = full.shape
-    for d, (di, dj) in enumerate(_DIRECTIONS):
-        ia = np.arange(max(0, -di), ni - max(0, di))
-        ja = np.arange(max(0, -dj), nj - max(0, dj))
-        if len(ia) == 0 or len(ja) == 0:
-            continue
-        A = np.ix_(ia, ja)
-        B = np.ix_(ia + di, ja + dj)
-        cand = (near[A] | near[B]) & ~full[A] & ~full[B]
-        if not np.any(cand):
-            continue
-        ci, cj = np.nonzero(cand)
-        ii, jj = ia[ci], ja[cj]
-        coords = np.stack(
-            [
-                np.stack([gx[ii, jj], gy[ii, jj]], axis=1),
-                np.stack([gx[ii + di, jj + dj], gy[ii + di, jj + dj]], axis=1),
-            ],
-            axis=1,
-        )  # (E, 2, 2)
-        lines = shapely.linestrings(coords)
-        hit = np.zeros(len(lines), dtype=bool)
-        for piece in pieces:
-            hit |= shapely.intersects(lines, piece)
-        for i, j in zip(ii[hit], jj[hit], strict=True):
-            out.append((d, int(i) + a0, int(j) + b0))
-    return out
+    stack = _Pieces(pieces)
+    pad = 1 if edges else 0
+    i0, i1, j0, j1 = grid.index_range(stack.bounds, pad)
+    if i1 <= i0 or j1 <= j0:
+        return (i0, i0, j0, j0), np.zeros((0, 0), dtype=bool), []
+    gx, gy = np.meshgrid(grid.xs[i0:i1], grid.ys[j0:j1], indexing="ij")
+    pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    inside = np.zeros(len(pts), dtype=bool)
+    # Chunks keep the (n, P, m) temporaries small on long fixed walls.
+    chunk = max(1, 200_000 // (stack.V.shape[0] * stack.V.shape[1]))
+    for a in range(0, len(pts), chunk):
+        inside[a : a + chunk] = stack.contains(pts[a : a + chunk])
+    inside = inside.reshape(gx.shape)
+    crossing: list[tuple[int, int, int]] = []
+    if edges:
+        # An edge meeting a piece has an end within half a diagonal of it.
+        grown = _Pieces(pieces, grow=0.75 * grid.h)
+        near = np.zeros(len(pts), dtype=bool)
+        for a in range(0, len(pts), chunk):
+            near[a : a + chunk] = grown.contains(pts[a : a + chunk])
+        near = near.reshape(gx.shape) & ~inside
+        ni, nj = gx.shape
+        for d, (di, dj) in enumerate(_DIRECTIONS):
+            ia = np.arange(max(0, -di), ni - max(0, di))
+            ja = np.arange(max(0, -dj), nj - max(0, dj))
+            if len(ia) == 0 or len(ja) == 0:
+                continue
+            aa = np.ix_(ia, ja)
+            bb = np.ix_(ia + di, ja + dj)
+            cand = (near[aa] | near[bb]) & ~inside[aa] & ~inside[bb]
+            ci, cj = np.nonzero(cand)
+            if len(ci) == 0:
+                continue
+            ii, jj = ia[ci], ja[cj]
+            p0 = np.stack([gx[ii, jj], gy[ii, jj]], axis=1)
+            p1 = np.stack([gx[ii + di, jj + dj], gy[ii + di, jj + dj]], axis=1)
+            hit = np.zeros(len(p0), dtype=bool)
+            for a in range(0, len(p0), chunk):
+                hit[a : a + chunk] = stack.hits_segments(p0[a : a + chunk], p1[a : a + chunk])
+            crossing.extend(
+                (d, int(i) + i0, int(j) + j0) for i, j in zip(ii[hit], jj[hit], strict=True)
+            )
+    return (i0, i1, j0, j1), inside, crossing
 
 
 # --------------------------------------------------------------------------- graph
@@ -438,10 +531,10 @@ def _to_int(row: np.ndarray) -> int:
 def _build_graph(
     world: World,
     grid: _Grid,
-    items: Sequence[list[np.ndarray]],
+    items: Sequence[_Item],
     cancel: Callable[[], bool] | None = None,
 ) -> _Graph:
-    """Rasterise items (each a list of world convex parts) and fixed obstacles; contract."""
+    """Rasterise the items and the fixed obstacles over the grid; contract into regions."""
     t0 = time.perf_counter()
     robot = _Robot(world, grid)
     K, NX, NY = grid.shape
@@ -450,7 +543,7 @@ def _build_graph(
     node_words = np.zeros((K, NX, NY, W), dtype=np.uint64)
     turn_words = np.zeros((K, NX, NY, W), dtype=np.uint64)
     extras: dict[tuple[int, int], int] = {}  # (direction, node a) -> items crossed, not at ends
-    fixed_parts = [_obstacle_parts(o) for o in world.fixed]
+    fixed_items = [_Item(o, o.pose) for o in world.fixed]
 
     # Bounds: the footprint's bounding box inside the world box.
     xmin, ymin, xmax, ymax = world.bounds
@@ -470,28 +563,26 @@ def _build_graph(
         return (k * NX + i) * NY + j
 
     for k in range(K):
-        for parts in fixed_parts:
-            pieces = robot.cspace(parts, k)
-            (i0, i1, j0, j1), inside = _raster(grid, pieces)
+        for item in fixed_items:
+            (i0, i1, j0, j1), inside, crossing = _rasterise(grid, robot.cspace(item, k), True)
             free[k, i0:i1, j0:j1] &= ~inside
-            for d, i, j in _crossings(grid, pieces, (i0, i1, j0, j1), inside):
+            for d, i, j in crossing:
                 blocked_edges.add((d, node_index(k, i, j)))
             if K > 1:
-                (i0, i1, j0, j1), inside = _raster(grid, robot.cspace_turn(parts, k))
+                (i0, i1, j0, j1), inside, _ = _rasterise(grid, robot.cspace(item, k, True), False)
                 turn_free[k, i0:i1, j0:j1] &= ~inside
-        for b, parts in enumerate(items):
+        for b, item in enumerate(items):
             if cancel is not None and cancel():
                 raise CdvizError("cancelled")
             word, bit = divmod(b, 64)
-            pieces = robot.cspace(parts, k)
-            (i0, i1, j0, j1), inside = _raster(grid, pieces)
+            (i0, i1, j0, j1), inside, crossing = _rasterise(grid, robot.cspace(item, k), True)
             if inside.size:
                 node_words[k, i0:i1, j0:j1, word] |= inside.astype(np.uint64) << np.uint64(bit)
-            for d, i, j in _crossings(grid, pieces, (i0, i1, j0, j1), inside):
+            for d, i, j in crossing:
                 key = (d, node_index(k, i, j))
                 extras[key] = extras.get(key, 0) | (1 << b)
             if K > 1:
-                (i0, i1, j0, j1), inside = _raster(grid, robot.cspace_turn(parts, k))
+                (i0, i1, j0, j1), inside, _ = _rasterise(grid, robot.cspace(item, k, True), False)
                 if inside.size:
                     turn_words[k, i0:i1, j0:j1, word] |= inside.astype(np.uint64) << np.uint64(bit)
 
@@ -604,7 +695,7 @@ def _build_graph(
     # The goal joins nearby grid nodes by one straight swept motion, checked with shapely.
     goal = tuple(float(v) for v in world.robot.goal)
     goal_region = n_regions
-    item_geoms = [shapely.union_all([ShapelyPolygon(p) for p in parts]) for parts in items]
+    item_geoms = [item.geometry for item in items]
     tree = shapely.STRtree(item_geoms) if item_geoms else None
     fixed_geoms = [footprint(o.shape, o.pose) for o in world.fixed]
     box = shapely.box(*world.bounds).buffer(1e-9)
@@ -831,8 +922,8 @@ def _default_headings(world: World) -> int:
     return 1 if isinstance(world.robot.shape, Circle) else 16
 
 
-def _movable_items(world: World) -> list[list[np.ndarray]]:
-    return [_obstacle_parts(o) for o in world.movable]
+def _movable_items(world: World) -> list[_Item]:
+    return [_Item(o, o.pose) for o in world.movable]
 
 
 def solve_mcr(
