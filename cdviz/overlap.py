@@ -1,0 +1,1143 @@
+"""Stage 1: a receding-horizon NMPC that drives the robot through movable obstacles.
+
+At each MPC step the robot plans ``L`` steps ahead (the paper's look-ahead) by
+solving one nonlinear program, executes the first control and plans again from
+the new state. The program minimises
+
+    sum_{l=1..L} [ M_x * s(|p_l - p_g|)                          (state term)
+                   + sum_{a, j} M_i * w_j * h(L_aj(x_l))^2       (overlap term)
+                   + M_u * |u_{l-1} / u_max|^2 ]                 (control term)
+    + M_g * (|p_L - p_g|^2 + 0.1 * 2 (1 - cos(theta_L - theta_g)))  (terminal term)
+    + M_g * sqrt(|p_L - p_g|^2 + 1)                               (linear terminal term)
+
+where ``p`` is the robot's position, ``s(d) = sqrt(d^2 + 1) - 1`` is a smooth
+distance (quadratic near the goal, linear far away), ``L_aj`` is the overlap
+depth ``(r_a + r_j) - |c_a - c_j|`` (clipped at 0) of robot circle ``a`` and
+obstacle circle ``j`` and ``w_j`` is the obstacle's ``weight``.
+
+**The state term.** The paper writes ``||x||^2_{M_x}``, which taken literally
+pulls the robot towards the world origin. We read it as the distance to the goal
+along the horizon: it rewards progress at every look-ahead step, not only at
+the end. A quadratic distance would grow with the square of the distance and
+drown the overlap term far from the goal, so the term is the smooth distance
+``s`` above: linear far away (a constant pull per metre, so a sideways detour
+costs little), quadratic within about a metre of the goal.
+
+**The terminal term.** A quadratic terminal cost alone pulls weakly when close
+and the robot stalls in front of obstacles (``SOLVER_NOTES.md``); the linear
+term keeps a pull of ``M_g`` per metre. A stall detector ends a run that makes
+no progress (status ``"stalled"``).
+
+**The overlap term.** ``mcd``: ``h(L) = L``. ``mcr``: ``h(L) = eta L / (L + eps)``
+with ``eta`` = 100 for obstacles the executed trajectory has not touched and 0
+once it has; ``eta`` is updated between MPC steps. ``shortest``: no overlap
+term (the paper's baseline). Overlap is evaluated at each predicted state and
+at ``interpolation`` points between consecutive states (linear in x, y, theta),
+so a model that moves far in one step (``dct``) cannot jump over an obstacle.
+
+**Fixed obstacles and bounds** are hard constraints on the circle covers
+(``|c_a - c_j| >= r_a + r_j``; robot circles inside the bounds), at the same
+sample points. Because covers are conservative, a start whose footprint is free
+may still overlap a fixed obstacle's cover; the constraint is then relaxed to
+"no deeper than now", so it tightens as the robot moves away. After the run the
+executed footprints are checked against the fixed obstacles with shapely; a
+violation gives status ``"solver_failure"`` with a message naming the obstacle.
+
+**Build once, solve many.** The NLP depends only on a :class:`SolverStructure`
+(robot model and dt, robot cover, horizon, obstacle budgets, interpolation,
+solver); everything that changes between MPC steps or edits (start, goal,
+weights, the ``K`` nearest obstacle circles, ``eta``, bounds) is a parameter.
+Solvers are cached in-process, and when ``OverlapOptions.compile`` is set the
+NLP's functions are compiled with gcc into a shared library under the user's
+cache directory (``$XDG_CACHE_HOME/cdviz`` or ``~/.cache/cdviz``), keyed by a hash
+of the structure, the casadi version and this module's source.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import casadi as cs
+import numpy as np
+import shapely
+
+from cdviz.dynamics import RobotModel, robot_model
+from cdviz.geometry import CircleCover, circle_cover, default_cover, footprint, pair_depths
+from cdviz.world import PlannerSettings, World
+
+STATUSES: tuple[str, ...] = ("reached_goal", "stalled", "step_limit", "cancelled", "solver_failure")
+"""Values of :attr:`OverlapResult.status`."""
+
+TOUCH_DEPTH = 1e-6
+"""Summed circle-pair depth above which an obstacle counts as touched [m]."""
+
+_STATE_DELTA = 1.0  # [m] where the smooth distance of the state term turns quadratic
+_LINEAR_DELTA = 1.0  # [m] smoothing of the linear terminal term
+_ROTATION_SHARE = 0.1  # weight of the goal heading relative to the goal position
+_SQRT_EPS = 1e-9  # keeps the distance differentiable when two centres coincide
+_FAR = 1.0e3  # [m] where unused obstacle slots sit (relative to nothing; r = 0)
+
+
+# --------------------------------------------------------------------------- public data
+
+
+class CancelToken:
+    """A thread-safe flag that asks a running stage to stop at its next step."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+
+    def cancel(self) -> None:
+        """Ask the stage to stop."""
+        self._event.set()
+
+    @property
+    def cancelled(self) -> bool:
+        """Whether :meth:`cancel` was called."""
+        return self._event.is_set()
+
+
+@dataclass(frozen=True)
+class OverlapOptions:
+    """Solver knobs of the overlap stage (the planner weights live in PlannerSettings)."""
+
+    obstacle_budget: int = 12
+    """K: movable obstacle circles in the NLP; the K nearest to the predicted trajectory."""
+    fixed_budget: int = 8
+    """Fixed obstacle circles in the NLP (hard constraints), the nearest ones."""
+    max_steps: int | None = None
+    """MPC step limit; None: ``3 * distance / max_step_distance + 50``."""
+    goal_tolerance: float = 0.05
+    """The goal is reached when the position is this close [m]."""
+    robot_circles: int | None = None
+    """Circles covering the robot; None: ``geometry.default_cover``."""
+    interpolation: int | None = None
+    """Overlap sample points between consecutive states; None: enough that samples are
+    at most one robot-circle diameter apart at full speed (0 for the default omni)."""
+    solver: str = "fatrop"
+    """``fatrop`` (structure-exploiting interior point) or ``ipopt``."""
+    compile: bool = True
+    """Compile the NLP's functions with gcc and cache the library on disk."""
+    cache_dir: str | None = None
+    """Where compiled solvers live; None: ``$XDG_CACHE_HOME/cdviz`` or ``~/.cache/cdviz``."""
+    stall_steps: int = 30
+    """A run stalls when the best distance to the goal has not improved by
+    ``stall_distance`` in this many steps."""
+    stall_distance: float = 0.05
+    """Progress needed to not stall [m]."""
+    max_failures: int = 5
+    """Consecutive failed solves after which the run ends with ``solver_failure``."""
+    mcr_eta: float = 100.0
+    """eta of untouched obstacles in the MCR overlap cost (0 once touched)."""
+    mcr_eps: float = 0.05
+    """eps of the MCR overlap cost ``eta L / (L + eps)`` [m]."""
+    max_iter: int = 100
+    """Solver iterations per MPC step."""
+    terminal_delta: float = 1.0
+    """Distance from the goal where the terminal term turns from quadratic to linear [m]."""
+    mcr_scale: float = 1.0
+    """Multiplies the MCR overlap weight ``M_i * weight * eta^2``."""
+    tol: float = 1e-5
+    """Solver tolerance."""
+
+
+@dataclass(frozen=True)
+class OverlapResult:
+    """What the overlap stage found: the executed trajectory and how it overlaps."""
+
+    status: str
+    """One of :data:`STATUSES`."""
+    message: str
+    """One human line, e.g. why it stalled."""
+    states: np.ndarray
+    """(T + 1, 3) poses x_0 .. x_T; x_0 is the world's start."""
+    controls: np.ndarray
+    """(T, nu) controls u_0 .. u_{T-1}."""
+    obstacle_ids: tuple[str, ...]
+    """Movable obstacles, the column order of ``overlaps``."""
+    overlaps: np.ndarray
+    """(T + 1, n_movable) summed circle-pair depth L per state [m]."""
+    touched: tuple[str, ...]
+    """Movable obstacles whose depth exceeded TOUCH_DEPTH at a state or midpoint."""
+    build_s: float
+    """Time building or loading the solver [s]."""
+    solve_s: float
+    """Time in the MPC loop [s]."""
+    step_ms: tuple[float, ...]
+    """Wall time of each MPC step [ms]."""
+    iterations: int
+    """Total solver iterations."""
+    failures: int
+    """MPC steps whose solve did not converge."""
+    objective: str = "mcd"
+    """The objective that was minimised."""
+    fixed_violations: tuple[str, ...] = ()
+    """Fixed obstacles (or ``"bounds"``) that the executed footprints overlap."""
+
+    @property
+    def reached_goal(self) -> bool:
+        return self.status == "reached_goal"
+
+    @property
+    def summed_overlap(self) -> float:
+        """Sum over states and movable obstacles of the depth L [m]."""
+        return float(np.sum(self.overlaps))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The result as JSON-ready data."""
+        return {
+            "status": self.status,
+            "message": self.message,
+            "objective": self.objective,
+            "states": self.states.tolist(),
+            "controls": self.controls.tolist(),
+            "obstacle_ids": list(self.obstacle_ids),
+            "overlaps": self.overlaps.tolist(),
+            "touched": list(self.touched),
+            "fixed_violations": list(self.fixed_violations),
+            "build_s": self.build_s,
+            "solve_s": self.solve_s,
+            "step_ms": list(self.step_ms),
+            "iterations": self.iterations,
+            "failures": self.failures,
+        }
+
+
+# --------------------------------------------------------------------------- structure
+
+
+@dataclass(frozen=True)
+class SolverStructure:
+    """Everything the NLP's code depends on; the key of the solver caches."""
+
+    model: str
+    dt: float
+    robot_centers: tuple[tuple[float, float], ...]
+    robot_radii: tuple[float, ...]
+    horizon: int
+    obstacle_budget: int
+    fixed_budget: int
+    interpolation: int
+    overlap: str
+    """Overlap cost: ``depth`` (mcd, L^2), ``saturating`` (mcr) or ``none`` (shortest)."""
+    solver: str
+    max_iter: int
+    tol: float
+
+    @property
+    def nu(self) -> int:
+        return 2 if self.model == "unicycle" else 3
+
+    def key(self) -> str:
+        """A hash of the structure, the casadi version and this module's source."""
+        text = json.dumps(
+            {
+                "structure": dataclasses.asdict(self),
+                "casadi": cs.__version__,
+                "source": _source_hash(),
+            },
+            sort_keys=True,
+        )
+        return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def _source_hash() -> str:
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+
+
+def structure_for(
+    world: World, settings: PlannerSettings | None = None, options: OverlapOptions | None = None
+) -> SolverStructure:
+    """The solver structure the overlap stage uses for this world and these settings."""
+    settings = settings or world.planner
+    options = options or OverlapOptions()
+    model = _model(world, settings)
+    cover = robot_cover(world, options)
+    if options.interpolation is None:
+        spacing = 2.0 * min(cover.radii)
+        interpolation = max(0, min(4, math.ceil(model.max_step_distance / spacing) - 1))
+    else:
+        interpolation = options.interpolation
+    return SolverStructure(
+        model=model.name,
+        dt=float(settings.dt),
+        robot_centers=tuple((round(x, 12), round(y, 12)) for x, y in cover.centers),
+        robot_radii=tuple(round(r, 12) for r in cover.radii),
+        horizon=int(settings.horizon),
+        # The shortest-path baseline needs no movable slots; a world without fixed
+        # obstacles no fixed slots (fewer terms make every iteration cheaper).
+        obstacle_budget=int(options.obstacle_budget)
+        if settings.objective != "shortest" and world.movable
+        else 0,
+        fixed_budget=int(options.fixed_budget) if world.fixed else 0,
+        interpolation=int(interpolation),
+        overlap=_OVERLAP_KIND[settings.objective],
+        solver=options.solver,
+        max_iter=int(options.max_iter),
+        tol=float(options.tol),
+    )
+
+
+def robot_cover(world: World, options: OverlapOptions | None = None) -> CircleCover:
+    """The circles that stand for the robot in the NLP."""
+    options = options or OverlapOptions()
+    if options.robot_circles is None:
+        return default_cover(world.robot.shape)
+    return circle_cover(world.robot.shape, options.robot_circles)
+
+
+def _model(world: World, settings: PlannerSettings) -> RobotModel:
+    return robot_model(world.robot.model, settings.dt, world.robot.limits)
+
+
+# --------------------------------------------------------------------------- the NLP
+
+# Parameter layout: start (3), goal (3), weights, movable slots, fixed slots, bounds.
+_W_NAMES = ("M_x", "M_g", "delta_t", "M_u", "mcr_eps", "u_scale0", "u_scale1", "u_scale2")
+_MOVABLE_FIELDS = 4  # cx, cy, r, weight
+_OVERLAP_KIND = {"mcd": "depth", "mcr": "saturating", "shortest": "none"}
+_FIXED_FIELDS = 3  # cx, cy, r
+
+
+@dataclass
+class _Layout:
+    n_p: int
+    i_start: int
+    i_goal: int
+    i_w: int
+    i_mov: int
+    i_fix: int
+    i_bounds: int
+
+
+def _layout(s: SolverStructure) -> _Layout:
+    i_start = 0
+    i_goal = 3
+    i_w = 6
+    i_mov = i_w + len(_W_NAMES)
+    i_fix = i_mov + _MOVABLE_FIELDS * s.obstacle_budget
+    i_bounds = i_fix + _FIXED_FIELDS * s.fixed_budget
+    return _Layout(i_bounds + 4, i_start, i_goal, i_w, i_mov, i_fix, i_bounds)
+
+
+class OverlapSolver:
+    """A built (or loaded) NLP for one :class:`SolverStructure`, reused across runs."""
+
+    def __init__(self, structure: SolverStructure, options: OverlapOptions, verbose: bool = False):
+        self.structure = structure
+        self.layout = _layout(structure)
+        self.lock = threading.Lock()
+        self.compiled = False
+        self.library: Path | None = None
+        t0 = time.perf_counter()
+        self._build_problem()
+        self.solver = self._make_solver(options, verbose)
+        self.build_s = time.perf_counter() - t0
+
+    # The stage function maps (x_k, u_k, p) to the stage cost, x_{k+1} and the
+    # path constraints at the sample points in (x_k, x_{k+1}].
+    def _stage_functions(self) -> tuple[cs.Function, cs.Function]:
+        s = self.structure
+        lay = self.layout
+        model = robot_model(s.model, s.dt)
+        x = cs.SX.sym("x", 3)
+        u = cs.SX.sym("u", s.nu)
+        p = cs.SX.sym("p", lay.n_p)
+        x_next = model.step(x, u)
+        goal = p[lay.i_goal : lay.i_goal + 3]
+        w = p[lay.i_w : lay.i_w + len(_W_NAMES)]
+        m_x, m_u, eps = w[0], w[3], w[4]
+        u_scale = w[5 : 5 + s.nu]
+        mov = cs.reshape(
+            p[lay.i_mov : lay.i_mov + _MOVABLE_FIELDS * s.obstacle_budget],
+            _MOVABLE_FIELDS,
+            s.obstacle_budget,
+        )
+        fix = cs.reshape(
+            p[lay.i_fix : lay.i_fix + _FIXED_FIELDS * s.fixed_budget],
+            _FIXED_FIELDS,
+            s.fixed_budget,
+        )
+        bounds = p[lay.i_bounds : lay.i_bounds + 4]
+        centres = np.asarray(s.robot_centers, dtype=float)
+        radii = np.asarray(s.robot_radii, dtype=float)
+
+        n_samples = s.interpolation + 1
+        fractions = [(j + 1) / n_samples for j in range(n_samples)]
+        overlap = 0
+        constraints = []
+        for fraction in fractions:
+            pose = x + fraction * (x_next - x) if fraction < 1 else x_next
+            c, sn = cs.cos(pose[2]), cs.sin(pose[2])
+            for (bx, by), ra in zip(centres, radii, strict=True):
+                cx = pose[0] + c * bx - sn * by
+                cy = pose[1] + sn * bx + c * by
+                if s.obstacle_budget:
+                    d = cs.sqrt((cx - mov[0, :]) ** 2 + (cy - mov[1, :]) ** 2 + _SQRT_EPS)
+                    depth = cs.fmax(0, ra + mov[2, :] - d)
+                    h = depth if s.overlap == "depth" else depth / (depth + eps)
+                    overlap += cs.sum2(mov[3, :] * h**2)
+                if s.fixed_budget:
+                    d = cs.sqrt((cx - fix[0, :]) ** 2 + (cy - fix[1, :]) ** 2 + _SQRT_EPS)
+                    constraints.append((d - ra - fix[2, :]).T)
+                constraints.append(
+                    cs.vertcat(cx - ra - bounds[0], cy - ra - bounds[1]),
+                )
+                constraints.append(
+                    cs.vertcat(bounds[2] - cx - ra, bounds[3] - cy - ra),
+                )
+        distance = cs.sqrt(cs.sumsqr(x_next[:2] - goal[:2]) + _STATE_DELTA**2) - _STATE_DELTA
+        cost = m_x * distance + overlap / n_samples + m_u * cs.sumsqr(u * u_scale)
+        stage = cs.Function(
+            "cdviz_overlap_stage",
+            [x, u, p],
+            [cost, x_next, cs.vertcat(*constraints)],
+            ["x", "u", "p"],
+            ["cost", "x_next", "h"],
+        )
+        xt = cs.SX.sym("x", 3)
+        goal_t = p[lay.i_goal : lay.i_goal + 3]
+        d2 = cs.sumsqr(xt[:2] - goal_t[:2])
+        delta_t = w[2]
+        # Pseudo-Huber: M_g d^2 within delta_t of the goal, 2 M_g delta_t d beyond.
+        huber = 2 * delta_t * (cs.sqrt(d2 + delta_t**2) - delta_t)
+        terminal_cost = w[1] * (huber + _ROTATION_SHARE * 2 * (1 - cs.cos(xt[2] - goal_t[2])))
+        terminal = cs.Function(
+            "cdviz_overlap_terminal", [xt, p], [terminal_cost], ["x", "p"], ["cost"]
+        )
+        return stage, terminal
+
+    def _build_problem(self) -> None:
+        s = self.structure
+        L = s.horizon
+        nu = s.nu
+        stage, terminal = self._stage_functions()
+        self.n_h = stage.size1_out(2)
+        p = cs.MX.sym("p", self.layout.n_p)
+        xs = [cs.MX.sym(f"x{k}", 3) for k in range(L + 1)]
+        us = [cs.MX.sym(f"u{k}", nu) for k in range(L)]
+        mapped = stage.map(L)
+        cost, x_next, h = mapped(cs.horzcat(*xs[:-1]), cs.horzcat(*us), p)
+        variables: list[cs.MX] = []
+        constraints: list[cs.MX] = [xs[0] - p[0:3]]
+        lbg: list[float] = [0.0] * 3
+        ubg: list[float] = [0.0] * 3
+        equality: list[bool] = [True] * 3
+        for k in range(L):
+            variables += [xs[k], us[k]]
+            constraints += [xs[k + 1] - x_next[:, k], h[:, k]]
+            lbg += [0.0] * 3 + [0.0] * self.n_h
+            ubg += [0.0] * 3 + [math.inf] * self.n_h
+            equality += [True] * 3 + [False] * self.n_h
+        variables.append(xs[L])
+        objective = cs.sum2(cost) + terminal(xs[L], p)
+        self.nlp = {
+            "x": cs.vertcat(*variables),
+            "f": objective,
+            "g": cs.vertcat(*constraints),
+            "p": p,
+        }
+        self.lbg = np.asarray(lbg)
+        self.ubg = np.asarray(ubg)
+        self.equality = equality
+        self.n_w = (3 + nu) * L + 3
+        self.n_g = len(lbg)
+
+    def _solver_options(self, verbose: bool) -> dict[str, Any]:
+        s = self.structure
+        if s.solver == "fatrop":
+            return {
+                "structure_detection": "auto",
+                "equality": self.equality,
+                "print_time": False,
+                "fatrop": {
+                    "print_level": 5 if verbose else 0,
+                    "max_iter": s.max_iter,
+                    "tol": s.tol,
+                    "mu_init": 1e-2,
+                },
+            }
+        if s.solver == "ipopt":
+            return {
+                "print_time": False,
+                "ipopt": {
+                    "print_level": 5 if verbose else 0,
+                    "sb": "yes",
+                    "max_iter": s.max_iter,
+                    "tol": s.tol,
+                    "mu_init": 1e-2,
+                    "warm_start_init_point": "yes",
+                    "linear_solver": "mumps",
+                },
+            }
+        raise ValueError(f"unknown overlap solver {s.solver!r}; allowed: fatrop, ipopt")
+
+    def _library_functions(self) -> list[cs.Function]:
+        """The NLP's functions, with derivatives built stage by stage.
+
+        nlpsol would differentiate the whole MX graph, which for a mapped stage
+        also differentiates with respect to every parameter and generates a large
+        forward-over-adjoint function (tens of seconds of gcc). Each stage only
+        couples (x_k, u_k) nonlinearly, so the Lagrangian's Hessian is block
+        diagonal: one small SX Hessian per stage, mapped over the horizon. The
+        functions carry the names and signatures nlpsol looks up in a library
+        (``nlp``, ``nlp_f``, ``nlp_g``, ``nlp_grad_f``, ``nlp_jac_g``,
+        ``nlp_hess_l``, ``nlp_grad``), so a library built from them is loaded as
+        an ordinary compiled NLP.
+        """
+        s = self.structure
+        L = s.horizon
+        nu = s.nu
+        nz = 3 + nu
+        n_h = self.n_h
+        stage, terminal = self._stage_functions()
+        n_p = self.layout.n_p
+
+        # Stage derivatives in SX, with respect to z = (x, u) only.
+        z = cs.SX.sym("z", nz)
+        p = cs.SX.sym("p", n_p)
+        cost, x_next, h = stage(z[:3], z[3:], p)
+        lam_f = cs.SX.sym("lam_f")
+        lam_gap = cs.SX.sym("lam_gap", 3)
+        lam_h = cs.SX.sym("lam_h", n_h)
+        # Lagrangian of stage k: lam_f cost_k + lam_gap . (x_{k+1} - f(z_k)) + lam_h . h_k;
+        # the x_{k+1} part is linear and handled by the constant Jacobian below.
+        lagrangian = lam_f * cost - cs.dot(lam_gap, x_next) + cs.dot(lam_h, h)
+        grad_l = cs.gradient(lagrangian, z)
+        hess_l = cs.hessian(lagrangian, z)[0]
+        f_val = cs.Function("cdviz_stage_val", [z, p], [cost, x_next, h])
+        f_jac = cs.Function(
+            "cdviz_stage_jac",
+            [z, p],
+            [cs.gradient(cost, z), cs.vertcat(-cs.jacobian(x_next, z), cs.jacobian(h, z))],
+        )
+        f_grad_l = cs.Function("cdviz_stage_gradl", [z, p, lam_f, lam_gap, lam_h], [grad_l])
+        f_hess_l = cs.Function("cdviz_stage_hessl", [z, p, lam_f, lam_gap, lam_h], [grad_l, hess_l])
+        xt = cs.SX.sym("x", 3)
+        t_cost = terminal(xt, p)
+        t_grad = cs.gradient(t_cost, xt)
+        t_val = cs.Function("cdviz_terminal_val", [xt, p], [t_cost])
+        t_jac = cs.Function("cdviz_terminal_grad", [xt, p], [t_grad])
+        t_hess = cs.Function(
+            "cdviz_terminal_hess",
+            [xt, p, lam_f],
+            [lam_f * t_grad, cs.hessian(lam_f * t_cost, xt)[0]],
+        )
+
+        def mapped(function: cs.Function) -> cs.Function:
+            # p and the scalar lam_f are shared by every stage (not repeated).
+            shared = [i for i in range(function.n_in()) if function.name_in(i) in ("i1", "i2")]
+            return function.map(f"map_{function.name()}", "serial", L, shared, [])
+
+        # MX assembly.
+        w = cs.MX.sym("x", self.n_w)
+        pm = cs.MX.sym("p", n_p)
+        lf = cs.MX.sym("lam_f")
+        lg = cs.MX.sym("lam_g", self.n_g)
+        zs = cs.reshape(w[: L * nz], nz, L)  # (nz, L): column k is (x_k, u_k)
+        x_last = w[L * nz :]
+        x_vars_next = cs.horzcat(zs[:3, 1:], x_last)  # (3, L): x_1 .. x_L
+        lam_stage = cs.reshape(lg[3:], 3 + n_h, L)
+
+        costs, xn, hs = f_val.map("map_val", "serial", L, [1], [])(zs, pm)
+        f_expr = cs.sum2(costs) + t_val(x_last, pm)
+        g_expr = cs.vertcat(w[:3] - pm[:3], cs.reshape(cs.vertcat(x_vars_next - xn, hs), -1, 1))
+
+        # The constant part of the constraint Jacobian: +I on x_0 (first block) and on
+        # x_{k+1} in stage k's dynamics rows.
+        rows, cols = list(range(3)), list(range(3))
+        for k in range(L):
+            for i in range(3):
+                rows.append(3 + k * (3 + n_h) + i)
+                cols.append((k + 1) * nz + i)
+        j_const = cs.DM(cs.Sparsity.triplet(self.n_g, self.n_w, rows, cols), 1.0)
+
+        grad_c, jac_blocks = f_jac.map("map_jac", "serial", L, [1], [])(zs, pm)
+        blocks = cs.horzsplit(jac_blocks, nz)
+        jac_var = cs.vertcat(
+            cs.MX(3, self.n_w),
+            cs.horzcat(cs.diagcat(*blocks), cs.MX(L * (3 + n_h), 3)),
+        )
+        jac_g = jac_var + j_const
+        grad_f = cs.vertcat(cs.reshape(grad_c, -1, 1), t_jac(x_last, pm))
+
+        gl_stage = f_grad_l.map("map_gradl", "serial", L, [1, 2], [])(
+            zs, pm, lf, lam_stage[:3, :], lam_stage[3:, :]
+        )
+        const_term = cs.mtimes(j_const.T, lg)
+        gl_terminal = lf * t_jac(x_last, pm)
+        grad_gamma = cs.vertcat(cs.reshape(gl_stage, -1, 1), gl_terminal) + const_term
+
+        gl_h, hess_blocks = f_hess_l.map("map_hessl", "serial", L, [1, 2], [])(
+            zs, pm, lf, lam_stage[:3, :], lam_stage[3:, :]
+        )
+        t_g, t_h = t_hess(x_last, pm, lf)
+        hess = cs.diagcat(*cs.horzsplit(hess_blocks, nz), t_h)
+        grad_gamma_h = cs.vertcat(cs.reshape(gl_h, -1, 1), t_g) + const_term
+        # Only used for the parameter multipliers; ordinary reverse mode is fine.
+        grad_gamma_p = cs.gradient(lf * f_expr + cs.dot(lg, g_expr), pm)
+        del mapped
+
+        return [
+            cs.Function("nlp", [w, pm], [f_expr, g_expr], ["x", "p"], ["f", "g"]),
+            cs.Function("nlp_f", [w, pm], [f_expr], ["x", "p"], ["f"]),
+            cs.Function("nlp_g", [w, pm], [g_expr], ["x", "p"], ["g"]),
+            cs.Function("nlp_grad_f", [w, pm], [grad_f], ["x", "p"], ["grad_f_x"]),
+            cs.Function("nlp_jac_g", [w, pm], [g_expr, jac_g], ["x", "p"], ["g", "jac_g_x"]),
+            cs.Function(
+                "nlp_hess_l",
+                [w, pm, lf, lg],
+                [grad_gamma_h, hess],
+                ["x", "p", "lam_f", "lam_g"],
+                ["grad_gamma_x", "hess_gamma_x_x"],
+            ),
+            cs.Function(
+                "nlp_grad",
+                [w, pm, lf, lg],
+                [f_expr, g_expr, grad_gamma, grad_gamma_p],
+                ["x", "p", "lam_f", "lam_g"],
+                ["f", "g", "grad_gamma_x", "grad_gamma_p"],
+            ),
+        ]
+
+    def _make_solver(self, options: OverlapOptions, verbose: bool) -> cs.Function:
+        s = self.structure
+        opts = self._solver_options(verbose)
+        if not options.compile or shutil.which("gcc") is None:
+            return cs.nlpsol("cdviz_overlap", s.solver, self.nlp, {**opts, "expand": True})
+        directory = cache_dir(options) / "overlap"
+        key = s.key()
+        library = directory / f"{key}.so"
+        meta = directory / f"{key}.json"
+        expected = {"key": key, "structure": dataclasses.asdict(s), "casadi": cs.__version__}
+        if library.is_file() and meta.is_file():
+            try:
+                if json.loads(meta.read_text()) == json.loads(json.dumps(expected)):
+                    solver = cs.nlpsol("cdviz_overlap", s.solver, str(library), opts)
+                    self.compiled = True
+                    self.library = library
+                    return solver
+            except (OSError, ValueError, RuntimeError):
+                pass  # a broken cache entry is rebuilt below
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=directory) as tmp:
+            name = f"cdviz_overlap_{key}"
+            generator = cs.CodeGenerator(f"{name}.c", {"with_header": False})
+            for function in self._library_functions():
+                generator.add(function)
+            generator.generate(tmp + os.sep)
+            built = Path(tmp) / f"{key}.so"
+            subprocess.run(
+                ["gcc", "-O1", "-fPIC", "-shared", str(Path(tmp) / f"{name}.c"), "-o", str(built)]
+                + ["-lm"],
+                check=True,
+                capture_output=True,
+            )
+            os.replace(built, library)
+            meta_tmp = Path(tmp) / "meta.json"
+            meta_tmp.write_text(json.dumps(expected, sort_keys=True))
+            os.replace(meta_tmp, meta)
+        self.compiled = True
+        self.library = library
+        return cs.nlpsol("cdviz_overlap", s.solver, str(library), opts)
+
+
+def cache_dir(options: OverlapOptions | None = None) -> Path:
+    """Where compiled solvers are cached: ``options.cache_dir``, else the user's cache."""
+    if options is not None and options.cache_dir is not None:
+        return Path(options.cache_dir)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "cdviz"
+
+
+_SOLVERS: dict[tuple[SolverStructure, bool, str], OverlapSolver] = {}
+_SOLVERS_LOCK = threading.Lock()
+
+
+def get_solver(
+    structure: SolverStructure, options: OverlapOptions | None = None, verbose: bool = False
+) -> tuple[OverlapSolver, bool]:
+    """The solver for a structure from the in-process cache, building it if needed.
+
+    Returns:
+        The solver and whether it was built (or loaded from disk) by this call.
+    """
+    options = options or OverlapOptions()
+    where = str(cache_dir(options)) if options.compile else ""
+    key = (structure, bool(options.compile), where)
+    with _SOLVERS_LOCK:
+        solver = _SOLVERS.get(key)
+        if solver is not None:
+            return solver, False
+        solver = OverlapSolver(structure, options, verbose)
+        _SOLVERS[key] = solver
+        return solver, True
+
+
+def clear_solver_cache() -> None:
+    """Forget the in-process solvers (the on-disk cache stays)."""
+    with _SOLVERS_LOCK:
+        _SOLVERS.clear()
+
+
+def prepare_overlap_solver(
+    world: World,
+    settings: PlannerSettings | None = None,
+    options: OverlapOptions | None = None,
+) -> OverlapSolver:
+    """Build or load the solver this world needs, so a later run starts warm."""
+    solver, _ = get_solver(structure_for(world, settings, options), options)
+    return solver
+
+
+# --------------------------------------------------------------------------- obstacle data
+
+
+@dataclass
+class _Circles:
+    """Obstacle circles in the world frame, with the obstacle each belongs to."""
+
+    centers: np.ndarray  # (M, 2)
+    radii: np.ndarray  # (M,)
+    owner: np.ndarray  # (M,) index into the obstacle list
+
+    @staticmethod
+    def of(obstacles) -> _Circles:
+        centers, radii, owner = [], [], []
+        for k, obstacle in enumerate(obstacles):
+            cover = default_cover(obstacle.shape)
+            c, r = cover.at(obstacle.pose)
+            centers.append(c)
+            radii.append(r)
+            owner.append(np.full(len(r), k))
+        if not centers:
+            return _Circles(np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=int))
+        return _Circles(np.vstack(centers), np.concatenate(radii), np.concatenate(owner))
+
+
+def _robot_circles(cover: CircleCover, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Robot circle centres (N, A, 2) and radii (A,) at poses (N, 3)."""
+    c = np.cos(poses[:, 2])[:, None]
+    s = np.sin(poses[:, 2])[:, None]
+    b = cover.centers_array  # (A, 2)
+    x = poses[:, 0:1] + c * b[:, 0] - s * b[:, 1]
+    y = poses[:, 1:2] + s * b[:, 0] + c * b[:, 1]
+    return np.stack([x, y], axis=2), cover.radii_array
+
+
+def _depth_per_obstacle(
+    cover: CircleCover, poses: np.ndarray, circles: _Circles, n_obstacles: int
+) -> np.ndarray:
+    """Summed circle-pair depth (N, n_obstacles) at poses (N, 3)."""
+    out = np.zeros((len(poses), n_obstacles))
+    if len(circles.radii) == 0 or len(poses) == 0:
+        return out
+    centres, radii = _robot_circles(cover, poses)
+    for a in range(len(radii)):
+        depth = pair_depths(
+            centres[:, a, :], np.full(len(poses), radii[a]), circles.centers, circles.radii
+        )
+        # pair_depths adds radii per pair: (N, M)
+        np.add.at(out, (slice(None), circles.owner), depth)
+    return out
+
+
+def _clearance(cover: CircleCover, poses: np.ndarray, circles: _Circles) -> np.ndarray:
+    """Smallest gap between any robot circle and each obstacle circle over poses: (M,)."""
+    centres, radii = _robot_circles(cover, poses)  # (N, A, 2)
+    pts = centres.reshape(-1, 2)
+    rr = np.tile(radii, len(poses))
+    d = np.linalg.norm(pts[:, None, :] - circles.centers[None, :, :], axis=2)
+    return np.min(d - rr[:, None] - circles.radii[None, :], axis=0)
+
+
+# --------------------------------------------------------------------------- the MPC loop
+
+
+def _interpolate(states: np.ndarray, count: int) -> np.ndarray:
+    """States with ``count`` linear points between consecutive ones: (T * (count+1) + 1, 3)."""
+    if count <= 0 or len(states) < 2:
+        return states
+    fractions = np.arange(count + 1) / (count + 1)
+    delta = states[1:] - states[:-1]
+    inner = states[:-1, None, :] + fractions[None, :, None] * delta[:, None, :]
+    return np.vstack([inner.reshape(-1, 3), states[-1:]])
+
+
+def run_overlap_stage(
+    world: World,
+    settings: PlannerSettings | None = None,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    cancel: CancelToken | None = None,
+    verbose: bool = False,
+    max_steps: int | None = None,
+    options: OverlapOptions | None = None,
+) -> OverlapResult:
+    """Run the receding-horizon NMPC from the world's start towards its goal.
+
+    Args:
+        world: the problem.
+        settings: objective, horizon and weights; default ``world.planner``.
+        progress: called after every MPC step with (step, max_steps).
+        cancel: checked before every MPC step; a cancelled run returns
+            status ``"cancelled"`` with the trajectory so far.
+        verbose: print the solver log and a line per step.
+        max_steps: MPC step limit (overrides ``options.max_steps``).
+        options: solver knobs.
+
+    Returns:
+        The executed trajectory, its overlaps, status and timings.
+    """
+    settings = settings or world.planner
+    options = options or OverlapOptions()
+    if settings.objective not in ("mcd", "mcr", "shortest"):
+        raise ValueError(f"unknown objective {settings.objective!r}; allowed: mcd, mcr, shortest")
+    structure = structure_for(world, settings, options)
+    t_build = time.perf_counter()
+    solver, _built = get_solver(structure, options, verbose)
+    build_s = time.perf_counter() - t_build
+    with solver.lock:
+        return _run(world, settings, options, solver, build_s, progress, cancel, verbose, max_steps)
+
+
+def _run(
+    world: World,
+    settings: PlannerSettings,
+    options: OverlapOptions,
+    solver: OverlapSolver,
+    build_s: float,
+    progress: Callable[[int, int], None] | None,
+    cancel: CancelToken | None,
+    verbose: bool,
+    max_steps: int | None,
+) -> OverlapResult:
+    s = solver.structure
+    lay = solver.layout
+    L = s.horizon
+    nu = s.nu
+    model = _model(world, settings)
+    cover = robot_cover(world, options)
+    start = np.asarray(world.robot.start, dtype=float)
+    goal = np.asarray(world.robot.goal, dtype=float)
+    movable = world.movable
+    fixed = world.fixed
+    mov_circles = _Circles.of(movable)
+    fix_circles = _Circles.of(fixed)
+    weights = np.array([o.weight for o in movable])
+    objective = settings.objective
+
+    distance0 = float(np.linalg.norm(goal[:2] - start[:2]))
+    if max_steps is None:
+        max_steps = options.max_steps
+    if max_steps is None:
+        max_steps = int(3 * distance0 / max(model.max_step_distance, 1e-6)) + 50
+
+    # Parameters that stay fixed during the run.
+    p = np.zeros(lay.n_p)
+    p[lay.i_goal : lay.i_goal + 3] = goal
+    u_max = np.asarray(model.u_max)
+    u_scale = np.zeros(3)
+    u_scale[:nu] = 1.0 / u_max
+    p[lay.i_w : lay.i_w + len(_W_NAMES)] = [
+        settings.M_x,
+        settings.M_g,
+        options.terminal_delta,
+        settings.M_u,
+        options.mcr_eps,
+        *u_scale,
+    ]
+    lbx = np.full(solver.n_w, -np.inf)
+    ubx = np.full(solver.n_w, np.inf)
+    for k in range(L):
+        i = k * (3 + nu) + 3
+        lbx[i : i + nu] = -u_max
+        ubx[i : i + nu] = u_max
+
+    touched = np.zeros(len(movable), dtype=bool)
+
+    def movable_weights() -> np.ndarray:
+        """Per-obstacle weight of h(L)^2: M_i * weight (times eta^2 for mcr)."""
+        if objective == "mcd":
+            return settings.M_i * weights
+        if objective == "mcr":
+            eta = np.where(touched, 0.0, options.mcr_eta)
+            return settings.M_i * weights * eta**2 * options.mcr_scale
+        return np.zeros(len(movable))
+
+    # Initial guess: a straight line towards the goal at moderate speed.
+    guess_x = np.tile(start, (L + 1, 1))
+    guess_u = np.zeros((L, nu))
+    w0 = _pack(guess_x, guess_u)
+    lam_g0 = np.zeros(solver.n_g)
+    lam_x0 = np.zeros(solver.n_w)
+
+    states = [start.copy()]
+    controls: list[np.ndarray] = []
+    step_ms: list[float] = []
+    iterations = 0
+    failures = 0
+    consecutive_failures = 0
+    best_distance = distance0
+    best_step = 0
+    status = "step_limit"
+    message = f"stopped after {max_steps} MPC steps without reaching the goal"
+    plan_x = guess_x
+    plan_u = guess_u
+    t_loop = time.perf_counter()
+    x = start.copy()
+
+    for step in range(max_steps):
+        if cancel is not None and cancel.cancelled:
+            status, message = "cancelled", f"cancelled after {step} MPC steps"
+            break
+        t_step = time.perf_counter()
+        p[lay.i_start : lay.i_start + 3] = x
+        # Culling: the K nearest obstacle circles to the predicted trajectory.
+        predicted = _interpolate(np.vstack([x[None, :], plan_x[1:]]), s.interpolation)
+        w_obstacle = movable_weights()
+        slots = np.zeros((s.obstacle_budget, _MOVABLE_FIELDS))
+        slots[:, 0:2] = _FAR
+        if s.obstacle_budget and len(mov_circles.radii):
+            active = w_obstacle[mov_circles.owner] > 0
+            idx = np.flatnonzero(active)
+            if len(idx):
+                gap = _clearance(cover, predicted, _subset(mov_circles, idx))
+                chosen = idx[np.argsort(gap, kind="stable")[: s.obstacle_budget]]
+                n = len(chosen)
+                owner = mov_circles.owner[chosen]
+                slots[:n, 0:2] = mov_circles.centers[chosen]
+                slots[:n, 2] = mov_circles.radii[chosen]
+                slots[:n, 3] = w_obstacle[owner]
+        p[lay.i_mov : lay.i_mov + slots.size] = slots.ravel()
+        fslots = np.zeros((s.fixed_budget, _FIXED_FIELDS))
+        fslots[:, 0:2] = _FAR
+        if s.fixed_budget and len(fix_circles.radii):
+            gap = _clearance(cover, predicted, fix_circles)
+            chosen = np.argsort(gap, kind="stable")[: s.fixed_budget]
+            n = len(chosen)
+            # "No deeper than now": shrink a circle the current state already overlaps.
+            now = _clearance(cover, x[None, :], _subset(fix_circles, chosen))
+            fslots[:n, 0:2] = fix_circles.centers[chosen]
+            fslots[:n, 2] = fix_circles.radii[chosen] + np.minimum(0.0, now - 1e-6)
+        p[lay.i_fix : lay.i_fix + fslots.size] = fslots.ravel()
+        p[lay.i_bounds : lay.i_bounds + 4] = _relaxed_bounds(world.bounds, cover, x)
+
+        result = solver.solver(
+            x0=w0,
+            lam_g0=lam_g0,
+            lam_x0=lam_x0,
+            p=p,
+            lbx=lbx,
+            ubx=ubx,
+            lbg=solver.lbg,
+            ubg=solver.ubg,
+        )
+        stats = solver.solver.stats()
+        iterations += int(stats.get("iter_count", 0))
+        w = np.asarray(result["x"]).ravel()
+        g = np.asarray(result["g"]).ravel()
+        violation = float(
+            np.max(np.maximum(0.0, np.maximum(solver.lbg - g, g - solver.ubg)), initial=0.0)
+        )
+        ok = bool(stats.get("success", False))
+        if not ok:
+            failures += 1
+        if ok or violation < 1e-3 and np.all(np.isfinite(w)):
+            consecutive_failures = 0 if ok else consecutive_failures + 1
+            plan_x, plan_u = _unpack(w, L, nu)
+            lam_g = np.asarray(result["lam_g"]).ravel()
+            lam_x = np.asarray(result["lam_x"]).ravel()
+        else:
+            # Keep the previous (shifted, feasible) plan; at the first step that is
+            # standing still, which is feasible for every model.
+            consecutive_failures += 1
+            lam_g = np.zeros(solver.n_g)
+            lam_x = np.zeros(solver.n_w)
+        if consecutive_failures > options.max_failures:
+            step_ms.append((time.perf_counter() - t_step) * 1e3)
+            status = "solver_failure"
+            message = (
+                f"{consecutive_failures} MPC steps in a row failed at ({x[0]:.2f}, {x[1]:.2f}): "
+                f"{stats.get('return_status', 'failed')}, constraint violation {violation:.2g}; "
+                "no trajectory clear of fixed obstacles and bounds may exist"
+            )
+            break
+        u0 = np.clip(plan_u[0], -u_max, u_max)
+        x_new = np.asarray(model.step(x, u0)).ravel()
+        controls.append(u0)
+        states.append(x_new)
+        # eta update: an obstacle the executed motion touched costs nothing from now on.
+        if len(movable):
+            seg = _interpolate(np.vstack([x, x_new]), max(1, s.interpolation))
+            depth = _depth_per_obstacle(cover, seg, mov_circles, len(movable))
+            touched |= np.any(depth > TOUCH_DEPTH, axis=0)
+        x = x_new
+        # Warm start from the shifted solution (multipliers included).
+        plan_x = np.vstack([plan_x[1:], plan_x[-1:]])
+        plan_x[0] = x
+        plan_u = np.vstack([plan_u[1:], plan_u[-1:]])
+        w0 = _pack(plan_x, plan_u)
+        lam_g0 = _shift_multipliers(lam_g, 3, 3 + solver.n_h, L)
+        lam_x0 = _shift_multipliers(lam_x, 0, 3 + nu, L)
+        step_ms.append((time.perf_counter() - t_step) * 1e3)
+        if verbose:
+            print(
+                f"step {step:4d}  x=({x[0]:7.3f}, {x[1]:7.3f}, {x[2]:6.3f})  "
+                f"iter {int(stats.get('iter_count', 0)):3d}  {step_ms[-1]:6.1f} ms  "
+                f"{stats.get('return_status', '')}"
+            )
+        if progress is not None:
+            progress(step + 1, max_steps)
+        distance = float(np.linalg.norm(goal[:2] - x[:2]))
+        if distance <= options.goal_tolerance:
+            status = "reached_goal"
+            message = f"reached the goal in {step + 1} MPC steps"
+            break
+        if distance < best_distance - options.stall_distance:
+            best_distance = distance
+            best_step = step
+        elif step - best_step >= options.stall_steps:
+            status = "stalled"
+            message = (
+                f"stalled {distance:.2f} m from the goal at ({x[0]:.2f}, {x[1]:.2f}): no progress "
+                f"of {options.stall_distance} m in {options.stall_steps} MPC steps"
+            )
+            break
+    solve_s = time.perf_counter() - t_loop
+
+    states_arr = np.asarray(states).reshape(-1, 3)
+    controls_arr = np.asarray(controls).reshape(-1, nu)
+    overlaps = _depth_per_obstacle(cover, states_arr, mov_circles, len(movable))
+    dense = model.densify(states_arr, controls_arr, substeps=max(2, s.interpolation + 1))
+    dense_depth = _depth_per_obstacle(cover, dense, mov_circles, len(movable))
+    touched_ids = tuple(
+        o.id
+        for o, hit in zip(movable, np.any(dense_depth > TOUCH_DEPTH, axis=0), strict=True)
+        if hit
+    )
+    violations = _fixed_violations(world, cover, dense, fix_circles)
+    if violations and status not in ("cancelled",):
+        status = "solver_failure"
+        message = (
+            "no trajectory clear of fixed obstacles and bounds was found: the executed "
+            f"path overlaps {', '.join(violations)}"
+        )
+    return OverlapResult(
+        status=status,
+        message=message,
+        states=states_arr,
+        controls=controls_arr,
+        obstacle_ids=tuple(o.id for o in movable),
+        overlaps=overlaps,
+        touched=touched_ids,
+        build_s=build_s,
+        solve_s=solve_s,
+        step_ms=tuple(step_ms),
+        iterations=iterations,
+        failures=failures,
+        objective=objective,
+        fixed_violations=violations,
+    )
+
+
+def _subset(circles: _Circles, idx: np.ndarray) -> _Circles:
+    return _Circles(circles.centers[idx], circles.radii[idx], circles.owner[idx])
+
+
+def _relaxed_bounds(
+    bounds: tuple[float, float, float, float], cover: CircleCover, x: np.ndarray
+) -> np.ndarray:
+    """World bounds widened just enough that the robot's circles at x are inside."""
+    centres, radii = _robot_circles(cover, x[None, :])
+    lo = np.min(centres[0] - radii[:, None], axis=0) - 1e-6
+    hi = np.max(centres[0] + radii[:, None], axis=0) + 1e-6
+    return np.array(
+        [min(bounds[0], lo[0]), min(bounds[1], lo[1]), max(bounds[2], hi[0]), max(bounds[3], hi[1])]
+    )
+
+
+def _fixed_violations(
+    world: World, cover: CircleCover, dense: np.ndarray, fix_circles: _Circles
+) -> tuple[str, ...]:
+    """Fixed obstacles (and "bounds") the robot's footprint overlaps at the dense poses."""
+    found: list[str] = []
+    xmin, ymin, xmax, ymax = world.bounds
+    box = shapely.box(xmin, ymin, xmax, ymax)
+    centres, radii = _robot_circles(cover, dense)
+    outside = np.any(
+        (centres[:, :, 0] - radii < xmin)
+        | (centres[:, :, 1] - radii < ymin)
+        | (centres[:, :, 0] + radii > xmax)
+        | (centres[:, :, 1] + radii > ymax),
+        axis=1,
+    )
+    for k in np.flatnonzero(outside):
+        if not box.buffer(1e-9).contains(footprint(world.robot.shape, dense[k])):
+            found.append("bounds")
+            break
+    fixed = world.fixed
+    if len(fix_circles.radii):
+        depth = _depth_per_obstacle(cover, dense, fix_circles, len(fixed))
+        for j in np.flatnonzero(np.any(depth > TOUCH_DEPTH, axis=0)):
+            polygon = footprint(fixed[j].shape, fixed[j].pose)
+            for k in np.flatnonzero(depth[:, j] > TOUCH_DEPTH):
+                if footprint(world.robot.shape, dense[k]).intersection(polygon).area > 1e-9:
+                    found.append(fixed[j].id)
+                    break
+    return tuple(found)
+
+
+def _pack(xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+    """Stage-wise variables x0 u0 x1 u1 ... x_L."""
+    parts = []
+    for k in range(len(us)):
+        parts += [xs[k], us[k]]
+    parts.append(xs[len(us)])
+    return np.concatenate(parts)
+
+
+def _unpack(w: np.ndarray, L: int, nu: int) -> tuple[np.ndarray, np.ndarray]:
+    stride = 3 + nu
+    body = w[: L * stride].reshape(L, stride)
+    xs = np.vstack([body[:, :3], w[L * stride :].reshape(1, 3)])
+    return xs, body[:, 3:].copy()
+
+
+def _shift_multipliers(lam: np.ndarray, head: int, stride: int, L: int) -> np.ndarray:
+    """Shift per-stage multiplier blocks one stage forward (the last block repeats)."""
+    out = lam.copy()
+    body = lam[head : head + L * stride].reshape(L, stride)
+    shifted = np.vstack([body[1:], body[-1:]])
+    out[head : head + L * stride] = shifted.ravel()
+    return out
+
+
+__all__ = [
+    "STATUSES",
+    "CancelToken",
+    "OverlapOptions",
+    "OverlapResult",
+    "OverlapSolver",
+    "SolverStructure",
+    "cache_dir",
+    "clear_solver_cache",
+    "get_solver",
+    "prepare_overlap_solver",
+    "robot_cover",
+    "run_overlap_stage",
+    "structure_for",
+]
