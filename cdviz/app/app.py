@@ -125,7 +125,9 @@ class EditorApp:
         self.solve_panel.show_settings(snap.settings)
         self._refresh_edit_panel()
         if self.solve_panel.solve_on_edit.value:
-            self.request_solve()
+            self.request_solve()  # cancels the stale solve in flight
+        else:
+            self.worker.cancel()  # whatever it was solving is stale now
 
     def _refresh_edit_panel(self) -> None:
         world = self.state.world

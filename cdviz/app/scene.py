@@ -168,7 +168,11 @@ class SceneView:
             [np.c_[corners[:-1], np.zeros(4)], np.c_[corners[1:], np.zeros(4)]], axis=1
         )  # (4, 2, 3)
         self.scene.add_line_segments(
-            "/world/bounds", points=points, colors=COLORS["bounds"], line_width=3.0
+            "/world/bounds",
+            points=points,
+            colors=COLORS["bounds"],
+            thickness=3.0,
+            thickness_units="screen",
         )
 
     def _draw_robot(self, world: World) -> None:
@@ -207,7 +211,11 @@ class SceneView:
                 )  # (T, 2, 3)
                 self._plan_nodes.append(
                     self.scene.add_line_segments(
-                        "/plan/path", points=seg, colors=COLORS["path"], line_width=3.0
+                        "/plan/path",
+                        points=seg,
+                        colors=COLORS["path"],
+                        thickness=3.0,
+                        thickness_units="screen",
                     )
                 )
             vertices, faces = shape_mesh(world.robot.shape, ROBOT_HEIGHT)
@@ -259,7 +267,8 @@ class SceneView:
                         ]
                     ),
                     colors=COLORS["displaced"],
-                    line_width=2.0,
+                    thickness=2.0,
+                    thickness_units="screen",
                     visible=False,
                 )
                 self.lines[move.id] = line

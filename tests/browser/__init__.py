@@ -1,0 +1,1 @@
+"""Browser tests of the editor (Playwright + Debian Chromium)."""

@@ -1,0 +1,161 @@
+"""One Chromium for the whole browser suite, one editor server per module.
+
+The browser is Debian's Chromium driven by Playwright; without it these tests
+fail (they never skip). The recipe is ../shared/BROWSER_TESTING.md's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+import viser
+
+from cdviz.app import EditorApp
+from cdviz.world import World, load_world
+
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+VIEWPORT = {"width": 800, "height": 600}
+
+
+def wait_for(predicate: Callable[[], object], timeout: float = 20.0, what: str = "") -> object:
+    """Poll ``predicate`` until it is truthy; fail with ``what`` after ``timeout`` [s]."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    pytest.fail(f"timed out after {timeout:.0f} s waiting for {what or predicate}")
+
+
+@pytest.fixture(scope="session")
+def browser_context():
+    from playwright.sync_api import sync_playwright
+
+    executable = shutil.which("chromium") or shutil.which("chromium-browser")
+    if executable is None:
+        pytest.fail(
+            "Debian's chromium is not installed (apt-get install chromium); "
+            "the browser tests need it and do not skip"
+        )
+    with sync_playwright() as p:
+        context = p.chromium.launch_persistent_context(
+            tempfile.mkdtemp(prefix="cdviz-chromium-"),
+            executable_path=executable,
+            headless=True,
+            args=ARGS,
+            viewport=VIEWPORT,
+            accept_downloads=True,
+        )
+        yield context
+        context.close()
+
+
+@dataclasses.dataclass
+class Editor:
+    server: viser.ViserServer
+    app: EditorApp
+    page: object  # playwright Page
+    world: World
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.server.get_port()}"
+
+    def client(self) -> viser.ClientHandle:
+        clients = list(self.server.get_clients().values())
+        assert clients, "no browser client connected"
+        return clients[-1]
+
+    def project(self, point: tuple[float, float, float]) -> tuple[float, float]:
+        """Page pixels of a world point, through the client's camera (OpenCV axes)."""
+        camera = self.client().camera
+        w, x, y, z = camera.wxyz
+        R = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+        p = R.T @ (np.asarray(point, dtype=float) - np.asarray(camera.position))
+        box = self.page.locator("canvas").first.bounding_box()
+        fy = (box["height"] / 2) / math.tan(camera.fov / 2)
+        return (
+            box["x"] + box["width"] / 2 + fy * p[0] / p[2],
+            box["y"] + box["height"] / 2 + fy * p[1] / p[2],
+        )
+
+    def look_at(self, target: tuple[float, float], distance: float) -> None:
+        """Put the camera above ``target``, tilted a little, and wait until the browser reports it."""
+        camera = self.client().camera
+        before = camera.update_timestamp
+        camera.look_at = (target[0], target[1], 0.0)
+        camera.position = (target[0], target[1] - 0.35 * distance, distance)
+        wait_for(lambda: self.client().camera.update_timestamp > before, 10, "camera update")
+        time.sleep(1.0)
+
+
+def open_page(context, url: str, server: viser.ViserServer, clients: int = 1):
+    page = context.new_page()
+    page.goto(url)
+    page.wait_for_selector("canvas", timeout=30_000)
+    page.get_by_role("button", name="Solve").wait_for(timeout=30_000)
+    wait_for(lambda: len(server.get_clients()) >= clients, 20, "the client to connect")
+    wait_for(
+        lambda: all(c.camera.update_timestamp != 0.0 for c in server.get_clients().values()),
+        20,
+        "the canvas to mount",
+    )
+    close_webgl_notice(page)
+    return page
+
+
+def close_webgl_notice(page) -> None:
+    notice = page.locator(".mantine-Notification-root", has_text="Software WebGL")
+    try:
+        notice.first.wait_for(timeout=3000)
+        notice.first.locator("button").first.click()
+    except Exception:  # the notice did not appear (a real GPU); nothing to close
+        pass
+
+
+@pytest.fixture(scope="module")
+def editor(browser_context) -> Iterator[Editor]:
+    world = load_world("tutorial")
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = EditorApp(server, world)
+    page = open_page(browser_context, f"http://127.0.0.1:{server.get_port()}", server)
+    yield Editor(server, app, page, world)
+    page.close()
+    app.close()
+    server.stop()
+
+
+@pytest.fixture
+def fresh(editor: Editor) -> Editor:
+    """The editor with the tutorial world as loaded, nothing selected, solve-on-edit off."""
+    app = editor.app
+    app.solve_panel.solve_on_edit.value = False
+    app.worker.cancel()
+    app.worker.wait_idle(60)
+    app.editor.select(None)
+    if app.state.world != editor.world:
+        app.state.replace(editor.world, "reset")
+    return editor

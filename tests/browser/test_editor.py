@@ -1,0 +1,178 @@
+"""The editor in a real Chromium: render, solve, settings, upload, download, drag, errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import time
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from cdviz.world import dumps_world, loads_world, world_to_dict
+
+from .conftest import open_page, wait_for
+
+pytestmark = pytest.mark.browser
+
+
+def canvas_pixels(page) -> np.ndarray:
+    png = page.locator("canvas").first.screenshot()
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float)
+
+
+def slider(page, label: str):
+    return page.locator(
+        f'xpath=//label[normalize-space()="{label}"]/following::*[@role="slider"][1]'
+    )
+
+
+def test_page_renders_the_scene(fresh):
+    """The canvas shows the world: not blank, with the obstacle colours in it."""
+    time.sleep(2.0)
+    pixels = canvas_pixels(fresh.page)
+    assert pixels.std() > 10.0, f"canvas looks blank (pixel std {pixels.std():.1f})"
+    # Some pixels are orange-ish (movable obstacles): red high, blue low.
+    orange = (pixels[..., 0] > 170) & (pixels[..., 2] < 140) & (pixels[..., 1] > 90)
+    assert orange.sum() > 50, "no movable-obstacle colour on screen"
+
+
+def test_solve_shows_results(fresh):
+    """Solve runs the real solver on the tutorial world and fills the results panel."""
+    page, app = fresh.page, fresh.app
+    page.get_by_role("button", name="Solve").click()
+    wait_for(lambda: app.plan_view is not None or app.last_outcome is not None, 120, "a plan")
+    assert app.plan_view is not None, f"solve failed: {app.last_outcome.error}"
+    page.get_by_text("reached goal").wait_for(timeout=10_000)
+    text = page.locator("text=/(Verified|Unverified) plan/").first.inner_text()
+    assert "plan" in text
+    assert app.plan_revision == app.state.revision
+    wait_for(lambda: app.animator.frames > 3, 10, "animation frames")
+
+
+def test_mcr_and_mi_slider_change_the_next_solve(fresh):
+    """Objective MCR and a larger M_i from the browser reach the solver."""
+    page, app = fresh.page, fresh.app
+    page.get_by_role("combobox", name="Objective", exact=True).click()
+    page.get_by_role("option", name="MCR", exact=True).click()
+    wait_for(lambda: app.state.world.planner.objective == "mcr", 10, "objective mcr on the server")
+    handle = slider(page, "M_i")
+    handle.focus()
+    for _ in range(4):
+        handle.press("ArrowRight")
+    wait_for(lambda: app.state.world.planner.M_i == pytest.approx(0.7), 10, "M_i 0.7")
+    seen = len(app.worker.received)
+    page.get_by_role("button", name="Solve").click()
+    wait_for(lambda: len(app.worker.received) > seen, 30, "the solver to start")
+    app.worker.wait_idle(120)
+    revision, settings = app.worker.received[-1]
+    assert settings.objective == "mcr"
+    assert settings.M_i == pytest.approx(0.7)
+    assert revision == app.state.revision
+
+
+def test_upload_world_shows_it(fresh):
+    page, app = fresh.page, fresh.app
+    before = canvas_pixels(page)
+    data = world_to_dict(fresh.world)
+    data["name"] = "uploaded"
+    kept = [o for o in data["obstacles"] if not o["movable"]][:1]
+    data["obstacles"] = kept + [
+        {"id": "big", "shape": {"type": "box", "size": [1.0, 2.0]}, "pose": [3.0, 0.0, 0.0]}
+    ]
+    page.locator("input[type=file]").set_input_files(
+        files=[
+            {
+                "name": "uploaded.json",
+                "mimeType": "application/json",
+                "buffer": dumps_world(loads_world(json.dumps(data))).encode(),
+            }
+        ]
+    )
+    wait_for(lambda: app.state.world.name == "uploaded", 20, "the uploaded world on the server")
+    ids = [o["id"] for o in data["obstacles"]]
+    assert [o.id for o in app.state.world.obstacles] == ids
+    assert sorted(app.view.obstacle_ids()) == sorted(ids)
+    time.sleep(2.0)
+    after = canvas_pixels(page)
+    changed = np.abs(after - before).max(axis=2) > 30
+    assert changed.mean() > 0.002, "the scene did not change after the upload"
+
+
+def test_download_world_validates(fresh):
+    page, app = fresh.page, fresh.app
+    with page.expect_download(timeout=20_000) as download:
+        page.get_by_role("button", name="Export world JSON").click()
+    path = download.value.path()
+    world = loads_world(open(path, "rb").read(), download.value.suggested_filename)
+    assert world == app.state.world
+
+
+def test_malformed_upload_shows_error_and_changes_nothing(fresh):
+    page, app = fresh.page, fresh.app
+    revision = app.state.revision
+    data = world_to_dict(fresh.world)
+    data["obstacles"][1]["pose"] = [1.0, 2.0]  # a pose needs three numbers
+    page.locator("input[type=file]").set_input_files(
+        files=[
+            {
+                "name": "broken.json",
+                "mimeType": "application/json",
+                "buffer": json.dumps(data).encode(),
+            }
+        ]
+    )
+    page.get_by_text("obstacles[1].pose", exact=False).first.wait_for(timeout=15_000)
+    assert app.state.revision == revision
+    assert app.state.world == fresh.world
+
+
+def test_click_then_drag_obstacle_moves_it_on_the_server(fresh):
+    """Click a movable obstacle to select it, drag its gizmo's y arrow: the server's world changes."""
+    page, app = fresh.page, fresh.app
+    oid = fresh.world.movable[0].id
+    c1 = fresh.world.obstacle(oid).pose
+    fresh.look_at((c1[0] + 0.6, c1[1]), 4.5)
+    x, y = fresh.project((c1[0], c1[1] - 0.3, 0.3))
+    page.mouse.click(x, y)
+    wait_for(lambda: app.editor.selected == oid, 10, f"{oid} selected by a click")
+    time.sleep(1.5)
+    gizmo_scale = app.editor.obstacle_gizmo.scale
+    # The y arrow points up the screen, clear of the GUI panel on the right.
+    start = fresh.project((c1[0], c1[1] + 0.8 * gizmo_scale, 0.32))
+    end = fresh.project((c1[0], c1[1] + 0.8 * gizmo_scale + 0.6, 0.32))
+    page.mouse.move(*start)
+    page.mouse.down()
+    for k in range(1, 6):
+        f = k / 5
+        page.mouse.move(start[0] + f * (end[0] - start[0]), start[1] + f * (end[1] - start[1]))
+    page.mouse.up()
+    wait_for(lambda: app.editor.drag_events > 0, 10, "gizmo events from the browser")
+    wait_for(lambda: app.state.world.obstacle(oid).pose != c1, 10, f"{oid} moved on the server")
+    moved = app.state.world.obstacle(oid).pose
+    assert moved[1] > c1[1] + 0.1, f"dragged along +y, got {moved} from {c1}"
+
+
+def test_two_tabs_share_edits(fresh, browser_context):
+    """An obstacle added in one tab shows in the other tab's obstacle list."""
+    app = fresh.app
+    other = open_page(browser_context, fresh.url, fresh.server, clients=2)
+    try:
+        fresh.page.get_by_role("button", name="Box", exact=True).click()
+        wait_for(
+            lambda: len(app.state.world.obstacles) == len(fresh.world.obstacles) + 1,
+            10,
+            "the new box on the server",
+        )
+        new_id = app.state.world.obstacles[-1].id
+        other.get_by_role("combobox", name="Obstacle", exact=True).click()
+        other.get_by_role("option", name=new_id, exact=True).wait_for(timeout=10_000)
+    finally:
+        other.close()
+    wait_for(lambda: len(fresh.server.get_clients()) == 1, 10, "the second tab to leave")
+    assert (
+        dataclasses.replace(app.state.world, obstacles=app.state.world.obstacles[:-1])
+        == fresh.world
+    )
