@@ -354,6 +354,30 @@ class _Item:
         return footprint(self.obstacle.shape, self.pose)
 
 
+def _area(verts: np.ndarray) -> float:
+    x, y = verts[:, 0], verts[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def _merge_convex(parts: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """Fewer convex parts with the same union: merge pairs whose union is convex."""
+    out = [np.asarray(p, dtype=float) for p in parts]
+    merged = True
+    while merged and len(out) > 1:
+        merged = False
+        for a in range(len(out)):
+            for b in range(a + 1, len(out)):
+                hull = _hull_ccw(np.vstack([out[a], out[b]]))
+                if abs(_area(hull) - _area(out[a]) - _area(out[b])) <= 1e-9 * max(1.0, _area(hull)):
+                    out[a] = hull
+                    del out[b]
+                    merged = True
+                    break
+            if merged:
+                break
+    return out
+
+
 class _Robot:
     """The robot's footprint as seen from configuration space."""
 
@@ -361,7 +385,7 @@ class _Robot:
         self.shape = world.robot.shape
         self.grid = grid
         self.circle = isinstance(self.shape, Circle)
-        self.parts = convex_parts(self.shape)  # body frame, each (n, 2)
+        self.parts = _merge_convex(convex_parts(self.shape))  # body frame, each (n, 2)
         self.radius = _circumscribed_radius(self.shape) if isinstance(self.shape, Circle) else 0.0
         k = len(grid.thetas)
         dtheta = 2 * math.pi / k if k > 1 else 0.0
@@ -371,9 +395,12 @@ class _Robot:
         self.turn_pieces = max(1, math.ceil(dtheta / step)) if k > 1 else 0
         piece = dtheta / self.turn_pieces if k > 1 else 0.0
         swept_step = dtheta / max(1, math.ceil(dtheta / SWEPT_MAX_ANGLE)) if k > 1 else 0.0
+        # My pieces' chords stray by at most the sagitta; swept_footprint grows its own
+        # (finer) pieces by r * step**2 / 8 with a corner factor: cover both.
+        corner = 1.0 / math.cos(math.pi / 8)
         self.turn_grow = [
             float(np.max(np.linalg.norm(p, axis=1)))
-            * ((1 - math.cos(piece / 2)) + (1 - math.cos(swept_step / 2)))
+            * ((1 - math.cos(piece / 2)) + swept_step**2 / 8 * corner)
             + 1e-9
             for p in self.parts
         ]
