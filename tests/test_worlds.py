@@ -256,7 +256,7 @@ def test_roomba_two_obstacles_open_the_way() -> None:
     w = world("roomba")
     assert isinstance(w.robot.shape, Circle) and w.robot.shape.radius == pytest.approx(0.17)
     assert w.robot.model in ("dct", "unicycle")
-    assert surely_open(w, without(w, "armchair", "bench"))
+    assert surely_open(w, without(w, "armchair", "ottoman"))
 
 
 def test_world19_has_19_polygon_obstacles_and_some_must_move() -> None:

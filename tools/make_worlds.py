@@ -320,15 +320,16 @@ def make_roomba() -> Json:
     fixed = {"movable": False}
     obstacles = [
         # The start nook, top left: a shelf down from the top wall, a dresser out from the
-        # left wall, and an armchair between them.
-        obstacle("shelf", box(0.35, 1.35), 1.875, 4.275, **fixed),
-        obstacle("dresser", box(0.95, 0.5), 0.525, 2.85, **fixed),
-        obstacle("armchair", box(0.8, 0.8), 1.45, 3.05),
-        # The dock's corner, bottom right: a wardrobe up from the bottom wall and a bench
-        # from it to the right wall.
-        obstacle("wardrobe", box(0.6, 1.2), 4.5, 0.65, **fixed),
-        obstacle("bench", box(1.1, 0.4), 5.4, 1.5),
-        # The sofa, an L along the right wall above the bench (heavy: fixed).
+        # left wall, and the armchair between them, across the straight way out.
+        obstacle("shelf", box(0.35, 1.0), 2.025, 4.45, **fixed),
+        obstacle("dresser", box(1.3, 0.5), 0.7, 3.1, **fixed),
+        obstacle("armchair", box(0.8, 0.8), 1.8, 3.45),
+        # The dock's corner, bottom right: a wardrobe up from the bottom wall, a TV stand
+        # out from the right wall, and a round ottoman in the opening between them.
+        obstacle("wardrobe", box(0.5, 0.9), 4.05, 0.5, **fixed),
+        obstacle("tv-stand", box(1.0, 0.4), 5.45, 1.75, **fixed),
+        obstacle("ottoman", circle(0.38), 4.625, 1.25),
+        # The sofa, an L along the right wall (heavy: fixed).
         obstacle(
             "sofa",
             polygon(
@@ -348,33 +349,29 @@ def make_roomba() -> Json:
             **fixed,
         ),
         obstacle("coffee-table", box(0.9, 0.5), 3.4, 3.45, 0.1),
-        obstacle("plant", circle(0.22), 2.6, 4.6),
-        # A dining table with four chairs in the middle-left of the room.
-        obstacle("table", box(1.2, 0.8), 1.9, 1.45),
-        obstacle("chair-1", box(0.42, 0.42), 1.55, 2.2, 0.15),
-        obstacle("chair-2", box(0.42, 0.42), 2.3, 0.68, -0.1),
-        obstacle("chair-3", box(0.42, 0.42), 0.95, 1.3, 0.2),
-        obstacle("chair-4", box(0.42, 0.42), 2.85, 1.55, -0.25),
-        obstacle(
-            "side-table",
-            regular(6, 0.25),
-            3.7,
-            0.55,
-        ),
+        obstacle("plant", circle(0.22), 2.9, 4.6),
+        obstacle("basket", box(0.45, 0.35), 3.2, 2.3, 0.4),
+        # A dining table with four chairs in the lower left of the room.
+        obstacle("table", box(1.2, 0.8), 1.6, 1.25),
+        obstacle("chair-1", box(0.42, 0.42), 1.3, 2.0, 0.15),
+        obstacle("chair-2", box(0.42, 0.42), 2.0, 0.48, -0.1),
+        obstacle("chair-3", box(0.42, 0.42), 0.65, 1.1, 0.2),
+        obstacle("chair-4", box(0.42, 0.42), 2.55, 1.35, -0.25),
+        obstacle("side-table", regular(6, 0.25), 3.1, 0.45),
     ]
     robot = {
         "shape": circle(0.17),
         "model": "unicycle",
-        "start": [0.45, 4.55, 0.0],
-        "goal": [5.6, 0.4, 0.0],
+        "start": [0.45, 4.55, -0.68],
+        "goal": [5.6, 0.4, -0.68],
     }
     return world(
         "roomba",
         "Reconstruction of the paper's Roomba scene (it publishes no coordinates): a 6 x 5 m "
         "living room with furniture as boxes and polygons; the heavy pieces (shelf, dresser, "
-        "wardrobe, L-shaped sofa) are fixed. A Roomba (r 0.17 m) starts in the nook at the top "
+        "wardrobe, TV stand, L-shaped sofa) are fixed. A Roomba (r 0.17 m) starts in the nook at the top "
         "left, closed by the armchair, and its charging station is in the bottom-right corner "
-        "behind the bench, so two obstacles must move (the paper's 2-obstacle solution). "
+        "behind the ottoman, so two obstacles must move (the paper's 2-obstacle solution). "
         "Model: unicycle, because a Roomba is a differential drive and cannot move sideways as "
         "the dct model's cross-range control would let it; 0.5 m/s and 4 rad/s are a Roomba's "
         "own limits. The planner step is 0.2 s so the 21-step horizon looks 2 m ahead.",
