@@ -25,6 +25,11 @@ class WorldError(CdvizError):
         where = f"{source}: {field}" if field else source
         super().__init__(f"{where}: found {shown}; {allowed}")
 
+    def __reduce__(self) -> tuple[type[WorldError], tuple[str, str, object, str]]:
+        # The default pickling calls cls(message) and fails on this signature;
+        # errors cross process boundaries (worker pools), so rebuild from the parts.
+        return (type(self), (self.source, self.field, self.value, self.allowed))
+
 
 class SolverError(CdvizError):
     """A solver stage could not produce a result (the message says which and why)."""

@@ -114,13 +114,18 @@ def test_circle_cover_contains_its_shape(shape: Shape, count: int) -> None:
 @settings(max_examples=40, deadline=None)
 @given(shape=shapes)
 def test_default_cover_contains_its_shape_and_is_small(shape: Shape) -> None:
-    """The planner's default cover contains the shape and uses at most 4 circles; more only when needed."""
+    """The default cover contains the shape; it is the first of 1-4 circles adding <= 60 % area, else 4."""
     cover = G.default_cover(shape)
     _assert_cover_contains(shape, cover)
     assert cover.count <= 4
     if isinstance(shape, Circle):
         assert cover.count == 1 and cover.radii[0] == shape.radius
-    elif cover.count < 4:
+        return
+    tried = [G.circle_cover(shape, count) for count in (1, 2, 3, 4)]
+    assert cover in tried
+    chosen = tried.index(cover)
+    assert all(G.cover_excess(shape, fewer) > 0.6 for fewer in tried[:chosen])
+    if chosen < 3:
         assert G.cover_excess(shape, cover) <= 0.6
 
 

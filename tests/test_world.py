@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import pickle
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -380,9 +381,14 @@ def test_missing_file_and_unknown_name_are_world_errors(tmp_path: Path) -> None:
         assert "tutorial" in str(info.value)
 
 
-def test_world_error_is_a_cdviz_error() -> None:
-    """WorldError derives from the package's root exception."""
+def test_world_error_is_a_cdviz_error_and_pickles(world_data: dict[str, Any]) -> None:
+    """WorldError derives from CdvizError and survives pickling (worker processes) intact."""
     assert issubclass(WorldError, CdvizError)
+    world_data["version"] = "@@"
+    error = _rejection(json.dumps(world_data).replace('"@@"', "NaN"))
+    copy = pickle.loads(pickle.dumps(error))
+    assert type(copy) is WorldError and str(copy) == str(error)
+    assert (copy.source, copy.field, copy.allowed) == (error.source, error.field, error.allowed)
 
 
 # --------------------------------------------------------------------------- valid input
