@@ -18,7 +18,18 @@ from collections.abc import Sequence
 
 from cdviz import __version__
 from cdviz.errors import CdvizError, WorldError
-from cdviz.world import Box, Circle, Shape, World, load_world, shipped_worlds
+from cdviz.world import (
+    MAX_COORDINATE,
+    MAX_FILE_BYTES,
+    MAX_OBSTACLES,
+    MAX_POLYGON_VERTICES,
+    Box,
+    Circle,
+    Shape,
+    World,
+    load_world,
+    shipped_worlds,
+)
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -51,6 +62,9 @@ def _add_validate(subparsers: argparse._SubParsersAction) -> None:
         help="check world files; one line per world",
         description="Check world files against world format v1. Prints one OK line per valid "
         "world and one error line (stderr) per invalid one; exits 2 if any is invalid.",
+        epilog=f"Caps: files up to {MAX_FILE_BYTES} bytes, {MAX_OBSTACLES} obstacles, "
+        f"{MAX_POLYGON_VERTICES} vertices per polygon, |coordinates| <= {MAX_COORDINATE:g} m. "
+        "The JSON Schema ships as cdviz/schema/world.schema.json.",
     )
     parser.add_argument("worlds", nargs="+", metavar="WORLD", help=_world_help())
     parser.set_defaults(func=_cmd_validate)

@@ -525,7 +525,14 @@ def check_world(world: World, source: str = "<world>") -> None:
                 f"the pose must lie inside bounds {list(world.bounds)}",
             )
         robot_area = footprint(world.robot.shape, pose)
-        if not box.contains(robot_area):
+        shape = world.robot.shape
+        if isinstance(shape, Circle):  # the true disk, not its circumscribing polygon
+            r = shape.radius
+            inside = xmin <= pose[0] - r and pose[0] + r <= xmax
+            inside = inside and ymin <= pose[1] - r and pose[1] + r <= ymax
+        else:
+            inside = box.contains(robot_area)
+        if not inside:
             raise WorldError(
                 source,
                 label,

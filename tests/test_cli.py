@@ -37,6 +37,17 @@ def test_help_lists_the_commands() -> None:
         assert command in result.stdout
 
 
+def test_validate_help_documents_the_caps(capsys: pytest.CaptureFixture[str]) -> None:
+    """`cdviz validate --help` states the file-size and obstacle-count caps."""
+    from cdviz.world import MAX_FILE_BYTES, MAX_OBSTACLES
+
+    with pytest.raises(SystemExit) as info:
+        cli.main(["validate", "--help"])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    assert str(MAX_FILE_BYTES) in out and f"{MAX_OBSTACLES} obstacles" in out
+
+
 def test_console_script_module_runs() -> None:
     """`python -m cdviz.cli` is the same entry point (what the console script calls)."""
     result = subprocess.run(

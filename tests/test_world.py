@@ -408,6 +408,17 @@ def test_defaults_fill_optional_fields(world_data: dict[str, Any]) -> None:
     assert world.obstacle("wall").movable is False
 
 
+def test_disk_robot_may_touch_the_bounds(world_data: dict[str, Any]) -> None:
+    """A circular robot tangent to the boundary is inside (the true disk is checked, not its polygon)."""
+    world_data["robot"]["shape"] = {"type": "circle", "radius": 0.5}
+    world_data["robot"]["start"] = [0.5, -2.5, 1.0]  # touches xmin and ymin
+    assert W.loads_world(json.dumps(world_data), SOURCE).robot.start == (0.5, -2.5, 1.0)
+    world_data["robot"]["start"] = [0.49, 0.0, 0.0]
+    _assert_names(
+        _rejection(json.dumps(world_data)), "robot.start", "[0.49, 0.0, 0.0]", "footprint must lie"
+    )
+
+
 def test_clockwise_polygon_is_accepted(world_data: dict[str, Any]) -> None:
     """Vertex order is free: a clockwise polygon is valid and keeps its area."""
     world_data["obstacles"][2]["shape"]["vertices"] = [[0, 0], [0, 1], [1, 1], [1, 0]]
