@@ -1045,7 +1045,9 @@ def _finish(
     cancel: Callable[[], bool] | None,
 ) -> ReferenceResult:
     deadline = t0 + time_limit
-    g = _search(graph, cost_of, greedy=True, deadline=deadline, cancel=cancel)
+    # The greedy pass is one label per region (cheap) and always runs to the end, so
+    # a time limit still returns a cover when one exists.
+    g = _search(graph, cost_of, greedy=True, deadline=math.inf, cancel=cancel)
     expanded, created = g.expanded, g.created
     best = g
     status = "greedy"
