@@ -195,8 +195,8 @@ def abcd_obstacles(seed: int = 1) -> list[Json]:
     both: crossing there costs two obstacles. Away from the line, one circle
     (r 0.5-0.9) opens a curtain. One small circle stands on the line in each
     pocket between curtains, and two more stand out in the pockets' outer
-    parts, so the straight path meets 14 obstacles while a route that leaves
-    the line needs 5.
+    parts, so the straight path meets at least 14 obstacles while a route that
+    leaves the line needs 5.
     """
     rng = np.random.default_rng(seed)
     top, bottom = 5.0, -5.0
@@ -264,11 +264,11 @@ def abcd_obstacles(seed: int = 1) -> list[Json]:
 ABCD_NOTE = (
     "Reconstruction: the paper publishes no coordinates for its ABCD domain, so this scene "
     "rebuilds its character: 53 movable circles (r 0.5-1.0 m) that do not overlap, in five "
-    "curtains from wall to wall with a field of free-standing circles on the straight line. "
-    "Every collision-free route is blocked. The straight path meets 14 obstacles (two circles "
-    "side by side where it crosses each curtain, one in each pocket between curtains); a route "
-    "that leaves the line can open each curtain with one circle (5 in all), or graze the gaps "
-    "between two. "
+    "curtains from wall to wall, with free-standing circles between them. Every "
+    "collision-free route is blocked. The straight path meets at least 14 circles (two side "
+    "by side where it crosses each curtain, one standing in each pocket between curtains); "
+    "a route that leaves the line opens each curtain with one circle (5 in all), or grazes "
+    "the gaps between two. "
 )
 
 
