@@ -7,6 +7,7 @@ start one on port 0); :func:`serve` is what ``cdviz serve`` calls.
 from __future__ import annotations
 
 import json
+import math
 import socket
 import threading
 import time
@@ -32,7 +33,7 @@ MAX_UPLOAD_BYTES = 2_000_000
 
 STAGE_SPANS: dict[str, tuple[float, float]] = {
     "overlap": (0.0, 80.0),
-    "displace": (80.0, 95.0),
+    "displacement": (80.0, 95.0),
     "verify": (95.0, 100.0),
 }
 """Where each solver stage's progress lands on the bar [%]."""
@@ -64,7 +65,7 @@ class EditorApp:
         self.last_error: str = ""
         """The last import / edit error shown to a user."""
 
-        server.gui.configure_theme(control_width="large", dark_mode=False)
+        server.gui.configure_theme(control_width="medium", dark_mode=False)
         self.view = SceneView(server, on_click=self._clicked)
         self.solve_panel = SolvePanel(server, world.planner, self._set_settings, self.request_solve)
         self.results = ResultsPanel(server)
@@ -95,12 +96,25 @@ class EditorApp:
         self.animator.close()
 
     def _frame_camera(self, world: World) -> None:
+        """Aim the initial camera so the whole world shows, left of the GUI panel."""
         xmin, ymin, xmax, ymax = world.bounds
+        width, height = xmax - xmin, ymax - ymin
         cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
-        span = max(xmax - xmin, ymax - ymin)
-        self.server.initial_camera.look_at = (cx, cy, 0.0)
-        self.server.initial_camera.position = (cx, cy - 0.75 * span, 0.85 * span)
-        self.server.initial_camera.up = (0.0, 0.0, 1.0)
+        distance = 0.95 * max(width, 1.6 * height)
+        # Aim right of the centre: the GUI panel covers the right of the canvas.
+        aim = (cx + 0.15 * width, cy, 0.0)
+        tilt = math.radians(35.0)
+        camera = self.server.initial_camera
+        camera.look_at = aim
+        camera.position = (
+            aim[0],
+            aim[1] - distance * math.sin(tilt),
+            distance * math.cos(tilt),
+        )
+        camera.up = (0.0, 0.0, 1.0)
+        for client in self.server.get_clients().values():
+            client.camera.look_at = camera.look_at
+            client.camera.position = camera.position
 
     # ------------------------------------------------------------------ notifications
 

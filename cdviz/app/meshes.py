@@ -22,15 +22,15 @@ HEAVY_WEIGHT = 2.0
 
 RGB = tuple[int, int, int]
 COLORS: dict[str, RGB] = {
-    "movable": (236, 164, 72),
-    "heavy": (160, 82, 45),
-    "fixed": (105, 108, 120),
-    "selected": (250, 216, 90),
-    "overlapped": (235, 64, 64),
-    "displaced": (0, 200, 225),
-    "robot": (58, 110, 230),
-    "start": (40, 170, 80),
-    "goal": (150, 60, 200),
+    "movable": (215, 120, 30),
+    "heavy": (130, 55, 20),
+    "fixed": (70, 72, 82),
+    "selected": (240, 200, 20),
+    "overlapped": (220, 30, 30),
+    "displaced": (0, 185, 215),
+    "robot": (30, 80, 210),
+    "start": (20, 150, 60),
+    "goal": (130, 40, 180),
     "path": (30, 60, 160),
     "bounds": (40, 40, 40),
 }

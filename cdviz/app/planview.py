@@ -126,6 +126,10 @@ def results_markdown(view: PlanView, stage_times: dict[str, float] | None = None
             lines.append(f"| {label} | {float(m[key]):.2f} s |")
     for label, seconds in (stage_times or {}).items():
         lines.append(f"| {label} | {seconds:.2f} s |")
+    overlap = view.data.get("overlap", {})
+    status = overlap.get("status", "")
+    if status and status != "reached_goal":
+        lines.append(f"| overlap stage status | {status}: {overlap.get('message', '')} |")
     if view.verified:
         head = "**Verified plan**"
     else:

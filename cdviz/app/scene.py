@@ -60,7 +60,6 @@ class SceneView:
         self.lines: dict[str, viser.LineSegmentsHandle] = {}
         self._world: World | None = None
         self.scene.set_up_direction("+z")
-        self.scene.add_light_hemisphere("/light", intensity=1.2)
 
     # ------------------------------------------------------------------ world
 
