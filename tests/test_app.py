@@ -324,3 +324,70 @@ def test_solver_failure_is_shown_and_world_kept(server, tutorial):
         assert app.state.world == tutorial
     finally:
         app.close()
+
+
+# ---------------------------------------------------------------------- the real solver
+
+
+def test_solve_shows_a_verified_plan_and_exports_it(server, tutorial):
+    """The real two-stage solver on a small world: results, playback, plan JSON."""
+    from cdviz.plan import Plan
+
+    app = make_app(server, tutorial)
+    try:
+        app.request_solve()
+        assert app.worker.wait_idle(180)
+        assert app.last_outcome is not None and app.last_outcome.error == ""
+        view = app.plan_view
+        assert view is not None and app.plan_revision == app.state.revision
+        assert ("Verified plan" if view.verified else "Unverified plan") in app.results.text.content
+        assert "reached goal" in app.results.text.content
+        assert not app.files.export_plan.disabled
+        # The plan JSON the export sends reads back as the same plan.
+        assert Plan.from_dict(json.loads(json.dumps(app.plan.to_dict()))) == app.plan
+        # Playback: the middle of the slide phase shows ghosts and cyan copies.
+        if view.moves:
+            drive = max(1.0, view.steps * view.dt)
+            app.animator.seek((drive + 0.75) / app.animator.duration)
+            moved = view.moves[0].id
+            assert app.view.ghosts[moved].visible and app.view.displaced[moved].visible
+            app.animator.seek(1.0)
+            end = app.view.displaced[moved].position
+            assert tuple(end[:2]) == pytest.approx(view.moves[0].to_pose[:2])
+        # An edit makes the plan stale: it is cleared, not kept on screen.
+        app.state.apply(move_obstacle(tutorial.movable[0].id, (2.5, -2.0, 0.0)))
+        assert app.plan_view is None and app.files.export_plan.disabled
+    finally:
+        app.close()
+
+
+def test_solve_on_edit_shows_the_plan_of_the_latest_world(server, tutorial):
+    app = make_app(server, tutorial)
+    try:
+        app.solve_panel.solve_on_edit.value = True
+        oid = tutorial.movable[0].id
+        x, y, _ = tutorial.obstacle(oid).pose
+        for k in range(3):  # a burst of edits: only the last one's plan may show
+            app.state.apply(move_obstacle(oid, (x, y + 0.05 * (k + 1), 0.0)))
+        assert app.worker.wait_idle(180)
+        assert app.plan_revision == app.state.revision == 3
+        # Every solve the worker started was for a revision that existed; the last is current.
+        assert app.worker.received[-1][0] == 3
+    finally:
+        app.close()
+
+
+def test_unverified_plan_is_labelled_with_its_problems(tutorial):
+    from cdviz.app.planview import plan_view, results_markdown
+
+    data = {
+        "states": [list(tutorial.robot.start), list(tutorial.robot.goal)],
+        "dt": 0.1,
+        "displaced": [],
+        "metrics": {"reached_goal": False},
+        "verified": False,
+        "problems": ["robot overlaps c1 at step 3"],
+    }
+    text = results_markdown(plan_view(tutorial, data))
+    assert "Unverified plan" in text and "robot overlaps c1 at step 3" in text
+    assert "| reached goal | no |" in text

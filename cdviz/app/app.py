@@ -135,8 +135,10 @@ class EditorApp:
                 self.plan = self.plan_view = self.plan_revision = None
                 self.files.export_plan.disabled = True
                 self.results.show(f"World changed ({label}); the last plan no longer applies.")
-        self.editor.refresh(snap.world)
-        self.solve_panel.show_settings(snap.settings)
+        # Listeners of concurrent edits may run out of order: always draw the latest world.
+        latest = self.state.snapshot()
+        self.editor.refresh(latest.world)
+        self.solve_panel.show_settings(latest.settings)
         self._refresh_edit_panel()
         if self.solve_panel.solve_on_edit.value:
             self.request_solve()  # cancels the stale solve in flight
