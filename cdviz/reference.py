@@ -50,7 +50,9 @@ tried) nor displacements off the candidate set.
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -207,11 +209,23 @@ class _Grid:
 
     def index_range(self, bounds: Sequence[float], pad: int = 0) -> tuple[int, int, int, int]:
         """Index ranges [i0, i1) x [j0, j1) of grid points inside bounds (minx, miny, maxx, maxy)."""
-        i0 = max(0, int(np.searchsorted(self.xs, bounds[0] - _EPS)) - pad)
-        i1 = min(len(self.xs), int(np.searchsorted(self.xs, bounds[2] + _EPS, "right")) + pad)
-        j0 = max(0, int(np.searchsorted(self.ys, bounds[1] - _EPS)) - pad)
-        j1 = min(len(self.ys), int(np.searchsorted(self.ys, bounds[3] + _EPS, "right")) + pad)
-        return i0, i1, j0, j1
+        i0, i1, j0, j1 = self.virtual_range(bounds, pad)
+        return (
+            max(0, i0),
+            min(len(self.xs), i1),
+            max(0, j0),
+            min(len(self.ys), j1),
+        )
+
+    def virtual_range(self, bounds: Sequence[float], pad: int = 0) -> tuple[int, int, int, int]:
+        """Like :meth:`index_range` on the grid extended beyond its ends (not clipped)."""
+        x0, y0 = float(self.xs[0]), float(self.ys[0])
+        return (
+            math.ceil((bounds[0] - x0) / self.h - 1e-9) - pad,
+            math.floor((bounds[2] - x0) / self.h + 1e-9) + 1 + pad,
+            math.ceil((bounds[1] - y0) / self.h - 1e-9) - pad,
+            math.floor((bounds[3] - y0) / self.h + 1e-9) + 1 + pad,
+        )
 
 
 def _make_grid(world: World, resolution: float, headings: int) -> _Grid:
@@ -477,16 +491,21 @@ def _rasterise(
     """Grid points strictly inside the union of pieces, and the straight edges that
     meet it with neither end inside (thin slivers between grid points).
 
-    Returns the index box [i0, i1) x [j0, j1), the (ni, nj) mask over it and the
-    crossing edges as (direction, i, j) of their first node. Every other edge's
-    set is the union of its end nodes' sets.
+    Returns the virtual index box [i0, i1) x [j0, j1) (may reach past the grid),
+    the (ni, nj) mask over it and the crossing edges as (direction, i, j) of
+    their first node. Every other edge's set is the union of its end nodes' sets.
     """
     stack = _Pieces(pieces)
     pad = 1 if edges else 0
-    i0, i1, j0, j1 = grid.index_range(stack.bounds, pad)
+    # Virtual indices (the grid extended past its ends), so a raster can be shifted.
+    i0, i1, j0, j1 = grid.virtual_range(stack.bounds, pad)
     if i1 <= i0 or j1 <= j0:
         return (i0, i0, j0, j0), np.zeros((0, 0), dtype=bool), []
-    gx, gy = np.meshgrid(grid.xs[i0:i1], grid.ys[j0:j1], indexing="ij")
+    gx, gy = np.meshgrid(
+        float(grid.xs[0]) + grid.h * np.arange(i0, i1),
+        float(grid.ys[0]) + grid.h * np.arange(j0, j1),
+        indexing="ij",
+    )
     pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
     inside = np.zeros(len(pts), dtype=bool)
     # Chunks keep the (n, P, m) temporaries small on long fixed walls.
@@ -589,29 +608,64 @@ def _build_graph(
     def node_index(k: int, i: int, j: int) -> int:
         return (k * NX + i) * NY + j
 
+    def clip(box: tuple[int, int, int, int], mask: np.ndarray):
+        """The part of a virtual raster on the grid: grid slices and mask slice."""
+        i0, i1, j0, j1 = box
+        a0, a1, b0, b1 = max(0, i0), min(NX, i1), max(0, j0), min(NY, j1)
+        if a1 <= a0 or b1 <= b0:
+            return None
+        return (slice(a0, a1), slice(b0, b1)), mask[a0 - i0 : a1 - i0, b0 - j0 : b1 - j0]
+
+    def on_grid(crossing):
+        for d, i, j in crossing:
+            if 0 <= i < NX and 0 <= j < NY:
+                yield d, i, j
+
     for k in range(K):
         for item in fixed_items:
-            (i0, i1, j0, j1), inside, crossing = _rasterise(grid, robot.cspace(item, k), True)
-            free[k, i0:i1, j0:j1] &= ~inside
-            for d, i, j in crossing:
+            box, inside, crossing = _rasterise(grid, robot.cspace(item, k), True)
+            part = clip(box, inside)
+            if part is not None:
+                free[k][part[0]] &= ~part[1]
+            for d, i, j in on_grid(crossing):
                 blocked_edges.add((d, node_index(k, i, j)))
             if K > 1:
-                (i0, i1, j0, j1), inside, _ = _rasterise(grid, robot.cspace(item, k, True), False)
-                turn_free[k, i0:i1, j0:j1] &= ~inside
+                box, inside, _ = _rasterise(grid, robot.cspace(item, k, True), False)
+                part = clip(box, inside)
+                if part is not None:
+                    turn_free[k][part[0]] &= ~part[1]
+        # Items that are one obstacle shifted by whole grid steps share one raster.
+        cache: dict[tuple, tuple] = {}
         for b, item in enumerate(items):
             if cancel is not None and cancel():
                 raise CdvizError("cancelled")
             word, bit = divmod(b, 64)
-            (i0, i1, j0, j1), inside, crossing = _rasterise(grid, robot.cspace(item, k), True)
-            if inside.size:
-                node_words[k, i0:i1, j0:j1, word] |= inside.astype(np.uint64) << np.uint64(bit)
-            for d, i, j in crossing:
-                key = (d, node_index(k, i, j))
-                extras[key] = extras.get(key, 0) | (1 << b)
-            if K > 1:
-                (i0, i1, j0, j1), inside, _ = _rasterise(grid, robot.cspace(item, k, True), False)
-                if inside.size:
-                    turn_words[k, i0:i1, j0:j1, word] |= inside.astype(np.uint64) << np.uint64(bit)
+            fx = (item.pose[0] - grid.xs[0]) / grid.h
+            fy = (item.pose[1] - grid.ys[0]) / grid.h
+            mi, mj = round(fx), round(fy)
+            exact_shift = abs(fx - mi) < 1e-6 and abs(fy - mj) < 1e-6
+            key = (item.obstacle.id, round(item.pose[2], 9)) if exact_shift else None
+            if key is not None and key in cache:
+                (bi, bj), node_r, turn_r = cache[key]
+                di_, dj_ = mi - bi, mj - bj
+            else:
+                node_r = _rasterise(grid, robot.cspace(item, k), True)
+                turn_r = _rasterise(grid, robot.cspace(item, k, True), False) if K > 1 else None
+                if key is not None:
+                    cache[key] = ((mi, mj), node_r, turn_r)
+                di_, dj_ = 0, 0
+            (i0, i1, j0, j1), inside, crossing = node_r
+            part = clip((i0 + di_, i1 + di_, j0 + dj_, j1 + dj_), inside)
+            if part is not None:
+                node_words[k][part[0] + (word,)] |= part[1].astype(np.uint64) << np.uint64(bit)
+            for d, i, j in on_grid((d, i + di_, j + dj_) for d, i, j in crossing):
+                key2 = (d, node_index(k, i, j))
+                extras[key2] = extras.get(key2, 0) | (1 << b)
+            if turn_r is not None:
+                (i0, i1, j0, j1), inside, _ = turn_r
+                part = clip((i0 + di_, i1 + di_, j0 + dj_, j1 + dj_), inside)
+                if part is not None:
+                    turn_words[k][part[0] + (word,)] |= part[1].astype(np.uint64) << np.uint64(bit)
 
     flat_free = free.reshape(N)
     words = node_words.reshape(N, W)
@@ -1135,4 +1189,255 @@ def _finish(
     )
 
 
-__all__ = ["ReferenceResult", "solve_mcr"]
+# --------------------------------------------------------------------------- MCD
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One place an obstacle may go in the MCD reference."""
+
+    pose: tuple[float, float, float]
+    """The obstacle's pose there (x [m], y [m], theta [rad])."""
+    cost: float
+    """Its displacement: |dxy| [m], or extent * |dtheta| [m] for rotations."""
+
+
+def default_distances(world: World) -> tuple[float, ...]:
+    """Push distances [m]: fractions and multiples of the robot's diameter."""
+    d = 2 * world.robot.shape.extent
+    return tuple(d * f for f in (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0))
+
+
+def candidates(
+    world: World,
+    obstacle: Obstacle,
+    *,
+    resolution: float,
+    directions: int = 8,
+    distances: Sequence[float] | None = None,
+    angles: Sequence[float] = (math.pi / 8, math.pi / 4, math.pi / 2),
+) -> list[Candidate]:
+    """The candidate poses of one movable obstacle, cheapest first; the first is its own.
+
+    Translations (``rigid``, ``translate``): ``directions`` evenly spaced directions
+    times ``distances``, snapped to whole grid steps (so the grid raster is shared).
+    Rotations (``rotate``, not circles): +-``angles``. Kept only if the obstacle there
+    stays in bounds, respects ``max_displacement`` and adds no overlap with fixed
+    obstacles or other obstacles at their original poses.
+    """
+    dists = default_distances(world) if distances is None else tuple(distances)
+    x, y, th = obstacle.pose
+    raw: dict[tuple[float, float, float], float] = {}
+    if obstacle.motion in ("rigid", "translate"):
+        for d in dists:
+            for k in range(directions):
+                phi = 2 * math.pi * k / directions
+                mx = round(d * math.cos(phi) / resolution)
+                my = round(d * math.sin(phi) / resolution)
+                if mx == 0 and my == 0:
+                    continue
+                dx, dy = mx * resolution, my * resolution
+                raw.setdefault((x + dx, y + dy, th), math.hypot(dx, dy))
+    elif obstacle.motion == "rotate" and not isinstance(obstacle.shape, Circle):
+        for a in angles:
+            for sgn in (1.0, -1.0):
+                raw.setdefault((x, y, th + sgn * a), obstacle.shape.extent * a)
+    limit = obstacle.max_displacement
+    box = shapely.box(*world.bounds).buffer(1e-9)
+    here = footprint(obstacle.shape, obstacle.pose)
+    others = [o for o in world.obstacles if o.id != obstacle.id]
+    geoms = [footprint(o.shape, o.pose) for o in others]
+    tree = shapely.STRtree(geoms) if geoms else None
+    before = {
+        int(q): here.intersection(geoms[int(q)]).area
+        for q in (tree.query(here, predicate="intersects") if tree is not None else [])
+    }
+    out = [Candidate(pose=(x, y, th), cost=0.0)]
+    for pose, cost in sorted(raw.items(), key=lambda kv: (kv[1], kv[0])):
+        if limit is not None and math.hypot(pose[0] - x, pose[1] - y) > limit + 1e-9:
+            continue
+        there = footprint(obstacle.shape, pose)
+        if not box.contains(there):
+            continue
+        ok = True
+        if tree is not None:
+            for q in tree.query(there, predicate="intersects"):
+                if there.intersection(geoms[int(q)]).area > before.get(int(q), 0.0) + OVERLAP_AREA:
+                    ok = False
+                    break
+        if ok:
+            out.append(Candidate(pose=pose, cost=cost))
+    return out
+
+
+def solve_mcd(
+    world: World,
+    resolution: float = 0.1,
+    *,
+    headings: int | None = None,
+    method: Method = "exact",
+    directions: int = 8,
+    distances: Sequence[float] | None = None,
+    time_limit: float = 60.0,
+    cancel: Callable[[], bool] | None = None,
+) -> ReferenceResult:
+    """Least summed displacement over grid paths and candidate poses (resolution-optimal MCD).
+
+    What it optimises over: every grid path (see the module docstring) and, per
+    movable obstacle, one pose from :func:`candidates` (its own pose at cost 0,
+    pushes in ``directions`` directions at ``distances`` [m]). It minimises the
+    summed candidate cost subject to each obstacle at its candidate clearing the
+    whole swept path. Two displaced obstacles landing on each other are not part
+    of the search; the answer is checked afterwards and the next compatible
+    candidates tried (``conflicts`` lists what remains).
+
+    Args:
+        world: the problem.
+        resolution: grid spacing [m]; pushes are snapped to it.
+        headings: headings per grid point; default 1 for a circular robot, else 16.
+        method: ``exact`` (greedy pass, then best-first with dominance) or ``greedy``.
+        directions: push directions per obstacle.
+        distances: push distances [m]; default :func:`default_distances`.
+        time_limit: wall-time budget for the searches [s].
+        cancel: a callable returning True to stop early.
+    """
+    t0 = time.perf_counter()
+    if method not in ("exact", "greedy"):
+        raise CdvizError(f"unknown method {method!r}; allowed: exact, greedy")
+    k = _default_headings(world) if headings is None else headings
+    grid = _make_grid(world, resolution, k)
+    movable = world.movable
+    groups: list[list[Candidate]] = [
+        candidates(world, o, resolution=resolution, directions=directions, distances=distances)
+        for o in movable
+    ]
+    items: list[_Item] = []
+    base: list[int] = []
+    for o, group in zip(movable, groups, strict=True):
+        base.append(len(items))
+        items.extend(_Item(o, c.pose) for c in group)
+    graph = _build_graph(world, grid, items, cancel)
+    stay_mask = sum(1 << b for b in base)
+    group_of = {b: n for n, b in enumerate(base)}
+    costs = [[c.cost for c in g] for g in groups]
+    fulls = [(1 << len(g)) - 1 for g in groups]
+    cache: dict[int, float] = {}
+
+    def first_free(s: int, n: int) -> int:
+        g = (s >> base[n]) & fulls[n]
+        return ((~g) & (g + 1)).bit_length() - 1
+
+    def cost_of(s: int) -> float:
+        v = cache.get(s)
+        if v is None:
+            v = 0.0
+            for b in _bits(s & stay_mask):
+                n = group_of[b]
+                c = first_free(s, n)
+                if c >= len(costs[n]):
+                    v = math.inf
+                    break
+                v += costs[n][c]
+            cache[s] = v
+        return v
+
+    def decode(s: int):
+        blocked = {group_of[b] for b in _bits(s & stay_mask)}
+        choice = {n: first_free(s, n) for n in blocked}
+        conflicts = _resolve_conflicts(movable, groups, base, s, choice)
+        ids = tuple(movable[n].id for n in sorted(choice))
+        targets = tuple((movable[n].id, groups[n][choice[n]].pose) for n in sorted(choice))
+        return ids, targets, conflicts
+
+    result = _finish(
+        world,
+        graph,
+        cost_of,
+        method=method,
+        time_limit=time_limit,
+        t0=t0,
+        objective="mcd",
+        cost_kind="distance",
+        decode=decode,
+        cancel=cancel,
+    )
+    # The conflict repair may pick dearer candidates: report what the targets cost.
+    if result.targets:
+        total = sum(
+            cand.cost
+            for n, g in enumerate(groups)
+            for c, cand in enumerate(g)
+            for tid, tpose in result.targets
+            if tid == movable[n].id and cand.pose == tpose
+        )
+        if abs(total - result.cost) > 1e-9:
+            result = dataclasses.replace(
+                result,
+                cost=total,
+                optimal=False,
+                status="time_limit" if result.optimal else result.status,
+                message=result.message + f"; conflict repair raised the cost to {total:g}",
+            )
+    return result
+
+
+def _resolve_conflicts(movable, groups, base, s, choice) -> tuple[tuple[str, str], ...]:
+    """Change `choice` in place so displaced obstacles do not overlap each other.
+
+    Tries, for each conflicting pair, the next cheapest candidate of either obstacle
+    the path left free; a few rounds. Returns the pairs that still overlap.
+    """
+
+    def geom(n: int) -> BaseGeometry:
+        return footprint(movable[n].shape, groups[n][choice[n]].pose)
+
+    def original_overlap(a: int, b: int) -> float:
+        return (
+            footprint(movable[a].shape, movable[a].pose)
+            .intersection(footprint(movable[b].shape, movable[b].pose))
+            .area
+        )
+
+    def conflicts() -> list[tuple[int, int]]:
+        moved = sorted(choice)
+        out = []
+        for a, b in itertools.combinations(moved, 2):
+            if geom(a).intersection(geom(b)).area > original_overlap(a, b) + OVERLAP_AREA:
+                out.append((a, b))
+        return out
+
+    def free_choices(n: int) -> list[int]:
+        g = (s >> base[n]) & ((1 << len(groups[n])) - 1)
+        return [c for c in range(len(groups[n])) if not (g >> c) & 1]
+
+    for _ in range(4 * len(choice) + 1):
+        bad = conflicts()
+        if not bad:
+            return ()
+        a, b = bad[0]
+        best = None
+        for n in (a, b):
+            current = choice[n]
+            for c in free_choices(n):
+                if c == current:
+                    continue
+                choice[n] = c
+                if not any(n in pair for pair in conflicts()):
+                    extra = groups[n][c].cost - groups[n][current].cost
+                    if best is None or extra < best[0]:
+                        best = (extra, n, c)
+                choice[n] = current
+        if best is None:
+            break
+        choice[best[1]] = best[2]
+    return tuple((movable[a].id, movable[b].id) for a, b in conflicts())
+
+
+__all__ = [
+    "Candidate",
+    "ReferenceResult",
+    "candidates",
+    "default_distances",
+    "solve_mcd",
+    "solve_mcr",
+]
