@@ -539,24 +539,23 @@ def make_world19() -> Json:
 # --------------------------------------------------------------------------- two rooms
 
 
-def make_two_rooms() -> Json:
+def make_two_rooms(
+    door: tuple[float, float] = (3.6, 5.0), low: tuple[float, float] = (2.2, 3.2)
+) -> Json:
     fixed = {"movable": False}
     heavy = {"weight": 10.0}
-    t = 0.15  # wall thickness [m]
     obstacles = [
-        # Walls: the outer walls and the partition at x = 7, with two openings in the
-        # partition: the doorway (y 3.6-5.0) and a low opening (y 1.2-2.2).
-        obstacle("wall-south", box(14.0, t), 7.0, t / 2, **fixed),
-        obstacle("wall-north", box(14.0, t), 7.0, 7.0 - t / 2, **fixed),
-        obstacle("wall-west", box(t, 7.0 - 2 * t), t / 2, 3.5, **fixed),
-        obstacle("wall-east", box(t, 7.0 - 2 * t), 14.0 - t / 2, 3.5, **fixed),
-        obstacle("partition-low", box(0.2, 1.2 - t), 7.0, (t + 1.2) / 2, **fixed),
-        obstacle("partition-mid", box(0.2, 1.4), 7.0, 2.9, **fixed),
-        obstacle("partition-high", box(0.2, 7.0 - t - 5.0), 7.0, (5.0 + 7.0 - t) / 2, **fixed),
-        # The doorway is blocked by one large cabinet; the low opening by two small boxes.
-        obstacle("cabinet", box(0.5, 1.3), 7.0, 4.3, **heavy),
-        obstacle("box-1", box(0.45, 0.44), 7.0, 1.47),
-        obstacle("box-2", box(0.45, 0.44), 7.0, 1.93),
+        # The bounds are the outer walls. The partition at x = 7 is three fixed boxes
+        # with two openings: the doorway and, below it, a lower opening 1 m wide.
+        obstacle("partition-low", box(0.2, low[0]), 7.0, low[0] / 2, **fixed),
+        obstacle("partition-mid", box(0.2, door[0] - low[1]), 7.0, (low[1] + door[0]) / 2, **fixed),
+        obstacle("partition-high", box(0.2, 7.0 - door[1]), 7.0, (door[1] + 7.0) / 2, **fixed),
+        # The doorway is blocked by one large cabinet (gaps 0.05 m); the lower opening by
+        # two small boxes (gaps 0.05 and 0.02 m): with one box gone, 0.51 m is left, too
+        # little for the 0.6 m robot.
+        obstacle("cabinet", box(0.5, door[1] - door[0] - 0.1), 7.0, sum(door) / 2, **heavy),
+        obstacle("box-1", box(0.45, 0.44), 7.0, low[0] + 0.27),
+        obstacle("box-2", box(0.45, 0.44), 7.0, low[0] + 0.73),
         # Left room: sofa, bed, wardrobe (large) and small things, all clear of the routes.
         obstacle("sofa", box(2.0, 0.9), 2.0, 6.2, **heavy),
         obstacle("bed", box(2.0, 1.5), 1.4, 1.0, **heavy),
@@ -584,9 +583,10 @@ def make_two_rooms() -> Json:
         "two-rooms",
         "Reconstruction of the paper's discussion figure (it publishes no coordinates): a "
         "robot (disk r 0.3 m, omnidirectional) goes from the left room to the right one. The "
-        "walls are fixed boxes; 17 obstacles are movable, 6 of them large and heavy "
+        "bounds are the outer walls and the partition between the rooms is three fixed boxes; "
+        "17 obstacles are movable, 6 of them large and heavy "
         "(weight 10). The doorway is blocked by one large cabinet, a second, lower opening in "
-        "the partition by two small boxes. With equal weights the fewest-obstacles answer "
+        "the partition, 1.6 m below the straight line, by two small boxes. With equal weights the fewest-obstacles answer "
         "moves the cabinet; with the heavy weights it moves the two small boxes instead.",
         [0.0, 0.0, 14.0, 7.0],
         robot,
