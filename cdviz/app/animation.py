@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -49,6 +50,8 @@ class Animator:
         """Frames rendered for the current plan."""
         self.first_frame_at: float | None = None
         """``time.perf_counter()`` when the current plan's first frame was sent."""
+        self.frame_ms: deque[float] = deque(maxlen=2000)
+        """Wall time of each rendered frame (scene messages queued and flushed) [ms]."""
         self.plan_token = 0
         """Increments with each plan loaded (lets a waiter tell plans apart)."""
         self._stop = threading.Event()
@@ -121,8 +124,13 @@ class Animator:
     # ------------------------------------------------------------------ frames
 
     def _run(self) -> None:
-        last = time.perf_counter()
-        while not self._stop.wait(1.0 / FPS):
+        period = 1.0 / FPS
+        last = next_tick = time.perf_counter()
+        while True:
+            # Fixed ticks (not a fixed sleep) so the frame cost does not lower the rate.
+            next_tick = max(next_tick + period, time.perf_counter())
+            if self._stop.wait(max(0.0, next_tick - time.perf_counter())):
+                return
             now = time.perf_counter()
             elapsed, last = now - last, now
             with self._lock:
@@ -134,6 +142,7 @@ class Animator:
                 self._render()
 
     def _render(self) -> None:
+        start = time.perf_counter()
         plan = self._plan
         assert plan is not None
         view = self.view
@@ -182,8 +191,10 @@ class Animator:
                 robot.wxyz = yaw_wxyz(float(pose[2]))
         view.server.flush()
         self.frames += 1
+        now = time.perf_counter()
+        self.frame_ms.append(1000.0 * (now - start))
         if self.first_frame_at is None:
-            self.first_frame_at = time.perf_counter()
+            self.first_frame_at = now
         if self.on_time is not None:
             duration = self.duration
             self.on_time(t / duration if duration > 0 else 0.0)

@@ -1,0 +1,237 @@
+"""Editor latency: Solve to first animation frame, edit to new trajectory, playback frame rate.
+
+Runs a real viser server with the editor on ``abcd`` and (when Debian's Chromium
+is installed) one real browser tab connected, so every scene update goes over
+the websocket. Times are measured on the server: from the Solve request (or the
+end of an edit, as a drag's end commits it) to the moment the first animation
+frame of the new plan has been flushed to the clients. Prints a table and
+writes benchmarks/results/app.json.
+
+    python benchmarks/app.py [--world abcd] [--repeats 5] [--no-browser]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import shutil
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import viser
+
+from cdviz.app import EditorApp
+from cdviz.app.editing import move_obstacle
+from cdviz.world import Box, Circle, Obstacle, World, load_world
+
+RESULTS = Path(__file__).resolve().parent / "results" / "app.json"
+ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+def wait(predicate, timeout: float = 300.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise TimeoutError("benchmark step timed out")
+        time.sleep(0.002)
+
+
+def wait_for_plan(app: EditorApp, token: int) -> None:
+    wait(
+        lambda: (
+            app.animator.plan_token > token
+            and app.animator.first_frame_at is not None
+            and app.plan_revision == app.state.revision
+            or (app.last_outcome is not None and app.last_outcome.error != "")
+        )
+    )
+    if app.last_outcome is not None and app.last_outcome.error:
+        raise RuntimeError(app.last_outcome.error)
+
+
+SOLVER_S: list[float] = []
+"""Time inside solve_fn of each measured run [s]; the rest is the app's share."""
+
+
+def solve_to_frame(app: EditorApp) -> float:
+    token = app.animator.plan_token
+    t0 = time.perf_counter()
+    app.request_solve()
+    wait_for_plan(app, token)
+    assert app.animator.first_frame_at is not None and app.last_outcome is not None
+    SOLVER_S.append(app.last_outcome.elapsed_s)
+    return app.animator.first_frame_at - t0
+
+
+def edit_to_frame(app: EditorApp, oid: str, dy: float) -> float:
+    o = app.state.world.obstacle(oid)
+    token = app.animator.plan_token
+    t0 = time.perf_counter()
+    outcome = app.editor.commit(
+        move_obstacle(oid, (o.pose[0], o.pose[1] + dy, o.pose[2])), "bench", None
+    )
+    assert outcome.accepted, outcome.message
+    wait_for_plan(app, token)
+    assert app.animator.first_frame_at is not None and app.last_outcome is not None
+    SOLVER_S.append(app.last_outcome.elapsed_s)
+    return app.animator.first_frame_at - t0
+
+
+def with_obstacles(world: World, count: int) -> World:
+    """The world padded with small obstacles along its long edges up to ``count``."""
+    extra: list[Obstacle] = []
+    xmin, ymin, xmax, ymax = world.bounds
+    k = 0
+    while len(world.obstacles) + len(extra) < count:
+        x = xmin + 1.0 + (k // 2) * 1.2
+        y = ymin + 0.4 if k % 2 == 0 else ymax - 0.4
+        shape = Circle(radius=0.25) if k % 3 else Box(size=(0.4, 0.3))
+        extra.append(Obstacle(id=f"pad{k}", shape=shape, pose=(x, y, 0.0)))
+        k += 1
+    return dataclasses.replace(world, obstacles=(*world.obstacles, *extra))
+
+
+def stats(values: list[float]) -> dict[str, float]:
+    ordered = sorted(values)
+    return {
+        "median": statistics.median(ordered),
+        "min": ordered[0],
+        "max": ordered[-1],
+        "p95": ordered[min(len(ordered) - 1, round(0.95 * (len(ordered) - 1)))],
+        "n": len(ordered),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--world", default="abcd")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--no-browser", action="store_true")
+    args = parser.parse_args()
+
+    world = load_world(args.world)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = EditorApp(server, world)
+    playwright = context = None
+    browser = "none"
+    executable = shutil.which("chromium")
+    if executable and not args.no_browser:
+        from playwright.sync_api import sync_playwright
+
+        playwright = sync_playwright().start()
+        context = playwright.chromium.launch_persistent_context(
+            tempfile.mkdtemp(prefix="cdviz-bench-"),
+            executable_path=executable,
+            headless=True,
+            args=ARGS,
+            viewport={"width": 800, "height": 600},
+        )
+        page = context.new_page()
+        page.goto(f"http://127.0.0.1:{server.get_port()}")
+        page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
+        wait(lambda: len(server.get_clients()) == 1, 60)
+        browser = "chromium (headless, software WebGL)"
+    try:
+        cold = solve_to_frame(app)  # builds or loads the solver: the warm-up
+        SOLVER_S.clear()
+        solve_times = [solve_to_frame(app) for _ in range(args.repeats)]
+        solve_solver = list(SOLVER_S)
+        SOLVER_S.clear()
+        app.solve_panel.solve_on_edit.value = True
+        oid = app.state.world.movable[len(app.state.world.movable) // 2].id
+        edit_times = [
+            edit_to_frame(app, oid, 0.05 if k % 2 == 0 else -0.05) for k in range(args.repeats)
+        ]
+        edit_solver = list(SOLVER_S)
+        app.solve_panel.solve_on_edit.value = False
+        stage = app.plan.metrics if app.plan is not None else {}
+
+        # Playback with 60 obstacles: frame cost and achieved frame rate.
+        padded = with_obstacles(app.state.world, 60)
+        app.state.replace(padded, "pad to 60")
+        solve_to_frame(app)
+        app.animator.frame_ms.clear()
+        app.animator.seek(0.0)
+        frames0 = app.animator.frames
+        t0 = time.perf_counter()
+        app.animator.play()
+        time.sleep(3.0)
+        fps = (app.animator.frames - frames0) / (time.perf_counter() - t0)
+        frame_ms = list(app.animator.frame_ms)
+    finally:
+        app.close()
+        if context is not None:
+            context.close()
+        if playwright is not None:
+            playwright.stop()
+        server.stop()
+
+    results = {
+        "world": args.world,
+        "browser": browser,
+        "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}",
+        "first_solve_to_frame_s": cold,
+        "solve_to_first_frame_s": stats(solve_times),
+        "edit_to_new_trajectory_s": stats(edit_times),
+        "solver_share_s": {"solve": stats(solve_solver), "edit": stats(edit_solver)},
+        "app_overhead_s": stats(
+            [
+                t - v
+                for t, v in zip(solve_times + edit_times, solve_solver + edit_solver, strict=True)
+            ]
+        ),
+        "last_plan_stage_s": {
+            k: stage[k]
+            for k in ("overlap_stage_s", "displacement_stage_s", "verify_s")
+            if k in stage
+        },
+        "playback_60_obstacles": {
+            "fps": fps,
+            "target_fps": 30.0,
+            "frame_ms": stats(frame_ms) if frame_ms else {},
+        },
+    }
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+
+    s, e, f = results["solve_to_first_frame_s"], results["edit_to_new_trajectory_s"], frame_ms
+    print(f"cdviz editor on {args.world} ({browser}); {args.repeats} repeats, warm solver cache")
+    print(f"{'measure':<42} {'median':>8} {'min':>8} {'max':>8}")
+    print(f"{'first solve (warm-up) -> first frame [s]':<42} {cold:8.2f}")
+    print(
+        f"{'Solve -> first animation frame [s]':<42} {s['median']:8.2f} {s['min']:8.2f} {s['max']:8.2f}"
+    )
+    print(
+        f"{'edit end -> new trajectory shown [s]':<42} {e['median']:8.2f} {e['min']:8.2f} {e['max']:8.2f}"
+    )
+    o = results["app_overhead_s"]
+    print(f"{'  of which solve_fn [s]':<42} {statistics.median(solve_solver):8.2f}")
+    print(
+        f"{'  app overhead (queue, plan view, draw) [s]':<42} {o['median']:8.2f} {o['min']:8.2f} {o['max']:8.2f}"
+    )
+    for key, value in results["last_plan_stage_s"].items():
+        print(f"{'  of which ' + key + ' [s]':<42} {value:8.2f}")
+    if f:
+        fm = results["playback_60_obstacles"]["frame_ms"]
+        print(
+            f"{'playback, 60 obstacles: frame cost [ms]':<42} {fm['median']:8.2f} {fm['min']:8.2f} {fm['max']:8.2f}"
+        )
+    print(f"{'playback, 60 obstacles: frames per second':<42} {fps:8.1f}   (target 30)")
+    print(f"wrote {RESULTS}")
+
+
+if __name__ == "__main__":
+    main()
