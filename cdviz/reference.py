@@ -57,7 +57,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import shapely
@@ -75,6 +75,9 @@ from cdviz.geometry import (
     wrap_angle,
 )
 from cdviz.world import CIRCLE_SEGMENTS, Circle, Obstacle, World
+
+if TYPE_CHECKING:
+    from cdviz.plan import Plan
 
 Method = Literal["exact", "greedy"]
 CostKind = Literal["weight", "count"]
@@ -799,7 +802,12 @@ def _build_graph(
                 n = node_index(int(k), i, j)
                 if not flat_free[n]:
                     continue
-                swept = swept_footprint(world.robot.shape, grid.pose(n), goal)
+                # Translate at the node's heading, then turn in place at the goal.
+                here = grid.pose(n)
+                mid = (goal[0], goal[1], here[2])
+                swept = swept_footprint(world.robot.shape, here, mid)
+                if abs(wrap_angle(goal[2] - here[2])) > 1e-12:
+                    swept = swept.union(swept_footprint(world.robot.shape, mid, goal))
                 if not box.contains(swept):
                     continue
                 if any(swept.intersection(f).area > OVERLAP_AREA for f in fixed_geoms):
@@ -976,10 +984,16 @@ def _node_path(graph: _Graph, chain: list[tuple[int, int, int]]) -> np.ndarray:
         _, exit_node, next_entry = chain[hop]
         nodes.extend(_walk(graph, entry, exit_node))
         entry = next_entry
-    poses = np.array([graph.grid.pose(n) for n in nodes] + [graph.goal_pose], dtype=float)
-    # Continuous headings: unwrap along the path, the goal on the short way.
+    poses = np.array([graph.grid.pose(n) for n in nodes], dtype=float)
+    # Continuous headings: unwrap along the path.
     poses[:, 2] = np.unwrap(poses[:, 2])
-    return poses
+    gx, gy, gt = graph.goal_pose
+    last = poses[-1, 2]
+    tail = [(gx, gy, last)]
+    turn = wrap_angle(gt - last)
+    if abs(turn) > 1e-12:
+        tail.append((gx, gy, last + turn))
+    return np.vstack([poses, np.array(tail)])
 
 
 def _walk(graph: _Graph, a: int, b: int) -> list[int]:
@@ -1431,6 +1445,233 @@ def _resolve_conflicts(movable, groups, base, s, choice) -> tuple[tuple[str, str
             break
         choice[best[1]] = best[2]
     return tuple((movable[a].id, movable[b].id) for a, b in conflicts())
+
+
+# --------------------------------------------------------------------------- plans
+
+
+def path_motion(
+    world: World, path: np.ndarray, dt: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """States and controls of the world's robot model that follow a reference path.
+
+    Collinear straight moves are merged, then every straight move and every turn in
+    place is split into steps within the control limits; ``omni`` and ``dct`` move
+    sideways as the grid does, a ``unicycle`` (circular robots only) turns in place
+    to face each straight move first. The states are simulated from the controls.
+
+    Returns:
+        states (T + 1, 3) and controls (T, nu).
+
+    Raises:
+        CdvizError: for a non-circular unicycle (its grid moves are not drivable).
+    """
+    from cdviz.dynamics import robot_model
+
+    dt = world.planner.dt if dt is None else dt
+    model = robot_model(world.robot.model, dt, world.robot.limits)
+    if model.name == "unicycle" and not isinstance(world.robot.shape, Circle):
+        raise CdvizError(
+            "the grid reference moves sideways; a unicycle robot must be circular to "
+            "follow it (turning in place does not change a disk's footprint)"
+        )
+    path = np.asarray(path, dtype=float).reshape(-1, 3)
+    # Segments: ("move", dxy) or ("turn", dtheta); merge collinear moves.
+    segments: list[tuple[str, np.ndarray | float]] = []
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        dxy = b[:2] - a[:2]
+        dth = float(b[2] - a[2])
+        if np.hypot(*dxy) > 1e-12:
+            if segments and segments[-1][0] == "move":
+                prev = np.asarray(segments[-1][1])
+                cross = prev[0] * dxy[1] - prev[1] * dxy[0]
+                if abs(cross) < 1e-12 * max(1.0, float(np.hypot(*prev))) and prev @ dxy > 0:
+                    segments[-1] = ("move", prev + dxy)
+                    continue
+            segments.append(("move", dxy))
+        if abs(dth) > 1e-12:
+            segments.append(("turn", dth))
+    u_max = np.asarray(model.u_max, dtype=float)
+    controls: list[np.ndarray] = []
+    x = path[0].copy()
+
+    def push(u: np.ndarray, n: int) -> None:
+        nonlocal x
+        for _ in range(n):
+            controls.append(u)
+        x = np.asarray(model.simulate(x, np.tile(u, (n, 1))))[-1]
+
+    safety = 1.0 - 1e-6
+    for kind, value in segments:
+        if kind == "turn":
+            dth = float(value)  # type: ignore[arg-type]
+            w_max = u_max[2] if model.name != "unicycle" else u_max[1]
+            rate = 1.0 if model.name == "dct" else dt
+            n = max(1, math.ceil(abs(dth) / (w_max * rate * safety)))
+            if model.name == "unicycle":
+                push(np.array([0.0, dth / (n * dt)]), n)
+            elif model.name == "dct":
+                push(np.array([0.0, 0.0, dth / n]), n)
+            else:
+                push(np.array([0.0, 0.0, dth / (n * dt)]), n)
+            continue
+        dxy = np.asarray(value, dtype=float)
+        if model.name == "unicycle":
+            heading = math.atan2(dxy[1], dxy[0])
+            face = wrap_angle(heading - float(x[2]))
+            if abs(face) > 1e-12:
+                n = max(1, math.ceil(abs(face) / (u_max[1] * dt * safety)))
+                push(np.array([0.0, face / (n * dt)]), n)
+            dist = float(np.hypot(*dxy))
+            n = max(1, math.ceil(dist / (u_max[0] * dt * safety)))
+            push(np.array([dist / (n * dt), 0.0]), n)
+            continue
+        c, sn = math.cos(float(x[2])), math.sin(float(x[2]))
+        body = np.array([c * dxy[0] + sn * dxy[1], -sn * dxy[0] + c * dxy[1]])
+        rate = 1.0 if model.name == "dct" else dt
+        n = max(1, math.ceil(float(np.max(np.abs(body) / (u_max[:2] * rate * safety)))))
+        push(np.array([body[0] / (n * rate), body[1] / (n * rate), 0.0]), n)
+    if model.name == "unicycle":
+        # End at the goal heading like the other models.
+        face = wrap_angle(float(path[-1, 2]) - float(x[2]))
+        if abs(face) > 1e-12:
+            n = max(1, math.ceil(abs(face) / (u_max[1] * dt * safety)))
+            push(np.array([0.0, face / (n * dt)]), n)
+    u = np.asarray(controls, dtype=float).reshape(-1, model.nu)
+    return model.simulate(path[0], u), u
+
+
+def reference_plan(
+    world: World,
+    objective: str = "mcr-exact",
+    resolution: float = 0.1,
+    *,
+    headings: int | None = None,
+    time_limit: float = 60.0,
+    cost: CostKind = "weight",
+    cancel: Any = None,
+    result: ReferenceResult | None = None,
+) -> Plan:
+    """A verified Plan from a grid reference (same format and check as :func:`cdviz.plan.solve`).
+
+    ``mcr-exact`` removes the fewest (lightest) obstacles on the grid; ``mcd-reference``
+    runs :func:`solve_mcd`; ``mcr-greedy`` / ``mcd-greedy`` use the greedy searches.
+    The reference path becomes states and controls of the robot's model
+    (:func:`path_motion`); the obstacles those poses overlap are then displaced by
+    :func:`cdviz.displace.run_displacement_stage` (the least displacement that
+    clears the path, as in the two-stage planner) and the plan is checked by
+    :func:`cdviz.plan.verify_plan`.
+
+    Args:
+        world: the problem.
+        objective: ``mcr-exact``, ``mcd-reference``, ``mcr-greedy`` or ``mcd-greedy``.
+        resolution: grid spacing [m].
+        headings: headings per grid point (default 1 for circular robots, else 16).
+        time_limit: search budget [s].
+        cost: MCR cost, ``weight`` or ``count``.
+        cancel: a ``CancelToken`` (anything with ``cancelled``).
+        result: a reference already computed for this world (skips the search).
+    """
+    from cdviz.displace import run_displacement_stage
+    from cdviz.plan import GOAL_TOLERANCE, Plan, verify_plan
+
+    kinds = {
+        "mcr-exact": ("mcr", "exact"),
+        "mcr-greedy": ("mcr", "greedy"),
+        "mcd-reference": ("mcd", "exact"),
+        "mcd-greedy": ("mcd", "greedy"),
+    }
+    if objective not in kinds:
+        raise CdvizError(f"unknown reference objective {objective!r}; allowed: {', '.join(kinds)}")
+    kind, method = kinds[objective]
+    stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
+    if result is None:
+        if kind == "mcr":
+            result = solve_mcr(
+                world,
+                resolution,
+                headings=headings,
+                method=method,
+                cost=cost,
+                time_limit=time_limit,
+                cancel=stop,
+            )
+        else:
+            result = solve_mcd(
+                world,
+                resolution,
+                headings=headings,
+                method=method,
+                time_limit=time_limit,
+                cancel=stop,
+            )
+    settings = {"resolution": result.resolution, "headings": float(result.headings)}
+    dt = world.planner.dt
+    metrics: dict[str, Any] = {
+        "reference_status": result.status,
+        "reference_cost": result.cost if math.isfinite(result.cost) else None,
+        "reference_cost_kind": result.cost_kind,
+        "reference_lower_bound": result.lower_bound if math.isfinite(result.lower_bound) else None,
+        "reference_optimal": result.optimal,
+        "reference_obstacles": list(result.obstacle_ids),
+        "reference_s": result.elapsed_s,
+        "reference_build_s": result.build_s,
+        "reference_nodes_expanded": result.nodes_expanded,
+        "reference_regions": result.regions,
+    }
+    common = dict(
+        world=world.name,
+        objective=objective,
+        settings=settings,
+        dt=dt,
+        model=world.robot.model,
+        limits=dict(world.robot.limits),
+        overlap_message=result.message,
+        overlap_ids=tuple(o.id for o in world.movable),
+        overlap_touched=result.obstacle_ids,
+    )
+    if not result.feasible:
+        start = tuple(float(v) for v in world.robot.start)
+        return Plan(
+            states=(start,),
+            controls=(),
+            metrics=metrics,
+            verified=False,
+            problems=(f"reference found no path: {result.message}",),
+            overlap_status="stalled",
+            **common,
+        )
+    states, controls = path_motion(world, result.path, dt)
+    probe = Plan(states=tuple(map(tuple, states)), controls=tuple(map(tuple, controls)), **common)
+    dense = probe.dense_poses()
+    t0 = time.perf_counter()
+    stage2 = run_displacement_stage(world, dense, cancel=cancel)
+    goal = np.asarray(world.robot.goal, dtype=float)
+    metrics.update(
+        {
+            "reached_goal": bool(np.hypot(*(states[-1, :2] - goal[:2])) <= GOAL_TOLERANCE),
+            "goal_error": float(np.hypot(*(states[-1, :2] - goal[:2]))),
+            "goal_heading_error": abs(wrap_angle(float(states[-1, 2] - goal[2]))),
+            "displaced_count": len(stage2.displacements),
+            "total_displacement": float(sum(d.distance for d in stage2.displacements)),
+            "total_rotation": float(sum(d.rotation for d in stage2.displacements)),
+            "path_length": float(np.sum(np.hypot(*np.diff(dense[:, :2], axis=0).T))),
+            "displacement_stage_s": time.perf_counter() - t0,
+            "overlapped_count": len(stage2.overlapped),
+            "unresolved_count": len(stage2.unresolved),
+            "overlap_steps": len(controls),
+        }
+    )
+    plan = dataclasses.replace(
+        probe, displaced=stage2.displacements, metrics=metrics, unresolved=stage2.unresolved
+    )
+    t1 = time.perf_counter()
+    problems = [f"obstacle {oid!r} not displaced: {why}" for oid, why in stage2.unresolved]
+    problems += list(verify_plan(world, plan))
+    metrics["verify_s"] = time.perf_counter() - t1
+    return dataclasses.replace(
+        plan, verified=not problems, problems=tuple(problems), metrics=metrics
+    )
 
 
 __all__ = [
