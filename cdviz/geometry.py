@@ -124,7 +124,10 @@ def swept_footprint(
             hull = MultiPoint(
                 np.vstack([transform_points(part, p0), transform_points(part, p1)])
             ).convex_hull
-            geoms.append(hull.buffer(grow, quad_segs=quad_segs) if grow > 0.0 else hull)
+            # GEOS returns an empty buffer for distances near 1e-21, so tiny growths
+            # (below 1e-12 m) are skipped; a buffer that lost area is never used.
+            grown = hull.buffer(grow, quad_segs=quad_segs) if grow > 1e-12 else hull
+            geoms.append(grown if grown.area >= hull.area else hull)
     return shapely.union_all(geoms)
 
 

@@ -350,6 +350,14 @@ def test_swept_footprint_contains_the_interpolated_motion(
         assert placed.difference(swept).area <= 1e-9 * placed.area
 
 
+def test_swept_footprint_with_a_tiny_turn_is_not_empty() -> None:
+    """Regression: a 1e-9 rad turn once grew the hull by ~1e-21 m, which GEOS buffers to empty."""
+    shape = Box(size=(0.1, 0.02))
+    swept = G.swept_footprint(shape, (0.0, 0.0, 0.002), (0.0, 1.0, 0.002 + 1.4e-9))
+    assert swept.area >= G.footprint(shape, (0.0, 0.0, 0.0)).area
+    assert swept.contains(G.footprint(shape, (0.0, 0.5, 0.002)).buffer(-1e-9))
+
+
 def test_swept_footprint_without_motion_is_the_footprint() -> None:
     """Sweeping from a pose to itself covers exactly the footprint there."""
     shape = Polygon(vertices=((0, 0), (2, 0), (2, 1), (1, 0.4), (0, 1)))
