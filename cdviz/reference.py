@@ -55,7 +55,7 @@ import heapq
 import itertools
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -1674,11 +1674,120 @@ def reference_plan(
     )
 
 
+# --------------------------------------------------------------------------- gap report
+
+
+def _gap(ours: float | None, ref: float | None) -> float | None:
+    """(ours - ref) / ref; None when either is missing; 0/0 is 0, x/0 is inf."""
+    if ours is None or ref is None or not math.isfinite(ours) or not math.isfinite(ref):
+        return None
+    if ref == 0:
+        return 0.0 if ours == 0 else math.inf
+    return (ours - ref) / ref
+
+
+def _plan_summary(world: World, plan: Plan, reference: bool) -> dict[str, Any]:
+    m = plan.metrics
+    weights = {o.id: o.weight for o in world.obstacles}
+    if reference:
+        search = float(m.get("reference_s", 0.0))
+    else:
+        search = float(m.get("overlap_stage_s", 0.0))
+    total = search + float(m.get("displacement_stage_s", 0.0)) + float(m.get("verify_s", 0.0))
+    return {
+        "objective": plan.objective,
+        "verified": plan.verified,
+        "problems": list(plan.problems),
+        "displaced": [d.id for d in plan.displaced],
+        "count": len(plan.displaced),
+        "weight": float(sum(weights.get(d.id, 1.0) for d in plan.displaced)),
+        "total_displacement": float(sum(d.distance for d in plan.displaced)),
+        "search_s": search,
+        "time_s": total,
+    }
+
+
+def gap_report(
+    world: World,
+    *,
+    resolution: float = 0.1,
+    headings: int | None = None,
+    time_limit: float = 60.0,
+    two_stage: Mapping[str, Plan] | None = None,
+    reference: Mapping[str, Plan] | None = None,
+) -> dict[str, Any]:
+    """The two-stage planner against the grid references, per objective.
+
+    For ``mcr`` the numbers compared are the displaced obstacles' summed weights
+    (their count when every weight is 1): the two-stage plan's against the exact
+    MCR's. For ``mcd`` they are the summed displacement distances [m] after stage
+    2 of each plan (the reference route is displaced by the same stage). ``gap``
+    is (ours - ref) / ref; a negative MCD gap means the local plan beat the grid
+    reference (which is resolution-optimal, not a bound on the continuous optimum;
+    ``reference.lower_bound`` bounds only the grid problem).
+
+    Args:
+        world: the problem.
+        resolution: grid spacing of the references [m].
+        headings: headings of the references (default 1 for circles, else 16).
+        time_limit: search budget of each reference [s].
+        two_stage: plans already solved by :func:`cdviz.plan.solve`, keyed ``mcr`` /
+            ``mcd``; missing ones are solved here.
+        reference: reference plans already made by :func:`reference_plan`, keyed
+            ``mcr`` / ``mcd``; missing ones are made here.
+
+    Returns:
+        ``{"world", "resolution", "headings", "mcr": {...}, "mcd": {...},
+        "reference_route": [[x, y, theta], ...]}``; each objective holds ``ours``,
+        ``reference`` (plus ``cost``, ``lower_bound``, ``optimal`` of the search)
+        and ``gap``. ``reference_route`` is the exact MCR path, for seeding.
+    """
+    from cdviz.plan import solve
+
+    two_stage = dict(two_stage or {})
+    reference = dict(reference or {})
+    out: dict[str, Any] = {"world": world.name, "resolution": resolution}
+    route: list[list[float]] = []
+    for objective, ref_name in (("mcr", "mcr-exact"), ("mcd", "mcd-reference")):
+        ours = two_stage.get(objective)
+        if ours is None:
+            ours = solve(world, dataclasses.replace(world.planner, objective=objective))
+        ref = reference.get(objective)
+        if ref is None:
+            ref = reference_plan(
+                world, ref_name, resolution, headings=headings, time_limit=time_limit
+            )
+        a, b = _plan_summary(world, ours, False), _plan_summary(world, ref, True)
+        rm = ref.metrics
+        b.update(
+            {
+                "cost": rm.get("reference_cost"),
+                "cost_kind": rm.get("reference_cost_kind"),
+                "lower_bound": rm.get("reference_lower_bound"),
+                "optimal": rm.get("reference_optimal"),
+                "status": rm.get("reference_status"),
+            }
+        )
+        key = "weight" if objective == "mcr" else "total_displacement"
+        out[objective] = {
+            "ours": a,
+            "reference": b,
+            "compared": key,
+            "gap": _gap(a[key], b[key]),
+        }
+        out["headings"] = int(ref.settings.get("headings", 1))
+        if objective == "mcr":
+            route = [list(s) for s in ref.states]
+    out["reference_route"] = route
+    return out
+
+
 __all__ = [
     "Candidate",
     "ReferenceResult",
     "candidates",
     "default_distances",
+    "gap_report",
     "solve_mcd",
     "solve_mcr",
 ]
