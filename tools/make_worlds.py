@@ -188,11 +188,11 @@ L_ROBOT = polygon(
 def abcd_obstacles(seed: int = 1) -> list[Json]:
     """53 circles: five curtains from wall to wall, plus free-standing circles in the pockets.
 
-    Each curtain is a chain of circles with gaps of 0.08-0.2 m (a 0.35 m disk
-    cannot pass, so neither can the L robot, whose inscribed disk is 0.35 m
+    Each curtain is a chain of circles with gaps of at most 0.27 m (a 0.35 m
+    disk cannot pass, so neither can the L robot, whose inscribed disk is 0.35 m
     across). Where the straight line y = 0 crosses a curtain, the chain is two
-    circles (r 0.7-0.85) side by side, and the circle above and below touch
-    both: crossing there costs two obstacles. Away from the line, one circle
+    circles (r 0.7-0.85) side by side, and the circles above and below come
+    within 0.27 m of both: crossing there costs two obstacles. Away from the line, one circle
     (r 0.5-0.9) opens a curtain. One small circle stands on the line in each
     pocket between curtains, and two more stand out in the pockets' outer
     parts, so the straight path meets at least 14 obstacles while a route that
@@ -212,7 +212,7 @@ def abcd_obstacles(seed: int = 1) -> list[Json]:
         circles = list(pair)
         for side, wall in ((1, top), (-1, bottom)):
             slope = rng.uniform(-0.12, 0.12)
-            # The first chain circle sits over the pair and is within 0.2 m of both.
+            # The first chain circle sits over the pair, 0.08-0.14 m from the nearer one.
             ra = rng.uniform(0.75, 0.9)
             xa = xc + rng.uniform(-0.15, 0.15)
             t = rng.uniform(0.08, 0.14)
