@@ -55,7 +55,11 @@ class PlanView:
     displaced: tuple[tuple[str, Pose, Pose], ...] = ()
     """(obstacle id, from pose, to pose) of each displaced obstacle."""
     touched: tuple[str, ...] = ()
-    """Obstacles the overlap-stage trajectory overlaps (at least the displaced ones)."""
+    """Obstacles the trajectory overlaps with their exact shapes: the displaced and the
+    unresolved ones (and any listed under a top-level ``touched``). Obstacles that only the
+    overlap stage's conservative circle covers touched are not highlighted."""
+    unresolved: tuple[str, ...] = ()
+    """Overlapped obstacles the displacement stage could not clear."""
     objective: str = ""
     """``mcd``, ``mcr`` or ``shortest``; empty when unknown."""
     metrics: Mapping[str, Any] = field(default_factory=dict)
@@ -93,12 +97,18 @@ class PlanView:
                     f", got {item!r}"
                 ) from error
         moved = [d[0] for d in displaced]
-        touched = tuple(dict.fromkeys([*(str(t) for t in data.get("touched", [])), *moved]))
+        unresolved = tuple(
+            str(u["id"]) if isinstance(u, Mapping) else str(u) for u in data.get("unresolved", [])
+        )
+        touched = tuple(
+            dict.fromkeys([*(str(t) for t in data.get("touched", [])), *moved, *unresolved])
+        )
         verified = data.get("verified")
         return cls(
             states=states,
             displaced=tuple(displaced),
             touched=touched,
+            unresolved=unresolved,
             objective=str(data.get("objective", "")),
             metrics=dict(data.get("metrics", {})),
             verified=None if verified is None else bool(verified),
@@ -215,6 +225,8 @@ def _title(world: World, view: PlanView | None) -> str:
         parts.append(f"path {float(m['path_length']):.2f} m")
     if "overlap_stage_s" in m:
         parts.append(f"overlap stage {float(m['overlap_stage_s']):.2f} s")
+    if view.unresolved:
+        parts.append(f"{len(view.unresolved)} unresolved (hatched)")
     if view.verified is not None:
         parts.append("verified" if view.verified else "NOT verified")
     return ", ".join(parts)
@@ -248,6 +260,7 @@ def _draw_panel(ax: Axes, world: World, view: PlanView | None, panel: str) -> No
     )
     touched = set(view.touched) if view is not None else set()
     moved = {d[0]: d for d in view.displaced} if view is not None else {}
+    unresolved = set(view.unresolved) if view is not None else set()
     for obstacle in world.obstacles:
         colour = _obstacle_colour(obstacle)
         if panel == "displaced" and obstacle.id in moved:
@@ -266,13 +279,15 @@ def _draw_panel(ax: Axes, world: World, view: PlanView | None, panel: str) -> No
             )
             continue
         highlight = panel == "overlap" and obstacle.id in touched
+        stuck = panel == "displaced" and obstacle.id in unresolved
         ax.add_patch(
             _patch(
                 obstacle.shape,
                 obstacle.pose,
                 facecolor=OVERLAPPED if highlight else colour,
-                edgecolor="black",
-                lw=0.8 if highlight else 0.5,
+                edgecolor=OVERLAPPED if stuck else "black",
+                hatch="xx" if stuck else None,
+                lw=1.5 if stuck else 0.8 if highlight else 0.5,
                 alpha=0.9,
             )
         )

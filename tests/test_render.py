@@ -10,14 +10,47 @@ import pytest
 
 from cdviz.errors import CdvizError
 from cdviz.render import PlanView, figure, render
-from cdviz.world import load_world
+from cdviz.world import load_world, parse_world
 
 image = pytest.importorskip("matplotlib.image")
 
 
 @pytest.fixture(scope="module")
 def world():
-    return load_world("tutorial")
+    """A small world of every kind of obstacle (made here, so shipped worlds may change)."""
+    return parse_world(
+        {
+            "format": "cdviz.world",
+            "version": 1,
+            "name": "render-test",
+            "bounds": [0, -3, 10, 3],
+            "robot": {
+                "shape": {"type": "box", "size": [0.6, 0.4]},
+                "start": [1, 0, 0],
+                "goal": [9, 0, 0],
+            },
+            "obstacles": [
+                {"id": "c1", "shape": {"type": "circle", "radius": 0.7}, "pose": [4, 0.2, 0]},
+                {"id": "b1", "shape": {"type": "box", "size": [0.8, 1.6]}, "pose": [6, -1.2, 0.3]},
+                {
+                    "id": "p1",
+                    "shape": {
+                        "type": "polygon",
+                        "vertices": [[-0.5, -0.5], [0.6, -0.4], [0.1, 0.7]],
+                    },
+                    "pose": [6.2, 1.0, 0],
+                    "weight": 10,
+                },
+                {
+                    "id": "wall",
+                    "shape": {"type": "box", "size": [0.4, 2.0]},
+                    "pose": [4, 2.0, 0],
+                    "movable": False,
+                },
+            ],
+        },
+        "render-test",
+    )
 
 
 @pytest.fixture(scope="module")
@@ -139,3 +172,33 @@ def test_missing_matplotlib_gives_the_install_hint(monkeypatch, world, tmp_path)
     with pytest.raises(CdvizError, match=r"pip install 'cdviz\[plot\]'"):
         render(world, None, tmp_path / "x.png")
     assert not (tmp_path / "x.png").exists()
+
+
+def test_unresolved_obstacle_is_hatched_in_the_displaced_panel(world, plan_dict):
+    """An obstacle the plan could not clear stays put and is marked, and the title says so."""
+    plan = {**plan_dict, "unresolved": [{"id": "b1", "reason": "boxed in"}]}
+    fig = figure(world, plan, stage="displaced")
+    b1 = world.obstacle("b1")
+    hatched = [p for p in fig.axes[0].patches if p.get_hatch()]
+    assert len(hatched) == 1
+    assert hatched[0].get_xy()[:-1].mean(axis=0) == pytest.approx(b1.pose[:2], abs=1e-6)
+    assert "1 unresolved" in fig.get_suptitle()
+
+
+def test_a_real_plan_renders_and_loads_back_from_json(tmp_path):
+    """plan.solve on tutorial, drawn as a Plan and as the Plan JSON it saves: same picture."""
+    plan_module = pytest.importorskip("cdviz.plan")
+    import dataclasses
+
+    world = load_world("tutorial")
+
+    settings = dataclasses.replace(world.planner, objective="shortest")
+    plan = plan_module.solve(world, settings)
+    plan_module.save_plan(plan, tmp_path / "plan.json")
+    loaded = plan_module.load_plan(tmp_path / "plan.json")
+    a = render(world, plan, tmp_path / "a.png", size=(900, 400))
+    b = render(world, loaded, tmp_path / "b.png", size=(900, 400))
+    assert image.imread(a).shape[:2] == (400, 900)
+    assert np.array_equal(image.imread(a), image.imread(b))
+    title = figure(world, plan).get_suptitle()
+    assert f"{plan.metrics['displaced_count']} displaced" in title
