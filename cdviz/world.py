@@ -553,6 +553,26 @@ def check_world(world: World, source: str = "<world>") -> None:
                 )
 
 
+def validate_world(world: World, source: str = "<world>") -> World:
+    """Every rule of the file format applied to an in-memory world (say, one built in an editor).
+
+    :func:`check_world` checks only the geometric rules; this also checks what
+    the dataclasses do not enforce (radius > 0, known models, unique ids, caps, ...)
+    by writing the world as v1 data and parsing it back.
+
+    Returns:
+        The parsed world, equal to ``world`` when it is valid.
+
+    Raises:
+        WorldError: naming the field path, as for a file.
+    """
+    try:
+        data = world_to_dict(world)
+    except (AttributeError, TypeError, ValueError) as error:  # a dataclass holding junk
+        raise WorldError(source, "<world>", type(error).__name__, str(error)) from error
+    return parse_world(data, source)
+
+
 def world_to_dict(world: World) -> dict[str, Any]:
     """The world as v1 JSON data (the inverse of :func:`parse_world`)."""
 
@@ -744,6 +764,7 @@ __all__ = [
     "parse_world",
     "save_world",
     "shipped_worlds",
+    "validate_world",
     "world_path",
     "world_schema",
     "world_to_dict",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import pickle
@@ -406,6 +407,20 @@ def test_defaults_fill_optional_fields(world_data: dict[str, Any]) -> None:
     assert world.planner == PlannerSettings()
     assert world.name == "my-room"
     assert world.obstacle("wall").movable is False
+
+
+def test_validate_world_checks_in_memory_worlds(world_data: dict[str, Any]) -> None:
+    """validate_world applies the file rules to a dataclass world: valid ones pass unchanged."""
+    world = W.parse_world(world_data)
+    assert W.validate_world(world) == world
+    bad = world.replace_obstacle(dataclasses.replace(world.obstacles[1], shape=Circle(radius=-0.5)))
+    with pytest.raises(WorldError) as info:
+        W.validate_world(bad, "editor")
+    assert info.value.source == "editor"
+    assert info.value.field == "obstacles[1].shape.radius"
+    twin = dataclasses.replace(world.obstacles[1], id=world.obstacles[0].id)
+    with pytest.raises(WorldError, match=r"obstacles\[1\]\.id: .*unique"):
+        W.validate_world(dataclasses.replace(world, obstacles=(world.obstacles[0], twin)))
 
 
 def test_disk_robot_may_touch_the_bounds(world_data: dict[str, Any]) -> None:
