@@ -79,26 +79,23 @@ def test_validate_every_shipped_world() -> None:
     assert result.stderr == ""
 
 
-def _negative_radius(data: dict[str, Any]) -> None:
-    """Set the first circle's radius to -1 (every shipped world has a circle or a box)."""
-    for k, obstacle in enumerate(data["obstacles"]):
-        if obstacle["shape"]["type"] == "circle":
-            obstacle["shape"]["radius"] = -1
-            data["_field"] = f"obstacles[{k}].shape.radius"
-            return
-    for k, obstacle in enumerate(data["obstacles"]):
-        if obstacle["shape"]["type"] == "box":
-            obstacle["shape"]["size"] = [-1, 1]
-            data["_field"] = f"obstacles[{k}].shape.size[0]"
-            return
-    raise AssertionError("no circle or box obstacle to corrupt")
+def _corrupt(data: dict[str, Any]) -> tuple[str, str]:
+    """Break the first obstacle's shape; returns (field path, value as the error shows it)."""
+    k, shape = 0, data["obstacles"][0]["shape"]
+    if shape["type"] == "circle":
+        shape["radius"] = -1
+        return f"obstacles[{k}].shape.radius", "-1"
+    if shape["type"] == "box":
+        shape["size"] = [-1, 1]
+        return f"obstacles[{k}].shape.size[0]", "-1.0"
+    shape["vertices"] = shape["vertices"][:2]
+    return f"obstacles[{k}].shape.vertices", "'2 vertices'"
 
 
 def test_corrupted_shipped_world_gets_one_error_line(tmp_path: Path) -> None:
-    """A shipped world with a negative radius: exit 2, one stderr line naming file, field, value."""
+    """A shipped world with a broken shape: exit 2, one stderr line naming file, field, value."""
     data = json.loads((REPO / "worlds" / "tutorial.json").read_text())
-    _negative_radius(data)
-    field = data.pop("_field")
+    field, shown = _corrupt(data)
     path = tmp_path / "tutorial-corrupt.json"
     path.write_text(json.dumps(data))
     result = run("validate", str(path))
@@ -106,8 +103,24 @@ def test_corrupted_shipped_world_gets_one_error_line(tmp_path: Path) -> None:
     assert result.stdout == ""
     lines = result.stderr.splitlines()
     assert len(lines) == 1
-    assert lines[0].startswith(f"error: {path}: {field}: found -1")
-    assert "expected a number > 0" in lines[0]
+    assert lines[0].startswith(f"error: {path}: {field}: found {shown}; ")
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_every_shipped_world_corrupted_fails_validation(
+    path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """For each shipped world, a corrupted copy makes main(["validate", copy]) print one error line and return 2."""
+    data = json.loads(path.read_text())
+    field, shown = _corrupt(data)
+    copy = tmp_path / path.name
+    copy.write_text(json.dumps(data))
+    assert cli.main(["validate", str(copy)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith(f"error: {copy}: {field}: found {shown}; ")
 
 
 def test_validate_reports_each_file_and_fails_if_any_is_bad(tmp_path: Path) -> None:
