@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -10,7 +11,19 @@ import pytest
 import shapely
 
 from cdviz.geometry import footprint, swept_footprint
-from cdviz.reference import _build_graph, _make_grid, _movable_items, solve_mcr
+from cdviz.plan import verify_plan
+from cdviz.reference import (
+    _build_graph,
+    _Item,
+    _make_grid,
+    _movable_items,
+    candidates,
+    gap_report,
+    path_motion,
+    reference_plan,
+    solve_mcd,
+    solve_mcr,
+)
 from cdviz.world import Box, Circle, Obstacle, Polygon, Robot, World
 
 L_SHAPE = Polygon(
@@ -214,3 +227,118 @@ def test_exact_matches_brute_force_over_subsets(seed):
             best = size
             break
     assert result.cost == best
+
+
+def small_wall_world() -> World:
+    """Three touching circles close a 3 m corridor at x = 5."""
+    return _world(
+        [Obstacle(f"w{k}", Circle(0.5), (5.0, 0.5 + k, 0.0)) for k in range(3)],
+        bounds=(0.0, 0.0, 10.0, 3.0),
+        start=(1.0, 1.5, 0.0),
+        goal=(9.0, 1.5, 0.0),
+    )
+
+
+def test_mcd_matches_brute_force_over_candidate_assignments():
+    """The MCD search's cost equals the cheapest assignment of one candidate per
+    obstacle that leaves a grid path (all assignments enumerated), and the plan's
+    targets clear the path (shapely)."""
+    world = small_wall_world()
+    kwargs = {"directions": 4, "distances": (0.6, 1.2)}
+    result = solve_mcd(world, 0.1, **kwargs)
+    groups = [candidates(world, o, resolution=0.1, **kwargs) for o in world.movable]
+    items = [_Item(o, c.pose) for o, g in zip(world.movable, groups, strict=True) for c in g]
+    graph = _build_graph(world, _make_grid(world, 0.1, 1), items)
+    offsets = np.cumsum([0] + [len(g) for g in groups])
+    all_items = (1 << len(items)) - 1
+    best = math.inf
+    for choice in itertools.product(*(range(len(g)) for g in groups)):
+        cost = sum(g[c].cost for g, c in zip(groups, choice, strict=True))
+        if cost >= best:
+            continue
+        allowed = all_items & ~sum(1 << int(offsets[n] + c) for n, c in enumerate(choice))
+        if _feasible_without(graph, allowed):
+            best = cost
+    assert result.optimal
+    assert result.cost == pytest.approx(best)
+    moved = world
+    for oid, pose in result.targets:
+        moved = moved.replace_obstacle(dataclasses.replace(moved.obstacle(oid), pose=pose))
+    hit, inside = path_overlaps(moved, result.path)
+    assert inside and not hit
+
+
+def test_reference_plan_is_verified_and_displaces_only_what_it_removes():
+    """The MCR reference becomes a Plan that verify_plan accepts; stage 2 moves exactly
+    the obstacles the reference removes."""
+    world = weighted_world(heavy=10.0)
+    plan = reference_plan(world, "mcr-exact", 0.1)
+    assert plan.verified, plan.problems
+    assert verify_plan(world, plan) == ()
+    assert {d.id for d in plan.displaced} == {"c1", "c2"}
+    assert plan.metrics["reference_optimal"] and plan.metrics["reference_cost"] == 2
+
+
+def test_reference_plan_reports_obstacles_stage_two_cannot_place():
+    """In the maze, b and d reach across a fixed wall, so stage 2 cannot clear (at
+    least one of) them: the plan is not verified and says why."""
+    plan = reference_plan(maze_world(), "mcr-exact", 0.1)
+    assert not plan.verified
+    assert plan.unresolved
+    assert {oid for oid, _ in plan.unresolved} <= {"b", "d"}
+    assert any("not displaced" in p for p in plan.problems)
+
+
+def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    a, b = line[:-1, None, :2], line[1:, None, :2]  # (S, 1, 2)
+    d = b - a
+    t = np.clip(
+        np.sum((points[None, :, :2] - a) * d, axis=2) / np.maximum(np.sum(d * d, axis=2), 1e-300),
+        0,
+        1,
+    )
+    return np.min(
+        np.hypot(*(points[None, :, :2] - a - t[..., None] * d).transpose(2, 0, 1)), axis=0
+    )
+
+
+@pytest.mark.parametrize("model", ["dct", "unicycle"])
+def test_path_motion_follows_the_path_under_each_model(model):
+    """The controls stay in the limits and their simulated states pass through every
+    reference pose (a disk robot, so the unicycle may turn to face each move)."""
+    world = dataclasses.replace(
+        wall_world(), robot=dataclasses.replace(wall_world().robot, model=model)
+    )
+    result = solve_mcr(world, 0.1)
+    states, controls = path_motion(world, result.path)
+    from cdviz.dynamics import robot_model
+
+    limits = np.asarray(robot_model(model, world.planner.dt).u_max)
+    assert np.all(np.abs(controls) <= limits * (1 + 1e-9))
+    # Every reference pose is on the states' polyline and the motion ends at the goal.
+    assert np.max(_distance_to_polyline(result.path, states)) < 1e-9
+    assert np.max(_distance_to_polyline(states, result.path)) < 1e-9
+    assert np.allclose(states[-1, :2], world.robot.goal[:2])
+
+
+def test_gap_report_agrees_with_the_plans_it_reads():
+    """Given plans, the report's numbers are theirs and gap = (ours - ref) / ref."""
+    world = weighted_world(heavy=1.5)
+    ours = {
+        "mcr": reference_plan(world, "mcr-greedy", 0.1),
+        "mcd": reference_plan(world, "mcr-greedy", 0.1),
+    }
+    refs = {
+        "mcr": reference_plan(world, "mcr-exact", 0.1),
+        "mcd": reference_plan(world, "mcr-exact", 0.1),
+    }
+    report = gap_report(world, two_stage=ours, reference=refs)
+    w_ours = sum(world.obstacle(d.id).weight for d in ours["mcr"].displaced)
+    w_ref = sum(world.obstacle(d.id).weight for d in refs["mcr"].displaced)
+    assert report["mcr"]["ours"]["weight"] == pytest.approx(w_ours)
+    assert report["mcr"]["reference"]["weight"] == pytest.approx(w_ref)
+    assert report["mcr"]["gap"] == pytest.approx((w_ours - w_ref) / w_ref)
+    d_ours = sum(d.distance for d in ours["mcd"].displaced)
+    d_ref = sum(d.distance for d in refs["mcd"].displaced)
+    assert report["mcd"]["gap"] == pytest.approx((d_ours - d_ref) / d_ref)
+    assert report["reference_route"][0] == list(world.robot.start)
