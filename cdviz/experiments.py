@@ -344,22 +344,35 @@ def run_one(
     ours["verified"] = bool(data.get("verified", False))
     ours["problems"] = [str(p) for p in data.get("problems", [])]
     record["ours"] = ours
-    record["ratio"] = {
-        key: ours[key] / paper
-        for key, paper in experiment.paper.items()
-        if key.endswith("_s") and isinstance(ours.get(key), (int, float)) and paper > 0
-    }
+    record["ratio"] = _ratios(ours, experiment.paper)
     if not ours["verified"]:
         record["status"] = "unverified"
     return record, original, plan
 
 
-def _figure_size(world: World, panels: int) -> tuple[int, int]:
-    xmin, ymin, xmax, ymax = world.bounds
-    aspect = (xmax - xmin) / (ymax - ymin)
+def _ratios(ours: Mapping[str, Any], paper: Mapping[str, Any]) -> dict[str, float]:
+    """ours / paper for every time; the MPC loop alone is also set against the paper's
+    overlap-stage time (whose build, code generation, is not separated in the paper)."""
+    ratios: dict[str, float] = {}
+    for key, value in paper.items():
+        if not (key.endswith("_s") and isinstance(value, (int, float)) and value > 0):
+            continue
+        if isinstance(ours.get(key), (int, float)):
+            ratios[key] = float(ours[key]) / value
+        if key == "overlap_stage_s" and isinstance(ours.get("overlap_solve_s"), (int, float)):
+            ratios["overlap_solve_s"] = float(ours["overlap_solve_s"]) / value
+    return ratios
+
+
+def _figure_size(world: World) -> tuple[int, int]:
+    """Pixels for a two-panel figure: 1600 wide, tall enough for the panels' aspect."""
+    from cdviz.render import STACK_ASPECT, world_aspect
+
+    aspect = world_aspect(world)
     width = 1600
-    height = int(min(1400, max(360, width / panels / aspect + 140)))
-    return width, height
+    if aspect > STACK_ASPECT:  # panels stacked
+        return width, int(min(1400, 2 * width / aspect + 180))
+    return width, int(min(1400, max(360, width / 2 / aspect + 140)))
 
 
 def run_experiments(
@@ -410,7 +423,7 @@ def run_experiments(
 
             drawn = dataclasses.replace(world, name=f"{world.name} [{experiment.label}]")
             path = render(
-                drawn, plan, out / "figures" / f"{experiment.key}.png", size=_figure_size(world, 2)
+                drawn, plan, out / "figures" / f"{experiment.key}.png", size=_figure_size(world)
             )
             record["figure"] = str(path.relative_to(out))
         records.append(record)
@@ -426,9 +439,33 @@ def run_experiments(
         "paper_machine": PAPER_MACHINE,
         "experiments": records,
         "checks": trend_checks(records),
+        "headline": headline(records),
     }
     (out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     (out / "report.md").write_text(report_markdown(results))
+    return results
+
+
+def rewrite_report(out_dir: str | Path) -> dict[str, Any]:
+    """Re-judge the trends and rewrite report.md from an existing results.json (no solving).
+
+    Raises:
+        CdvizError: when ``out_dir`` holds no readable results.json.
+    """
+    path = Path(out_dir) / "results.json"
+    try:
+        results = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise CdvizError(f"{path}: cannot read experiment results ({error})") from error
+    if results.get("format") != FORMAT:
+        raise CdvizError(f"{path}: format {results.get('format')!r}; expected {FORMAT!r}")
+    for record in results["experiments"]:
+        if record.get("ours"):
+            record["ratio"] = _ratios(record["ours"], record["paper"])
+    results["checks"] = trend_checks(results["experiments"])
+    results["headline"] = headline(results["experiments"])
+    path.write_text(json.dumps(results, indent=1) + "\n")
+    (Path(out_dir) / "report.md").write_text(report_markdown(results))
     return results
 
 
@@ -459,10 +496,21 @@ def _value(ours: Mapping[str, Mapping[str, Any]], key: str, name: str) -> float:
     return float(ours[key][name])
 
 
-_LOCAL = (
-    "the overlap stage is a local method (receding-horizon NMPC from one initial guess), "
-    "so small changes of weight or world move it to a different local optimum; our world "
-    "is a reconstruction, not the paper's"
+_LOCAL_ONLY = (
+    "the overlap stage is a local method (receding-horizon NMPC, one initial guess), so a "
+    "small change of weight or world can land it in a different local optimum"
+)
+_LOCAL = f"{_LOCAL_ONLY}; and our world is a reconstruction, not the paper's"
+_PROXY = (
+    "the overlap stage minimises the overlap depth of conservative bounding circles, a "
+    "proxy for the exact displacement the second stage computes afterwards; less circle "
+    "overlap need not mean less exact displacement"
+)
+_MCR = (
+    "the MCR cost h(L) = eta L / (L + eps) is nearly a step, so its gradient says little "
+    "until an obstacle is touched; and when the robot is held up, cdviz's MCR relaxes the "
+    "weights of untouched obstacles (OverlapOptions.mcr_patience, mcr_relax) so that it "
+    "can push on, which lets it touch obstacles it would otherwise avoid"
 )
 
 TRENDS: tuple[_Trend, ...] = (
@@ -473,17 +521,17 @@ TRENDS: tuple[_Trend, ...] = (
             _value(r, k, "total_displacement") < _value(r, "t1_shortest", "total_displacement")
             for k in ("t1_L11_Mi0.7", "t1_L21_Mi0.3", "t1_L21_Mi0.5", "t1_L21_Mi0.7")
         ),
-        _LOCAL,
+        f"{_PROXY}; {_LOCAL}",
     ),
     _Trend(
-        "with L=21, a larger M_i gives less total displacement (paper: 20.01 > 18.63 > 17.72 m)",
+        "with L=21, a larger M_i gives no more total displacement (paper: 20.01 > 18.63 > 17.72 m)",
         ("t1_L21_Mi0.3", "t1_L21_Mi0.5", "t1_L21_Mi0.7"),
         lambda r: (
             _value(r, "t1_L21_Mi0.3", "total_displacement")
             >= _value(r, "t1_L21_Mi0.5", "total_displacement")
             >= _value(r, "t1_L21_Mi0.7", "total_displacement")
         ),
-        _LOCAL,
+        f"{_PROXY}; {_LOCAL}",
     ),
     _Trend(
         "the shorter look-ahead L=11 displaces more than L=21 at M_i=0.7 (paper: 19.52 > 17.72 m)",
@@ -493,17 +541,19 @@ TRENDS: tuple[_Trend, ...] = (
             > _value(r, "t1_L21_Mi0.7", "total_displacement")
         ),
         "a shorter horizon is not always worse for a local method: it commits later to a "
-        "side of each obstacle; " + _LOCAL,
+        f"side of each obstacle; {_LOCAL}",
     ),
     _Trend(
-        "the overlap stage takes longer with L=21 than with L=11 (paper: 13.4 s vs 7.0 s)",
+        "the MPC loop takes longer with L=21 than with L=11 (the paper's overlap stage: "
+        "13.4 s vs 7.0 s)",
         ("t1_L11_Mi0.7", "t1_L21_Mi0.7"),
         lambda r: (
-            _value(r, "t1_L21_Mi0.7", "overlap_stage_s")
-            > _value(r, "t1_L11_Mi0.7", "overlap_stage_s")
+            _value(r, "t1_L21_Mi0.7", "overlap_solve_s")
+            > _value(r, "t1_L11_Mi0.7", "overlap_solve_s")
         ),
-        "our time is dominated by the number of MPC steps and solver iterations, not by "
-        "code generation as the paper's is",
+        "our loop time is the number of MPC steps times the time per step; a shorter "
+        "horizon can take more, slower-converging steps (the paper's time is mostly code "
+        "generation, which grows with L)",
     ),
     _Trend(
         "every MCR row displaces fewer obstacles than the shortest path (paper: 12, 9 < 13)",
@@ -512,9 +562,7 @@ TRENDS: tuple[_Trend, ...] = (
             _value(r, k, "displaced_count") < _value(r, "t2_shortest", "displaced_count")
             for k in ("t2_L10_Mi0.5", "t2_L10_Mi0.9")
         ),
-        "the MCR surrogate h(L) = eta L / (L + eps) is nearly a step: its gradient vanishes "
-        "away from an obstacle's edge, so the NMPC sees little reason to avoid a new "
-        "obstacle until it touches it; " + _LOCAL,
+        f"{_MCR}; {_LOCAL}",
     ),
     _Trend(
         "a larger M_i in MCR displaces no more obstacles (paper: 12 at 0.5, 9 at 0.9)",
@@ -523,7 +571,7 @@ TRENDS: tuple[_Trend, ...] = (
             _value(r, "t2_L10_Mi0.9", "displaced_count")
             <= _value(r, "t2_L10_Mi0.5", "displaced_count")
         ),
-        _LOCAL,
+        f"{_MCR}; {_LOCAL}",
     ),
     _Trend(
         "abcd-disk: MCD displaces less in total than MCR (paper: 3.45 m < 6.61 m)",
@@ -532,7 +580,7 @@ TRENDS: tuple[_Trend, ...] = (
             _value(r, "disk_mcd", "total_displacement")
             < _value(r, "disk_mcr", "total_displacement")
         ),
-        _LOCAL,
+        f"{_PROXY}; {_LOCAL}",
     ),
     _Trend(
         "abcd-disk: MCR displaces fewer obstacles than MCD (paper: 8 < 13)",
@@ -540,21 +588,21 @@ TRENDS: tuple[_Trend, ...] = (
         lambda r: (
             _value(r, "disk_mcr", "displaced_count") < _value(r, "disk_mcd", "displaced_count")
         ),
-        _LOCAL,
+        f"{_MCR}; {_LOCAL}",
     ),
     _Trend(
         "two-rooms, equal weights: the MCR solution displaces a heavy (large) obstacle",
         ("rooms_equal",),
         lambda r: _value(r, "rooms_equal", "heavy_displaced") >= 1,
-        "if a path through small obstacles alone is as cheap in overlap count, equal weights "
-        "need not pick the large one; " + _LOCAL,
+        "with equal weights a route through two small obstacles costs two touches against "
+        f"one; {_LOCAL}",
     ),
     _Trend(
         "two-rooms, heavy ones weighted 10: the MCR solution displaces no heavy obstacle",
         ("rooms_weighted",),
         lambda r: _value(r, "rooms_weighted", "heavy_displaced") == 0,
-        "weight 10 makes a heavy overlap cost ten light ones; a route that touches more "
-        "than ten light obstacles would still prefer a heavy one; " + _LOCAL,
+        "the lower opening is a detour the robot has to choose before it reaches the "
+        f"doorway, while the cost only rises once the cabinet is touched; {_MCR}; {_LOCAL}",
     ),
     _Trend(
         "quick check: MCD displaces no more in total than the shortest path",
@@ -563,7 +611,7 @@ TRENDS: tuple[_Trend, ...] = (
             _value(r, "quick_mcd", "total_displacement")
             <= _value(r, "quick_shortest", "total_displacement") + 1e-9
         ),
-        _LOCAL,
+        f"{_PROXY}; {_LOCAL_ONLY}",
     ),
 )
 
@@ -583,15 +631,100 @@ def trend_checks(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 holds = bool(trend.holds(ours))
             except (KeyError, TypeError, ValueError):
                 holds = None
+        # A row that is not a verified plan is no solution: its numbers are shown, not judged.
+        unverified = [k for k in trend.keys if not ours.get(k, {}).get("verified", False)]
         checks.append(
             {
                 "statement": trend.statement,
                 "keys": list(trend.keys),
                 "holds": holds,
+                "judged": holds is not None and not unverified,
+                "unverified": unverified,
                 "why_not": "" if holds else trend.why,
             }
         )
     return checks
+
+
+def headline(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The few numbers a reader wants first, each beside the paper's (also in results.json)."""
+    ours = {r["key"]: r["ours"] for r in records if r.get("ours")}
+    out: dict[str, Any] = {
+        "rows": len(records),
+        "verified_rows": sum(1 for o in ours.values() if o.get("verified")),
+    }
+    base = ours.get("t1_shortest", {}).get("total_displacement")
+    if base:
+        out["mcd_over_shortest_displacement"] = {
+            key: ours[key]["total_displacement"] / base
+            for key in ("t1_L11_Mi0.7", "t1_L21_Mi0.3", "t1_L21_Mi0.5", "t1_L21_Mi0.7")
+            if key in ours and "total_displacement" in ours[key]
+        }
+        out["paper_mcd_over_shortest_displacement"] = {
+            "t1_L11_Mi0.7": 19.52 / 21.71,
+            "t1_L21_Mi0.3": 20.01 / 21.71,
+            "t1_L21_Mi0.5": 18.63 / 21.71,
+            "t1_L21_Mi0.7": 17.72 / 21.71,
+        }
+    base = ours.get("t2_shortest", {}).get("displaced_count")
+    if base:
+        out["mcr_over_shortest_count"] = {
+            key: ours[key]["displaced_count"] / base
+            for key in ("t2_L10_Mi0.5", "t2_L10_Mi0.9")
+            if key in ours and "displaced_count" in ours[key]
+        }
+        out["paper_mcr_over_shortest_count"] = {"t2_L10_Mi0.5": 12 / 13, "t2_L10_Mi0.9": 9 / 13}
+    seconds = sum(float(o.get("displacement_stage_s", 0.0)) for o in ours.values())
+    overlapped = sum(
+        int(o.get("overlapped_count", o.get("displaced_count", 0))) for o in ours.values()
+    )
+    if overlapped:
+        out["displacement_ms_per_obstacle"] = 1000.0 * seconds / overlapped
+        out["paper_displacement_ms_per_obstacle"] = 1000
+        out["ratio_displacement_per_obstacle"] = out["displacement_ms_per_obstacle"] / 1000.0
+    return out
+
+
+def _headline_lines(results: Mapping[str, Any]) -> list[str]:
+    h = results.get("headline") or headline(results["experiments"])
+    checks = results.get("checks", [])
+    judged = [c for c in checks if c.get("judged", c["holds"] is not None)]
+    agree = sum(1 for c in judged if c["holds"])
+    lines = [
+        "## Headline",
+        "",
+        f"- Verified plans: {h['verified_rows']} of {h['rows']} rows.",
+        f"- Trends of the paper: {agree} agree, {len(judged) - agree} go the other way, "
+        f"{len(checks) - len(judged)} not judged (a row gave no verified plan).",
+    ]
+    verified = {
+        r["key"] for r in results["experiments"] if r.get("ours", {}).get("verified", False)
+    }
+
+    def caveat(*keys: str) -> str:
+        bad = [k for k in keys if k not in verified]
+        return f" **Not a solution: `{'`, `'.join(bad)}` unverified.**" if bad else ""
+
+    for key, ratio in h.get("mcd_over_shortest_displacement", {}).items():
+        paper = h["paper_mcd_over_shortest_displacement"][key]
+        lines.append(
+            f"- abcd MCD `{key}` total displacement / shortest path's: {_num(ratio)} "
+            f"(paper: {_num(paper)}).{caveat(key, 't1_shortest')}"
+        )
+    for key, ratio in h.get("mcr_over_shortest_count", {}).items():
+        paper = h["paper_mcr_over_shortest_count"][key]
+        lines.append(
+            f"- abcd MCR `{key}` displaced count / shortest path's: {_num(ratio)} "
+            f"(paper: {_num(paper)}).{caveat(key, 't2_shortest')}"
+        )
+    if "displacement_ms_per_obstacle" in h:
+        lines.append(
+            f"- Displacement stage per overlapped obstacle: "
+            f"{_num(h['displacement_ms_per_obstacle'])} ms (paper: about "
+            f"{_num(h['paper_displacement_ms_per_obstacle'])} ms with fmincon; ratio "
+            f"{_num(h['ratio_displacement_per_obstacle'])})."
+        )
+    return [*lines, ""]
 
 
 # --------------------------------------------------------------------------- report
@@ -620,6 +753,9 @@ _TIME = [
     ("overlap stage [s]", "ours", "overlap_stage_s"),
     ("paper overlap stage [s]", "paper", "overlap_stage_s"),
     ("ratio ours/paper", "ratio", "overlap_stage_s"),
+    ("of which build [s]", "ours", "overlap_build_s"),
+    ("MPC loop [s]", "ours", "overlap_solve_s"),
+    ("ratio MPC loop/paper", "ratio", "overlap_solve_s"),
 ]
 _DISPLACEMENT = [
     ("total displacement [m]", "ours", "total_displacement"),
@@ -689,10 +825,12 @@ def _table(group: str, records: Sequence[Mapping[str, Any]]) -> list[str]:
 _INTRO = """\
 ## Read this first
 
-- **The worlds are reconstructions.** The paper publishes no world files; `abcd`,
-  `abcd-disk`, `roomba`, `world19` and `two-rooms` were rebuilt by hand from its figures and
-  text (obstacle counts, sizes and positions are close, not equal). Numbers can only agree
-  in trend and order of magnitude, not digit for digit.
+- **The worlds are reconstructions.** The paper publishes no coordinates; `abcd`,
+  `abcd-disk`, `roomba`, `world19` and `two-rooms` are reconstructions of the character of
+  the scenes it shows, written by seeded recipes (`tools/make_worlds.py`); each world's
+  `description` says what it reconstructs. Obstacle counts, sizes and positions differ
+  from the paper's, so numbers can agree in trend and order of magnitude, not digit for
+  digit.
 - **Times are not like for like.** The paper's overlap-stage time is, in its words,
   "essentially the code generation time" of FORCESPRO on the machine below; ours is
   CasADi building (or loading) the NLP plus the receding-horizon MPC loop, on this machine.
@@ -700,8 +838,9 @@ _INTRO = """\
 - **M_x or M_i?** Tables 1 and 2 label the varied weight "M_x", but the text says M_i was
   varied (Table 1: "We set M_x=4.07 and use M_i=0.3, M_i=0.5 and M_i=0.7"; Table 2:
   "We use M_x=0.5, M_i=0.5 ... increased to M_i=0.7"). We vary M_i and keep each world's
-  M_x. Table 2's last row says 0.9 where the text says 0.7 gave the 9-obstacle solution; we
-  run 0.9, the table's value.
+  M_x: our state term is a smooth distance to the goal (see `cdviz.overlap`), not the
+  paper's literal ||x||^2, so M_x values do not carry over. Table 2's last row says 0.9
+  where the text says 0.7 gave the 9-obstacle solution; we run 0.9, the table's value.
 - **Other inconsistencies in the paper:** the MCR figure's caption calls (a)-(b) a
   13-obstacle solution where the text says 12; the circular-robot caption calls the
   8-obstacle solution the one "with smaller displacement magnitude" where the text says
@@ -724,6 +863,7 @@ def report_markdown(results: Mapping[str, Any]) -> str:
         + (" (quick run: one small experiment, not the paper's)." if results["quick"] else "."),
         "Raw numbers: `results.json`; plans: `plans/`; figures: `figures/`.",
         "",
+        *_headline_lines(results),
         _INTRO,
         "## Machine",
         "",
@@ -752,6 +892,13 @@ def report_markdown(results: Mapping[str, Any]) -> str:
                 continue
             if c["holds"] is None:
                 lines.append(f"- Trend *{c['statement']}*: not checked (a row failed).")
+            elif not c.get("judged", True):
+                said = "agree" if c["holds"] else "go the other way"
+                rows_named = ", ".join(f"`{k}`" for k in c["unverified"])
+                lines.append(
+                    f"- Trend *{c['statement']}*: **not judged**, {rows_named} gave no "
+                    f"verified plan; taken at face value its numbers would {said}."
+                )
             elif c["holds"]:
                 lines.append(f"- Trend *{c['statement']}*: **agrees** with the paper.")
             else:
@@ -774,7 +921,8 @@ def report_markdown(results: Mapping[str, Any]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m cdviz.experiments --out DIR [--quick] [--worlds DIR]``."""
+    """``python -m cdviz.experiments --out DIR [--quick] [--worlds DIR] [--only KEY ...]
+    [--report-only]``; exit 0 when every row gave a verified plan, 1 otherwise."""
     parser = argparse.ArgumentParser(
         prog="python -m cdviz.experiments",
         description="Run the paper's experiments on the shipped worlds; write a report.",
@@ -785,7 +933,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--only", nargs="+", default=None, metavar="KEY", help="run only these experiment keys"
     )
+    parser.add_argument(
+        "--report-only",
+        action="store_true",
+        help="rewrite report.md from the results.json in --out, without solving",
+    )
     args = parser.parse_args(argv)
+    if args.report_only:
+        try:
+            rewrite_report(args.out)
+        except CdvizError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        print(f"wrote {args.out / 'report.md'}")
+        return 0
     chosen = None
     if args.only:
         known = {e.key: e for e in (*FULL, *QUICK)}
@@ -815,10 +976,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 __all__ = [
     "FULL",
     "GROUPS",
+    "headline",
     "QUICK",
     "Experiment",
     "machine_info",
     "report_markdown",
+    "rewrite_report",
     "run_experiments",
     "run_one",
     "trend_checks",

@@ -42,6 +42,8 @@ DISPLACED = "#27c4d9"
 START = "#2a9d3f"
 GOAL = "#d62828"
 ROBOT = "#1f4e9c"
+STACK_ASPECT = 2.0
+"""Worlds wider than this (width / height) draw their two panels one above the other."""
 FOOTPRINTS = 18
 """About how many robot footprints are drawn along a trajectory."""
 
@@ -140,8 +142,9 @@ def figure(
         world: the world (obstacles at their original poses).
         plan: a Plan, a Plan JSON v1 dict, or None to draw the world alone.
         size: figure size (width, height) [pixels] at ``dpi``.
-        stage: ``both`` (overlap and displaced panels side by side),
-            ``overlap`` or ``displaced``. A world without a plan is one panel.
+        stage: ``both`` (overlap and displaced panels side by side, or one above the
+            other for worlds wider than ``STACK_ASPECT``), ``overlap`` or ``displaced``.
+            A world without a plan is one panel.
         dpi: dots per inch; only fixes the font scale against ``size``.
         title: figure title; by default the world, objective and metrics.
 
@@ -158,11 +161,20 @@ def figure(
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
     panels = ["world"] if view is None else ["overlap", "displaced"] if stage == "both" else [stage]
-    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    # Wide worlds (a corridor like abcd) stack their two panels; others sit side by side.
+    stacked = len(panels) == 2 and world_aspect(world) > STACK_ASPECT
+    grid = fig.subplots(len(panels), 1) if stacked else fig.subplots(1, len(panels), squeeze=False)
+    axes = list(np.ravel(grid))
     for ax, panel in zip(axes, panels, strict=True):
         _draw_panel(ax, world, view, panel)
     fig.suptitle(title if title is not None else _title(world, view), fontsize="medium")
     return fig
+
+
+def world_aspect(world: World) -> float:
+    """Width / height of the world's bounds."""
+    xmin, ymin, xmax, ymax = world.bounds
+    return (xmax - xmin) / (ymax - ymin)
 
 
 def render(
@@ -337,4 +349,4 @@ def _patch_rect(x: float, y: float, w: float, h: float, **style: Any) -> Any:
     return Rectangle((x, y), w, h, **style)
 
 
-__all__ = ["FORMATS", "STAGES", "PlanView", "figure", "render"]
+__all__ = ["FORMATS", "STACK_ASPECT", "STAGES", "PlanView", "figure", "render", "world_aspect"]

@@ -23,6 +23,8 @@ METRIC_OF_HEADER = {
     "path length [m]": "path_length",
     "displacement stage [s]": "displacement_stage_s",
     "verified": "verified",
+    "of which build [s]": "overlap_build_s",
+    "MPC loop [s]": "overlap_solve_s",
 }
 
 
@@ -48,6 +50,8 @@ def expected(record: dict, header: str):
     """The JSON number a report column should show, or None when the column is not a number."""
     if header == "ratio ours/paper":
         return record.get("ratio", {}).get("overlap_stage_s")
+    if header == "ratio MPC loop/paper":
+        return record.get("ratio", {}).get("overlap_solve_s")
     if header == "wall [s]":
         return record.get("wall_s")
     if header.startswith("paper "):
@@ -79,9 +83,11 @@ def assert_report_matches_json(report: str, results: dict) -> int:
     return checked
 
 
-def _record(key, group, paper, ours, wall=1.0):
+def _record(key, group, paper, ours, wall=1.0, verified=True):
     exp = {e.key: e for e in ex.FULL}[key]
     ratio = {k: ours[k] / v for k, v in paper.items() if k.endswith("_s") and k in ours and v > 0}
+    if "overlap_solve_s" in ours and paper.get("overlap_stage_s"):
+        ratio["overlap_solve_s"] = ours["overlap_solve_s"] / paper["overlap_stage_s"]
     return {
         "key": key,
         "group": group,
@@ -89,10 +95,10 @@ def _record(key, group, paper, ours, wall=1.0):
         "label": exp.label,
         "weights": exp.weights,
         "paper": dict(paper),
-        "status": "ok",
+        "status": "ok" if verified else "unverified",
         "error": "",
         "settings": {"objective": "mcr", "horizon": 10, "M_x": 0.5, "M_i": 0.5},
-        "ours": {"verified": True, "problems": [], "displaced_ids": [], **ours},
+        "ours": {"verified": verified, "problems": [], "displaced_ids": [], **ours},
         "ratio": ratio,
         "wall_s": wall,
     }
@@ -122,14 +128,24 @@ def test_report_numbers_and_ratios_match_the_records():
             "t2_L10_Mi0.5",
             "table2",
             {"overlap_stage_s": 6.87, "displaced_count": 12},
-            {"overlap_stage_s": 1.234, "displaced_count": 9, "total_displacement": 15.5},
+            {
+                "overlap_stage_s": 1.234,
+                "overlap_build_s": 0.8,
+                "overlap_solve_s": 0.4,
+                "displaced_count": 9,
+                "total_displacement": 15.5,
+            },
         ),
     ]
     report = ex.report_markdown(_results(records))
-    assert assert_report_matches_json(report, _results(records)) >= 2 * 8
+    assert assert_report_matches_json(report, _results(records)) >= 2 * 12
     row = parse_tables(report)["t2_shortest"]
     assert float(row["ratio ours/paper"]) == pytest.approx(0.4567 / 3.69, abs=1e-3)
     assert row["paper overlap stage [s]"] == "3.69"
+    row = parse_tables(report)["t2_L10_Mi0.5"]
+    assert float(row["ratio MPC loop/paper"]) == pytest.approx(0.4 / 6.87, abs=1e-3)
+    # The headline's count ratio: 9 / 11 against the paper's 12 / 13.
+    assert "displaced count / shortest path's: 0.818 (paper: 0.923)" in report
 
 
 def test_a_trend_against_the_paper_is_reported_as_such():
@@ -147,6 +163,40 @@ def test_a_trend_against_the_paper_is_reported_as_such():
     report = ex.report_markdown(_results(records))
     assert "goes the other way here" in report
     assert "**agrees** with the paper" in report
+
+
+def test_an_unverified_row_is_not_judged_and_the_headline_says_so():
+    """A stalled run's small count is no solution: no verdict, and the headline warns."""
+    records = [
+        _record("t2_shortest", "table2", {}, {"displaced_count": 10}),
+        _record("t2_L10_Mi0.5", "table2", {}, {"displaced_count": 2}, verified=False),
+        _record("t2_L10_Mi0.9", "table2", {}, {"displaced_count": 8}),
+    ]
+    checks = ex.trend_checks(records)
+    assert checks and all(not c["judged"] for c in checks)
+    assert all(c["unverified"] == ["t2_L10_Mi0.5"] for c in checks)
+    report = ex.report_markdown(_results(records))
+    assert "**not judged**" in report
+    assert "goes the other way here" not in report
+    assert "Not a solution: `t2_L10_Mi0.5` unverified" in report
+    assert "Verified plans: 2 of 3 rows" in report
+
+
+def test_rewrite_report_recomputes_verdicts_from_results_json(tmp_path):
+    """--report-only re-judges the trends from results.json without solving anything."""
+    records = [
+        _record("disk_mcd", "disk", {}, {"displaced_count": 5, "total_displacement": 9.0}),
+        _record("disk_mcr", "disk", {}, {"displaced_count": 3, "total_displacement": 4.0}),
+    ]
+    results = {**_results(records), "format": ex.FORMAT, "checks": []}
+    (tmp_path / "results.json").write_text(json.dumps(results))
+    assert ex.main(["--out", str(tmp_path), "--report-only"]) == 0
+    rewritten = json.loads((tmp_path / "results.json").read_text())
+    holds = [c["holds"] for c in rewritten["checks"]]
+    assert holds == [False, True]  # MCD displaced more than MCR; MCR moved fewer
+    assert "goes the other way here" in (tmp_path / "report.md").read_text()
+    with pytest.raises(CdvizError, match="results.json"):
+        ex.rewrite_report(tmp_path / "nothing-here")
 
 
 def test_a_failed_row_is_shown_not_hidden(tmp_path):

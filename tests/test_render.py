@@ -202,3 +202,16 @@ def test_a_real_plan_renders_and_loads_back_from_json(tmp_path):
     assert np.array_equal(image.imread(a), image.imread(b))
     title = figure(world, plan).get_suptitle()
     assert f"{plan.metrics['displaced_count']} displaced" in title
+
+
+def test_wide_worlds_stack_their_panels_and_others_sit_side_by_side(world, plan_dict):
+    import dataclasses
+
+    from cdviz.render import STACK_ASPECT, world_aspect
+
+    wide = dataclasses.replace(world, bounds=(0.0, -3.0, 30.0, 3.0))
+    assert world_aspect(wide) > STACK_ASPECT >= world_aspect(world)
+    top, bottom = figure(wide, plan_dict, size=(1600, 800)).axes
+    left, right = figure(world, plan_dict).axes
+    assert top.get_position().y0 > bottom.get_position().y1
+    assert left.get_position().x1 < right.get_position().x0
