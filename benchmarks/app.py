@@ -8,6 +8,7 @@ frame of the new plan has been flushed to the clients. Prints a table and
 writes benchmarks/results/app.json.
 
     python benchmarks/app.py [--world abcd] [--repeats 5] [--no-browser]
+    python benchmarks/app.py --screenshot assets/app-abcd.png   # the README's picture
 """
 
 from __future__ import annotations
@@ -115,12 +116,54 @@ def stats(values: list[float]) -> dict[str, float]:
     }
 
 
+def screenshot(world_name: str, path: Path) -> None:
+    """Solve ``world_name`` in the editor, show the plan's last frame, save a 1280x720 PNG."""
+    from playwright.sync_api import sync_playwright
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = EditorApp(server, load_world(world_name))
+    app.request_solve()  # warm the solver cache, so the panel shows a warm solve time
+    app.worker.wait_idle(600)
+    try:
+        with sync_playwright() as p:
+            context = p.chromium.launch_persistent_context(
+                tempfile.mkdtemp(prefix="cdviz-shot-"),
+                executable_path=shutil.which("chromium"),
+                headless=True,
+                args=ARGS,
+                viewport={"width": 1280, "height": 720},
+            )
+            page = context.new_page()
+            page.goto(f"http://127.0.0.1:{server.get_port()}")
+            page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
+            wait(lambda: len(server.get_clients()) == 1, 60)
+            notice = page.locator(".mantine-Notification-root", has_text="Software WebGL")
+            if notice.count():
+                notice.first.locator("button").first.click()
+            token = app.animator.plan_token
+            page.get_by_role("button", name="Solve").click()
+            wait_for_plan(app, token)
+            app.animator.seek(1.0)  # displaced obstacles in cyan, ghosts at the old poses
+            time.sleep(3.0)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(path))
+            context.close()
+    finally:
+        app.close()
+        server.stop()
+    print(f"wrote {path}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--world", default="abcd")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-browser", action="store_true")
+    parser.add_argument("--screenshot", type=Path, help="only save a PNG of the solved world")
     args = parser.parse_args()
+    if args.screenshot is not None:
+        screenshot(args.world, args.screenshot)
+        return
 
     world = load_world(args.world)
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)

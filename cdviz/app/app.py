@@ -89,32 +89,57 @@ class EditorApp:
         self._refresh_edit_panel()
         self._frame_camera(world)
 
+        @server.on_client_connect
+        def _(client: viser.ClientHandle) -> None:
+            # A new client applies the initial camera after connecting; frame it for its
+            # own canvas size a moment later.
+            timer = threading.Timer(0.8, self._frame_client, (client, self.state.world))
+            timer.daemon = True
+            timer.start()
+
     # ------------------------------------------------------------------ lifecycle
 
     def close(self) -> None:
         self.worker.close()
         self.animator.close()
 
+    PANEL_PX = 340
+    """Width of viser's GUI panel at control_width="medium" [px], kept clear of the world."""
+
     def _frame_camera(self, world: World) -> None:
-        """Aim the initial camera so the whole world shows, left of the GUI panel."""
-        xmin, ymin, xmax, ymax = world.bounds
-        width, height = xmax - xmin, ymax - ymin
-        cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
-        distance = 0.95 * max(width, 1.6 * height)
-        # Aim right of the centre: the GUI panel covers the right of the canvas.
-        aim = (cx + 0.15 * width, cy, 0.0)
-        tilt = math.radians(35.0)
+        """Aim every camera (and the initial one) so the world fits left of the GUI panel."""
         camera = self.server.initial_camera
-        camera.look_at = aim
-        camera.position = (
-            aim[0],
-            aim[1] - distance * math.sin(tilt),
-            distance * math.cos(tilt),
-        )
-        camera.up = (0.0, 0.0, 1.0)
+        look_at, position = self._camera_pose(world, 800, 600, camera.fov)
+        camera.look_at, camera.position, camera.up = look_at, position, (0.0, 0.0, 1.0)
         for client in self.server.get_clients().values():
-            client.camera.look_at = camera.look_at
-            client.camera.position = camera.position
+            self._frame_client(client, world)
+
+    def _frame_client(self, client: viser.ClientHandle, world: World) -> None:
+        if client.client_id not in self.server.get_clients():
+            return
+        cam = client.camera
+        width = cam.image_width or 800
+        height = cam.image_height or 600
+        look_at, position = self._camera_pose(world, width, height, cam.fov)
+        cam.position = position  # moves look_at along with it, so set look_at after
+        cam.look_at = look_at
+
+    def _camera_pose(
+        self, world: World, width_px: int, height_px: int, fov: float
+    ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        xmin, ymin, xmax, ymax = world.bounds
+        w, h = xmax - xmin, ymax - ymin
+        cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
+        aspect = width_px / max(height_px, 1)
+        free = max(0.35, 1.0 - self.PANEL_PX / max(width_px, 1))  # canvas share left of panel
+        tan = math.tan(fov / 2)
+        tilt = math.radians(35.0)
+        # Distance so the world spans ~70 % of the free width and ~60 % of the height
+        # (perspective widens the near edge).
+        d = max(w / (0.7 * free * 2 * tan * aspect), h / (0.6 * 2 * tan * math.cos(tilt)))
+        shift = (0.5 - free / 2) * 2 * d * tan * aspect  # world units from screen centre
+        aim = (cx + shift, cy, 0.0)
+        return aim, (aim[0], aim[1] - d * math.sin(tilt), d * math.cos(tilt))
 
     # ------------------------------------------------------------------ notifications
 

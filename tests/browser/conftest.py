@@ -106,8 +106,9 @@ class Editor:
         """Put the camera above ``target``, tilted a little, and wait until the browser reports it."""
         camera = self.client().camera
         before = camera.update_timestamp
-        camera.look_at = (target[0], target[1], 0.0)
+        # Setting the position moves look_at along with it: position first.
         camera.position = (target[0], target[1] - 0.35 * distance, distance)
+        camera.look_at = (target[0], target[1], 0.0)
         wait_for(lambda: self.client().camera.update_timestamp > before, 10, "camera update")
         time.sleep(1.0)
 
