@@ -140,6 +140,9 @@ class OverlapOptions:
     """Progress needed to not stall [m]."""
     max_failures: int = 5
     """Consecutive failed solves after which the run ends with ``solver_failure``."""
+    fixed_margin: float = 0.005
+    """Clearance kept from fixed obstacle covers and the bounds [m] (footprints of
+    circles are slightly circumscribed polygons, and covers touch box corners)."""
     mcr_eta: float = 100.0
     """eta of untouched obstacles in the MCR overlap cost (0 once touched)."""
     mcr_eps: float = 0.05
@@ -148,8 +151,16 @@ class OverlapOptions:
     """Solver iterations per MPC step."""
     terminal_delta: float = 1.0
     """Distance from the goal where the terminal term turns from quadratic to linear [m]."""
-    mcr_scale: float = 1.0
-    """Multiplies the MCR overlap weight ``M_i * weight * eta^2``."""
+    mcr_smooth: float = 0.02
+    """Smoothing of max(0, L) in the MCR cost [m]."""
+    mcr_patience: int = 4
+    """MCR: MPC steps with almost no motion before the untouched weights are relaxed."""
+    mcr_relax: float = 0.3
+    """MCR: factor on the untouched weights per held-up step (reset on a new touch)."""
+    mcr_scale: float = 1e-3
+    """Multiplies the MCR overlap weight ``M_i * weight * eta^2``: with eta = 100 the
+    saturated cost per sample is then ``10 M_i weight``, comparable with the progress
+    terms (unscaled, the robot waits much longer in front of every obstacle)."""
     tol: float = 1e-5
     """Solver tolerance."""
 
@@ -306,7 +317,7 @@ def _model(world: World, settings: PlannerSettings) -> RobotModel:
 # --------------------------------------------------------------------------- the NLP
 
 # Parameter layout: start (3), goal (3), weights, movable slots, fixed slots, bounds.
-_W_NAMES = ("M_x", "M_g", "delta_t", "M_u", "mcr_eps", "u_scale0", "u_scale1", "u_scale2")
+_W_NAMES = ("M_x", "M_g", "delta_t", "M_u", "mcr_eps", "u_scale0", "u_scale1", "u_scale2", "smooth")
 _MOVABLE_FIELDS = 4  # cx, cy, r, weight
 _OVERLAP_KIND = {"mcd": "depth", "mcr": "saturating", "shortest": "none"}
 _FIXED_FIELDS = 3  # cx, cy, r
@@ -387,8 +398,14 @@ class OverlapSolver:
                 cy = pose[1] + sn * bx + c * by
                 if s.obstacle_budget:
                     d = cs.sqrt((cx - mov[0, :]) ** 2 + (cy - mov[1, :]) ** 2 + _SQRT_EPS)
-                    depth = cs.fmax(0, ra + mov[2, :] - d)
-                    h = depth if s.overlap == "depth" else depth / (depth + eps)
+                    signed = ra + mov[2, :] - d
+                    if s.overlap == "depth":
+                        h = cs.fmax(0, signed)
+                    else:
+                        # A smooth max(0, .): the saturating cost is so steep at contact
+                        # that a kink there stalls Newton's method.
+                        depth = 0.5 * (signed + cs.sqrt(signed**2 + w[8] ** 2 + _SQRT_EPS))
+                        h = depth / (depth + eps)
                     overlap += cs.sum2(mov[3, :] * h**2)
                 if s.fixed_budget:
                     d = cs.sqrt((cx - fix[0, :]) ** 2 + (cy - fix[1, :]) ** 2 + _SQRT_EPS)
@@ -591,19 +608,34 @@ class OverlapSolver:
         grad_gamma_p = cs.gradient(lf * f_expr + cs.dot(lg, g_expr), pm)
         del mapped
 
-        return [
-            cs.Function("nlp", [w, pm], [f_expr, g_expr], ["x", "p"], ["f", "g"]),
-            cs.Function("nlp_f", [w, pm], [f_expr], ["x", "p"], ["f"]),
-            cs.Function("nlp_g", [w, pm], [g_expr], ["x", "p"], ["g"]),
-            cs.Function("nlp_grad_f", [w, pm], [grad_f], ["x", "p"], ["grad_f_x"]),
-            cs.Function("nlp_jac_g", [w, pm], [g_expr, jac_g], ["x", "p"], ["g", "jac_g_x"]),
-            cs.Function(
+        # fatrop and ipopt look up slightly different signatures.
+        if s.solver == "ipopt":
+            grad_f_function = cs.Function(
+                "nlp_grad_f", [w, pm], [f_expr, grad_f], ["x", "p"], ["f", "grad_f_x"]
+            )
+            hess_function = cs.Function(
+                "nlp_hess_l",
+                [w, pm, lf, lg],
+                [cs.triu(hess)],
+                ["x", "p", "lam_f", "lam_g"],
+                ["triu_hess_gamma_x_x"],
+            )
+        else:
+            grad_f_function = cs.Function("nlp_grad_f", [w, pm], [grad_f], ["x", "p"], ["grad_f_x"])
+            hess_function = cs.Function(
                 "nlp_hess_l",
                 [w, pm, lf, lg],
                 [grad_gamma_h, hess],
                 ["x", "p", "lam_f", "lam_g"],
                 ["grad_gamma_x", "hess_gamma_x_x"],
-            ),
+            )
+        return [
+            cs.Function("nlp", [w, pm], [f_expr, g_expr], ["x", "p"], ["f", "g"]),
+            cs.Function("nlp_f", [w, pm], [f_expr], ["x", "p"], ["f"]),
+            cs.Function("nlp_g", [w, pm], [g_expr], ["x", "p"], ["g"]),
+            grad_f_function,
+            cs.Function("nlp_jac_g", [w, pm], [g_expr, jac_g], ["x", "p"], ["g", "jac_g_x"]),
+            hess_function,
             cs.Function(
                 "nlp_grad",
                 [w, pm, lf, lg],
@@ -840,6 +872,15 @@ def _run(
     weights = np.array([o.weight for o in movable])
     objective = settings.objective
 
+    # Fixed covers are only checked at the sample points; between two samples a chord
+    # can cut a circle by its sagitta, so keep that much more clearance.
+    fixed_margin = options.fixed_margin
+    if len(fix_circles.radii):
+        spacing = model.max_step_distance / (s.interpolation + 1)
+        radius = float(np.min(cover.radii_array) + np.min(fix_circles.radii))
+        half = min(spacing / 2, radius)
+        fixed_margin += radius - math.sqrt(radius**2 - half**2)
+    options = dataclasses.replace(options, fixed_margin=fixed_margin)
     distance0 = float(np.linalg.norm(goal[:2] - start[:2]))
     if max_steps is None:
         max_steps = options.max_steps
@@ -859,6 +900,7 @@ def _run(
         settings.M_u,
         options.mcr_eps,
         *u_scale,
+        options.mcr_smooth,
     ]
     lbx = np.full(solver.n_w, -np.inf)
     ubx = np.full(solver.n_w, np.inf)
@@ -868,6 +910,7 @@ def _run(
         ubx[i : i + nu] = u_max
 
     touched = np.zeros(len(movable), dtype=bool)
+    relax = [1.0]  # MCR weight relaxation while held up (see below)
 
     def movable_weights() -> np.ndarray:
         """Per-obstacle weight of h(L)^2: M_i * weight (times eta^2 for mcr)."""
@@ -875,7 +918,7 @@ def _run(
             return settings.M_i * weights
         if objective == "mcr":
             eta = np.where(touched, 0.0, options.mcr_eta)
-            return settings.M_i * weights * eta**2 * options.mcr_scale
+            return settings.M_i * weights * eta**2 * options.mcr_scale * relax[0]
         return np.zeros(len(movable))
 
     # Initial guess: a straight line towards the goal at moderate speed.
@@ -923,41 +966,50 @@ def _run(
                 slots[:n, 2] = mov_circles.radii[chosen]
                 slots[:n, 3] = w_obstacle[owner]
         p[lay.i_mov : lay.i_mov + slots.size] = slots.ravel()
-        fslots = np.zeros((s.fixed_budget, _FIXED_FIELDS))
-        fslots[:, 0:2] = _FAR
-        if s.fixed_budget and len(fix_circles.radii):
-            gap = _clearance(cover, predicted, fix_circles)
-            chosen = np.argsort(gap, kind="stable")[: s.fixed_budget]
-            n = len(chosen)
-            # "No deeper than now": shrink a circle the current state already overlaps.
-            now = _clearance(cover, x[None, :], _subset(fix_circles, chosen))
-            fslots[:n, 0:2] = fix_circles.centers[chosen]
-            fslots[:n, 2] = fix_circles.radii[chosen] + np.minimum(0.0, now - 1e-6)
-        p[lay.i_fix : lay.i_fix + fslots.size] = fslots.ravel()
-        p[lay.i_bounds : lay.i_bounds + 4] = _relaxed_bounds(world.bounds, cover, x)
-
-        result = solver.solver(
-            x0=w0,
-            lam_g0=lam_g0,
-            lam_x0=lam_x0,
-            p=p,
-            lbx=lbx,
-            ubx=ubx,
-            lbg=solver.lbg,
-            ubg=solver.ubg,
+        p[lay.i_bounds : lay.i_bounds + 4] = _relaxed_bounds(
+            world.bounds, cover, x, options.fixed_margin
         )
-        stats = solver.solver.stats()
-        iterations += int(stats.get("iter_count", 0))
-        w = np.asarray(result["x"]).ravel()
-        g = np.asarray(result["g"]).ravel()
-        violation = float(
-            np.max(np.maximum(0.0, np.maximum(solver.lbg - g, g - solver.ubg)), initial=0.0)
-        )
+        must: np.ndarray = np.zeros(0, dtype=int)
+        for _attempt in range(3):
+            if s.fixed_budget and len(fix_circles.radii):
+                fslots = _fixed_slots(cover, x, predicted, fix_circles, must, s, options)
+                p[lay.i_fix : lay.i_fix + fslots.size] = fslots.ravel()
+            result = solver.solver(
+                x0=w0,
+                lam_g0=lam_g0,
+                lam_x0=lam_x0,
+                p=p,
+                lbx=lbx,
+                ubx=ubx,
+                lbg=solver.lbg,
+                ubg=solver.ubg,
+            )
+            stats = solver.solver.stats()
+            iterations += int(stats.get("iter_count", 0))
+            w = np.asarray(result["x"]).ravel()
+            g = np.asarray(result["g"]).ravel()
+            violation = float(
+                np.max(np.maximum(0.0, np.maximum(solver.lbg - g, g - solver.ubg)), initial=0.0)
+            )
+            if not (s.fixed_budget and len(fix_circles.radii)) or not np.all(np.isfinite(w)):
+                break
+            # Culling may have left out a fixed circle the new plan runs into: add the
+            # circles it violates to the set and solve again.
+            new_x, _ = _unpack(w, L, nu)
+            planned = _interpolate(np.vstack([x[None, :], new_x[1:]]), s.interpolation)
+            gap = _clearance(cover, planned, fix_circles)
+            now = _clearance(cover, x[None, :], fix_circles)
+            hit = np.flatnonzero(gap < np.minimum(0.0, now) - 1e-4)
+            missing = np.setdiff1d(hit, must)
+            if len(missing) == 0 or len(must) >= s.fixed_budget:
+                break
+            must = np.concatenate([must, missing])[: s.fixed_budget]
         ok = bool(stats.get("success", False))
         if not ok:
             failures += 1
         if ok or violation < 1e-3 and np.all(np.isfinite(w)):
-            consecutive_failures = 0 if ok else consecutive_failures + 1
+            # A feasible iterate that did not converge is still a usable plan.
+            consecutive_failures = 0
             plan_x, plan_u = _unpack(w, L, nu)
             lam_g = np.asarray(result["lam_g"]).ravel()
             lam_x = np.asarray(result["lam_x"]).ravel()
@@ -984,7 +1036,16 @@ def _run(
         if len(movable):
             seg = _interpolate(np.vstack([x, x_new]), max(1, s.interpolation))
             depth = _depth_per_obstacle(cover, seg, mov_circles, len(movable))
-            touched |= np.any(depth > TOUCH_DEPTH, axis=0)
+            now_touched = touched | np.any(depth > TOUCH_DEPTH, axis=0)
+            if np.any(now_touched & ~touched):
+                relax[0] = 1.0
+            touched = now_touched
+        # MCR: a robot held up by untouched obstacles lowers their weight step by
+        # step until it breaks through the one cheapest to cross (then it resets).
+        if objective == "mcr" and step >= options.mcr_patience:
+            moved = np.linalg.norm(x_new[:2] - states[-1 - options.mcr_patience][:2])
+            if moved < 0.1 * options.mcr_patience * model.max_step_distance:
+                relax[0] = max(relax[0] * options.mcr_relax, 1e-6)
         x = x_new
         # Warm start from the shifted solution (multipliers included).
         plan_x = np.vstack([plan_x[1:], plan_x[-1:]])
@@ -1054,14 +1115,40 @@ def _run(
     )
 
 
+def _fixed_slots(
+    cover: CircleCover,
+    x: np.ndarray,
+    predicted: np.ndarray,
+    circles: _Circles,
+    must: np.ndarray,
+    s: SolverStructure,
+    options: OverlapOptions,
+) -> np.ndarray:
+    """Fixed-circle parameters: the ``must`` circles, then the nearest to the prediction."""
+    slots = np.zeros((s.fixed_budget, _FIXED_FIELDS))
+    slots[:, 0:2] = _FAR
+    gap = _clearance(cover, predicted, circles)
+    order = np.argsort(gap, kind="stable")
+    rest = order[~np.isin(order, must)]
+    chosen = np.concatenate([must, rest])[: s.fixed_budget].astype(int)
+    n = len(chosen)
+    # "No deeper than now": shrink a circle the current state already overlaps.
+    now = _clearance(cover, x[None, :], _subset(circles, chosen))
+    slots[:n, 0:2] = circles.centers[chosen]
+    slots[:n, 2] = circles.radii[chosen] + np.minimum(options.fixed_margin, now - 1e-6)
+    return slots
+
+
 def _subset(circles: _Circles, idx: np.ndarray) -> _Circles:
     return _Circles(circles.centers[idx], circles.radii[idx], circles.owner[idx])
 
 
 def _relaxed_bounds(
-    bounds: tuple[float, float, float, float], cover: CircleCover, x: np.ndarray
+    bounds: tuple[float, float, float, float], cover: CircleCover, x: np.ndarray, margin: float
 ) -> np.ndarray:
-    """World bounds widened just enough that the robot's circles at x are inside."""
+    """World bounds shrunk by the margin, widened just enough that the robot's circles
+    at x are inside."""
+    bounds = (bounds[0] + margin, bounds[1] + margin, bounds[2] - margin, bounds[3] - margin)
     centres, radii = _robot_circles(cover, x[None, :])
     lo = np.min(centres[0] - radii[:, None], axis=0) - 1e-6
     hi = np.max(centres[0] + radii[:, None], axis=0) + 1e-6

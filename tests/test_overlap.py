@@ -1,0 +1,313 @@
+"""Tests of the overlap stage (stage 1): small worlds, short horizons.
+
+Most tests use the uncompiled solver (``compile=False``) so the suite needs no
+gcc run per structure; the cache tests compile tiny structures into a
+temporary directory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from cdviz.dynamics import robot_model
+from cdviz.geometry import default_cover, footprint, pair_depths
+from cdviz.overlap import (
+    CancelToken,
+    OverlapOptions,
+    OverlapResult,
+    cache_dir,
+    clear_solver_cache,
+    get_solver,
+    prepare_overlap_solver,
+    run_overlap_stage,
+    structure_for,
+)
+from cdviz.world import Circle, Obstacle, PlannerSettings, Robot, World
+
+FAST = OverlapOptions(compile=False, obstacle_budget=4, fixed_budget=4)
+"""Small budgets, no gcc: each MPC step is a few milliseconds."""
+
+
+def _world(
+    obstacles: tuple[Obstacle, ...] = (),
+    *,
+    bounds: tuple[float, float, float, float] = (0.0, -2.0, 7.0, 2.0),
+    start: tuple[float, float, float] = (0.5, 0.0, 0.0),
+    goal: tuple[float, float, float] = (6.5, 0.0, 0.0),
+    objective: str = "mcd",
+    horizon: int = 10,
+    M_i: float = 0.7,
+) -> World:
+    return World(
+        name="test",
+        bounds=bounds,
+        robot=Robot(shape=Circle(0.3), model="omni", start=start, goal=goal),
+        obstacles=obstacles,
+        planner=PlannerSettings(objective=objective, horizon=horizon, M_i=M_i),
+    )
+
+
+def _disk(oid: str, x: float, y: float, r: float, **kw) -> Obstacle:
+    return Obstacle(id=oid, shape=Circle(r), pose=(x, y, 0.0), **kw)
+
+
+def _run(world: World, objective: str | None = None, **kw) -> OverlapResult:
+    settings = world.planner
+    if objective is not None:
+        settings = dataclasses.replace(settings, objective=objective)
+    return run_overlap_stage(world, settings, options=kw.pop("options", FAST), **kw)
+
+
+def _sum(result: OverlapResult, oid: str) -> float:
+    return float(np.sum(result.overlaps[:, result.obstacle_ids.index(oid)]))
+
+
+# --------------------------------------------------------------------------- behaviour
+
+
+def test_free_world_reaches_goal_and_result_is_consistent():
+    """With no obstacles every objective reaches the goal; the result's arrays agree."""
+    world = _world()
+    for objective in ("mcd", "mcr", "shortest"):
+        result = _run(world, objective)
+        assert result.status == "reached_goal", result.message
+        assert result.reached_goal
+        assert np.linalg.norm(result.states[-1, :2] - np.array(world.robot.goal[:2])) <= 0.05
+        assert np.allclose(result.states[0], world.robot.start)
+        T = len(result.controls)
+        assert result.states.shape == (T + 1, 3)
+        assert result.overlaps.shape == (T + 1, 0)
+        assert len(result.step_ms) == T
+        # The states are the model rolled out under the controls (what is executed).
+        model = robot_model("omni", world.planner.dt)
+        assert np.allclose(model.simulate(result.states[0], result.controls), result.states)
+        assert np.all(np.abs(result.controls) <= np.array(model.u_max) + 1e-9)
+        json.dumps(result.to_dict())
+
+
+def test_shortest_ignores_movable_obstacles():
+    """The baseline drives straight through a movable obstacle on the direct line."""
+    world = _world((_disk("big", 3.5, 0.0, 0.8),))
+    result = _run(world, "shortest")
+    assert result.reached_goal, result.message
+    assert np.max(np.abs(result.states[:, 1])) < 0.02
+    assert result.touched == ("big",)
+    # The overlaps are the summed circle-pair depth at the executed states.
+    expected = pair_depths(
+        result.states[:, :2], np.full(len(result.states), 0.3), [[3.5, 0]], [0.8]
+    )
+    assert np.allclose(result.overlaps[:, 0], expected[:, 0])
+
+
+def test_mcd_reduces_overlap_against_shortest():
+    """On a blocked corridor MCD's summed overlap is at most half the baseline's."""
+    world = _world(
+        (_disk("a", 2.5, 0.3, 0.7), _disk("b", 4.5, -0.4, 0.7), _disk("c", 4.0, 1.4, 0.5))
+    )
+    mcd = _run(world, "mcd")
+    shortest = _run(world, "shortest")
+    assert mcd.reached_goal and shortest.reached_goal
+    assert mcd.summed_overlap <= 0.5 * shortest.summed_overlap
+
+
+def test_mcr_touches_no_more_than_shortest():
+    """MCR touches at most as many obstacles as the shortest path on a cluttered corridor."""
+    obstacles = (
+        _disk("a", 2.0, 0.0, 0.5),
+        _disk("b", 3.2, 0.9, 0.5),
+        _disk("c", 3.2, -0.9, 0.5),
+        _disk("d", 4.5, 0.0, 0.6),
+        _disk("e", 5.5, 1.3, 0.5),
+    )
+    world = _world(obstacles)
+    mcr = _run(world, "mcr")
+    shortest = _run(world, "shortest")
+    assert mcr.reached_goal, mcr.message
+    assert len(mcr.touched) <= len(shortest.touched)
+    assert len(shortest.touched) >= 2  # the test means something: the line is blocked
+
+
+def _big_and_small_wall() -> World:
+    # A wall across the corridor: a big disk above and a small one below, tangent to
+    # each other and to the bounds. At the junction the robot (r 0.3) overlaps both
+    # by about 0.3 m; a way through one disk alone reaches 0.6 m deep.
+    return _world(
+        (_disk("big", 3.5, 1.1, 1.1), _disk("small", 3.5, -0.7, 0.7)),
+        bounds=(0.0, -1.4, 7.0, 2.2),
+        start=(0.5, 0.3, 0.0),
+        goal=(6.5, 0.3, 0.0),
+    )
+
+
+def test_mcd_and_mcr_choose_differently_one_versus_two():
+    """MCD squeezes through the junction (two shallow overlaps), MCR crosses one disk."""
+    world = _big_and_small_wall()
+    mcd = _run(world, "mcd")
+    mcr = _run(world, "mcr")
+    assert mcd.reached_goal and mcr.reached_goal, (mcd.message, mcr.message)
+    assert set(mcd.touched) == {"big", "small"}
+    assert len(mcr.touched) == 1
+    # MCD spreads its overlap: neither disk is entered as deeply as MCR's one.
+    assert np.max(mcd.overlaps) < np.max(mcr.overlaps)
+
+
+def _two_disk_wall(top_weight: float, bottom_weight: float) -> World:
+    # Two equal disks that meet on the direct line and span the corridor.
+    return _world(
+        (
+            _disk("top", 3.5, 1.0, 1.0, weight=top_weight),
+            _disk("bottom", 3.5, -1.0, 1.0, weight=bottom_weight),
+        )
+    )
+
+
+def test_heavy_obstacle_is_avoided_in_favour_of_a_light_one():
+    """Between a heavy and a light disk, MCD goes deeper into the light one."""
+    for heavy, light in (("top", "bottom"), ("bottom", "top")):
+        weights = {heavy: 10.0, light: 1.0}
+        world = _two_disk_wall(weights["top"], weights["bottom"])
+        result = _run(world, "mcd")
+        assert result.reached_goal, result.message
+        assert _sum(result, heavy) < 0.5 * _sum(result, light)
+
+
+def test_fixed_obstacles_and_bounds_are_never_overlapped():
+    """A fixed wall on the direct line: the path goes round it, footprints stay clear."""
+    wall = Obstacle(id="wall", shape=Circle(0.8), pose=(3.5, 0.2, 0.0), movable=False)
+    post = Obstacle(id="post", shape=Circle(0.25), pose=(5.0, -0.9, 0.0), movable=False)
+    world = _world((wall, post, _disk("m", 2.0, -1.2, 0.5)))
+    for objective in ("shortest", "mcd", "mcr"):
+        result = _run(world, objective)
+        assert result.reached_goal, result.message
+        assert result.fixed_violations == ()
+        model = robot_model("omni", world.planner.dt)
+        dense = model.densify(result.states, result.controls, substeps=8)
+        for obstacle in (wall, post):
+            polygon = footprint(obstacle.shape, obstacle.pose)
+            areas = [footprint(world.robot.shape, x).intersection(polygon).area for x in dense]
+            assert max(areas) < 1e-9
+        xmin, ymin, xmax, ymax = world.bounds
+        assert np.all(dense[:, 1] - 0.3 >= ymin - 1e-9) and np.all(dense[:, 1] + 0.3 <= ymax)
+
+
+def test_no_way_past_fixed_obstacles_is_reported():
+    """A fixed wall across the whole corridor: the run does not reach the goal and says so."""
+    wall = Obstacle(
+        id="wall", shape=Circle(2.5), pose=(3.5, 0.0, 0.0), movable=False
+    )  # covers y in [-2.5, 2.5] > the bounds
+    world = _world((wall,))
+    result = _run(world, "shortest", max_steps=80)
+    assert result.status in ("stalled", "step_limit", "solver_failure")
+    assert not result.reached_goal
+    assert result.message
+    assert result.fixed_violations == ()
+
+
+# --------------------------------------------------------------------------- control
+
+
+def test_progress_is_called_once_per_step():
+    """The progress callback sees steps 1, 2, ..., T with a constant max_steps."""
+    calls: list[tuple[int, int]] = []
+    result = _run(_world(), progress=lambda step, total: calls.append((step, total)))
+    assert [c[0] for c in calls] == list(range(1, len(result.step_ms) + 1))
+    assert len({c[1] for c in calls}) == 1
+    assert calls[0][1] >= len(result.step_ms)
+
+
+def test_cancel_stops_within_one_step():
+    """Cancelling during step 3 ends the run before step 4: status cancelled, 3 controls."""
+    token = CancelToken()
+    assert not token.cancelled
+
+    def progress(step: int, total: int) -> None:
+        if step == 3:
+            token.cancel()
+
+    result = _run(_world(), progress=progress, cancel=token)
+    assert token.cancelled
+    assert result.status == "cancelled"
+    assert len(result.controls) == 3
+    assert len(result.states) == 4
+
+
+def test_step_limit_is_reported():
+    """A run cut short by max_steps says step_limit."""
+    result = _run(_world(), max_steps=5)
+    assert result.status == "step_limit"
+    assert len(result.controls) == 5
+
+
+# --------------------------------------------------------------------------- caching
+
+
+def test_in_process_cache_is_keyed_by_structure():
+    """Same structure -> the same solver; a changed horizon or cover -> a new one."""
+    world = _world((_disk("a", 3.0, 0.0, 0.5),))
+    a, _ = get_solver(structure_for(world, world.planner, FAST), FAST)
+    b, built = get_solver(structure_for(world, world.planner, FAST), FAST)
+    assert a is b and not built
+    longer = dataclasses.replace(world.planner, horizon=world.planner.horizon + 1)
+    c, built = get_solver(structure_for(world, longer, FAST), FAST)
+    assert built and c is not a
+    other_cover = dataclasses.replace(
+        world, robot=dataclasses.replace(world.robot, shape=Circle(0.25))
+    )
+    d, built = get_solver(structure_for(other_cover, world.planner, FAST), FAST)
+    assert built and d is not a
+    # Editing obstacles, weights, start or goal does not change the structure.
+    moved = _world((_disk("a", 4.0, 0.5, 0.9, weight=3.0),), goal=(6.0, 1.0, 0.0))
+    assert structure_for(moved, moved.planner, FAST) == structure_for(world, world.planner, FAST)
+
+
+def test_compiled_cache_on_disk_is_keyed_and_not_reused_across_structures(tmp_path):
+    """A compiled solver is saved and reloaded; another structure's file is never used."""
+    options = OverlapOptions(cache_dir=str(tmp_path), obstacle_budget=2, fixed_budget=2)
+    world = _world((_disk("a", 3.0, 0.1, 0.5),), horizon=4)
+    clear_solver_cache()
+    first = prepare_overlap_solver(world, options=options)
+    assert first.compiled and first.library is not None
+    assert first.library.parent == tmp_path / "overlap"
+    clear_solver_cache()
+    again = prepare_overlap_solver(world, options=options)
+    assert again.library == first.library and again.build_s < first.build_s
+
+    # Plant the first structure's library under the second structure's key: the
+    # metadata does not match, so it is rebuilt rather than loaded.
+    other = dataclasses.replace(world.planner, horizon=5)
+    key = structure_for(world, other, options).key()
+    assert key != structure_for(world, world.planner, options).key()
+    planted = tmp_path / "overlap" / f"{key}.so"
+    shutil.copy(first.library, planted)
+    shutil.copy(first.library.with_suffix(".json"), planted.with_suffix(".json"))
+    clear_solver_cache()
+    second = prepare_overlap_solver(world, other, options)
+    meta = json.loads(planted.with_suffix(".json").read_text())
+    assert meta["key"] == key and meta["structure"]["horizon"] == 5
+    assert second.solver.size_in(0) != first.solver.size_in(0)  # a horizon-5 NLP
+    # The default cache lives under the user's cache directory, never the repo.
+    assert "cdviz" in str(cache_dir())
+
+
+def test_compiled_and_uncompiled_solvers_agree(tmp_path):
+    """The compiled stage-wise derivatives give the same trajectory as casadi's own."""
+    world = _world((_disk("a", 3.0, 0.2, 0.6), _disk("b", 4.5, -0.5, 0.5)), horizon=6)
+    compiled = OverlapOptions(cache_dir=str(tmp_path), obstacle_budget=2, fixed_budget=2)
+    plain = dataclasses.replace(compiled, compile=False)
+    a = run_overlap_stage(world, options=compiled, max_steps=25)
+    b = run_overlap_stage(world, options=plain, max_steps=25)
+    assert np.allclose(a.states, b.states, atol=1e-5)
+
+
+def test_robot_cover_defaults_and_overrides():
+    """The robot cover is geometry.default_cover unless a circle count is given."""
+    world = _world()
+    s = structure_for(world, world.planner, FAST)
+    assert s.robot_radii == default_cover(world.robot.shape).radii
+    with pytest.raises(ValueError):
+        run_overlap_stage(world, dataclasses.replace(world.planner, objective="fastest"))
