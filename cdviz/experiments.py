@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cdviz.errors import CdvizError
+from cdviz.errors import CancelledError, CdvizError
 from cdviz.world import PlannerSettings, World, load_world
 
 FORMAT = "cdviz.experiments"
@@ -243,7 +243,12 @@ def machine_info() -> dict[str, Any]:
         except (ImportError, AttributeError):
             return "not installed"
 
+    try:
+        load = [round(v, 2) for v in os.getloadavg()]
+    except (AttributeError, OSError):
+        load = []
     return {
+        "load_average": load,
         "platform": platform.platform(),
         "cpu": cpu,
         "cores": os.cpu_count() or 0,
@@ -323,7 +328,9 @@ def run_one(
     started = time.perf_counter()
     try:
         plan = solve(world, settings)
-    except CdvizError as error:
+    except (CancelledError, KeyboardInterrupt):
+        raise
+    except Exception as error:  # noqa: BLE001 - one failed row must not lose the others
         record.update(status="solve failed", error=f"{type(error).__name__}: {error}")
         record["wall_s"] = time.perf_counter() - started
         return record, original, None
@@ -834,7 +841,12 @@ _INTRO = """\
 - **Times are not like for like.** The paper's overlap-stage time is, in its words,
   "essentially the code generation time" of FORCESPRO on the machine below; ours is
   CasADi building (or loading) the NLP plus the receding-horizon MPC loop, on this machine.
-  Every time has its ratio ours/paper.
+  Every time has its ratio ours/paper. Solvers are compiled with gcc once per structure
+  (robot, horizon, objective, budgets) and cached, on disk and in the process: the "of
+  which build" column is a compile (cold cache), a load from disk, or about 0 when an
+  earlier row built the same structure; "MPC loop" excludes it. Each time is one run,
+  not an average (the paper's are averages), on cores that may be shared (see the load
+  average below).
 - **M_x or M_i?** Tables 1 and 2 label the varied weight "M_x", but the text says M_i was
   varied (Table 1: "We set M_x=4.07 and use M_i=0.3, M_i=0.5 and M_i=0.7"; Table 2:
   "We use M_x=0.5, M_i=0.5 ... increased to M_i=0.7"). We vary M_i and keep each world's
@@ -872,6 +884,8 @@ def report_markdown(results: Mapping[str, Any]) -> str:
         f"| platform | {m['platform']} | Ubuntu 18.04 LTS |",
         f"| CPU | {m['cpu']} | Intel Core i7-10510U @ 1.80GHz |",
         f"| cores | {m['cores']} ({m['usable_cores']} usable by this process) | 8 |",
+        f"| load average at start (1, 5, 15 min) | "
+        f"{', '.join(str(v) for v in m.get('load_average', [])) or 'unknown'} | — |",
         f"| software | Python {m['python']}, CasADi {m['casadi']}, numpy {m['numpy']}, "
         f"shapely {m['shapely']}, cdviz {m['cdviz']} | MATLAB R2021a, FORCESPRO, fmincon |",
         "",

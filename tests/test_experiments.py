@@ -268,3 +268,15 @@ def test_quick_run_end_to_end_writes_a_consistent_report(tmp_path):
         plan = json.loads((tmp_path / record["plan"]).read_text())
         assert plan["metrics"]["total_displacement"] == record["ours"]["total_displacement"]
     assert Path(tmp_path / "plans").is_dir()
+
+
+def test_a_solver_crash_fails_its_row_and_the_run_goes_on(tmp_path):
+    def crash(world, settings):
+        raise RuntimeError(f"boom on {world.name} with {settings.objective}")
+
+    results = ex.run_experiments(tmp_path, quick=True, solve=crash)
+    assert [r["status"] for r in results["experiments"]] == ["solve failed"] * 2
+    assert results["experiments"][1]["error"] == "RuntimeError: boom on tutorial with mcd"
+    report = (tmp_path / "report.md").read_text()
+    assert report.count("**solve failed**") == 2
+    assert "boom on tutorial with shortest" in report
