@@ -157,6 +157,14 @@ def figure(
     if not (16 <= width <= 20000 and 16 <= height <= 20000):
         raise CdvizError(f"size: found {tuple(size)!r}; expected (width, height) in 16..20000 px")
     view = None if plan is None else PlanView.of(plan)
+    if view is not None:
+        known = {o.id for o in world.obstacles}
+        strangers = [i for i in (*view.touched, *view.unresolved) if i not in known]
+        if strangers:
+            raise CdvizError(
+                f"the plan names obstacles {sorted(set(strangers))} that world "
+                f"{world.name!r} does not have; was it solved for another world?"
+            )
     Figure, FigureCanvasAgg = _matplotlib()
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)

@@ -160,6 +160,12 @@ def test_bad_inputs_raise_cdviz_errors_that_name_the_problem(tmp_path, world, pl
         render(world, plan_dict, tmp_path / "x.png", stage="middle")
     with pytest.raises(CdvizError, match="states"):
         render(world, {"states": []}, tmp_path / "x.png")
+    with pytest.raises(CdvizError, match="another world"):
+        render(
+            world,
+            {**plan_dict, "displaced": [{**plan_dict["displaced"][0], "id": "zz"}]},
+            tmp_path / "x.png",
+        )
     with pytest.raises(CdvizError, match=r"displaced\[0\]"):
         render(world, {**plan_dict, "displaced": [{"id": "c1"}]}, tmp_path / "x.png")
 
