@@ -33,17 +33,18 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, Protocol
 
 import numpy as np
 import shapely
 from scipy.optimize import minimize
-from shapely.geometry import MultiPoint, Point
+from shapely.geometry import Point
 from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
 from cdviz.errors import CancelledError
-from cdviz.geometry import body_vertices, convex_parts, footprint, transform_points, wrap_angle
+from cdviz.geometry import body_vertices, convex_parts, transform_points, wrap_angle
 from cdviz.world import CIRCLE_SEGMENTS, Circle, Obstacle, Pose, Shape, World
 
 MARGIN = 1e-3
@@ -54,6 +55,12 @@ CIRCLE_QUAD_SEGS = 16
 """Segments per quarter circle of the buffers that place circles."""
 MAX_ANGLE = 0.05
 """Largest turn of one swept piece [rad] (as :func:`cdviz.geometry.swept_footprint`)."""
+CIRCLE_PIECE_SEGMENTS = 32
+"""Sides of the polygon standing for a circular robot or blocker inside stage 2."""
+ROTATED_STARTS = (-0.3, 0.3)
+"""Turns [rad] of the extra starts around the best translation (rigid polygons)."""
+PUSH_START_RATIO = 2.5
+"""The away-from-path start is solved unless its cost exceeds this times the best translation's."""
 MERGE_SLACK = 1e-4
 """Largest area merging a run of consecutive swept pieces may add beyond their union [m^2].
 
@@ -64,6 +71,8 @@ On a straight stretch merging adds nothing; on a curve the slack lets a run of
 pieces become one hull with a sliver at most ~0.1-0.3 mm wide on the inside of
 the bend (conservative: obstacles clear a bit more than the true sweep)."""
 SOLVE_ROUNDS = 4
+SLSQP_ITERATIONS = 40
+"""Iterations per SLSQP solve; a start that needs more is not worth its time."""
 """Rounds of (solve, shapely check, add violated pieces) per start."""
 
 _OCTAGON = np.array([(math.cos(a), math.sin(a)) for a in np.arange(8) * math.pi / 4]) / math.cos(
@@ -134,6 +143,10 @@ class DisplacementResult:
     """Obstacle ids matching ``per_obstacle_ms``."""
     overlapped: tuple[str, ...] = field(default=())
     """Every obstacle (movable or fixed) the swept path overlapped at its original pose."""
+    per_obstacle_cpu_ms: tuple[float, ...] = ()
+    """Process CPU time per obstacle [ms] (steadier than wall time on a shared machine)."""
+    setup_s: float = 0.0
+    """Time building what all obstacles share (swept pieces, their union, merged pieces) [s]."""
 
     @property
     def resolved(self) -> bool:
@@ -184,62 +197,152 @@ def swept_pieces(
     separate convex polygons: per convex part of the shape and per motion piece
     turning at most ``max_angle``, the hull of the part at both ends grown by
     the arc's sagitta. One pose gives the footprint's convex parts. With
-    ``slack`` > 0, runs of consecutive pieces are merged into their hull while
-    that adds at most ``slack`` [m^2] of area (fewer, coarser, still containing).
+    ``slack`` > 0, runs of consecutive pieces (of one part) are merged into their
+    hull while that adds at most ``slack`` [m^2] of area (fewer, coarser, still
+    containing).
     """
+    pieces, steps = _swept(shape, poses)
+    return _merge_pieces(pieces, steps, slack)[0] if slack > 0 else pieces
+
+
+@lru_cache(maxsize=1024)
+def _body(shape: Shape) -> np.ndarray:
+    """geometry.body_vertices, cached (read-only) (V, 2)."""
+    v = body_vertices(shape)
+    v.flags.writeable = False
+    return v
+
+
+def _footprint(shape: Shape, pose: Pose | Sequence[float]) -> ShapelyPolygon:
+    """geometry.footprint with the body vertices cached."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    v = _body(shape)
+    x = c * v[:, 0] - s * v[:, 1] + pose[0]
+    y = s * v[:, 0] + c * v[:, 1] + pose[1]
+    return shapely.polygons(np.column_stack([x, y]))
+
+
+@lru_cache(maxsize=512)
+def _merged_parts(shape: Shape) -> tuple[np.ndarray, ...]:
+    """geometry.convex_parts with neighbours merged while their union stays convex.
+
+    An L-shaped robot comes as four triangles and leaves as two rectangles: half
+    the swept pieces, same union.
+    """
+    if isinstance(shape, Circle):
+        # A coarser polygon around the 64-gon that stands for the circle: half the
+        # vertices for every swept piece and SAT pair, 0.5 % of the radius larger.
+        n = CIRCLE_PIECE_SEGMENTS
+        r = shape.radius / math.cos(math.pi / CIRCLE_SEGMENTS) / math.cos(math.pi / n)
+        a = 2 * math.pi * np.arange(n) / n
+        return (np.column_stack([r * np.cos(a), r * np.sin(a)]),)
+    polys = [ShapelyPolygon(p) for p in convex_parts(shape)]
+    merged = True
+    while merged and len(polys) > 1:
+        merged = False
+        for i in range(len(polys)):
+            for j in range(i + 1, len(polys)):
+                union = shapely.union(polys[i], polys[j])
+                if union.geom_type != "Polygon":
+                    continue
+                hull = union.convex_hull
+                if hull.area - union.area <= 1e-12 * max(1.0, hull.area):
+                    polys[i] = hull
+                    del polys[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return tuple(_convex(shapely.get_coordinates(p.exterior)).vertices for p in polys)
+
+
+def _swept(
+    shape: Shape, poses: np.ndarray, max_angle: float = MAX_ANGLE
+) -> tuple[list[BaseGeometry], np.ndarray]:
+    """Swept convex pieces, part by part along the path, and the dense step of each."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-    parts = convex_parts(shape)
+    parts = _merged_parts(shape)
     if len(poses) == 1:
-        return [ShapelyPolygon(transform_points(p, poses[0])) for p in parts]
-    radii = [float(np.max(np.linalg.norm(p, axis=1))) for p in parts]
+        return [ShapelyPolygon(transform_points(p, poses[0])) for p in parts], np.zeros(
+            len(parts), dtype=int
+        )
+    # Split each step into sub-steps turning at most max_angle (as swept_footprint does).
+    a, b = poses[:-1], poses[1:]
+    dtheta = (b[:, 2] - a[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    count = np.maximum(1, np.ceil(np.abs(dtheta) / max_angle)).astype(int)  # (T,)
+    step_of = np.repeat(np.arange(len(a)), count)  # (M,)
+    j = np.arange(len(step_of)) - np.repeat(np.cumsum(count) - count, count)  # sub-step index
+    n = count[step_of].astype(float)
+    s0, s1 = j / n, (j + 1) / n
+    d = np.column_stack([b[:, 0] - a[:, 0], b[:, 1] - a[:, 1], dtheta])[step_of]
+    p0 = a[step_of] + s0[:, None] * d  # (M, 3)
+    p1 = a[step_of] + s1[:, None] * d
+    sub_angle = np.abs(dtheta[step_of]) / n  # (M,)
     pieces: list[BaseGeometry] = []
-    for k in range(len(poses) - 1):
-        a, b = poses[k], poses[k + 1]
-        dtheta = wrap_angle(float(b[2] - a[2]))
-        count = max(1, math.ceil(abs(dtheta) / max_angle))
-        step = abs(dtheta) / count
-        for part, radius in zip(parts, radii, strict=True):
-            # geometry.swept_footprint's bound on the stray from the chord, r d^2 / 8,
-            # circumscribed the same way, so these pieces contain its result.
-            grow = radius * step**2 / 8 / math.cos(math.pi / 8)
-            for j in range(count):
-                s0, s1 = j / count, (j + 1) / count
-                p0 = (a[0] + s0 * (b[0] - a[0]), a[1] + s0 * (b[1] - a[1]), a[2] + s0 * dtheta)
-                p1 = (a[0] + s1 * (b[0] - a[0]), a[1] + s1 * (b[1] - a[1]), a[2] + s1 * dtheta)
-                points = np.vstack([transform_points(part, p0), transform_points(part, p1)])
-                if grow > 0.0:
-                    # Hull grown by an octagon circumscribing the sagitta disk: contains
-                    # the rounded buffer and keeps few vertices.
-                    points = (points[:, None, :] + grow * _OCTAGON[None]).reshape(-1, 2)
-                pieces.append(MultiPoint(points).convex_hull)
-    return _merge_pieces(pieces, slack) if slack > 0 else pieces
+    steps: list[np.ndarray] = []
+    for part in parts:
+        radius = float(np.max(np.linalg.norm(part, axis=1)))
+        # geometry.swept_footprint's bound on the stray from the chord, r d^2 / 8,
+        # circumscribed the same way, so these pieces contain its result.
+        grow = radius * sub_angle**2 / 8 / math.cos(math.pi / 8)  # (M,)
+        ends = np.concatenate([_place_points(part, p0), _place_points(part, p1)], axis=1)
+        # Each end point grown by an octagon circumscribing the sagitta disk: the hull
+        # contains the rounded buffer and keeps few vertices.
+        grown = ends[:, :, None, :] + grow[:, None, None, None] * _OCTAGON[None, None]
+        hulls = shapely.convex_hull(shapely.multipoints(grown.reshape(len(p0), -1, 2)))
+        pieces.extend(hulls)
+        steps.append(step_of)
+    return pieces, np.concatenate(steps)
 
 
-def _merge_pieces(pieces: list[BaseGeometry], slack: float) -> list[BaseGeometry]:
+def _place_points(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Body points (V, 2) at many poses (M, 3): world points (M, V, 2)."""
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    x, y = points[:, 0], points[:, 1]
+    return np.stack(
+        [
+            c[:, None] * x - s[:, None] * y + poses[:, 0:1],
+            s[:, None] * x + c[:, None] * y + poses[:, 1:2],
+        ],
+        axis=2,
+    )
+
+
+def _merge_pieces(
+    pieces: list[BaseGeometry], steps: np.ndarray, slack: float
+) -> tuple[list[BaseGeometry], np.ndarray]:
     """Merge runs of consecutive convex pieces whose union is (nearly) convex.
 
     A straight stretch of the path sweeps pieces whose union is one convex
     polygon; keeping the hull instead of dozens of pieces makes every later
-    query cheaper. A merge may add at most ``slack`` [m^2] of area beyond the
-    union, so the result still contains every piece (it is conservative).
+    query cheaper. Neighbours are merged pairwise in vectorised rounds; a merged
+    piece may carry at most ``slack`` [m^2] of area beyond the union of the
+    pieces it replaces, so the result still contains every piece (conservative).
+    Returns the merged pieces and the first dense step of each.
     """
-    merged: list[BaseGeometry] = []
-    current: BaseGeometry | None = None
-    added = 0.0
-    for piece in pieces:
-        if current is None:
-            current, added = piece, 0.0
+    geoms = np.asarray(pieces, dtype=object)
+    first = np.asarray(steps, dtype=int)
+    added = np.zeros(len(geoms))
+    idle = 0
+    for round_ in range(64):
+        if len(geoms) < 2 or idle >= 2:
+            break
+        i = np.arange(round_ % 2, len(geoms) - 1, 2)
+        a, b = geoms[i], geoms[i + 1]
+        hull = shapely.convex_hull(shapely.union(a, b))
+        union_area = shapely.area(a) + shapely.area(b) - shapely.area(shapely.intersection(a, b))
+        excess = np.maximum(0.0, shapely.area(hull) - union_area)
+        ok = added[i] + added[i + 1] + excess <= slack
+        if not np.any(ok):
+            idle += 1
             continue
-        hull = shapely.convex_hull(shapely.union(current, piece))
-        excess = hull.area - (current.area + piece.area - current.intersection(piece).area)
-        if added + excess <= slack:
-            current, added = hull, added + max(0.0, excess)
-        else:
-            merged.append(current)
-            current, added = piece, 0.0
-    if current is not None:
-        merged.append(current)
-    return merged
+        idle = 0
+        keep = np.ones(len(geoms), dtype=bool)
+        keep[i[ok] + 1] = False
+        geoms[i[ok]] = hull[ok]
+        added[i[ok]] += added[i[ok] + 1] + excess[ok]
+        geoms, added, first = geoms[keep], added[keep], first[keep]
+    return list(geoms), first
 
 
 # --------------------------------------------------------------------------- separating axes
@@ -269,40 +372,43 @@ class _Pairs:
             self.B[p] = _pad(pieces[j].vertices, vb)
             self.Bn[p] = _pad(pieces[j].normals, vb)
         self.Bt = self.B.transpose(0, 2, 1).copy()  # (P, 2, Vb)
-        self.maxB = (self.Bn @ self.Bt).max(axis=2)  # (P, Vb)
+        self.NB = -self.Bn  # (P, Vb, 2) fixed axes: the inward normals of B
+        self.va = va
         self.rows = np.arange(P)
 
     def __len__(self) -> int:
         return len(self.rows)
 
     def distance(self, R: np.ndarray, c: np.ndarray, grad: bool = True):
-        """Signed distance lower bounds (P,) and their gradients (P, 3) in (dx, dy, dtheta)."""
+        """Signed distance lower bounds (P,) and their gradients (P, 3) in (dx, dy, dtheta).
+
+        Over all axes n (A's outward normals, turning with A, then B's inward
+        normals, fixed): gap(n) = min_b n.b - max_a n.a; the bound is the largest.
+        """
+        rows = self.rows
         A = self.A @ R.T + c  # (P, Va, 2)
-        nA = self.An @ R.T  # (P, Va, 2)
-        At = A.transpose(0, 2, 1)  # (P, 2, Va)
-        projB = nA @ self.Bt  # (P, Va, Vb)
-        projA = nA @ At  # (P, Va, Va)
-        gap_a = projB.min(axis=2) - projA.max(axis=2)  # (P, Va)
-        projA_m = self.Bn @ At  # (P, Vb, Va)
-        gap_b = projA_m.min(axis=2) - self.maxB  # (P, Vb)
-        ka, kb = gap_a.argmax(axis=1), gap_b.argmax(axis=1)
-        ga, gb = gap_a[self.rows, ka], gap_b[self.rows, kb]
-        sd = np.maximum(ga, gb)
+        N = np.concatenate([self.An @ R.T, self.NB], axis=1)  # (P, K, 2)
+        projB = N @ self.Bt  # (P, K, Vb)
+        projA = N @ A.transpose(0, 2, 1)  # (P, K, Va)
+        ib = projB.argmin(axis=2)  # (P, K)
+        ia = projA.argmax(axis=2)
+        gap = (
+            np.take_along_axis(projB, ib[..., None], 2)[..., 0]
+            - np.take_along_axis(projA, ia[..., None], 2)[..., 0]
+        )  # (P, K)
+        k = gap.argmax(axis=1)
+        sd = gap[rows, k]
         if not grad:
             return sd, None
-        g = np.empty((len(self.rows), 3))
-        use_a = ga >= gb
-        # Axis from A: n turns with the obstacle; d/dtheta = (J n).(b* - c).
-        n = nA[self.rows, ka]  # (P, 2)
-        b_star = self.B[self.rows, projB[self.rows, ka].argmin(axis=1)]  # (P, 2)
-        jn = n @ _J.T
-        ga_grad = np.column_stack([-n[:, 0], -n[:, 1], np.sum(jn * (b_star - c), axis=1)])
-        # Axis from B: m fixed; d/dtheta = m . J (a* - c).
-        m = self.Bn[self.rows, kb]
-        a_star = A[self.rows, projA_m[self.rows, kb].argmin(axis=1)]
-        gb_grad = np.column_stack([m[:, 0], m[:, 1], np.sum(m * ((a_star - c) @ _J.T), axis=1)])
-        g[use_a] = ga_grad[use_a]
-        g[~use_a] = gb_grad[~use_a]
+        n = N[rows, k]  # (P, 2)
+        b_star = self.B[rows, ib[rows, k]]
+        a_star = A[rows, ia[rows, k]]
+        g = np.empty((len(rows), 3))
+        g[:, :2] = -n
+        # A turning axis: d gap / d theta = (J n).(b* - c); a fixed one: -n . J (a* - c).
+        turning = -n[:, 1] * (b_star[:, 0] - c[0]) + n[:, 0] * (b_star[:, 1] - c[1])
+        fixed = -(-n[:, 0] * (a_star[:, 1] - c[1]) + n[:, 1] * (a_star[:, 0] - c[0]))
+        g[:, 2] = np.where(k < self.va, turning, fixed)
         return sd, g
 
 
@@ -328,9 +434,6 @@ class _Scene:
     pieces: list[BaseGeometry]
     piece_tree: shapely.STRtree
     piece_convex: dict[int, _Convex]
-    coarse: list[BaseGeometry]
-    coarse_tree: shapely.STRtree
-    coarse_vertices: list[np.ndarray]
     poses: np.ndarray  # (N, 3) robot poses, for the away-from-path direction
     current: dict[str, Pose]  # obstacle id -> current pose
     pending: set[str]  # obstacles that still move later: not in the way yet
@@ -338,9 +441,28 @@ class _Scene:
     footprints: list[ShapelyPolygon] = field(default_factory=list)  # current, per obstacle
     index: dict[str, int] = field(default_factory=dict)  # obstacle id -> world index
     _tree: shapely.STRtree | None = None
+    steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    shared: dict[str, Any] = field(default_factory=dict)  # lazy results kept across attempts
+
+    def coarse(self) -> tuple[list[BaseGeometry], shapely.STRtree, list[np.ndarray]]:
+        """Merged pieces (``MERGE_SLACK``), their tree and vertices (computed once)."""
+        if "coarse" not in self.shared:
+            merged, _ = _merge_pieces(self.pieces, self.steps, MERGE_SLACK)
+            self.shared["coarse"] = (
+                merged,
+                shapely.STRtree(merged),
+                [_polygon_convex(p).vertices for p in merged],
+            )
+        return self.shared["coarse"]
+
+    def sweep_union(self) -> BaseGeometry:
+        """The union of the fine pieces: the swept area (computed once)."""
+        if "union" not in self.shared:
+            self.shared["union"] = shapely.union_all(self.pieces)
+        return self.shared["union"]
 
     def __post_init__(self) -> None:
-        self.footprints = [footprint(o.shape, self.current[o.id]) for o in self.world.obstacles]
+        self.footprints = [_footprint(o.shape, self.current[o.id]) for o in self.world.obstacles]
         self.index = {o.id: k for k, o in enumerate(self.world.obstacles)}
 
     def convex_piece(self, j: int) -> _Convex:
@@ -351,7 +473,7 @@ class _Scene:
     def move(self, obstacle_id: str, pose: Pose) -> None:
         k = self.index[obstacle_id]
         self.current[obstacle_id] = pose
-        self.footprints[k] = footprint(self.world.obstacles[k].shape, pose)
+        self.footprints[k] = _footprint(self.world.obstacles[k].shape, pose)
         self._tree = None
 
     def blockers_near(self, geometry: BaseGeometry, distance: float, exclude: str) -> list[int]:
@@ -394,14 +516,11 @@ def run_displacement_stage(
     """
     started = time.perf_counter()
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-    pieces = swept_pieces(world.robot.shape, poses)
+    pieces, steps = _swept(world.robot.shape, poses)
     tree = shapely.STRtree(pieces)
-    coarse = _merge_pieces(pieces, MERGE_SLACK)
-    coarse_tree = shapely.STRtree(coarse)
-    coarse_vertices = [_polygon_convex(p).vertices for p in coarse]
     # Which obstacles does the path overlap, and where along it first?
     first_touch: dict[str, int] = {}
-    polys = [footprint(o.shape, o.pose) for o in world.obstacles]
+    polys = [_footprint(o.shape, o.pose) for o in world.obstacles]
     if polys:
         which, hit = tree.query(polys, predicate="intersects")  # (2, hits)
         areas = shapely.area(
@@ -410,7 +529,8 @@ def run_displacement_stage(
         for k, j, area in zip(which, hit, areas, strict=True):
             oid = world.obstacles[int(k)].id
             if area > OVERLAP_AREA:
-                first_touch[oid] = min(first_touch.get(oid, int(j)), int(j))
+                step = int(steps[j])
+                first_touch[oid] = min(first_touch.get(oid, step), step)
     overlapped = tuple(o.id for o in world.obstacles if o.id in first_touch)
     fixed_hit = [
         (oid, "fixed obstacle overlapped by the trajectory")
@@ -421,8 +541,10 @@ def run_displacement_stage(
     order = sorted(movable, key=lambda oid: first_touch[oid])
 
     timings: dict[str, float] = {}
+    cpu: dict[str, float] = {}
     done = [0]
     piece_convex: dict[int, _Convex] = {}
+    shared: dict[str, Any] = {}
 
     def tick() -> None:
         if cancel is not None and cancel.cancelled:
@@ -430,29 +552,32 @@ def run_displacement_stage(
         if progress is not None:
             progress(min(done[0], len(order)), len(order))
 
-    def attempt(sequence: list[str]):
-        scene = _Scene(
+    def new_scene(sequence: list[str]) -> _Scene:
+        return _Scene(
             world=world,
             pieces=pieces,
             piece_tree=tree,
             piece_convex=piece_convex,
-            coarse=coarse,
-            coarse_tree=coarse_tree,
-            coarse_vertices=coarse_vertices,
             poses=poses,
             current={o.id: o.pose for o in world.obstacles},
             pending=set(sequence),
             bounds_box=shapely.box(*world.bounds),
+            steps=steps,
+            shared=shared,
         )
+
+    def attempt(sequence: list[str]):
+        scene = new_scene(sequence)
         placed: list[Displacement] = []
         failed: list[tuple[str, str]] = []
         for oid in sequence:
             tick()
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             obstacle = world.obstacle(oid)
             scene.pending.discard(oid)
             pose, reason = _place(scene, obstacle)
             timings[oid] = timings.get(oid, 0.0) + 1e3 * (time.perf_counter() - t0)
+            cpu[oid] = cpu.get(oid, 0.0) + 1e3 * (time.process_time() - c0)
             if pose is None:
                 failed.append((oid, reason))
             else:
@@ -460,6 +585,15 @@ def run_displacement_stage(
                 placed.append(_displacement(obstacle, pose))
             done[0] += 1
         return placed, failed
+
+    # What the obstacles share, built up front so per-obstacle times are their own.
+    setup_scene = new_scene([])
+    shapes = [world.obstacle(oid) for oid in order]
+    if any(isinstance(o.shape, Circle) for o in shapes):
+        setup_scene.sweep_union()
+    if any(not isinstance(o.shape, Circle) and o.motion != "rotate" for o in shapes):
+        setup_scene.coarse()
+    setup_s = time.perf_counter() - started
 
     placed, failed = attempt(order)
     if failed and len(order) > 1:
@@ -479,6 +613,8 @@ def run_displacement_stage(
         per_obstacle_ms=tuple(timings[oid] for oid in order),
         timed_ids=tuple(order),
         overlapped=overlapped,
+        setup_s=setup_s,
+        per_obstacle_cpu_ms=tuple(cpu[oid] for oid in order),
     )
 
 
@@ -501,7 +637,7 @@ def _place(scene: _Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
 
 def _violations(scene: _Scene, obstacle: Obstacle, pose: Pose) -> tuple[list[int], list[str], bool]:
     """Exact shapely check at a pose: violated piece indexes, blocking ids, out of bounds."""
-    poly = footprint(obstacle.shape, pose)
+    poly = _footprint(obstacle.shape, pose)
     tol = MARGIN / 4
     near = scene.piece_tree.query(poly, predicate="dwithin", distance=tol)
     bad_pieces = [int(j) for j in near if scene.pieces[j].distance(poly) < tol]
@@ -543,10 +679,12 @@ def _place_circle(scene: _Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
     radius = min(limit, shape.radius + 2 * scene.world.robot.shape.extent + 0.5)
     while True:
         window = centre.buffer(radius, quad_segs=16)  # inscribed: stays within the limit
-        reach = radius + r_eff
+        # What lies within reach of the window; clipping further out cannot change it.
+        reach = radius + r_eff + 0.01
         near = [
-            scene.coarse[int(j)]
-            for j in scene.coarse_tree.query(centre, predicate="dwithin", distance=reach)
+            shapely.clip_by_rect(
+                scene.sweep_union(), x0 - reach, y0 - reach, x0 + reach, y0 + reach
+            )
         ]
         near += [scene.footprints[k] for k in scene.blockers_near(centre, reach, obstacle.id)]
         forbidden = shapely.union_all(near).buffer(r_eff, quad_segs=CIRCLE_QUAD_SEGS)
@@ -585,10 +723,15 @@ class _PolygonProblem:
         x0, y0, theta0 = obstacle.pose
         self.c0 = np.array([x0, y0])
         self.theta0 = theta0
-        self.parts = [_convex(p) for p in convex_parts(obstacle.shape)]
-        self.q = body_vertices(obstacle.shape) @ _rot(theta0).T  # (V, 2) world offsets
-        self.body = body_vertices(obstacle.shape)
+        self.parts = [_convex(p) for p in _merged_parts(obstacle.shape)]
+        self.q = _body(obstacle.shape) @ _rot(theta0).T  # (V, 2) world offsets
+        self.body = _body(obstacle.shape)
         self.blocker_convex: dict[int, list[_Convex]] = {}  # world obstacle index -> parts
+        # Bound constraints only near the bounds (or once a result leaves them).
+        xmin, ymin, xmax, ymax = scene.world.bounds
+        room = min(x0 - xmin, xmax - x0, y0 - ymin, ymax - y0)
+        reach = 2 * obstacle.shape.extent + 2 * scene.world.robot.shape.extent + 0.5
+        self.use_bounds = room < reach
 
     # pose helpers ---------------------------------------------------------
     def full(self, z: np.ndarray) -> np.ndarray:
@@ -601,7 +744,7 @@ class _PolygonProblem:
         return (float(self.c0[0] + t[0]), float(self.c0[1] + t[1]), float(self.theta0 + t[2]))
 
     def polygon(self, t: np.ndarray) -> ShapelyPolygon:
-        return footprint(
+        return _footprint(
             self.obstacle.shape, (self.c0[0] + t[0], self.c0[1] + t[1], self.theta0 + t[2])
         )
 
@@ -621,7 +764,7 @@ class _PolygonProblem:
                 o = self.scene.world.obstacles[k]
                 pose = self.scene.current[o.id]
                 self.blocker_convex[k] = [
-                    _convex(transform_points(p, pose)) for p in convex_parts(o.shape)
+                    _convex(transform_points(p, pose)) for p in _merged_parts(o.shape)
                 ]
             convex.extend(self.blocker_convex[k])
         if not convex:
@@ -650,23 +793,30 @@ class _PolygonProblem:
             sd, g = pairs.distance(R, c)
             values.append(sd - MARGIN)
             jac.append(g)
-        # World bounds on every vertex.
-        xmin, ymin, xmax, ymax = self.scene.world.bounds
-        w = self.body @ R.T  # (V, 2) vertex offsets from the centre
-        verts = w + c
-        jw = w @ _J.T  # d vertex / d theta
-        ones, zeros = np.ones(len(w)), np.zeros(len(w))
-        values += [verts[:, 0] - xmin, xmax - verts[:, 0], verts[:, 1] - ymin, ymax - verts[:, 1]]
-        jac += [
-            np.column_stack([ones, zeros, jw[:, 0]]),
-            np.column_stack([-ones, zeros, -jw[:, 0]]),
-            np.column_stack([zeros, ones, jw[:, 1]]),
-            np.column_stack([zeros, -ones, -jw[:, 1]]),
-        ]
+        if self.use_bounds:
+            # World bounds on every vertex: x - xmin, xmax - x, y - ymin, ymax - y >= 0.
+            xmin, ymin, xmax, ymax = self.scene.world.bounds
+            w = self.body @ R.T  # (V, 2) vertex offsets from the centre
+            verts = w + c
+            V = len(w)
+            sign = np.repeat([1.0, -1.0, 1.0, -1.0], V)
+            values.append(
+                np.concatenate(
+                    [verts[:, 0] - xmin, xmax - verts[:, 0], verts[:, 1] - ymin, ymax - verts[:, 1]]
+                )
+            )
+            jb = np.zeros((4 * V, 3))
+            jb[: 2 * V, 0] = sign[: 2 * V]
+            jb[2 * V :, 1] = sign[2 * V :]
+            # d x / d theta = -w_y, d y / d theta = w_x
+            jb[:, 2] = sign * np.concatenate([-w[:, 1], -w[:, 1], w[:, 0], w[:, 0]])
+            jac.append(jb)
         limit = self.obstacle.max_displacement
         if limit is not None and self.obstacle.motion != "rotate":
             values.append(np.array([limit**2 - t[0] ** 2 - t[1] ** 2]))
             jac.append(np.array([[-2 * t[0], -2 * t[1], 0.0]]))
+        if not values:  # nothing near: a constraint that always holds keeps SLSQP happy
+            values, jac = [np.ones(1)], [np.zeros((1, 3))]
         return np.concatenate(values), np.vstack(jac)[:, list(self.axes)]
 
     def solve(self, z0: np.ndarray, pairs: _Pairs | None) -> np.ndarray:
@@ -691,16 +841,21 @@ class _PolygonProblem:
                     "jac": lambda z: evaluate(z)[1],
                 }
             ],
-            options={"maxiter": 100, "ftol": 1e-10},
+            options={"maxiter": SLSQP_ITERATIONS, "ftol": 1e-10},
         )
         return np.asarray(result.x, dtype=float)
 
     # starts -----------------------------------------------------------------
-    def push(self, direction: np.ndarray) -> np.ndarray:
-        """The paper's Delta start: a shift along ``direction`` that clears the path pieces."""
+    def push(
+        self, direction: np.ndarray, dtheta: float = 0.0, base: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The paper's Delta start: from ``base`` (dx, dy) turned by ``dtheta``, the shift
+        along ``direction`` that clears the path pieces; returns (dx, dy, dtheta)."""
+        start = np.zeros(2) if base is None else np.asarray(base, dtype=float)
         shift = 0.0
+        R = _rot(self.theta0 + dtheta)
         for _ in range(8):
-            t = np.array([direction[0] * shift, direction[1] * shift, 0.0])
+            t = np.array([*(start + direction * shift), dtheta])
             poly = self.polygon(t)
             hits = [
                 int(j)
@@ -708,14 +863,13 @@ class _PolygonProblem:
             ]
             if not hits:
                 break
-            extra = 0.0
-            a = self.body @ _rot(self.theta0).T + self.c0 + t[:2]
+            a = self.body @ R.T + self.c0 + t[:2]
             lo_a = float(np.min(a @ direction))
-            for j in hits:
-                b = self.scene.convex_piece(j).vertices
-                extra = max(extra, float(np.max(b @ direction)) - lo_a)
-            shift += extra + 2 * MARGIN
-        return np.array([direction[0] * shift, direction[1] * shift, 0.0])
+            extra = max(
+                float(np.max(self.scene.convex_piece(j).vertices @ direction)) - lo_a for j in hits
+            )
+            shift += max(extra, 0.0) + 2 * MARGIN
+        return np.array([*(start + direction * shift), dtheta])
 
     def starts(self) -> list[np.ndarray]:
         if self.obstacle.motion == "rotate":
@@ -791,12 +945,13 @@ def _translation_optimum(problem: _PolygonProblem, theta: float) -> tuple[np.nda
     radius = min(cap, obstacle.shape.extent + scene.world.robot.shape.extent + 0.1)
     while True:
         _, others = problem.pieces_near(here, radius + MARGIN)
-        robot = scene.coarse_tree.query(here, predicate="dwithin", distance=radius + MARGIN)
-        convex = [scene.coarse_vertices[int(j)] for j in sorted(robot)]
+        _, coarse_tree, coarse_vertices = scene.coarse()
+        robot = coarse_tree.query(here, predicate="dwithin", distance=radius + MARGIN)
+        convex = [coarse_vertices[int(j)] for j in sorted(robot)]
         for k in sorted(others):
             o = scene.world.obstacles[k]
             pose = scene.current[o.id]
-            convex.extend(transform_points(q, pose) for q in convex_parts(o.shape))
+            convex.extend(transform_points(q, pose) for q in _merged_parts(o.shape))
         window = Point(0.0, 0.0).buffer(radius, quad_segs=16).intersection(box)
         if convex:
             sums = [(b[:, None, :] - a[None, :, :]).reshape(-1, 2) for a in parts for b in convex]
@@ -821,10 +976,11 @@ def _translation_optimum(problem: _PolygonProblem, theta: float) -> tuple[np.nda
 def _solve_from(problem: _PolygonProblem, z0: np.ndarray) -> tuple[np.ndarray | None, str]:
     """SLSQP from z0 with lazily added pieces; the result passes the exact check."""
     scene, obstacle = problem.scene, problem.obstacle
-    original = problem.polygon(np.zeros(3))
+    # Constraints are generated lazily: what is near the start now, and whatever the
+    # exact check finds the result running into later.
     moved = problem.polygon(problem.full(z0))
     reach = 0.05 + (0.25 * obstacle.shape.extent if 2 in problem.axes else 0.0)
-    robot, others = problem.pieces_near(shapely.union(original, moved), reach)
+    robot, others = problem.pieces_near(moved, reach)
     z = z0
     for _ in range(SOLVE_ROUNDS):
         pairs = problem.build_pairs(robot, others)
@@ -836,6 +992,9 @@ def _solve_from(problem: _PolygonProblem, z0: np.ndarray) -> tuple[np.ndarray | 
         over = limit is not None and math.hypot(t[0], t[1]) > limit + 1e-9
         if not (bad_pieces or bad_ids or outside or over):
             return z, ""
+        if outside and not problem.use_bounds:
+            problem.use_bounds = True  # the bounds matter here after all: add them, re-solve
+            continue
         new_robot = set(bad_pieces) - robot
         new_others = {scene.index[i] for i in bad_ids} - others
         if not new_robot and not new_others:
@@ -870,8 +1029,19 @@ def _place_polygon(scene: _Scene, obstacle: Obstacle) -> tuple[Pose | None, str]
         # from the path (which may find the other side).
         starts = list(candidates)
         away = problem.away_direction()
+        for T in candidates[:1]:
+            # The best translation turned a little either way, pushed clear along the
+            # translation: reaches the rotated optima a polish from T alone misses.
+            norm = float(np.linalg.norm(T[:2]))
+            u = T[:2] / norm if norm > 1e-9 else away
+            if u is not None:
+                starts += [problem.push(u, turn, T[:2]) for turn in ROTATED_STARTS]
         if away is not None:
-            starts.append(problem.push(away))
+            push = problem.push(away)
+            # Worth a solve unless it starts far worse than the best translation.
+            best = min((problem.objective(z)[0] for z in candidates), default=math.inf)
+            if problem.objective(push)[0] <= PUSH_START_RATIO * best:
+                starts.append(push)
         for z0 in starts:
             z, reason = _solve_from(problem, z0)
             if z is not None:
