@@ -514,19 +514,19 @@ def make_world19() -> Json:
         fixed_ids=("w3-1-hex",),
     )
     # A free-standing piece on the straight line.
-    obstacles.append(obstacle("loose", SHAPES19["tri"], 6.2, 4.7, 0.7))
+    obstacles.append(obstacle("loose", regular(5, 0.55, 0.4), 2.6, 6.0))
     robot = {
         "shape": box(0.8, 0.5),
         "model": "omni",
-        "start": [1.2, 5.0, 0.0],
-        "goal": [14.8, 5.0, 0.0],
+        "start": [1.2, 5.8, 0.0],
+        "goal": [14.8, 5.8, 0.0],
     }
     return world(
         "world19",
         "Reconstruction of the paper's 19-obstacle MCD domain (it publishes no coordinates): "
         "19 polygon obstacles (boxes, triangles, pentagons, hexagons, a quadrilateral, a "
         "trapezoid and non-convex L, T and U shapes) in three wall-to-wall barriers with "
-        "gaps under 0.25 m, plus one piece standing on the straight line; two barrier pieces "
+        "gaps under 0.25 m, plus one piece standing on the straight line near the start; two barrier pieces "
         "are fixed. A 0.8 x 0.5 m box robot, omnidirectional, must displace obstacles to get "
         "through (the paper shows an 8-obstacle solution).",
         [0.0, 0.0, 16.0, 10.0],
