@@ -11,10 +11,12 @@ To add a command, write ``_add_<name>(subparsers)`` that registers its parser wi
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from collections import Counter
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from cdviz import __version__
 from cdviz.errors import CdvizError, WorldError
@@ -25,11 +27,15 @@ from cdviz.world import (
     MAX_POLYGON_VERTICES,
     Box,
     Circle,
+    PlannerSettings,
     Shape,
     World,
     load_world,
     shipped_worlds,
 )
+
+if TYPE_CHECKING:
+    from cdviz.plan import Plan
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -180,6 +186,315 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------- solve
+
+TWO_STAGE_OBJECTIVES = ("mcd", "mcr", "shortest")
+REFERENCE_OBJECTIVES = ("mcr-exact", "mcd-reference")
+
+
+def _add_solve(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "solve",
+        help="plan a path through movable obstacles and displace them; print a summary",
+        description="Run the two-stage planner (overlap stage, displacement stage, exact "
+        "verification) on a world. Options override the world's planner block. Exits 0 for "
+        "a verified plan, 1 when the solve fails or the plan does not verify (the plan is "
+        "still written, marked unverified), 2 for an invalid world.",
+    )
+    parser.add_argument("world", metavar="WORLD", help=_world_help())
+    parser.add_argument(
+        "--objective",
+        choices=TWO_STAGE_OBJECTIVES + REFERENCE_OBJECTIVES,
+        help="mcd (least displacement), mcr (fewest obstacles), shortest (the baseline), "
+        "or a grid reference: mcr-exact, mcd-reference",
+    )
+    parser.add_argument("--horizon", type=int, metavar="L", help="MPC look-ahead [steps]")
+    parser.add_argument("--mi", type=float, metavar="X", help="overlap weight M_i")
+    parser.add_argument("--mx", type=float, metavar="X", help="state weight M_x")
+    parser.add_argument("--mu", type=float, metavar="X", help="control weight M_u")
+    parser.add_argument("--mg", type=float, metavar="X", help="goal weight M_g")
+    parser.add_argument("--dt", type=float, metavar="S", help="MPC step [s]")
+    parser.add_argument(
+        "--stage",
+        choices=("all", "overlap"),
+        default="all",
+        help="'overlap' runs stage 1 only and prints its summary",
+    )
+    parser.add_argument(
+        "--resolution", type=float, default=0.1, help="grid resolution of the references [m]"
+    )
+    parser.add_argument("-o", "--output", metavar="PLAN.json", help="write the plan as JSON")
+    parser.add_argument("-v", "--verbose", action="store_true", help="show the solver log")
+    parser.set_defaults(func=_cmd_solve)
+
+
+def planner_settings(world: World, args: argparse.Namespace) -> PlannerSettings:
+    """The world's planner block with the command-line overrides applied (and checked)."""
+    overrides = {
+        "objective": args.objective if args.objective in TWO_STAGE_OBJECTIVES else None,
+        "horizon": args.horizon,
+        "M_i": args.mi,
+        "M_x": args.mx,
+        "M_u": args.mu,
+        "M_g": args.mg,
+        "dt": args.dt,
+    }
+    settings = dataclasses.replace(
+        world.planner, **{k: v for k, v in overrides.items() if v is not None}
+    )
+    if not 2 <= settings.horizon <= 200:
+        raise WorldError("--horizon", "", settings.horizon, "expected an integer in [2, 200]")
+    for name in ("M_i", "M_x", "M_u", "M_g"):
+        value = getattr(settings, name)
+        if not math.isfinite(value) or value < 0:
+            raise WorldError(f"--{name.lower().replace('_', '')}", "", value, "expected >= 0")
+    if not (math.isfinite(settings.dt) and 0 < settings.dt <= 10):
+        raise WorldError("--dt", "", settings.dt, "expected a step in (0, 10] s")
+    return settings
+
+
+def _progress_printer(enabled: bool):
+    """A progress callback that redraws one stderr line per stage (only on a terminal)."""
+    if not enabled:
+        return None
+    last: dict[str, int] = {}
+
+    def report(stage: str, fraction: float) -> None:
+        percent = int(100 * fraction)
+        if last.get(stage) == percent:
+            return
+        last[stage] = percent
+        print(f"\r{stage:<13} {percent:3d} %", end="" if percent < 100 else "\n", file=sys.stderr)
+
+    return report
+
+
+def plan_rows(plan: Plan) -> list[tuple[str, str]]:
+    """The (label, value) rows that ``cdviz solve`` prints for a plan."""
+    m = plan.metrics
+    rows = [
+        ("world", plan.world),
+        ("objective", plan.objective),
+        (
+            "reached goal",
+            f"{'yes' if m.get('reached_goal') else 'no'} "
+            f"(error {m.get('goal_error', float('nan')):.3f} m)",
+        ),
+        ("displaced obstacles", str(m.get("displaced_count", 0))),
+        ("total displacement", f"{m.get('total_displacement', 0.0):.3f} m"),
+        ("total rotation", f"{m.get('total_rotation', 0.0):.3f} rad"),
+        ("path length", f"{m.get('path_length', 0.0):.3f} m"),
+        ("overlap stage", f"{m.get('overlap_stage_s', 0.0):.3f} s ({plan.overlap_status})"),
+        ("displacement stage", f"{m.get('displacement_stage_s', 0.0):.3f} s"),
+        ("verified", "yes" if plan.verified else "NO"),
+    ]
+    if plan.displaced:
+        rows.insert(4, ("moved", ", ".join(d.id for d in plan.displaced)))
+    return rows
+
+
+def _print_rows(rows: Sequence[tuple[str, str]]) -> None:
+    width = max(len(label) for label, _ in rows)
+    for label, value in rows:
+        print(f"{label:<{width}}  {value}")
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    world = load_world(args.world)
+    settings = planner_settings(world, args)
+    if args.stage == "overlap":
+        return _solve_overlap_only(world, settings, args)
+    progress = _progress_printer(sys.stderr.isatty())
+    if args.objective in REFERENCE_OBJECTIVES:
+        from cdviz.reference import reference_plan
+
+        plan = reference_plan(world, args.objective, args.resolution)
+    else:
+        from cdviz.plan import solve
+
+        plan = solve(world, settings, progress=progress, verbose=args.verbose)
+    _print_rows(plan_rows(plan))
+    if args.output:
+        from cdviz.plan import save_plan
+
+        save_plan(plan, args.output)
+        print(f"plan written to {args.output}")
+    if plan.verified:
+        return EXIT_OK
+    for problem in plan.problems:
+        _error(problem)
+    return EXIT_FAILURE
+
+
+def _solve_overlap_only(world: World, settings: PlannerSettings, args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from cdviz.overlap import run_overlap_stage
+
+    result = run_overlap_stage(world, settings, verbose=args.verbose)
+    steps = np.asarray(result.step_ms) if result.step_ms else np.zeros(1)
+    _print_rows(
+        [
+            ("world", world.name),
+            ("objective", settings.objective),
+            ("status", f"{result.status}: {result.message}" if result.message else result.status),
+            ("MPC steps", str(len(result.controls))),
+            ("touched obstacles", f"{len(result.touched)} ({', '.join(result.touched)})"),
+            ("summed overlap", f"{result.summed_overlap:.3f} m"),
+            ("build", f"{result.build_s:.3f} s"),
+            ("MPC loop", f"{result.solve_s:.3f} s"),
+            (
+                "per step",
+                f"median {np.median(steps):.2f} ms, p95 {np.percentile(steps, 95):.2f} ms",
+            ),
+        ]
+    )
+    if args.output:
+        import json
+        from pathlib import Path
+
+        Path(args.output).write_text(json.dumps(result.to_dict(), indent=2) + "\n")
+        print(f"overlap result written to {args.output}")
+    return EXIT_OK if result.reached_goal else EXIT_FAILURE
+
+
+# --------------------------------------------------------------------------- serve
+
+
+def _add_serve(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "serve",
+        help="open the interactive editor in the browser (viser)",
+        description="Start the editor: drag obstacles, start and goal; solve in a worker "
+        "thread; watch the trajectory and the displaced obstacles.",
+    )
+    parser.add_argument("world", nargs="?", default="abcd", metavar="WORLD", help=_world_help())
+    parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=8080, help="port (default 8080)")
+    parser.set_defaults(func=_cmd_serve)
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    load_world(args.world)  # a bad world fails here with the usual one-line error
+    from cdviz.app import serve
+
+    serve(args.world, host=args.host, port=args.port)
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- render
+
+
+def _add_render(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "render",
+        help="draw a world and a plan like the paper's figures (PNG, SVG, PDF)",
+        description="Draw a world, and a plan if given: the trajectory with overlapped "
+        "obstacles, then the displaced obstacles in cyan with their old poses faint. "
+        "Needs matplotlib (pip install 'cdviz[plot]').",
+    )
+    parser.add_argument("world", metavar="WORLD", help=_world_help())
+    parser.add_argument("plan", nargs="?", metavar="PLAN.json", help="a plan written by solve")
+    parser.add_argument("-o", "--output", required=True, help="out.png, out.svg or out.pdf")
+    parser.add_argument("--size", default="1600x800", help="WIDTHxHEIGHT in pixels")
+    parser.add_argument("--stage", choices=("both", "overlap", "displaced"), default="both")
+    parser.set_defaults(func=_cmd_render)
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from cdviz.render import render
+
+    world = load_world(args.world)
+    try:
+        width, height = (int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        raise WorldError("--size", "", args.size, "expected WIDTHxHEIGHT, e.g. 1600x800") from None
+    plan = None
+    if args.plan:
+        from cdviz.plan import load_plan
+
+        plan = load_plan(args.plan)
+    path = render(world, plan, args.output, size=(width, height), stage=args.stage)
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- experiments
+
+
+def _add_experiments(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "experiments",
+        help="reproduce the paper's tables on the shipped worlds; write a report",
+        description="Run the paper's experiments (tables 1 and 2, the disk robot, roomba, "
+        "world19, two-rooms) and write report.md, results.json and figures.",
+    )
+    parser.add_argument("--out", default="experiments", help="output directory")
+    parser.add_argument("--quick", action="store_true", help="one small experiment only")
+    parser.set_defaults(func=_cmd_experiments)
+
+
+def _cmd_experiments(args: argparse.Namespace) -> int:
+    from cdviz.experiments import run_experiments
+
+    run_experiments(args.out, quick=args.quick, log=print)
+    print(f"report written to {args.out}/report.md")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- gap
+
+
+def _add_gap(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "gap",
+        help="compare the two-stage result with the grid references (exact MCR, MCD)",
+        description="For each world: the two-stage result, the reference result, the gap "
+        "(ours - ref) / ref and both times.",
+    )
+    parser.add_argument("worlds", nargs="+", metavar="WORLD", help=_world_help())
+    parser.add_argument("--resolution", type=float, default=0.1, help="grid resolution [m]")
+    parser.add_argument("--time-limit", type=float, default=60.0, help="per search [s]")
+    parser.add_argument("--json", metavar="OUT.json", help="also write the rows as JSON")
+    parser.set_defaults(func=_cmd_gap)
+
+
+def _cmd_gap(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from cdviz.reference import gap_report
+
+    reports = []
+    for argument in args.worlds:
+        world = load_world(argument)
+        reports.append(gap_report(world, resolution=args.resolution, time_limit=args.time_limit))
+    print(format_gap_table(reports))
+    if args.json:
+        Path(args.json).write_text(json.dumps(reports, indent=2, default=str) + "\n")
+    return EXIT_OK
+
+
+def format_gap_table(reports: Sequence[dict]) -> str:
+    """A Markdown table of :func:`cdviz.reference.gap_report` rows: ours vs the reference."""
+    lines = [
+        "| world | objective | compared | ours | reference | gap | ours [s] | reference [s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for report in reports:
+        for objective in ("mcr", "mcd"):
+            row = report[objective]
+            key = row["compared"]
+            gap = row["gap"]
+            gap_text = "n/a" if gap is None else f"{100 * gap:+.1f} %"
+            ours, ref = row["ours"], row["reference"]
+            lines.append(
+                f"| {report['world']} | {objective} | {key} | {ours[key]:.3f} | {ref[key]:.3f} "
+                f"| {gap_text} | {ours['time_s']:.2f} | {ref['time_s']:.2f} |"
+            )
+    return "\n".join(lines)
+
+
 # --------------------------------------------------------------------------- main
 
 
@@ -194,6 +509,11 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_validate(subparsers)
     _add_info(subparsers)
+    _add_solve(subparsers)
+    _add_serve(subparsers)
+    _add_render(subparsers)
+    _add_experiments(subparsers)
+    _add_gap(subparsers)
     return parser
 
 
