@@ -546,7 +546,7 @@ def make_two_rooms(
     heavy = {"weight": 10.0}
     obstacles = [
         # The bounds are the outer walls. The partition at x = 7 is three fixed boxes
-        # with two openings: the doorway and, below it, a lower opening 1 m wide.
+        # with two openings: the doorway and, below it on the straight line, one 1 m wide.
         obstacle("partition-low", box(0.2, low[0]), 7.0, low[0] / 2, **fixed),
         obstacle("partition-mid", box(0.2, door[0] - low[1]), 7.0, (low[1] + door[0]) / 2, **fixed),
         obstacle("partition-high", box(0.2, 7.0 - door[1]), 7.0, (door[1] + 7.0) / 2, **fixed),
@@ -569,15 +569,15 @@ def make_two_rooms(
         obstacle("desk", box(1.4, 0.7), 12.8, 1.2, **heavy),
         obstacle("chair-1", box(0.45, 0.45), 10.1, 5.15),
         obstacle("chair-2", box(0.45, 0.45), 11.0, 5.15, 0.1),
-        obstacle("chair-3", box(0.45, 0.45), 12.6, 2.0, -0.2),
+        obstacle("chair-3", box(0.45, 0.45), 11.3, 1.6, -0.2),
         obstacle("stool-2", circle(0.25), 9.2, 0.8),
         obstacle("plant-2", circle(0.22), 13.4, 6.4),
     ]
     robot = {
         "shape": circle(0.3),
         "model": "omni",
-        "start": [1.5, 4.3, 0.0],
-        "goal": [12.5, 4.3, 0.0],
+        "start": [1.5, 2.7, 0.0],
+        "goal": [12.5, 2.7, 0.0],
     }
     return world(
         "two-rooms",
@@ -585,9 +585,10 @@ def make_two_rooms(
         "robot (disk r 0.3 m, omnidirectional) goes from the left room to the right one. The "
         "bounds are the outer walls and the partition between the rooms is three fixed boxes; "
         "17 obstacles are movable, 6 of them large and heavy "
-        "(weight 10). The doorway is blocked by one large cabinet, a second, lower opening in "
-        "the partition, 1.6 m below the straight line, by two small boxes. With equal weights the fewest-obstacles answer "
-        "moves the cabinet; with the heavy weights it moves the two small boxes instead.",
+        "(weight 10). The straight line crosses the partition at a 1 m opening blocked by two "
+        "small boxes; the doorway 1.6 m above it is blocked by one large cabinet. With equal "
+        "weights the fewest-obstacles answer moves the cabinet (one obstacle, a detour); with "
+        "the heavy weights it moves the two small boxes instead (weight 2 against 10).",
         [0.0, 0.0, 14.0, 7.0],
         robot,
         obstacles,
