@@ -216,6 +216,11 @@ _METRICS = (
     "path_length",
     "overlap_stage_s",
     "displacement_stage_s",
+    "overlap_steps",
+    "overlap_iterations",
+    "overlap_status",
+    "touched_count",
+    "overlapped_count",
 )
 
 
@@ -345,6 +350,7 @@ def run_one(
     displaced = [str(d["id"]) for d in data.get("displaced", [])]
     heavy = _heavy_ids(original)
     ours["displaced_ids"] = displaced
+    ours["held_up_steps"] = _held_up_steps(data.get("states", []))
     ours["heavy_displaced"] = sum(1 for d in displaced if d in heavy)
     ours["light_displaced"] = len(displaced) - ours["heavy_displaced"]
     ours.setdefault("displaced_count", len(displaced))
@@ -355,6 +361,16 @@ def run_one(
     if not ours["verified"]:
         record["status"] = "unverified"
     return record, original, plan
+
+
+def _held_up_steps(states: Sequence[Sequence[float]]) -> int:
+    """MPC steps in which the robot moved less than a tenth of its median step: held up."""
+    xy = [(float(s[0]), float(s[1])) for s in states]
+    steps = sorted(math.dist(a, b) for a, b in zip(xy, xy[1:], strict=False))
+    if not steps:
+        return 0
+    median = steps[len(steps) // 2]
+    return sum(1 for d in steps if d < 0.1 * median)
 
 
 def _ratios(ours: Mapping[str, Any], paper: Mapping[str, Any]) -> dict[str, float]:
@@ -495,8 +511,17 @@ class _Trend:
     statement: str
     keys: tuple[str, ...]
     holds: Callable[[Mapping[str, Mapping[str, Any]]], bool]
-    why: str
-    """What may explain it going the other way (said only when it does)."""
+    why: str | Callable[[Mapping[str, Mapping[str, Any]]], str]
+    """What may explain it going the other way (said only when it does); a callable
+    builds the text from the rows' numbers."""
+
+    def explain(self, ours: Mapping[str, Mapping[str, Any]]) -> str:
+        if isinstance(self.why, str):
+            return self.why
+        try:
+            return self.why(ours)
+        except (KeyError, TypeError, ValueError):
+            return "unknown"
 
 
 def _value(ours: Mapping[str, Mapping[str, Any]], key: str, name: str) -> float:
@@ -558,9 +583,16 @@ TRENDS: tuple[_Trend, ...] = (
             _value(r, "t1_L21_Mi0.7", "overlap_solve_s")
             > _value(r, "t1_L11_Mi0.7", "overlap_solve_s")
         ),
-        "our loop time is the number of MPC steps times the time per step; a shorter "
-        "horizon can take more, slower-converging steps (the paper's time is mostly code "
-        "generation, which grows with L)",
+        lambda r: (
+            "our loop time is the number of MPC steps times the time per step, and a shorter "
+            "horizon can need more steps and iterations: here L=11 ran "
+            f"{r['t1_L11_Mi0.7']['overlap_steps']} steps with "
+            f"{r['t1_L11_Mi0.7']['overlap_iterations']} solver iterations, L=21 "
+            f"{r['t1_L21_Mi0.7']['overlap_steps']} steps with "
+            f"{r['t1_L21_Mi0.7']['overlap_iterations']}; the rows ran one after another on "
+            "shared cores, so a row's loop time also depends on what else ran (the paper's "
+            "time is mostly code generation, which grows with L)"
+        ),
     ),
     _Trend(
         "every MCR row displaces fewer obstacles than the shortest path (paper: 12, 9 < 13)",
@@ -587,7 +619,15 @@ TRENDS: tuple[_Trend, ...] = (
             _value(r, "disk_mcd", "total_displacement")
             < _value(r, "disk_mcr", "total_displacement")
         ),
-        f"{_PROXY}; {_LOCAL}",
+        lambda r: (
+            "MCD's path is "
+            f"{r['disk_mcd']['path_length']:.2f} m and touches "
+            f"{r['disk_mcd']['displaced_count']} obstacles, MCR's {r['disk_mcr']['path_length']:.2f} m "
+            f"and {r['disk_mcr']['displaced_count']}: with h(L) = L the MCD cost grows only "
+            "linearly with overlap depth, weakly against the progress terms, so it keeps to "
+            "the short way through the middle rows, while MCR's nearly-step cost per new "
+            f"obstacle pays for a detour around them; {_PROXY}; {_LOCAL}"
+        ),
     ),
     _Trend(
         "abcd-disk: MCR displaces fewer obstacles than MCD (paper: 8 < 13)",
@@ -608,8 +648,18 @@ TRENDS: tuple[_Trend, ...] = (
         "two-rooms, heavy ones weighted 10: the MCR solution displaces no heavy obstacle",
         ("rooms_weighted",),
         lambda r: _value(r, "rooms_weighted", "heavy_displaced") == 0,
-        "the lower opening is a detour the robot has to choose before it reaches the "
-        f"doorway, while the cost only rises once the cabinet is touched; {_MCR}; {_LOCAL}",
+        lambda r: (
+            (
+                f"the robot was held up for {r['rooms_weighted']['held_up_steps']} MPC steps "
+                "(see the figure); a held-up MCR robot relaxes the weights of untouched "
+                "obstacles step by step (OverlapOptions.mcr_patience, mcr_relax), and a "
+                "relaxed heavy obstacle is no longer ten times dearer"
+                if r["rooms_weighted"]["held_up_steps"]
+                else "the robot was never held up, so the MCR cost itself preferred the heavy "
+                "obstacle: its nearly-step cost is paid once per obstacle, however deep"
+            )
+            + f"; {_LOCAL}"
+        ),
     ),
     _Trend(
         "quick check: MCD displaces no more in total than the shortest path",
@@ -647,7 +697,7 @@ def trend_checks(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 "holds": holds,
                 "judged": holds is not None and not unverified,
                 "unverified": unverified,
-                "why_not": "" if holds else trend.why,
+                "why_not": "" if holds or holds is None else trend.explain(ours),
             }
         )
     return checks
@@ -763,6 +813,8 @@ _TIME = [
     ("of which build [s]", "ours", "overlap_build_s"),
     ("MPC loop [s]", "ours", "overlap_solve_s"),
     ("ratio MPC loop/paper", "ratio", "overlap_solve_s"),
+    ("MPC steps", "ours", "overlap_steps"),
+    ("iterations", "ours", "overlap_iterations"),
 ]
 _DISPLACEMENT = [
     ("total displacement [m]", "ours", "total_displacement"),

@@ -25,6 +25,8 @@ METRIC_OF_HEADER = {
     "verified": "verified",
     "of which build [s]": "overlap_build_s",
     "MPC loop [s]": "overlap_solve_s",
+    "MPC steps": "overlap_steps",
+    "iterations": "overlap_iterations",
 }
 
 
@@ -280,3 +282,32 @@ def test_a_solver_crash_fails_its_row_and_the_run_goes_on(tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert report.count("**solve failed**") == 2
     assert "boom on tutorial with shortest" in report
+
+
+def test_held_up_steps_counts_the_steps_where_the_robot_barely_moved():
+    states = [[0.1 * k, 0.0, 0.0] for k in range(10)]
+    paused = states[:5] + [[0.4 + 0.001 * k, 0.0, 0.0] for k in range(1, 4)] + states[5:]
+    assert ex._held_up_steps(states) == 0
+    assert ex._held_up_steps(paused) == 3
+    assert ex._held_up_steps([[0.0, 0.0, 0.0]]) == 0
+
+
+def test_reasons_built_from_numbers_quote_them():
+    """The abcd-disk reason names both path lengths and counts from the rows."""
+    records = [
+        _record(
+            "disk_mcd",
+            "disk",
+            {},
+            {"displaced_count": 19, "total_displacement": 14.7, "path_length": 28.18},
+        ),
+        _record(
+            "disk_mcr",
+            "disk",
+            {},
+            {"displaced_count": 7, "total_displacement": 11.8, "path_length": 29.7},
+        ),
+    ]
+    reason = ex.trend_checks(records)[0]["why_not"]
+    assert "28.18 m and touches 19 obstacles" in reason
+    assert "29.70 m and 7" in reason
