@@ -152,14 +152,19 @@ class EditorApp:
 
     # ------------------------------------------------------------------ state changes
 
-    def _changed(self, snap: Snapshot, label: str) -> None:
+    def clear_plan(self, reason: str = "") -> None:
+        """Stop playback and remove the shown plan (the world stays as edited)."""
         with self._plan_lock:
-            if self.plan_view is not None:
-                self.animator.clear()
-                self.view.clear_plan()
-                self.plan = self.plan_view = self.plan_revision = None
-                self.files.export_plan.disabled = True
-                self.results.show(f"World changed ({label}); the last plan no longer applies.")
+            if self.plan_view is None:
+                return
+            self.animator.clear()
+            self.view.clear_plan()
+            self.plan = self.plan_view = self.plan_revision = None
+            self.files.export_plan.disabled = True
+            self.results.show(reason or "No plan shown.")
+
+    def _changed(self, snap: Snapshot, label: str) -> None:
+        self.clear_plan(f"World changed ({label}); the last plan no longer applies.")
         # Listeners of concurrent edits may run out of order: always draw the latest world.
         latest = self.state.snapshot()
         self.editor.refresh(latest.world)
@@ -167,8 +172,12 @@ class EditorApp:
         self._refresh_edit_panel()
         if self.solve_panel.solve_on_edit.value:
             self.request_solve()  # cancels the stale solve in flight
-        else:
+        elif self.worker.busy:
             self.worker.cancel()  # whatever it was solving is stale now
+            self.solve_panel.progress.animated = False
+            self.solve_panel.show_progress(
+                0.0, f"Solve cancelled: the world changed ({label}). Press **Solve** again."
+            )
 
     def _refresh_edit_panel(self) -> None:
         world = self.state.world

@@ -47,7 +47,7 @@ class SolvePanel:
                 "M_i", min=0.0, max=5.0, step=0.05, initial_value=settings.M_i
             )
             self.horizon = gui.add_slider(
-                "Horizon", min=5, max=60, step=1, initial_value=settings.horizon
+                "Horizon", min=2, max=100, step=1, initial_value=min(settings.horizon, 100)
             )
             with gui.add_folder("Advanced", expand_by_default=False):
                 self.m_x = gui.add_number("M_x", initial_value=settings.M_x, min=0.0, step=0.05)

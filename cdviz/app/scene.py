@@ -270,6 +270,9 @@ class SceneView:
                     thickness_units="screen",
                     visible=False,
                 )
+                # Clicking a ghost or a displaced copy selects the obstacle itself.
+                self._wire_click(ghost, move.id)
+                self._wire_click(moving, move.id)
                 self.lines[move.id] = line
                 self.ghosts[move.id] = ghost
                 self.displaced[move.id] = moving

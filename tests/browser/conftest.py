@@ -156,6 +156,7 @@ def fresh(editor: Editor) -> Editor:
     app.solve_panel.solve_on_edit.value = False
     app.worker.cancel()
     app.worker.wait_idle(60)
+    app.clear_plan()
     app.editor.select(None)
     if app.state.world != editor.world:
         app.state.replace(editor.world, "reset")

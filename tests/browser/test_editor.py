@@ -50,6 +50,13 @@ def test_solve_shows_results(fresh):
     assert "plan" in text
     assert app.plan_revision == app.state.revision
     wait_for(lambda: app.animator.frames > 3, 10, "animation frames")
+    # The plan downloads as Plan JSON v1 that reads back as the plan shown.
+    from cdviz.plan import Plan
+
+    with page.expect_download(timeout=20_000) as download:
+        page.get_by_role("button", name="Export plan JSON").click()
+    with open(download.value.path(), "rb") as f:
+        assert Plan.from_dict(json.loads(f.read())) == app.plan
 
 
 def test_mcr_and_mi_slider_change_the_next_solve(fresh):
@@ -105,8 +112,8 @@ def test_download_world_validates(fresh):
     page, app = fresh.page, fresh.app
     with page.expect_download(timeout=20_000) as download:
         page.get_by_role("button", name="Export world JSON").click()
-    path = download.value.path()
-    world = loads_world(open(path, "rb").read(), download.value.suggested_filename)
+    with open(download.value.path(), "rb") as f:
+        world = loads_world(f.read(), download.value.suggested_filename)
     assert world == app.state.world
 
 
@@ -153,6 +160,9 @@ def test_click_then_drag_obstacle_moves_it_on_the_server(fresh):
     wait_for(lambda: app.state.world.obstacle(oid).pose != c1, 10, f"{oid} moved on the server")
     moved = app.state.world.obstacle(oid).pose
     assert moved[1] > c1[1] + 0.1, f"dragged along +y, got {moved} from {c1}"
+    # Undo from the browser puts it back.
+    page.get_by_role("button", name="Undo", exact=True).click()
+    wait_for(lambda: app.state.world.obstacle(oid).pose == c1, 10, "undo on the server")
 
 
 def test_two_tabs_share_edits(fresh, browser_context):
