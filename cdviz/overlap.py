@@ -4,44 +4,66 @@ At each MPC step the robot plans ``L`` steps ahead (the paper's look-ahead) by
 solving one nonlinear program, executes the first control and plans again from
 the new state. The program minimises
 
-    sum_{l=1..L} [ M_x * s(|p_l - p_g|)                          (state term)
-                   + sum_{a, j} M_i * w_j * h(L_aj(x_l))^2       (overlap term)
-                   + M_u * |u_{l-1} / u_max|^2 ]                 (control term)
-    + M_g * (|p_L - p_g|^2 + 0.1 * 2 (1 - cos(theta_L - theta_g)))  (terminal term)
-    + M_g * sqrt(|p_L - p_g|^2 + 1)                               (linear terminal term)
+    sum_{l=1..L} [ M_x * s_1(|p_l - p_g|)                         (state term)
+                   + sum_{a, j} M_i * w_j * h(L_aj(x_l))^2        (overlap term)
+                   + M_u * |u_{l-1} / u_max|^2 ]                  (control term)
+    + M_g * (2 delta s_delta(|p_L - p_g|)
+             + 0.1 * 2 (1 - cos(theta_L - theta_g)))              (terminal term)
 
-where ``p`` is the robot's position, ``s(d) = sqrt(d^2 + 1) - 1`` is a smooth
-distance (quadratic near the goal, linear far away), ``L_aj`` is the overlap
-depth ``(r_a + r_j) - |c_a - c_j|`` (clipped at 0) of robot circle ``a`` and
-obstacle circle ``j`` and ``w_j`` is the obstacle's ``weight``.
+where ``p`` is the robot's position, ``s_delta(d) = sqrt(d^2 + delta^2) - delta``
+(about ``d^2 / (2 delta)`` within ``delta`` of the goal, ``d - delta`` beyond),
+``L_aj`` is the overlap depth ``(r_a + r_j) - |c_a - c_j|`` (clipped at 0) of
+robot circle ``a`` and obstacle circle ``j``, and ``w_j`` is the obstacle's
+``weight``. The control term is normalised by the model's limits so that
+``M_u`` means the same for every model.
 
 **The state term.** The paper writes ``||x||^2_{M_x}``, which taken literally
 pulls the robot towards the world origin. We read it as the distance to the goal
 along the horizon: it rewards progress at every look-ahead step, not only at
-the end. A quadratic distance would grow with the square of the distance and
+the end. A squared distance would grow with the square of the distance and
 drown the overlap term far from the goal, so the term is the smooth distance
-``s`` above: linear far away (a constant pull per metre, so a sideways detour
+``s_1``: linear far away (a constant pull per metre, so a sideways detour
 costs little), quadratic within about a metre of the goal.
 
-**The terminal term.** A quadratic terminal cost alone pulls weakly when close
-and the robot stalls in front of obstacles (``SOLVER_NOTES.md``); the linear
-term keeps a pull of ``M_g`` per metre. A stall detector ends a run that makes
-no progress (status ``"stalled"``).
+**The terminal term.** The paper's ``M_g |x_L - x_g|^2``, except that beyond
+``delta`` (``OverlapOptions.terminal_delta``, 1 m) it grows linearly (a
+pseudo-Huber): a quadratic alone pulls weakly when close and the robot stalls
+in front of obstacles (``SOLVER_NOTES.md``), and far away it would pull the
+horizon's end straight at the goal through everything. The linear part keeps a
+pull of ``2 M_g delta`` per metre at any distance. A stall detector still ends
+a run that makes no progress (status ``"stalled"``).
 
 **The overlap term.** ``mcd``: ``h(L) = L``. ``mcr``: ``h(L) = eta L / (L + eps)``
 with ``eta`` = 100 for obstacles the executed trajectory has not touched and 0
 once it has; ``eta`` is updated between MPC steps. ``shortest``: no overlap
-term (the paper's baseline). Overlap is evaluated at each predicted state and
-at ``interpolation`` points between consecutive states (linear in x, y, theta),
-so a model that moves far in one step (``dct``) cannot jump over an obstacle.
+term (the paper's baseline). MCR's cost is a cliff at contact, so three things
+make it solvable by Newton's method: ``max(0, L)`` is smoothed (by
+``OverlapOptions.mcr_smooth``, 2 cm), the weight ``M_i * weight * eta^2`` is
+scaled by ``mcr_scale`` (1e-3: a saturated sample then costs ``10 M_i weight``,
+comparable with the progress terms), and when the robot is held up in front of
+untouched obstacles (it moved less than 10 % of its top speed over
+``mcr_patience`` steps) their weights are multiplied by ``mcr_relax`` each step
+until it breaks through the one cheapest to cross; the weights reset as soon as
+a new obstacle is touched. Without the relaxation a blocked MCR robot either
+waits forever or (unscaled) the solver fails at most steps.
+
+Overlap is evaluated at each predicted state and at ``interpolation`` points
+between consecutive states (linear in x, y, theta), so a model that moves far
+in one step (``dct``) cannot jump over an obstacle. Only the ``K`` obstacle
+circles nearest to the previous predicted trajectory enter the NLP.
 
 **Fixed obstacles and bounds** are hard constraints on the circle covers
 (``|c_a - c_j| >= r_a + r_j``; robot circles inside the bounds), at the same
 sample points. Because covers are conservative, a start whose footprint is free
 may still overlap a fixed obstacle's cover; the constraint is then relaxed to
-"no deeper than now", so it tightens as the robot moves away. After the run the
-executed footprints are checked against the fixed obstacles with shapely; a
-violation gives status ``"solver_failure"`` with a message naming the obstacle.
+"no deeper than now", so it tightens as the robot moves away. Between two
+samples a straight chord can cut into a circle, so the clearance kept is
+``fixed_margin`` plus that sagitta at full speed. When a plan runs into a fixed
+circle that culling left out, the circle is added and the step solved again.
+After the run the executed footprints (densified) are checked against the fixed
+obstacles and bounds with shapely; a violation gives status ``"solver_failure"``
+with a message naming the obstacle. A way blocked by fixed obstacles ends as
+``"stalled"`` (or ``"step_limit"``), with a message saying where.
 
 **Build once, solve many.** The NLP depends only on a :class:`SolverStructure`
 (robot model and dt, robot cover, horizon, obstacle budgets, interpolation,
@@ -65,7 +87,7 @@ import subprocess
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -197,6 +219,8 @@ class OverlapResult:
     """The objective that was minimised."""
     fixed_violations: tuple[str, ...] = ()
     """Fixed obstacles (or ``"bounds"``) that the executed footprints overlap."""
+    step_cpu_ms: tuple[float, ...] = ()
+    """CPU time of each MPC step [ms] (less sensitive than wall time to a busy machine)."""
 
     @property
     def reached_goal(self) -> bool:
@@ -222,6 +246,7 @@ class OverlapResult:
             "build_s": self.build_s,
             "solve_s": self.solve_s,
             "step_ms": list(self.step_ms),
+            "step_cpu_ms": list(self.step_cpu_ms),
             "iterations": self.iterations,
             "failures": self.failures,
         }
@@ -484,7 +509,7 @@ class OverlapSolver:
                     "print_level": 5 if verbose else 0,
                     "max_iter": s.max_iter,
                     "tol": s.tol,
-                    "mu_init": 1e-2,
+                    "mu_init": 1e-3,
                 },
             }
         if s.solver == "ipopt":
@@ -495,7 +520,7 @@ class OverlapSolver:
                     "sb": "yes",
                     "max_iter": s.max_iter,
                     "tol": s.tol,
-                    "mu_init": 1e-2,
+                    "mu_init": 1e-3,
                     "warm_start_init_point": "yes",
                     "linear_solver": "mumps",
                 },
@@ -729,8 +754,26 @@ def prepare_overlap_solver(
     world: World,
     settings: PlannerSettings | None = None,
     options: OverlapOptions | None = None,
+    *,
+    objectives: Sequence[str] | None = None,
 ) -> OverlapSolver:
-    """Build or load the solver this world needs, so a later run starts warm."""
+    """Build or load the solvers this world needs, so a later run starts warm.
+
+    Args:
+        world: the world (its robot, horizon and which obstacle kinds it has matter).
+        settings: default ``world.planner``.
+        options: solver knobs.
+        objectives: also prepare these objectives (e.g. all of ``OBJECTIVES`` at an
+            editor's start-up); default only ``settings.objective``.
+
+    Returns:
+        The solver for ``settings.objective``.
+    """
+    settings = settings or world.planner
+    for objective in objectives or ():
+        if objective != settings.objective:
+            other = dataclasses.replace(settings, objective=objective)
+            get_solver(structure_for(world, other, options), options)
     solver, _ = get_solver(structure_for(world, settings, options), options)
     return solver
 
@@ -931,6 +974,7 @@ def _run(
     states = [start.copy()]
     controls: list[np.ndarray] = []
     step_ms: list[float] = []
+    step_cpu_ms: list[float] = []
     iterations = 0
     failures = 0
     consecutive_failures = 0
@@ -948,6 +992,7 @@ def _run(
             status, message = "cancelled", f"cancelled after {step} MPC steps"
             break
         t_step = time.perf_counter()
+        c_step = time.process_time()
         p[lay.i_start : lay.i_start + 3] = x
         # Culling: the K nearest obstacle circles to the predicted trajectory.
         predicted = _interpolate(np.vstack([x[None, :], plan_x[1:]]), s.interpolation)
@@ -1021,6 +1066,7 @@ def _run(
             lam_x = np.zeros(solver.n_w)
         if consecutive_failures > options.max_failures:
             step_ms.append((time.perf_counter() - t_step) * 1e3)
+            step_cpu_ms.append((time.process_time() - c_step) * 1e3)
             status = "solver_failure"
             message = (
                 f"{consecutive_failures} MPC steps in a row failed at ({x[0]:.2f}, {x[1]:.2f}): "
@@ -1055,6 +1101,7 @@ def _run(
         lam_g0 = _shift_multipliers(lam_g, 3, 3 + solver.n_h, L)
         lam_x0 = _shift_multipliers(lam_x, 0, 3 + nu, L)
         step_ms.append((time.perf_counter() - t_step) * 1e3)
+        step_cpu_ms.append((time.process_time() - c_step) * 1e3)
         if verbose:
             print(
                 f"step {step:4d}  x=({x[0]:7.3f}, {x[1]:7.3f}, {x[2]:6.3f})  "
@@ -1108,6 +1155,7 @@ def _run(
         build_s=build_s,
         solve_s=solve_s,
         step_ms=tuple(step_ms),
+        step_cpu_ms=tuple(step_cpu_ms),
         iterations=iterations,
         failures=failures,
         objective=objective,

@@ -202,10 +202,11 @@ def test_no_way_past_fixed_obstacles_is_reported():
     )  # covers y in [-2.5, 2.5] > the bounds
     world = _world((wall,))
     result = _run(world, "shortest", max_steps=80)
-    assert result.status in ("stalled", "step_limit", "solver_failure")
+    assert result.status == "stalled"
     assert not result.reached_goal
-    assert result.message
+    assert "stalled" in result.message and "from the goal" in result.message
     assert result.fixed_violations == ()
+    assert len(result.controls) < 80
 
 
 # --------------------------------------------------------------------------- control
@@ -311,3 +312,28 @@ def test_robot_cover_defaults_and_overrides():
     assert s.robot_radii == default_cover(world.robot.shape).radii
     with pytest.raises(ValueError):
         run_overlap_stage(world, dataclasses.replace(world.planner, objective="fastest"))
+
+
+# --------------------------------------------------------------------------- shipped worlds
+
+
+@pytest.mark.slow
+def test_shipped_worlds_quality():
+    """Every objective reaches the goal on every shipped world; on abcd MCD at most halves
+    the baseline's summed overlap and MCR touches fewer; MCR never touches more."""
+    from cdviz.world import load_world, shipped_worlds
+
+    options = OverlapOptions()
+    for name in shipped_worlds():
+        world = load_world(name)
+        results = {}
+        for objective in ("shortest", "mcd", "mcr"):
+            settings = dataclasses.replace(world.planner, objective=objective)
+            result = run_overlap_stage(world, settings, options=options)
+            assert result.reached_goal, (name, objective, result.message)
+            assert result.fixed_violations == (), (name, objective)
+            results[objective] = result
+        assert len(results["mcr"].touched) <= len(results["shortest"].touched), name
+        if name == "abcd":
+            assert results["mcd"].summed_overlap <= 0.5 * results["shortest"].summed_overlap
+            assert len(results["mcr"].touched) < len(results["shortest"].touched)
