@@ -64,12 +64,12 @@ PUSH_START_RATIO = 2.5
 MERGE_SLACK = 1e-4
 """Largest area merging a run of consecutive swept pieces may add beyond their union [m^2].
 
-The coarse pieces place circles and find the best translation of polygons;
-the fine (unmerged) pieces carry the NLP and every exact check.
-
-On a straight stretch merging adds nothing; on a curve the slack lets a run of
-pieces become one hull with a sliver at most ~0.1-0.3 mm wide on the inside of
-the bend (conservative: obstacles clear a bit more than the true sweep)."""
+The coarse pieces find the best translation of polygons and the turns that start
+rotate-only ones; the fine (unmerged) pieces carry the NLP, the circles (through
+their union) and every exact check, so the slack never reaches a result except
+through the start of an NLP. On a straight stretch merging adds nothing; on a
+curve a run of pieces becomes one hull with a thin sliver on the inside of the
+bend (conservative)."""
 SOLVE_ROUNDS = 4
 SLSQP_ITERATIONS = 40
 """Iterations per SLSQP solve; a start that needs more is not worth its time."""
@@ -412,6 +412,21 @@ class _Pairs:
         return sd, g
 
 
+def _min_distance_at(pairs: _Pairs, thetas: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The smallest signed distance bound over all pairs, for A turned to each of thetas (M,)."""
+    cos, sin = np.cos(thetas), np.sin(thetas)
+    R = np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)  # (M, 2, 2)
+    A = np.einsum("mij,pvj->mpvi", R, pairs.A) + c  # (M, P, Va, 2)
+    nA = np.einsum("mij,pvj->mpvi", R, pairs.An)
+    NB = np.broadcast_to(pairs.NB, (len(thetas), *pairs.NB.shape))
+    N = np.concatenate([nA, NB], axis=2)  # (M, P, K, 2)
+    gap = (N @ pairs.Bt[None]).min(axis=3) - (N @ A.swapaxes(-1, -2)).max(axis=3)  # (M, P, K)
+    return gap.max(axis=2).min(axis=1)
+
+
+_Pairs.min_distance_at = _min_distance_at  # type: ignore[attr-defined]
+
+
 def _pad(array: np.ndarray, size: int) -> np.ndarray:
     if len(array) == size:
         return array
@@ -591,7 +606,7 @@ def run_displacement_stage(
     shapes = [world.obstacle(oid) for oid in order]
     if any(isinstance(o.shape, Circle) for o in shapes):
         setup_scene.sweep_union()
-    if any(not isinstance(o.shape, Circle) and o.motion != "rotate" for o in shapes):
+    if any(not isinstance(o.shape, Circle) for o in shapes):
         setup_scene.coarse()
     setup_s = time.perf_counter() - started
 
@@ -898,21 +913,40 @@ class _PolygonProblem:
         return np.array([-tangent[1], tangent[0]]) / norm
 
     def rotation_starts(self) -> list[np.ndarray]:
-        """The smallest turns either way that clear the path pieces (a 2.5 degree scan)."""
+        """The smallest turns either way that clear the path pieces (a 2.5 degree scan);
+        where no turn does, the most clearing one (the NLP may still find a way)."""
         hull_r = float(np.max(np.linalg.norm(self.body, axis=1)))
-        robot, others = self.pieces_near(Point(self.c0).buffer(hull_r, quad_segs=8), MARGIN)
-        pairs = self.build_pairs(robot, others)
-        starts: list[np.ndarray] = []
-        if pairs is None:
+        reach = hull_r + MARGIN + 0.05
+        # The coarse pieces: fewer, and only starts are chosen here.
+        _, coarse_tree, coarse_vertices = self.scene.coarse()
+        convex = [
+            _convex(coarse_vertices[int(j)])
+            for j in coarse_tree.query(Point(self.c0), predicate="dwithin", distance=reach)
+        ]
+        for k in self.scene.blockers_near(Point(self.c0), reach, self.obstacle.id):
+            o = self.scene.world.obstacles[k]
+            pose = self.scene.current[o.id]
+            convex += [_convex(transform_points(q, pose)) for q in _merged_parts(o.shape)]
+        if not convex:
             return [np.zeros(1)]
+        pairs = _Pairs(
+            self.parts, convex, [(i, j) for i in range(len(self.parts)) for j in range(len(convex))]
+        )
         angles = np.deg2rad(np.arange(2.5, 180.1, 2.5))
+        starts: list[np.ndarray] = []
         for sign in (1.0, -1.0):
-            for angle in angles:
-                sd, _ = pairs.distance(_rot(self.theta0 + sign * angle), self.c0, grad=False)
-                if np.min(sd) >= MARGIN:
-                    starts.append(np.array([sign * angle]))
+            best, best_angle = -math.inf, 0.0
+            for chunk in np.array_split(angles, 9):  # small batches: stop at the first clear turn
+                clearance = pairs.min_distance_at(self.theta0 + sign * chunk, self.c0)  # (M,)
+                ok = np.flatnonzero(clearance >= MARGIN)
+                if len(ok):
+                    best_angle = float(chunk[ok[0]])
                     break
-        return starts or [np.array([math.pi / 2]), np.array([-math.pi / 2])]
+                k = int(np.argmax(clearance))
+                if clearance[k] > best:
+                    best, best_angle = float(clearance[k]), float(chunk[k])
+            starts.append(np.array([sign * best_angle]))
+        return starts
 
 
 def _translation_optimum(problem: _PolygonProblem, theta: float) -> tuple[np.ndarray | None, str]:
