@@ -391,3 +391,30 @@ def test_unverified_plan_is_labelled_with_its_problems(tutorial):
     text = results_markdown(plan_view(tutorial, data))
     assert "Unverified plan" in text and "robot overlaps c1 at step 3" in text
     assert "| reached goal | no |" in text
+
+
+def test_serve_prints_its_url_and_serves_the_page():
+    """`serve` (what `cdviz serve` runs) binds, prints the URL and answers HTTP."""
+    import subprocess
+    import sys
+    import urllib.request
+
+    code = "from cdviz.app import serve; serve('tutorial', port=0)"
+    process = subprocess.Popen(
+        [sys.executable, "-u", "-c", code], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        url = ""
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and process.stdout is not None:
+            line = process.stdout.readline()
+            if "http://127.0.0.1:" in line:
+                url = line.split()[3]
+                break
+        assert url.startswith("http://127.0.0.1:"), "serve printed no URL"
+        with urllib.request.urlopen(url, timeout=20) as response:
+            assert response.status == 200
+            assert b"<html" in response.read(2000).lower()
+    finally:
+        process.terminate()
+        process.wait(10)

@@ -38,6 +38,7 @@ class _ObstacleNode:
     handle: viser.MeshHandle
     shape: Shape
     color: tuple[int, int, int]
+    pose: Pose
 
 
 class SceneView:
@@ -109,10 +110,12 @@ class SceneView:
                 wxyz=yaw_wxyz(o.pose[2]),
             )
             self._wire_click(handle, o.id)
-            self._obstacles[o.id] = _ObstacleNode(handle, o.shape, color)
+            self._obstacles[o.id] = _ObstacleNode(handle, o.shape, color, o.pose)
             return
-        node.handle.position = _position(o.pose)
-        node.handle.wxyz = yaw_wxyz(o.pose[2])
+        if node.pose != o.pose:  # only send what changed: edits touch one obstacle
+            node.handle.position = _position(o.pose)
+            node.handle.wxyz = yaw_wxyz(o.pose[2])
+            node.pose = o.pose
         if node.color != color:
             node.handle.color = color
             node.color = color
@@ -129,6 +132,7 @@ class SceneView:
         if node is not None:
             node.handle.position = _position(pose)
             node.handle.wxyz = yaw_wxyz(pose[2])
+            node.pose = pose
 
     def set_robot_pose(self, pose: Pose) -> None:
         self.robot.position = _position(pose, 0.001)

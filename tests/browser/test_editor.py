@@ -56,7 +56,11 @@ def test_solve_shows_results(fresh):
     with page.expect_download(timeout=20_000) as download:
         page.get_by_role("button", name="Export plan JSON").click()
     with open(download.value.path(), "rb") as f:
-        assert Plan.from_dict(json.loads(f.read())) == app.plan
+        downloaded = Plan.from_dict(json.loads(f.read()), "download")
+    # Compared as JSON text: a NaN metric would make a dataclass comparison fail.
+    assert json.dumps(downloaded.to_dict(), sort_keys=True) == json.dumps(
+        app.plan.to_dict(), sort_keys=True
+    )
 
 
 def test_mcr_and_mi_slider_change_the_next_solve(fresh):
