@@ -278,7 +278,7 @@ class SolverStructure:
         return 2 if self.model == "unicycle" else 3
 
     def key(self) -> str:
-        """A hash of the structure, the casadi version and this module's source."""
+        """A hash of the structure, the casadi version and the source it is built from."""
         text = json.dumps(
             {
                 "structure": dataclasses.asdict(self),
@@ -291,7 +291,12 @@ class SolverStructure:
 
 
 def _source_hash() -> str:
-    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+    """Hash of the code the generated C depends on: this module and the robot models."""
+    from cdviz import dynamics
+
+    digest = hashlib.sha256(Path(__file__).read_bytes())
+    digest.update(Path(dynamics.__file__).read_bytes())
+    return digest.hexdigest()
 
 
 def structure_for(
@@ -499,6 +504,9 @@ class OverlapSolver:
         self.n_g = len(lbg)
 
     def _solver_options(self, verbose: bool) -> dict[str, Any]:
+        # The solver is cached and shared, so it is always built quiet; a verbose
+        # run prints one line per MPC step instead of the solver's log.
+        del verbose
         s = self.structure
         if s.solver == "fatrop":
             return {
@@ -506,7 +514,7 @@ class OverlapSolver:
                 "equality": self.equality,
                 "print_time": False,
                 "fatrop": {
-                    "print_level": 5 if verbose else 0,
+                    "print_level": 0,
                     "max_iter": s.max_iter,
                     "tol": s.tol,
                     "mu_init": 1e-3,
@@ -516,7 +524,7 @@ class OverlapSolver:
             return {
                 "print_time": False,
                 "ipopt": {
-                    "print_level": 5 if verbose else 0,
+                    "print_level": 0,
                     "sb": "yes",
                     "max_iter": s.max_iter,
                     "tol": s.tol,
@@ -952,6 +960,9 @@ def _run(
         lbx[i : i + nu] = -u_max
         ubx[i : i + nu] = u_max
 
+    # Converted once: these do not change during the run.
+    lbx_dm, ubx_dm = cs.DM(lbx), cs.DM(ubx)
+    lbg_dm, ubg_dm = cs.DM(solver.lbg), cs.DM(solver.ubg)
     touched = np.zeros(len(movable), dtype=bool)
     relax = [1.0]  # MCR weight relaxation while held up (see below)
 
@@ -1024,10 +1035,10 @@ def _run(
                 lam_g0=lam_g0,
                 lam_x0=lam_x0,
                 p=p,
-                lbx=lbx,
-                ubx=ubx,
-                lbg=solver.lbg,
-                ubg=solver.ubg,
+                lbx=lbx_dm,
+                ubx=ubx_dm,
+                lbg=lbg_dm,
+                ubg=ubg_dm,
             )
             stats = solver.solver.stats()
             iterations += int(stats.get("iter_count", 0))
