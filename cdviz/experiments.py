@@ -267,6 +267,41 @@ def machine_info() -> dict[str, Any]:
     }
 
 
+def code_version() -> dict[str, Any]:
+    """The git commit of the cdviz checkout that ran, and its uncommitted solver/world files.
+
+    Empty fields when cdviz is not run from a git checkout (an installed wheel).
+    """
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--", "cdviz", "worlds"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": "", "uncommitted": []}
+    changed = sorted(
+        path
+        for path in (line[3:].strip() for line in status.splitlines() if line[:2].strip())
+        if not path.startswith("cdviz/app/")  # the editor does not touch the solve
+    )
+    return {"commit": commit, "uncommitted": changed}
+
+
 def _load(name: str, worlds_dir: Path | None) -> World:
     if worlds_dir is None:
         return load_world(name)
@@ -459,6 +494,7 @@ def run_experiments(
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "elapsed_s": time.perf_counter() - started,
         "machine": machine_info(),
+        "code": code_version(),
         "paper_machine": PAPER_MACHINE,
         "experiments": records,
         "checks": trend_checks(records),
@@ -915,6 +951,15 @@ _INTRO = """\
 """
 
 
+def _code_line(code: Mapping[str, Any]) -> str:
+    if not code.get("commit"):
+        return "Code: not a git checkout."
+    line = f"Code: cdviz commit `{code['commit']}`"
+    if code.get("uncommitted"):
+        line += " with uncommitted changes in " + ", ".join(f"`{p}`" for p in code["uncommitted"])
+    return line + "."
+
+
 def report_markdown(results: Mapping[str, Any]) -> str:
     """The Markdown report of a results dict (as written to ``results.json``)."""
     records = results["experiments"]
@@ -926,6 +971,7 @@ def report_markdown(results: Mapping[str, Any]) -> str:
         f"{results['created']} in {results['elapsed_s']:.1f} s"
         + (" (quick run: one small experiment, not the paper's)." if results["quick"] else "."),
         "Raw numbers: `results.json`; plans: `plans/`; figures: `figures/`.",
+        _code_line(results.get("code", {})),
         "",
         *_headline_lines(results),
         _INTRO,
@@ -1042,6 +1088,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 __all__ = [
     "FULL",
     "GROUPS",
+    "code_version",
     "headline",
     "QUICK",
     "Experiment",
