@@ -677,8 +677,10 @@ TRENDS: tuple[_Trend, ...] = (
         "two-rooms, equal weights: the MCR solution displaces a heavy (large) obstacle",
         ("rooms_equal",),
         lambda r: _value(r, "rooms_equal", "heavy_displaced") >= 1,
-        "with equal weights a route through two small obstacles costs two touches against "
-        f"one; {_LOCAL}",
+        "the MCR cost is not a pure count: h(L) = eta L / (L + eps) approaches eta only for "
+        "depths well above eps, so two shallow touches of small obstacles can cost less than "
+        "a deep pass through a large one, and the two routes also differ in the progress "
+        f"terms; {_LOCAL}",
     ),
     _Trend(
         "two-rooms, heavy ones weighted 10: the MCR solution displaces no heavy obstacle",
@@ -951,7 +953,9 @@ _INTRO = """\
 """
 
 
-def _code_line(code: Mapping[str, Any]) -> str:
+def _code_line(code: Mapping[str, Any] | None) -> str:
+    if code is None:
+        return "Code: not recorded."
     if not code.get("commit"):
         return "Code: not a git checkout."
     line = f"Code: cdviz commit `{code['commit']}`"
@@ -971,7 +975,7 @@ def report_markdown(results: Mapping[str, Any]) -> str:
         f"{results['created']} in {results['elapsed_s']:.1f} s"
         + (" (quick run: one small experiment, not the paper's)." if results["quick"] else "."),
         "Raw numbers: `results.json`; plans: `plans/`; figures: `figures/`.",
-        _code_line(results.get("code", {})),
+        _code_line(results.get("code")),
         "",
         *_headline_lines(results),
         _INTRO,
