@@ -35,6 +35,9 @@ from cdviz.world import PlannerSettings, World, load_world
 FORMAT = "cdviz.experiments"
 VERSION = 1
 
+FIGURE_WIDTH = 1200
+"""Width of each experiment's figure [pixels]; the height follows the world's aspect."""
+
 Solver = Callable[[World, PlannerSettings], Any]
 """Something that solves a world: ``solve(world, settings) -> Plan`` (or a Plan JSON dict)."""
 
@@ -423,11 +426,11 @@ def _ratios(ours: Mapping[str, Any], paper: Mapping[str, Any]) -> dict[str, floa
 
 
 def _figure_size(world: World) -> tuple[int, int]:
-    """Pixels for a two-panel figure: 1600 wide, tall enough for the panels' aspect."""
+    """Pixels for a two-panel figure: FIGURE_WIDTH wide, tall enough for the panels' aspect."""
     from cdviz.render import STACK_ASPECT, world_aspect
 
     aspect = world_aspect(world)
-    width = 1600
+    width = FIGURE_WIDTH
     if aspect > STACK_ASPECT:  # panels stacked
         return width, int(min(1400, 2 * width / aspect + 180))
     return width, int(min(1400, max(360, width / 2 / aspect + 140)))

@@ -266,7 +266,7 @@ def test_quick_run_end_to_end_writes_a_consistent_report(tmp_path):
         assert record["status"] == "ok", record
         figure = tmp_path / record["figure"]
         assert f"]({record['figure']})" in report
-        assert imread(figure).shape[1] == 1600
+        assert imread(figure).shape[1] == ex.FIGURE_WIDTH
         plan = json.loads((tmp_path / record["plan"]).read_text())
         assert plan["metrics"]["total_displacement"] == record["ours"]["total_displacement"]
     assert Path(tmp_path / "plans").is_dir()
