@@ -173,10 +173,10 @@ class Animator:
                         pose = _lerp_pose(m.from_pose, m.to_pose, _ease(f))
                         node.position = (pose[0], pose[1], 0.0)
                         node.wxyz = yaw_wxyz(pose[2])
-                pose = plan.states[0]
+                pose = tuple(plan.states[0])
             else:
                 s = f * plan.steps
-                pose = plan.pose_at(s)
+                pose = tuple(plan.pose_at(s))
                 if phase == 0:
                     view.set_lit(plan.overlapped[round(s)])
                 else:

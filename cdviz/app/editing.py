@@ -19,7 +19,7 @@ import viser
 from cdviz.app.meshes import OBSTACLE_HEIGHT, marker_length, wxyz_yaw, yaw_wxyz
 from cdviz.app.scene import SceneView
 from cdviz.app.state import EditorState, EditOutcome
-from cdviz.world import Box, Circle, Obstacle, Polygon, Pose, World
+from cdviz.world import Box, Circle, Obstacle, Polygon, Pose, Shape, World
 
 PLANAR_AXES = (True, True, False)
 """x, y, the xy-plane square and rotation about z."""
@@ -49,7 +49,14 @@ def set_obstacle(oid: str, **changes: Any) -> Callable[[World], World]:
 
 def move_robot(which: str, pose: Pose) -> Callable[[World], World]:
     def edit(world: World) -> World:
-        return dataclasses.replace(world, robot=dataclasses.replace(world.robot, **{which: pose}))
+        robot = world.robot
+        if which == "start":
+            robot = dataclasses.replace(robot, start=pose)
+        elif which == "goal":
+            robot = dataclasses.replace(robot, goal=pose)
+        else:
+            raise ValueError(f"which must be 'start' or 'goal', got {which!r}")
+        return dataclasses.replace(world, robot=robot)
 
     return edit
 
@@ -68,7 +75,7 @@ def new_obstacle(world: World, kind: str) -> Obstacle:
     """A movable obstacle of ``kind`` near the middle of the bounds, with a fresh id."""
     xmin, ymin, xmax, ymax = world.bounds
     size = max(0.2, min(xmax - xmin, ymax - ymin) / 12)
-    shapes = {
+    shapes: dict[str, Shape] = {
         "circle": Circle(radius=size / 2),
         "box": Box(size=(size, size)),
         "polygon": Polygon(

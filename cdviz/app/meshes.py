@@ -91,7 +91,9 @@ def _placed(shape: Shape, pose: Pose, height: float, color: RGB, alpha: int = 25
     transform = trimesh.transformations.rotation_matrix(pose[2], (0, 0, 1))
     transform[:2, 3] = pose[:2]
     mesh.apply_transform(transform)
-    mesh.visual.face_colors = np.tile([*color, alpha], (len(mesh.faces), 1))
+    mesh.visual = trimesh.visual.ColorVisuals(
+        mesh, face_colors=np.tile([*color, alpha], (len(mesh.faces), 1))
+    )
     return mesh
 
 
@@ -108,7 +110,9 @@ def scene_glb(world: World, moves: tuple = ()) -> bytes:
     xmin, ymin, xmax, ymax = world.bounds
     ground = trimesh.creation.box(extents=(xmax - xmin, ymax - ymin, 0.01))
     ground.apply_translation(((xmin + xmax) / 2, (ymin + ymax) / 2, -0.005))
-    ground.visual.face_colors = np.tile([235, 235, 235, 255], (len(ground.faces), 1))
+    ground.visual = trimesh.visual.ColorVisuals(
+        ground, face_colors=np.tile([235, 235, 235, 255], (len(ground.faces), 1))
+    )
     scene.add_geometry(ground, node_name="ground")
     for o in world.obstacles:
         color = COLORS[role(o)]

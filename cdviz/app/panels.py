@@ -21,6 +21,11 @@ LABEL_OBJECTIVES = {label: key for key, label in OBJECTIVE_LABELS.items()}
 NO_SELECTION = "(none)"
 
 
+def _assign(handle: Any, value: Any) -> None:
+    """Set a widget's value (viser's type hints make ``value`` read-only for mypy)."""
+    handle.value = value
+
+
 def _from_user(event: viser.GuiEvent) -> bool:
     return event.client is not None
 
@@ -33,7 +38,7 @@ class SolvePanel:
         server: viser.ViserServer,
         settings: PlannerSettings,
         on_settings: Callable[[dict[str, Any]], None],
-        on_solve: Callable[[], None],
+        on_solve: Callable[[], object],
     ) -> None:
         gui = server.gui
         self._on_settings = on_settings
@@ -90,16 +95,16 @@ class SolvePanel:
 
     def show_settings(self, settings: PlannerSettings) -> None:
         """Make the widgets show ``settings`` (after an import, undo or another tab)."""
-        self.objective.value = OBJECTIVE_LABELS[settings.objective]
-        self.m_i.value = settings.M_i
-        self.horizon.value = settings.horizon
-        self.m_x.value = settings.M_x
-        self.m_u.value = settings.M_u
-        self.m_g.value = settings.M_g
-        self.dt.value = settings.dt
+        _assign(self.objective, OBJECTIVE_LABELS[settings.objective])
+        _assign(self.m_i, settings.M_i)
+        _assign(self.horizon, settings.horizon)
+        _assign(self.m_x, settings.M_x)
+        _assign(self.m_u, settings.M_u)
+        _assign(self.m_g, settings.M_g)
+        _assign(self.dt, settings.dt)
 
     def show_progress(self, percent: float, text: str | None = None) -> None:
-        self.progress.value = min(100.0, max(0.0, percent))
+        _assign(self.progress, min(100.0, max(0.0, percent)))
         if text is not None:
             self.status.content = text
 
@@ -149,7 +154,7 @@ class PlaybackPanel:
                 on_seek(float(event.target.value) / 100.0)
 
     def show_time(self, fraction: float) -> None:
-        self.timeline.value = round(fraction * 100.0, 1)
+        _assign(self.timeline, round(fraction * 100.0, 1))
 
 
 class EditPanel:
@@ -160,8 +165,8 @@ class EditPanel:
         server: viser.ViserServer,
         on_select: Callable[[str | None], None],
         on_set: Callable[[str, Any], None],
-        on_add: Callable[[str], None],
-        on_delete: Callable[[], None],
+        on_add: Callable[[str], object],
+        on_delete: Callable[[], object],
         on_undo: Callable[[], None],
     ) -> None:
         gui = server.gui
@@ -216,14 +221,14 @@ class EditPanel:
         options = (NO_SELECTION, *ids)
         if tuple(self.selected.options) != options:
             self.selected.options = options
-        self.selected.value = NO_SELECTION if obstacle is None else obstacle.id
+        _assign(self.selected, NO_SELECTION if obstacle is None else obstacle.id)
         disabled = obstacle is None
         for widget in (self.movable, self.weight, self.motion, self.delete):
             widget.disabled = disabled
         if obstacle is not None:
-            self.movable.value = obstacle.movable
-            self.weight.value = obstacle.weight
-            self.motion.value = obstacle.motion
+            _assign(self.movable, obstacle.movable)
+            _assign(self.weight, obstacle.weight)
+            _assign(self.motion, obstacle.motion)
         self.undo.disabled = not can_undo
 
 
@@ -236,7 +241,7 @@ class FilesPanel:
         on_export_world: Callable[[viser.ClientHandle], None],
         on_export_plan: Callable[[viser.ClientHandle], None],
         on_export_glb: Callable[[viser.ClientHandle], None],
-        on_import: Callable[[viser.ClientHandle, str, bytes], None],
+        on_import: Callable[[viser.ClientHandle, str, bytes], object],
     ) -> None:
         gui = server.gui
         with gui.add_folder("Files"):

@@ -144,7 +144,9 @@ class SolverWorker:
                     self._cond.wait()
                 if self._stop:
                     return
-                job, self._pending = self._pending, None
+                job = self._pending
+                assert job is not None  # the wait above ends on a job or on stop
+                self._pending = None
                 token = CancelToken()
                 self._running, self._token = job, token
             self.received.append((job.revision, job.settings))

@@ -12,6 +12,7 @@ import dataclasses
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from cdviz.errors import WorldError
 from cdviz.world import PlannerSettings, World, check_world
@@ -120,7 +121,7 @@ class EditorState:
         """Swap in a whole world (an import); undoable."""
         return self.apply(lambda _old: world, label)
 
-    def set_settings(self, **changes: object) -> EditOutcome:
+    def set_settings(self, **changes: Any) -> EditOutcome:
         """Change planner settings (not an undo step; it still bumps the revision)."""
         return self.apply(
             lambda w: dataclasses.replace(w, planner=dataclasses.replace(w.planner, **changes)),
