@@ -89,6 +89,8 @@ SWEPT_MAX_ANGLE = 0.05
 TURN_SAGITTA = 0.005
 """Turns in place are split into pieces whose arc sagitta is at most this [m]."""
 _EPS = 1e-9
+_TOUCH = 1e-9
+"""Contact closer than this [m] is touching, not overlap (it has no area)."""
 
 # Straight moves at one heading: +x, +y, +x+y, +x-y (edges are undirected).
 _DIRECTIONS: tuple[tuple[int, int], ...] = ((1, 0), (0, 1), (1, 1), (1, -1))
@@ -296,6 +298,7 @@ class _Pieces:
             nxt[n, k:] = p.verts[-1]
         self.E = nxt - self.V  # (P, m, 2)
         self.L2 = np.maximum(np.sum(self.E**2, axis=2), 1e-300)  # (P, m)
+        self.len = np.sqrt(self.L2)  # (P, m)
         self.rho = np.array([p.rho for p in pieces]) + grow  # (P,)
         self.polygon = np.array([len(p.verts) >= 3 for p in pieces])  # (P,)
         lo = self.V.min(axis=1) - self.rho[:, None]
@@ -312,7 +315,8 @@ class _Pieces:
         rel = pts[:, None, None, :] - self.V[None]  # (n, P, m, 2)
         ex, ey = self.E[..., 0], self.E[..., 1]
         cross = ex * rel[..., 1] - ey * rel[..., 0]  # (n, P, m)
-        inside = np.all((cross > 0) | ~self.valid, axis=2) & self.polygon
+        # Contact within _TOUCH does not count: float noise must not decide touching.
+        inside = np.all((cross > _TOUCH * self.len) | ~self.valid, axis=2) & self.polygon
         t = np.clip((rel[..., 0] * ex + rel[..., 1] * ey) / self.L2, 0.0, 1.0)
         d = np.hypot(rel[..., 0] - t * ex, rel[..., 1] - t * ey)
         d = np.where(self.valid, d, np.inf).min(axis=2)
@@ -323,7 +327,7 @@ class _Pieces:
         if len(pts) == 0:
             return np.zeros(0, dtype=bool)
         inside, d = self._dist(pts)
-        return np.any(inside | (d < self.rho), axis=1)
+        return np.any(inside | (d < self.rho - _TOUCH), axis=1)
 
     def hits_segments(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         """Segments p0 -> p1 ((E, 2) each) that meet the closed union (touching counts)."""
@@ -334,11 +338,13 @@ class _Pieces:
         r1 = p1[:, None, None, :] - self.V[None]
         s0 = r0[..., 0] * nx + r0[..., 1] * ny
         s1 = r1[..., 0] * nx + r1[..., 1] * ny
-        separated = np.any((s0 > 0) & (s1 > 0) & self.valid & self.polygon[:, None], axis=2)
+        tol = _TOUCH * self.len  # normals are not unit length
+        separated = np.any((s0 > -tol) & (s1 > -tol) & self.valid & self.polygon[:, None], axis=2)
         d = p1 - p0  # (E, 2)
         side = -d[:, None, None, 1] * (-r0[..., 0]) + d[:, None, None, 0] * (-r0[..., 1])
-        pos = np.all((side > 0) | ~self.valid, axis=2)
-        neg = np.all((side < 0) | ~self.valid, axis=2)
+        stol = _TOUCH * np.hypot(d[:, 0], d[:, 1])[:, None, None]
+        pos = np.all((side > -stol) | ~self.valid, axis=2)
+        neg = np.all((side < stol) | ~self.valid, axis=2)
         separated |= pos | neg
         hit = ~separated  # (E, P)
         # Disjoint convex sets: the closest pair has a vertex of one of them.
@@ -355,7 +361,7 @@ class _Pieces:
         dv = np.hypot(rel[..., 0] - t * d[:, None, None, 0], rel[..., 1] - t * d[:, None, None, 1])
         dv = np.where(self.valid, dv, np.inf).min(axis=2)
         dist = np.minimum(np.minimum(d0, d1), dv)
-        hit |= dist <= self.rho
+        hit |= dist < self.rho - _TOUCH
         return np.any(hit, axis=1)
 
 
@@ -643,19 +649,23 @@ def _build_graph(
             if cancel is not None and cancel():
                 raise CdvizError("cancelled")
             word, bit = divmod(b, 64)
+            # Whole grid steps and the fraction left over: equal fractions, equal rasters.
             fx = (item.pose[0] - grid.xs[0]) / grid.h
             fy = (item.pose[1] - grid.ys[0]) / grid.h
-            mi, mj = round(fx), round(fy)
-            exact_shift = abs(fx - mi) < 1e-6 and abs(fy - mj) < 1e-6
-            key = (item.obstacle.id, round(item.pose[2], 9)) if exact_shift else None
-            if key is not None and key in cache:
+            mi, mj = math.floor(fx + 1e-7), math.floor(fy + 1e-7)
+            key = (
+                item.obstacle.id,
+                round(item.pose[2], 9),
+                round(fx - mi, 6),
+                round(fy - mj, 6),
+            )
+            if key in cache:
                 (bi, bj), node_r, turn_r = cache[key]
                 di_, dj_ = mi - bi, mj - bj
             else:
                 node_r = _rasterise(grid, robot.cspace(item, k), True)
                 turn_r = _rasterise(grid, robot.cspace(item, k, True), False) if K > 1 else None
-                if key is not None:
-                    cache[key] = ((mi, mj), node_r, turn_r)
+                cache[key] = ((mi, mj), node_r, turn_r)
                 di_, dj_ = 0, 0
             (i0, i1, j0, j1), inside, crossing = node_r
             part = clip((i0 + di_, i1 + di_, j0 + dj_, j1 + dj_), inside)

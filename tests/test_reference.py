@@ -342,3 +342,26 @@ def test_gap_report_agrees_with_the_plans_it_reads():
     d_ref = sum(d.distance for d in refs["mcd"].displaced)
     assert report["mcd"]["gap"] == pytest.approx((d_ours - d_ref) / d_ref)
     assert report["reference_route"][0] == list(world.robot.start)
+
+
+@pytest.mark.parametrize("name", ["tutorial", "world19"])
+def test_shifted_raster_equals_a_fresh_one(name):
+    """MCD candidates share one raster shifted by whole grid steps: node masks and
+    crossing edges of a fresh raster at the shifted pose must be the same."""
+    from cdviz.reference import _rasterise, _Robot
+    from cdviz.world import load_world
+
+    world = load_world(name)
+    grid = _make_grid(world, 0.1, 4)
+    robot = _Robot(world, grid)
+    for obstacle in world.movable[:4]:
+        base = _rasterise(grid, robot.cspace(_Item(obstacle, obstacle.pose), 1), True)
+        for cand in candidates(world, obstacle, resolution=0.1)[1::5]:
+            mi = round((cand.pose[0] - obstacle.pose[0]) / 0.1)
+            mj = round((cand.pose[1] - obstacle.pose[1]) / 0.1)
+            box, inside, crossing = _rasterise(
+                grid, robot.cspace(_Item(obstacle, cand.pose), 1), True
+            )
+            assert (box[0] - base[0][0], box[2] - base[0][2]) == (mi, mj)
+            assert np.array_equal(inside, base[1])
+            assert sorted(crossing) == sorted((d, i + mi, j + mj) for d, i, j in base[2])

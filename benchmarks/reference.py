@@ -1,0 +1,179 @@
+"""Benchmark: grid references (exact / greedy MCR, MCD) on the shipped worlds.
+
+Run ``python benchmarks/reference.py`` (``--quick`` for fewer repeats and
+resolutions, ``--gap`` to add gap reports against the two-stage planner).
+Prints Markdown tables and writes ``benchmarks/results/reference.json``.
+
+Timings are wall-clock on a shared 2-core machine: expect +-30 % noise, more
+when other jobs run. The JSON records the load average next to each number.
+Nothing here asserts speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+from typing import Any
+
+from cdviz.reference import gap_report, solve_mcd, solve_mcr
+from cdviz.world import load_world, shipped_worlds
+
+RESULTS = Path(__file__).resolve().parent / "results" / "reference.json"
+
+
+def _load() -> float:
+    try:
+        return os.getloadavg()[0]
+    except OSError:
+        return float("nan")
+
+
+def _num(v: float) -> float | None:
+    return None if not math.isfinite(v) else v
+
+
+def _row(name: str, r, repeats: list[float]) -> dict[str, Any]:
+    return {
+        "world": name,
+        "objective": r.objective,
+        "method": r.method,
+        "resolution": r.resolution,
+        "headings": r.headings,
+        "status": r.status,
+        "cost": _num(r.cost),
+        "lower_bound": _num(r.lower_bound),
+        "greedy_cost": _num(r.greedy_cost),
+        "obstacles": list(r.obstacle_ids),
+        "grid_nodes": r.grid_nodes,
+        "regions": r.regions,
+        "nodes_expanded": r.nodes_expanded,
+        "labels": r.labels,
+        "build_s": r.build_s,
+        "elapsed_s_median": statistics.median(repeats),
+        "elapsed_s_all": repeats,
+        "load_avg_1min": _load(),
+    }
+
+
+def run(fn, repeats: int, **kwargs):
+    times, result = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn(**kwargs)
+        times.append(time.perf_counter() - t0)
+    return result, times
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one repeat, fewer resolutions")
+    parser.add_argument("--gap", action="store_true", help="also run gap reports (slow)")
+    parser.add_argument("--mcd-limit", type=float, default=20.0, help="MCD time limit [s]")
+    args = parser.parse_args()
+    repeats = 1 if args.quick else 3
+    rows: list[dict[str, Any]] = []
+
+    def show(row: dict[str, Any]) -> None:
+        print(
+            f"| {row['world']} | {row['objective']} {row['method']} | {row['resolution']:g} | "
+            f"{row['headings']} | {row['status']} | {row['cost']} | {row['lower_bound']} | "
+            f"{row['greedy_cost']} | {row['regions']} | {row['nodes_expanded']} | "
+            f"{row['build_s']:.2f} | {row['elapsed_s_median']:.2f} | {row['load_avg_1min']:.1f} |",
+            flush=True,
+        )
+
+    print(
+        "| world | search | res [m] | headings | status | cost | lower bound | greedy | "
+        "regions | expanded | build [s] | total [s] (median) | load |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+
+    # 1. The issue's target: abcd-disk exact MCR at 0.1 m.
+    disk = load_world("abcd-disk")
+    for res in (0.1,) if args.quick else (0.1, 0.05):
+        r, t = run(solve_mcr, repeats, world=disk, resolution=res)
+        rows.append(_row("abcd-disk", r, t))
+        show(rows[-1])
+
+    # 2. abcd (L-shaped robot): which resolution solves within 60 s.
+    abcd = load_world("abcd")
+    ladder = [(0.25, 8), (0.2, 16), (0.1, 16)]
+    if not args.quick:
+        ladder += [(0.1, 32), (0.05, 16)]
+    for res, k in ladder:
+        r, t = run(solve_mcr, 1, world=abcd, resolution=res, headings=k, time_limit=60.0)
+        rows.append(_row("abcd", r, t))
+        show(rows[-1])
+        if statistics.median(t) > 60.0:
+            break
+
+    # 3. Greedy against exact MCR, and MCD, on every shipped world.
+    for name in shipped_worlds():
+        world = load_world(name)
+        res = 0.05 if world.robot.shape.extent < 0.25 else 0.1
+        for method in ("greedy", "exact"):
+            r, t = run(solve_mcr, 1, world=world, resolution=res, method=method)
+            rows.append(_row(name, r, t))
+            show(rows[-1])
+        for method in ("greedy", "exact"):
+            r, t = run(
+                solve_mcd,
+                1,
+                world=world,
+                resolution=max(res, 0.1),
+                method=method,
+                time_limit=args.mcd_limit,
+            )
+            rows.append(_row(name, r, t))
+            show(rows[-1])
+
+    gaps: list[dict[str, Any]] = []
+    if args.gap:
+        print("\n| world | MCR ours | MCR ref | MCR gap | MCD ours [m] | MCD ref [m] | MCD gap |")
+        print("|---|---|---|---|---|---|---|")
+        for name in shipped_worlds():
+            world = load_world(name)
+            res = 0.05 if world.robot.shape.extent < 0.25 else 0.1
+            try:
+                g = gap_report(world, resolution=res, time_limit=args.mcd_limit)
+            except Exception as error:  # the two-stage solver may fail; record it
+                gaps.append({"world": name, "error": f"{type(error).__name__}: {error}"})
+                print(f"| {name} | error: {type(error).__name__} |  |  |  |  |  |")
+                continue
+            gaps.append(g)
+            m, d = g["mcr"], g["mcd"]
+            print(
+                f"| {name} | {m['ours']['weight']:g} | {m['reference']['weight']:g} | "
+                f"{m['gap']} | {d['ours']['total_displacement']:.3f} | "
+                f"{d['reference']['total_displacement']:.3f} | {d['gap']} |",
+                flush=True,
+            )
+
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(
+        json.dumps(
+            {
+                "machine": {
+                    "python": platform.python_version(),
+                    "cpus": os.cpu_count(),
+                    "note": "shared 2-core VM; wall-clock timings are noisy (+-30 % or more)",
+                },
+                "command": "python benchmarks/reference.py" + (" --quick" if args.quick else ""),
+                "rows": rows,
+                "gap_reports": gaps,
+            },
+            indent=1,
+        )
+        + "\n"
+    )
+    print(f"\nwrote {RESULTS}")
+
+
+if __name__ == "__main__":
+    main()
