@@ -418,3 +418,17 @@ def test_serve_prints_its_url_and_serves_the_page():
     finally:
         process.terminate()
         process.wait(10)
+
+
+def test_live_updates_after_a_drag_ended_are_dropped(server, tutorial):
+    """Thread-pool callbacks can run out of order; an update after "end" must not move a mesh."""
+    app = make_app(server, tutorial)
+    try:
+        track = app.editor._track
+        assert not track("/gizmos/start", "update")  # no drag started
+        assert track("/gizmos/start", "start")
+        assert track("/gizmos/start", "update")
+        assert track("/gizmos/start", "end")
+        assert not track("/gizmos/start", "update")  # late: dropped
+    finally:
+        app.close()

@@ -124,6 +124,7 @@ class Editor:
         self._on_selection = on_selection
         self._lock = threading.RLock()
         self.selected: str | None = None
+        self._dragging: set[str] = set()
         self.drag_events = 0
         """Gizmo events received from browsers (tests check that a drag arrived)."""
         self.obstacle_gizmo: viser.TransformControlsHandle | None = None
@@ -151,6 +152,8 @@ class Editor:
                 return
             self.drag_events += 1
             pose = _pose_of(event.target)
+            if not self._track(f"/gizmos/{which}", event.phase):
+                return  # a late live update after the drag ended
             if event.phase == "end":
                 self.commit(move_robot(which, pose), f"move {which}", event.client)
             elif which == "start":
@@ -194,10 +197,27 @@ class Editor:
                 return
             self.drag_events += 1
             pose = _pose_of(event.target)
+            if not self._track(f"/gizmos/obstacle/{oid}", event.phase):
+                return  # a late live update after the drag ended
             if event.phase == "end":
                 self.commit(move_obstacle(oid, pose), f"move {oid}", event.client)
             else:
                 self.view.set_obstacle_pose(oid, pose)
+
+    def _track(self, key: str, phase: str) -> bool:
+        """Whether to act on a gizmo event; drops live updates that arrive after "end".
+
+        Plain callbacks run in viser's thread pool, so an "update" can be handled
+        after the "end" that committed the drag; acting on it would show a stale pose.
+        """
+        with self._lock:
+            if phase == "start":
+                self._dragging.add(key)
+                return True
+            if phase == "end":
+                self._dragging.discard(key)
+                return True
+            return key in self._dragging
 
     def obstacle_gizmo_handler(self, oid: str) -> Callable[[Pose], EditOutcome]:
         """What the end of a drag of ``oid``'s gizmo does, callable without a browser."""

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+import trimesh
 from PIL import Image
 
 from cdviz.world import dumps_world, loads_world, world_to_dict
@@ -119,6 +120,11 @@ def test_download_world_validates(fresh):
     with open(download.value.path(), "rb") as f:
         world = loads_world(f.read(), download.value.suggested_filename)
     assert world == app.state.world
+    # The scene as GLB: one mesh per obstacle, plus ground, robot and goal.
+    with page.expect_download(timeout=20_000) as download:
+        page.get_by_role("button", name="Export scene GLB").click()
+    scene = trimesh.load(download.value.path(), file_type="glb")
+    assert len(scene.geometry) == len(world.obstacles) + 3
 
 
 def test_malformed_upload_shows_error_and_changes_nothing(fresh):
