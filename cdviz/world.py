@@ -699,11 +699,14 @@ def world_schema() -> dict[str, Any]:
 
 
 def _worlds_dir() -> Path:
-    """Where the shipped worlds are: the installed data package, else the checkout's worlds/."""
-    try:
-        return Path(str(resources.files("cdviz.worlds")))
-    except ModuleNotFoundError:  # an editable install maps the package root only
-        return Path(__file__).resolve().parent.parent / "worlds"
+    """Where the shipped worlds are: installed beside the package, else the checkout's worlds/.
+
+    A wheel installs worlds/ as ``cdviz/worlds`` (see pyproject); an editable
+    install leaves them at the top of the checkout.
+    """
+    package = Path(__file__).resolve().parent
+    installed = package / "worlds"
+    return installed if installed.is_dir() else package.parent / "worlds"
 
 
 def load_world(name_or_path: str | Path) -> World:
