@@ -30,6 +30,8 @@ from cdviz.overlap import OverlapOptions, clear_solver_cache, run_overlap_stage
 from cdviz.world import load_world, shipped_worlds
 
 RESULTS = Path(__file__).resolve().parent / "results" / "overlap.json"
+TARGETS = {("abcd", "mcd", 21): (0.5, 10.0), ("abcd", "mcd", 11): (0.3, None)}
+"""Issue 3's speed targets: (whole-stage median [s], p95 per MPC step [ms])."""
 
 
 def bench(world_name: str, objective: str, horizon: int, repeats: int, options: OverlapOptions):
@@ -48,6 +50,7 @@ def bench(world_name: str, objective: str, horizon: int, repeats: int, options: 
         runs.append((time.perf_counter() - t0, result))
     totals = np.array([t for t, _ in runs])
     steps = np.concatenate([np.asarray(r.step_ms) for _, r in runs])
+    steps_cpu = np.concatenate([np.asarray(r.step_cpu_ms) for _, r in runs])
     last = runs[-1][1]
     return {
         "world": world_name,
@@ -65,6 +68,8 @@ def bench(world_name: str, objective: str, horizon: int, repeats: int, options: 
         "warm_cpu_median_s": float(np.median(cpu)),
         "step_median_ms": float(np.median(steps)),
         "step_p95_ms": float(np.percentile(steps, 95)),
+        "step_cpu_median_ms": float(np.median(steps_cpu)),
+        "step_cpu_p95_ms": float(np.percentile(steps_cpu, 95)),
         "iterations": last.iterations,
         "failures": last.failures,
         "summed_overlap": last.summed_overlap,
@@ -113,7 +118,7 @@ def main() -> None:
         clear_solver_cache()
     header = (
         f"{'world':10s} {'objective':9s} {'L':>3s} {'status':13s} {'T':>4s} {'first s':>8s} "
-        f"{'warm med s':>10s} {'cpu med s':>9s} {'step med':>9s} {'step p95':>9s} {'fail':>4s} "
+        f"{'warm med s':>10s} {'cpu med s':>9s} {'step med':>9s} {'step p95':>9s} {'cpu p95':>8s} {'fail':>4s} "
         f"{'sum L':>7s} {'touched':>7s}"
     )
     print(header)
@@ -126,10 +131,26 @@ def main() -> None:
                 print(
                     f"{name:10s} {objective:9s} {horizon:3d} {row['status']:13s} "
                     f"{row['steps']:4d} {row['first_s']:8.2f} {row['warm_median_s']:10.3f} {row['warm_cpu_median_s']:9.3f} "
-                    f"{row['step_median_ms']:9.2f} {row['step_p95_ms']:9.2f} "
+                    f"{row['step_median_ms']:9.2f} {row['step_p95_ms']:9.2f} {row['step_cpu_p95_ms']:8.2f} "
                     f"{row['failures']:4d} {row['summed_overlap']:7.2f} {row['touched']:7d}",
                     flush=True,
                 )
+    for row in rows:
+        target = TARGETS.get((row["world"], row["objective"], row["horizon"]))
+        if target is None:
+            continue
+        median_s, p95_ms = target
+        line = (
+            f"target {row['world']} {row['objective']} L={row['horizon']}: whole stage "
+            f"<= {median_s} s (wall {row['warm_median_s']:.3f}, cpu "
+            f"{row['warm_cpu_median_s']:.3f})"
+        )
+        if p95_ms is not None:
+            line += (
+                f", p95 step <= {p95_ms} ms (wall {row['step_p95_ms']:.2f}, cpu "
+                f"{row['step_cpu_p95_ms']:.2f})"
+            )
+        print(line)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(
         json.dumps(

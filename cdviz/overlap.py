@@ -183,7 +183,7 @@ class OverlapOptions:
     """Multiplies the MCR overlap weight ``M_i * weight * eta^2``: with eta = 100 the
     saturated cost per sample is then ``10 M_i weight``, comparable with the progress
     terms (unscaled, the robot waits much longer in front of every obstacle)."""
-    tol: float = 1e-5
+    tol: float = 1e-4
     """Solver tolerance."""
 
 
