@@ -121,6 +121,7 @@ def results_markdown(view: PlanView, stage_times: dict[str, float] | None = None
     for key, label in (
         ("overlap_stage_s", "overlap stage"),
         ("displacement_stage_s", "displacement stage"),
+        ("verify_s", "verification"),
     ):
         if key in m:
             lines.append(f"| {label} | {float(m[key]):.2f} s |")

@@ -51,6 +51,17 @@ def test_solve_shows_results(fresh):
     assert "plan" in text
     assert app.plan_revision == app.state.revision
     wait_for(lambda: app.animator.frames > 3, 10, "animation frames")
+    # Playback controls: Pause stops the clock; the timeline's End key seeks to the end,
+    # where the displaced obstacles stand at their new poses.
+    page.get_by_role("button", name="Pause", exact=True).click()
+    wait_for(lambda: not app.animator.playing, 10, "playback paused")
+    timeline = slider(page, "Timeline")
+    timeline.focus()
+    timeline.press("End")
+    wait_for(lambda: app.playback.timeline.value == 100.0, 10, "the timeline at its end")
+    for move in app.plan_view.moves:
+        position = app.view.displaced[move.id].position
+        assert tuple(position[:2]) == pytest.approx(move.to_pose[:2], abs=1e-6)
     # The plan downloads as Plan JSON v1 that reads back as the plan shown.
     from cdviz.plan import Plan
 
