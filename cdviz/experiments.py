@@ -22,6 +22,7 @@ import json
 import math
 import os
 import platform
+import statistics
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -338,8 +339,14 @@ def run_one(
     *,
     worlds_dir: Path | None = None,
     solve: Solver | None = None,
+    repeats: int = 1,
 ) -> tuple[dict[str, Any], World | None, Any]:
-    """Solve one experiment.
+    """Solve one experiment, ``repeats`` times for the timings.
+
+    The first solve gives the plan, the overlap-stage time and its build time (a cold
+    or cached build, as the run found it); the MPC loop and displacement-stage times are
+    the medians over all solves, each run's times are kept under ``<name>_runs``, and
+    ``repeats_agree`` says whether every solve gave the same displacements.
 
     Returns:
         The result record (settings, our numbers, the paper's, ratios, status),
@@ -385,6 +392,22 @@ def run_one(
     for key, value in metrics.items():
         if key.endswith("_s") and key not in ours and isinstance(value, (int, float)):
             ours[key] = value
+    if repeats > 1:
+        datas = [data]
+        try:
+            for _ in range(repeats - 1):
+                again = solve(world, settings)
+                datas.append(again.to_dict() if hasattr(again, "to_dict") else dict(again))
+        except (CancelledError, KeyboardInterrupt):
+            raise
+        except Exception as error:  # noqa: BLE001 - the first solve stands
+            ours["repeat_error"] = f"{type(error).__name__}: {error}"
+        for key in _REPEATED:
+            runs = [d.get("metrics", {}).get(key) for d in datas]
+            if all(isinstance(v, (int, float)) for v in runs):
+                ours[f"{key}_runs"] = runs
+                ours[key] = statistics.median(runs)
+        ours["repeats_agree"] = all(_same_solution(data, d) for d in datas[1:])
     displaced = [str(d["id"]) for d in data.get("displaced", [])]
     heavy = _heavy_ids(original)
     ours["displaced_ids"] = displaced
@@ -399,6 +422,19 @@ def run_one(
     if not ours["verified"]:
         record["status"] = "unverified"
     return record, original, plan
+
+
+_REPEATED = ("overlap_solve_s", "displacement_stage_s")
+"""Times taken as the median over repeated solves."""
+
+
+def _same_solution(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
+    """Whether two plans displace the same obstacles to the same poses (1e-6)."""
+    moved_a = {d["id"]: d["to"] for d in a.get("displaced", [])}
+    moved_b = {d["id"]: d["to"] for d in b.get("displaced", [])}
+    return moved_a.keys() == moved_b.keys() and all(
+        math.dist(moved_a[k], moved_b[k]) <= 1e-6 for k in moved_a
+    )
 
 
 def _held_up_steps(states: Sequence[Sequence[float]]) -> int:
@@ -444,6 +480,7 @@ def run_experiments(
     solve: Solver | None = None,
     experiments: Sequence[Experiment] | None = None,
     figures: bool = True,
+    repeats: int | None = None,
     log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Run the paper's experiments and write report.md, results.json, figures and plans.
@@ -456,6 +493,8 @@ def run_experiments(
             by default.
         experiments: run these instead of ``FULL`` / ``QUICK``.
         figures: draw one figure per experiment (needs matplotlib).
+        repeats: solves per experiment for the timings (see :func:`run_one`); by default
+            3 for the full set and 1 for ``quick``.
         log: called with one line per finished experiment.
 
     Returns:
@@ -464,6 +503,9 @@ def run_experiments(
     out = Path(out_dir)
     (out / "plans").mkdir(parents=True, exist_ok=True)
     chosen = tuple(experiments) if experiments is not None else QUICK if quick else FULL
+    repeats = (1 if quick else 3) if repeats is None else repeats
+    if repeats < 1:
+        raise CdvizError(f"repeats: found {repeats}; expected an integer >= 1")
     keys = [e.key for e in chosen]
     if len(set(keys)) != len(keys):
         raise CdvizError(f"experiment keys must be unique, got {keys}")
@@ -474,6 +516,7 @@ def run_experiments(
             experiment,
             worlds_dir=None if worlds_dir is None else Path(worlds_dir),
             solve=solve,
+            repeats=repeats,
         )
         if plan is not None:
             data = plan.to_dict() if hasattr(plan, "to_dict") else dict(plan)
@@ -494,6 +537,7 @@ def run_experiments(
         "format": FORMAT,
         "version": VERSION,
         "quick": quick,
+        "repeats": repeats,
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "elapsed_s": time.perf_counter() - started,
         "machine": machine_info(),
@@ -937,9 +981,10 @@ _INTRO = """\
   Every time has its ratio ours/paper. Solvers are compiled with gcc once per structure
   (robot, horizon, objective, budgets) and cached, on disk and in the process: the "of
   which build" column is a compile (cold cache), a load from disk, or about 0 when an
-  earlier row built the same structure; "MPC loop" excludes it. Each time is one run,
-  not an average (the paper's are averages), on cores that may be shared (see the load
-  average below).
+  earlier row built the same structure; "MPC loop" excludes it. "Overlap stage" and
+  "build" are the first solve's; "MPC loop" and "displacement stage" are medians over the
+  repeated solves (see the top of the report; the paper's times are averages). The cores
+  may be shared with other work (see the load average below).
 - **M_x or M_i?** Tables 1 and 2 label the varied weight "M_x", but the text says M_i was
   varied (Table 1: "We set M_x=4.07 and use M_i=0.3, M_i=0.5 and M_i=0.7"; Table 2:
   "We use M_x=0.5, M_i=0.5 ... increased to M_i=0.7"). We vary M_i and keep each world's
@@ -954,6 +999,14 @@ _INTRO = """\
   cost); the displacement stage then clears whatever that path crosses. The paper does not
   give its horizon; we use L=21 in Table 1 and L=10 in Table 2.
 """
+
+
+def _repeats_agree(records: Sequence[Mapping[str, Any]]) -> str:
+    flags = {r["key"]: r["ours"].get("repeats_agree") for r in records if r.get("ours")}
+    if all(v is None for v in flags.values()):
+        return "not repeated"
+    differ = [k for k, v in flags.items() if v is False]
+    return "yes" if not differ else "no, they differ for " + ", ".join(f"`{k}`" for k in differ)
 
 
 def _code_line(code: Mapping[str, Any] | None) -> str:
@@ -977,6 +1030,8 @@ def report_markdown(results: Mapping[str, Any]) -> str:
         f"Generated by `python -m cdviz.experiments` (`cdviz experiments`) on "
         f"{results['created']} in {results['elapsed_s']:.1f} s"
         + (" (quick run: one small experiment, not the paper's)." if results["quick"] else "."),
+        f"Each experiment was solved {results.get('repeats', 1)} time(s); the plans agree "
+        f"between repeats: {_repeats_agree(records)}.",
         "Raw numbers: `results.json`; plans: `plans/`; figures: `figures/`.",
         _code_line(results.get("code")),
         "",
@@ -1041,7 +1096,7 @@ def report_markdown(results: Mapping[str, Any]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m cdviz.experiments --out DIR [--quick] [--worlds DIR] [--only KEY ...]
-    [--report-only]``; exit 0 when every row gave a verified plan, 1 otherwise."""
+    [--repeats N] [--report-only]``; exit 0 when every row gave a verified plan, 1 otherwise."""
     parser = argparse.ArgumentParser(
         prog="python -m cdviz.experiments",
         description="Run the paper's experiments on the shipped worlds; write a report.",
@@ -1051,6 +1106,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--worlds", type=Path, default=None, help="read worlds from this dir")
     parser.add_argument(
         "--only", nargs="+", default=None, metavar="KEY", help="run only these experiment keys"
+    )
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=None,
+        help="solves per experiment for the timings (default 3, or 1 with --quick)",
     )
     parser.add_argument(
         "--report-only",
@@ -1079,6 +1140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             quick=args.quick,
             worlds_dir=args.worlds,
             experiments=chosen,
+            repeats=args.repeats,
             log=lambda line: print(line, file=sys.stderr, flush=True),
         )
     except CdvizError as error:

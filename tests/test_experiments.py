@@ -311,3 +311,50 @@ def test_reasons_built_from_numbers_quote_them():
     reason = ex.trend_checks(records)[0]["why_not"]
     assert "28.18 m and touches 19 obstacles" in reason
     assert "29.70 m and 7" in reason
+
+
+def _stub_solver(times, targets):
+    """A stand-in planner for the bookkeeping tests: fixed plans, given times and targets."""
+    calls = iter(zip(times, targets, strict=True))
+
+    def solve(world, settings):
+        loop_s, to = next(calls)
+        return {
+            "states": [list(world.robot.start), list(world.robot.goal)],
+            "displaced": [{"id": "ball", "from": [5.0, 0.6, 0.0], "to": to, "distance": 1.0}],
+            "metrics": {"overlap_stage_s": 5.0, "overlap_solve_s": loop_s, "displaced_count": 1},
+            "verified": True,
+        }
+
+    return solve
+
+
+def test_repeats_take_the_median_loop_time_and_check_the_plans_agree(tmp_path):
+    same = [[5.0, 1.6, 0.0]] * 3
+    results = ex.run_experiments(
+        tmp_path,
+        experiments=ex.QUICK[:1],
+        solve=_stub_solver([3.0, 1.0, 2.0], same),
+        repeats=3,
+        figures=False,
+    )
+    ours = results["experiments"][0]["ours"]
+    assert ours["overlap_solve_s_runs"] == [3.0, 1.0, 2.0]
+    assert ours["overlap_solve_s"] == 2.0
+    assert ours["overlap_stage_s"] == 5.0  # the first solve's, build included
+    assert ours["repeats_agree"] is True
+    assert (
+        "solved 3 time(s); the plans agree between repeats: yes"
+        in (tmp_path / "report.md").read_text()
+    )
+
+    moved = [[5.0, 1.6, 0.0], [5.0, 1.6, 0.0], [5.0, -1.6, 0.0]]
+    results = ex.run_experiments(
+        tmp_path,
+        experiments=ex.QUICK[:1],
+        solve=_stub_solver([1.0, 1.0, 1.0], moved),
+        repeats=3,
+        figures=False,
+    )
+    assert results["experiments"][0]["ours"]["repeats_agree"] is False
+    assert "they differ for `quick_shortest`" in (tmp_path / "report.md").read_text()
