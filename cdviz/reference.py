@@ -90,6 +90,8 @@ TURN_SAGITTA = 0.005
 """Turns in place are split into pieces whose arc sagitta is at most this [m]."""
 _EPS = 1e-9
 _TOUCH = 1e-9
+_STAGE2_CIRCLE_SIDES = 32
+"""Sides of the polygon the displacement stage sweeps for a disk robot."""
 """Contact closer than this [m] is touching, not overlap (it has no area)."""
 
 # Straight moves at one heading: +x, +y, +x+y, +x-y (edges are undirected).
@@ -409,7 +411,13 @@ class _Robot:
         self.grid = grid
         self.circle = isinstance(self.shape, Circle)
         self.parts = _merge_convex(convex_parts(self.shape))  # body frame, each (n, 2)
-        self.radius = _circumscribed_radius(self.shape) if isinstance(self.shape, Circle) else 0.0
+        # A disk robot: the disk holding stage 2's coarser polygon around the 64-gon
+        # (cdviz.displace.CIRCLE_PIECE_SEGMENTS sides), so stage 2 sees no extra contact.
+        self.radius = (
+            _circumscribed_radius(self.shape) / math.cos(math.pi / _STAGE2_CIRCLE_SIDES)
+            if isinstance(self.shape, Circle)
+            else 0.0
+        )
         k = len(grid.thetas)
         dtheta = 2 * math.pi / k if k > 1 else 0.0
         # Turn pieces: sagitta of the farthest part point <= TURN_SAGITTA.

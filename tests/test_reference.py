@@ -365,3 +365,22 @@ def test_shifted_raster_equals_a_fresh_one(name):
             assert (box[0] - base[0][0], box[2] - base[0][2]) == (mi, mj)
             assert np.array_equal(inside, base[1])
             assert sorted(crossing) == sorted((d, i + mi, j + mj) for d, i, j in base[2])
+
+
+def test_disk_robot_radius_covers_the_displacement_stage_polygon():
+    """Stage 2 sweeps a disk robot as a coarser polygon; the reference's disk must hold
+    it, or stage 2 sees contacts the reference did not count."""
+    from cdviz import displace
+    from cdviz.reference import _STAGE2_CIRCLE_SIDES
+
+    assert displace.CIRCLE_PIECE_SEGMENTS == _STAGE2_CIRCLE_SIDES
+
+
+def test_reference_plan_displaces_exactly_the_reference_obstacles_on_two_rooms():
+    """On the shipped two-rooms world stage 2 moves just the obstacles the exact MCR removes."""
+    from cdviz.world import load_world
+
+    world = load_world("two-rooms")
+    plan = reference_plan(world, "mcr-exact", 0.1)
+    assert plan.verified, plan.problems
+    assert {d.id for d in plan.displaced} == set(plan.metrics["reference_obstacles"])
