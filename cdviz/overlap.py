@@ -981,6 +981,10 @@ def _run(
     w0 = _pack(guess_x, guess_u)
     lam_g0 = np.zeros(solver.n_g)
     lam_x0 = np.zeros(solver.n_w)
+    lam_g, lam_x = lam_g0, lam_x0
+    # fatrop (through casadi) ignores initial multipliers (measured: identical
+    # iterates), so only IPOPT gets them; converting them costs time every step.
+    warm_multipliers = s.solver == "ipopt"
 
     states = [start.copy()]
     controls: list[np.ndarray] = []
@@ -1030,23 +1034,19 @@ def _run(
             if s.fixed_budget and len(fix_circles.radii):
                 fslots = _fixed_slots(cover, x, predicted, fix_circles, must, s, options)
                 p[lay.i_fix : lay.i_fix + fslots.size] = fslots.ravel()
-            result = solver.solver(
-                x0=w0,
-                lam_g0=lam_g0,
-                lam_x0=lam_x0,
-                p=p,
-                lbx=lbx_dm,
-                ubx=ubx_dm,
-                lbg=lbg_dm,
-                ubg=ubg_dm,
-            )
+            arguments = {"x0": w0, "p": p, "lbx": lbx_dm, "ubx": ubx_dm}
+            if warm_multipliers:
+                arguments.update(lam_g0=lam_g0, lam_x0=lam_x0)
+            result = solver.solver(**arguments, lbg=lbg_dm, ubg=ubg_dm)
             stats = solver.solver.stats()
             iterations += int(stats.get("iter_count", 0))
             w = np.asarray(result["x"]).ravel()
-            g = np.asarray(result["g"]).ravel()
-            violation = float(
-                np.max(np.maximum(0.0, np.maximum(solver.lbg - g, g - solver.ubg)), initial=0.0)
-            )
+            violation = 0.0
+            if not stats.get("success", False):
+                g = np.asarray(result["g"]).ravel()
+                violation = float(
+                    np.max(np.maximum(0.0, np.maximum(solver.lbg - g, g - solver.ubg)), initial=0)
+                )
             if not (s.fixed_budget and len(fix_circles.radii)) or not np.all(np.isfinite(w)):
                 break
             # Culling may have left out a fixed circle the new plan runs into: add the
@@ -1067,8 +1067,9 @@ def _run(
             # A feasible iterate that did not converge is still a usable plan.
             consecutive_failures = 0
             plan_x, plan_u = _unpack(w, L, nu)
-            lam_g = np.asarray(result["lam_g"]).ravel()
-            lam_x = np.asarray(result["lam_x"]).ravel()
+            if warm_multipliers:
+                lam_g = np.asarray(result["lam_g"]).ravel()
+                lam_x = np.asarray(result["lam_x"]).ravel()
         else:
             # Keep the previous (shifted, feasible) plan; at the first step that is
             # standing still, which is feasible for every model.
@@ -1090,7 +1091,7 @@ def _run(
         controls.append(u0)
         states.append(x_new)
         # eta update: an obstacle the executed motion touched costs nothing from now on.
-        if len(movable):
+        if objective == "mcr" and len(movable):
             seg = _interpolate(np.vstack([x, x_new]), max(1, s.interpolation))
             depth = _depth_per_obstacle(cover, seg, mov_circles, len(movable))
             now_touched = touched | np.any(depth > TOUCH_DEPTH, axis=0)
@@ -1109,8 +1110,9 @@ def _run(
         plan_x[0] = x
         plan_u = np.vstack([plan_u[1:], plan_u[-1:]])
         w0 = _pack(plan_x, plan_u)
-        lam_g0 = _shift_multipliers(lam_g, 3, 3 + solver.n_h, L)
-        lam_x0 = _shift_multipliers(lam_x, 0, 3 + nu, L)
+        if warm_multipliers:
+            lam_g0 = _shift_multipliers(lam_g, 3, 3 + solver.n_h, L)
+            lam_x0 = _shift_multipliers(lam_x, 0, 3 + nu, L)
         step_ms.append((time.perf_counter() - t_step) * 1e3)
         step_cpu_ms.append((time.process_time() - c_step) * 1e3)
         if verbose:
