@@ -195,6 +195,32 @@ def test_fixed_obstacles_and_bounds_are_never_overlapped():
         assert np.all(dense[:, 1] - 0.3 >= ymin - 1e-9) and np.all(dense[:, 1] + 0.3 <= ymax)
 
 
+def test_dct_big_steps_do_not_jump_over_obstacles():
+    """The dct model moves up to 2.1 m per step: overlap and fixed constraints are also
+    sampled between states, so neither a thin fixed post nor the swept path cheats."""
+    post = Obstacle(id="post", shape=Circle(0.15), pose=(3.5, 0.0, 0.0), movable=False)
+    world = dataclasses.replace(
+        _world((post, _disk("thin", 5.0, 0.1, 0.15))),
+        robot=Robot(shape=Circle(0.3), model="dct", start=(0.5, 0, 0), goal=(6.5, 0, 0)),
+    )
+    structure = structure_for(world, world.planner, FAST)
+    assert structure.interpolation >= 3  # 2.1 m steps, 0.6 m robot circle
+    model = robot_model("dct", world.planner.dt)
+    for objective in ("shortest", "mcd"):
+        result = _run(world, objective)
+        assert result.reached_goal, result.message
+        dense = model.densify(result.states, result.controls, substeps=16)
+        polygon = footprint(post.shape, post.pose)
+        areas = [footprint(world.robot.shape, x).intersection(polygon).area for x in dense]
+        assert max(areas) < 1e-9, objective
+        # Touched is judged on the dense path too: it agrees with an exact check.
+        depth = pair_depths(dense[:, :2], np.full(len(dense), 0.3), [[5.0, 0.1]], [0.15])
+        if np.max(depth) > 1e-3:
+            assert "thin" in result.touched
+        if "thin" in result.touched:
+            assert np.max(depth) > 0
+
+
 def test_no_way_past_fixed_obstacles_is_reported():
     """A fixed wall across the whole corridor: the run does not reach the goal and says so."""
     wall = Obstacle(
