@@ -895,6 +895,11 @@ def _search(
         return _SearchOut([], 0, math.inf, math.inf, True, False, 0, 0)
     s0 = graph.comp_mask[start_region]
     c0 = cost_of(s0)
+    # Exact search: order by max(cost, bottleneck bound), still a lower bound on the
+    # final cost and never falling along a path (see _bottleneck).
+    bound = _bottleneck(graph, cost_of) if not greedy else None
+    if bound is not None:
+        c0 = max(c0, bound[start_region])
     lab_set: list[int] = [s0]
     lab_region: list[int] = [start_region]
     lab_parent: list[int] = [-1]
@@ -937,7 +942,9 @@ def _search(
         s = lab_set[lab]
         for nxt, extra, na, nb in adj[region]:
             s2 = s | comp_mask[nxt] | extra
-            c2 = cost if s2 == s else cost_of(s2)
+            c2 = cost if s2 == s and bound is None else cost_of(s2)
+            if bound is not None:
+                c2 = max(c2, bound[nxt])
             if c2 >= upper_bound or c2 == math.inf:
                 continue
             labs = front.get(nxt)
@@ -992,6 +999,35 @@ def _search(
     chain.reverse()
     best = cost_of(lab_set[found])
     return _SearchOut(chain, lab_set[found], best, best, True, True, expanded, len(lab_set))
+
+
+def _bottleneck(graph: _Graph, cost_of: Callable[[int], float]) -> list[float]:
+    """Per region, the least over paths to the goal of the largest single-edge cost.
+
+    An edge u -> v costs cost(mask(u) | mask(v) | extra); every path's final set holds
+    each of its edges' sets, so its cost is at least the largest edge cost (cost is
+    monotone). Hence the value bounds any completion from below, and for a label at
+    u with cost g, max(g, value(u)) never decreases along an edge.
+    """
+    n = graph.n_regions + 1
+    reverse: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+    for u, edges in enumerate(graph.adj):
+        for v, extra, _, _ in edges:
+            reverse[v].append((u, extra))
+    value = [math.inf] * n
+    value[graph.goal_region] = 0.0
+    heap = [(0.0, graph.goal_region)]
+    masks = graph.comp_mask
+    while heap:
+        hv, v = heapq.heappop(heap)
+        if hv > value[v]:
+            continue
+        for u, extra in reverse[v]:
+            cand = max(hv, cost_of(masks[u] | masks[v] | extra))
+            if cand < value[u]:
+                value[u] = cand
+                heapq.heappush(heap, (cand, u))
+    return value
 
 
 def _node_path(graph: _Graph, chain: list[tuple[int, int, int]]) -> np.ndarray:
