@@ -12,17 +12,21 @@ Nothing here asserts speed.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
 import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from cdviz.reference import gap_report, solve_mcd, solve_mcr
-from cdviz.world import load_world, shipped_worlds
+from cdviz.world import Circle, Obstacle, Robot, World, load_world, shipped_worlds
 
 RESULTS = Path(__file__).resolve().parent / "results" / "reference.json"
 
@@ -70,11 +74,32 @@ def run(fn, repeats: int, **kwargs):
     return result, times
 
 
+def random_world(seed: int) -> World:
+    """53 non-overlapping circles (r 0.5-1 m) in a 30 x 10 m corridor, disk robot r 0.5."""
+    rng = np.random.default_rng(seed)
+    obstacles: list[Obstacle] = []
+    while len(obstacles) < 53:
+        r = float(rng.uniform(0.5, 1.0))
+        x, y = float(rng.uniform(3.0, 27.0)), float(rng.uniform(-5.0 + r, 5.0 - r))
+        if all(
+            math.hypot(x - o.pose[0], y - o.pose[1]) > r + o.shape.radius + 0.05  # type: ignore[union-attr]
+            for o in obstacles
+        ):
+            obstacles.append(Obstacle(f"o{len(obstacles)}", Circle(r), (x, y, 0.0)))
+    return World(
+        name=f"random-{seed}",
+        bounds=(0.0, -5.0, 30.0, 5.0),
+        robot=Robot(shape=Circle(0.5), start=(1.0, 0.0, 0.0), goal=(29.0, 0.0, 0.0)),
+        obstacles=tuple(obstacles),
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one repeat, fewer resolutions")
     parser.add_argument("--gap", action="store_true", help="also run gap reports (slow)")
     parser.add_argument("--mcd-limit", type=float, default=20.0, help="MCD time limit [s]")
+    parser.add_argument("--random", type=int, default=0, help="seeded random worlds to add")
     args = parser.parse_args()
     repeats = 1 if args.quick else 3
     rows: list[dict[str, Any]] = []
@@ -133,6 +158,42 @@ def main() -> None:
             rows.append(_row(name, r, t))
             show(rows[-1])
 
+    # 4. Seeded random worlds like the paper's ABCD (53 circles r 0.5-1, 30 x 10 m, disk
+    # robot r 0.5): exact against greedy MCR, and (with --gap) the two-stage MCR count.
+    randoms: list[dict[str, Any]] = []
+    if args.random:
+        print("\n| seed | exact | greedy | two-stage MCR | exact [s] | two-stage [s] |")
+        print("|---|---|---|---|---|---|")
+    for seed in range(args.random):
+        world = random_world(seed)
+        r, t = run(solve_mcr, 1, world=world, resolution=0.1)
+        g = solve_mcr(world, 0.1, method="greedy")
+        entry: dict[str, Any] = {
+            "seed": seed,
+            "exact": _num(r.cost),
+            "optimal": r.optimal,
+            "greedy": _num(g.cost),
+            "exact_s": t[0],
+        }
+        if args.gap:
+            from cdviz.plan import solve
+
+            t0 = time.perf_counter()
+            plan = solve(world, dataclasses.replace(world.planner, objective="mcr"))
+            entry.update(
+                {
+                    "two_stage": len(plan.displaced),
+                    "two_stage_verified": plan.verified,
+                    "two_stage_s": time.perf_counter() - t0,
+                }
+            )
+        randoms.append(entry)
+        print(
+            f"| {seed} | {entry['exact']} | {entry['greedy']} | {entry.get('two_stage', '-')} | "
+            f"{entry['exact_s']:.2f} | {entry.get('two_stage_s', float('nan')):.1f} |",
+            flush=True,
+        )
+
     gaps: list[dict[str, Any]] = []
     if args.gap:
         print("\n| world | MCR ours | MCR ref | MCR gap | MCD ours [m] | MCD ref [m] | MCD gap |")
@@ -164,8 +225,9 @@ def main() -> None:
                     "cpus": os.cpu_count(),
                     "note": "shared 2-core VM; wall-clock timings are noisy (+-30 % or more)",
                 },
-                "command": "python benchmarks/reference.py" + (" --quick" if args.quick else ""),
+                "command": "python benchmarks/reference.py " + " ".join(sys.argv[1:]),
                 "rows": rows,
+                "random_worlds": randoms,
                 "gap_reports": gaps,
             },
             indent=1,

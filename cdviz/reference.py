@@ -8,8 +8,8 @@ from it.
 aligned so the start is a node, and for a non-circular robot ``headings``
 evenly spaced headings starting at the start heading. Edges join the 8
 neighbours in x, y at one heading (straight translations) and neighbouring
-headings at one x, y (turns in place); the goal joins the nearby grid nodes
-with a straight swept motion checked directly with shapely.
+headings at one x, y (turns in place); the goal joins the grid nodes within
+1.5 steps by a straight move then a turn in place, checked with shapely.
 
 **What a node and an edge carry.** The set of *items* the robot's footprint
 overlaps there. For MCR an item is a movable obstacle; for MCD an item is one
@@ -22,17 +22,22 @@ and the robot's reflected convex parts at theta. Translations are exact
 of short pieces grown by the arc's sagitta plus the sagitta of
 :func:`cdviz.geometry.swept_footprint`'s own pieces, so every set is a
 superset of what ``swept_footprint`` would report (conservative). A circular
-robot uses the sum with a disk of the 64-gon's circumscribed radius, also
-conservative. Fixed obstacles and the world bounds block nodes and edges.
+robot is the disk around the displacement stage's 32-gon around the 64-gon
+(0.6 % larger than the radius), also conservative. Contact closer than 1e-9 m
+is touching, not overlap. Fixed obstacles and the world bounds block nodes and
+edges.
 
 **The search.** Labels are (node, item set) with the set a Python int bitset.
 Nodes with the same set joined by edges that add nothing are contracted into
-one region first, so the search runs over regions. Best-first by cost with
-dominance pruning (a label is dropped when its region already holds a label
-whose set is a subset): the first label to reach the goal is optimal on this
-discretisation (Hauser's exact MCR). A greedy pass (one label per region) runs
-first and gives an upper bound for pruning and the answer if the exact search
-runs out of time; then the smallest cost still open is a valid lower bound.
+one region first, so the search runs over regions. Best-first with dominance
+pruning (a label is dropped when its region already holds a label whose set is
+a subset), ordered by max(cost, bottleneck bound) where the bottleneck bound of
+a region is the least, over its paths to the goal, of the largest single-edge
+cost: the first label to reach the goal is optimal on this discretisation
+(Hauser's exact MCR). A greedy pass (one label per region, ordered by cost)
+runs first and gives an upper bound for pruning and the answer if the exact
+search runs out of time; then the smallest key still open is a valid lower
+bound. The path's length is not optimised (ties break on fewer region hops).
 
 **MCD.** Each movable obstacle gets a small set of candidate poses: its own
 pose (cost 0) and pushes in ``directions`` directions at ``distances``
@@ -90,9 +95,9 @@ TURN_SAGITTA = 0.005
 """Turns in place are split into pieces whose arc sagitta is at most this [m]."""
 _EPS = 1e-9
 _TOUCH = 1e-9
+"""Contact closer than this [m] is touching, not overlap (it has no area)."""
 _STAGE2_CIRCLE_SIDES = 32
 """Sides of the polygon the displacement stage sweeps for a disk robot."""
-"""Contact closer than this [m] is touching, not overlap (it has no area)."""
 
 # Straight moves at one heading: +x, +y, +x+y, +x-y (edges are undirected).
 _DIRECTIONS: tuple[tuple[int, int], ...] = ((1, 0), (0, 1), (1, 1), (1, -1))
