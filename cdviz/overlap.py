@@ -699,18 +699,8 @@ class OverlapSolver:
                 pass  # a broken cache entry is rebuilt below
         directory.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=directory) as tmp:
-            name = f"cdviz_overlap_{key}"
-            generator = cs.CodeGenerator(f"{name}.c", {"with_header": False})
-            for function in self._library_functions():
-                generator.add(function)
-            generator.generate(tmp + os.sep)
-            built = Path(tmp) / f"{key}.so"
-            subprocess.run(
-                ["gcc", "-O1", "-fPIC", "-shared", str(Path(tmp) / f"{name}.c"), "-o", str(built)]
-                + ["-lm"],
-                check=True,
-                capture_output=True,
-            )
+            built = Path(tmp) / "lib.so"
+            _compile_library(self._library_functions(), Path(tmp), built)
             os.replace(built, library)
             meta_tmp = Path(tmp) / "meta.json"
             meta_tmp.write_text(json.dumps(expected, sort_keys=True))
@@ -718,6 +708,43 @@ class OverlapSolver:
         self.compiled = True
         self.library = library
         return cs.nlpsol("cdviz_overlap", s.solver, str(library), opts)
+
+
+# Which translation unit each function goes to, and its optimisation level: the
+# per-iteration functions get -O1; nlp_grad (only there so the library is complete,
+# fatrop does not call it per iteration) -O0. The units compile in parallel.
+_UNITS = (
+    ("-O1", ("nlp_hess_l",)),
+    ("-O1", ("nlp_jac_g", "nlp_grad_f", "nlp_f", "nlp_g", "nlp")),
+    ("-O0", ("nlp_grad",)),
+)
+
+
+def _compile_library(functions: list[cs.Function], tmp: Path, target: Path) -> None:
+    """Generate C for the functions and build one shared library with gcc."""
+    by_name = {f.name(): f for f in functions}
+    jobs = []
+    objects = []
+    for k, (level, names) in enumerate(_UNITS):
+        generator = cs.CodeGenerator(f"unit{k}.c", {"with_header": False})
+        for name in names:
+            generator.add(by_name.pop(name))
+        generator.generate(str(tmp) + os.sep)
+        obj = tmp / f"unit{k}.o"
+        objects.append(str(obj))
+        command = ["gcc", level, "-fPIC", "-c", str(tmp / f"unit{k}.c"), "-o", str(obj)]
+        jobs.append(
+            subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        )
+    if by_name:
+        raise AssertionError(f"functions without a unit: {sorted(by_name)}")
+    for job in jobs:
+        _, err = job.communicate()
+        if job.returncode != 0:
+            raise subprocess.CalledProcessError(job.returncode, job.args, stderr=err)
+    subprocess.run(
+        ["gcc", "-shared", *objects, "-o", str(target), "-lm"], check=True, capture_output=True
+    )
 
 
 def cache_dir(options: OverlapOptions | None = None) -> Path:
@@ -1037,8 +1064,15 @@ def _run(
             arguments = {"x0": w0, "p": p, "lbx": lbx_dm, "ubx": ubx_dm}
             if warm_multipliers:
                 arguments.update(lam_g0=lam_g0, lam_x0=lam_x0)
-            result = solver.solver(**arguments, lbg=lbg_dm, ubg=ubg_dm)
-            stats = solver.solver.stats()
+            try:
+                result = solver.solver(**arguments, lbg=lbg_dm, ubg=ubg_dm)
+            except RuntimeError as error:  # e.g. a NaN in an evaluation: a failed step
+                if verbose:
+                    print(f"step {step}: solver error {error}")
+                result = {"x": cs.DM(w0), "g": cs.DM.nan(solver.n_g)}
+                stats = {"success": False, "iter_count": 0, "return_status": "solver error"}
+            else:
+                stats = solver.solver.stats()
             iterations += int(stats.get("iter_count", 0))
             w = np.asarray(result["x"]).ravel()
             violation = 0.0
