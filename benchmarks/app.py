@@ -168,7 +168,7 @@ def main() -> None:
     world = load_world(args.world)
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = EditorApp(server, world)
-    playwright = context = None
+    playwright = context = page = None
     browser = "none"
     executable = shutil.which("chromium")
     if executable and not args.no_browser:
@@ -193,6 +193,21 @@ def main() -> None:
         solve_times = [solve_to_frame(app) for _ in range(args.repeats)]
         solve_solver = list(SOLVER_S)
         SOLVER_S.clear()
+        click_times: list[float] = []
+        click_latency: list[float] = []  # click to the job reaching the worker
+        click_solver: list[float] = []
+        if page is not None:  # the same, starting from a click on Solve in the browser
+            for _ in range(args.repeats):
+                token = app.animator.plan_token
+                t0 = time.perf_counter()
+                # dispatch_event skips Playwright's actionability waits (which wait for
+                # stable animation frames, slow under software WebGL): closer to a user's click.
+                page.get_by_role("button", name="Solve").dispatch_event("click")
+                wait_for_plan(app, token)
+                assert app.animator.first_frame_at is not None and app.last_outcome is not None
+                click_times.append(app.animator.first_frame_at - t0)
+                click_latency.append(app.last_outcome.job.submitted_at - t0)
+                click_solver.append(app.last_outcome.elapsed_s)
         app.solve_panel.solve_on_edit.value = True
         oid = app.state.world.movable[len(app.state.world.movable) // 2].id
         edit_times = [
@@ -228,6 +243,9 @@ def main() -> None:
         "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}",
         "first_solve_to_frame_s": cold,
         "solve_to_first_frame_s": stats(solve_times),
+        "browser_click_to_first_frame_s": stats(click_times) if click_times else None,
+        "browser_click_to_job_s": stats(click_latency) if click_latency else None,
+        "browser_click_solver_s": stats(click_solver) if click_solver else None,
         "edit_to_new_trajectory_s": stats(edit_times),
         "solver_share_s": {"solve": stats(solve_solver), "edit": stats(edit_solver)},
         "app_overhead_s": stats(
@@ -250,29 +268,25 @@ def main() -> None:
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(results, indent=2) + "\n")
 
-    s, e, f = results["solve_to_first_frame_s"], results["edit_to_new_trajectory_s"], frame_ms
+    def row(label: str, st: dict[str, float] | None) -> None:
+        if st:
+            print(f"{label:<44} {st['median']:8.2f} {st['min']:8.2f} {st['max']:8.2f}")
+
     print(f"cdviz editor on {args.world} ({browser}); {args.repeats} repeats, warm solver cache")
-    print(f"{'measure':<42} {'median':>8} {'min':>8} {'max':>8}")
-    print(f"{'first solve (warm-up) -> first frame [s]':<42} {cold:8.2f}")
-    print(
-        f"{'Solve -> first animation frame [s]':<42} {s['median']:8.2f} {s['min']:8.2f} {s['max']:8.2f}"
-    )
-    print(
-        f"{'edit end -> new trajectory shown [s]':<42} {e['median']:8.2f} {e['min']:8.2f} {e['max']:8.2f}"
-    )
-    o = results["app_overhead_s"]
-    print(f"{'  of which solve_fn [s]':<42} {statistics.median(solve_solver):8.2f}")
-    print(
-        f"{'  app overhead (queue, plan view, draw) [s]':<42} {o['median']:8.2f} {o['min']:8.2f} {o['max']:8.2f}"
-    )
+    print(f"{'measure':<44} {'median':>8} {'min':>8} {'max':>8}")
+    print(f"{'first solve (warm-up) -> first frame [s]':<44} {cold:8.2f}")
+    row("Solve -> first animation frame [s]", results["solve_to_first_frame_s"])
+    row("click Solve (browser) -> first frame [s]", results["browser_click_to_first_frame_s"])
+    row("  of which click -> job queued [s]", results["browser_click_to_job_s"])
+    row("  of which solve_fn [s]", results["browser_click_solver_s"])
+    row("edit end -> new trajectory shown [s]", results["edit_to_new_trajectory_s"])
+    row("  of which solve_fn, Solve runs [s]", results["solver_share_s"]["solve"])
+    row("  of which solve_fn, edit runs [s]", results["solver_share_s"]["edit"])
+    row("  app overhead (queue, plan view, draw) [s]", results["app_overhead_s"])
     for key, value in results["last_plan_stage_s"].items():
-        print(f"{'  of which ' + key + ' [s]':<42} {value:8.2f}")
-    if f:
-        fm = results["playback_60_obstacles"]["frame_ms"]
-        print(
-            f"{'playback, 60 obstacles: frame cost [ms]':<42} {fm['median']:8.2f} {fm['min']:8.2f} {fm['max']:8.2f}"
-        )
-    print(f"{'playback, 60 obstacles: frames per second':<42} {fps:8.1f}   (target 30)")
+        print(f"{'  last plan: ' + key + ' [s]':<44} {value:8.2f}")
+    row("playback, 60 obstacles: frame cost [ms]", results["playback_60_obstacles"]["frame_ms"])
+    print(f"{'playback, 60 obstacles: frames per second':<44} {fps:8.1f}   (target 30)")
     print(f"wrote {RESULTS}")
 
 

@@ -211,6 +211,8 @@ class EditorApp:
         """Queue a solve of the world as it is now (cancels a stale one)."""
         snap = self.state.snapshot()
         job = SolveJob(snap.world, snap.settings, snap.revision)
+        # Pause the old plan's playback: its frames cost browser CPU the solver can use.
+        self.animator.pause()
         self.solve_panel.show_progress(0.0, f"Solving revision {snap.revision} ...")
         self.solve_panel.progress.animated = True
         self.worker.submit(job)
