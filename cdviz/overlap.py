@@ -78,6 +78,7 @@ of the structure, the casadi version and this module's source.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -107,7 +108,6 @@ TOUCH_DEPTH = 1e-6
 """Summed circle-pair depth above which an obstacle counts as touched [m]."""
 
 _STATE_DELTA = 1.0  # [m] where the smooth distance of the state term turns quadratic
-_LINEAR_DELTA = 1.0  # [m] smoothing of the linear terminal term
 _ROTATION_SHARE = 0.1  # weight of the goal heading relative to the goal position
 _SQRT_EPS = 1e-9  # keeps the distance differentiable when two centres coincide
 _FAR = 1.0e3  # [m] where unused obstacle slots sit (relative to nothing; r = 0)
@@ -290,8 +290,10 @@ class SolverStructure:
         return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
+@functools.lru_cache(maxsize=1)
 def _source_hash() -> str:
-    """Hash of the code the generated C depends on: this module and the robot models."""
+    """Hash of the code the generated C depends on: this module and the robot models
+    (read once, so it describes the code that is running)."""
     from cdviz import dynamics
 
     digest = hashlib.sha256(Path(__file__).read_bytes())
@@ -1002,7 +1004,7 @@ def _run(
             return settings.M_i * weights * eta**2 * options.mcr_scale * relax[0]
         return np.zeros(len(movable))
 
-    # Initial guess: a straight line towards the goal at moderate speed.
+    # Initial guess: standing still at the start (feasible for every model).
     guess_x = np.tile(start, (L + 1, 1))
     guess_u = np.zeros((L, nu))
     w0 = _pack(guess_x, guess_u)

@@ -9,10 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import shutil
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import settings as hypothesis_settings
+from hypothesis import strategies as st
 
 from cdviz.dynamics import robot_model
 from cdviz.geometry import default_cover, footprint, pair_depths
@@ -363,3 +367,40 @@ def test_shipped_worlds_quality():
         if name == "abcd":
             assert results["mcd"].summed_overlap <= 0.5 * results["shortest"].summed_overlap
             assert len(results["mcr"].touched) < len(results["shortest"].touched)
+
+
+def test_prepare_builds_every_requested_objective():
+    """prepare_overlap_solver warms one solver per objective structure it is asked for."""
+    world = _world((_disk("a", 3.0, 0.0, 0.5),), horizon=5)
+    clear_solver_cache()
+    prepare_overlap_solver(world, options=FAST, objectives=("mcd", "mcr", "shortest"))
+    for objective in ("mcd", "mcr", "shortest"):
+        settings = dataclasses.replace(world.planner, objective=objective)
+        _, built = get_solver(structure_for(world, settings, FAST), FAST)
+        assert not built, objective
+
+
+@hypothesis_settings(max_examples=40, deadline=None)
+@given(
+    poses=st.lists(
+        st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(-math.pi, math.pi)),
+        min_size=1,
+        max_size=5,
+    ),
+    obstacle=st.tuples(st.floats(-2, 2), st.floats(-2, 2), st.floats(0.1, 1.5)),
+)
+def test_overlaps_are_summed_circle_pair_depths(poses, obstacle):
+    """The result's per-state overlap equals geometry.overlap_depth of the two covers."""
+    from cdviz.geometry import overlap_depth
+    from cdviz.overlap import _Circles, _depth_per_obstacle
+    from cdviz.world import Box
+
+    robot = Box(size=(0.8, 0.3))
+    cover = default_cover(robot)
+    ox, oy, r = obstacle
+    obstacles = (Obstacle(id="o", shape=Box(size=(2 * r, r)), pose=(ox, oy, 0.4)),)
+    circles = _Circles.of(obstacles)
+    got = _depth_per_obstacle(cover, np.asarray(poses), circles, 1)[:, 0]
+    o_cover = default_cover(obstacles[0].shape)
+    expected = [overlap_depth(cover, pose, o_cover, obstacles[0].pose) for pose in poses]
+    assert np.allclose(got, expected)
