@@ -1506,6 +1506,39 @@ def _resolve_conflicts(movable, groups, base, s, choice) -> tuple[tuple[str, str
     return tuple((movable[a].id, movable[b].id) for a, b in conflicts())
 
 
+def _fmt(v: Any, digits: int = 3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return "inf" if math.isinf(v) else f"{v:.{digits}g}"
+    return str(v)
+
+
+def gap_table(reports: Sequence[Mapping[str, Any]]) -> str:
+    """Markdown table of :func:`gap_report` results, one row per world and objective."""
+    lines = [
+        "| world | objective | ours | ref | gap | ref status | ref lower bound | "
+        "ours [s] | ref [s] | verified (ours / ref) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for report in reports:
+        for objective in ("mcr", "mcd"):
+            part = report.get(objective)
+            if not part:
+                continue
+            key = part["compared"]
+            ours, ref = part["ours"], part["reference"]
+            gap = part["gap"]
+            lines.append(
+                f"| {report['world']} | {objective} ({key}) | {_fmt(ours[key])} | "
+                f"{_fmt(ref[key])} | {'-' if gap is None else f'{100 * gap:+.0f} %'} | "
+                f"{ref.get('status')} | {_fmt(ref.get('lower_bound'))} | "
+                f"{ours['time_s']:.2f} | {ref['time_s']:.2f} | "
+                f"{ours['verified']} / {ref['verified']} |"
+            )
+    return "\n".join(lines)
+
+
 # --------------------------------------------------------------------------- plans
 
 
@@ -1847,6 +1880,7 @@ __all__ = [
     "candidates",
     "default_distances",
     "gap_report",
+    "gap_table",
     "solve_mcd",
     "solve_mcr",
 ]

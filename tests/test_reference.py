@@ -19,6 +19,7 @@ from cdviz.reference import (
     _movable_items,
     candidates,
     gap_report,
+    gap_table,
     path_motion,
     reference_plan,
     solve_mcd,
@@ -342,6 +343,8 @@ def test_gap_report_agrees_with_the_plans_it_reads():
     d_ref = sum(d.distance for d in refs["mcd"].displaced)
     assert report["mcd"]["gap"] == pytest.approx((d_ours - d_ref) / d_ref)
     assert report["reference_route"][0] == list(world.robot.start)
+    rows = gap_table([report]).splitlines()[2:]
+    assert len(rows) == 2 and rows[0].startswith("| test | mcr")
 
 
 @pytest.mark.parametrize("name", ["tutorial", "world19"])
