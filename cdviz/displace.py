@@ -1,30 +1,36 @@
 """Stage 2: the least displacement of each obstacle the trajectory overlaps.
 
 The robot's dense poses (N, 3) are swept between consecutive poses into convex
-pieces (the same construction as :func:`cdviz.geometry.swept_footprint`).
-Every movable obstacle whose exact footprint overlaps a piece is moved, one at
-a time, to the nearest pose (in its allowed ``motion``, within its
-``max_displacement``) that clears every piece, stays in the world bounds and
-overlaps no other obstacle at its current pose (fixed ones, ones already
-placed, ones the path does not touch). Obstacles still waiting their turn are
-not in the way: they move later and then avoid the ones placed before them.
+pieces (the construction of :func:`cdviz.geometry.swept_footprint`, kept as
+separate convex polygons that contain its result). Every movable obstacle
+whose exact footprint overlaps a piece is moved, one at a time in the order the
+path meets them, to the nearest pose (in its allowed ``motion``, within its
+``max_displacement``) that clears every piece by ``MARGIN``, stays in the world
+bounds and overlaps no other obstacle at its current pose (fixed ones, ones
+already placed, ones the path does not touch). Obstacles still waiting their
+turn are not in the way: they move later and then avoid the ones placed before
+them. If some obstacle fails, the whole sequence is tried once more with the
+failed ones first, and the better outcome kept. What cannot be cleared is
+returned in ``unresolved`` with a reason, never dropped.
 
-- **Circles** get the exact optimum: the nearest point to the centre outside
-  the forbidden region (pieces and other obstacles grown by the radius),
-  computed with shapely on a circumscribed buffer, so the answer is at most
-  about 0.1 % of the radius plus the clearance margin from the true optimum
-  and never infeasible.
-- **Polygons** (boxes, polygons) solve a small NLP over a rigid pose change
-  ``(dx, dy, dtheta)`` (or its ``translate`` / ``rotate`` subset): minimise the
-  summed squared vertex displacement (the paper's objective) subject to a
-  separating-axis signed distance >= the margin from each nearby convex piece,
-  with analytic gradients, by SLSQP. Starts are the paper's Delta pushes along
-  +x, -x, +y, -y and away from the path (rotations for ``rotate``); the best
-  feasible result wins. Each result is checked with shapely against all
-  pieces; pieces it still violates are added and the NLP re-solved.
+- **Circles** get the optimum: the nearest point to the centre outside the
+  forbidden region (the swept area and the other obstacles, grown by the
+  radius), with shapely on a circumscribing buffer; it is at most ~0.1 % of the
+  radius plus the margin (1 mm) from the exact optimum, and never infeasible.
+- **Polygons** (boxes, polygons) minimise the summed squared vertex
+  displacement (the paper's objective) over a rigid pose change
+  ``(dx, dy, dtheta)`` (or its ``translate`` / ``rotate`` subset; no shear, no
+  mirror image), subject to a separating-axis signed distance >= the margin
+  from each nearby convex piece (analytic gradients, SLSQP). Starts: the exact
+  best *translation* (nearest point outside the union of Minkowski sums, which
+  alone answers ``translate``), that translation turned by +-0.3 rad, and the
+  paper's Delta push away from the path; ``rotate`` starts from the smallest
+  clearing turn either way. The best result that passes the exact shapely check
+  wins; pieces a result still runs into are added and the NLP re-solved.
 
 The separating-axis distance is a lower bound of the true distance between
-separated convex polygons, so its constraint is conservative.
+separated convex polygons, so its constraint is conservative; shapely has the
+last word on every result.
 """
 
 from __future__ import annotations
@@ -71,7 +77,7 @@ through the start of an NLP. On a straight stretch merging adds nothing; on a
 curve a run of pieces becomes one hull with a thin sliver on the inside of the
 bend (conservative)."""
 SOLVE_ROUNDS = 4
-SLSQP_ITERATIONS = 40
+SLSQP_ITERATIONS = 20
 """Iterations per SLSQP solve; a start that needs more is not worth its time."""
 """Rounds of (solve, shapely check, add violated pieces) per start."""
 
