@@ -73,9 +73,9 @@ class EditorApp:
         self.edit_panel = EditPanel(
             server,
             on_select=self._select,
-            on_set=lambda name, value: self.editor.set_selected(name, value, None),
-            on_add=lambda kind: self.editor.add(kind, None),
-            on_delete=lambda: self.editor.delete(None),
+            on_set=self._set_selected,
+            on_add=self._add,
+            on_delete=self._delete,
             on_undo=self.undo,
         )
         self.files = FilesPanel(
@@ -195,6 +195,16 @@ class EditorApp:
 
     def _select(self, oid: str | None) -> None:
         self.editor.select(oid)
+
+    # The editor is built after the panels (it needs the scene): delegate late.
+    def _set_selected(self, name: str, value: Any, client: viser.ClientHandle | None) -> None:
+        self.editor.set_selected(name, value, client)
+
+    def _add(self, kind: str, client: viser.ClientHandle | None) -> None:
+        self.editor.add(kind, client)
+
+    def _delete(self, client: viser.ClientHandle | None) -> None:
+        self.editor.delete(client)
 
     def _set_settings(self, changes: dict[str, Any]) -> None:
         outcome = self.state.set_settings(**changes)

@@ -233,6 +233,7 @@ class Editor:
         if not outcome.accepted:
             self._notify(client, "Edit refused", outcome.message)
             self.refresh(self.state.world)
+            self._on_selection()  # the panel's widgets go back to the world's values
         return outcome
 
     def refresh(self, world: World) -> None:

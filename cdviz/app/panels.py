@@ -164,9 +164,9 @@ class EditPanel:
         self,
         server: viser.ViserServer,
         on_select: Callable[[str | None], None],
-        on_set: Callable[[str, Any], None],
-        on_add: Callable[[str], object],
-        on_delete: Callable[[], object],
+        on_set: Callable[[str, Any, viser.ClientHandle | None], None],
+        on_add: Callable[[str, viser.ClientHandle | None], object],
+        on_delete: Callable[[viser.ClientHandle | None], object],
         on_undo: Callable[[], None],
     ) -> None:
         gui = server.gui
@@ -192,25 +192,25 @@ class EditPanel:
         @self.movable.on_update
         def _(event: viser.GuiEvent) -> None:
             if _from_user(event):
-                on_set("movable", bool(event.target.value))
+                on_set("movable", bool(event.target.value), event.client)
 
         @self.weight.on_update
         def _(event: viser.GuiEvent) -> None:
             if _from_user(event):
-                on_set("weight", float(event.target.value))
+                on_set("weight", float(event.target.value), event.client)
 
         @self.motion.on_update
         def _(event: viser.GuiEvent) -> None:
             if _from_user(event):
-                on_set("motion", str(event.target.value))
+                on_set("motion", str(event.target.value), event.client)
 
         @self.delete.on_click
-        def _(_event: viser.GuiEvent) -> None:
-            on_delete()
+        def _(event: viser.GuiEvent) -> None:
+            on_delete(event.client)
 
         @self.add.on_click
         def _(event: viser.GuiEvent) -> None:
-            on_add(str(event.target.value).lower())
+            on_add(str(event.target.value).lower(), event.client)
 
         @self.undo.on_click
         def _(_event: viser.GuiEvent) -> None:

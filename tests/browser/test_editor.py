@@ -207,3 +207,24 @@ def test_two_tabs_share_edits(fresh, browser_context):
         dataclasses.replace(app.state.world, obstacles=app.state.world.obstacles[:-1])
         == fresh.world
     )
+
+
+def test_refused_edit_shows_a_notification_and_keeps_the_world(fresh):
+    """Unticking Movable on an obstacle under the robot's start is refused, with the reason."""
+    from cdviz.app.editing import move_obstacle
+
+    page, app = fresh.page, fresh.app
+    oid = fresh.world.movable[0].id
+    start = fresh.world.robot.start
+    assert app.state.apply(move_obstacle(oid, (start[0], start[1], 0.0)), "onto start").accepted
+    app.editor.select(oid)
+    before = (app.state.world, app.state.revision)
+    page.get_by_label("Movable", exact=True).click(force=True)
+    page.locator(".mantine-Notification-root", has_text="Edit refused").first.wait_for(
+        timeout=10_000
+    )
+    assert page.get_by_text(f"fixed obstacle '{oid}'", exact=False).first.is_visible()
+    assert (app.state.world, app.state.revision) == before
+    assert app.state.world.obstacle(oid).movable
+    # The checkbox shows the world's value again.
+    wait_for(lambda: page.get_by_label("Movable", exact=True).is_checked(), 10, "Movable ticked")
