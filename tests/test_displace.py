@@ -29,6 +29,11 @@ from cdviz.world import Box, Circle, Obstacle, Polygon, Robot, World
 ROBOT = Box((0.6, 0.4))  # half height 0.2
 
 
+def _rots(phi: np.ndarray) -> np.ndarray:
+    c, s = np.cos(phi), np.sin(phi)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (M, 2, 2)
+
+
 def straight(x0: float = 1.0, x1: float = 9.0, y: float = 0.0, n: int = 81) -> np.ndarray:
     xs = np.linspace(x0, x1, n)
     return np.column_stack([xs, np.full(n, y), np.zeros(n)])  # (n, 3)
@@ -351,3 +356,53 @@ def test_random_fields_on_random_arcs_are_cleared_or_reported(seed):
     poses = arc(5.0, -radius, radius + float(rng.uniform(-1, 1)), 2.1, 1.0)
     result = run_displacement_stage(w, poses)
     assert_clear(w, poses, result)
+
+
+def test_circle_on_an_arc_matches_a_brute_force_search():
+    """On a curved path the circle's displacement is the optimum: no point on a fine
+    grid of centres clear of the true sweep is closer (up to grid, margin and the
+    polygon standing for the circle), and none is beaten by more than the grid step."""
+    c = Obstacle("c", Circle(0.45), (5.0, 0.2, 0.0))
+    w = world(c)
+    poses = arc(5.0, -3.0, 3.1, 2.3, 0.8)
+    result = run_displacement_stage(w, poses)
+    (d,) = result.displacements
+    sweep = shapely.union_all(swept_path(w.robot.shape, poses))
+    radii = np.arange(0.3, 1.3, 0.002)
+    angles = np.linspace(-math.pi, math.pi, 720, endpoint=False)
+    rr, aa = np.meshgrid(radii, angles)
+    xs, ys = 5.0 + rr * np.cos(aa), 0.2 + rr * np.sin(aa)
+    shapely.prepare(sweep)
+    clear = ~shapely.dwithin(sweep, shapely.points(xs.ravel(), ys.ravel()), 0.45)
+    best = float(np.min(rr.ravel()[clear]))
+    assert d.distance <= best + 0.45 * 0.003 + 2e-3
+    assert d.distance >= best - 2.5e-3
+    assert_clear(w, poses, result)
+
+
+@pytest.mark.parametrize("theta0", [0.0, 0.5, 1.2, -0.9])
+def test_rigid_box_on_a_straight_path_matches_a_brute_force_over_turns(theta0):
+    """A box across a straight band |y| <= 0.2: for each final heading phi the best move
+    is straight up or down, so the optimum of the paper's objective is a 1-D search
+    over phi. The NLP's result (with its multi-start) must reach it."""
+    size = (0.9, 0.3)
+    y0 = 0.05
+    w = world(Obstacle("b", Box(size), (5.0, y0, theta0)))
+    poses = straight()
+    result = run_displacement_stage(w, poses)
+    (d,) = result.displacements
+    assert_clear(w, poses, result)
+    p = np.array(Box(size).vertices)  # centred: sum p = 0, so the costs separate
+
+    def cost(phi, dy):  # phi, dy: (M,)
+        turn = np.einsum("mij,vj->mvi", _rots(phi), p) - p @ _rot(theta0).T  # (M, 4, 2)
+        return 4 * dy**2 + np.sum(turn**2, axis=(1, 2))
+
+    phi = np.linspace(theta0 - math.pi, theta0 + math.pi, 40001)
+    half = size[0] / 2 * np.abs(np.sin(phi)) + size[1] / 2 * np.abs(np.cos(phi))
+    up, down = 0.2 + half + 1e-3 - y0, -0.2 - half - 1e-3 - y0
+    best = float(min(cost(phi, up).min(), cost(phi, down).min()))
+    ours = float(cost(np.array([d.to_pose[2]]), np.array([d.to_pose[1] - y0]))[0])
+    ours += 4 * (d.to_pose[0] - 5.0) ** 2
+    assert ours <= best * 1.01 + 1e-6
+    assert ours >= best * (1 - 1e-3) - 1e-6
