@@ -240,9 +240,12 @@ class Editor:
         """Put the gizmos and scene back on the world's poses (after any change)."""
         with self._lock, self.server.atomic():
             start, goal = world.robot.start, world.robot.goal
+            scale = self._gizmo_scale(world)  # an import may bring another robot size
             for gizmo, pose in ((self.start_gizmo, start), (self.goal_gizmo, goal)):
                 gizmo.position = (pose[0], pose[1], 0.05)
                 gizmo.wxyz = yaw_wxyz(pose[2])
+                if gizmo.scale != scale:
+                    gizmo.scale = scale
             if self.selected is not None and self.selected not in {o.id for o in world.obstacles}:
                 self.selected = None
                 if self.obstacle_gizmo is not None:
