@@ -463,36 +463,16 @@ def _cmd_gap(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from cdviz.reference import gap_report
+    from cdviz.reference import gap_report, gap_table
 
     reports = []
     for argument in args.worlds:
         world = load_world(argument)
         reports.append(gap_report(world, resolution=args.resolution, time_limit=args.time_limit))
-    print(format_gap_table(reports))
+    print(gap_table(reports))
     if args.json:
         Path(args.json).write_text(json.dumps(reports, indent=2, default=str) + "\n")
     return EXIT_OK
-
-
-def format_gap_table(reports: Sequence[dict]) -> str:
-    """A Markdown table of :func:`cdviz.reference.gap_report` rows: ours vs the reference."""
-    lines = [
-        "| world | objective | compared | ours | reference | gap | ours [s] | reference [s] |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for report in reports:
-        for objective in ("mcr", "mcd"):
-            row = report[objective]
-            key = row["compared"]
-            gap = row["gap"]
-            gap_text = "n/a" if gap is None else f"{100 * gap:+.1f} %"
-            ours, ref = row["ours"], row["reference"]
-            lines.append(
-                f"| {report['world']} | {objective} | {key} | {ours[key]:.3f} | {ref[key]:.3f} "
-                f"| {gap_text} | {ours['time_s']:.2f} | {ref['time_s']:.2f} |"
-            )
-    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------- main
