@@ -65,6 +65,12 @@ obstacles and bounds with shapely; a violation gives status ``"solver_failure"``
 with a message naming the obstacle. A way blocked by fixed obstacles ends as
 ``"stalled"`` (or ``"step_limit"``), with a message saying where.
 
+**Dead ends.** Drawn straight at the goal, the robot can get stuck in front of a
+fixed wall whose door is off to the side. While fixed covers hide the goal, the
+goal parameter is instead a point along a grid path around the fixed obstacles
+(Dijkstra from the goal, computed once per run; see ``_Guide``); movable
+obstacles are left to the overlap term.
+
 **Build once, solve many.** The NLP depends only on a :class:`SolverStructure`
 (robot model and dt, robot cover, horizon, obstacle budgets, interpolation,
 solver); everything that changes between MPC steps or edits (start, goal,
@@ -165,6 +171,8 @@ class OverlapOptions:
     fixed_margin: float = 0.005
     """Clearance kept from fixed obstacle covers and the bounds [m] (footprints of
     circles are slightly circumscribed polygons, and covers touch box corners)."""
+    guide: bool = True
+    """Steer along a grid path around fixed obstacles while they hide the goal."""
     mcr_eta: float = 100.0
     """eta of untouched obstacles in the MCR overlap cost (0 once touched)."""
     mcr_eps: float = 0.05
@@ -970,6 +978,10 @@ def _run(
     # Parameters that stay fixed during the run.
     p = np.zeros(lay.n_p)
     p[lay.i_goal : lay.i_goal + 3] = goal
+    guide = None
+    if len(fix_circles.radii) and options.guide:
+        guide = _Guide(world, fix_circles, float(np.max(cover.radii_array)), goal)
+    reach = 0.7 * L * model.max_step_distance
     u_max = np.asarray(model.u_max)
     u_scale = np.zeros(3)
     u_scale[:nu] = 1.0 / u_max
@@ -1038,6 +1050,8 @@ def _run(
         t_step = time.perf_counter()
         c_step = time.process_time()
         p[lay.i_start : lay.i_start + 3] = x
+        if guide is not None:
+            p[lay.i_goal : lay.i_goal + 3] = guide.target(x, reach)
         # Culling: the K nearest obstacle circles to the predicted trajectory.
         predicted = _interpolate(np.vstack([x[None, :], plan_x[1:]]), s.interpolation)
         w_obstacle = movable_weights()
@@ -1210,6 +1224,96 @@ def _run(
         objective=objective,
         fixed_violations=violations,
     )
+
+
+class _Guide:
+    """Where to steer when fixed obstacles stand between the robot and the goal.
+
+    A receding-horizon planner with a goal term is drawn straight at the goal and
+    can end in a dead end behind a fixed wall (for example in front of a partition
+    with the door off to the side). The guide is a grid over the bounds, with the
+    fixed covers grown by the robot's largest circle; Dijkstra from the goal gives
+    every free cell its distance to go and its next cell. While the straight line
+    to the goal is blocked by a fixed cover, the NLP's goal parameter is a point
+    along that path (the farthest one in sight within the horizon's reach); once the
+    goal is in sight, the goal itself. Movable obstacles are ignored: the NLP's
+    overlap term decides about them.
+    """
+
+    def __init__(self, world: World, circles: _Circles, clearance: float, goal: np.ndarray):
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        xmin, ymin, xmax, ymax = world.bounds
+        self.res = res = float(np.clip(clearance / 2, 0.05, 0.25))
+        self.circles = circles
+        self.clearance = clearance
+        self.goal = goal
+        nx = int(math.ceil((xmax - xmin) / res)) + 1
+        ny = int(math.ceil((ymax - ymin) / res)) + 1
+        gx, gy = np.meshgrid(xmin + res * np.arange(nx), ymin + res * np.arange(ny))
+        points = np.column_stack([gx.ravel(), gy.ravel()])  # (ny * nx, 2), row-major
+        free = self._clear(points)
+        free &= (points[:, 0] >= xmin + clearance) & (points[:, 0] <= xmax - clearance)
+        free &= (points[:, 1] >= ymin + clearance) & (points[:, 1] <= ymax - clearance)
+        index = np.arange(nx * ny).reshape(ny, nx)
+        rows, cols, weights = [], [], []
+        for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            a = index[0 : ny - di, max(0, -dj) : nx - max(0, dj)].ravel()
+            b = index[di:ny, max(0, dj) : nx - max(0, -dj)].ravel()
+            keep = free[a] & free[b]
+            rows.append(a[keep])
+            cols.append(b[keep])
+            weights.append(np.full(int(keep.sum()), res * math.hypot(di, dj)))
+        r = np.concatenate(rows)
+        c = np.concatenate(cols)
+        wt = np.concatenate(weights)
+        graph = coo_matrix(
+            (np.concatenate([wt, wt]), (np.concatenate([r, c]), np.concatenate([c, r]))),
+            shape=(nx * ny, nx * ny),
+        ).tocsr()
+        self.points = points
+        self.usable = np.zeros(nx * ny, dtype=bool)
+        self.to_go = np.full(nx * ny, np.inf)
+        self.next = np.arange(nx * ny)
+        candidates = np.flatnonzero(free)
+        if len(candidates) == 0:
+            return
+        start = candidates[np.argmin(np.linalg.norm(points[candidates] - goal[:2], axis=1))]
+        to_go, predecessors = dijkstra(
+            graph, directed=False, indices=int(start), return_predecessors=True
+        )
+        self.to_go = to_go
+        self.usable = np.isfinite(to_go)
+        self.next = np.where(predecessors >= 0, predecessors, np.arange(nx * ny))
+
+    def _clear(self, points: np.ndarray) -> np.ndarray:
+        if len(self.circles.radii) == 0:
+            return np.ones(len(points), dtype=bool)
+        d = np.linalg.norm(points[:, None, :] - self.circles.centers[None, :, :], axis=2)
+        return np.all(d > self.circles.radii[None, :] + self.clearance, axis=1)
+
+    def _visible(self, a: np.ndarray, b: np.ndarray) -> bool:
+        n = max(2, int(np.linalg.norm(b - a) / (self.res / 2)) + 1)
+        t = np.linspace(0.0, 1.0, n)[:, None]
+        return bool(np.all(self._clear(a[None, :] + t * (b - a)[None, :])))
+
+    def target(self, x: np.ndarray, reach: float) -> np.ndarray:
+        """The goal parameter for an MPC step from pose x (3,)."""
+        if self._visible(x[:2], self.goal[:2]) or not np.any(self.usable):
+            return self.goal
+        usable = np.flatnonzero(self.usable)
+        node = usable[np.argmin(np.linalg.norm(self.points[usable] - x[:2], axis=1))]
+        path = [node]
+        length = 0.0
+        while length < reach and self.next[path[-1]] != path[-1]:
+            nxt = self.next[path[-1]]
+            length += float(np.linalg.norm(self.points[nxt] - self.points[path[-1]]))
+            path.append(nxt)
+        for node in reversed(path):
+            if self._visible(x[:2], self.points[node]):
+                return np.array([*self.points[node], self.goal[2]])
+        return np.array([*self.points[path[min(len(path) - 1, 1)]], self.goal[2]])
 
 
 def _fixed_slots(

@@ -225,6 +225,27 @@ def test_dct_big_steps_do_not_jump_over_obstacles():
             assert np.max(depth) > 0
 
 
+def test_dead_end_behind_a_fixed_partition_is_avoided():
+    """A fixed partition blocks the direct line, the door is off to the side: the robot
+    finds the door (the grid guide) instead of stalling in front of the wall."""
+    from cdviz.world import Box
+
+    partition = Obstacle(
+        id="partition", shape=Box(size=(0.2, 4.4)), pose=(4.0, -0.8, 0.0), movable=False
+    )
+    world = _world(
+        (partition,), bounds=(0.0, -3.0, 8.0, 3.0), start=(1.0, 0.0, 0.0), goal=(7.0, 0.0, 0.0)
+    )
+    result = _run(world, "mcd")
+    assert result.reached_goal, result.message
+    assert result.fixed_violations == ()
+    crossing = result.states[np.argmin(np.abs(result.states[:, 0] - 4.0))]
+    assert crossing[1] > 1.4  # through the door
+    # The world is a real trap: drawn straight at the goal, the robot stalls.
+    unguided = _run(world, "mcd", options=dataclasses.replace(FAST, guide=False))
+    assert unguided.status == "stalled"
+
+
 def test_no_way_past_fixed_obstacles_is_reported():
     """A fixed wall across the whole corridor: the run does not reach the goal and says so."""
     wall = Obstacle(
