@@ -62,6 +62,12 @@ def test_solve_shows_results(fresh):
     for move in app.plan_view.moves:
         position = app.view.displaced[move.id].position
         assert tuple(position[:2]) == pytest.approx(move.to_pose[:2], abs=1e-6)
+    # Clicking a displaced (cyan) copy selects that obstacle.
+    assert app.plan_view.moves, "the tutorial world is blocked: a plan must displace something"
+    move = app.plan_view.moves[0]
+    fresh.look_at(move.to_pose[:2], 4.0)
+    page.mouse.click(*fresh.project((move.to_pose[0], move.to_pose[1], 0.3)))
+    wait_for(lambda: app.editor.selected == move.id, 10, "the displaced copy's obstacle selected")
     # The plan downloads as Plan JSON v1 that reads back as the plan shown.
     from cdviz.plan import Plan
 
