@@ -753,6 +753,7 @@ class _PolygonProblem:
         room = min(x0 - xmin, xmax - x0, y0 - ymin, ymax - y0)
         reach = 2 * obstacle.shape.extent + 2 * scene.world.robot.shape.extent + 0.5
         self.use_bounds = room < reach
+        self.no_clear_turn = False  # set by rotation_starts
 
     # pose helpers ---------------------------------------------------------
     def full(self, z: np.ndarray) -> np.ndarray:
@@ -940,6 +941,7 @@ class _PolygonProblem:
         )
         angles = np.deg2rad(np.arange(2.5, 180.1, 2.5))
         starts: list[np.ndarray] = []
+        blocked = 0
         for sign in (1.0, -1.0):
             best, best_angle = -math.inf, 0.0
             for chunk in np.array_split(angles, 9):  # small batches: stop at the first clear turn
@@ -951,7 +953,10 @@ class _PolygonProblem:
                 k = int(np.argmax(clearance))
                 if clearance[k] > best:
                     best, best_angle = float(clearance[k]), float(chunk[k])
+            else:
+                blocked += 1
             starts.append(np.array([sign * best_angle]))
+        self.no_clear_turn = blocked == 2
         return starts
 
 
@@ -1095,6 +1100,12 @@ def _place_polygon(scene: _Scene, obstacle: Obstacle) -> tuple[Pose | None, str]
                 candidates.append(z)
             else:
                 reasons.append(reason)
+        if not candidates and problem.no_clear_turn:
+            reasons.insert(
+                0,
+                "no turn about its pose origin clears the path (a 2.5 degree scan found "
+                "none either way, nor did the optimiser)",
+            )
     elif not candidates:
         # translate: the exact answer failed its check (numerics); fall back to the NLP.
         for z0 in problem.starts():
