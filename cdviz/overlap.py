@@ -102,6 +102,8 @@ from typing import Any
 import casadi as cs
 import numpy as np
 import shapely
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from cdviz.dynamics import RobotModel, robot_model
 from cdviz.geometry import CircleCover, circle_cover, default_cover, footprint, pair_depths
@@ -1241,9 +1243,6 @@ class _Guide:
     """
 
     def __init__(self, world: World, circles: _Circles, clearance: float, goal: np.ndarray):
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import dijkstra
-
         xmin, ymin, xmax, ymax = world.bounds
         self.res = res = float(np.clip(clearance / 2, 0.05, 0.25))
         self.circles = circles
