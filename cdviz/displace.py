@@ -385,6 +385,10 @@ class _Pairs:
     def __len__(self) -> int:
         return len(self.rows)
 
+    def min_distance_at(self, thetas: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """The smallest bound over all pairs with A turned to each of ``thetas`` (M,)."""
+        return _min_distance_at(self, thetas, c)
+
     def distance(self, R: np.ndarray, c: np.ndarray, grad: bool = True):
         """Signed distance lower bounds (P,) and their gradients (P, 3) in (dx, dy, dtheta).
 
@@ -428,9 +432,6 @@ def _min_distance_at(pairs: _Pairs, thetas: np.ndarray, c: np.ndarray) -> np.nda
     N = np.concatenate([nA, NB], axis=2)  # (M, P, K, 2)
     gap = (N @ pairs.Bt[None]).min(axis=3) - (N @ A.swapaxes(-1, -2)).max(axis=3)  # (M, P, K)
     return gap.max(axis=2).min(axis=1)
-
-
-_Pairs.min_distance_at = _min_distance_at  # type: ignore[attr-defined]
 
 
 def _pad(array: np.ndarray, size: int) -> np.ndarray:
@@ -1084,20 +1085,20 @@ def _place_polygon(scene: _Scene, obstacle: Obstacle) -> tuple[Pose | None, str]
         if away is not None:
             push = problem.push(away)
             # Worth a solve unless it starts far worse than the best translation.
-            best = min((problem.objective(z)[0] for z in candidates), default=math.inf)
-            if problem.objective(push)[0] <= PUSH_START_RATIO * best:
+            best_cost = min((problem.objective(z)[0] for z in candidates), default=math.inf)
+            if problem.objective(push)[0] <= PUSH_START_RATIO * best_cost:
                 starts.append(push)
         for z0 in starts:
-            z, reason = _solve_from(problem, z0)
-            if z is not None:
-                candidates.append(z)
+            solved, reason = _solve_from(problem, z0)
+            if solved is not None:
+                candidates.append(solved)
             else:
                 reasons.append(reason)
     elif obstacle.motion == "rotate":
         for z0 in problem.rotation_starts():
-            z, reason = _solve_from(problem, z0)
-            if z is not None:
-                candidates.append(z)
+            solved, reason = _solve_from(problem, z0)
+            if solved is not None:
+                candidates.append(solved)
             else:
                 reasons.append(reason)
         if not candidates and problem.no_clear_turn:
@@ -1109,9 +1110,9 @@ def _place_polygon(scene: _Scene, obstacle: Obstacle) -> tuple[Pose | None, str]
     elif not candidates:
         # translate: the exact answer failed its check (numerics); fall back to the NLP.
         for z0 in problem.starts():
-            z, reason = _solve_from(problem, z0)
-            if z is not None:
-                candidates.append(z)
+            solved, reason = _solve_from(problem, z0)
+            if solved is not None:
+                candidates.append(solved)
                 break
             reasons.append(reason)
     if not candidates:

@@ -230,7 +230,7 @@ class Plan:
             raise fail("<plan>", f"malformed value ({error})") from error
 
 
-def _pose(values: Sequence[float]) -> Pose:
+def _pose(values: Sequence[float] | np.ndarray) -> Pose:
     if len(values) != 3:
         raise ValueError(f"expected [x, y, theta], got {list(values)!r}")
     return (float(values[0]), float(values[1]), float(values[2]))
@@ -494,12 +494,12 @@ def verify_plan(world: World, plan: Plan) -> tuple[str, ...]:
                 f"control {k} {controls[k].tolist()} exceeds the limits {list(model.u_max)}"
             )
         replay = model.simulate(states[0], controls)
-        error = np.abs(replay - states)
-        error[:, 2] = np.abs((replay[:, 2] - states[:, 2] + math.pi) % (2 * math.pi) - math.pi)
-        if np.max(error) > DYNAMICS_TOLERANCE:
-            k = int(np.argmax(np.max(error, axis=1)))
+        offset = np.abs(replay - states)
+        offset[:, 2] = np.abs((replay[:, 2] - states[:, 2] + math.pi) % (2 * math.pi) - math.pi)
+        if np.max(offset) > DYNAMICS_TOLERANCE:
+            k = int(np.argmax(np.max(offset, axis=1)))
             problems.append(
-                f"state {k} does not follow from the controls (off by {np.max(error):.3g})"
+                f"state {k} does not follow from the controls (off by {np.max(offset):.3g})"
             )
     dense = model.densify(states, controls, plan.substeps)
 
@@ -565,10 +565,10 @@ def verify_plan(world: World, plan: Plan) -> tuple[str, ...]:
 
     # The goal.
     goal = np.asarray(world.robot.goal, dtype=float)
-    error = float(np.hypot(*(states[-1, :2] - goal[:2])))
-    if error > plan.goal_tolerance:
+    miss = float(np.hypot(*(states[-1, :2] - goal[:2])))
+    if miss > plan.goal_tolerance:
         problems.append(
-            f"the robot ends {error:.3f} m from the goal (tolerance {plan.goal_tolerance:g} m)"
+            f"the robot ends {miss:.3f} m from the goal (tolerance {plan.goal_tolerance:g} m)"
         )
     return tuple(problems)
 
