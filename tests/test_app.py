@@ -432,3 +432,15 @@ def test_live_updates_after_a_drag_ended_are_dropped(server, tutorial):
         assert not track("/gizmos/start", "update")  # late: dropped
     finally:
         app.close()
+
+
+def test_edits_that_would_not_load_from_a_file_are_refused(tutorial):
+    """A zero weight or a duplicate id passes check_world but not the v1 format: refused."""
+    from cdviz.app.editing import add_obstacle, set_obstacle
+
+    state = EditorState(tutorial)
+    outcome = state.apply(set_obstacle("c1", weight=0.0), "set weight")
+    assert not outcome.accepted and "weight" in outcome.message
+    outcome = state.apply(add_obstacle(tutorial.obstacle("b1")), "add duplicate")
+    assert not outcome.accepted and "unique" in outcome.message
+    assert state.world == tutorial and state.revision == 0

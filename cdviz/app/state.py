@@ -1,7 +1,8 @@
 """The editor's single source of truth: the current world behind a lock.
 
 Every change goes through :meth:`EditorState.apply`, which validates the new
-world with :func:`cdviz.world.check_world`, pushes the old one on the undo
+world as a v1 file would be (:func:`cdviz.world.parse_world`, which ends with
+:func:`cdviz.world.check_world`), pushes the old one on the undo
 stack and bumps the revision. A refused edit leaves everything as it was.
 Listeners run after the lock is released, so they may read the state again.
 """
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cdviz.errors import WorldError
-from cdviz.world import PlannerSettings, World, check_world
+from cdviz.world import PlannerSettings, World, check_world, parse_world, world_to_dict
 
 UNDO_DEPTH = 200
 """Most edits kept for undo."""
@@ -101,7 +102,9 @@ class EditorState:
             old = self._world
             try:
                 new = edit(old)
-                check_world(new, label)
+                # The full v1 validation (weights > 0, unique ids, simple polygons, ...),
+                # not only check_world's geometry: an exported world must always load.
+                parse_world(world_to_dict(new), label)
             except WorldError as error:
                 return EditOutcome(False, self._revision, str(error))
             except (KeyError, ValueError) as error:
