@@ -748,6 +748,9 @@ class _PolygonProblem:
         self.parts = [_convex(p) for p in _merged_parts(obstacle.shape)]
         self.q = _body(obstacle.shape) @ _rot(theta0).T  # (V, 2) world offsets
         self.body = _body(obstacle.shape)
+        self.n_vertices = len(self.q)
+        self.q_sum = self.q.sum(axis=0)
+        self.q_norm = float(np.sum(self.q**2))
         self.blocker_convex: dict[int, list[_Convex]] = {}  # world obstacle index -> parts
         # Bound constraints only near the bounds (or once a result leaves them).
         xmin, ymin, xmax, ymax = scene.world.bounds
@@ -797,12 +800,30 @@ class _PolygonProblem:
 
     # objective and constraints --------------------------------------------
     def objective(self, z: np.ndarray) -> tuple[float, np.ndarray]:
+        """Summed squared vertex displacement and its gradient.
+
+        With e_k = d + (R - I) q_k over the V vertices: sum |e_k|^2 =
+        V |d|^2 + 2 d.(R - I) S + 2 Q (1 - cos dtheta), S = sum q_k, Q = sum |q_k|^2.
+        """
         t = self.full(z)
-        R = _rot(t[2])
-        rq = self.q @ R.T  # (V, 2)
-        e = t[:2] + rq - self.q  # (V, 2) vertex displacements
-        grad = np.array([2 * e[:, 0].sum(), 2 * e[:, 1].sum(), 2 * np.sum(e * (rq @ _J.T))])
-        return float(np.sum(e * e)), grad[list(self.axes)]
+        c, s = math.cos(t[2]), math.sin(t[2])
+        Sx, Sy = self.q_sum
+        rs = (c * Sx - s * Sy - Sx, s * Sx + c * Sy - Sy)  # (R - I) S
+        dx, dy = t[0], t[1]
+        value = (
+            self.n_vertices * (dx * dx + dy * dy)
+            + 2 * (dx * rs[0] + dy * rs[1])
+            + 2 * self.q_norm * (1 - c)
+        )
+        jrs = (-(s * Sx + c * Sy), c * Sx - s * Sy)  # J R S
+        grad = np.array(
+            [
+                2 * self.n_vertices * dx + 2 * rs[0],
+                2 * self.n_vertices * dy + 2 * rs[1],
+                2 * (dx * jrs[0] + dy * jrs[1]) + 2 * self.q_norm * s,
+            ]
+        )
+        return float(value), grad[list(self.axes)]
 
     def constraints(self, z: np.ndarray, pairs: _Pairs | None) -> tuple[np.ndarray, np.ndarray]:
         """Values (>= 0 when feasible) and Jacobian (m, nz)."""

@@ -406,3 +406,42 @@ def test_rigid_box_on_a_straight_path_matches_a_brute_force_over_turns(theta0):
     ours += 4 * (d.to_pose[0] - 5.0) ** 2
     assert ours <= best * 1.01 + 1e-6
     assert ours >= best * (1 - 1e-3) - 1e-6
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.floats(-2, 2), st.floats(-2, 2), st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi)
+)
+def test_objective_is_the_summed_squared_vertex_displacement(dx, dy, dtheta, theta0):
+    """The NLP's closed-form objective equals the paper's sum over vertices of the squared
+    displacement, and its gradient matches finite differences."""
+    from cdviz.displace import _PolygonProblem, _Scene, _swept
+
+    shape = Polygon(((-0.5, -0.3), (0.6, -0.4), (0.2, 0.1), (0.5, 0.6), (-0.4, 0.4)))
+    obstacle = Obstacle("p", shape, (3.0, 1.0, theta0))
+    w = world(obstacle)
+    poses = straight()
+    pieces, steps = _swept(w.robot.shape, poses)
+    scene = _Scene(
+        w,
+        pieces,
+        shapely.STRtree(pieces),
+        {},
+        poses,
+        {obstacle.id: obstacle.pose},
+        set(),
+        shapely.box(*w.bounds),
+        steps=steps,
+    )
+    problem = _PolygonProblem(scene, obstacle)
+    z = np.array([dx, dy, dtheta])
+    value, grad = problem.objective(z)
+    before = np.asarray(footprint(shape, obstacle.pose).exterior.coords)[:-1]
+    after = np.asarray(footprint(shape, problem.pose(z)).exterior.coords)[:-1]
+    assert value == pytest.approx(float(np.sum((after - before) ** 2)), rel=1e-9, abs=1e-12)
+    h = 1e-6
+    numeric = [
+        (problem.objective(z + h * e)[0] - problem.objective(z - h * e)[0]) / (2 * h)
+        for e in np.eye(3)
+    ]
+    np.testing.assert_allclose(grad, numeric, atol=1e-5)
