@@ -385,7 +385,7 @@ def run_one(
         record["wall_s"] = time.perf_counter() - started
         return record, original, None
     record["wall_s"] = time.perf_counter() - started
-    data = plan.to_dict() if hasattr(plan, "to_dict") else dict(plan)
+    data = _plan_dict(plan)
     metrics = data.get("metrics", {})
     ours: dict[str, Any] = {k: metrics[k] for k in _METRICS if k in metrics}
     # Extra timings (build vs MPC loop) when the plan carries them.
@@ -397,7 +397,7 @@ def run_one(
         try:
             for _ in range(repeats - 1):
                 again = solve(world, settings)
-                datas.append(again.to_dict() if hasattr(again, "to_dict") else dict(again))
+                datas.append(_plan_dict(again))
         except (CancelledError, KeyboardInterrupt):
             raise
         except Exception as error:  # noqa: BLE001 - the first solve stands
@@ -422,6 +422,11 @@ def run_one(
     if not ours["verified"]:
         record["status"] = "unverified"
     return record, original, plan
+
+
+def _plan_dict(plan: Any) -> dict[str, Any]:
+    """Plan JSON v1 data of a Plan (anything with ``to_dict()``) or of a plan dict."""
+    return plan.to_dict() if hasattr(plan, "to_dict") else dict(plan)
 
 
 _REPEATED = ("overlap_solve_s", "displacement_stage_s")
@@ -519,7 +524,7 @@ def run_experiments(
             repeats=repeats,
         )
         if plan is not None:
-            data = plan.to_dict() if hasattr(plan, "to_dict") else dict(plan)
+            data = _plan_dict(plan)
             (out / "plans" / f"{experiment.key}.json").write_text(json.dumps(data, indent=1))
             record["plan"] = f"plans/{experiment.key}.json"
         if figures and world is not None and plan is not None:
