@@ -444,3 +444,17 @@ def test_edits_that_would_not_load_from_a_file_are_refused(tutorial):
     outcome = state.apply(add_obstacle(tutorial.obstacle("b1")), "add duplicate")
     assert not outcome.accepted and "unique" in outcome.message
     assert state.world == tutorial and state.revision == 0
+
+
+def test_a_second_solve_replaces_the_first_without_a_failure(server, tutorial):
+    """Pressing Solve twice: the first solve is cancelled quietly, the second one shows."""
+    app = make_app(server, tutorial)
+    try:
+        app.request_solve()
+        time.sleep(0.05)
+        app.request_solve()
+        assert app.worker.wait_idle(180)
+        assert app.plan_view is not None
+        assert "Solver failure" not in app.results.text.content
+    finally:
+        app.close()

@@ -239,11 +239,12 @@ class EditorApp:
             job = outcome.job
             if job.revision != self.state.revision:
                 return  # a newer edit exists; its own solve (if any) will report
+            if outcome.cancelled:
+                return  # cancelled by a newer Solve (which reports) or by an edit
             self.last_outcome = outcome
             self.solve_panel.progress.animated = False
             if outcome.plan is None:
-                kind = "cancelled" if outcome.cancelled else "failed"
-                self.solve_panel.show_progress(0.0, f"Solve {kind}.")
+                self.solve_panel.show_progress(0.0, "Solve failed.")
                 self.results.show(
                     f"**Solver failure** (the edited world is kept):\n\n`{outcome.error}`"
                 )
