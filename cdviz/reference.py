@@ -1711,7 +1711,7 @@ def reference_plan(
         "reference_nodes_expanded": result.nodes_expanded,
         "reference_regions": result.regions,
     }
-    common = dict(
+    common: dict[str, Any] = dict(
         world=world.name,
         objective=objective,
         settings=settings,
