@@ -697,8 +697,7 @@ def _build_graph(
     words = node_words.reshape(N, W)
     # Region keys: nodes with equal item sets.
     key_view = np.ascontiguousarray(words).view(np.dtype((np.void, 8 * W))).reshape(N)
-    _, key = np.unique(key_view, return_inverse=True)
-    key = key.reshape(N)
+    set_key = np.unique(key_view, return_inverse=True)[1].reshape(N)
 
     idx = np.arange(N).reshape(K, NX, NY)
     edge_a: list[np.ndarray] = []
@@ -709,39 +708,39 @@ def _build_graph(
         ja = slice(max(0, -dj), NY - max(0, dj))
         ib = slice(max(0, -di) + di, NX - max(0, di) + di)
         jb = slice(max(0, -dj) + dj, NY - max(0, dj) + dj)
-        a = idx[:, ia, ja].ravel()
-        b = idx[:, ib, jb].ravel()
-        ok = flat_free[a] & flat_free[b]
-        a, b = a[ok], b[ok]
+        ea = idx[:, ia, ja].ravel()
+        eb = idx[:, ib, jb].ravel()
+        ok = flat_free[ea] & flat_free[eb]
+        ea, eb = ea[ok], eb[ok]
         if blocked_edges:
             bl = np.array([n for dd, n in blocked_edges if dd == d], dtype=np.int64)
             if len(bl):
-                keep = ~np.isin(a, bl)
-                a, b = a[keep], b[keep]
-        edge_a.append(a)
-        edge_b.append(b)
-        edge_kind.append(np.full(len(a), d, dtype=np.int8))
+                keep = ~np.isin(ea, bl)
+                ea, eb = ea[keep], eb[keep]
+        edge_a.append(ea)
+        edge_b.append(eb)
+        edge_kind.append(np.full(len(ea), d, dtype=np.int8))
     turn_extra_rows = np.zeros((0, W), dtype=np.uint64)
     if K > 1:
-        a = idx.ravel()
-        b = idx[(np.arange(K) + 1) % K].ravel()
-        ok = flat_free[a] & flat_free[b] & turn_free.reshape(N)
-        a, b = a[ok], b[ok]
-        edge_a.append(a)
-        edge_b.append(b)
-        edge_kind.append(np.full(len(a), 4, dtype=np.int8))
-        turn_extra_rows = turn_words.reshape(N, W)[a] & ~(words[a] | words[b])
+        ea = idx.ravel()
+        eb = idx[(np.arange(K) + 1) % K].ravel()
+        ok = flat_free[ea] & flat_free[eb] & turn_free.reshape(N)
+        ea, eb = ea[ok], eb[ok]
+        edge_a.append(ea)
+        edge_b.append(eb)
+        edge_kind.append(np.full(len(ea), 4, dtype=np.int8))
+        turn_extra_rows = turn_words.reshape(N, W)[ea] & ~(words[ea] | words[eb])
     A = np.concatenate(edge_a)
     B = np.concatenate(edge_b)
     kind = np.concatenate(edge_kind)
     has_extra = np.zeros(len(A), dtype=bool)
     extra_of: dict[int, int] = {}  # edge index -> extra items
     if extras:
-        lookup = {}
+        lookup: dict[int, dict[int, int]] = {}
         starts = np.cumsum([0] + [len(x) for x in edge_a])
         for d in range(len(_DIRECTIONS)):
             seg = A[starts[d] : starts[d + 1]]
-            pos = {int(n): starts[d] + m for m, n in enumerate(seg)}
+            pos = {int(n): int(starts[d]) + m for m, n in enumerate(seg)}
             lookup[d] = pos
         for (d, n), m in extras.items():
             e = lookup[d].get(n)
@@ -753,11 +752,11 @@ def _build_graph(
     if K > 1:
         start_turn = len(A) - len(turn_extra_rows)
         nz = np.nonzero(np.any(turn_extra_rows != 0, axis=1))[0]
-        for m in nz:
-            has_extra[start_turn + m] = True
-            extra_of[int(start_turn + m)] = _to_int(turn_extra_rows[m])
+        for row in nz.tolist():
+            has_extra[start_turn + row] = True
+            extra_of[start_turn + row] = _to_int(turn_extra_rows[row])
 
-    intra = (key[A] == key[B]) & ~has_extra
+    intra = (set_key[A] == set_key[B]) & ~has_extra
     graph = coo_matrix(
         (np.ones(int(intra.sum()), dtype=np.int8), (A[intra], B[intra])), shape=(N, N)
     ).tocsr()
@@ -789,10 +788,10 @@ def _build_graph(
         for m in first:
             adj[int(pa[m])].append((int(pb[m]), 0, int(na[m]), int(nb[m])))
     seen: set[tuple[int, int, int]] = set()
-    for e in np.nonzero(has_extra)[0]:
-        extra = extra_of[int(e)]
-        a, b = int(A[e]), int(B[e])
-        for u, v in ((a, b), (b, a)):
+    for edge in np.nonzero(has_extra)[0].tolist():
+        extra = extra_of[edge]
+        u0, v0 = int(A[edge]), int(B[edge])
+        for u, v in ((u0, v0), (v0, u0)):
             triple = (int(comp_full[u]), int(comp_full[v]), extra)
             if triple not in seen:
                 seen.add(triple)
@@ -1675,7 +1674,8 @@ def reference_plan(
     }
     if objective not in kinds:
         raise CdvizError(f"unknown reference objective {objective!r}; allowed: {', '.join(kinds)}")
-    kind, method = kinds[objective]
+    kind, method_name = kinds[objective]
+    method: Method = "exact" if method_name == "exact" else "greedy"
     stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
     if result is None:
         if kind == "mcr":
@@ -1723,9 +1723,9 @@ def reference_plan(
         overlap_touched=result.obstacle_ids,
     )
     if not result.feasible:
-        start = tuple(float(v) for v in world.robot.start)
+        sx, sy, st = (float(v) for v in world.robot.start)
         return Plan(
-            states=(start,),
+            states=((sx, sy, st),),
             controls=(),
             metrics=metrics,
             verified=False,
