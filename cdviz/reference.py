@@ -71,7 +71,7 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components
 from scipy.spatial import ConvexHull
 from shapely.geometry.base import BaseGeometry
 
-from cdviz.errors import CdvizError
+from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import (
     convex_parts,
     footprint,
@@ -608,6 +608,11 @@ def _build_graph(
     K, NX, NY = grid.shape
     N = grid.size
     W = _words(len(items))
+    if 2 * N * W * 8 > 4_000_000_000:
+        raise CdvizError(
+            f"{N} grid nodes x {len(items)} items need {2 * N * W * 8 / 1e9:.1f} GB of bitsets; "
+            "use a coarser resolution, fewer headings or fewer MCD candidates"
+        )
     node_words = np.zeros((K, NX, NY, W), dtype=np.uint64)
     turn_words = np.zeros((K, NX, NY, W), dtype=np.uint64)
     extras: dict[tuple[int, int], int] = {}  # (direction, node a) -> items crossed, not at ends
@@ -660,7 +665,7 @@ def _build_graph(
         cache: dict[tuple, tuple] = {}
         for b, item in enumerate(items):
             if cancel is not None and cancel():
-                raise CdvizError("cancelled")
+                raise CancelledError("reference cancelled while rasterising")
             word, bit = divmod(b, 64)
             # Whole grid steps and the fraction left over: equal fractions, equal rasters.
             fx = (item.pose[0] - grid.xs[0]) / grid.h
@@ -1148,6 +1153,19 @@ def solve_mcr(
     )
 
 
+def _infeasible_reason(graph: _Graph, objective: str) -> str:
+    if graph.comp[graph.start_node] < 0:
+        return (
+            "the start is blocked on this grid (a fixed obstacle or the bounds lie within "
+            "the conservative margin of the robot's footprint)"
+        )
+    if not any(v == graph.goal_region for edges in graph.adj for v, *_ in edges):
+        return "no grid node near the goal reaches it without a fixed obstacle or the bounds"
+    if objective == "mcr":
+        return "no grid path to the goal even with every movable obstacle gone"
+    return "no grid path with the candidate displacements (fixed obstacles or bounds in the way)"
+
+
 def _bits(s: int) -> list[int]:
     out = []
     while s:
@@ -1209,7 +1227,7 @@ def _finish(
             objective=objective,
             method=method,
             status=status,
-            message="no grid path to the goal even with every movable obstacle gone"
+            message=_infeasible_reason(graph, objective)
             if status == "infeasible"
             else "the time limit ran out before any path was found",
             path=np.zeros((0, 3)),
@@ -1697,6 +1715,8 @@ def reference_plan(
                 time_limit=time_limit,
                 cancel=stop,
             )
+    if cancel is not None and cancel.cancelled:
+        raise CancelledError("reference cancelled")
     settings = {"resolution": result.resolution, "headings": float(result.headings)}
     dt = world.planner.dt
     metrics: dict[str, Any] = {

@@ -387,3 +387,11 @@ def test_reference_plan_displaces_exactly_the_reference_obstacles_on_two_rooms()
     plan = reference_plan(world, "mcr-exact", 0.1)
     assert plan.verified, plan.problems
     assert {d.id for d in plan.displaced} == set(plan.metrics["reference_obstacles"])
+
+
+def test_infeasible_world_says_why():
+    """A fixed wall across the corridor: no removal helps; the result says so."""
+    world = _world([Obstacle("wall", Box((0.4, 4.0)), (5.0, 2.0, 0.0), movable=False)])
+    result = solve_mcr(world, 0.1)
+    assert result.status == "infeasible" and not result.feasible
+    assert result.cost == math.inf and "every movable obstacle" in result.message
