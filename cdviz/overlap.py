@@ -1045,6 +1045,9 @@ def _run(
     t_loop = time.perf_counter()
     x = start.copy()
 
+    if distance0 <= options.goal_tolerance:
+        status, message = "reached_goal", "the start is already at the goal"
+        max_steps = 0
     for step in range(max_steps):
         if cancel is not None and cancel.cancelled:
             status, message = "cancelled", f"cancelled after {step} MPC steps"

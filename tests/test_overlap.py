@@ -425,3 +425,12 @@ def test_overlaps_are_summed_circle_pair_depths(poses, obstacle):
     o_cover = default_cover(obstacles[0].shape)
     expected = [overlap_depth(cover, pose, o_cover, obstacles[0].pose) for pose in poses]
     assert np.allclose(got, expected)
+
+
+def test_start_at_goal_takes_no_steps():
+    """A start within the goal tolerance is reported reached with an empty trajectory."""
+    world = _world((_disk("a", 3.0, 0.0, 0.5),), start=(2.0, 0.0, 0.0), goal=(2.01, 0.0, 0.0))
+    result = _run(world)
+    assert result.status == "reached_goal"
+    assert result.states.shape == (1, 3) and result.controls.shape == (0, 3)
+    assert result.overlaps.shape == (1, 1) and result.step_ms == ()
