@@ -38,7 +38,7 @@ with ``eta`` = 100 for obstacles the executed trajectory has not touched and 0
 once it has; ``eta`` is updated between MPC steps. ``shortest``: no overlap
 term (the paper's baseline). MCR's cost is a cliff at contact, so three things
 make it solvable by Newton's method: ``max(0, L)`` is smoothed (by
-``OverlapOptions.mcr_smooth``, 2 cm), the weight ``M_i * weight * eta^2`` is
+``OverlapOptions.mcr_smooth``, 5 cm), the weight ``M_i * weight * eta^2`` is
 scaled by ``mcr_scale`` (1e-3: a saturated sample then costs ``10 M_i weight``,
 comparable with the progress terms), and when the robot is held up in front of
 untouched obstacles (it moved less than 10 % of its top speed over
@@ -183,7 +183,7 @@ class OverlapOptions:
     """Solver iterations per MPC step."""
     terminal_delta: float = 1.0
     """Distance from the goal where the terminal term turns from quadratic to linear [m]."""
-    mcr_smooth: float = 0.02
+    mcr_smooth: float = 0.05
     """Smoothing of max(0, L) in the MCR cost [m]."""
     mcr_patience: int = 4
     """MCR: MPC steps with almost no motion before the untouched weights are relaxed."""
