@@ -130,7 +130,7 @@ def main() -> None:
     abcd = load_world("abcd")
     ladder = [(0.25, 8), (0.2, 16), (0.1, 16)]
     if not args.quick:
-        ladder += [(0.1, 32), (0.05, 16)]
+        ladder += [(0.1, 32), (0.05, 16), (0.05, 32), (0.025, 16)]  # the last: ~5.5 GB
     for res, k in ladder:
         r, t = run(solve_mcr, 1, world=abcd, resolution=res, headings=k, time_limit=60.0)
         rows.append(_row("abcd", r, t))
