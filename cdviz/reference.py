@@ -707,7 +707,6 @@ def _build_graph(
     idx = np.arange(N).reshape(K, NX, NY)
     edge_a: list[np.ndarray] = []
     edge_b: list[np.ndarray] = []
-    edge_kind: list[np.ndarray] = []  # direction 0..3, 4 = turn
     for d, (di, dj) in enumerate(_DIRECTIONS):
         ia = slice(max(0, -di), NX - max(0, di))
         ja = slice(max(0, -dj), NY - max(0, dj))
@@ -724,7 +723,6 @@ def _build_graph(
                 ea, eb = ea[keep], eb[keep]
         edge_a.append(ea)
         edge_b.append(eb)
-        edge_kind.append(np.full(len(ea), d, dtype=np.int8))
     turn_extra_rows = np.zeros((0, W), dtype=np.uint64)
     if K > 1:
         ea = idx.ravel()
@@ -733,11 +731,9 @@ def _build_graph(
         ea, eb = ea[ok], eb[ok]
         edge_a.append(ea)
         edge_b.append(eb)
-        edge_kind.append(np.full(len(ea), 4, dtype=np.int8))
         turn_extra_rows = turn_words.reshape(N, W)[ea] & ~(words[ea] | words[eb])
     A = np.concatenate(edge_a)
     B = np.concatenate(edge_b)
-    kind = np.concatenate(edge_kind)
     has_extra = np.zeros(len(A), dtype=bool)
     extra_of: dict[int, int] = {}  # edge index -> extra items
     if extras:
@@ -801,7 +797,6 @@ def _build_graph(
             if triple not in seen:
                 seen.add(triple)
                 adj[triple[0]].append((triple[1], extra, u, v))
-    del kind
 
     # The goal joins nearby grid nodes by one straight swept motion, checked with shapely.
     goal = tuple(float(v) for v in world.robot.goal)
