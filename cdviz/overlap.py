@@ -117,6 +117,7 @@ TOUCH_DEPTH = 1e-6
 
 _STATE_DELTA = 1.0  # [m] where the smooth distance of the state term turns quadratic
 _ROTATION_SHARE = 0.1  # weight of the goal heading relative to the goal position
+_CASADI_VERSION = str(cs.CasadiMeta.version())
 _SQRT_EPS = 1e-9  # keeps the distance differentiable when two centres coincide
 _FAR = 1.0e3  # [m] where unused obstacle slots sit (relative to nothing; r = 0)
 
@@ -292,7 +293,7 @@ class SolverStructure:
         text = json.dumps(
             {
                 "structure": dataclasses.asdict(self),
-                "casadi": cs.__version__,
+                "casadi": _CASADI_VERSION,
                 "source": _source_hash(),
             },
             sort_keys=True,
@@ -699,7 +700,7 @@ class OverlapSolver:
         key = s.key()
         library = directory / f"{key}.so"
         meta = directory / f"{key}.json"
-        expected = {"key": key, "structure": dataclasses.asdict(s), "casadi": cs.__version__}
+        expected = {"key": key, "structure": dataclasses.asdict(s), "casadi": _CASADI_VERSION}
         if library.is_file() and meta.is_file():
             try:
                 if json.loads(meta.read_text()) == json.loads(json.dumps(expected)):
@@ -872,8 +873,7 @@ def _depth_per_obstacle(
         depth = pair_depths(
             centres[:, a, :], np.full(len(poses), radii[a]), circles.centers, circles.radii
         )
-        # pair_depths adds radii per pair: (N, M)
-        np.add.at(out, (slice(None), circles.owner), depth)
+        np.add.at(out.T, circles.owner, depth.T)  # sum each obstacle's circles
     return out
 
 
@@ -1082,7 +1082,7 @@ def _run(
             if s.fixed_budget and len(fix_circles.radii):
                 fslots = _fixed_slots(cover, x, predicted, fix_circles, must, s, options)
                 p[lay.i_fix : lay.i_fix + fslots.size] = fslots.ravel()
-            arguments = {"x0": w0, "p": p, "lbx": lbx_dm, "ubx": ubx_dm}
+            arguments: dict[str, Any] = {"x0": w0, "p": p, "lbx": lbx_dm, "ubx": ubx_dm}
             if warm_multipliers:
                 arguments.update(lam_g0=lam_g0, lam_x0=lam_x0)
             try:
@@ -1091,7 +1091,11 @@ def _run(
                 if verbose:
                     print(f"step {step}: solver error {error}")
                 result = {"x": cs.DM(w0), "g": cs.DM.nan(solver.n_g)}
-                stats = {"success": False, "iter_count": 0, "return_status": "solver error"}
+                stats: dict[str, Any] = {
+                    "success": False,
+                    "iter_count": 0,
+                    "return_status": "solver error",
+                }
             else:
                 stats = solver.solver.stats()
             iterations += int(stats.get("iter_count", 0))
