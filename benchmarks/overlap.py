@@ -155,7 +155,7 @@ def main() -> None:
     RESULTS.write_text(
         json.dumps(
             {
-                "casadi": cs.__version__,
+                "casadi": str(cs.CasadiMeta.version()),
                 "machine": platform.platform(),
                 "processor": platform.processor(),
                 "compile": not args.no_compile,
