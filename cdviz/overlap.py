@@ -1198,6 +1198,11 @@ def _run(
             )
             break
     solve_s = time.perf_counter() - t_loop
+    if status in ("stalled", "step_limit") and guide is not None and guide.walled_off(x):
+        message += (
+            f"; fixed obstacles seem to wall off the goal (no way round them on a "
+            f"{guide.res:.2f} m grid)"
+        )
 
     states_arr = np.asarray(states).reshape(-1, 3)
     controls_arr = np.asarray(controls).reshape(-1, nu)
@@ -1303,6 +1308,14 @@ class _Guide:
         n = max(2, int(np.linalg.norm(b - a) / (self.res / 2)) + 1)
         t = np.linspace(0.0, 1.0, n)[:, None]
         return bool(np.all(self._clear(a[None, :] + t * (b - a)[None, :])))
+
+    def walled_off(self, x: np.ndarray) -> bool:
+        """Whether no grid path leads from x (3,) round the fixed obstacles to the goal."""
+        usable = np.flatnonzero(self.usable)
+        if len(usable) == 0:
+            return True
+        gap = float(np.min(np.linalg.norm(self.points[usable] - x[:2], axis=1)))
+        return gap > 1.5 * self.res
 
     def target(self, x: np.ndarray, reach: float) -> np.ndarray:
         """The goal parameter for an MPC step from pose x (3,)."""

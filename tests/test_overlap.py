@@ -256,6 +256,7 @@ def test_no_way_past_fixed_obstacles_is_reported():
     assert result.status == "stalled"
     assert not result.reached_goal
     assert "stalled" in result.message and "from the goal" in result.message
+    assert "wall off the goal" in result.message
     assert result.fixed_violations == ()
     assert len(result.controls) < 80
 
