@@ -1135,6 +1135,9 @@ def _run(
             consecutive_failures += 1
             lam_g = np.zeros(solver.n_g)
             lam_x = np.zeros(solver.n_w)
+            if objective == "mcr":
+                # The stiff MCR cost is the usual culprit: soften it for the next try.
+                relax[0] = max(relax[0] * options.mcr_relax, 1e-6)
         if consecutive_failures > options.max_failures:
             step_ms.append((time.perf_counter() - t_step) * 1e3)
             step_cpu_ms.append((time.process_time() - c_step) * 1e3)
