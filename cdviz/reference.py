@@ -1781,6 +1781,25 @@ def reference_plan(
     )
 
 
+def route_waypoints(path: np.ndarray, spacing: float = 0.5) -> np.ndarray:
+    """Poses along a reference path at most ``spacing`` [m] of arc length apart (M, 3).
+
+    The first and last poses are kept; the rest are interpolated along the path's
+    polyline (heading linearly). Meant for seeding or guiding the overlap stage.
+    """
+    path = np.asarray(path, dtype=float).reshape(-1, 3)
+    if len(path) < 2:
+        return path.copy()
+    if not spacing > 0:
+        raise CdvizError(f"spacing must be > 0 [m], got {spacing}")
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path[:, :2], axis=0).T))])
+    count = max(1, math.ceil(arc[-1] / spacing))
+    at = np.linspace(0.0, arc[-1], count + 1)
+    out = np.column_stack([np.interp(at, arc, path[:, k]) for k in range(3)])
+    out[-1] = path[-1]
+    return out
+
+
 # --------------------------------------------------------------------------- gap report
 
 

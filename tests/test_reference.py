@@ -395,3 +395,14 @@ def test_infeasible_world_says_why():
     result = solve_mcr(world, 0.1)
     assert result.status == "infeasible" and not result.feasible
     assert result.cost == math.inf and "every movable obstacle" in result.message
+
+
+def test_route_waypoints_lie_on_the_path_and_are_spaced():
+    """Waypoints keep both ends, lie on the path and are at most `spacing` apart."""
+    from cdviz.reference import route_waypoints
+
+    path = solve_mcr(maze_world(), 0.1).path
+    points = route_waypoints(path, 0.5)
+    assert np.allclose(points[0], path[0]) and np.allclose(points[-1], path[-1])
+    assert np.max(_distance_to_polyline(points, path)) < 1e-9
+    assert np.max(np.hypot(*np.diff(points[:, :2], axis=0).T)) <= 0.5 + 1e-9
