@@ -288,6 +288,12 @@ def plan_rows(plan: Plan) -> list[tuple[str, str]]:
         ("displacement stage", f"{m.get('displacement_stage_s', 0.0):.3f} s"),
         ("verified", "yes" if plan.verified else "NO"),
     ]
+    if "reference_s" in m:  # a grid reference: its search replaces the overlap stage
+        rows[7] = (
+            "reference search",
+            f"{m['reference_s']:.3f} s ({m.get('reference_status', 'done')}, "
+            f"cost {m.get('reference_cost')}, lower bound {m.get('reference_lower_bound')})",
+        )
     if plan.displaced:
         rows.insert(4, ("moved", ", ".join(d.id for d in plan.displaced)))
     return rows
