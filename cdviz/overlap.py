@@ -981,9 +981,22 @@ def _run(
     p = np.zeros(lay.n_p)
     p[lay.i_goal : lay.i_goal + 3] = goal
     guide = None
+    narrow = False  # only a way narrower than the kept clearance was found
     if len(fix_circles.radii) and options.guide:
-        guide = _Guide(world, fix_circles, float(np.max(cover.radii_array)), goal)
+        clearance = float(np.max(cover.radii_array)) + options.fixed_margin
+        guide = _Guide(world, fix_circles, clearance, goal)
+        if guide.walled_off(start):
+            narrow = True
+            # The grid may be too coarse for a narrow gap the NLP can pass: try again
+            # with the robot's radius alone, less half a cell.
+            optimistic = float(np.max(cover.radii_array)) - guide.res / 2
+            guide = _Guide(world, fix_circles, optimistic, goal)
+    # A start still walled off: steer at the goal itself (the message says so).
+    steer = guide if guide is not None and not guide.walled_off(start) else None
     reach = 0.7 * L * model.max_step_distance
+    goal_gap = (
+        _clearance(cover, goal[None, :], fix_circles) if len(fix_circles.radii) else np.zeros(0)
+    )
     u_max = np.asarray(model.u_max)
     u_scale = np.zeros(3)
     u_scale[:nu] = 1.0 / u_max
@@ -1055,8 +1068,8 @@ def _run(
         t_step = time.perf_counter()
         c_step = time.process_time()
         p[lay.i_start : lay.i_start + 3] = x
-        if guide is not None:
-            p[lay.i_goal : lay.i_goal + 3] = guide.target(x, reach)
+        if steer is not None:
+            p[lay.i_goal : lay.i_goal + 3] = steer.target(x, reach)
         # Culling: the K nearest obstacle circles to the predicted trajectory.
         predicted = _interpolate(np.vstack([x[None, :], plan_x[1:]]), s.interpolation)
         w_obstacle = movable_weights()
@@ -1075,12 +1088,12 @@ def _run(
                 slots[:n, 3] = w_obstacle[owner]
         p[lay.i_mov : lay.i_mov + slots.size] = slots.ravel()
         p[lay.i_bounds : lay.i_bounds + 4] = _relaxed_bounds(
-            world.bounds, cover, x, options.fixed_margin
+            world.bounds, cover, np.vstack([x, goal]), options.fixed_margin
         )
         must: np.ndarray = np.zeros(0, dtype=int)
         for _attempt in range(3):
             if s.fixed_budget and len(fix_circles.radii):
-                fslots = _fixed_slots(cover, x, predicted, fix_circles, must, s, options)
+                fslots = _fixed_slots(cover, x, predicted, fix_circles, goal_gap, must, s, options)
                 p[lay.i_fix : lay.i_fix + fslots.size] = fslots.ravel()
             arguments: dict[str, Any] = {"x0": w0, "p": p, "lbx": lbx_dm, "ubx": ubx_dm}
             if warm_multipliers:
@@ -1201,11 +1214,17 @@ def _run(
             )
             break
     solve_s = time.perf_counter() - t_loop
-    if status in ("stalled", "step_limit") and guide is not None and guide.walled_off(x):
-        message += (
-            f"; fixed obstacles seem to wall off the goal (no way round them on a "
-            f"{guide.res:.2f} m grid)"
-        )
+    if status in ("stalled", "step_limit") and guide is not None:
+        if guide.walled_off(x):
+            message += (
+                f"; fixed obstacles seem to wall off the goal (no way round them on a "
+                f"{guide.res:.2f} m grid)"
+            )
+        elif narrow:
+            message += (
+                "; the only way round the fixed obstacles found is narrower than the "
+                f"clearance the planner keeps ({options.fixed_margin:.3f} m)"
+            )
 
     states_arr = np.asarray(states).reshape(-1, 3)
     controls_arr = np.asarray(controls).reshape(-1, nu)
@@ -1259,7 +1278,7 @@ class _Guide:
 
     def __init__(self, world: World, circles: _Circles, clearance: float, goal: np.ndarray):
         xmin, ymin, xmax, ymax = world.bounds
-        self.res = res = float(np.clip(clearance / 2, 0.05, 0.25))
+        self.res = res = float(np.clip(clearance / 3, 0.04, 0.2))
         self.circles = circles
         self.clearance = clearance
         self.goal = goal
@@ -1334,6 +1353,10 @@ class _Guide:
             path.append(nxt)
         for node in reversed(path):
             if self._visible(x[:2], self.points[node]):
+                if self.next[node] == node:
+                    # The goal's own cell: the goal itself may sit closer to a fixed
+                    # cover than the grid's clearance (which is conservative).
+                    return self.goal
                 return np.array([*self.points[node], self.goal[2]])
         return np.array([*self.points[path[min(len(path) - 1, 1)]], self.goal[2]])
 
@@ -1343,6 +1366,7 @@ def _fixed_slots(
     x: np.ndarray,
     predicted: np.ndarray,
     circles: _Circles,
+    goal_gap: np.ndarray,
     must: np.ndarray,
     s: SolverStructure,
     options: OverlapOptions,
@@ -1358,7 +1382,10 @@ def _fixed_slots(
     # "No deeper than now": shrink a circle the current state already overlaps.
     now = _clearance(cover, x[None, :], _subset(circles, chosen))
     slots[:n, 0:2] = circles.centers[chosen]
-    slots[:n, 2] = circles.radii[chosen] + np.minimum(options.fixed_margin, now - 1e-6)
+    # Nor closer than the goal needs: covers are conservative, and a goal (checked
+    # free with its footprint) may lie nearer to one than the margin.
+    allowed = np.minimum(np.minimum(options.fixed_margin, now - 1e-6), goal_gap[chosen] - 1e-6)
+    slots[:n, 2] = circles.radii[chosen] + allowed
     return slots
 
 
@@ -1367,14 +1394,14 @@ def _subset(circles: _Circles, idx: np.ndarray) -> _Circles:
 
 
 def _relaxed_bounds(
-    bounds: tuple[float, float, float, float], cover: CircleCover, x: np.ndarray, margin: float
+    bounds: tuple[float, float, float, float], cover: CircleCover, poses: np.ndarray, margin: float
 ) -> np.ndarray:
     """World bounds shrunk by the margin, widened just enough that the robot's circles
-    at x are inside."""
+    at the poses (N, 3) (the current state and the goal) are inside."""
     bounds = (bounds[0] + margin, bounds[1] + margin, bounds[2] - margin, bounds[3] - margin)
-    centres, radii = _robot_circles(cover, x[None, :])
-    lo = np.min(centres[0] - radii[:, None], axis=0) - 1e-6
-    hi = np.max(centres[0] + radii[:, None], axis=0) + 1e-6
+    centres, radii = _robot_circles(cover, np.asarray(poses).reshape(-1, 3))  # (N, A, 2)
+    lo = np.min(centres - radii[None, :, None], axis=(0, 1)) - 1e-6
+    hi = np.max(centres + radii[None, :, None], axis=(0, 1)) + 1e-6
     return np.array(
         [min(bounds[0], lo[0]), min(bounds[1], lo[1]), max(bounds[2], hi[0]), max(bounds[3], hi[1])]
     )
