@@ -66,10 +66,11 @@ with a message naming the obstacle. A way blocked by fixed obstacles ends as
 ``"stalled"`` (or ``"step_limit"``), with a message saying where.
 
 **Dead ends.** Drawn straight at the goal, the robot can get stuck in front of a
-fixed wall whose door is off to the side. While fixed covers hide the goal, the
-goal parameter is instead a point along a grid path around the fixed obstacles
-(Dijkstra from the goal, computed once per run; see ``_Guide``); movable
-obstacles are left to the overlap term.
+fixed wall whose door is off to the side. Once a run makes no progress for half
+the stall window with fixed obstacles about, the goal parameter becomes a point
+along a grid path around the fixed obstacles (Dijkstra from the goal, computed
+once per run; see ``_Guide``) while they hide the goal; movable obstacles are
+left to the overlap term.
 
 **Build once, solve many.** The NLP depends only on a :class:`SolverStructure`
 (robot model and dt, robot cover, horizon, obstacle budgets, interpolation,
@@ -993,6 +994,9 @@ def _run(
             guide = _Guide(world, fix_circles, optimistic, goal)
     # A start still walled off: steer at the goal itself (the message says so).
     steer = guide if guide is not None and not guide.walled_off(start) else None
+    # The guide takes over only once the run is held up: straight at the goal is
+    # usually better (the grid ignores the robot's shape and orientation).
+    guided = False
     reach = 0.7 * L * model.max_step_distance
     goal_gap = (
         _clearance(cover, goal[None, :], fix_circles) if len(fix_circles.radii) else np.zeros(0)
@@ -1068,7 +1072,7 @@ def _run(
         t_step = time.perf_counter()
         c_step = time.process_time()
         p[lay.i_start : lay.i_start + 3] = x
-        if steer is not None:
+        if steer is not None and guided:
             p[lay.i_goal : lay.i_goal + 3] = steer.target(x, reach)
         # Culling: the K nearest obstacle circles to the predicted trajectory.
         predicted = _interpolate(np.vstack([x[None, :], plan_x[1:]]), s.interpolation)
@@ -1206,6 +1210,13 @@ def _run(
         if distance < best_distance - options.stall_distance:
             best_distance = distance
             best_step = step
+        elif steer is not None and not guided and step - best_step >= options.stall_steps // 2:
+            # Held up with fixed obstacles about: follow the grid path round them,
+            # with a fresh stall window.
+            guided = True
+            best_step = step
+            if verbose:
+                print(f"step {step}: no progress, steering along the grid path")
         elif step - best_step >= options.stall_steps:
             status = "stalled"
             message = (
