@@ -706,6 +706,7 @@ class OverlapSolver:
             try:
                 if json.loads(meta.read_text()) == json.loads(json.dumps(expected)):
                     solver = cs.nlpsol("cdviz_overlap", s.solver, str(library), opts)
+                    os.utime(library)  # recently used: pruning keeps it
                     self.compiled = True
                     self.library = library
                     return solver
@@ -719,6 +720,7 @@ class OverlapSolver:
             meta_tmp = Path(tmp) / "meta.json"
             meta_tmp.write_text(json.dumps(expected, sort_keys=True))
             os.replace(meta_tmp, meta)
+        _prune_cache(directory, keep=_CACHE_ENTRIES)
         self.compiled = True
         self.library = library
         return cs.nlpsol("cdviz_overlap", s.solver, str(library), opts)
@@ -759,6 +761,22 @@ def _compile_library(functions: list[cs.Function], tmp: Path, target: Path) -> N
     subprocess.run(
         ["gcc", "-shared", *objects, "-o", str(target), "-lm"], check=True, capture_output=True
     )
+
+
+_CACHE_ENTRIES = 48
+"""Compiled solvers kept on disk (about 0.5 MB each); older ones are deleted."""
+
+
+def _prune_cache(directory: Path, keep: int) -> None:
+    """Delete all but the ``keep`` most recently written or loaded libraries (and their
+    metadata)."""
+    libraries = sorted(directory.glob("*.so"), key=lambda p: p.stat().st_mtime, reverse=True)
+    for old in libraries[keep:]:
+        for path in (old, old.with_suffix(".json")):
+            try:
+                path.unlink()
+            except OSError:
+                pass  # another process got there first
 
 
 def cache_dir(options: OverlapOptions | None = None) -> Path:

@@ -435,3 +435,23 @@ def test_start_at_goal_takes_no_steps():
     assert result.status == "reached_goal"
     assert result.states.shape == (1, 3) and result.controls.shape == (0, 3)
     assert result.overlaps.shape == (1, 1) and result.step_ms == ()
+
+
+def test_disk_cache_is_pruned_to_the_most_recent_entries(tmp_path):
+    """Old compiled solvers are deleted (with their metadata); the newest are kept."""
+    import os
+
+    from cdviz.overlap import _prune_cache
+
+    for k in range(5):
+        for suffix in (".so", ".json"):
+            path = tmp_path / f"entry{k}{suffix}"
+            path.write_text("x")
+            os.utime(path, (1000 + k, 1000 + k))
+    _prune_cache(tmp_path, keep=2)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "entry3.json",
+        "entry3.so",
+        "entry4.json",
+        "entry4.so",
+    ]
