@@ -301,6 +301,29 @@ def default_cover(shape: Shape) -> CircleCover:
     return best
 
 
+TIGHT_COVER_COUNTS: tuple[int, ...] = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64)
+"""Circle counts :func:`tight_cover` tries, fewest first."""
+
+
+@lru_cache(maxsize=256)
+def tight_cover(shape: Shape, max_overhang: float = 0.1) -> CircleCover:
+    """The fewest circles (up to 64) whose cover sticks out of the shape by <= max_overhang [m].
+
+    For fixed obstacles, which the planner must never overlap: a thin wall
+    covered by a few large circles would block a wide band beside it. The
+    overhang is the Hausdorff distance from the cover to the shape.
+    """
+    if isinstance(shape, Circle):
+        return circle_cover(shape, 1)
+    polygon = shape.body_polygon()
+    cover = circle_cover(shape, 1)
+    for count in TIGHT_COVER_COUNTS:
+        cover = circle_cover(shape, count)
+        if cover.union().hausdorff_distance(polygon) <= max_overhang:
+            break
+    return cover
+
+
 # --------------------------------------------------------------------------- overlap depth
 
 
@@ -351,6 +374,7 @@ __all__ = [
     "pair_depths",
     "rotation",
     "swept_footprint",
+    "tight_cover",
     "swept_path",
     "transform_points",
     "wrap_angle",

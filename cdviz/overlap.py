@@ -107,8 +107,15 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from cdviz.dynamics import RobotModel, robot_model
-from cdviz.geometry import CircleCover, circle_cover, default_cover, footprint, pair_depths
-from cdviz.world import PlannerSettings, World
+from cdviz.geometry import (
+    CircleCover,
+    circle_cover,
+    default_cover,
+    footprint,
+    pair_depths,
+    tight_cover,
+)
+from cdviz.world import PlannerSettings, Shape, World
 
 STATUSES: tuple[str, ...] = ("reached_goal", "stalled", "step_limit", "cancelled", "solver_failure")
 """Values of :attr:`OverlapResult.status`."""
@@ -857,10 +864,10 @@ class _Circles:
     owner: np.ndarray  # (M,) index into the obstacle list
 
     @staticmethod
-    def of(obstacles) -> _Circles:
+    def of(obstacles, cover_of: Callable[[Shape], CircleCover] = default_cover) -> _Circles:
         centers, radii, owner = [], [], []
         for k, obstacle in enumerate(obstacles):
-            cover = default_cover(obstacle.shape)
+            cover = cover_of(obstacle.shape)
             c, r = cover.at(obstacle.pose)
             centers.append(c)
             radii.append(r)
@@ -977,7 +984,9 @@ def _run(
     movable = world.movable
     fixed = world.fixed
     mov_circles = _Circles.of(movable)
-    fix_circles = _Circles.of(fixed)
+    # Fixed obstacles are hard constraints: a loose cover (a thin wall inside a few
+    # big circles) would close off free space beside them, so they get a tight one.
+    fix_circles = _Circles.of(fixed, tight_cover)
     weights = np.array([o.weight for o in movable])
     objective = settings.objective
 

@@ -393,3 +393,25 @@ def test_wrap_angle_range() -> None:
         assert -math.pi <= wrapped < math.pi
         assert math.isclose(math.cos(wrapped), math.cos(theta), abs_tol=1e-12)
         assert math.isclose(math.sin(wrapped), math.sin(theta), abs_tol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "shape",
+    [
+        Box((14.0, 0.2)),
+        Box((0.4, 2.0)),
+        Box((1.0, 1.0)),
+        Polygon(((0, 0), (3, 0), (3, 0.3), (0.3, 0.3), (0.3, 3), (0, 3))),
+    ],
+)
+def test_tight_cover_contains_the_shape_and_hugs_it(shape):
+    """tight_cover contains its shape and sticks out less than a loose default cover does."""
+    from cdviz.geometry import tight_cover
+
+    polygon = shape.body_polygon()
+    cover = tight_cover(shape, 0.1)
+    assert cover.union().buffer(1e-9).contains(polygon)
+    overhang = cover.union().hausdorff_distance(polygon)
+    # Up to 64 circles; the 14 m wall needs all of them and gets within 0.11 m.
+    assert overhang <= 0.11 or cover.count == 64
+    assert overhang <= G.default_cover(shape).union().hausdorff_distance(polygon) + 1e-9

@@ -455,3 +455,23 @@ def test_disk_cache_is_pruned_to_the_most_recent_entries(tmp_path):
         "entry4.json",
         "entry4.so",
     ]
+
+
+def test_thin_fixed_walls_leave_their_corridor_open():
+    """A corridor 0.9 m wide between two thin fixed walls lets a 0.6 m robot through.
+
+    With a loose cover each 6 m wall would sit inside circles of radius ~0.8 m and
+    close the corridor; fixed obstacles get geometry.tight_cover instead.
+    """
+    from cdviz.world import Box
+
+    walls = tuple(
+        Obstacle(id=f"wall{k}", shape=Box((6.0, 0.1)), pose=(3.5, y, 0.0), movable=False)
+        for k, y in enumerate((0.5, -0.5))
+    )
+    result = _run(
+        _world(walls, objective="shortest"), options=dataclasses.replace(FAST, fixed_budget=8)
+    )
+    assert result.reached_goal, result.message
+    assert result.fixed_violations == ()
+    assert np.all(np.abs(result.states[:, 1]) < 0.5 - 0.05 - 0.3 + 1e-6)
