@@ -204,6 +204,17 @@ class OverlapOptions:
     terms (unscaled, the robot waits much longer in front of every obstacle)."""
     tol: float = 1e-4
     """Solver tolerance."""
+    guide_route: tuple[tuple[float, float, float], ...] | None = None
+    """A route to follow, start to goal (e.g. ``cdviz.reference.seed_route``: the exact
+    MCR path on a grid). The goal parameter of every MPC step is then a carrot point
+    ``route_lookahead`` [m] along the route ahead of the robot's progress on it (the
+    goal itself near the end); the overlap cost is unchanged, so the robot passes
+    where the route passes but still avoids what it can. Replaces the grid guide."""
+    route_lookahead: float | None = None
+    """How far along ``guide_route`` the carrot is [m]; None: 70 % of the horizon's reach."""
+    route_release: tuple[str, ...] = ()
+    """MCR with ``guide_route``: movable obstacles the route removes anyway (the
+    reference's answer); they cost nothing from the start, as if already touched."""
 
 
 @dataclass(frozen=True)
@@ -1021,10 +1032,15 @@ def _run(
             guide = _Guide(world, fix_circles, optimistic, goal)
     # A start still walled off: steer at the goal itself (the message says so).
     steer = guide if guide is not None and not guide.walled_off(start) else None
+    route = None
+    if options.guide_route is not None and len(options.guide_route) >= 2:
+        route = _Route(np.asarray(options.guide_route, dtype=float).reshape(-1, 3), goal)
+        steer = None  # the route already goes round the fixed obstacles
     # The guide takes over only once the run is held up: straight at the goal is
     # usually better (the grid ignores the robot's shape and orientation).
     guided = False
     reach = 0.7 * L * model.max_step_distance
+    lookahead = reach if options.route_lookahead is None else options.route_lookahead
     goal_gap = (
         _clearance(cover, goal[None, :], fix_circles) if len(fix_circles.radii) else np.zeros(0)
     )
@@ -1051,6 +1067,10 @@ def _run(
     lbx_dm, ubx_dm = cs.DM(lbx), cs.DM(ubx)
     lbg_dm, ubg_dm = cs.DM(solver.lbg), cs.DM(solver.ubg)
     touched = np.zeros(len(movable), dtype=bool)
+    if route is not None and objective == "mcr" and options.route_release:
+        # The reference removes these anyway: no reason to go round them.
+        released = set(options.route_release)
+        touched = np.array([o.id in released for o in movable], dtype=bool)
     relax = [1.0]  # MCR weight relaxation while held up (see below)
 
     def movable_weights() -> np.ndarray:
@@ -1101,6 +1121,8 @@ def _run(
         p[lay.i_start : lay.i_start + 3] = x
         if steer is not None and guided:
             p[lay.i_goal : lay.i_goal + 3] = steer.target(x, reach)
+        if route is not None:
+            p[lay.i_goal : lay.i_goal + 3] = route.target(x, lookahead)
         # Culling: the K nearest obstacle circles to the predicted trajectory.
         predicted = _interpolate(np.vstack([x[None, :], plan_x[1:]]), s.interpolation)
         w_obstacle = movable_weights()
@@ -1298,6 +1320,50 @@ def _run(
         objective=objective,
         fixed_violations=violations,
     )
+
+
+class _Route:
+    """A carrot point along a given route (M, 3) for the goal parameter.
+
+    The robot's progress is the arc length of its projection onto the route,
+    searched only a little behind and ahead of the previous progress (so a route
+    that doubles back is followed in order) and never decreasing. The carrot is
+    the route point ``lookahead`` further on; within ``lookahead`` of the route's
+    end, the goal itself.
+    """
+
+    def __init__(self, points: np.ndarray, goal: np.ndarray):
+        xy = points[:, :2]
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(xy, axis=0), axis=1) > 1e-9])
+        self.xy = xy[keep]
+        self.goal = goal
+        seg = np.diff(self.xy, axis=0)
+        self.length = np.linalg.norm(seg, axis=1)
+        self.arc = np.concatenate([[0.0], np.cumsum(self.length)])
+        self.progress = 0.0
+
+    def _project(self, p: np.ndarray, window: float) -> float:
+        a, b = self.xy[:-1], self.xy[1:]
+        seg = b - a
+        length2 = np.maximum(np.sum(seg**2, axis=1), 1e-18)
+        t = np.clip(np.sum((p - a) * seg, axis=1) / length2, 0.0, 1.0)
+        s = self.arc[:-1] + t * self.length
+        d = np.linalg.norm(a + t[:, None] * seg - p, axis=1)
+        ok = (s >= self.progress - 0.5) & (s <= self.progress + window)
+        if not np.any(ok):
+            return self.progress
+        d = np.where(ok, d, np.inf)
+        return float(s[int(np.argmin(d))])
+
+    def target(self, x: np.ndarray, lookahead: float) -> np.ndarray:
+        if len(self.xy) < 2:
+            return self.goal
+        self.progress = max(self.progress, self._project(x[:2], lookahead + 1.0))
+        s = self.progress + lookahead
+        if s >= self.arc[-1]:
+            return self.goal
+        point = [float(np.interp(s, self.arc, self.xy[:, k])) for k in range(2)]
+        return np.array([*point, self.goal[2]])
 
 
 class _Guide:

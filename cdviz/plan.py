@@ -266,6 +266,7 @@ def solve(
     progress: Progress | None = None,
     cancel: Cancel | None = None,
     verbose: bool = False,
+    seed: str | None = None,
 ) -> Plan:
     """Plan a path and the displacements that clear it, then check both exactly.
 
@@ -276,6 +277,12 @@ def solve(
             ``"displacement"`` or ``"verify"`` and fraction in [0, 1].
         cancel: a :class:`cdviz.overlap.CancelToken`; cancelling raises.
         verbose: print the solver log and a line per stage.
+        seed: ``None`` (the paper's planner) or ``"mcr-exact"``: first solve the exact
+            MCR on a grid (:func:`cdviz.reference.seed_route`, obstacle weights
+            count) and let the overlap stage follow that route (a carrot point
+            along it instead of the goal; MCR does not avoid the obstacles the
+            route removes). The search time is part of ``overlap_stage_s`` and
+            also reported as ``seed_s``.
 
     Returns:
         The plan; ``plan.verified`` says whether it passed :func:`verify_plan`,
@@ -292,14 +299,40 @@ def solve(
         if progress is not None:
             progress(stage, min(1.0, max(0.0, fraction)))
 
+    if seed not in (None, "mcr-exact"):
+        raise CdvizError(f"unknown seed {seed!r}; allowed: mcr-exact")
     report("overlap", 0.0)
     t0 = time.perf_counter()
+    options = None
+    seed_metrics: dict[str, Any] = {}
+    if seed == "mcr-exact":
+        from cdviz.overlap import OverlapOptions
+        from cdviz.reference import seed_route
+
+        stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
+        route, ref = seed_route(world, cancel=stop)
+        if cancel is not None and cancel.cancelled:
+            raise CancelledError("solve cancelled during the seed search")
+        seed_metrics = {
+            "seed": seed,
+            "seed_status": ref.status,
+            "seed_cost": ref.cost if math.isfinite(ref.cost) else None,
+            "seed_obstacles": list(ref.obstacle_ids),
+            "seed_s": time.perf_counter() - t0,
+        }
+        if len(route) >= 2:
+            release = ref.obstacle_ids if settings.objective == "mcr" else ()
+            options = OverlapOptions(
+                guide_route=tuple(tuple(float(v) for v in r) for r in route),
+                route_release=tuple(release),
+            )
     overlap = run_overlap_stage(
         world,
         settings,
         progress=lambda k, n: report("overlap", k / max(n, 1)),
         cancel=cancel,  # type: ignore[arg-type]
         verbose=verbose,
+        options=options,
     )
     overlap_s = time.perf_counter() - t0
     if overlap.status == "cancelled" or (cancel is not None and cancel.cancelled):
@@ -350,6 +383,7 @@ def solve(
         "unresolved_count": len(stage2.unresolved),
         "displacement_ms_median": float(np.median(per_ms)) if len(per_ms) else 0.0,
         "displacement_ms_max": float(np.max(per_ms)) if len(per_ms) else 0.0,
+        **seed_metrics,
     }
     plan = Plan(
         world=world.name,

@@ -1800,6 +1800,52 @@ def route_waypoints(path: np.ndarray, spacing: float = 0.5) -> np.ndarray:
     return out
 
 
+def seed_resolution(world: World) -> tuple[float, int]:
+    """Grid resolution [m] and headings :func:`seed_route` uses by default.
+
+    0.05 m for a robot smaller than 0.25 m, else 0.1 m; a non-circular robot gets
+    16 headings and at least 0.2 m (abcd's L robot: about 3 s on 2 cores).
+    """
+    res = 0.05 if world.robot.shape.extent < 0.25 else 0.1
+    if isinstance(world.robot.shape, Circle):
+        return res, 1
+    return max(res, 0.2), 16
+
+
+def seed_route(
+    world: World,
+    resolution: float | None = None,
+    *,
+    headings: int | None = None,
+    cost: CostKind = "weight",
+    time_limit: float = 30.0,
+    spacing: float = 0.25,
+    cancel: Callable[[], bool] | None = None,
+) -> tuple[np.ndarray, ReferenceResult]:
+    """The exact-MCR route for seeding the overlap stage, and the search result.
+
+    Runs :func:`solve_mcr` (lightest obstacles by default: weights count) and
+    resamples its path with :func:`route_waypoints`. Pass the route as
+    ``OverlapOptions(guide_route=tuple(map(tuple, route)))`` (what
+    ``cdviz.plan.solve(..., seed="mcr-exact")`` does).
+
+    Returns:
+        The waypoints (M, 3), empty when the reference found no path, and the result.
+    """
+    res, k = seed_resolution(world)
+    result = solve_mcr(
+        world,
+        res if resolution is None else resolution,
+        headings=k if headings is None else headings,
+        cost=cost,
+        time_limit=time_limit,
+        cancel=cancel,
+    )
+    if not result.feasible:
+        return np.zeros((0, 3)), result
+    return route_waypoints(result.path, spacing), result
+
+
 # --------------------------------------------------------------------------- gap report
 
 
@@ -1915,6 +1961,9 @@ __all__ = [
     "default_distances",
     "gap_report",
     "gap_table",
+    "route_waypoints",
+    "seed_resolution",
+    "seed_route",
     "solve_mcd",
     "solve_mcr",
 ]
