@@ -323,7 +323,7 @@ def solve(
         if len(route) >= 2:
             release = ref.obstacle_ids if settings.objective == "mcr" else ()
             options = OverlapOptions(
-                guide_route=tuple(tuple(float(v) for v in r) for r in route),
+                guide_route=tuple((float(r[0]), float(r[1]), float(r[2])) for r in route),
                 route_release=tuple(release),
             )
     overlap = run_overlap_stage(
