@@ -74,8 +74,9 @@ def run(fn, repeats: int, **kwargs):
     return result, times
 
 
-def random_world(seed: int) -> World:
-    """53 non-overlapping circles (r 0.5-1 m) in a 30 x 10 m corridor, disk robot r 0.5."""
+def random_world(seed: int, robot: str = "disk") -> World:
+    """53 non-overlapping circles (r 0.5-1 m) in a 30 x 10 m corridor, disk robot r 0.5
+    (``robot="L"``: abcd's L-shaped robot instead)."""
     rng = np.random.default_rng(seed)
     obstacles: list[Obstacle] = []
     while len(obstacles) < 53:
@@ -86,12 +87,93 @@ def random_world(seed: int) -> World:
             for o in obstacles
         ):
             obstacles.append(Obstacle(f"o{len(obstacles)}", Circle(r), (x, y, 0.0)))
+    shape = Circle(0.5) if robot == "disk" else load_world("abcd").robot.shape
     return World(
-        name=f"random-{seed}",
+        name=f"random-{seed}" + ("" if robot == "disk" else f"-{robot}"),
         bounds=(0.0, -5.0, 30.0, 5.0),
-        robot=Robot(shape=Circle(0.5), start=(1.0, 0.0, 0.0), goal=(29.0, 0.0, 0.0)),
+        robot=Robot(shape=shape, start=(1.0, 0.0, 0.0), goal=(29.0, 0.0, 0.0)),
         obstacles=tuple(obstacles),
     )
+
+
+def _weight(world: World, plan) -> float:
+    weights = {o.id: o.weight for o in world.obstacles}
+    return float(sum(weights[d.id] for d in plan.displaced))
+
+
+def seeded_comparison(world: World) -> dict[str, Any]:
+    """Plain two-stage MCR / MCD against the same seeded with the exact MCR route.
+
+    ``plan.solve(world, settings, seed="mcr-exact")``; the seed's search time is
+    part of the seeded overlap-stage time.
+    """
+    from cdviz.plan import solve
+
+    entry: dict[str, Any] = {"world": world.name, "load_avg_1min": _load()}
+    for objective in ("mcr", "mcd"):
+        settings = dataclasses.replace(world.planner, objective=objective)
+        for seed in (None, "mcr-exact"):
+            t0 = time.perf_counter()
+            plan = solve(world, settings, seed=seed)
+            m = plan.metrics
+            entry[f"{objective}_{'seeded' if seed else 'plain'}"] = {
+                "count": len(plan.displaced),
+                "weight": _weight(world, plan),
+                "total_displacement": float(m["total_displacement"]),
+                "verified": plan.verified,
+                "overlap_status": m["overlap_status"],
+                "overlap_stage_s": float(m["overlap_stage_s"]),
+                "seed_s": m.get("seed_s"),
+                "time_s": time.perf_counter() - t0,
+                "reference_cost": m.get("seed_cost"),
+                "reference_obstacles": m.get("seed_obstacles"),
+            }
+    entry["reference_cost"] = entry["mcr_seeded"]["reference_cost"]
+    return entry
+
+
+def _seeded_table(entries: list[dict[str, Any]]) -> dict[str, Any]:
+    """Print the seeded-vs-plain table and return the summary counts."""
+    print(
+        "\n| world | ref MCR | MCR plain | MCR seeded | MCD plain [m] | MCD seeded [m] | "
+        "MCR plain / seeded stage 1 [s] | verified | load |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    summary: dict[str, Any] = {
+        "worlds": 0,
+        "plain_match": 0,
+        "seeded_match": 0,
+        "mcd_seeded_better": 0,
+    }
+    ratios: list[float] = []
+    for e in entries:
+        ref = e["reference_cost"]
+        mp, ms, dp, ds = e["mcr_plain"], e["mcr_seeded"], e["mcd_plain"], e["mcd_seeded"]
+        verified = all(
+            e[k]["verified"] for k in ("mcr_plain", "mcr_seeded", "mcd_plain", "mcd_seeded")
+        )
+        summary["worlds"] += 1
+        if ref is not None:
+            summary["plain_match"] += int(abs(mp["weight"] - ref) < 1e-9)
+            summary["seeded_match"] += int(abs(ms["weight"] - ref) < 1e-9)
+        summary["mcd_seeded_better"] += int(ds["total_displacement"] < dp["total_displacement"])
+        if dp["total_displacement"] > 0:
+            ratios.append(ds["total_displacement"] / dp["total_displacement"])
+        print(
+            f"| {e['world']} | {ref:g} | {mp['weight']:g} | {ms['weight']:g} | "
+            f"{dp['total_displacement']:.2f} | {ds['total_displacement']:.2f} | "
+            f"{mp['overlap_stage_s']:.1f} / {ms['overlap_stage_s']:.1f} | {verified} | "
+            f"{e['load_avg_1min']:.1f} |",
+            flush=True,
+        )
+    summary["mcd_seeded_over_plain_median"] = statistics.median(ratios) if ratios else None
+    print(
+        f"\nMCR weight equal to the reference: plain {summary['plain_match']}/"
+        f"{summary['worlds']}, seeded {summary['seeded_match']}/{summary['worlds']}; "
+        f"seeded MCD lower than plain in {summary['mcd_seeded_better']}/{summary['worlds']}, "
+        f"median seeded/plain {summary['mcd_seeded_over_plain_median']}"
+    )
+    return summary
 
 
 def main() -> None:
@@ -100,7 +182,45 @@ def main() -> None:
     parser.add_argument("--gap", action="store_true", help="also run gap reports (slow)")
     parser.add_argument("--mcd-limit", type=float, default=20.0, help="MCD time limit [s]")
     parser.add_argument("--random", type=int, default=0, help="seeded random worlds to add")
+    parser.add_argument(
+        "--seeded",
+        type=int,
+        default=None,
+        metavar="N",
+        help="only compare plain and seeded (seed='mcr-exact') two-stage plans on the "
+        "shipped worlds and N random worlds per robot (disk, L)",
+    )
     args = parser.parse_args()
+    if args.seeded is not None:
+        entries = [seeded_comparison(load_world(name)) for name in shipped_worlds()]
+        shipped = _seeded_table(entries)
+        randoms_s: list[dict[str, Any]] = []
+        for robot in ("disk", "L"):
+            for seed in range(args.seeded):
+                randoms_s.append(seeded_comparison(random_world(seed, robot)))
+        random_summary = _seeded_table(randoms_s)
+        out = RESULTS.with_name("reference_seeded.json")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(
+            json.dumps(
+                {
+                    "machine": {
+                        "python": platform.python_version(),
+                        "cpus": os.cpu_count(),
+                        "note": "shared 2-core VM; wall-clock timings are noisy",
+                    },
+                    "command": "python benchmarks/reference.py " + " ".join(sys.argv[1:]),
+                    "shipped": entries,
+                    "shipped_summary": shipped,
+                    "random": randoms_s,
+                    "random_summary": random_summary,
+                },
+                indent=1,
+            )
+            + "\n"
+        )
+        print(f"\nwrote {out}")
+        return
     repeats = 1 if args.quick else 3
     rows: list[dict[str, Any]] = []
 
@@ -202,13 +322,13 @@ def main() -> None:
             world = load_world(name)
             res = 0.05 if world.robot.shape.extent < 0.25 else 0.1
             try:
-                g = gap_report(world, resolution=res, time_limit=args.mcd_limit)
+                report = gap_report(world, resolution=res, time_limit=args.mcd_limit)
             except Exception as error:  # the two-stage solver may fail; record it
                 gaps.append({"world": name, "error": f"{type(error).__name__}: {error}"})
                 print(f"| {name} | error: {type(error).__name__} |  |  |  |  |  |")
                 continue
-            gaps.append(g)
-            m, d = g["mcr"], g["mcd"]
+            gaps.append(report)
+            m, d = report["mcr"], report["mcd"]
             print(
                 f"| {name} | {m['ours']['weight']:g} | {m['reference']['weight']:g} | "
                 f"{m['gap']} | {d['ours']['total_displacement']:.3f} | "
