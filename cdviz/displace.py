@@ -77,7 +77,11 @@ through the start of an NLP. On a straight stretch merging adds nothing; on a
 curve a run of pieces becomes one hull with a thin sliver on the inside of the
 bend (conservative)."""
 SOLVE_ROUNDS = 4
+POLISH = True
+SEED_REACH = False
 SLSQP_ITERATIONS = 20
+SLSQP_EVALUATIONS = 1000
+"""Constraint evaluations per SLSQP solve (line searches at kinks of the bound are capped)."""
 """Iterations per SLSQP solve; a start that needs more is not worth its time."""
 """Rounds of (solve, shapely check, add violated pieces) per start."""
 
@@ -85,6 +89,10 @@ _OCTAGON = np.array([(math.cos(a), math.sin(a)) for a in np.arange(8) * math.pi 
     math.pi / 8
 )  # circumscribes the unit disk
 _J = np.array([[0.0, -1.0], [1.0, 0.0]])  # 90 degree turn: d/dtheta R(theta) = J R(theta)
+
+
+class _OutOfBudget(Exception):
+    """An SLSQP run used up its evaluations."""
 
 
 class Cancel(Protocol):
@@ -295,7 +303,9 @@ def _swept(
         # Each end point grown by an octagon circumscribing the sagitta disk: the hull
         # contains the rounded buffer and keeps few vertices.
         grown = ends[:, :, None, :] + grow[:, None, None, None] * _OCTAGON[None, None]
-        hulls = shapely.convex_hull(shapely.multipoints(grown.reshape(len(p0), -1, 2)))
+        # The hull of a (self-intersecting) ring of the points: the same hull as of a
+        # multipoint, three times faster to build.
+        hulls = shapely.convex_hull(shapely.polygons(grown.reshape(len(p0), -1, 2)))
         pieces.extend(hulls)
         steps.append(step_of)
     return pieces, np.concatenate(steps)
@@ -488,8 +498,12 @@ class _Scene:
         self.index = {o.id: k for k, o in enumerate(self.world.obstacles)}
 
     def convex_piece(self, j: int) -> _Convex:
+        """Fine piece ``j``; a negative ``j`` is coarse (merged) piece ``-j - 1``."""
         if j not in self.piece_convex:
-            self.piece_convex[j] = _polygon_convex(self.pieces[j])
+            if j >= 0:
+                self.piece_convex[j] = _polygon_convex(self.pieces[j])
+            else:
+                self.piece_convex[j] = _convex(self.coarse()[2][-j - 1])
         return self.piece_convex[j]
 
     def move(self, obstacle_id: str, pose: Pose) -> None:
@@ -775,11 +789,22 @@ class _PolygonProblem:
         )
 
     # candidate pieces -------------------------------------------------------
-    def pieces_near(self, geometry: BaseGeometry, distance: float) -> tuple[set[int], set[int]]:
-        robot = {
-            int(j)
-            for j in self.scene.piece_tree.query(geometry, predicate="dwithin", distance=distance)
-        }
+    def pieces_near(
+        self, geometry: BaseGeometry, distance: float, coarse: bool = False
+    ) -> tuple[set[int], set[int]]:
+        """Robot pieces (fine, or coarse as negative keys) and blocking obstacles near."""
+        if coarse:
+            tree = self.scene.coarse()[1]
+            robot = {
+                -int(j) - 1 for j in tree.query(geometry, predicate="dwithin", distance=distance)
+            }
+        else:
+            robot = {
+                int(j)
+                for j in self.scene.piece_tree.query(
+                    geometry, predicate="dwithin", distance=distance
+                )
+            }
         others = set(self.scene.blockers_near(geometry, distance, self.obstacle.id))
         return robot, others
 
@@ -864,29 +889,49 @@ class _PolygonProblem:
         return np.concatenate(values), np.vstack(jac)[:, list(self.axes)]
 
     def solve(self, z0: np.ndarray, pairs: _Pairs | None) -> np.ndarray:
+        """SLSQP from z0; at most ``SLSQP_EVALUATIONS`` constraint evaluations.
+
+        The separating-axis bound is not smooth where its axis switches, and
+        there SLSQP's line search can spend a hundred evaluations for nothing; a
+        run out of budget returns the best (least objective) feasible point it
+        evaluated, else the least violating one.
+        """
         cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        best: list[Any] = [math.inf, math.inf, np.asarray(z0, dtype=float)]  # violation, f, z
+        count = [0]
 
         def evaluate(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             key = z.tobytes()
             if key not in cache:
+                if count[0] >= SLSQP_EVALUATIONS:
+                    raise _OutOfBudget
+                count[0] += 1
                 cache.clear()
-                cache[key] = self.constraints(z, pairs)
+                values = self.constraints(z, pairs)
+                cache[key] = values
+                violation = max(0.0, -float(np.min(values[0])))
+                f = self.objective(z)[0]
+                if (violation, f) < (best[0], best[1]) or (best[0] > 0 and violation < best[0]):
+                    best[:] = [violation, f, np.array(z, dtype=float)]
             return cache[key]
 
-        result = minimize(
-            self.objective,
-            z0,
-            jac=True,
-            method="SLSQP",
-            constraints=[
-                {
-                    "type": "ineq",
-                    "fun": lambda z: evaluate(z)[0],
-                    "jac": lambda z: evaluate(z)[1],
-                }
-            ],
-            options={"maxiter": SLSQP_ITERATIONS, "ftol": 1e-10},
-        )
+        try:
+            result = minimize(
+                self.objective,
+                z0,
+                jac=True,
+                method="SLSQP",
+                constraints=[
+                    {
+                        "type": "ineq",
+                        "fun": lambda z: evaluate(z)[0],
+                        "jac": lambda z: evaluate(z)[1],
+                    }
+                ],
+                options={"maxiter": SLSQP_ITERATIONS, "ftol": 1e-10},
+            )
+        except _OutOfBudget:
+            return np.asarray(best[2], dtype=float)
         return np.asarray(result.x, dtype=float)
 
     # starts -----------------------------------------------------------------
@@ -1024,9 +1069,11 @@ def _translation_optimum(problem: _PolygonProblem, theta: float) -> tuple[np.nda
             sums = [(b[:, None, :] - a[None, :, :]).reshape(-1, 2) for a in parts for b in convex]
             size = max(len(q) for q in sums)
             padded = np.stack([_pad(q, size) for q in sums])
-            hulls = shapely.convex_hull(shapely.multipoints(padded))
+            hulls = shapely.convex_hull(shapely.polygons(padded))  # (as in _swept)
+            # Only what reaches into the window can shape the free part of it.
+            hulls = hulls[shapely.intersects(hulls, window.buffer(2 * MARGIN))]
             grown = shapely.buffer(hulls, 1.2 * MARGIN, join_style="mitre", mitre_limit=10.0)
-            allowed = window.difference(shapely.union_all(grown))
+            allowed = window.difference(shapely.union_all(grown)) if len(grown) else window
         else:
             allowed = window
         if not allowed.is_empty and allowed.area > 0:
@@ -1040,18 +1087,34 @@ def _translation_optimum(problem: _PolygonProblem, theta: float) -> tuple[np.nda
     return d, ""
 
 
-def _solve_from(problem: _PolygonProblem, z0: np.ndarray) -> tuple[np.ndarray | None, str]:
-    """SLSQP from z0 with lazily added pieces; the result passes the exact check."""
+def _solve_from(
+    problem: _PolygonProblem,
+    z0: np.ndarray,
+    near: tuple[set[int], set[int]] | None = None,
+    bound: float = math.inf,
+) -> tuple[np.ndarray | None, str]:
+    """SLSQP from z0 with lazily added pieces; the result passes the exact check.
+
+    ``near`` (robot pieces, blocking obstacles) seeds the constraints; without it,
+    what is near the start. A result costing more than ``bound`` (a cost already
+    reached elsewhere) is given up at once: it cannot win.
+    """
     scene, obstacle = problem.scene, problem.obstacle
-    # Constraints are generated lazily: what is near the start now, and whatever the
-    # exact check finds the result running into later.
-    moved = problem.polygon(problem.full(z0))
-    reach = 0.05 + (0.25 * obstacle.shape.extent if 2 in problem.axes else 0.0)
-    robot, others = problem.pieces_near(moved, reach)
+    # Constraints are generated lazily: what is near (the start, or every pose
+    # cheaper than the bound), and whatever the exact check finds the result
+    # running into later.
+    if near is None:
+        moved = problem.polygon(problem.full(z0))
+        reach = 0.05 + (0.25 * obstacle.shape.extent if 2 in problem.axes else 0.0)
+        robot, others = problem.pieces_near(moved, reach)
+    else:
+        robot, others = set(near[0]), set(near[1])
     z = z0
     for _ in range(SOLVE_ROUNDS):
         pairs = problem.build_pairs(robot, others)
         z = problem.solve(z, pairs)
+        if problem.objective(z)[0] > bound:
+            return None, "the optimiser's result costs more than a pose already found"
         pose = problem.pose(z)
         bad_pieces, bad_ids, outside = _violations(scene, obstacle, pose)
         t = problem.full(z)
@@ -1109,12 +1172,32 @@ def _place_polygon(scene: _Scene, obstacle: Obstacle) -> tuple[Pose | None, str]
             best_cost = min((problem.objective(z)[0] for z in candidates), default=math.inf)
             if problem.objective(push)[0] <= PUSH_START_RATIO * best_cost:
                 starts.append(push)
+        near, bound = None, math.inf
+        if candidates:
+            # Every pose cheaper than the best translation moves no vertex (hence
+            # no point) by more than sqrt(its cost): only pieces that close to the
+            # footprint can constrain a pose that wins.
+            bound = problem.objective(candidates[0])[0]
+            reach = math.sqrt(bound) + 2 * MARGIN
+            # The coarse pieces (merged runs) carry the starts: far fewer constraints,
+            # still containing the path; the winner is polished on the fine pieces.
+            near = problem.pieces_near(problem.polygon(np.zeros(3)), reach, coarse=True)
+        if not SEED_REACH:
+            near = None
+        solved_any = False
         for z0 in starts:
-            solved, reason = _solve_from(problem, z0)
+            solved, reason = _solve_from(problem, z0, near, bound * (1 + 1e-9) + 1e-12)
             if solved is not None:
                 candidates.append(solved)
+                solved_any = True
             else:
                 reasons.append(reason)
+        if solved_any and POLISH:
+            best = min(candidates, key=lambda z: problem.objective(z)[0])
+            fine = problem.pieces_near(problem.polygon(problem.full(best)), 0.05)
+            polished, _ = _solve_from(problem, best, fine, problem.objective(best)[0])
+            if polished is not None:
+                candidates.append(polished)
     elif obstacle.motion == "rotate":
         for z0 in problem.rotation_starts():
             solved, reason = _solve_from(problem, z0)
