@@ -212,6 +212,13 @@ class OverlapOptions:
     where the route passes but still avoids what it can. Replaces the grid guide."""
     route_lookahead: float | None = None
     """How far along ``guide_route`` the carrot is [m]; None: 70 % of the horizon's reach."""
+    mcr_route: bool = True
+    """MCR without ``guide_route``: follow a grid path that pays ``mcr_route_penalty``
+    per unit of weight for every movable obstacle it enters (see ``_Guide``), so the
+    obstacles' weights choose the way through (e.g. two light boxes rather than one
+    heavy cabinet) instead of whichever way the robot first headed."""
+    mcr_route_penalty: float = 10.0
+    """Metres of detour one unit of obstacle weight is worth to ``mcr_route`` [m]."""
     route_release: tuple[str, ...] = ()
     """MCR with ``guide_route``: movable obstacles the route removes anyway (the
     reference's answer); they cost nothing from the start, as if already touched."""
@@ -1033,9 +1040,23 @@ def _run(
     # A start still walled off: steer at the goal itself (the message says so).
     steer = guide if guide is not None and not guide.walled_off(start) else None
     route = None
+    release_ids = options.route_release
     if options.guide_route is not None and len(options.guide_route) >= 2:
         route = _Route(np.asarray(options.guide_route, dtype=float).reshape(-1, 3), goal)
         steer = None  # the route already goes round the fixed obstacles
+    elif objective == "mcr" and options.mcr_route and len(movable):
+        grid = guide
+        if grid is None:
+            clearance = float(np.max(cover.radii_array)) + options.fixed_margin
+            grid = _Guide(world, fix_circles, clearance, goal)
+        found = grid.weighted_route(
+            start, mov_circles, weights, float(np.max(cover.radii_array)), options.mcr_route_penalty
+        )
+        if found is not None:
+            path, entered = found
+            route = _Route(np.column_stack([path, np.zeros(len(path))]), goal)
+            steer = None
+            release_ids = tuple(movable[j].id for j in entered)
     # The guide takes over only once the run is held up: straight at the goal is
     # usually better (the grid ignores the robot's shape and orientation).
     guided = False
@@ -1067,9 +1088,9 @@ def _run(
     lbx_dm, ubx_dm = cs.DM(lbx), cs.DM(ubx)
     lbg_dm, ubg_dm = cs.DM(solver.lbg), cs.DM(solver.ubg)
     touched = np.zeros(len(movable), dtype=bool)
-    if route is not None and objective == "mcr" and options.route_release:
-        # The reference removes these anyway: no reason to go round them.
-        released = set(options.route_release)
+    if route is not None and objective == "mcr" and release_ids:
+        # The route removes these anyway: no reason to go round them.
+        released = set(release_ids)
         touched = np.array([o.id in released for o in movable], dtype=bool)
     relax = [1.0]  # MCR weight relaxation while held up (see below)
 
@@ -1410,6 +1431,7 @@ class _Guide:
             shape=(nx * ny, nx * ny),
         ).tocsr()
         self.points = points
+        self.edges = (r, c, wt)  # undirected grid edges between free cells
         self.usable = np.zeros(nx * ny, dtype=bool)
         self.to_go = np.full(nx * ny, np.inf)
         self.next = np.arange(nx * ny)
@@ -1423,6 +1445,64 @@ class _Guide:
         self.to_go = to_go
         self.usable = np.isfinite(to_go)
         self.next = np.where(predecessors >= 0, predecessors, np.arange(nx * ny))
+
+    def weighted_route(
+        self,
+        start: np.ndarray,
+        movable: _Circles,
+        weights: np.ndarray,
+        radius: float,
+        penalty: float,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """A grid path start -> goal (M, 2) that pays ``penalty * weight`` [m] for
+        every movable obstacle it enters, besides its length, and the indices of the
+        obstacles it enters; None if there is none.
+
+        A cell is inside obstacle j when a disk of ``radius`` (the robot's largest
+        circle) there overlaps one of j's circles, so an edge entering j's region
+        pays for j once; a path is charged by the weights of the obstacles it
+        crosses, as MCR is (leaving and re-entering one pays twice). This is the
+        MCR choice made on the whole world at once: the MPC's overlap cost sees only
+        its horizon and would keep whichever way it first headed.
+        """
+        r, c, wt = self.edges
+        n = len(self.points)
+        if len(r) == 0 or len(self.to_go) != n:
+            return None
+        enter_rc = np.zeros(len(r))
+        enter_cr = np.zeros(len(r))
+        masks: dict[int, np.ndarray] = {}
+        for j in np.unique(movable.owner):
+            own = movable.owner == j
+            d = np.linalg.norm(self.points[:, None, :] - movable.centers[own][None, :, :], axis=2)
+            inside = np.any(d < movable.radii[own][None, :] + radius, axis=1)
+            masks[int(j)] = inside
+            enter_rc += weights[j] * (inside[c] & ~inside[r])
+            enter_cr += weights[j] * (inside[r] & ~inside[c])
+        graph = coo_matrix(
+            (
+                np.concatenate([wt + penalty * enter_rc, wt + penalty * enter_cr]),
+                (np.concatenate([r, c]), np.concatenate([c, r])),
+            ),
+            shape=(n, n),
+        ).tocsr()
+        usable = np.flatnonzero(self.usable)
+        if len(usable) == 0:
+            return None
+        first = usable[np.argmin(np.linalg.norm(self.points[usable] - start[:2], axis=1))]
+        last = usable[np.argmin(np.linalg.norm(self.points[usable] - self.goal[:2], axis=1))]
+        _, predecessors = dijkstra(
+            graph, directed=True, indices=int(first), return_predecessors=True
+        )
+        path = [int(last)]
+        while path[-1] != first:
+            before = int(predecessors[path[-1]])
+            if before < 0:
+                return None
+            path.append(before)
+        cells = np.asarray(path[::-1])
+        entered = np.array([j for j, inside in masks.items() if np.any(inside[cells])], dtype=int)
+        return np.vstack([start[:2], self.points[cells], self.goal[:2]]), entered
 
     def _clear(self, points: np.ndarray) -> np.ndarray:
         if len(self.circles.radii) == 0:

@@ -53,6 +53,8 @@ TOUCH_DEPTH = 1e-6
 """Stage-1 circle depth above which an obstacle counts as touched at a state [m]."""
 
 Progress = Callable[[str, float], None]
+SEEDS: tuple[str | None, ...] = (None, "mcr-exact", "off")
+"""Values of :func:`solve`'s ``seed``."""
 
 
 @dataclass(frozen=True)
@@ -277,12 +279,15 @@ def solve(
             ``"displacement"`` or ``"verify"`` and fraction in [0, 1].
         cancel: a :class:`cdviz.overlap.CancelToken`; cancelling raises.
         verbose: print the solver log and a line per stage.
-        seed: ``None`` (the paper's planner) or ``"mcr-exact"``: first solve the exact
-            MCR on a grid (:func:`cdviz.reference.seed_route`, obstacle weights
-            count) and let the overlap stage follow that route (a carrot point
-            along it instead of the goal; MCR does not avoid the obstacles the
-            route removes). The search time is part of ``overlap_stage_s`` and
-            also reported as ``seed_s``.
+        seed: how the overlap stage is steered. ``None``: the default
+            :class:`cdviz.overlap.OverlapOptions` (MCR follows a weighted grid path,
+            ``mcr_route``). ``"mcr-exact"``: first solve the exact MCR on a grid
+            (:func:`cdviz.reference.seed_route`, obstacle weights count) and let the
+            overlap stage follow that route (a carrot point along it instead of the
+            goal; MCR does not avoid the obstacles the route removes); the search
+            time is part of ``overlap_stage_s`` and also reported as ``seed_s``.
+            ``"off"``: the paper's plain MPC (no MCR grid path; the fixed-obstacle
+            guide still helps out of dead ends).
 
     Returns:
         The plan; ``plan.verified`` says whether it passed :func:`verify_plan`,
@@ -299,12 +304,17 @@ def solve(
         if progress is not None:
             progress(stage, min(1.0, max(0.0, fraction)))
 
-    if seed not in (None, "mcr-exact"):
-        raise CdvizError(f"unknown seed {seed!r}; allowed: mcr-exact")
+    if seed not in SEEDS:
+        raise CdvizError(f"unknown seed {seed!r}; allowed: None, mcr-exact, off")
     report("overlap", 0.0)
     t0 = time.perf_counter()
     options = None
     seed_metrics: dict[str, Any] = {}
+    if seed == "off":
+        from cdviz.overlap import OverlapOptions
+
+        options = OverlapOptions(mcr_route=False)
+        seed_metrics = {"seed": seed}
     if seed == "mcr-exact":
         from cdviz.overlap import OverlapOptions
         from cdviz.reference import seed_route

@@ -372,7 +372,10 @@ def test_robot_cover_defaults_and_overrides():
 @pytest.mark.slow
 def test_shipped_worlds_quality():
     """Every objective reaches the goal on every shipped world; on abcd MCD at most halves
-    the baseline's summed overlap and MCR touches fewer; MCR never touches more."""
+    the baseline's summed overlap and MCR touches fewer; MCR never touches more weight
+    (the summed weight of the obstacles touched: the count when all weights are 1, as
+    on every shipped world but two-rooms, where MCR rightly takes two light boxes
+    rather than the heavy cabinet the baseline drives through)."""
     from cdviz.world import load_world, shipped_worlds
 
     options = OverlapOptions()
@@ -385,7 +388,14 @@ def test_shipped_worlds_quality():
             assert result.reached_goal, (name, objective, result.message)
             assert result.fixed_violations == (), (name, objective)
             results[objective] = result
-        assert len(results["mcr"].touched) <= len(results["shortest"].touched), name
+        weight = {o.id: o.weight for o in world.movable}
+
+        def touched_weight(result: OverlapResult) -> float:
+            return sum(weight[i] for i in result.touched)
+
+        assert touched_weight(results["mcr"]) <= touched_weight(results["shortest"]), name
+        if all(w == 1.0 for w in weight.values()):
+            assert len(results["mcr"].touched) <= len(results["shortest"].touched), name
         if name == "abcd":
             assert results["mcd"].summed_overlap <= 0.5 * results["shortest"].summed_overlap
             assert len(results["mcr"].touched) < len(results["shortest"].touched)
