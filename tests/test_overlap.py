@@ -390,10 +390,8 @@ def test_shipped_worlds_quality():
             results[objective] = result
         weight = {o.id: o.weight for o in world.movable}
 
-        def touched_weight(result: OverlapResult) -> float:
-            return sum(weight[i] for i in result.touched)
-
-        assert touched_weight(results["mcr"]) <= touched_weight(results["shortest"]), name
+        mcr_weight = sum(weight[i] for i in results["mcr"].touched)
+        assert mcr_weight <= sum(weight[i] for i in results["shortest"].touched), name
         if all(w == 1.0 for w in weight.values()):
             assert len(results["mcr"].touched) <= len(results["shortest"].touched), name
         if name == "abcd":
@@ -485,3 +483,55 @@ def test_thin_fixed_walls_leave_their_corridor_open():
     assert result.reached_goal, result.message
     assert result.fixed_violations == ()
     assert np.all(np.abs(result.states[:, 1]) < 0.5 - 0.05 - 0.3 + 1e-6)
+
+
+def _two_openings(cabinet_weight: float) -> World:
+    # A fixed partition at x = 4 with two 1 m openings: the lower one on the direct
+    # line is closed by two small boxes, the upper one (1.6 m above) by one cabinet.
+    from cdviz.world import Box
+
+    def part(oid: str, y0: float, y1: float) -> Obstacle:
+        return Obstacle(
+            id=oid, shape=Box(size=(0.2, y1 - y0)), pose=(4.0, (y0 + y1) / 2, 0.0), movable=False
+        )
+
+    obstacles = (
+        part("low", 0.0, 1.0),
+        part("mid", 2.0, 2.6),
+        part("high", 3.6, 5.0),
+        Obstacle(id="box-1", shape=Box(size=(0.45, 0.48)), pose=(4.0, 1.25, 0.0)),
+        Obstacle(id="box-2", shape=Box(size=(0.45, 0.48)), pose=(4.0, 1.75, 0.0)),
+        Obstacle(
+            id="cabinet", shape=Box(size=(0.5, 0.98)), pose=(4.0, 3.1, 0.0), weight=cabinet_weight
+        ),
+    )
+    return _world(
+        obstacles,
+        bounds=(0.0, 0.0, 8.0, 5.0),
+        start=(0.8, 1.5, 0.0),
+        goal=(7.2, 1.5, 0.0),
+        objective="mcr",
+    )
+
+
+def test_mcr_weights_choose_the_opening():
+    """The paper's discussion: with equal weights MCR removes the one cabinet (a detour),
+    with the cabinet weighing 10 the two light boxes on the direct line."""
+    for cabinet_weight, expected in ((10.0, {"box-1", "box-2"}), (1.0, {"cabinet"})):
+        result = _run(_two_openings(cabinet_weight))
+        assert result.reached_goal, result.message
+        assert result.fixed_violations == ()
+        assert set(result.touched) == expected, cabinet_weight
+    # The paper's plain MPC keeps the way it first heads (the direct line) either way.
+    plain = _run(_two_openings(1.0), options=dataclasses.replace(FAST, mcr_route=False))
+    assert plain.reached_goal and set(plain.touched) == {"box-1", "box-2"}
+
+
+def test_guide_route_is_followed_in_order():
+    """A route that goes out of the way (up, along, down) is followed, not cut off."""
+    world = _world(objective="mcd")
+    route = ((0.5, 0.0, 0.0), (0.5, 1.5, 0.0), (6.5, 1.5, 0.0), (6.5, 0.0, 0.0))
+    result = _run(world, options=dataclasses.replace(FAST, guide_route=route, route_lookahead=0.5))
+    assert result.reached_goal, result.message
+    middle = result.states[np.abs(result.states[:, 0] - 3.5) < 1.0]
+    assert len(middle) and np.all(middle[:, 1] > 1.0)

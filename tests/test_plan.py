@@ -356,3 +356,17 @@ def test_random_worlds_give_verified_plans(seed):
     plan = solve(world, PlannerSettings(objective="mcd", horizon=11))
     assert plan.verified, plan.problems
     assert independent_clear(world, plan) <= AREA_TOLERANCE
+
+
+def test_seeded_solve_follows_the_exact_mcr_route():
+    """solve(seed="mcr-exact") on two-rooms: the weighted exact MCR removes the two light
+    boxes, and the seeded plan displaces just those; an unknown seed is an error."""
+    world = load_world("two-rooms")
+    plan = solve(world, seed="mcr-exact")
+    assert plan.verified, plan.problems
+    assert plan.metrics["seed"] == "mcr-exact" and plan.metrics["seed_cost"] == 2.0
+    assert sorted(plan.metrics["seed_obstacles"]) == ["box-1", "box-2"]
+    assert sorted(d.id for d in plan.displaced) == ["box-1", "box-2"]
+    assert plan.metrics["overlap_stage_s"] >= plan.metrics["seed_s"] > 0
+    with pytest.raises(CdvizError):
+        solve(world, seed="mcr-greedy")

@@ -406,3 +406,70 @@ def test_route_waypoints_lie_on_the_path_and_are_spaced():
     assert np.allclose(points[0], path[0]) and np.allclose(points[-1], path[-1])
     assert np.max(_distance_to_polyline(points, path)) < 1e-9
     assert np.max(np.hypot(*np.diff(points[:, :2], axis=0).T)) <= 0.5 + 1e-9
+
+
+# --------------------------------------------------------------------------- seeding
+
+
+def _two_walls_and_a_shelf():
+    """Two walls of touching disks across a 4 m corridor, and above them one long shelf
+    that closes both walls' top: the direct line crosses a disk in each wall (2), the
+    detour through the shelf crosses one obstacle."""
+    from cdviz.world import PlannerSettings
+
+    disks = tuple(
+        Obstacle(id=f"w{k}{j}", shape=Circle(0.5), pose=(x, y, 0.0))
+        for k, x in enumerate((2.5, 4.5))
+        for j, y in enumerate((-1.5, -0.5, 0.5))
+    )
+    shelf = Obstacle(id="shelf", shape=Box(size=(3.4, 1.0)), pose=(3.5, 1.5, 0.0))
+    return World(
+        name="two-walls",
+        bounds=(0.0, -2.0, 7.0, 2.0),
+        robot=Robot(shape=Circle(0.3), model="omni", start=(0.5, 0.0, 0.0), goal=(6.5, 0.0, 0.0)),
+        obstacles=(*disks, shelf),
+        planner=PlannerSettings(objective="mcr", horizon=10, M_i=0.7),
+    )
+
+
+def test_seeded_overlap_stage_takes_the_reference_detour():
+    """The paper's MPC crosses both walls (2 obstacles); the exact MCR goes through the
+    shelf (1); the overlap stage seeded with that route touches just the shelf."""
+    from cdviz.overlap import OverlapOptions, run_overlap_stage
+    from cdviz.reference import seed_route
+
+    world = _two_walls_and_a_shelf()
+    fast = OverlapOptions(compile=False, obstacle_budget=4, fixed_budget=4)
+    plain = run_overlap_stage(world, options=dataclasses.replace(fast, mcr_route=False))
+    assert plain.reached_goal, plain.message
+    assert len(plain.touched) == 2  # the test means something: plain MPC crosses 2
+
+    route, ref = seed_route(world)
+    assert ref.optimal and ref.obstacle_ids == ("shelf",)
+    assert np.allclose(route[0], world.robot.start) and np.allclose(route[-1], world.robot.goal)
+    seeded = run_overlap_stage(
+        world,
+        options=dataclasses.replace(
+            fast,
+            guide_route=tuple(tuple(map(float, p)) for p in route),
+            route_release=ref.obstacle_ids,
+        ),
+    )
+    assert seeded.reached_goal, seeded.message
+    assert seeded.touched == ("shelf",)
+    assert seeded.fixed_violations == ()
+
+
+def test_seed_route_of_a_walled_off_goal_is_empty():
+    """No way to the goal even with every movable obstacle gone: no route to follow."""
+    wall = Obstacle(id="wall", shape=Circle(3.0), pose=(3.5, 0.0, 0.0), movable=False)
+    world = World(
+        name="walled",
+        bounds=(0.0, -2.0, 7.0, 2.0),
+        robot=Robot(shape=Circle(0.3), start=(0.5, 0.0, 0.0), goal=(6.5, 0.0, 0.0)),
+        obstacles=(wall,),
+    )
+    from cdviz.reference import seed_route
+
+    route, ref = seed_route(world)
+    assert route.shape == (0, 3) and not ref.feasible
