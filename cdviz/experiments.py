@@ -67,6 +67,10 @@ class Experiment:
     """Obstacle weights: ``file`` as in the world, ``equal`` all set to 1."""
     paper: Mapping[str, Any] = field(default_factory=dict)
     """The paper's numbers for this row (same names as the metrics)."""
+    seed: str = "default"
+    """How the overlap stage is steered: ``default`` (cdviz's :func:`cdviz.plan.solve`
+    defaults; MCR follows a weighted grid path) or a ``seed`` value of
+    :func:`cdviz.plan.solve` (``off``: the paper's plain MPC)."""
 
 
 GROUPS: dict[str, str] = {
@@ -203,6 +207,19 @@ FULL: tuple[Experiment, ...] = (
         {"objective": "mcr"},
         paper={"displaced_count": 2, "heavy_displaced": 0},
     ),
+)
+
+_PLAIN_TWINS = ("t2_L10_Mi0.5", "t2_L10_Mi0.9", "disk_mcr", "rooms_equal", "rooms_weighted")
+# cdviz's MCR follows a weighted grid path by default (beyond the paper); each MCR row is
+# also run with the paper's plain MPC (seed="off") beside it.
+FULL = tuple(
+    row
+    for e in FULL
+    for row in (
+        (e, dataclasses.replace(e, key=f"{e.key}_plain", label=f"{e.label}, plain MPC", seed="off"))
+        if e.key in _PLAIN_TWINS
+        else (e,)
+    )
 )
 
 QUICK: tuple[Experiment, ...] = (
@@ -375,9 +392,17 @@ def run_one(
         from cdviz.plan import solve as plan_solve
 
         solve = plan_solve
+    record["seed"] = experiment.seed
+
+    def solve_once() -> Any:
+        assert solve is not None
+        if experiment.seed == "default":
+            return solve(world, settings)
+        return solve(world, settings, seed=experiment.seed)  # type: ignore[call-arg]
+
     started = time.perf_counter()
     try:
-        plan = solve(world, settings)
+        plan = solve_once()
     except (CancelledError, KeyboardInterrupt):
         raise
     except Exception as error:  # noqa: BLE001 - one failed row must not lose the others
@@ -396,7 +421,7 @@ def run_one(
         datas = [data]
         try:
             for _ in range(repeats - 1):
-                again = solve(world, settings)
+                again = solve_once()
                 datas.append(_plan_dict(again))
         except (CancelledError, KeyboardInterrupt):
             raise
@@ -817,10 +842,15 @@ def headline(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     if base:
         out["mcr_over_shortest_count"] = {
             key: ours[key]["displaced_count"] / base
-            for key in ("t2_L10_Mi0.5", "t2_L10_Mi0.9")
+            for key in ("t2_L10_Mi0.5", "t2_L10_Mi0.9", "t2_L10_Mi0.5_plain", "t2_L10_Mi0.9_plain")
             if key in ours and "displaced_count" in ours[key]
         }
-        out["paper_mcr_over_shortest_count"] = {"t2_L10_Mi0.5": 12 / 13, "t2_L10_Mi0.9": 9 / 13}
+        out["paper_mcr_over_shortest_count"] = {
+            "t2_L10_Mi0.5": 12 / 13,
+            "t2_L10_Mi0.9": 9 / 13,
+            "t2_L10_Mi0.5_plain": 12 / 13,
+            "t2_L10_Mi0.9_plain": 9 / 13,
+        }
     seconds = sum(float(o.get("displacement_stage_s", 0.0)) for o in ours.values())
     overlapped = sum(
         int(o.get("overlapped_count", o.get("displaced_count", 0))) for o in ours.values()
@@ -951,11 +981,12 @@ def _cell(record: Mapping[str, Any], source: str, name: str) -> str:
     return _num(record.get(source, {}).get(name))
 
 
-def _settings_cell(record: Mapping[str, Any]) -> str:
-    s = record.get("settings")
+def _settings_cell(r: Mapping[str, Any]) -> str:
+    s = r.get("settings")
     if not s:
         return "—"
-    return f"{s['objective']}, L={s['horizon']}, M_x={s['M_x']:g}, M_i={s['M_i']:g}"
+    seed = "" if r.get("seed", "default") == "default" else f", seed={r['seed']}"
+    return f"{s['objective']}, L={s['horizon']}, M_x={s['M_x']:g}, M_i={s['M_i']:g}{seed}"
 
 
 def _table(group: str, records: Sequence[Mapping[str, Any]]) -> list[str]:
@@ -1000,6 +1031,11 @@ _INTRO = """\
   13-obstacle solution where the text says 12; the circular-robot caption calls the
   8-obstacle solution the one "with smaller displacement magnitude" where the text says
   it is greater (6.61 m vs 3.45 m). We compare with the text.
+- **cdviz's MCR is steered beyond the paper.** By default `cdviz.plan.solve` lets the
+  MCR overlap stage follow a grid path that pays per unit of weight for each movable
+  obstacle it enters (`OverlapOptions.mcr_route`). Rows marked "plain MPC" (`seed=off`)
+  run the paper's plain receding-horizon MPC instead; the trend verdicts use the default
+  rows.
 - The shortest-path rows ignore the movable obstacles in the overlap stage (no overlap
   cost); the displacement stage then clears whatever that path crosses. The paper does not
   give its horizon; we use L=21 in Table 1 and L=10 in Table 2.

@@ -208,9 +208,10 @@ def test_a_failed_row_is_shown_not_hidden(tmp_path):
         worlds_dir=tmp_path / "no-worlds",
         experiments=[e for e in ex.FULL if e.group == "disk"],
     )
-    assert [r["status"] for r in results["experiments"]] == ["missing world"] * 2
+    rows = len([e for e in ex.FULL if e.group == "disk"])
+    assert [r["status"] for r in results["experiments"]] == ["missing world"] * rows
     report = (tmp_path / "report.md").read_text()
-    assert report.count("**missing world**") == 2
+    assert report.count("**missing world**") == rows
     assert all(c["holds"] is None for c in results["checks"])
     assert "not checked" in report
 
@@ -358,3 +359,20 @@ def test_repeats_take_the_median_loop_time_and_check_the_plans_agree(tmp_path):
     )
     assert results["experiments"][0]["ours"]["repeats_agree"] is False
     assert "they differ for `quick_shortest`" in (tmp_path / "report.md").read_text()
+
+
+def test_plain_mpc_rows_ask_the_solver_for_the_papers_plain_mpc(tmp_path):
+    """Every MCR row has a twin run with seed="off"; only the twins pass a seed."""
+    plain = [e for e in ex.FULL if e.key.endswith("_plain")]
+    assert plain and all(e.seed == "off" and e.settings["objective"] == "mcr" for e in plain)
+    assert {e.key.removesuffix("_plain") for e in plain} <= {e.key for e in ex.FULL}
+    seen = []
+
+    def solve(world, settings, **kwargs):
+        seen.append(kwargs)
+        raise RuntimeError("stop here")
+
+    twins = [e for e in ex.FULL if e.key in ("disk_mcr", "disk_mcr_plain")]
+    ex.run_experiments(tmp_path, experiments=twins, solve=solve, figures=False, repeats=1)
+    assert seen == [{}, {"seed": "off"}]
+    assert "seed=off" in (tmp_path / "report.md").read_text()
