@@ -789,32 +789,43 @@ TRENDS: tuple[_Trend, ...] = (
 
 
 def trend_checks(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """For each paper trend whose rows ran: does it hold in our numbers?"""
+    """For each paper trend whose rows ran: does it hold in our numbers?
+
+    A trend over MCR rows that have plain-MPC twins (``<key>_plain``) is judged twice:
+    on cdviz's default rows, and again with the twins in their place.
+    """
     ours = {r["key"]: r["ours"] for r in records if r.get("ours")}
     present = {r["key"] for r in records}
     checks: list[dict[str, Any]] = []
     for trend in TRENDS:
-        if not set(trend.keys) <= present:
-            continue
-        if not set(trend.keys) <= set(ours):
+        variants = [("", {k: k for k in trend.keys})]
+        if any(f"{k}_plain" in present for k in trend.keys):
+            twin = {k: f"{k}_plain" if f"{k}_plain" in present else k for k in trend.keys}
+            variants.append(("plain MPC: ", twin))
+        for prefix, rename in variants:
+            keys = [rename[k] for k in trend.keys]
+            if not set(keys) <= present:
+                continue
+            # The trend's own row names, bound to this variant's rows.
+            rows = {k: ours[rename[k]] for k in trend.keys if rename[k] in ours}
             holds: bool | None = None
-        else:
-            try:
-                holds = bool(trend.holds(ours))
-            except (KeyError, TypeError, ValueError):
-                holds = None
-        # A row that is not a verified plan is no solution: its numbers are shown, not judged.
-        unverified = [k for k in trend.keys if not ours.get(k, {}).get("verified", False)]
-        checks.append(
-            {
-                "statement": trend.statement,
-                "keys": list(trend.keys),
-                "holds": holds,
-                "judged": holds is not None and not unverified,
-                "unverified": unverified,
-                "why_not": "" if holds or holds is None else trend.explain(ours),
-            }
-        )
+            if len(rows) == len(trend.keys):
+                try:
+                    holds = bool(trend.holds(rows))
+                except (KeyError, TypeError, ValueError):
+                    holds = None
+            # A row that is not a verified plan is no solution: shown, not judged.
+            unverified = [k for k in keys if not ours.get(k, {}).get("verified", False)]
+            checks.append(
+                {
+                    "statement": prefix + trend.statement,
+                    "keys": keys,
+                    "holds": holds,
+                    "judged": holds is not None and not unverified,
+                    "unverified": unverified,
+                    "why_not": "" if holds or holds is None else trend.explain(rows),
+                }
+            )
     return checks
 
 
@@ -871,7 +882,8 @@ def _headline_lines(results: Mapping[str, Any]) -> list[str]:
         "## Headline",
         "",
         f"- Verified plans: {h['verified_rows']} of {h['rows']} rows.",
-        f"- Trends of the paper: {agree} agree, {len(judged) - agree} go the other way, "
+        f"- Trends of the paper: {agree} {'agrees' if agree == 1 else 'agree'}, "
+        f"{len(judged) - agree} {'goes' if len(judged) - agree == 1 else 'go'} the other way, "
         f"{len(checks) - len(judged)} not judged (a row gave no verified plan).",
     ]
     verified = {

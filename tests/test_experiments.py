@@ -376,3 +376,16 @@ def test_plain_mpc_rows_ask_the_solver_for_the_papers_plain_mpc(tmp_path):
     ex.run_experiments(tmp_path, experiments=twins, solve=solve, figures=False, repeats=1)
     assert seen == [{}, {"seed": "off"}]
     assert "seed=off" in (tmp_path / "report.md").read_text()
+
+
+def test_trends_are_judged_again_on_the_plain_mpc_twins():
+    """The default rows may agree while the paper's plain MPC goes the other way: both said."""
+    records = [
+        _record("rooms_weighted", "weights", {}, {"heavy_displaced": 0, "held_up_steps": 0}),
+        _record("rooms_weighted_plain", "weights", {}, {"heavy_displaced": 1, "held_up_steps": 4}),
+    ]
+    checks = {c["statement"].split(":")[0]: c for c in ex.trend_checks(records)}
+    assert checks["two-rooms, heavy ones weighted 10"]["holds"] is True
+    plain = checks["plain MPC"]
+    assert plain["holds"] is False and plain["keys"] == ["rooms_weighted_plain"]
+    assert "held up for 4 MPC steps" in plain["why_not"]
