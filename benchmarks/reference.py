@@ -3,6 +3,10 @@
 Run ``python benchmarks/reference.py`` (``--quick`` for fewer repeats and
 resolutions, ``--gap`` to add gap reports against the two-stage planner).
 Prints Markdown tables and writes ``benchmarks/results/reference.json``.
+``--seeded N`` instead compares the paper's MPC, the default two-stage planner and
+the one seeded with the exact MCR route (``plan.solve(..., seed="mcr-exact")``) on
+the shipped worlds and N random worlds per robot (disk, L); it writes
+``benchmarks/results/reference_seeded.json``.
 
 Timings are wall-clock on a shared 2-core machine: expect +-30 % noise, more
 when other jobs run. The JSON records the load average next to each number.
@@ -102,21 +106,22 @@ def _weight(world: World, plan) -> float:
 
 
 def seeded_comparison(world: World) -> dict[str, Any]:
-    """Plain two-stage MCR / MCD against the same seeded with the exact MCR route.
-
-    ``plan.solve(world, settings, seed="mcr-exact")``; the seed's search time is
-    part of the seeded overlap-stage time.
+    """Two-stage MCR / MCD: ``paper`` (``seed="off"``: the paper's MPC, MCR only),
+    ``plain`` (the default: MCR follows the weighted grid path) and ``seeded``
+    (``plan.solve(world, settings, seed="mcr-exact")``: the exact MCR route; the
+    seed's search time is part of the seeded overlap-stage time).
     """
     from cdviz.plan import solve
 
     entry: dict[str, Any] = {"world": world.name, "load_avg_1min": _load()}
-    for objective in ("mcr", "mcd"):
+    names = {"off": "paper", None: "plain", "mcr-exact": "seeded"}
+    for objective, seeds in (("mcr", ("off", None, "mcr-exact")), ("mcd", (None, "mcr-exact"))):
         settings = dataclasses.replace(world.planner, objective=objective)
-        for seed in (None, "mcr-exact"):
+        for seed in seeds:
             t0 = time.perf_counter()
             plan = solve(world, settings, seed=seed)
             m = plan.metrics
-            entry[f"{objective}_{'seeded' if seed else 'plain'}"] = {
+            entry[f"{objective}_{names[seed]}"] = {
                 "count": len(plan.displaced),
                 "weight": _weight(world, plan),
                 "total_displacement": float(m["total_displacement"]),
@@ -135,40 +140,44 @@ def seeded_comparison(world: World) -> dict[str, Any]:
 def _seeded_table(entries: list[dict[str, Any]]) -> dict[str, Any]:
     """Print the seeded-vs-plain table and return the summary counts."""
     print(
-        "\n| world | ref MCR | MCR plain | MCR seeded | MCD plain [m] | MCD seeded [m] | "
-        "MCR plain / seeded stage 1 [s] | verified | load |"
+        "\n| world | ref MCR | MCR paper | MCR plain | MCR seeded | MCD plain [m] | "
+        "MCD seeded [m] | MCR paper / plain / seeded stage 1 [s] | verified | load |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     summary: dict[str, Any] = {
         "worlds": 0,
+        "paper_match": 0,
         "plain_match": 0,
         "seeded_match": 0,
         "mcd_seeded_better": 0,
     }
     ratios: list[float] = []
+    keys = ("mcr_paper", "mcr_plain", "mcr_seeded", "mcd_plain", "mcd_seeded")
     for e in entries:
         ref = e["reference_cost"]
-        mp, ms, dp, ds = e["mcr_plain"], e["mcr_seeded"], e["mcd_plain"], e["mcd_seeded"]
-        verified = all(
-            e[k]["verified"] for k in ("mcr_plain", "mcr_seeded", "mcd_plain", "mcd_seeded")
-        )
+        mo, mp, ms = e["mcr_paper"], e["mcr_plain"], e["mcr_seeded"]
+        dp, ds = e["mcd_plain"], e["mcd_seeded"]
+        verified = all(e[k]["verified"] for k in keys)
         summary["worlds"] += 1
         if ref is not None:
+            summary["paper_match"] += int(abs(mo["weight"] - ref) < 1e-9)
             summary["plain_match"] += int(abs(mp["weight"] - ref) < 1e-9)
             summary["seeded_match"] += int(abs(ms["weight"] - ref) < 1e-9)
         summary["mcd_seeded_better"] += int(ds["total_displacement"] < dp["total_displacement"])
         if dp["total_displacement"] > 0:
             ratios.append(ds["total_displacement"] / dp["total_displacement"])
         print(
-            f"| {e['world']} | {ref:g} | {mp['weight']:g} | {ms['weight']:g} | "
-            f"{dp['total_displacement']:.2f} | {ds['total_displacement']:.2f} | "
+            f"| {e['world']} | {ref:g} | {mo['weight']:g} | {mp['weight']:g} | "
+            f"{ms['weight']:g} | {dp['total_displacement']:.2f} | "
+            f"{ds['total_displacement']:.2f} | {mo['overlap_stage_s']:.1f} / "
             f"{mp['overlap_stage_s']:.1f} / {ms['overlap_stage_s']:.1f} | {verified} | "
             f"{e['load_avg_1min']:.1f} |",
             flush=True,
         )
     summary["mcd_seeded_over_plain_median"] = statistics.median(ratios) if ratios else None
     print(
-        f"\nMCR weight equal to the reference: plain {summary['plain_match']}/"
+        f"\nMCR weight equal to the reference: paper MPC {summary['paper_match']}/"
+        f"{summary['worlds']}, plain (weighted grid path) {summary['plain_match']}/"
         f"{summary['worlds']}, seeded {summary['seeded_match']}/{summary['worlds']}; "
         f"seeded MCD lower than plain in {summary['mcd_seeded_better']}/{summary['worlds']}, "
         f"median seeded/plain {summary['mcd_seeded_over_plain_median']}"
