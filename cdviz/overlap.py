@@ -1020,6 +1020,7 @@ def _run(
     distance0 = float(np.linalg.norm(goal[:2] - start[:2]))
     if max_steps is None:
         max_steps = options.max_steps
+    auto_steps = max_steps is None
     if max_steps is None:
         max_steps = int(3 * distance0 / max(model.max_step_distance, 1e-6)) + 50
 
@@ -1121,7 +1122,11 @@ def _run(
     iterations = 0
     failures = 0
     consecutive_failures = 0
-    best_distance = distance0
+    best_distance = distance0 if route is None else max(distance0, route.remaining)
+    if auto_steps and route is not None:
+        # Following a route: as many steps as its length needs.
+        steps = int(3 * route.remaining / max(model.max_step_distance, 1e-6)) + 50
+        max_steps = max(max_steps, steps)
     best_step = 0
     status = "step_limit"
     message = f"stopped after {max_steps} MPC steps without reaching the goal"
@@ -1277,8 +1282,10 @@ def _run(
             status = "reached_goal"
             message = f"reached the goal in {step + 1} MPC steps"
             break
-        if distance < best_distance - options.stall_distance:
-            best_distance = distance
+        # Progress along a route that leads away from the goal is progress too.
+        to_go = distance if route is None else max(distance, route.remaining)
+        if to_go < best_distance - options.stall_distance:
+            best_distance = to_go
             best_step = step
         elif steer is not None and not guided and step - best_step >= options.stall_steps // 2:
             # Held up with fixed obstacles about: follow the grid path round them,
@@ -1375,6 +1382,11 @@ class _Route:
             return self.progress
         d = np.where(ok, d, np.inf)
         return float(s[int(np.argmin(d))])
+
+    @property
+    def remaining(self) -> float:
+        """Route length left after the robot's progress [m]."""
+        return float(self.arc[-1] - self.progress)
 
     def target(self, x: np.ndarray, lookahead: float) -> np.ndarray:
         if len(self.xy) < 2:

@@ -535,3 +535,13 @@ def test_guide_route_is_followed_in_order():
     assert result.reached_goal, result.message
     middle = result.states[np.abs(result.states[:, 0] - 3.5) < 1.0]
     assert len(middle) and np.all(middle[:, 1] > 1.0)
+
+
+def test_guide_route_leading_away_from_the_goal_does_not_stall():
+    """Progress along the route counts: 5 m away from a goal 0.5 m off, then back."""
+    world = _world(start=(6.0, 0.0, 0.0), goal=(6.5, 0.0, 0.0), objective="mcd")
+    route = ((6.0, 0.0, 0.0), (0.8, 0.0, 0.0), (6.5, 0.0, 0.0))
+    result = _run(world, options=dataclasses.replace(FAST, guide_route=route, route_lookahead=0.5))
+    assert result.reached_goal, result.message
+    assert np.min(result.states[:, 0]) < 1.5
+    assert len(result.controls) > 35  # longer than the stall window (30 steps)
