@@ -72,6 +72,24 @@ along a grid path around the fixed obstacles (Dijkstra from the goal, computed
 once per run; see ``_Guide``) while they hide the goal; movable obstacles are
 left to the overlap term.
 
+**MCR's way through, weighed on the whole world.** The MPC sees only its
+horizon, so on its own it keeps whichever way it first headed (on two-rooms the
+box-limit speed-up of a diagonal heading drifts it towards the doorway, and it
+crossed the heavy cabinet whatever the weights). So MCR first finds a grid path
+(the guide's grid, ``_Guide.weighted_route``) that pays ``mcr_route_penalty``
+metres per unit of weight for every movable obstacle it enters, follows a
+carrot point along it (``_Route``) and does not avoid the obstacles the path
+enters; the overlap cost still keeps it off every other one. Per-obstacle
+weights so choose the way: two light boxes rather than one heavy cabinet, the
+one cabinet when all weigh the same (the paper's discussion). ``mcr_route=False``
+is the paper's plain MPC.
+
+**Seeding with a given route.** ``OverlapOptions(guide_route=...)`` replaces that
+path with one from outside, typically the exact MCR route on a grid
+(``cdviz.reference.seed_route``; ``cdviz.plan.solve(..., seed="mcr-exact")``), and
+``route_release`` names the obstacles it removes. With a route, progress along
+it counts against stalling, so a route may lead away from the goal for a while.
+
 **Build once, solve many.** The NLP depends only on a :class:`SolverStructure`
 (robot model and dt, robot cover, horizon, obstacle budgets, interpolation,
 solver); everything that changes between MPC steps or edits (start, goal,
