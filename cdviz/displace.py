@@ -77,13 +77,13 @@ through the start of an NLP. On a straight stretch merging adds nothing; on a
 curve a run of pieces becomes one hull with a thin sliver on the inside of the
 bend (conservative)."""
 SOLVE_ROUNDS = 4
-POLISH = True
-SEED_REACH = False
-SLSQP_ITERATIONS = 20
-SLSQP_EVALUATIONS = 1000
-"""Constraint evaluations per SLSQP solve (line searches at kinks of the bound are capped)."""
-"""Iterations per SLSQP solve; a start that needs more is not worth its time."""
 """Rounds of (solve, shapely check, add violated pieces) per start."""
+POLISH = True
+"""Re-solve the best rigid result on the fine pieces near it (a few cheap iterations)."""
+SLSQP_ITERATIONS = 20
+"""Iterations per SLSQP solve; a start that needs more is not worth its time."""
+SLSQP_EVALUATIONS = 60
+"""Constraint evaluations per SLSQP solve (caps line searches stuck at kinks of the bound)."""
 
 _OCTAGON = np.array([(math.cos(a), math.sin(a)) for a in np.arange(8) * math.pi / 4]) / math.cos(
     math.pi / 8
@@ -412,6 +412,7 @@ class _Pairs:
         projA = N @ A.transpose(0, 2, 1)  # (P, K, Va)
         ib = projB.argmin(axis=2)  # (P, K)
         ia = projA.argmax(axis=2)
+        # (argmin and a gather: faster than min() over a short last axis)
         gap = (
             np.take_along_axis(projB, ib[..., None], 2)[..., 0]
             - np.take_along_axis(projA, ia[..., None], 2)[..., 0]
@@ -772,6 +773,7 @@ class _PolygonProblem:
         reach = 2 * obstacle.shape.extent + 2 * scene.world.robot.shape.extent + 0.5
         self.use_bounds = room < reach
         self.no_clear_turn = False  # set by rotation_starts
+        self._bounds_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # pose helpers ---------------------------------------------------------
     def full(self, z: np.ndarray) -> np.ndarray:
@@ -863,20 +865,24 @@ class _PolygonProblem:
             values.append(sd - MARGIN)
             jac.append(g)
         if self.use_bounds:
-            # World bounds on every vertex: x - xmin, xmax - x, y - ymin, ymax - y >= 0.
-            xmin, ymin, xmax, ymax = self.scene.world.bounds
+            # World bounds on every vertex: x - xmin, xmax - x, y - ymin, ymax - y >= 0,
+            # as sign * (vertex coordinate) + offset, rows in that order.
+            if self._bounds_rows is None:
+                xmin, ymin, xmax, ymax = self.scene.world.bounds
+                V = len(self.body)
+                sign = np.repeat([1.0, -1.0, 1.0, -1.0], V)
+                offset = np.repeat([-xmin, xmax, -ymin, ymax], V)
+                jb = np.zeros((4 * V, 3))
+                jb[: 2 * V, 0] = sign[: 2 * V]
+                jb[2 * V :, 1] = sign[2 * V :]
+                self._bounds_rows = (sign, offset, jb)
+            sign, offset, jb = self._bounds_rows
             w = self.body @ R.T  # (V, 2) vertex offsets from the centre
             verts = w + c
-            V = len(w)
-            sign = np.repeat([1.0, -1.0, 1.0, -1.0], V)
             values.append(
-                np.concatenate(
-                    [verts[:, 0] - xmin, xmax - verts[:, 0], verts[:, 1] - ymin, ymax - verts[:, 1]]
-                )
+                sign * np.concatenate([verts[:, 0], verts[:, 0], verts[:, 1], verts[:, 1]]) + offset
             )
-            jb = np.zeros((4 * V, 3))
-            jb[: 2 * V, 0] = sign[: 2 * V]
-            jb[2 * V :, 1] = sign[2 * V :]
+            jb = jb.copy()
             # d x / d theta = -w_y, d y / d theta = w_x
             jb[:, 2] = sign * np.concatenate([-w[:, 1], -w[:, 1], w[:, 0], w[:, 0]])
             jac.append(jb)
@@ -1172,21 +1178,12 @@ def _place_polygon(scene: _Scene, obstacle: Obstacle) -> tuple[Pose | None, str]
             best_cost = min((problem.objective(z)[0] for z in candidates), default=math.inf)
             if problem.objective(push)[0] <= PUSH_START_RATIO * best_cost:
                 starts.append(push)
-        near, bound = None, math.inf
-        if candidates:
-            # Every pose cheaper than the best translation moves no vertex (hence
-            # no point) by more than sqrt(its cost): only pieces that close to the
-            # footprint can constrain a pose that wins.
-            bound = problem.objective(candidates[0])[0]
-            reach = math.sqrt(bound) + 2 * MARGIN
-            # The coarse pieces (merged runs) carry the starts: far fewer constraints,
-            # still containing the path; the winner is polished on the fine pieces.
-            near = problem.pieces_near(problem.polygon(np.zeros(3)), reach, coarse=True)
-        if not SEED_REACH:
-            near = None
+        # A start whose result costs more than the best translation cannot win: it
+        # stops there instead of adding pieces and solving again.
+        bound = problem.objective(candidates[0])[0] if candidates else math.inf
         solved_any = False
         for z0 in starts:
-            solved, reason = _solve_from(problem, z0, near, bound * (1 + 1e-9) + 1e-12)
+            solved, reason = _solve_from(problem, z0, None, bound * (1 + 1e-9) + 1e-12)
             if solved is not None:
                 candidates.append(solved)
                 solved_any = True
