@@ -5,12 +5,19 @@ Prints tables and writes JSON to ``benchmarks/results/displace.json``.
     python benchmarks/displace.py                    # shipped worlds, all objectives
     python benchmarks/displace.py --worlds abcd tutorial --repeats 3
     python benchmarks/displace.py --no-cli           # skip timing the `cdviz solve` process
+    python benchmarks/displace.py --poses p.npz      # stage-1 poses saved once, then reused
+
+With ``--poses`` the stage-1 trajectories are written to that file the first time
+and read back after, so stage 2 before and after a change sees the same input
+(the overlap stage changes too; its trajectories would otherwise differ).
 
 Per obstacle: each shipped world's overlap-stage trajectory is densified and stage 2
 runs ``--repeats`` times on it; per obstacle the fastest repeat counts (wall and
 process CPU time: the machine is shared, CPU time is the steadier figure). A
 seeded synthetic set (random circles, boxes and polygons on arcs, every motion)
-adds samples. Quality: on abcd, MCD's total displacement and MCR's displaced
+adds samples. Stage-2 quality per world: the summed displacement [m], the summed
+objective (squared vertex displacements, the paper's) [m^2], moved and unresolved
+counts, on the same trajectories the timings use. Quality: on abcd, MCD's total displacement and MCR's displaced
 count against the shortest-path baseline's (issue 4: <= 0.82 and <= 0.75).
 End to end: ``cdviz.plan.solve`` per world and objective (the solver cache is
 warm after the first call of each structure), and ``cdviz solve abcd -o`` as a
@@ -45,6 +52,7 @@ from cdviz.world import (
     Obstacle,
     Polygon,
     Robot,
+    Shape,
     World,
     load_world,
     shipped_worlds,
@@ -58,9 +66,34 @@ def kind(obstacle: Obstacle) -> str:
     return f"{shape}/{obstacle.motion}"
 
 
-def stage2_samples(world: World, poses: np.ndarray, repeats: int, label: str) -> list[dict]:
+def vertex_cost(obstacle: Obstacle, to_pose) -> float:
+    """The paper's objective for one obstacle: summed squared vertex displacement [m^2]."""
+    from cdviz.geometry import body_vertices, transform_points
+
+    v = body_vertices(obstacle.shape)
+    moved = transform_points(v, to_pose) - transform_points(v, obstacle.pose)
+    return float(np.sum(moved**2))
+
+
+def stage2_quality(world: World, result) -> dict:
+    return {
+        "total_displacement": float(sum(d.distance for d in result.displacements)),
+        "total_rotation": float(sum(d.rotation for d in result.displacements)),
+        "objective": float(
+            sum(vertex_cost(world.obstacle(d.id), d.to_pose) for d in result.displacements)
+        ),
+        "moved": len(result.displacements),
+        "unresolved": len(result.unresolved),
+    }
+
+
+def stage2_samples(
+    world: World, poses: np.ndarray, repeats: int, label: str, quality: dict | None = None
+) -> list[dict]:
     runs = [run_displacement_stage(world, poses) for _ in range(repeats)]
     first = runs[0]
+    if quality is not None:
+        quality[label] = stage2_quality(world, first)
     wall = np.min([r.per_obstacle_ms for r in runs], axis=0) if first.timed_ids else []
     cpu = np.min([r.per_obstacle_cpu_ms for r in runs], axis=0) if first.timed_ids else []
     unresolved = dict(first.unresolved)
@@ -88,7 +121,7 @@ def synthetic_worlds(count: int, seed: int = 7) -> list[tuple[World, np.ndarray]
             Polygon(((-0.3, -0.3), (0.4, -0.3), (0.4, 0.0), (0.0, 0.0), (0.0, 0.3), (-0.3, 0.3))),
         )[n % 3]
         obstacles: list[Obstacle] = []
-        polys = []
+        polys: list = []
         from cdviz.geometry import footprint
 
         for k in range(40):
@@ -100,6 +133,7 @@ def synthetic_worlds(count: int, seed: int = 7) -> list[tuple[World, np.ndarray]
                 float(rng.uniform(-3, 3)),
             )
             pick = k % 3
+            shape: Shape
             if pick == 0:
                 shape = Circle(float(rng.uniform(0.2, 0.6)))
             elif pick == 1:
@@ -153,8 +187,23 @@ def main() -> None:
     parser.add_argument(
         "--no-cli", action="store_true", help="skip the `cdviz solve` process timing"
     )
+    parser.add_argument(
+        "--poses",
+        type=Path,
+        default=None,
+        help="stage-1 dense poses per world/objective (.npz): written if absent, else reused",
+    )
+    parser.add_argument(
+        "--no-solve", action="store_true", help="skip the end-to-end plan.solve per world"
+    )
     args = parser.parse_args()
     names = args.worlds or shipped_worlds()
+    cached: dict[str, np.ndarray] = {}
+    if args.poses is not None and args.poses.exists():
+        with np.load(args.poses) as data:
+            cached = {k: data[k] for k in data.files}
+    fresh: dict[str, np.ndarray] = {}
+    stage2: dict[str, dict] = {}
 
     samples: list[dict] = []
     solves: list[dict] = []
@@ -167,10 +216,17 @@ def main() -> None:
         for objective in args.objectives:
             settings = dataclasses.replace(world.planner, objective=objective)
             # Per-obstacle timings on this world's own stage-1 trajectory.
-            overlap = run_overlap_stage(world, settings)
-            model = robot_model(world.robot.model, settings.dt, world.robot.limits)
-            poses = model.densify(overlap.states, overlap.controls, SUBSTEPS)
-            samples += stage2_samples(world, poses, args.repeats, f"{name}/{objective}")
+            key = f"{name}/{objective}"
+            if key in cached:
+                poses = cached[key]
+            else:
+                overlap = run_overlap_stage(world, settings)
+                model = robot_model(world.robot.model, settings.dt, world.robot.limits)
+                poses = model.densify(overlap.states, overlap.controls, SUBSTEPS)
+            fresh[key] = poses
+            samples += stage2_samples(world, poses, args.repeats, key, stage2)
+            if args.no_solve:
+                continue
             # End to end (the solver is warm now: this is the cached-solver time).
             t0 = time.perf_counter()
             plan = solve(world, settings)
@@ -207,8 +263,32 @@ def main() -> None:
                 + ("" if plan.verified else f"  <- {plan.problems[0][:70]}")
             )
 
+    if args.poses is not None and not args.poses.exists():
+        args.poses.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(args.poses, **fresh)  # type: ignore[arg-type]
+        print(f"saved stage-1 poses to {args.poses}")
+
     for world, poses in synthetic_worlds(args.synthetic):
-        samples += stage2_samples(world, poses, args.repeats, world.name)
+        samples += stage2_samples(world, poses, args.repeats, world.name, stage2)
+
+    print("\nstage-2 quality on the timed trajectories")
+    print(
+        f"{'trajectory':<22} {'moved':>5} {'unres':>5} {'sum m':>8} {'sum rad':>8} {'objective m2':>12}"
+    )
+    for label, q in stage2.items():
+        print(
+            f"{label:<22} {q['moved']:>5} {q['unresolved']:>5} {q['total_displacement']:>8.3f} "
+            f"{q['total_rotation']:>8.3f} {q['objective']:>12.4f}"
+        )
+    shipped_q = [q for label, q in stage2.items() if "/" in label]
+    if shipped_q:
+        print(
+            f"{'shipped, summed':<22} {sum(q['moved'] for q in shipped_q):>5} "
+            f"{sum(q['unresolved'] for q in shipped_q):>5} "
+            f"{sum(q['total_displacement'] for q in shipped_q):>8.3f} "
+            f"{sum(q['total_rotation'] for q in shipped_q):>8.3f} "
+            f"{sum(q['objective'] for q in shipped_q):>12.4f}"
+        )
 
     print("\nper obstacle (fastest of the repeats) [ms]")
     print(
@@ -221,18 +301,20 @@ def main() -> None:
         ],
         "synthetic": [s for s in samples if s["source"].startswith("synthetic")],
     }
+    groups["polygons (box+polygon)"] = [s for s in samples if not s["kind"].startswith("circle")]
+    groups["rigid polygons"] = [s for s in samples if s["kind"] in ("box/rigid", "polygon/rigid")]
     for k in sorted({s["kind"] for s in samples}):
         groups[k] = [s for s in samples if s["kind"] == k]
-    table = {}
+    table: dict[str, dict] = {}
     for label, group in groups.items():
-        wall = summary([s["wall_ms"] for s in group])
-        cpu = summary([s["cpu_ms"] for s in group])
+        wall_t = summary([s["wall_ms"] for s in group])
+        cpu_t = summary([s["cpu_ms"] for s in group])
         unresolved = sum(not s["resolved"] for s in group)
-        table[label] = {"wall_ms": wall, "cpu_ms": cpu, "unresolved": unresolved}
-        if wall["n"]:
+        table[label] = {"wall_ms": wall_t, "cpu_ms": cpu_t, "unresolved": unresolved}
+        if wall_t["n"]:
             print(
-                f"{label:<22} {wall['n']:>4} {wall['median']:>9.1f} {wall['p95']:>9.1f} "
-                f"{cpu['median']:>8.1f} {cpu['p95']:>8.1f} {cpu['max']:>8.1f} {unresolved:>5}"
+                f"{label:<22} {wall_t['n']:>4} {wall_t['median']:>9.1f} {wall_t['p95']:>9.1f} "
+                f"{cpu_t['median']:>8.1f} {cpu_t['p95']:>8.1f} {cpu_t['max']:>8.1f} {unresolved:>5}"
             )
 
     quality = {}
@@ -307,6 +389,7 @@ def main() -> None:
                 "samples": samples,
                 "solves": solves,
                 "abcd_quality": quality,
+                "stage2_quality": stage2,
                 "cli": cli,
             },
             indent=2,
