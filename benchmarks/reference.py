@@ -150,6 +150,9 @@ def _seeded_table(entries: list[dict[str, Any]]) -> dict[str, Any]:
         "plain_match": 0,
         "seeded_match": 0,
         "mcd_seeded_better": 0,
+        "paper_at_most": 0,
+        "plain_at_most": 0,
+        "seeded_at_most": 0,
     }
     ratios: list[float] = []
     keys = ("mcr_paper", "mcr_plain", "mcr_seeded", "mcd_plain", "mcd_seeded")
@@ -163,6 +166,10 @@ def _seeded_table(entries: list[dict[str, Any]]) -> dict[str, Any]:
             summary["paper_match"] += int(abs(mo["weight"] - ref) < 1e-9)
             summary["plain_match"] += int(abs(mp["weight"] - ref) < 1e-9)
             summary["seeded_match"] += int(abs(ms["weight"] - ref) < 1e-9)
+            # The reference is optimal on its grid only: a local plan can do better.
+            summary["paper_at_most"] += int(mo["weight"] <= ref + 1e-9)
+            summary["plain_at_most"] += int(mp["weight"] <= ref + 1e-9)
+            summary["seeded_at_most"] += int(ms["weight"] <= ref + 1e-9)
         summary["mcd_seeded_better"] += int(ds["total_displacement"] < dp["total_displacement"])
         if dp["total_displacement"] > 0:
             ratios.append(ds["total_displacement"] / dp["total_displacement"])
@@ -178,7 +185,9 @@ def _seeded_table(entries: list[dict[str, Any]]) -> dict[str, Any]:
     print(
         f"\nMCR weight equal to the reference: paper MPC {summary['paper_match']}/"
         f"{summary['worlds']}, plain (weighted grid path) {summary['plain_match']}/"
-        f"{summary['worlds']}, seeded {summary['seeded_match']}/{summary['worlds']}; "
+        f"{summary['worlds']}, seeded {summary['seeded_match']}/{summary['worlds']} "
+        f"(at most the reference: {summary['paper_at_most']}, {summary['plain_at_most']}, "
+        f"{summary['seeded_at_most']}); "
         f"seeded MCD lower than plain in {summary['mcd_seeded_better']}/{summary['worlds']}, "
         f"median seeded/plain {summary['mcd_seeded_over_plain_median']}"
     )

@@ -1068,9 +1068,11 @@ def _run(
         if grid is None:
             clearance = float(np.max(cover.radii_array)) + options.fixed_margin
             grid = _Guide(world, fix_circles, clearance, goal)
-        found = grid.weighted_route(
-            start, mov_circles, weights, float(np.max(cover.radii_array)), options.mcr_route_penalty
-        )
+        # The grid's robot is a disk: a circular robot's own, else one of the robot's
+        # area (the largest cover circle lets an L-shaped robot into gaps it cannot pass).
+        area = footprint(world.robot.shape, (0.0, 0.0, 0.0)).area
+        radius = max(float(np.max(cover.radii_array)), math.sqrt(area / math.pi))
+        found = grid.weighted_route(start, mov_circles, weights, radius, options.mcr_route_penalty)
         if found is not None:
             path, entered = found
             route = _Route(np.column_stack([path, np.zeros(len(path))]), goal)
