@@ -25,8 +25,10 @@ returned in ``unresolved`` with a reason, never dropped.
   best *translation* (nearest point outside the union of Minkowski sums, which
   alone answers ``translate``), that translation turned by +-0.3 rad, and the
   paper's Delta push away from the path; ``rotate`` starts from the smallest
-  clearing turn either way. The best result that passes the exact shapely check
-  wins; pieces a result still runs into are added and the NLP re-solved.
+  clearing turn either way. A start whose result costs more than the best
+  translation stops there; the best result that passes the exact shapely check
+  wins (rigid: after a polish on the fine pieces near it); pieces a result still
+  runs into are added and the NLP re-solved.
 
 The separating-axis distance is a lower bound of the true distance between
 separated convex polygons, so its constraint is conservative; shapely has the
@@ -499,12 +501,8 @@ class _Scene:
         self.index = {o.id: k for k, o in enumerate(self.world.obstacles)}
 
     def convex_piece(self, j: int) -> _Convex:
-        """Fine piece ``j``; a negative ``j`` is coarse (merged) piece ``-j - 1``."""
         if j not in self.piece_convex:
-            if j >= 0:
-                self.piece_convex[j] = _polygon_convex(self.pieces[j])
-            else:
-                self.piece_convex[j] = _convex(self.coarse()[2][-j - 1])
+            self.piece_convex[j] = _polygon_convex(self.pieces[j])
         return self.piece_convex[j]
 
     def move(self, obstacle_id: str, pose: Pose) -> None:
@@ -791,22 +789,11 @@ class _PolygonProblem:
         )
 
     # candidate pieces -------------------------------------------------------
-    def pieces_near(
-        self, geometry: BaseGeometry, distance: float, coarse: bool = False
-    ) -> tuple[set[int], set[int]]:
-        """Robot pieces (fine, or coarse as negative keys) and blocking obstacles near."""
-        if coarse:
-            tree = self.scene.coarse()[1]
-            robot = {
-                -int(j) - 1 for j in tree.query(geometry, predicate="dwithin", distance=distance)
-            }
-        else:
-            robot = {
-                int(j)
-                for j in self.scene.piece_tree.query(
-                    geometry, predicate="dwithin", distance=distance
-                )
-            }
+    def pieces_near(self, geometry: BaseGeometry, distance: float) -> tuple[set[int], set[int]]:
+        robot = {
+            int(j)
+            for j in self.scene.piece_tree.query(geometry, predicate="dwithin", distance=distance)
+        }
         others = set(self.scene.blockers_near(geometry, distance, self.obstacle.id))
         return robot, others
 
