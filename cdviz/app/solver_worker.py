@@ -15,25 +15,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from cdviz.overlap import CancelToken
 from cdviz.world import PlannerSettings, World
-
-try:
-    from cdviz.overlap import CancelToken
-except ImportError:  # the solver is not installed yet: a token with the same contract
-
-    class CancelToken:  # type: ignore[no-redef]
-        """Thread-safe cancel flag (the interface of :class:`cdviz.overlap.CancelToken`)."""
-
-        def __init__(self) -> None:
-            self._event = threading.Event()
-
-        def cancel(self) -> None:
-            self._event.set()
-
-        @property
-        def cancelled(self) -> bool:
-            return self._event.is_set()
-
 
 SolveFn = Callable[..., Any]
 """``solve_fn(world, settings, *, progress, cancel) -> Plan`` (see :func:`cdviz.plan.solve`)."""
