@@ -223,6 +223,13 @@ def _add_solve(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--resolution", type=float, default=0.1, help="grid resolution of the references [m]"
     )
+    parser.add_argument(
+        "--seed",
+        choices=("default", "off", "mcr-exact"),
+        default="default",
+        help="how stage 1 is steered: 'default' (MCR follows a weighted grid path), 'off' (the "
+        "paper's plain MPC), 'mcr-exact' (follow the exact grid MCR route)",
+    )
     parser.add_argument("-o", "--output", metavar="PLAN.json", help="write the plan as JSON")
     parser.add_argument("-v", "--verbose", action="store_true", help="show the solver log")
     parser.set_defaults(func=_cmd_solve)
@@ -318,7 +325,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     else:
         from cdviz.plan import solve
 
-        plan = solve(world, settings, progress=progress, verbose=args.verbose)
+        seed = None if args.seed == "default" else args.seed
+        plan = solve(world, settings, progress=progress, verbose=args.verbose, seed=seed)
     _print_rows(plan_rows(plan))
     if args.output:
         from cdviz.plan import save_plan

@@ -101,3 +101,11 @@ def test_serve_reports_a_taken_port_clearly() -> None:
         result = run_cdviz("serve", "tutorial", "--port", str(port), timeout=60)
     assert result.returncode != 0
     assert str(port) in result.stderr and "in use" in result.stderr.lower()
+
+
+def test_seed_option_reaches_the_planner(tmp_path: Path) -> None:
+    """`--seed off` runs the paper's plain MPC; the plan records which seed steered stage 1."""
+    out = tmp_path / "plan.json"
+    result = run_cdviz("solve", "tutorial", "--objective", "mcr", "--seed", "off", "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    assert json.loads(out.read_text())["metrics"]["seed"] == "off"
