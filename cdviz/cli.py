@@ -441,19 +441,21 @@ def _add_experiments(subparsers: argparse._SubParsersAction) -> None:
         "experiments",
         help="reproduce the paper's tables on the shipped worlds; write a report",
         description="Run the paper's experiments (tables 1 and 2, the disk robot, roomba, "
-        "world19, two-rooms) and write report.md, results.json and figures.",
+        "world19, two-rooms) and write report.md, results.json and figures. Exits 1 if any "
+        "row gave no verified plan. Options are those of `python -m cdviz.experiments`.",
+        add_help=False,
     )
-    parser.add_argument("--out", default="experiments", help="output directory")
-    parser.add_argument("--quick", action="store_true", help="one small experiment only")
-    parser.set_defaults(func=_cmd_experiments)
+    # Every option is forwarded to cdviz.experiments.main (see main() below).
+    parser.set_defaults(func=_cmd_experiments, options=[])
 
 
 def _cmd_experiments(args: argparse.Namespace) -> int:
-    from cdviz.experiments import run_experiments
+    from cdviz.experiments import main as experiments_main
 
-    run_experiments(args.out, quick=args.quick, log=print)
-    print(f"report written to {args.out}/report.md")
-    return EXIT_OK
+    options = list(args.options)
+    if not any(o in ("--out", "-h", "--help") or o.startswith("--out=") for o in options):
+        options = ["--out", "experiments", *options]
+    return experiments_main(options)
 
 
 # --------------------------------------------------------------------------- gap
@@ -514,7 +516,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``cdviz`` command line; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if args.command == "experiments":
+        args.options = extra
+    elif extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         status: int = args.func(args)
     except WorldError as error:
