@@ -251,8 +251,6 @@ def test_machine_info_names_the_machine():
 
 def test_quick_run_end_to_end_writes_a_consistent_report(tmp_path):
     """The real solver on tutorial: report.md, results.json and figures, all in agreement."""
-    pytest.importorskip("cdviz.plan")
-    pytest.importorskip("matplotlib")
     from matplotlib.image import imread
 
     assert ex.main(["--out", str(tmp_path), "--quick"]) == 0

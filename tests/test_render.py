@@ -7,12 +7,11 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+from matplotlib import image  # noqa: E402  (the test extra installs matplotlib)
 
 from cdviz.errors import CdvizError
 from cdviz.render import PlanView, figure, render
 from cdviz.world import load_world, parse_world
-
-image = pytest.importorskip("matplotlib.image")
 
 
 @pytest.fixture(scope="module")
@@ -193,8 +192,9 @@ def test_unresolved_obstacle_is_hatched_in_the_displaced_panel(world, plan_dict)
 
 def test_a_real_plan_renders_and_loads_back_from_json(tmp_path):
     """plan.solve on tutorial, drawn as a Plan and as the Plan JSON it saves: same picture."""
-    plan_module = pytest.importorskip("cdviz.plan")
     import dataclasses
+
+    import cdviz.plan as plan_module
 
     world = load_world("tutorial")
 

@@ -630,7 +630,8 @@ SCHEMA_CASES = {
 
 
 def _validator() -> Any:
-    jsonschema_module = pytest.importorskip("jsonschema")
+    import jsonschema as jsonschema_module  # the test extra installs it
+
     schema = W.world_schema()
     jsonschema_module.Draft202012Validator.check_schema(schema)
     return jsonschema_module.Draft202012Validator(schema)
