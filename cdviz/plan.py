@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import shapely
 
-from cdviz.displace import Cancel, Displacement, run_displacement_stage
+from cdviz.displace import Cancel, Displacement, DisplacementResult, run_displacement_stage
 from cdviz.dynamics import robot_model
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import footprint, swept_path, wrap_angle
@@ -370,16 +370,9 @@ def solve(
             f"{len(stage2.unresolved)} unresolved in {stage2.elapsed_s:.2f} s"
         )
 
-    goal = np.asarray(world.robot.goal, dtype=float)
     per_ms = np.asarray(stage2.per_obstacle_ms, dtype=float)
     metrics: dict[str, Any] = {
-        "reached_goal": bool(np.hypot(*(states[-1, :2] - goal[:2])) <= GOAL_TOLERANCE),
-        "goal_error": float(np.hypot(*(states[-1, :2] - goal[:2]))),
-        "goal_heading_error": abs(wrap_angle(float(states[-1, 2] - goal[2]))),
-        "displaced_count": len(stage2.displacements),
-        "total_displacement": float(sum(d.distance for d in stage2.displacements)),
-        "total_rotation": float(sum(d.rotation for d in stage2.displacements)),
-        "path_length": float(np.sum(np.hypot(*np.diff(dense[:, :2], axis=0).T))),
+        **outcome_metrics(world, states, dense, stage2),
         "overlap_stage_s": overlap_s,
         "displacement_stage_s": stage2.elapsed_s,
         "overlap_status": overlap.status,
@@ -389,8 +382,6 @@ def solve(
         "overlap_iterations": overlap.iterations,
         "overlap_failures": overlap.failures,
         "touched_count": len(overlap.touched),
-        "overlapped_count": len(stage2.overlapped),
-        "unresolved_count": len(stage2.unresolved),
         "displacement_ms_median": float(np.median(per_ms)) if len(per_ms) else 0.0,
         "displacement_ms_max": float(np.max(per_ms)) if len(per_ms) else 0.0,
         **seed_metrics,
@@ -443,6 +434,32 @@ def solve(
 
 
 # --------------------------------------------------------------------------- verify
+
+
+def outcome_metrics(
+    world: World, states: np.ndarray, dense: np.ndarray, stage2: DisplacementResult
+) -> dict[str, Any]:
+    """The metrics every plan reports about its trajectory and its displacements.
+
+    Args:
+        world: the problem.
+        states: the plan's states (T + 1, 3).
+        dense: the dense poses the displacement stage cleared (N, 3).
+        stage2: what the displacement stage did.
+    """
+    goal = np.asarray(world.robot.goal, dtype=float)
+    goal_error = float(np.hypot(*(states[-1, :2] - goal[:2])))
+    return {
+        "reached_goal": bool(goal_error <= GOAL_TOLERANCE),
+        "goal_error": goal_error,
+        "goal_heading_error": abs(wrap_angle(float(states[-1, 2] - goal[2]))),
+        "displaced_count": len(stage2.displacements),
+        "total_displacement": float(sum(d.distance for d in stage2.displacements)),
+        "total_rotation": float(sum(d.rotation for d in stage2.displacements)),
+        "path_length": float(np.sum(np.hypot(*np.diff(dense[:, :2], axis=0).T))),
+        "overlapped_count": len(stage2.overlapped),
+        "unresolved_count": len(stage2.unresolved),
+    }
 
 
 def verify_plan(world: World, plan: Plan) -> tuple[str, ...]:
@@ -625,6 +642,7 @@ __all__ = [
     "VERSION",
     "Plan",
     "load_plan",
+    "outcome_metrics",
     "save_plan",
     "solve",
     "verify_plan",

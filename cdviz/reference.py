@@ -1677,7 +1677,7 @@ def reference_plan(
         result: a reference already computed for this world (skips the search).
     """
     from cdviz.displace import run_displacement_stage
-    from cdviz.plan import GOAL_TOLERANCE, Plan, verify_plan
+    from cdviz.plan import Plan, outcome_metrics, verify_plan
 
     kinds = {
         "mcr-exact": ("mcr", "exact"),
@@ -1753,19 +1753,10 @@ def reference_plan(
     dense = probe.dense_poses()
     t0 = time.perf_counter()
     stage2 = run_displacement_stage(world, dense, cancel=cancel)
-    goal = np.asarray(world.robot.goal, dtype=float)
     metrics.update(
         {
-            "reached_goal": bool(np.hypot(*(states[-1, :2] - goal[:2])) <= GOAL_TOLERANCE),
-            "goal_error": float(np.hypot(*(states[-1, :2] - goal[:2]))),
-            "goal_heading_error": abs(wrap_angle(float(states[-1, 2] - goal[2]))),
-            "displaced_count": len(stage2.displacements),
-            "total_displacement": float(sum(d.distance for d in stage2.displacements)),
-            "total_rotation": float(sum(d.rotation for d in stage2.displacements)),
-            "path_length": float(np.sum(np.hypot(*np.diff(dense[:, :2], axis=0).T))),
+            **outcome_metrics(world, np.asarray(states, dtype=float), dense, stage2),
             "displacement_stage_s": time.perf_counter() - t0,
-            "overlapped_count": len(stage2.overlapped),
-            "unresolved_count": len(stage2.unresolved),
             "overlap_steps": len(controls),
         }
     )
