@@ -113,6 +113,7 @@ import subprocess
 import tempfile
 import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -755,14 +756,24 @@ class OverlapSolver:
                     return solver
             except (OSError, ValueError, RuntimeError):
                 pass  # a broken cache entry is rebuilt below
-        directory.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=directory) as tmp:
-            built = Path(tmp) / "lib.so"
-            _compile_library(self._library_functions(), Path(tmp), built)
-            os.replace(built, library)
-            meta_tmp = Path(tmp) / "meta.json"
-            meta_tmp.write_text(json.dumps(expected, sort_keys=True))
-            os.replace(meta_tmp, meta)
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=directory) as tmp:
+                built = Path(tmp) / "lib.so"
+                _compile_library(self._library_functions(), Path(tmp), built)
+                os.replace(built, library)
+                meta_tmp = Path(tmp) / "meta.json"
+                meta_tmp.write_text(json.dumps(expected, sort_keys=True))
+                os.replace(meta_tmp, meta)
+        except (OSError, subprocess.CalledProcessError) as error:
+            # An unwritable cache or a failing compiler costs speed, not the solve.
+            warnings.warn(
+                f"cdviz: could not compile the overlap solver in {directory} ({error}); "
+                "using the uncompiled solver",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return cs.nlpsol("cdviz_overlap", s.solver, self.nlp, {**opts, "expand": True})
         _prune_cache(directory, keep=_CACHE_ENTRIES)
         self.compiled = True
         self.library = library

@@ -545,3 +545,16 @@ def test_guide_route_leading_away_from_the_goal_does_not_stall():
     assert result.reached_goal, result.message
     assert np.min(result.states[:, 0]) < 1.5
     assert len(result.controls) > 35  # longer than the stall window (30 steps)
+
+
+def test_unusable_cache_falls_back_to_the_uncompiled_solver(tmp_path):
+    """A cache path that cannot be created costs speed, not the solve: a warning, same result."""
+    blocker = tmp_path / "not-a-dir"
+    blocker.write_text("a file where the cache directory should go")
+    world = _world(horizon=5)
+    options = dataclasses.replace(FAST, compile=True, cache_dir=str(blocker / "cache"))
+    if shutil.which("gcc") is None:
+        pytest.skip("no gcc: the compiled path is not taken at all")
+    with pytest.warns(RuntimeWarning, match="uncompiled solver"):
+        result = _run(world, "shortest", options=options)
+    assert result.reached_goal
