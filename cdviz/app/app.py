@@ -241,17 +241,20 @@ class EditorApp:
                 return  # a newer edit exists; its own solve (if any) will report
             if outcome.cancelled:
                 return  # cancelled by a newer Solve (which reports) or by an edit
-            self.last_outcome = outcome
             self.solve_panel.progress.animated = False
             if outcome.plan is None:
                 self.solve_panel.show_progress(0.0, "Solve failed.")
                 self.results.show(
                     f"**Solver failure** (the edited world is kept):\n\n`{outcome.error}`"
                 )
+                self.last_outcome = outcome
                 return
             data = outcome.plan.to_dict()
             view = plan_view(job.world, data)
+            # last_outcome is published with the plan, never before it: readers that see
+            # a successful outcome can rely on plan_view being the plan it produced.
             self.plan, self.plan_view, self.plan_revision = outcome.plan, view, job.revision
+            self.last_outcome = outcome
             self.view.show_plan(job.world, view)
             self.animator.load(view, play=True)
             self.files.export_plan.disabled = False

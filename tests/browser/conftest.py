@@ -157,6 +157,7 @@ def fresh(editor: Editor) -> Editor:
     app.worker.cancel()
     app.worker.wait_idle(60)
     app.clear_plan()
+    app.last_outcome = None  # tests wait for the outcome of their own solve
     app.editor.select(None)
     if app.state.world != editor.world:
         app.state.replace(editor.world, "reset")
