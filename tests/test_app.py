@@ -458,3 +458,24 @@ def test_a_second_solve_replaces_the_first_without_a_failure(server, tutorial):
         assert "Solver failure" not in app.results.text.content
     finally:
         app.close()
+
+
+def test_steering_dropdown_reaches_the_solver(server, tutorial):
+    """Choosing "Paper's plain MPC" in Advanced makes the next solve run with seed='off'."""
+    from cdviz.app.panels import STEERING_LABELS
+
+    app = make_app(server, tutorial)
+    try:
+        app.solve_panel.steering.value = STEERING_LABELS["off"]
+        job = app.request_solve()
+        assert job.seed == "off"
+        assert app.worker.wait_idle(180)
+        assert app.plan is not None, app.last_outcome
+        assert app.plan.metrics["seed"] == "off"
+        # Back to the default: no seed is passed and the plan records none.
+        app.solve_panel.steering.value = STEERING_LABELS[None]
+        assert app.request_solve().seed is None
+        assert app.worker.wait_idle(180)
+        assert app.plan is not None and app.plan.metrics.get("seed") is None
+    finally:
+        app.close()

@@ -220,7 +220,7 @@ class EditorApp:
     def request_solve(self) -> SolveJob:
         """Queue a solve of the world as it is now (cancels a stale one)."""
         snap = self.state.snapshot()
-        job = SolveJob(snap.world, snap.settings, snap.revision)
+        job = SolveJob(snap.world, snap.settings, snap.revision, seed=self.solve_panel.seed)
         # Pause the old plan's playback: its frames cost browser CPU the solver can use.
         self.animator.pause()
         self.solve_panel.show_progress(0.0, f"Solving revision {snap.revision} ...")

@@ -16,6 +16,13 @@ import viser
 from cdviz.world import MOTIONS, PlannerSettings
 
 OBJECTIVE_LABELS: dict[str, str] = {"mcd": "MCD", "mcr": "MCR", "shortest": "Shortest path"}
+STEERING_LABELS: dict[str | None, str] = {
+    None: "Default",
+    "off": "Paper's plain MPC",
+    "mcr-exact": "Exact MCR route",
+}
+"""Steering dropdown labels by :func:`cdviz.plan.solve` ``seed``."""
+STEERING_SEEDS = {label: seed for seed, label in STEERING_LABELS.items()}
 """Dropdown label of each objective."""
 LABEL_OBJECTIVES = {label: key for key, label in OBJECTIVE_LABELS.items()}
 NO_SELECTION = "(none)"
@@ -61,6 +68,13 @@ class SolvePanel:
                 self.dt = gui.add_number(
                     "dt", initial_value=settings.dt, min=0.01, max=1.0, step=0.01
                 )
+                self.steering = gui.add_dropdown(
+                    "Steering",
+                    tuple(STEERING_LABELS.values()),
+                    initial_value=STEERING_LABELS[None],
+                    hint="How stage 1 is steered: MCR's weighted grid path (default), the "
+                    "paper's plain MPC, or the exact grid MCR route.",
+                )
             self.solve = gui.add_button("Solve", color="blue")
             self.solve_on_edit = gui.add_checkbox("Solve on edit", initial_value=False)
             self.progress = gui.add_progress_bar(0.0, animated=False)
@@ -92,6 +106,11 @@ class SolvePanel:
             self._on_settings({name: value})
 
         return callback
+
+    @property
+    def seed(self) -> str | None:
+        """The chosen steering as :func:`cdviz.plan.solve`'s ``seed``."""
+        return STEERING_SEEDS[self.steering.value]
 
     def show_settings(self, settings: PlannerSettings) -> None:
         """Make the widgets show ``settings`` (after an import, undo or another tab)."""

@@ -22,11 +22,13 @@ SolveFn = Callable[..., Any]
 """``solve_fn(world, settings, *, progress, cancel) -> Plan`` (see :func:`cdviz.plan.solve`)."""
 
 
-def default_solve(world: World, settings: PlannerSettings, *, progress, cancel) -> Any:
+def default_solve(
+    world: World, settings: PlannerSettings, *, progress, cancel, seed: str | None = None
+) -> Any:
     """:func:`cdviz.plan.solve`, imported when the first solve runs."""
     from cdviz.plan import solve
 
-    return solve(world, settings, progress=progress, cancel=cancel)
+    return solve(world, settings, progress=progress, cancel=cancel, seed=seed)
 
 
 @dataclass(frozen=True)
@@ -38,6 +40,8 @@ class SolveJob:
     revision: int
     submitted_at: float = field(default_factory=time.perf_counter)
     """``time.perf_counter()`` when it was submitted."""
+    seed: str | None = None
+    """How stage 1 is steered (:func:`cdviz.plan.solve`'s ``seed``); None: the default."""
 
 
 @dataclass(frozen=True)
@@ -140,7 +144,11 @@ class SolverWorker:
                     self.on_progress(job, stage, fraction)
 
             try:
-                plan = self.solve_fn(job.world, job.settings, progress=progress, cancel=token)
+                # Only a non-default seed is passed, so simple solve_fns need not know it.
+                extra = {} if job.seed is None else {"seed": job.seed}
+                plan = self.solve_fn(
+                    job.world, job.settings, progress=progress, cancel=token, **extra
+                )
                 outcome = SolveOutcome(
                     job, plan, cancelled=token.cancelled, elapsed_s=time.perf_counter() - start
                 )
