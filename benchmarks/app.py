@@ -17,9 +17,7 @@ import argparse
 import dataclasses
 import json
 import platform
-import shutil
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
@@ -27,19 +25,10 @@ import viser
 
 from cdviz.app import EditorApp
 from cdviz.app.editing import move_obstacle
+from cdviz.app.headless import close_webgl_notice, find_chromium, launch_chromium
 from cdviz.world import Box, Circle, Obstacle, World, load_world
 
 RESULTS = Path(__file__).resolve().parent / "results" / "app.json"
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 
 
 def wait(predicate, timeout: float = 300.0) -> None:
@@ -126,20 +115,12 @@ def screenshot(world_name: str, path: Path) -> None:
     app.worker.wait_idle(600)
     try:
         with sync_playwright() as p:
-            context = p.chromium.launch_persistent_context(
-                tempfile.mkdtemp(prefix="cdviz-shot-"),
-                executable_path=shutil.which("chromium"),
-                headless=True,
-                args=ARGS,
-                viewport={"width": 1280, "height": 720},
-            )
+            context = launch_chromium(p, {"width": 1280, "height": 720})
             page = context.new_page()
             page.goto(f"http://127.0.0.1:{server.get_port()}")
             page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
             wait(lambda: len(server.get_clients()) == 1, 60)
-            notice = page.locator(".mantine-Notification-root", has_text="Software WebGL")
-            if notice.count():
-                notice.first.locator("button").first.click()
+            close_webgl_notice(page)
             token = app.animator.plan_token
             page.get_by_role("button", name="Solve").click()
             wait_for_plan(app, token)
@@ -170,18 +151,12 @@ def main() -> None:
     app = EditorApp(server, world)
     playwright = context = page = None
     browser = "none"
-    executable = shutil.which("chromium")
+    executable = find_chromium()
     if executable and not args.no_browser:
         from playwright.sync_api import sync_playwright
 
         playwright = sync_playwright().start()
-        context = playwright.chromium.launch_persistent_context(
-            tempfile.mkdtemp(prefix="cdviz-bench-"),
-            executable_path=executable,
-            headless=True,
-            args=ARGS,
-            viewport={"width": 800, "height": 600},
-        )
+        context = launch_chromium(playwright, {"width": 800, "height": 600}, executable=executable)
         page = context.new_page()
         page.goto(f"http://127.0.0.1:{server.get_port()}")
         page.get_by_role("button", name="Solve").wait_for(timeout=60_000)

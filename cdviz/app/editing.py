@@ -146,21 +146,12 @@ class Editor:
             wxyz=yaw_wxyz(pose[2]),
         )
 
-        @gizmo.on_update
-        def _(event: viser.TransformControlsEvent) -> None:
-            if event.client is None:
-                return
-            self.drag_events += 1
-            pose = _pose_of(event.target)
-            if not self._track(f"/gizmos/{which}", event.phase):
-                return  # a late live update after the drag ended
-            if event.phase == "end":
-                self.commit(move_robot(which, pose), f"move {which}", event.client)
-            elif which == "start":
-                self.view.set_robot_pose(pose)
-            else:
-                self.view.set_goal_pose(pose)
-
+        self._wire_gizmo(
+            gizmo,
+            f"/gizmos/{which}",
+            live=self.view.set_robot_pose if which == "start" else self.view.set_goal_pose,
+            end=lambda pose: (move_robot(which, pose), f"move {which}"),
+        )
         return gizmo
 
     # ------------------------------------------------------------------ selection
@@ -191,18 +182,39 @@ class Editor:
         self._on_selection()
 
     def _wire_obstacle_gizmo(self, gizmo: viser.TransformControlsHandle, oid: str) -> None:
+        self._wire_gizmo(
+            gizmo,
+            f"/gizmos/obstacle/{oid}",
+            live=lambda pose: self.view.set_obstacle_pose(oid, pose),
+            end=lambda pose: (move_obstacle(oid, pose), f"move {oid}"),
+        )
+
+    def _wire_gizmo(
+        self,
+        gizmo: viser.TransformControlsHandle,
+        key: str,
+        live: Callable[[Pose], None],
+        end: Callable[[Pose], tuple[Callable[[World], World], str]],
+    ) -> None:
+        """Browser drags of a gizmo: live updates move the drawing, the end commits an edit.
+
+        ``end(pose)`` gives the edit and its undo label. Events the server made
+        itself (no client) are ignored.
+        """
+
         @gizmo.on_update
         def _(event: viser.TransformControlsEvent) -> None:
             if event.client is None:
                 return
             self.drag_events += 1
             pose = _pose_of(event.target)
-            if not self._track(f"/gizmos/obstacle/{oid}", event.phase):
+            if not self._track(key, event.phase):
                 return  # a late live update after the drag ended
             if event.phase == "end":
-                self.commit(move_obstacle(oid, pose), f"move {oid}", event.client)
+                edit, label = end(pose)
+                self.commit(edit, label, event.client)
             else:
-                self.view.set_obstacle_pose(oid, pose)
+                live(pose)
 
     def _track(self, key: str, phase: str) -> bool:
         """Whether to act on a gizmo event; drops live updates that arrive after "end".

@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import shutil
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 
@@ -18,18 +16,9 @@ import pytest
 import viser
 
 from cdviz.app import EditorApp
+from cdviz.app.headless import close_webgl_notice, find_chromium, launch_chromium
 from cdviz.world import World, load_world
 
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 VIEWPORT = {"width": 800, "height": 600}
 
 
@@ -48,21 +37,14 @@ def wait_for(predicate: Callable[[], object], timeout: float = 20.0, what: str =
 def browser_context():
     from playwright.sync_api import sync_playwright
 
-    executable = shutil.which("chromium") or shutil.which("chromium-browser")
+    executable = find_chromium()
     if executable is None:
         pytest.fail(
             "Debian's chromium is not installed (apt-get install chromium); "
             "the browser tests need it and do not skip"
         )
     with sync_playwright() as p:
-        context = p.chromium.launch_persistent_context(
-            tempfile.mkdtemp(prefix="cdviz-chromium-"),
-            executable_path=executable,
-            headless=True,
-            args=ARGS,
-            viewport=VIEWPORT,
-            accept_downloads=True,
-        )
+        context = launch_chromium(p, VIEWPORT, executable=executable, accept_downloads=True)
         yield context
         context.close()
 
@@ -126,15 +108,6 @@ def open_page(context, url: str, server: viser.ViserServer, clients: int = 1):
     )
     close_webgl_notice(page)
     return page
-
-
-def close_webgl_notice(page) -> None:
-    notice = page.locator(".mantine-Notification-root", has_text="Software WebGL")
-    try:
-        notice.first.wait_for(timeout=3000)
-        notice.first.locator("button").first.click()
-    except Exception:  # the notice did not appear (a real GPU); nothing to close
-        pass
 
 
 @pytest.fixture(scope="module")
