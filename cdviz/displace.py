@@ -42,7 +42,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import shapely
@@ -51,17 +51,17 @@ from shapely.geometry import Point
 from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
+from cdviz.cancel import Cancel
 from cdviz.errors import CancelledError
 from cdviz.geometry import body_vertices, convex_parts, transform_points, wrap_angle
-from cdviz.world import CIRCLE_SEGMENTS, Circle, Obstacle, Pose, Shape, World
+from cdviz.tolerances import CIRCLE_SEGMENTS, OVERLAP_AREA, SWEPT_MAX_ANGLE
+from cdviz.world import Circle, Obstacle, Pose, Shape, World
 
 MARGIN = 1e-3
 """Clearance left between a displaced obstacle and anything it must avoid [m]."""
-OVERLAP_AREA = 1e-9
-"""An obstacle whose footprint overlaps the swept path by more than this is displaced [m^2]."""
 CIRCLE_QUAD_SEGS = 16
 """Segments per quarter circle of the buffers that place circles."""
-MAX_ANGLE = 0.05
+MAX_ANGLE = SWEPT_MAX_ANGLE
 """Largest turn of one swept piece [rad] (as :func:`cdviz.geometry.swept_footprint`)."""
 CIRCLE_PIECE_SEGMENTS = 32
 """Sides of the polygon standing for a circular robot or blocker inside stage 2."""
@@ -95,13 +95,6 @@ _J = np.array([[0.0, -1.0], [1.0, 0.0]])  # 90 degree turn: d/dtheta R(theta) = 
 
 class _OutOfBudget(Exception):
     """An SLSQP run used up its evaluations."""
-
-
-class Cancel(Protocol):
-    """Anything with a ``cancelled`` flag (``cdviz.overlap.CancelToken``)."""
-
-    @property
-    def cancelled(self) -> bool: ...
 
 
 # --------------------------------------------------------------------------- results

@@ -16,12 +16,7 @@ from functools import lru_cache
 import casadi as cs
 import numpy as np
 
-LIMIT_NAMES: dict[str, tuple[str, ...]] = {
-    "omni": ("u", "v", "w"),
-    "dct": ("down", "cross", "turn"),
-    "unicycle": ("v", "w"),
-}
-"""Limit names per model; each limit bounds a control symmetrically, |u_k| <= limit."""
+from cdviz.world import LIMIT_NAMES
 
 DEFAULT_LIMITS: dict[str, dict[str, float]] = {
     # The paper: |u|, |v| <= 2.5 m/s, |w| <= 2.5 rad/s.

@@ -125,6 +125,7 @@ import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from cdviz.cancel import CancelToken
 from cdviz.dynamics import RobotModel, robot_model
 from cdviz.geometry import (
     CircleCover,
@@ -134,13 +135,12 @@ from cdviz.geometry import (
     pair_depths,
     tight_cover,
 )
-from cdviz.world import PlannerSettings, Shape, World
+from cdviz.tolerances import TOUCH_DEPTH
+from cdviz.world import Objective, PlannerSettings, Shape, World
 
 STATUSES: tuple[str, ...] = ("reached_goal", "stalled", "step_limit", "cancelled", "solver_failure")
 """Values of :attr:`OverlapResult.status`."""
 
-TOUCH_DEPTH = 1e-6
-"""Summed circle-pair depth above which an obstacle counts as touched [m]."""
 
 _STATE_DELTA = 1.0  # [m] where the smooth distance of the state term turns quadratic
 _ROTATION_SHARE = 0.1  # weight of the goal heading relative to the goal position
@@ -150,22 +150,6 @@ _FAR = 1.0e3  # [m] where unused obstacle slots sit (relative to nothing; r = 0)
 
 
 # --------------------------------------------------------------------------- public data
-
-
-class CancelToken:
-    """A thread-safe flag that asks a running stage to stop at its next step."""
-
-    def __init__(self) -> None:
-        self._event = threading.Event()
-
-    def cancel(self) -> None:
-        """Ask the stage to stop."""
-        self._event.set()
-
-    @property
-    def cancelled(self) -> bool:
-        """Whether :meth:`cancel` was called."""
-        return self._event.is_set()
 
 
 @dataclass(frozen=True)
@@ -876,7 +860,7 @@ def prepare_overlap_solver(
     settings: PlannerSettings | None = None,
     options: OverlapOptions | None = None,
     *,
-    objectives: Sequence[str] | None = None,
+    objectives: Sequence[Objective] | None = None,
 ) -> OverlapSolver:
     """Build or load the solvers this world needs, so a later run starts warm.
 

@@ -32,25 +32,18 @@ from typing import Any
 import numpy as np
 import shapely
 
-from cdviz.displace import Cancel, Displacement, DisplacementResult, run_displacement_stage
+from cdviz.cancel import Cancel
+from cdviz.displace import Displacement, DisplacementResult, run_displacement_stage
 from cdviz.dynamics import robot_model
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import footprint, swept_path, wrap_angle
+from cdviz.tolerances import AREA_TOLERANCE, DYNAMICS_TOLERANCE, GOAL_TOLERANCE, TOUCH_DEPTH
 from cdviz.world import PlannerSettings, Pose, World
 
 FORMAT = "cdviz.plan"
 VERSION = 1
 SUBSTEPS = 4
 """Dense poses per MPC step used by stage 2 and by the check."""
-AREA_TOLERANCE = 1e-6
-"""Overlap area the check accepts (touching is allowed) [m^2]."""
-GOAL_TOLERANCE = 0.1
-"""The final position must be this close to the goal [m] (twice the overlap stage's 0.05 m).
-The heading is reported (``goal_heading_error``) but not required: stage 1 stops on position."""
-DYNAMICS_TOLERANCE = 1e-6
-"""How far the states may differ from re-simulating the controls [m, rad]."""
-TOUCH_DEPTH = 1e-6
-"""Stage-1 circle depth above which an obstacle counts as touched at a state [m]."""
 
 Progress = Callable[[str, float], None]
 SEEDS: tuple[str | None, ...] = (None, "mcr-exact", "off")

@@ -79,7 +79,8 @@ from cdviz.geometry import (
     transform_points,
     wrap_angle,
 )
-from cdviz.world import CIRCLE_SEGMENTS, Circle, Obstacle, World
+from cdviz.tolerances import CIRCLE_SEGMENTS, OVERLAP_AREA, SWEPT_MAX_ANGLE
+from cdviz.world import Circle, Objective, Obstacle, World
 
 if TYPE_CHECKING:
     from cdviz.plan import Plan
@@ -87,10 +88,6 @@ if TYPE_CHECKING:
 Method = Literal["exact", "greedy"]
 CostKind = Literal["weight", "count"]
 
-OVERLAP_AREA = 1e-9
-"""An intersection larger than this counts as an overlap [m^2] (as the displacement stage)."""
-SWEPT_MAX_ANGLE = 0.05
-"""The largest turn of one piece in :func:`cdviz.geometry.swept_footprint` [rad]."""
 TURN_SAGITTA = 0.005
 """Turns in place are split into pieces whose arc sagitta is at most this [m]."""
 _EPS = 1e-9
@@ -1911,7 +1908,8 @@ def gap_report(
     reference = dict(reference or {})
     out: dict[str, Any] = {"world": world.name, "resolution": resolution}
     route: list[list[float]] = []
-    for objective, ref_name in (("mcr", "mcr-exact"), ("mcd", "mcd-reference")):
+    pairs: tuple[tuple[Objective, str], ...] = (("mcr", "mcr-exact"), ("mcd", "mcd-reference"))
+    for objective, ref_name in pairs:
         ours = two_stage.get(objective)
         if ours is None:
             ours = solve(world, dataclasses.replace(world.planner, objective=objective))

@@ -18,12 +18,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal, TypeAlias
+from typing import Any, Literal, TypeAlias, TypeVar
 
 import shapely
+import shapely.affinity
 from shapely.geometry import Polygon as ShapelyPolygon
 
 from cdviz.errors import WorldError
+from cdviz.tolerances import CIRCLE_SEGMENTS
 
 FORMAT = "cdviz.world"
 VERSION = 1
@@ -38,14 +40,24 @@ MAX_COORDINATE = 1.0e4
 """Largest absolute coordinate accepted [m]."""
 MIN_POLYGON_AREA = 1.0e-9
 """Smallest area a polygon shape may have [m^2]."""
-CIRCLE_SEGMENTS = 64
-"""Segments of the polygon that stands for a circle in shapely checks."""
 
 Pose: TypeAlias = tuple[float, float, float]
+_Choice = TypeVar("_Choice", bound=str)
 Objective: TypeAlias = Literal["mcd", "mcr", "shortest"]
-OBJECTIVES: tuple[str, ...] = ("mcd", "mcr", "shortest")
-MODELS: tuple[str, ...] = ("omni", "dct", "unicycle")
-MOTIONS: tuple[str, ...] = ("rigid", "translate", "rotate")
+"""What the overlap stage minimises: displacement, obstacle count, or nothing (shortest path)."""
+Model: TypeAlias = Literal["omni", "dct", "unicycle"]
+"""Robot motion models (:mod:`cdviz.dynamics`)."""
+Motion: TypeAlias = Literal["rigid", "translate", "rotate"]
+"""How a movable obstacle may be displaced."""
+OBJECTIVES: tuple[Objective, ...] = ("mcd", "mcr", "shortest")
+MODELS: tuple[Model, ...] = ("omni", "dct", "unicycle")
+MOTIONS: tuple[Motion, ...] = ("rigid", "translate", "rotate")
+LIMIT_NAMES: dict[str, tuple[str, ...]] = {
+    "omni": ("u", "v", "w"),
+    "dct": ("down", "cross", "turn"),
+    "unicycle": ("v", "w"),
+}
+"""Limit names per model; each limit bounds a control symmetrically, |u_k| <= limit."""
 SHAPE_TYPES: tuple[str, ...] = ("circle", "box", "polygon")
 
 
@@ -151,7 +163,7 @@ class Robot:
 
     shape: Shape
     """Footprint in the body frame."""
-    model: str = "omni"
+    model: Model = "omni"
     """Motion model: one of ``MODELS``."""
     limits: Mapping[str, float] = field(default_factory=dict)
     """Model-specific limits overriding the defaults of :mod:`cdviz.dynamics`."""
@@ -180,7 +192,7 @@ class Obstacle:
     """Pose of the body frame in the world (x [m], y [m], theta [rad])."""
     movable: bool = True
     """Whether the planner may displace it; fixed obstacles are never overlapped."""
-    motion: str = "rigid"
+    motion: Motion = "rigid"
     """How it may move: ``rigid`` (translate and rotate), ``translate``, ``rotate``."""
     weight: float = 1.0
     """Difficulty of moving it; multiplies M_i in the overlap stage (> 0)."""
@@ -192,7 +204,7 @@ class Obstacle:
 class PlannerSettings:
     """Weights and horizon of the two-stage planner (the paper's notation)."""
 
-    objective: str = "mcd"
+    objective: Objective = "mcd"
     """``mcd`` (minimum displacement), ``mcr`` (fewest obstacles) or ``shortest``."""
     horizon: int = 21
     """MPC look-ahead L [steps]."""
@@ -318,6 +330,11 @@ class _Reader:
             raise self.fail(path, value, f"allowed values are {', '.join(choices)}")
         return value
 
+    def choice(self, value: object, path: str, choices: Sequence[_Choice]) -> _Choice:
+        """One of ``choices`` (typed as the Literal they belong to)."""
+        text = self.string(value, path, choices)
+        return next(c for c in choices if c == text)
+
     def boolean(self, value: object, path: str) -> bool:
         if not isinstance(value, bool):
             raise self.fail(path, value, "expected true or false")
@@ -418,12 +435,10 @@ def parse_world(data: object, source: str = "<world>") -> World:
 
     robot_data = r.mapping(top["robot"], "robot", ["shape", "start", "goal"], ["model", "limits"])
     shape = r.shape(robot_data["shape"], "robot.shape")
-    model = r.string(robot_data.get("model", "omni"), "robot.model", MODELS)
+    model = r.choice(robot_data.get("model", "omni"), "robot.model", MODELS)
     limits_data = robot_data.get("limits", {})
     if not isinstance(limits_data, Mapping):
         raise r.fail("robot.limits", limits_data, "expected a JSON object of named limits")
-    from cdviz.dynamics import LIMIT_NAMES  # names only; no solver is built here
-
     limits: dict[str, float] = {}
     for key, value in limits_data.items():
         if key not in LIMIT_NAMES[model]:
@@ -466,7 +481,7 @@ def parse_world(data: object, source: str = "<world>") -> World:
                 shape=r.shape(o["shape"], f"{path}.shape"),
                 pose=r.pose(o["pose"], f"{path}.pose"),
                 movable=r.boolean(o.get("movable", True), f"{path}.movable"),
-                motion=r.string(o.get("motion", "rigid"), f"{path}.motion", MOTIONS),
+                motion=r.choice(o.get("motion", "rigid"), f"{path}.motion", MOTIONS),
                 weight=r.number(o.get("weight", 1.0), f"{path}.weight", positive=True),
                 max_displacement=None
                 if max_disp is None
@@ -483,7 +498,7 @@ def parse_world(data: object, source: str = "<world>") -> World:
             ["objective", "horizon", "dt", "M_x", "M_i", "M_u", "M_g"],
         )
         planner = PlannerSettings(
-            objective=r.string(
+            objective=r.choice(
                 p.get("objective", planner.objective), "planner.objective", OBJECTIVES
             ),
             horizon=r.integer(p.get("horizon", planner.horizon), "planner.horizon", 2, 200),
@@ -506,14 +521,23 @@ def parse_world(data: object, source: str = "<world>") -> World:
     return world
 
 
+def _placed(shape: Shape, pose: Pose) -> ShapelyPolygon:
+    """The shape's body polygon at a pose (what :func:`cdviz.geometry.footprint` gives).
+
+    Kept here so that validation does not import geometry, which builds on these types.
+    """
+    placed = shapely.affinity.rotate(
+        shape.body_polygon(), pose[2], origin=(0.0, 0.0), use_radians=True
+    )
+    return shapely.affinity.translate(placed, pose[0], pose[1])
+
+
 def check_world(world: World, source: str = "<world>") -> None:
     """Check the geometric rules of a world (start/goal in bounds and free of fixed obstacles).
 
     Raises:
         WorldError: naming the offending field.
     """
-    from cdviz.geometry import footprint  # geometry builds on the shape types above
-
     xmin, ymin, xmax, ymax = world.bounds
     box = shapely.box(xmin, ymin, xmax, ymax)
     for label, pose in (("robot.start", world.robot.start), ("robot.goal", world.robot.goal)):
@@ -524,7 +548,7 @@ def check_world(world: World, source: str = "<world>") -> None:
                 list(pose),
                 f"the pose must lie inside bounds {list(world.bounds)}",
             )
-        robot_area = footprint(world.robot.shape, pose)
+        robot_area = _placed(world.robot.shape, pose)
         shape = world.robot.shape
         if isinstance(shape, Circle):  # the true disk, not its circumscribing polygon
             r = shape.radius
@@ -542,7 +566,7 @@ def check_world(world: World, source: str = "<world>") -> None:
         for k, obstacle in enumerate(world.obstacles):
             if obstacle.movable:
                 continue
-            overlap = robot_area.intersection(footprint(obstacle.shape, obstacle.pose)).area
+            overlap = robot_area.intersection(_placed(obstacle.shape, obstacle.pose)).area
             if overlap > 1e-9:
                 raise WorldError(
                     source,

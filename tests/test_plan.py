@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import shapely
 
+from cdviz.cancel import CancelToken
 from cdviz.displace import Displacement
 from cdviz.dynamics import robot_model
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import footprint, swept_path
-from cdviz.overlap import CancelToken
 from cdviz.plan import (
     AREA_TOLERANCE,
     FORMAT,

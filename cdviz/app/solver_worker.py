@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from cdviz.overlap import CancelToken
+from cdviz.cancel import CancelToken
 from cdviz.world import PlannerSettings, World
 
 SolveFn = Callable[..., Any]
