@@ -18,7 +18,7 @@ import trimesh
 import viser
 
 from cdviz.app import MAX_UPLOAD_BYTES, EditorApp, EditorState, serve
-from cdviz.app.editing import move_obstacle, move_robot, new_obstacle
+from cdviz.app.editing import move_obstacle, move_robot, new_obstacle, set_movable, set_weight
 from cdviz.app.meshes import scene_glb, wxyz_yaw, yaw_wxyz
 from cdviz.app.planview import overlaps_per_state
 from cdviz.app.solver_worker import SolveJob, SolverWorker
@@ -170,9 +170,9 @@ def test_select_add_delete_and_edit_panel(server, tutorial):
         assert new_id is not None and new_id in {o.id for o in app.state.world.obstacles}
         assert app.edit_panel.selected.value == new_id
         assert new_id in app.edit_panel.selected.options
-        app.editor.set_selected("movable", False, None)
+        app.editor.change_selected(lambda oid: set_movable(oid, False), "set movable", None)
         assert not app.state.world.obstacle(new_id).movable
-        app.editor.set_selected("weight", 3.0, None)
+        app.editor.change_selected(lambda oid: set_weight(oid, 3.0), "set weight", None)
         assert app.state.world.obstacle(new_id).weight == 3.0
         app.editor.delete(None)
         assert new_id not in {o.id for o in app.state.world.obstacles}
@@ -197,7 +197,7 @@ def test_malformed_import_changes_nothing(server, tutorial):
         data = world_to_dict(tutorial)
         data["obstacles"][0]["shape"]["radius"] = -1
         assert not app.import_bytes(None, "bad.json", json.dumps(data).encode())
-        assert "obstacles[0].shape.radius" in app.last_error
+        assert "c1.shape.radius" in app.last_error  # named by id, not list position
         assert not app.import_bytes(None, "junk.json", b"{not json")
         assert "expected valid JSON" in app.last_error
         assert not app.import_bytes(None, "huge.json", b" " * (MAX_UPLOAD_BYTES + 1))
@@ -258,6 +258,8 @@ def test_newer_job_cancels_the_running_one(tutorial):
         return ("cancelled" if cancel.cancelled else "finished", settings.M_i)
 
     worker = SolverWorker(outcomes.append, solve_fn=slow_solve)
+    started_revisions = []
+    worker.on_start = lambda job: started_revisions.append(job.revision)
     try:
         worker.submit(SolveJob(tutorial, tutorial.planner, 1))
         assert started.wait(5)
@@ -273,7 +275,7 @@ def test_newer_job_cancels_the_running_one(tutorial):
     first = outcomes[0]
     assert first.job.revision == 1 and first.cancelled and first.plan[0] == "cancelled"
     # Jobs 2 and 3 were replaced while pending; the solver never saw them.
-    assert [r for r, _ in worker.received] == [1, 4]
+    assert started_revisions == [1, 4]
 
 
 def test_solver_exception_becomes_a_failure_outcome(tutorial):
@@ -364,6 +366,8 @@ def test_solve_shows_a_verified_plan_and_exports_it(server, tutorial):
 def test_solve_on_edit_shows_the_plan_of_the_latest_world(server, tutorial):
     app = make_app(server, tutorial)
     try:
+        started = []
+        app.worker.on_start = lambda job: started.append(job.revision)
         app.solve_panel.solve_on_edit.value = True
         oid = tutorial.movable[0].id
         x, y, _ = tutorial.obstacle(oid).pose
@@ -372,7 +376,7 @@ def test_solve_on_edit_shows_the_plan_of_the_latest_world(server, tutorial):
         assert app.worker.wait_idle(180)
         assert app.plan_revision == app.state.revision == 3
         # Every solve the worker started was for a revision that existed; the last is current.
-        assert app.worker.received[-1][0] == 3
+        assert started[-1] == 3 and set(started) <= {1, 2, 3}
     finally:
         app.close()
 
@@ -436,10 +440,10 @@ def test_live_updates_after_a_drag_ended_are_dropped(server, tutorial):
 
 def test_edits_that_would_not_load_from_a_file_are_refused(tutorial):
     """A zero weight or a duplicate id passes check_world but not the v1 format: refused."""
-    from cdviz.app.editing import add_obstacle, set_obstacle
+    from cdviz.app.editing import add_obstacle, set_weight
 
     state = EditorState(tutorial)
-    outcome = state.apply(set_obstacle("c1", weight=0.0), "set weight")
+    outcome = state.apply(set_weight("c1", 0.0), "set weight")
     assert not outcome.accepted and "weight" in outcome.message
     outcome = state.apply(add_obstacle(tutorial.obstacle("b1")), "add duplicate")
     assert not outcome.accepted and "unique" in outcome.message

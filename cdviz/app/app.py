@@ -12,21 +12,25 @@ import socket
 import threading
 import time
 import webbrowser
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
 import viser
 
+from cdviz.app import client_patch
 from cdviz.app.animation import Animator
 from cdviz.app.editing import Editor
+from cdviz.app.guard import allowed_origins, guard_gui_updates, restrict_origins
 from cdviz.app.meshes import scene_glb
 from cdviz.app.panels import EditPanel, FilesPanel, PlaybackPanel, ResultsPanel, SolvePanel
 from cdviz.app.planview import PlanView, plan_view, results_markdown
+from cdviz.app.problems import read_world
 from cdviz.app.scene import SceneView
 from cdviz.app.solver_worker import SolveFn, SolveJob, SolveOutcome, SolverWorker
 from cdviz.app.state import EditorState, Snapshot
 from cdviz.errors import CdvizError, WorldError
-from cdviz.world import World, dumps_world, load_world, loads_world
+from cdviz.world import World, dumps_world, load_world
 
 MAX_UPLOAD_BYTES = 2_000_000
 """Largest world upload accepted [bytes]."""
@@ -50,8 +54,20 @@ class EditorApp:
     """
 
     def __init__(
-        self, server: viser.ViserServer, world: World, *, solve_fn: SolveFn | None = None
+        self,
+        server: viser.ViserServer,
+        world: World,
+        *,
+        solve_fn: SolveFn | None = None,
+        allow_origins: Iterable[str] = (),
+        warm_solver: bool = False,
     ) -> None:
+        # Guards first: no client message may reach a widget before its check is in place.
+        restrict_origins(
+            server, allowed_origins(server.get_host(), server.get_port(), allow_origins)
+        )
+        guard_gui_updates(server, self._refused_value)
+        client_patch.install(server)
         self.server = server
         self.state = EditorState(world)
         self._plan_lock = threading.RLock()
@@ -64,6 +80,8 @@ class EditorApp:
         """The last solve outcome that belonged to the current revision."""
         self.last_error: str = ""
         """The last import / edit error shown to a user."""
+        self.solver_ready = threading.Event()
+        """Set once the start-up warm-up has built (or loaded) the overlap-stage solvers."""
 
         server.gui.configure_theme(control_width="medium", dark_mode=False)
         self.view = SceneView(server, on_click=self._clicked)
@@ -88,6 +106,9 @@ class EditorApp:
         self.view.sync(world, None)
         self._refresh_edit_panel()
         self._frame_camera(world)
+        self._bounds = world.bounds
+        if warm_solver:
+            self.warm_solver(world)
 
         @server.on_client_connect
         def _(client: viser.ClientHandle) -> None:
@@ -102,6 +123,33 @@ class EditorApp:
     def close(self) -> None:
         self.worker.close()
         self.animator.close()
+
+    def warm_solver(self, world: World) -> threading.Thread:
+        """Build or load the overlap-stage solvers for ``world`` in a background thread.
+
+        The first Solve in the browser then does not pay the build (seconds with gcc).
+        :attr:`solver_ready` is set when it is done (also when it failed: the solve
+        then builds what it needs and reports any error itself).
+        """
+
+        def warm() -> None:
+            try:
+                from cdviz.overlap import prepare_overlap_solver
+                from cdviz.world import OBJECTIVES
+
+                prepare_overlap_solver(world, objectives=OBJECTIVES)
+            except Exception as error:  # never fatal: the solve reports real errors
+                print(f"cdviz: solver warm-up failed ({error}); the first solve builds it")
+            finally:
+                self.solver_ready.set()
+
+        thread = threading.Thread(target=warm, name="cdviz-warm-solver", daemon=True)
+        thread.start()
+        return thread
+
+    def _refused_value(self, client_id: int, label: str, reason: str) -> None:
+        client = self.server.get_clients().get(client_id)
+        self.notify(client, "Value refused", f"{label}: {reason}")
 
     PANEL_PX = 340
     """Width of viser's GUI panel at control_width="medium" [px], kept clear of the world."""
@@ -143,12 +191,17 @@ class EditorApp:
 
     # ------------------------------------------------------------------ notifications
 
-    def notify(self, client: viser.ClientHandle | None, title: str, body: str) -> None:
-        """Show a red notification to one client (all when None)."""
-        self.last_error = body
+    def notify(
+        self, client: viser.ClientHandle | None, title: str, body: str, *, error: bool = True
+    ) -> None:
+        """Show a notification to one client (all when None); red for errors, else blue."""
+        if error:
+            self.last_error = body
         clients = [client] if client is not None else list(self.server.get_clients().values())
         for c in clients:
-            c.add_notification(title, body, color="red", auto_close_seconds=10.0)
+            c.add_notification(
+                title, body, color="red" if error else "blue", auto_close_seconds=10.0
+            )
 
     # ------------------------------------------------------------------ state changes
 
@@ -163,13 +216,29 @@ class EditorApp:
             self.files.export_plan.disabled = True
             self.results.show(reason or "No plan shown.")
 
-    def _changed(self, snap: Snapshot, label: str) -> None:
+    def _changed(self, snap: Snapshot, label: str, origin: int | None) -> None:
         self.clear_plan(f"World changed ({label}); the last plan no longer applies.")
         # Listeners of concurrent edits may run out of order: always draw the latest world.
         latest = self.state.snapshot()
         self.editor.refresh(latest.world)
         self.solve_panel.show_settings(latest.settings)
         self._refresh_edit_panel()
+        self.playback.show_time(0.0)
+        self.solve_panel.show_progress(
+            0.0, f"Revision {latest.revision}: world changed ({label}). Press **Solve**."
+        )
+        if latest.world.bounds != self._bounds:  # an import, or an undo past one
+            self._bounds = latest.world.bounds
+            self._frame_camera(latest.world)
+        if origin is not None:
+            for client_id, client in self.server.get_clients().items():
+                if client_id != origin:
+                    client.add_notification(
+                        "World changed in another tab",
+                        f"{label} (revision {latest.revision})",
+                        color="blue",
+                        auto_close_seconds=6.0,
+                    )
         if self.solve_panel.solve_on_edit.value:
             self.request_solve()  # cancels the stale solve in flight
         elif self.worker.busy:
@@ -197,23 +266,32 @@ class EditorApp:
         self.editor.select(oid)
 
     # The editor is built after the panels (it needs the scene): delegate late.
-    def _set_selected(self, name: str, value: Any, client: viser.ClientHandle | None) -> None:
-        self.editor.set_selected(name, value, client)
+    def _set_selected(
+        self,
+        edit: Callable[[str], Callable[[World], World]],
+        label: str,
+        client: viser.ClientHandle | None,
+    ) -> None:
+        self.editor.change_selected(edit, label, client)
 
     def _add(self, kind: str, client: viser.ClientHandle | None) -> None:
-        self.editor.add(kind, client)
+        near = None
+        if client is not None:  # the centre of that user's view
+            look_at = client.camera.look_at
+            near = (float(look_at[0]), float(look_at[1]))
+        self.editor.add(kind, client, near)
 
     def _delete(self, client: viser.ClientHandle | None) -> None:
         self.editor.delete(client)
 
-    def _set_settings(self, changes: dict[str, Any]) -> None:
-        outcome = self.state.set_settings(**changes)
+    def _set_settings(self, changes: dict[str, Any], origin: int | None = None) -> None:
+        outcome = self.state.set_settings(origin, **changes)
         if not outcome.accepted:
             self.notify(None, "Setting refused", outcome.message)
             self.solve_panel.show_settings(self.state.world.planner)
 
-    def undo(self) -> None:
-        self.state.undo()
+    def undo(self, client: viser.ClientHandle | None = None) -> None:
+        self.state.undo(client.client_id if client is not None else None)
 
     # ------------------------------------------------------------------ solving
 
@@ -310,24 +388,30 @@ class EditorApp:
 
     def import_bytes(self, client: viser.ClientHandle | None, name: str, content: bytes) -> bool:
         """Replace the world with an uploaded one; on any problem, say so and keep the world."""
-        try:
-            if len(content) > MAX_UPLOAD_BYTES:
-                raise WorldError(
-                    name,
-                    "",
-                    f"{len(content)} bytes",
-                    f"uploads are capped at {MAX_UPLOAD_BYTES} bytes",
+        if len(content) > MAX_UPLOAD_BYTES:
+            problems: World | list[str] = [
+                str(
+                    WorldError(
+                        name,
+                        "",
+                        f"{len(content)} bytes",
+                        f"uploads are capped at {MAX_UPLOAD_BYTES} bytes",
+                    )
                 )
-            world = loads_world(content, name or "upload")
-        except WorldError as error:
-            self.notify(client, "Import refused", str(error))
+            ]
+        else:
+            problems = read_world(content, name or "upload")
+        if isinstance(problems, list):
+            self.notify(client, "Import refused", "\n\n".join(problems))
             return False
-        outcome = self.state.replace(world, f"import {name}")
+        world = problems
+        origin = client.client_id if client is not None else None
+        outcome = self.state.replace(world, f"import {name}", origin)
         if not outcome.accepted:
             self.notify(client, "Import refused", outcome.message)
             return False
         self.editor.select(None)
-        self._frame_camera(world)
+        self.notify(client, "Imported", f"{name}: world {world.name!r}", error=False)
         return True
 
 
@@ -335,6 +419,9 @@ def _check_port_free(host: str, port: int) -> None:
     if port == 0:
         return
     with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+        # As a listening server binds (asyncio sets SO_REUSEADDR): sockets of the last
+        # run lingering in TIME_WAIT must not make the port look taken for a minute.
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             probe.bind((host, port))
         except OSError as error:
@@ -350,6 +437,7 @@ def serve(
     port: int = 8080,
     *,
     open_browser: bool = False,
+    allow_origins: Iterable[str] = (),
 ) -> None:
     """Run the editor until interrupted (Ctrl-C).
 
@@ -358,6 +446,8 @@ def serve(
         host: interface to bind; 127.0.0.1 keeps it local.
         port: TCP port; a clear :class:`CdvizError` if it is taken.
         open_browser: open the URL in the default browser.
+        allow_origins: origins besides the editor's own whose pages may connect
+            (``"http://lab-pc:8080"`` when served to other machines; ``"*"`` any).
 
     Raises:
         WorldError: the world cannot be loaded.
@@ -369,7 +459,7 @@ def serve(
     if port != 0 and server.get_port() != port:  # viser moves to the next free port
         server.stop()
         raise CdvizError(f"port {port} on {host} is taken; pick another with --port")
-    app = EditorApp(server, loaded)
+    app = EditorApp(server, loaded, allow_origins=allow_origins, warm_solver=True)
     url = f"http://{host}:{server.get_port()}"
     print(f"cdviz editor on {url}  (world {loaded.name!r}; Ctrl-C stops it)", flush=True)
     if open_browser:

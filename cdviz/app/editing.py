@@ -10,16 +10,19 @@ the mesh back and tells the client why.
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 from collections.abc import Callable
 from typing import Any
 
+import shapely
 import viser
 
 from cdviz.app.meshes import OBSTACLE_HEIGHT, marker_length, wxyz_yaw, yaw_wxyz
 from cdviz.app.scene import SceneView
 from cdviz.app.state import EditorState, EditOutcome
-from cdviz.world import Box, Circle, Obstacle, Polygon, Pose, Shape, World
+from cdviz.geometry import footprint
+from cdviz.world import Box, Circle, Motion, Obstacle, Polygon, Pose, Shape, World
 
 PLANAR_AXES = (True, True, False)
 """x, y, the xy-plane square and rotation about z."""
@@ -40,11 +43,31 @@ def move_obstacle(oid: str, pose: Pose) -> Callable[[World], World]:
     return edit
 
 
-def set_obstacle(oid: str, **changes: Any) -> Callable[[World], World]:
+def _change_obstacle(oid: str, **changes: Any) -> Callable[[World], World]:
     def edit(world: World) -> World:
         return world.replace_obstacle(dataclasses.replace(world.obstacle(oid), **changes))
 
     return edit
+
+
+def set_movable(oid: str, movable: bool) -> Callable[[World], World]:
+    """Make obstacle ``oid`` movable or fixed."""
+    return _change_obstacle(oid, movable=bool(movable))
+
+
+def set_weight(oid: str, weight: float) -> Callable[[World], World]:
+    """Set obstacle ``oid``'s displacement cost weight (validation refuses <= 0)."""
+    return _change_obstacle(oid, weight=float(weight))
+
+
+def set_motion(oid: str, motion: Motion) -> Callable[[World], World]:
+    """Set how obstacle ``oid`` may be displaced (one of :data:`cdviz.world.MOTIONS`)."""
+    return _change_obstacle(oid, motion=motion)
+
+
+def set_shape(oid: str, shape: Shape) -> Callable[[World], World]:
+    """Give obstacle ``oid`` a new shape (validation refuses degenerate ones)."""
+    return _change_obstacle(oid, shape=shape)
 
 
 def move_robot(which: str, pose: Pose) -> Callable[[World], World]:
@@ -71,8 +94,18 @@ def delete_obstacle(oid: str) -> Callable[[World], World]:
     return edit
 
 
-def new_obstacle(world: World, kind: str) -> Obstacle:
-    """A movable obstacle of ``kind`` near the middle of the bounds, with a fresh id."""
+def new_obstacle(world: World, kind: str, near: tuple[float, float] | None = None) -> Obstacle:
+    """A movable obstacle of ``kind`` with a fresh id, in free space near ``near``.
+
+    Args:
+        world: the world it joins.
+        kind: "circle", "box" or "polygon".
+        near: where the user looks (the view's centre) [m]; the bounds' centre when None.
+
+    The obstacle goes to the free spot closest to ``near`` (on rings around it):
+    inside the bounds, clear of every obstacle and of the robot at start and goal by
+    a small gap, so it is visible and does not stack on earlier ones.
+    """
     xmin, ymin, xmax, ymax = world.bounds
     size = max(0.2, min(xmax - xmin, ymax - ymin) / 12)
     shapes: dict[str, Shape] = {
@@ -88,12 +121,40 @@ def new_obstacle(world: World, kind: str) -> Obstacle:
     k = len(world.obstacles) + 1
     while f"{kind}{k}" in ids:
         k += 1
-    # Put it between start and goal, nudged sideways so it is visible.
-    sx, sy, _ = world.robot.start
-    gx, gy, _ = world.robot.goal
-    x = min(max((sx + gx) / 2, xmin + size), xmax - size)
-    y = min(max((sy + gy) / 2 + size, ymin + size), ymax - size)
+    x, y = free_spot(world, shapes[kind], near)
     return Obstacle(id=f"{kind}{k}", shape=shapes[kind], pose=(x, y, 0.0))
+
+
+def free_spot(
+    world: World, shape: Shape, near: tuple[float, float] | None = None
+) -> tuple[float, float]:
+    """The point nearest ``near`` where ``shape`` fits clear of obstacles and the robot [m].
+
+    Searches rings of candidate points around ``near`` (spaced by the shape's size);
+    when nothing is free, the clamped ``near`` itself (validation then decides).
+    """
+    xmin, ymin, xmax, ymax = world.bounds
+    cx, cy = near if near is not None else ((xmin + xmax) / 2, (ymin + ymax) / 2)
+    reach = shape.extent
+    gap = 0.25 * reach
+    cx = min(max(cx, xmin + reach), xmax - reach)
+    cy = min(max(cy, ymin + reach), ymax - reach)
+    taken = [footprint(o.shape, o.pose) for o in world.obstacles]
+    taken += [footprint(world.robot.shape, p) for p in (world.robot.start, world.robot.goal)]
+    tree = shapely.STRtree(taken)
+    step = reach
+    rings = int(max(xmax - xmin, ymax - ymin) / step) + 1
+    for ring in range(rings):
+        count = max(1, 8 * ring)
+        for j in range(count):
+            angle = 2 * math.pi * j / count
+            x, y = cx + ring * step * math.cos(angle), cy + ring * step * math.sin(angle)
+            if not (xmin + reach <= x <= xmax - reach and ymin + reach <= y <= ymax - reach):
+                continue
+            area = footprint(shape, (x, y, 0.0)).buffer(gap)
+            if len(tree.query(area, predicate="intersects")) == 0:
+                return (x, y)
+    return (cx, cy)
 
 
 def add_obstacle(obstacle: Obstacle) -> Callable[[World], World]:
@@ -125,8 +186,6 @@ class Editor:
         self._lock = threading.RLock()
         self.selected: str | None = None
         self._dragging: set[str] = set()
-        self.drag_events = 0
-        """Gizmo events received from browsers (tests check that a drag arrived)."""
         self.obstacle_gizmo: viser.TransformControlsHandle | None = None
         world = state.world
         self.start_gizmo = self._robot_gizmo("start", world)
@@ -206,7 +265,6 @@ class Editor:
         def _(event: viser.TransformControlsEvent) -> None:
             if event.client is None:
                 return
-            self.drag_events += 1
             pose = _pose_of(event.target)
             if not self._track(key, event.phase):
                 return  # a late live update after the drag ended
@@ -241,7 +299,8 @@ class Editor:
         self, edit: Callable[[World], World], label: str, client: viser.ClientHandle | None
     ) -> EditOutcome:
         """Apply an edit; when refused, restore the scene and gizmos and say why."""
-        outcome = self.state.apply(edit, label)
+        origin = client.client_id if client is not None else None
+        outcome = self.state.apply(edit, label, origin=origin)
         if not outcome.accepted:
             self._notify(client, "Edit refused", outcome.message)
             self.refresh(self.state.world)
@@ -269,13 +328,27 @@ class Editor:
                 self.obstacle_gizmo.wxyz = yaw_wxyz(o.pose[2])
             self.view.sync(world, self.selected)
 
-    def set_selected(self, field: str, value: Any, client: viser.ClientHandle | None) -> None:
-        if self.selected is not None:
-            self.commit(set_obstacle(self.selected, **{field: value}), f"set {field}", client)
+    def change_selected(
+        self,
+        edit: Callable[[str], Callable[[World], World]],
+        label: str,
+        client: viser.ClientHandle | None,
+    ) -> EditOutcome | None:
+        """Apply ``edit(selected_id)`` (one of the ``set_*`` edits) to the selected obstacle."""
+        oid = self.selected
+        if oid is None:
+            return None
+        return self.commit(edit(oid), f"{label} of {oid}", client)
 
-    def add(self, kind: str, client: viser.ClientHandle | None) -> EditOutcome:
-        obstacle = new_obstacle(self.state.world, kind)
-        outcome = self.commit(add_obstacle(obstacle), f"add {kind}", client)
+    def add(
+        self,
+        kind: str,
+        client: viser.ClientHandle | None,
+        near: tuple[float, float] | None = None,
+    ) -> EditOutcome:
+        """Add a ``kind`` obstacle in free space near ``near`` (the view's centre) and select it."""
+        obstacle = new_obstacle(self.state.world, kind, near)
+        outcome = self.commit(add_obstacle(obstacle), f"add {obstacle.id}", client)
         if outcome.accepted:
             self.select(obstacle.id)
         return outcome
@@ -292,6 +365,10 @@ __all__ = [
     "delete_obstacle",
     "move_obstacle",
     "move_robot",
+    "free_spot",
     "new_obstacle",
-    "set_obstacle",
+    "set_motion",
+    "set_movable",
+    "set_shape",
+    "set_weight",
 ]

@@ -13,7 +13,13 @@ from typing import Any
 
 import viser
 
-from cdviz.world import MOTIONS, PlannerSettings
+from cdviz.app.editing import set_motion, set_movable, set_weight
+from cdviz.world import MOTIONS, Motion, Obstacle, PlannerSettings, World
+
+ObstacleEdit = Callable[[str], Callable[[World], World]]
+"""Given the selected obstacle's id, the edit to apply (one of the ``set_*`` edits)."""
+MOTION_OF: dict[str, Motion] = {m: m for m in MOTIONS}
+"""The Motion dropdown's labels (checked against its options before they arrive)."""
 
 OBJECTIVE_LABELS: dict[str, str] = {"mcd": "MCD", "mcr": "MCR", "shortest": "Shortest path"}
 STEERING_LABELS: dict[str | None, str] = {
@@ -26,6 +32,16 @@ STEERING_SEEDS = {label: seed for seed, label in STEERING_LABELS.items()}
 """Dropdown label of each objective."""
 LABEL_OBJECTIVES = {label: key for key, label in OBJECTIVE_LABELS.items()}
 NO_SELECTION = "(none)"
+HINTS: dict[str, str] = {
+    "M_i": "Overlap weight M_i (the paper's M_i): the cost of driving through movable "
+    "obstacles in stage 1, times each obstacle's weight. Larger: fewer overlaps, "
+    "longer detours.",
+    "horizon": "MPC horizon N: how many steps of dt each stage-1 solve looks ahead.",
+    "M_x": "State weight M_x: the cost of distance to the goal along the horizon.",
+    "M_u": "Control weight M_u: the cost of control effort (speed and turn rate).",
+    "M_g": "Terminal weight M_g: the cost of distance to the goal at the horizon's end.",
+}
+"""Panel hints for the paper's weights (Section III: M_i, M_x, M_u, M_g, horizon N)."""
 
 
 def _assign(handle: Any, value: Any) -> None:
@@ -44,7 +60,7 @@ class SolvePanel:
         self,
         server: viser.ViserServer,
         settings: PlannerSettings,
-        on_settings: Callable[[dict[str, Any]], None],
+        on_settings: Callable[[dict[str, Any], int | None], None],
         on_solve: Callable[[], object],
     ) -> None:
         gui = server.gui
@@ -56,15 +72,46 @@ class SolvePanel:
                 initial_value=OBJECTIVE_LABELS[settings.objective],
             )
             self.m_i = gui.add_slider(
-                "M_i", min=0.0, max=5.0, step=0.05, initial_value=settings.M_i
+                "M_i",
+                min=0.0,
+                max=5.0,
+                step=0.05,
+                initial_value=settings.M_i,
+                hint=HINTS["M_i"],
             )
             self.horizon = gui.add_slider(
-                "Horizon", min=2, max=100, step=1, initial_value=min(settings.horizon, 100)
+                "Horizon",
+                min=2,
+                max=100,
+                step=1,
+                initial_value=min(settings.horizon, 100),
+                hint=HINTS["horizon"],
             )
             with gui.add_folder("Advanced", expand_by_default=False):
-                self.m_x = gui.add_number("M_x", initial_value=settings.M_x, min=0.0, step=0.05)
-                self.m_u = gui.add_number("M_u", initial_value=settings.M_u, min=0.0, step=0.01)
-                self.m_g = gui.add_number("M_g", initial_value=settings.M_g, min=0.0, step=0.5)
+                self.m_x = gui.add_number(
+                    "M_x",
+                    initial_value=settings.M_x,
+                    min=0.0,
+                    max=1000.0,
+                    step=0.05,
+                    hint=HINTS["M_x"],
+                )
+                self.m_u = gui.add_number(
+                    "M_u",
+                    initial_value=settings.M_u,
+                    min=0.0,
+                    max=1000.0,
+                    step=0.01,
+                    hint=HINTS["M_u"],
+                )
+                self.m_g = gui.add_number(
+                    "M_g",
+                    initial_value=settings.M_g,
+                    min=0.0,
+                    max=1.0e6,
+                    step=0.5,
+                    hint=HINTS["M_g"],
+                )
                 self.dt = gui.add_number(
                     "dt", initial_value=settings.dt, min=0.01, max=1.0, step=0.01
                 )
@@ -103,7 +150,7 @@ class SolvePanel:
                 value = int(value)
             else:
                 value = float(value)
-            self._on_settings({name: value})
+            self._on_settings({name: value}, event.client_id)
 
         return callback
 
@@ -116,7 +163,7 @@ class SolvePanel:
         """Make the widgets show ``settings`` (after an import, undo or another tab)."""
         _assign(self.objective, OBJECTIVE_LABELS[settings.objective])
         _assign(self.m_i, settings.M_i)
-        _assign(self.horizon, settings.horizon)
+        _assign(self.horizon, min(settings.horizon, 100))
         _assign(self.m_x, settings.M_x)
         _assign(self.m_u, settings.M_u)
         _assign(self.m_g, settings.M_g)
@@ -177,28 +224,32 @@ class PlaybackPanel:
 
 
 class EditPanel:
-    """The selected obstacle (movable, weight, motion, delete), adding obstacles, undo."""
+    """The selected obstacle (movable, weight, motion, delete), adding obstacles, undo.
+
+    The obstacle's fields are hidden while nothing is selected, so they never show a
+    value of an obstacle that is gone or no longer selected.
+    """
 
     def __init__(
         self,
         server: viser.ViserServer,
         on_select: Callable[[str | None], None],
-        on_set: Callable[[str, Any, viser.ClientHandle | None], None],
+        on_set: Callable[[ObstacleEdit, str, viser.ClientHandle | None], None],
         on_add: Callable[[str, viser.ClientHandle | None], object],
         on_delete: Callable[[viser.ClientHandle | None], object],
-        on_undo: Callable[[], None],
+        on_undo: Callable[[viser.ClientHandle | None], None],
     ) -> None:
         gui = server.gui
         with gui.add_folder("Edit"):
             self.selected = gui.add_dropdown(
                 "Obstacle", (NO_SELECTION,), initial_value=NO_SELECTION
             )
-            self.movable = gui.add_checkbox("Movable", initial_value=True, disabled=True)
+            self.movable = gui.add_checkbox("Movable", initial_value=True, visible=False)
             self.weight = gui.add_number(
-                "Weight", initial_value=1.0, min=0.01, max=1000.0, step=0.1, disabled=True
+                "Weight", initial_value=1.0, min=0.01, max=1000.0, step=0.1, visible=False
             )
-            self.motion = gui.add_dropdown("Motion", MOTIONS, initial_value="rigid", disabled=True)
-            self.delete = gui.add_button("Delete obstacle", color="red", disabled=True)
+            self.motion = gui.add_dropdown("Motion", MOTIONS, initial_value="rigid", visible=False)
+            self.delete = gui.add_button("Delete obstacle", color="red", visible=False)
             self.add = gui.add_button_group("Add", ("Circle", "Box", "Polygon"))
             self.undo = gui.add_button("Undo", disabled=True)
 
@@ -211,17 +262,20 @@ class EditPanel:
         @self.movable.on_update
         def _(event: viser.GuiEvent) -> None:
             if _from_user(event):
-                on_set("movable", bool(event.target.value), event.client)
+                value = bool(event.target.value)
+                on_set(lambda oid: set_movable(oid, value), "set movable", event.client)
 
         @self.weight.on_update
         def _(event: viser.GuiEvent) -> None:
             if _from_user(event):
-                on_set("weight", float(event.target.value), event.client)
+                value = float(event.target.value)
+                on_set(lambda oid: set_weight(oid, value), "set weight", event.client)
 
         @self.motion.on_update
         def _(event: viser.GuiEvent) -> None:
             if _from_user(event):
-                on_set("motion", str(event.target.value), event.client)
+                motion = MOTION_OF[str(event.target.value)]
+                on_set(lambda oid: set_motion(oid, motion), "set motion", event.client)
 
         @self.delete.on_click
         def _(event: viser.GuiEvent) -> None:
@@ -232,22 +286,21 @@ class EditPanel:
             on_add(str(event.target.value).lower(), event.client)
 
         @self.undo.on_click
-        def _(_event: viser.GuiEvent) -> None:
-            on_undo()
+        def _(event: viser.GuiEvent) -> None:
+            on_undo(event.client)
 
-    def show(self, ids: list[str], obstacle: Any | None, can_undo: bool) -> None:
+    def show(self, ids: list[str], obstacle: Obstacle | None, can_undo: bool) -> None:
         """Refresh the widgets for the obstacle ids and the selected obstacle (or None)."""
         options = (NO_SELECTION, *ids)
         if tuple(self.selected.options) != options:
             self.selected.options = options
         _assign(self.selected, NO_SELECTION if obstacle is None else obstacle.id)
-        disabled = obstacle is None
-        for widget in (self.movable, self.weight, self.motion, self.delete):
-            widget.disabled = disabled
-        if obstacle is not None:
+        if obstacle is not None:  # values first, so the fields never show stale ones
             _assign(self.movable, obstacle.movable)
             _assign(self.weight, obstacle.weight)
             _assign(self.motion, obstacle.motion)
+        for widget in (self.movable, self.weight, self.motion, self.delete):
+            widget.visible = obstacle is not None
         self.undo.disabled = not can_undo
 
 

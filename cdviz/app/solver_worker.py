@@ -63,6 +63,10 @@ class SolverWorker:
         on_done: called in the worker thread with each finished (or failed) job.
         on_progress: called with (job, stage, fraction 0..1) while a job runs.
         solve_fn: the solver; :func:`default_solve` when None.
+
+    :attr:`on_start` (None by default) is called in the worker thread with each job
+    just before the solver runs; tests and benchmarks use it to see what the solver
+    was given and when.
     """
 
     def __init__(
@@ -79,8 +83,7 @@ class SolverWorker:
         self._running: SolveJob | None = None
         self._token: CancelToken | None = None
         self._stop = False
-        self.received: list[tuple[int, PlannerSettings]] = []
-        """(revision, settings) of every job the solver was called with, in order."""
+        self.on_start: Callable[[SolveJob], None] | None = None
         self._thread = threading.Thread(target=self._run, name="cdviz-solver", daemon=True)
         self._thread.start()
 
@@ -136,7 +139,8 @@ class SolverWorker:
                 self._pending = None
                 token = CancelToken()
                 self._running, self._token = job, token
-            self.received.append((job.revision, job.settings))
+            if self.on_start is not None:
+                self.on_start(job)
             start = time.perf_counter()
 
             def progress(stage: str, fraction: float, job: SolveJob = job) -> None:

@@ -16,8 +16,9 @@ import pytest
 import viser
 
 from cdviz.app import EditorApp
-from cdviz.app.headless import close_webgl_notice, find_chromium, launch_chromium
 from cdviz.world import World, load_world
+
+from .chromium import close_webgl_notice, find_chromium, launch_chromium
 
 VIEWPORT = {"width": 800, "height": 600}
 

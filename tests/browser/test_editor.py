@@ -92,11 +92,15 @@ def test_mcr_and_mi_slider_change_the_next_solve(fresh):
     for _ in range(4):
         handle.press("ArrowRight")
     wait_for(lambda: app.state.world.planner.M_i == pytest.approx(0.7), 10, "M_i 0.7")
-    seen = len(app.worker.received)
-    page.get_by_role("button", name="Solve").click()
-    wait_for(lambda: len(app.worker.received) > seen, 30, "the solver to start")
-    app.worker.wait_idle(120)
-    revision, settings = app.worker.received[-1]
+    started = []
+    app.worker.on_start = started.append
+    try:
+        page.get_by_role("button", name="Solve").click()
+        wait_for(lambda: started, 30, "the solver to start")
+        app.worker.wait_idle(120)
+    finally:
+        app.worker.on_start = None
+    revision, settings = started[-1].revision, started[-1].settings
     assert settings.objective == "mcr"
     assert settings.M_i == pytest.approx(0.7)
     assert revision == app.state.revision
@@ -183,7 +187,6 @@ def test_click_then_drag_obstacle_moves_it_on_the_server(fresh):
         f = k / 5
         page.mouse.move(start[0] + f * (end[0] - start[0]), start[1] + f * (end[1] - start[1]))
     page.mouse.up()
-    wait_for(lambda: app.editor.drag_events > 0, 10, "gizmo events from the browser")
     wait_for(lambda: app.state.world.obstacle(oid).pose != c1, 10, f"{oid} moved on the server")
     moved = app.state.world.obstacle(oid).pose
     assert moved[1] > c1[1] + 0.1, f"dragged along +y, got {moved} from {c1}"

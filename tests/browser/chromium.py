@@ -1,4 +1,4 @@
-"""Drive the editor in Debian's headless Chromium: for the browser tests, benchmarks, screenshots.
+"""Drive the editor in Debian's headless Chromium: for the browser tests and benchmarks/app.py.
 
 Playwright cannot download its own browser here, so it is pointed at Debian's
 ``chromium``. Playwright comes with the ``test`` extra; only callers that have it
