@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import math
 import socket
 import threading
 import time
@@ -481,5 +482,131 @@ def test_steering_dropdown_reaches_the_solver(server, tutorial):
         assert app.request_solve().seed is None
         assert app.worker.wait_idle(180)
         assert app.plan is not None and app.plan.metrics.get("seed") is None
+    finally:
+        app.close()
+
+
+# ---------------------------------------------------------------------- issue 12 bugs
+
+
+def test_added_obstacles_land_in_free_space_near_the_view_centre(server, tutorial):
+    """Circle, Box and Polygon added in a row do not stack, overlap nothing, sit near the
+    requested centre, and each is selected."""
+    from cdviz.geometry import footprint
+
+    app = make_app(server, tutorial)
+    try:
+        near = (7.5, -1.0)
+        for kind in ("circle", "box", "polygon"):
+            outcome = app.editor.add(kind, None, near)
+            assert outcome.accepted
+            assert app.editor.selected == app.state.world.obstacles[-1].id
+        world = app.state.world
+        added = world.obstacles[-3:]
+        others = [footprint(o.shape, o.pose) for o in world.obstacles if o not in added]
+        robot = [footprint(world.robot.shape, p) for p in (world.robot.start, world.robot.goal)]
+        for k, o in enumerate(added):
+            area = footprint(o.shape, o.pose)
+            assert not any(area.intersects(g) for g in others + robot), o.id
+            assert not any(
+                area.intersects(footprint(p.shape, p.pose)) for p in added[k + 1 :]
+            ), o.id
+            assert math.dist(o.pose[:2], near) < 2.5, o.pose
+    finally:
+        app.close()
+
+
+def test_undo_past_an_import_reframes_the_camera(server, tutorial):
+    """The initial camera frames the small imported world, and the original one after undo."""
+    app = make_app(server, tutorial)
+    try:
+        first = tuple(server.initial_camera.position)
+        small = dataclasses.replace(
+            tutorial,
+            name="small",
+            bounds=(0.0, -1.5, 4.0, 1.5),
+            robot=dataclasses.replace(tutorial.robot, start=(0.5, 0, 0), goal=(3.5, 0, 0)),
+            obstacles=(),
+        )
+        assert app.import_bytes(None, "small.json", dumps_world(small).encode())
+        framed_small = tuple(server.initial_camera.position)
+        assert framed_small != pytest.approx(first)
+        app.undo()
+        assert app.state.world.name == "tutorial"
+        assert tuple(server.initial_camera.position) == pytest.approx(first)
+    finally:
+        app.close()
+
+
+def test_panel_text_is_not_stale_after_import_undo_or_delete(server, tutorial):
+    """After a plan, an edit leaves no "Solved revision" status, a timeline at 0, and no
+    obstacle fields showing while nothing is selected."""
+    app = make_app(server, tutorial)
+    try:
+        app.request_solve()
+        assert app.worker.wait_idle(180) and app.plan is not None
+        assert "Solved revision" in app.solve_panel.status.content
+        app.playback.show_time(1.0)
+        app.editor.select("c1")
+        assert app.edit_panel.weight.visible
+        app.editor.delete(None)
+        assert "Solved revision" not in app.solve_panel.status.content
+        assert "delete c1" in app.solve_panel.status.content
+        assert app.playback.timeline.value == 0.0
+        assert not app.edit_panel.weight.visible and not app.edit_panel.movable.visible
+        app.undo()
+        assert "undo delete c1" in app.solve_panel.status.content
+    finally:
+        app.close()
+
+
+def test_port_check_ignores_time_wait_sockets():
+    """A port whose last server closed connections actively (TIME_WAIT) is free to reuse."""
+    from cdviz.app.app import _check_port_free
+
+    listener = socket.socket()
+    listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+    port = listener.getsockname()[1]
+    client = socket.create_connection(("127.0.0.1", port))
+    accepted, _ = listener.accept()
+    accepted.close()  # the server side closes first: its port enters TIME_WAIT
+    time.sleep(0.1)
+    client.close()
+    listener.close()
+    _check_port_free("127.0.0.1", port)  # raised "port ... is taken" for about a minute
+
+
+def test_refusals_name_obstacles_by_id(tutorial):
+    """A refused weight names "c1.weight", not "obstacles[0].weight"."""
+    state = EditorState(tutorial)
+    outcome = state.apply(set_weight("c1", 0.0), "set weight")
+    assert not outcome.accepted
+    assert "c1.weight" in outcome.message and "obstacles[" not in outcome.message
+
+
+def test_a_refused_upload_names_several_problems(server, tutorial):
+    """Three broken obstacles in one upload: the one refusal names each of them by id."""
+    app = make_app(server, tutorial)
+    try:
+        data = world_to_dict(tutorial)
+        data["obstacles"][0]["shape"]["radius"] = -1
+        data["obstacles"][1]["pose"] = [1.0]
+        data["obstacles"][2]["weight"] = 0
+        assert not app.import_bytes(None, "bad.json", json.dumps(data).encode())
+        for field in ("c1.shape.radius", "b1.pose", "p1.weight"):
+            assert field in app.last_error, app.last_error
+        assert app.state.world == tutorial
+    finally:
+        app.close()
+
+
+def test_solver_warm_up_runs_at_start(server, tutorial):
+    """warm_solver=True (what serve uses) builds the overlap solvers in the background."""
+    app = EditorApp(server, tutorial, warm_solver=True)
+    try:
+        assert app.solver_ready.wait(300)
+        assert app.warm_error is None
     finally:
         app.close()

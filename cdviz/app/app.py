@@ -82,6 +82,8 @@ class EditorApp:
         """The last import / edit error shown to a user."""
         self.solver_ready = threading.Event()
         """Set once the start-up warm-up has built (or loaded) the overlap-stage solvers."""
+        self.warm_error: str | None = None
+        """Why the warm-up failed, None when it succeeded (or has not run)."""
 
         server.gui.configure_theme(control_width="medium", dark_mode=False)
         self.view = SceneView(server, on_click=self._clicked)
@@ -139,6 +141,7 @@ class EditorApp:
 
                 prepare_overlap_solver(world, objectives=OBJECTIVES)
             except Exception as error:  # never fatal: the solve reports real errors
+                self.warm_error = f"{type(error).__name__}: {error}"
                 print(f"cdviz: solver warm-up failed ({error}); the first solve builds it")
             finally:
                 self.solver_ready.set()

@@ -237,3 +237,47 @@ def test_refused_edit_shows_a_notification_and_keeps_the_world(fresh):
     assert app.state.world.obstacle(oid).movable
     # The checkbox shows the world's value again.
     wait_for(lambda: page.get_by_label("Movable", exact=True).is_checked(), 10, "Movable ticked")
+
+
+def test_arrow_keys_on_a_focused_slider_leave_the_camera_alone(fresh):
+    """ArrowRight x4 on the focused M_i slider moves M_i by 4 steps; the camera stays put."""
+    page, app = fresh.page, fresh.app
+    camera = fresh.client().camera
+    before_position, before_stamp = tuple(camera.position), camera.update_timestamp
+    m_i = app.state.world.planner.M_i
+    handle = slider(page, "M_i")
+    handle.focus()
+    for _ in range(4):
+        handle.press("ArrowRight")
+    wait_for(
+        lambda: app.state.world.planner.M_i == pytest.approx(m_i + 0.2), 10, "M_i four steps up"
+    )
+    time.sleep(1.0)  # a turning camera reports within a few frames
+    camera = fresh.client().camera
+    assert tuple(camera.position) == pytest.approx(before_position, abs=1e-6), (
+        "the camera moved with the slider's arrow keys"
+    )
+    assert camera.update_timestamp == before_stamp
+
+
+def test_a_refused_upload_shows_only_the_refusal(fresh):
+    """No green "File uploaded successfully." beside a red "Import refused"."""
+    page = fresh.page
+    data = world_to_dict(fresh.world)
+    data["obstacles"][0]["weight"] = -1
+    page.locator("input[type=file]").set_input_files(
+        files=[
+            {
+                "name": "neg.json",
+                "mimeType": "application/json",
+                "buffer": json.dumps(data).encode(),
+            }
+        ]
+    )
+    page.locator(".mantine-Notification-root", has_text="Import refused").first.wait_for(
+        timeout=15_000
+    )
+    time.sleep(0.5)
+    success = page.locator(".mantine-Notification-root", has_text="File uploaded successfully")
+    assert all(not success.nth(k).is_visible() for k in range(success.count()))
+    assert fresh.app.state.world == fresh.world
