@@ -508,9 +508,9 @@ def test_added_obstacles_land_in_free_space_near_the_view_centre(server, tutoria
         for k, o in enumerate(added):
             area = footprint(o.shape, o.pose)
             assert not any(area.intersects(g) for g in others + robot), o.id
-            assert not any(
-                area.intersects(footprint(p.shape, p.pose)) for p in added[k + 1 :]
-            ), o.id
+            assert not any(area.intersects(footprint(p.shape, p.pose)) for p in added[k + 1 :]), (
+                o.id
+            )
             assert math.dist(o.pose[:2], near) < 2.5, o.pose
     finally:
         app.close()
@@ -610,3 +610,30 @@ def test_solver_warm_up_runs_at_start(server, tutorial):
         assert app.warm_error is None
     finally:
         app.close()
+
+
+def test_a_run_of_settings_changes_makes_one_revision():
+    """Four slider steps 50 ms apart reach the state as one merged change, once."""
+    from cdviz.app.panels import Debouncer
+
+    calls = []
+    debounce = Debouncer(0.2, lambda changes, origin: calls.append((changes, origin)))
+    for k in range(4):
+        debounce.add({"M_i": 0.5 + 0.05 * k}, 7)
+        time.sleep(0.05)
+    assert calls == []
+    time.sleep(0.4)
+    assert calls == [({"M_i": pytest.approx(0.65)}, 7)]
+    debounce.add({"horizon": 30}, None)
+    debounce.flush_now()  # Solve applies what is pending first
+    assert calls[-1] == ({"horizon": 30}, None)
+
+
+def test_a_change_from_one_tab_is_announced_in_the_others(server, tutorial):
+    """Listeners hear who changed what; the app tells the other tabs (not the author)."""
+    state = EditorState(tutorial)
+    heard = []
+    state.on_change(lambda snap, label, origin: heard.append((label, origin)))
+    state.apply(move_obstacle("c1", (5.0, 0.5, 0.0)), "move c1", origin=3)
+    state.undo(origin=4)
+    assert heard == [("move c1", 3), ("undo move c1", 4)]

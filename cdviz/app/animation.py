@@ -22,8 +22,14 @@ from cdviz.app.scene import SceneView
 
 FPS = 30.0
 """Frames per second of the playback thread."""
-SLIDE_S = 1.5
-"""Duration of the displacement phase at speed 1 [s]."""
+SLIDE_S = 3.0
+"""Duration of the displacement phase at speed 1 [s] (long enough not to be missed)."""
+PHASES: tuple[str, ...] = (
+    "1 of 3: drive through the overlaps",
+    "2 of 3: the obstacles slide aside",
+    "3 of 3: drive the clear path",
+)
+"""The label of each playback phase."""
 MIN_DRIVE_S = 1.0
 """Shortest duration of a drive phase at speed 1 [s]."""
 
@@ -36,10 +42,17 @@ def _lerp_pose(a: tuple, b: tuple, f: float) -> tuple[float, float, float]:
 class Animator:
     """Plays a :class:`PlanView` in a :class:`SceneView`."""
 
-    def __init__(self, view: SceneView, on_time: Callable[[float], None] | None = None) -> None:
+    def __init__(
+        self,
+        view: SceneView,
+        on_time: Callable[[float], None] | None = None,
+        on_phase: Callable[[int], None] | None = None,
+    ) -> None:
         self.view = view
         self.on_time = on_time
         """Called with the timeline fraction (0..1) after each rendered frame."""
+        self.on_phase = on_phase
+        """Called with the phase index (0, 1, 2; see :data:`PHASES`) when it changes."""
         self.speed = 1.0
         self._lock = threading.RLock()
         self._plan: PlanView | None = None
@@ -79,6 +92,13 @@ class Animator:
     @staticmethod
     def _drive_s(plan: PlanView) -> float:
         return max(MIN_DRIVE_S, plan.steps * plan.dt)
+
+    @classmethod
+    def phase_starts(cls, plan: PlanView) -> tuple[float, float, float]:
+        """Where each phase starts on the timeline (fractions 0..1)."""
+        drive = cls._drive_s(plan)
+        total = 2 * drive + SLIDE_S
+        return (0.0, drive / total, (drive + SLIDE_S) / total)
 
     def load(self, plan: PlanView, *, play: bool = True) -> None:
         """Show a plan from its start; renders the first frame before returning."""
@@ -158,6 +178,8 @@ class Animator:
         with view.server.atomic():
             if phase != self._phase:
                 self._phase = phase
+                if self.on_phase is not None:
+                    self.on_phase(phase)
                 after = phase >= 1
                 view.set_originals_visible(ids, not after)
                 for oid in ids:
@@ -204,4 +226,4 @@ def _ease(f: float) -> float:
     return f * f * (3 - 2 * f)
 
 
-__all__ = ["Animator"]
+__all__ = ["PHASES", "SLIDE_S", "Animator"]

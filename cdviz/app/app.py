@@ -7,7 +7,6 @@ start one on port 0); :func:`serve` is what ``cdviz serve`` calls.
 from __future__ import annotations
 
 import json
-import math
 import socket
 import threading
 import time
@@ -19,11 +18,19 @@ from typing import Any
 import viser
 
 from cdviz.app import client_patch
-from cdviz.app.animation import Animator
+from cdviz.app.animation import PHASES, Animator
 from cdviz.app.editing import Editor
+from cdviz.app.framing import TILT_3D, TILT_TOP, camera_pose
 from cdviz.app.guard import allowed_origins, guard_gui_updates, restrict_origins
 from cdviz.app.meshes import scene_glb
-from cdviz.app.panels import EditPanel, FilesPanel, PlaybackPanel, ResultsPanel, SolvePanel
+from cdviz.app.panels import (
+    EditPanel,
+    FilesPanel,
+    PlaybackPanel,
+    ResultsPanel,
+    SolvePanel,
+    ViewPanel,
+)
 from cdviz.app.planview import PlanView, plan_view, results_markdown
 from cdviz.app.problems import read_world
 from cdviz.app.scene import SceneView
@@ -101,8 +108,13 @@ class EditorApp:
         self.files = FilesPanel(
             server, self._export_world, self._export_plan, self._export_glb, self.import_bytes
         )
+        self.view_panel = ViewPanel(server, self._reframe)
         self.editor = Editor(server, self.state, self.view, self.notify, self._refresh_edit_panel)
-        self.animator = Animator(self.view, on_time=self.playback.show_time)
+        self.animator = Animator(
+            self.view,
+            on_time=self.playback.show_time,
+            on_phase=lambda k: self.playback.show_phase(PHASES[k]),
+        )
         self.worker = SolverWorker(self._solved, self._progress, solve_fn)
         self.state.on_change(self._changed)
         self.view.sync(world, None)
@@ -150,6 +162,9 @@ class EditorApp:
         thread.start()
         return thread
 
+    def _reframe(self) -> None:
+        self._frame_camera(self.state.world)
+
     def _refused_value(self, client_id: int, label: str, reason: str) -> None:
         client = self.server.get_clients().get(client_id)
         self.notify(client, "Value refused", f"{label}: {reason}")
@@ -178,19 +193,8 @@ class EditorApp:
     def _camera_pose(
         self, world: World, width_px: int, height_px: int, fov: float
     ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        xmin, ymin, xmax, ymax = world.bounds
-        w, h = xmax - xmin, ymax - ymin
-        cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
-        aspect = width_px / max(height_px, 1)
-        free = max(0.35, 1.0 - self.PANEL_PX / max(width_px, 1))  # canvas share left of panel
-        tan = math.tan(fov / 2)
-        tilt = math.radians(35.0)
-        # Distance so the world spans ~70 % of the free width and ~60 % of the height
-        # (perspective widens the near edge).
-        d = max(w / (0.7 * free * 2 * tan * aspect), h / (0.6 * 2 * tan * math.cos(tilt)))
-        shift = (0.5 - free / 2) * 2 * d * tan * aspect  # world units from screen centre
-        aim = (cx + shift, cy, 0.0)
-        return aim, (aim[0], aim[1] - d * math.sin(tilt), d * math.cos(tilt))
+        tilt = TILT_TOP if self.view_panel.top_down.value else TILT_3D
+        return camera_pose(world.bounds, width_px, height_px, fov, self.PANEL_PX, tilt)
 
     # ------------------------------------------------------------------ notifications
 
@@ -215,6 +219,7 @@ class EditorApp:
                 return
             self.animator.clear()
             self.view.clear_plan()
+            self.playback.show_phases(None)
             self.plan = self.plan_view = self.plan_revision = None
             self.files.export_plan.disabled = True
             self.results.show(reason or "No plan shown.")
@@ -337,13 +342,16 @@ class EditorApp:
             self.plan, self.plan_view, self.plan_revision = outcome.plan, view, job.revision
             self.last_outcome = outcome
             self.view.show_plan(job.world, view)
+            self.playback.show_phases(Animator.phase_starts(view))
             self.animator.load(view, play=True)
             self.files.export_plan.disabled = False
             verdict = "verified" if view.verified else "UNVERIFIED"
             self.solve_panel.show_progress(
                 100.0, f"Solved revision {job.revision} in {outcome.elapsed_s:.2f} s ({verdict})."
             )
-            self.results.show(results_markdown(view, {"solve (app)": outcome.elapsed_s}))
+            self.results.show(
+                results_markdown(view, {"wall time (solve + editor)": outcome.elapsed_s})
+            )
 
     # ------------------------------------------------------------------ playback
 

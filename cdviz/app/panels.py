@@ -8,12 +8,15 @@ None`` and are ignored, so refreshing a panel never loops back into an edit.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from typing import Any
 
 import viser
+from viser._messages import GuiSliderMark
 
 from cdviz.app.editing import set_motion, set_movable, set_weight
+from cdviz.app.meshes import COLORS, HEAVY_WEIGHT
 from cdviz.world import MOTIONS, Motion, Obstacle, PlannerSettings, World
 
 ObstacleEdit = Callable[[str], Callable[[World], World]]
@@ -53,6 +56,47 @@ def _from_user(event: viser.GuiEvent) -> bool:
     return event.client is not None
 
 
+SETTINGS_DEBOUNCE_S = 0.3
+"""Settings changes closer together than this become one revision [s]."""
+
+
+class Debouncer:
+    """Merges changes that arrive within ``delay_s`` of each other into one call.
+
+    Each slider key press used to make a revision (and, with Solve on edit, a solve);
+    now a run of presses makes one, :attr:`delay_s` after the last.
+    """
+
+    def __init__(self, delay_s: float, flush: Callable[[dict[str, Any], int | None], None]) -> None:
+        self.delay_s = delay_s
+        self._flush = flush
+        self._lock = threading.Lock()
+        self._pending: dict[str, Any] = {}
+        self._origin: int | None = None
+        self._timer: threading.Timer | None = None
+
+    def add(self, changes: dict[str, Any], origin: int | None) -> None:
+        with self._lock:
+            self._pending.update(changes)
+            self._origin = origin
+            if self._timer is not None:
+                self._timer.cancel()
+            self._timer = threading.Timer(self.delay_s, self.flush_now)
+            self._timer.daemon = True
+            self._timer.start()
+
+    def flush_now(self) -> None:
+        """Apply what is pending at once (before a Solve, so it solves what is shown)."""
+        with self._lock:
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
+            changes, self._pending = self._pending, {}
+            origin = self._origin
+        if changes:
+            self._flush(changes, origin)
+
+
 class SolvePanel:
     """Objective, M_i, horizon, advanced weights, Solve, solve on edit, progress."""
 
@@ -64,7 +108,7 @@ class SolvePanel:
         on_solve: Callable[[], object],
     ) -> None:
         gui = server.gui
-        self._on_settings = on_settings
+        self._debounce = Debouncer(SETTINGS_DEBOUNCE_S, on_settings)
         with gui.add_folder("Solve"):
             self.objective = gui.add_dropdown(
                 "Objective",
@@ -137,6 +181,7 @@ class SolvePanel:
 
         @self.solve.on_click
         def _(_event: viser.GuiEvent) -> None:
+            self._debounce.flush_now()
             on_solve()
 
     def _changed(self, name: str) -> Callable[[viser.GuiEvent], None]:
@@ -150,7 +195,7 @@ class SolvePanel:
                 value = int(value)
             else:
                 value = float(value)
-            self._on_settings({name: value}, event.client_id)
+            self._debounce.add({name: value}, event.client_id)
 
         return callback
 
@@ -199,7 +244,8 @@ class PlaybackPanel:
     ) -> None:
         gui = server.gui
         with gui.add_folder("Playback"):
-            self.buttons = gui.add_button_group("Play", ("Play", "Pause"))
+            self.buttons = gui.add_button_group("Animation", ("Play", "Pause"))
+            self.phase = gui.add_markdown("No plan to play.")
             self.speed = gui.add_slider("Speed", min=0.25, max=4.0, step=0.25, initial_value=1.0)
             self.timeline = gui.add_slider(
                 "Timeline", min=0.0, max=100.0, step=0.1, initial_value=0.0
@@ -221,6 +267,23 @@ class PlaybackPanel:
 
     def show_time(self, fraction: float) -> None:
         _assign(self.timeline, round(fraction * 100.0, 1))
+
+    def show_phases(self, starts: tuple[float, ...] | None) -> None:
+        """Mark where each playback phase starts on the timeline (None: no plan)."""
+        # viser 1.1 sets marks only at creation; its (private) prop updates them live.
+        timeline: Any = self.timeline
+        if starts is None:
+            timeline._marks = None
+            self.phase.content = "No plan to play."
+            return
+        names = ("drive", "slide", "clear")
+        timeline._marks = tuple(
+            GuiSliderMark(value=round(100.0 * f, 1), label=name)
+            for f, name in zip(starts, names, strict=True)
+        )
+
+    def show_phase(self, label: str) -> None:
+        self.phase.content = f"**Phase {label}**"
 
 
 class EditPanel:
@@ -304,6 +367,56 @@ class EditPanel:
         self.undo.disabled = not can_undo
 
 
+class ViewPanel:
+    """Frame the world, the top-down view, and the colour legend."""
+
+    def __init__(self, server: viser.ViserServer, on_frame: Callable[[], None]) -> None:
+        gui = server.gui
+        with gui.add_folder("View"):
+            self.frame = gui.add_button("Frame world", hint="Fit the whole world in the view.")
+            self.top_down = gui.add_checkbox(
+                "Top-down view",
+                initial_value=False,
+                hint="Look straight down (the problem is planar; 3D is for looks).",
+            )
+            self.legend = gui.add_html(legend_html())
+
+        @self.frame.on_click
+        def _(_event: viser.GuiEvent) -> None:
+            on_frame()
+
+        @self.top_down.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if _from_user(event):
+                on_frame()
+
+
+LEGEND: tuple[tuple[str, str], ...] = (
+    ("movable", "movable"),
+    ("heavy", f"heavy (weight >= {HEAVY_WEIGHT:g})"),
+    ("fixed", "fixed"),
+    ("selected", "selected"),
+    ("overlapped", "overlapped by the robot"),
+    ("displaced", "displaced"),
+    ("ghost", "where a displaced one stood"),
+)
+"""Legend rows: (colour role in :data:`cdviz.app.meshes.COLORS`, text)."""
+
+
+def legend_html() -> str:
+    """Small coloured squares with the meaning of each obstacle colour."""
+    rows = []
+    for key, text in LEGEND:
+        r, g, b = COLORS["movable"] if key == "ghost" else COLORS[key]
+        opacity = 0.3 if key == "ghost" else 1.0
+        rows.append(
+            f'<div style="display:flex;align-items:center;gap:6px;font-size:12px">'
+            f'<span style="width:12px;height:12px;background:rgba({r},{g},{b},{opacity});'
+            f'border:1px solid #888;display:inline-block"></span>{text}</div>'
+        )
+    return '<div style="padding:2px 8px">' + "".join(rows) + "</div>"
+
+
 class FilesPanel:
     """Export world / plan / scene, import a world."""
 
@@ -345,4 +458,12 @@ def _wire_download(
             handler(event.client)
 
 
-__all__ = ["EditPanel", "FilesPanel", "PlaybackPanel", "ResultsPanel", "SolvePanel"]
+__all__ = [
+    "EditPanel",
+    "FilesPanel",
+    "PlaybackPanel",
+    "ResultsPanel",
+    "SolvePanel",
+    "ViewPanel",
+    "legend_html",
+]

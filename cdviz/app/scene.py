@@ -195,6 +195,15 @@ class SceneView:
         self.goal_marker = self.scene.add_mesh_simple(
             "/world/goal_marker", av, af, color=COLORS["goal"]
         )
+        # Labels ride on the markers (child nodes), so they follow every pose change.
+        for which in ("start", "goal"):
+            self.scene.add_label(
+                f"/world/{which}_marker/label",
+                which,
+                position=(0.0, 0.0, 0.35),
+                anchor="bottom-center",
+                font_screen_scale=1.1,
+            )
 
     # ------------------------------------------------------------------ plan
 
