@@ -18,6 +18,7 @@ import dataclasses
 import json
 import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -25,8 +26,11 @@ import viser
 
 from cdviz.app import EditorApp
 from cdviz.app.editing import move_obstacle
-from cdviz.app.headless import close_webgl_notice, find_chromium, launch_chromium
 from cdviz.world import Box, Circle, Obstacle, World, load_world
+
+# The headless-Chromium helper is test code (tests/browser/chromium.py), not part of cdviz.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from browser.chromium import close_webgl_notice, find_chromium, launch_chromium  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "app.json"
 
@@ -80,6 +84,22 @@ def edit_to_frame(app: EditorApp, oid: str, dy: float) -> float:
     return app.animator.first_frame_at - t0
 
 
+def cancel_to_idle(app: EditorApp, running_s: float = 0.6) -> float:
+    """Start a solve, let it run ``running_s``, cancel it: seconds until the worker is idle."""
+    started: list[float] = []
+    app.worker.on_start = lambda job: started.append(time.perf_counter())
+    try:
+        app.request_solve()
+        wait(lambda: bool(started), 60)
+        time.sleep(running_s)
+        t0 = time.perf_counter()
+        app.worker.cancel()
+        wait(lambda: not app.worker.busy, 120)
+        return time.perf_counter() - t0
+    finally:
+        app.worker.on_start = None
+
+
 def with_obstacles(world: World, count: int) -> World:
     """The world padded with small obstacles along its long edges up to ``count``."""
     extra: list[Obstacle] = []
@@ -106,7 +126,7 @@ def stats(values: list[float]) -> dict[str, float]:
 
 
 def screenshot(world_name: str, path: Path) -> None:
-    """Solve ``world_name`` in the editor, show the plan's last frame, save a 1280x720 PNG."""
+    """Solve ``world_name`` in the editor, show the plan's last frame, save a 1280x800 PNG."""
     from playwright.sync_api import sync_playwright
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
@@ -115,7 +135,7 @@ def screenshot(world_name: str, path: Path) -> None:
     app.worker.wait_idle(600)
     try:
         with sync_playwright() as p:
-            context = launch_chromium(p, {"width": 1280, "height": 720})
+            context = launch_chromium(p, {"width": 1280, "height": 800})
             page = context.new_page()
             page.goto(f"http://127.0.0.1:{server.get_port()}")
             page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
@@ -190,7 +210,8 @@ def main() -> None:
         ]
         edit_solver = list(SOLVER_S)
         app.solve_panel.solve_on_edit.value = False
-        stage = app.plan.metrics if app.plan is not None else {}
+        stage = app.plan.to_dict()["metrics"] if app.plan is not None else {}
+        cancel_times = [cancel_to_idle(app) for _ in range(args.repeats)]
 
         # Playback with 60 obstacles: frame cost and achieved frame rate.
         padded = with_obstacles(app.state.world, 60)
@@ -222,6 +243,7 @@ def main() -> None:
         "browser_click_to_job_s": stats(click_latency) if click_latency else None,
         "browser_click_solver_s": stats(click_solver) if click_solver else None,
         "edit_to_new_trajectory_s": stats(edit_times),
+        "cancel_to_worker_idle_s": stats(cancel_times),
         "solver_share_s": {"solve": stats(solve_solver), "edit": stats(edit_solver)},
         "app_overhead_s": stats(
             [
@@ -254,7 +276,8 @@ def main() -> None:
     row("click Solve (browser) -> first frame [s]", results["browser_click_to_first_frame_s"])
     row("  of which click -> job queued [s]", results["browser_click_to_job_s"])
     row("  of which solve_fn [s]", results["browser_click_solver_s"])
-    row("edit end -> new trajectory shown [s]", results["edit_to_new_trajectory_s"])
+    row("edit end -> verified plan shown [s]", results["edit_to_new_trajectory_s"])
+    row("cancel (solve running 0.6 s) -> worker idle [s]", results["cancel_to_worker_idle_s"])
     row("  of which solve_fn, Solve runs [s]", results["solver_share_s"]["solve"])
     row("  of which solve_fn, edit runs [s]", results["solver_share_s"]["edit"])
     row("  app overhead (queue, plan view, draw) [s]", results["app_overhead_s"])

@@ -637,3 +637,28 @@ def test_a_change_from_one_tab_is_announced_in_the_others(server, tutorial):
     state.apply(move_obstacle("c1", (5.0, 0.5, 0.0)), "move c1", origin=3)
     state.undo(origin=4)
     assert heard == [("move c1", 3), ("undo move c1", 4)]
+
+
+def test_shape_fields_edit_the_selected_obstacle(server, tutorial):
+    """Circle radius and box size fields show for their shapes; a zero size is refused."""
+    from cdviz.app.editing import set_shape
+    from cdviz.world import Box, Circle
+
+    app = make_app(server, tutorial)
+    try:
+        app.editor.select("c1")
+        assert app.edit_panel.radius.visible and not app.edit_panel.size.visible
+        app.editor.change_selected(lambda oid: set_shape(oid, Circle(radius=0.4)), "r", None)
+        assert app.state.world.obstacle("c1").shape == Circle(radius=0.4)
+        assert app.edit_panel.radius.value == pytest.approx(0.4)
+        app.editor.select("b1")
+        assert app.edit_panel.size.visible and not app.edit_panel.radius.visible
+        revision = app.state.revision
+        outcome = app.editor.change_selected(
+            lambda oid: set_shape(oid, Box(size=(0.0, 1.0))), "set size", None
+        )
+        assert outcome is not None and not outcome.accepted
+        assert "b1.shape" in outcome.message, outcome.message
+        assert app.state.revision == revision
+    finally:
+        app.close()

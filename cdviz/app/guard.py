@@ -148,6 +148,16 @@ def value_refusal(handle: Any, value: object) -> str | None:
         if isinstance(handle.value, int) and number != round(number):
             return f"expected a whole number, found {number:g}"
         return None
+    if isinstance(handle, viser.GuiVector2Handle):
+        numbers = [_number(v) for v in value] if isinstance(value, (list, tuple)) else []
+        if len(numbers) != 2 or any(n is None for n in numbers):
+            return f"expected two finite numbers, found {value!r}"
+        lows, highs = handle.min or (None, None), handle.max or (None, None)
+        for n, low, high in zip(numbers, lows, highs, strict=True):
+            assert n is not None
+            if (low is not None and n < low) or (high is not None and n > high):
+                return f"found {n:g}; allowed: {low} to {high}"
+        return None
     return f"{type(handle).__name__} accepts no values from a browser"
 
 

@@ -15,9 +15,9 @@ from typing import Any
 import viser
 from viser._messages import GuiSliderMark
 
-from cdviz.app.editing import set_motion, set_movable, set_weight
+from cdviz.app.editing import set_motion, set_movable, set_shape, set_weight
 from cdviz.app.meshes import COLORS, HEAVY_WEIGHT
-from cdviz.world import MOTIONS, Motion, Obstacle, PlannerSettings, World
+from cdviz.world import MOTIONS, Box, Circle, Motion, Obstacle, PlannerSettings, World
 
 ObstacleEdit = Callable[[str], Callable[[World], World]]
 """Given the selected obstacle's id, the edit to apply (one of the ``set_*`` edits)."""
@@ -276,7 +276,7 @@ class PlaybackPanel:
             timeline._marks = None
             self.phase.content = "No plan to play."
             return
-        names = ("drive", "slide", "clear")
+        names = ("1", "2", "3")  # short: the slide phase is a narrow part of the timeline
         timeline._marks = tuple(
             GuiSliderMark(value=round(100.0 * f, 1), label=name)
             for f, name in zip(starts, names, strict=True)
@@ -312,6 +312,17 @@ class EditPanel:
                 "Weight", initial_value=1.0, min=0.01, max=1000.0, step=0.1, visible=False
             )
             self.motion = gui.add_dropdown("Motion", MOTIONS, initial_value="rigid", visible=False)
+            self.radius = gui.add_number(
+                "Radius", initial_value=0.5, min=0.01, max=100.0, step=0.05, visible=False
+            )
+            self.size = gui.add_vector2(
+                "Size",
+                initial_value=(1.0, 1.0),
+                min=(0.01, 0.01),
+                max=(100.0, 100.0),
+                step=0.05,
+                visible=False,
+            )
             self.delete = gui.add_button("Delete obstacle", color="red", visible=False)
             self.add = gui.add_button_group("Add", ("Circle", "Box", "Polygon"))
             self.undo = gui.add_button("Undo", disabled=True)
@@ -340,6 +351,19 @@ class EditPanel:
                 motion = MOTION_OF[str(event.target.value)]
                 on_set(lambda oid: set_motion(oid, motion), "set motion", event.client)
 
+        @self.radius.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if _from_user(event):
+                shape = Circle(radius=float(event.target.value))
+                on_set(lambda oid: set_shape(oid, shape), "set radius", event.client)
+
+        @self.size.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if _from_user(event):
+                w, h = (float(v) for v in event.target.value)
+                shape = Box(size=(w, h))
+                on_set(lambda oid: set_shape(oid, shape), "set size", event.client)
+
         @self.delete.on_click
         def _(event: viser.GuiEvent) -> None:
             on_delete(event.client)
@@ -362,8 +386,15 @@ class EditPanel:
             _assign(self.movable, obstacle.movable)
             _assign(self.weight, obstacle.weight)
             _assign(self.motion, obstacle.motion)
+            if isinstance(obstacle.shape, Circle):
+                _assign(self.radius, obstacle.shape.radius)
+            if isinstance(obstacle.shape, Box):
+                _assign(self.size, tuple(obstacle.shape.size))
         for widget in (self.movable, self.weight, self.motion, self.delete):
             widget.visible = obstacle is not None
+        shape = obstacle.shape if obstacle is not None else None
+        self.radius.visible = isinstance(shape, Circle)
+        self.size.visible = isinstance(shape, Box)
         self.undo.disabled = not can_undo
 
 
