@@ -162,7 +162,9 @@ def test_malformed_upload_shows_error_and_changes_nothing(fresh):
             }
         ]
     )
-    page.get_by_text("obstacles[1].pose", exact=False).first.wait_for(timeout=15_000)
+    # Named by the obstacle's id, not its list position.
+    oid = fresh.world.obstacles[1].id
+    page.get_by_text(f"{oid}.pose", exact=False).first.wait_for(timeout=15_000)
     assert app.state.revision == revision
     assert app.state.world == fresh.world
 
