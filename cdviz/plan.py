@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
@@ -39,6 +39,9 @@ from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import footprint, swept_path, wrap_angle
 from cdviz.tolerances import AREA_TOLERANCE, DYNAMICS_TOLERANCE, GOAL_TOLERANCE, TOUCH_DEPTH
 from cdviz.world import PlannerSettings, Pose, World
+
+if TYPE_CHECKING:
+    from cdviz.overlap import OverlapOptions
 
 FORMAT = "cdviz.plan"
 VERSION = 1
@@ -262,6 +265,7 @@ def solve(
     cancel: Cancel | None = None,
     verbose: bool = False,
     seed: str | None = None,
+    options: OverlapOptions | None = None,
 ) -> Plan:
     """Plan a path and the displacements that clear it, then check both exactly.
 
@@ -281,6 +285,8 @@ def solve(
             time is part of ``overlap_stage_s`` and also reported as ``seed_s``.
             ``"off"``: the paper's plain MPC (no MCR grid path; the fixed-obstacle
             guide still helps out of dead ends).
+        options: overlap-stage options to use as given (e.g. a ``guide_route`` found by
+            a global search); only with the default ``seed``.
 
     Returns:
         The plan; ``plan.verified`` says whether it passed :func:`verify_plan`,
@@ -299,9 +305,10 @@ def solve(
 
     if seed not in SEEDS:
         raise CdvizError(f"unknown seed {seed!r}; allowed: None, mcr-exact, off")
+    if options is not None and seed is not None:
+        raise CdvizError("give either seed or options, not both")
     report("overlap", 0.0)
     t0 = time.perf_counter()
-    options = None
     seed_metrics: dict[str, Any] = {}
     if seed == "off":
         from cdviz.overlap import OverlapOptions
