@@ -282,24 +282,21 @@ def plan_rows(plan: Plan) -> list[tuple[str, str]]:
     rows = [
         ("world", plan.world),
         ("objective", plan.objective),
-        (
-            "reached goal",
-            f"{'yes' if m.get('reached_goal') else 'no'} "
-            f"(error {m.get('goal_error', float('nan')):.3f} m)",
-        ),
-        ("displaced obstacles", str(m.get("displaced_count", 0))),
-        ("total displacement", f"{m.get('total_displacement', 0.0):.3f} m"),
-        ("total rotation", f"{m.get('total_rotation', 0.0):.3f} rad"),
-        ("path length", f"{m.get('path_length', 0.0):.3f} m"),
-        ("overlap stage", f"{m.get('overlap_stage_s', 0.0):.3f} s ({plan.overlap_status})"),
-        ("displacement stage", f"{m.get('displacement_stage_s', 0.0):.3f} s"),
+        ("reached goal", f"{'yes' if m.reached_goal else 'no'} (error {m.goal_error:.3f} m)"),
+        ("displaced obstacles", str(m.displaced_count)),
+        ("total displacement", f"{m.total_displacement:.3f} m"),
+        ("total rotation", f"{m.total_rotation:.3f} rad"),
+        ("path length", f"{m.path_length:.3f} m"),
+        ("overlap stage", f"{m.overlap_stage_s:.3f} s ({plan.overlap.status})"),
+        ("displacement stage", f"{m.displacement_stage_s:.3f} s"),
         ("verified", "yes" if plan.verified else "NO"),
     ]
-    if "reference_s" in m:  # a grid reference: its search replaces the overlap stage
+    ref = m.extras
+    if "reference_s" in ref:  # a grid reference: its search replaces the overlap stage
         rows[7] = (
             "reference search",
-            f"{m['reference_s']:.3f} s ({m.get('reference_status', 'done')}, "
-            f"cost {m.get('reference_cost')}, lower bound {m.get('reference_lower_bound')})",
+            f"{ref['reference_s']:.3f} s ({ref.get('reference_status', 'done')}, "
+            f"cost {ref.get('reference_cost')}, lower bound {ref.get('reference_lower_bound')})",
         )
     if plan.displaced:
         rows.insert(4, ("moved", ", ".join(d.id for d in plan.displaced)))
@@ -325,8 +322,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     else:
         from cdviz.plan import solve
 
-        seed = None if args.seed == "default" else args.seed
-        plan = solve(world, settings, progress=progress, verbose=args.verbose, seed=seed)
+        plan = solve(world, settings, progress=progress, verbose=args.verbose, seed=args.seed)
     _print_rows(plan_rows(plan))
     if args.output:
         from cdviz.plan import save_plan

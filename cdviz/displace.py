@@ -144,17 +144,20 @@ class DisplacementResult:
     """Obstacles that moved, in the order they were placed."""
     unresolved: tuple[tuple[str, str], ...]
     """(obstacle id, reason) for each obstacle the path overlaps that could not be cleared."""
-    elapsed_s: float
+    # Timings and diagnostics do not take part in equality: two results are the same
+    # when they move the same obstacles the same way (and a plan read back from JSON,
+    # which keeps only the moves, equals the plan that was saved).
+    elapsed_s: float = field(compare=False)
     """Wall time of the whole stage [s]."""
-    per_obstacle_ms: tuple[float, ...]
+    per_obstacle_ms: tuple[float, ...] = field(compare=False)
     """Wall time spent on each overlapped movable obstacle [ms], in ``timed_ids`` order."""
-    timed_ids: tuple[str, ...] = ()
+    timed_ids: tuple[str, ...] = field(default=(), compare=False)
     """Obstacle ids matching ``per_obstacle_ms``."""
-    overlapped: tuple[str, ...] = field(default=())
+    overlapped: tuple[str, ...] = field(default=(), compare=False)
     """Every obstacle (movable or fixed) the swept path overlapped at its original pose."""
-    per_obstacle_cpu_ms: tuple[float, ...] = ()
+    per_obstacle_cpu_ms: tuple[float, ...] = field(default=(), compare=False)
     """Process CPU time per obstacle [ms] (steadier than wall time on a shared machine)."""
-    setup_s: float = 0.0
+    setup_s: float = field(default=0.0, compare=False)
     """Time building what all obstacles share (swept pieces, their union, merged pieces) [s]."""
 
     @property

@@ -28,10 +28,13 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.world import PlannerSettings, World, load_world
+
+if TYPE_CHECKING:
+    from cdviz.plan import Seed
 
 FORMAT = "cdviz.experiments"
 VERSION = 1
@@ -67,7 +70,7 @@ class Experiment:
     """Obstacle weights: ``file`` as in the world, ``equal`` all set to 1."""
     paper: Mapping[str, Any] = field(default_factory=dict)
     """The paper's numbers for this row (same names as the metrics)."""
-    seed: str = "default"
+    seed: Seed = "default"
     """How the overlap stage is steered: ``default`` (cdviz's :func:`cdviz.plan.solve`
     defaults; MCR follows a weighted grid path) or a ``seed`` value of
     :func:`cdviz.plan.solve` (``off``: the paper's plain MPC)."""

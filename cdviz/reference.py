@@ -1674,7 +1674,8 @@ def reference_plan(
         result: a reference already computed for this world (skips the search).
     """
     from cdviz.displace import run_displacement_stage
-    from cdviz.plan import Plan, outcome_metrics, verify_plan
+    from cdviz.plan import checked_plan, outcome_metrics
+    from cdviz.result import OverlapSummary, Plan, PlanMetrics
 
     kinds = {
         "mcr-exact": ("mcr", "exact"),
@@ -1711,7 +1712,7 @@ def reference_plan(
         raise CancelledError("reference cancelled")
     settings = {"resolution": result.resolution, "headings": float(result.headings)}
     dt = world.planner.dt
-    metrics: dict[str, Any] = {
+    extras: dict[str, Any] = {
         "reference_status": result.status,
         "reference_cost": result.cost if math.isfinite(result.cost) else None,
         "reference_cost_kind": result.cost_kind,
@@ -1730,43 +1731,39 @@ def reference_plan(
         dt=dt,
         model=world.robot.model,
         limits=dict(world.robot.limits),
-        overlap_message=result.message,
-        overlap_ids=tuple(o.id for o in world.movable),
-        overlap_touched=result.obstacle_ids,
+    )
+    summary = OverlapSummary(
+        message=result.message,
+        obstacle_ids=tuple(o.id for o in world.movable),
+        touched=result.obstacle_ids,
     )
     if not result.feasible:
         sx, sy, st = (float(v) for v in world.robot.start)
         return Plan(
             states=((sx, sy, st),),
             controls=(),
-            metrics=metrics,
+            metrics=PlanMetrics(extras=extras),
             verified=False,
             problems=(f"reference found no path: {result.message}",),
-            overlap_status="stalled",
+            overlap=dataclasses.replace(summary, status="stalled"),
             **common,
         )
     states, controls = path_motion(world, result.path, dt)
-    probe = Plan(states=tuple(map(tuple, states)), controls=tuple(map(tuple, controls)), **common)
+    probe = Plan(
+        states=tuple(map(tuple, states)),
+        controls=tuple(map(tuple, controls)),
+        overlap=summary,
+        **common,
+    )
     dense = probe.dense_poses()
     t0 = time.perf_counter()
     stage2 = run_displacement_stage(world, dense, cancel=cancel)
-    metrics.update(
-        {
-            **outcome_metrics(world, np.asarray(states, dtype=float), dense, stage2),
-            "displacement_stage_s": time.perf_counter() - t0,
-            "overlap_steps": len(controls),
-        }
+    metrics = dataclasses.replace(
+        outcome_metrics(world, np.asarray(states, dtype=float), dense, stage2),
+        displacement_stage_s=time.perf_counter() - t0,
+        extras={**extras, "overlap_steps": len(controls)},
     )
-    plan = dataclasses.replace(
-        probe, displaced=stage2.displacements, metrics=metrics, unresolved=stage2.unresolved
-    )
-    t1 = time.perf_counter()
-    problems = [f"obstacle {oid!r} not displaced: {why}" for oid, why in stage2.unresolved]
-    problems += list(verify_plan(world, plan))
-    metrics["verify_s"] = time.perf_counter() - t1
-    return dataclasses.replace(
-        plan, verified=not problems, problems=tuple(problems), metrics=metrics
-    )
+    return checked_plan(world, dataclasses.replace(probe, displacement=stage2, metrics=metrics))
 
 
 def route_waypoints(path: np.ndarray, spacing: float = 0.5) -> np.ndarray:
@@ -1850,10 +1847,10 @@ def _plan_summary(world: World, plan: Plan, reference: bool) -> dict[str, Any]:
     m = plan.metrics
     weights = {o.id: o.weight for o in world.obstacles}
     if reference:
-        search = float(m.get("reference_s", 0.0))
+        search = float(m.extras.get("reference_s", 0.0))
     else:
-        search = float(m.get("overlap_stage_s", 0.0))
-    total = search + float(m.get("displacement_stage_s", 0.0)) + float(m.get("verify_s", 0.0))
+        search = m.overlap_stage_s
+    total = search + m.displacement_stage_s + m.verify_s
     return {
         "objective": plan.objective,
         "verified": plan.verified,
@@ -1919,7 +1916,7 @@ def gap_report(
                 world, ref_name, resolution, headings=headings, time_limit=time_limit
             )
         a, b = _plan_summary(world, ours, False), _plan_summary(world, ref, True)
-        rm = ref.metrics
+        rm = ref.metrics.extras
         b.update(
             {
                 "cost": rm.get("reference_cost"),

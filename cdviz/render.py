@@ -49,7 +49,7 @@ FOOTPRINTS = 18
 
 
 @dataclass(frozen=True)
-class PlanView:
+class PlanDrawing:
     """The parts of a plan a figure draws, read from a Plan or a Plan JSON v1 dict."""
 
     states: np.ndarray
@@ -70,7 +70,7 @@ class PlanView:
     """Whether the plan passed the exact check; None when the plan does not say."""
 
     @classmethod
-    def of(cls, plan: Any) -> PlanView:
+    def of(cls, plan: Any) -> PlanDrawing:
         """Read a Plan object (anything with ``to_dict()``) or a Plan JSON v1 dict.
 
         Raises:
@@ -156,7 +156,7 @@ def figure(
     width, height = (int(v) for v in size)
     if not (16 <= width <= 20000 and 16 <= height <= 20000):
         raise CdvizError(f"size: found {tuple(size)!r}; expected (width, height) in 16..20000 px")
-    view = None if plan is None else PlanView.of(plan)
+    view = None if plan is None else PlanDrawing.of(plan)
     if view is not None:
         known = {o.id for o in world.obstacles}
         strangers = [i for i in (*view.touched, *view.unresolved) if i not in known]
@@ -228,7 +228,7 @@ def render(
 # --------------------------------------------------------------------------- drawing
 
 
-def _title(world: World, view: PlanView | None) -> str:
+def _title(world: World, view: PlanDrawing | None) -> str:
     if view is None:
         movable = len(world.movable)
         return (
@@ -272,7 +272,7 @@ def _obstacle_colour(obstacle: Obstacle) -> str:
     return HEAVY if obstacle.weight > 1.0 else MOVABLE
 
 
-def _draw_panel(ax: Axes, world: World, view: PlanView | None, panel: str) -> None:
+def _draw_panel(ax: Axes, world: World, view: PlanDrawing | None, panel: str) -> None:
     xmin, ymin, xmax, ymax = world.bounds
     span = max(xmax - xmin, ymax - ymin)
     ax.add_patch(
@@ -357,4 +357,4 @@ def _patch_rect(x: float, y: float, w: float, h: float, **style: Any) -> Any:
     return Rectangle((x, y), w, h, **style)
 
 
-__all__ = ["FORMATS", "STACK_ASPECT", "STAGES", "PlanView", "figure", "render", "world_aspect"]
+__all__ = ["FORMATS", "STACK_ASPECT", "STAGES", "PlanDrawing", "figure", "render", "world_aspect"]

@@ -471,11 +471,11 @@ def test_steering_dropdown_reaches_the_solver(server, tutorial):
         assert job.seed == "off"
         assert app.worker.wait_idle(180)
         assert app.plan is not None, app.last_outcome
-        assert app.plan.metrics["seed"] == "off"
+        assert app.plan.metrics.extras["seed"] == "off"
         # Back to the default: no seed is passed and the plan records none.
-        app.solve_panel.steering.value = STEERING_LABELS[None]
-        assert app.request_solve().seed is None
+        app.solve_panel.steering.value = STEERING_LABELS["default"]
+        assert app.request_solve().seed == "default"
         assert app.worker.wait_idle(180)
-        assert app.plan is not None and app.plan.metrics.get("seed") is None
+        assert app.plan is not None and "seed" not in app.plan.metrics.extras
     finally:
         app.close()

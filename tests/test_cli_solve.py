@@ -7,7 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from cdviz.plan import load_plan, verify_plan
+from cdviz.result import load_plan
+from cdviz.verify import verify_plan
 from cdviz.world import load_world
 
 

@@ -12,20 +12,14 @@ import pytest
 import shapely
 
 from cdviz.cancel import CancelToken
-from cdviz.displace import Displacement
+from cdviz.displace import Displacement, DisplacementResult
 from cdviz.dynamics import robot_model
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import footprint, swept_path
-from cdviz.plan import (
-    AREA_TOLERANCE,
-    FORMAT,
-    GOAL_TOLERANCE,
-    Plan,
-    load_plan,
-    save_plan,
-    solve,
-    verify_plan,
-)
+from cdviz.plan import solve
+from cdviz.result import FORMAT, OverlapSummary, Plan, PlanMetrics, load_plan, save_plan
+from cdviz.tolerances import AREA_TOLERANCE, GOAL_TOLERANCE
+from cdviz.verify import verify_plan
 from cdviz.world import (
     Box,
     Circle,
@@ -63,7 +57,7 @@ def straight_plan(world: World, displaced=(), steps: int = 32) -> Plan:
         dt=dt,
         states=tuple(tuple(float(v) for v in s) for s in states),
         controls=tuple(tuple(float(v) for v in u) for u in controls),
-        displaced=tuple(displaced),
+        displacement=DisplacementResult(tuple(displaced), (), 0.0, ()),
         model="omni",
     )
 
@@ -197,10 +191,11 @@ def test_json_round_trip(tmp_path):
     world = corridor(c)
     plan = dataclasses.replace(
         straight_plan(world, [move(c, (5.0, 0.75, 0.0))]),
-        metrics={"reached_goal": True, "goal_error": 0.0},
-        overlap_ids=("c",),
-        overlap_depths=((0.0,), (0.2,)),
-        unresolved=(("x", "why"),),
+        metrics=PlanMetrics(reached_goal=True, goal_error=0.0, extras={"seed": "off"}),
+        overlap=OverlapSummary(obstacle_ids=("c",), depths=((0.0,), (0.2,))),
+        displacement=DisplacementResult(
+            straight_plan(world, [move(c, (5.0, 0.75, 0.0))]).displaced, (("x", "why"),), 0.0, ()
+        ),
         problems=("p",),
     )
     data = json.loads(json.dumps(plan.to_dict()))
@@ -258,13 +253,13 @@ def test_tutorial_plans_are_verified_and_consistent(tutorial_plans):
         assert plan.verified, (objective, plan.problems)
         assert plan.problems == ()
         m = plan.metrics
-        assert m["reached_goal"] and m["goal_error"] <= GOAL_TOLERANCE
-        assert m["displaced_count"] == len(plan.displaced) >= 1
-        assert m["total_displacement"] == pytest.approx(sum(d.distance for d in plan.displaced))
-        assert m["total_rotation"] == pytest.approx(sum(d.rotation for d in plan.displaced))
-        assert m["path_length"] >= 8.0 - GOAL_TOLERANCE  # start to goal is 8 m
-        for key in ("overlap_stage_s", "displacement_stage_s", "verify_s"):
-            assert m[key] >= 0.0
+        assert m.reached_goal and m.goal_error <= GOAL_TOLERANCE
+        assert m.displaced_count == len(plan.displaced) >= 1
+        assert m.total_displacement == pytest.approx(sum(d.distance for d in plan.displaced))
+        assert m.total_rotation == pytest.approx(sum(d.rotation for d in plan.displaced))
+        assert m.path_length >= 8.0 - GOAL_TOLERANCE  # start to goal is 8 m
+        for value in (m.overlap_stage_s, m.displacement_stage_s, m.verify_s):
+            assert value >= 0.0
         assert independent_clear(world, plan) <= AREA_TOLERANCE
         again = Plan.from_dict(json.loads(json.dumps(plan.to_dict())))
         assert verify_plan(world, again) == ()
@@ -298,7 +293,7 @@ def test_unreachable_goal_gives_an_unverified_plan_saying_why():
     wall = Obstacle("wall", Box((0.4, 6.0)), (5.0, 0.0, 0.0), movable=False)
     plan = solve(corridor(wall), PlannerSettings(horizon=11))
     assert not plan.verified
-    assert plan.metrics["reached_goal"] is False
+    assert plan.metrics.reached_goal is False
     assert any(p.startswith("overlap stage ended with") for p in plan.problems)
     assert any("from the goal" in p for p in plan.problems)
 
@@ -364,9 +359,10 @@ def test_seeded_solve_follows_the_exact_mcr_route():
     world = load_world("two-rooms")
     plan = solve(world, seed="mcr-exact")
     assert plan.verified, plan.problems
-    assert plan.metrics["seed"] == "mcr-exact" and plan.metrics["seed_cost"] == 2.0
-    assert sorted(plan.metrics["seed_obstacles"]) == ["box-1", "box-2"]
+    extras = plan.metrics.extras
+    assert extras["seed"] == "mcr-exact" and extras["seed_cost"] == 2.0
+    assert sorted(extras["seed_obstacles"]) == ["box-1", "box-2"]
     assert sorted(d.id for d in plan.displaced) == ["box-1", "box-2"]
-    assert plan.metrics["overlap_stage_s"] >= plan.metrics["seed_s"] > 0
+    assert plan.metrics.overlap_stage_s >= extras["seed_s"] > 0
     with pytest.raises(CdvizError):
         solve(world, seed="mcr-greedy")

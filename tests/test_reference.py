@@ -11,7 +11,6 @@ import pytest
 import shapely
 
 from cdviz.geometry import footprint, swept_footprint
-from cdviz.plan import verify_plan
 from cdviz.reference import (
     _build_graph,
     _Item,
@@ -25,6 +24,7 @@ from cdviz.reference import (
     solve_mcd,
     solve_mcr,
 )
+from cdviz.verify import verify_plan
 from cdviz.world import Box, Circle, Obstacle, Polygon, Robot, World
 
 L_SHAPE = Polygon(
@@ -277,7 +277,7 @@ def test_reference_plan_is_verified_and_displaces_only_what_it_removes():
     assert plan.verified, plan.problems
     assert verify_plan(world, plan) == ()
     assert {d.id for d in plan.displaced} == {"c1", "c2"}
-    assert plan.metrics["reference_optimal"] and plan.metrics["reference_cost"] == 2
+    assert plan.metrics.extras["reference_optimal"] and plan.metrics.extras["reference_cost"] == 2
 
 
 def test_reference_plan_reports_obstacles_stage_two_cannot_place():
@@ -386,7 +386,7 @@ def test_reference_plan_displaces_exactly_the_reference_obstacles_on_two_rooms()
     world = load_world("two-rooms")
     plan = reference_plan(world, "mcr-exact", 0.1)
     assert plan.verified, plan.problems
-    assert {d.id for d in plan.displaced} == set(plan.metrics["reference_obstacles"])
+    assert {d.id for d in plan.displaced} == set(plan.metrics.extras["reference_obstacles"])
 
 
 def test_infeasible_world_says_why():

@@ -10,7 +10,7 @@ import pytest
 from matplotlib import image  # noqa: E402  (the test extra installs matplotlib)
 
 from cdviz.errors import CdvizError
-from cdviz.render import PlanView, figure, render
+from cdviz.render import PlanDrawing, figure, render
 from cdviz.world import load_world, parse_world
 
 
@@ -146,7 +146,7 @@ def test_plan_objects_with_to_dict_are_read_like_dicts(world, plan_dict):
         def to_dict(self):
             return plan_dict
 
-    view = PlanView.of(FakePlan())
+    view = PlanDrawing.of(FakePlan())
     assert view.states.shape == (41, 3)
     assert view.displaced[0][0] == "c1"
     assert view.displaced[0][2] == (4.0, 1.4, 0.0)
@@ -207,7 +207,7 @@ def test_a_real_plan_renders_and_loads_back_from_json(tmp_path):
     assert image.imread(a).shape[:2] == (400, 900)
     assert np.array_equal(image.imread(a), image.imread(b))
     title = figure(world, plan).get_suptitle()
-    assert f"{plan.metrics['displaced_count']} displaced" in title
+    assert f"{plan.metrics.displaced_count} displaced" in title
 
 
 def test_wide_worlds_stack_their_panels_and_others_sit_side_by_side(world, plan_dict):

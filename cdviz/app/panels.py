@@ -9,15 +9,18 @@ None`` and are ignored, so refreshing a panel never loops back into an edit.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import viser
 
 from cdviz.world import MOTIONS, PlannerSettings
 
+if TYPE_CHECKING:
+    from cdviz.plan import Seed
+
 OBJECTIVE_LABELS: dict[str, str] = {"mcd": "MCD", "mcr": "MCR", "shortest": "Shortest path"}
-STEERING_LABELS: dict[str | None, str] = {
-    None: "Default",
+STEERING_LABELS: dict[Seed, str] = {
+    "default": "Default",
     "off": "Paper's plain MPC",
     "mcr-exact": "Exact MCR route",
 }
@@ -71,7 +74,7 @@ class SolvePanel:
                 self.steering = gui.add_dropdown(
                     "Steering",
                     tuple(STEERING_LABELS.values()),
-                    initial_value=STEERING_LABELS[None],
+                    initial_value=STEERING_LABELS["default"],
                     hint="How stage 1 is steered: MCR's weighted grid path (default), the "
                     "paper's plain MPC, or the exact grid MCR route.",
                 )
@@ -108,7 +111,7 @@ class SolvePanel:
         return callback
 
     @property
-    def seed(self) -> str | None:
+    def seed(self) -> Seed:
         """The chosen steering as :func:`cdviz.plan.solve`'s ``seed``."""
         return STEERING_SEEDS[self.steering.value]
 

@@ -13,17 +13,20 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cdviz.cancel import CancelToken
 from cdviz.world import PlannerSettings, World
+
+if TYPE_CHECKING:
+    from cdviz.plan import Seed
 
 SolveFn = Callable[..., Any]
 """``solve_fn(world, settings, *, progress, cancel) -> Plan`` (see :func:`cdviz.plan.solve`)."""
 
 
 def default_solve(
-    world: World, settings: PlannerSettings, *, progress, cancel, seed: str | None = None
+    world: World, settings: PlannerSettings, *, progress, cancel, seed: Seed = "default"
 ) -> Any:
     """:func:`cdviz.plan.solve`, imported when the first solve runs."""
     from cdviz.plan import solve
@@ -40,8 +43,8 @@ class SolveJob:
     revision: int
     submitted_at: float = field(default_factory=time.perf_counter)
     """``time.perf_counter()`` when it was submitted."""
-    seed: str | None = None
-    """How stage 1 is steered (:func:`cdviz.plan.solve`'s ``seed``); None: the default."""
+    seed: Seed = "default"
+    """How stage 1 is steered (:func:`cdviz.plan.solve`'s ``seed``)."""
 
 
 @dataclass(frozen=True)
@@ -145,7 +148,7 @@ class SolverWorker:
 
             try:
                 # Only a non-default seed is passed, so simple solve_fns need not know it.
-                extra = {} if job.seed is None else {"seed": job.seed}
+                extra = {} if job.seed == "default" else {"seed": job.seed}
                 plan = self.solve_fn(
                     job.world, job.settings, progress=progress, cancel=token, **extra
                 )
