@@ -1,9 +1,16 @@
 """Robot motion models as named CasADi functions with a discrete step.
 
 Each model maps a pose ``x = (x, y, theta)`` and a control ``u`` to the next
-pose. ``omni`` and ``unicycle`` are continuous-time models integrated with one
-RK4 step of length dt; ``dct`` is the paper's discrete down-range /
-cross-range / turn model whose controls are per-step increments.
+pose. ``omni`` and ``unicycle`` are continuous-time models whose step is the
+exact flow of a control held for dt (constant body velocities drive a circular
+arc, integrated in closed form: no integration error at any speed or dt);
+``dct`` is the paper's discrete down-range / cross-range / turn model whose
+controls are per-step increments, and between steps moves in a straight line.
+
+The real path between two dense samples is an arc; :meth:`RobotModel.chord_deviation`
+bounds how far it strays from the chord (the sagitta), and
+:meth:`RobotModel.substeps_for` picks the samples per step that keep that bound
+under a margin. Stage 2 and the exact check both grow the swept robot by it.
 """
 
 from __future__ import annotations
@@ -12,10 +19,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import casadi as cs
 import numpy as np
 
+from cdviz.tolerances import MAX_SUBSTEPS, MIN_SUBSTEPS, SWEEP_MARGIN
 from cdviz.world import LIMIT_NAMES
 
 DEFAULT_LIMITS: dict[str, dict[str, float]] = {
@@ -73,13 +82,49 @@ class RobotModel:
         xs = np.asarray(rollout(np.asarray(x0, dtype=float), controls.T)).T  # (T, 3)
         return np.vstack([np.asarray(x0, dtype=float).reshape(1, 3), xs])
 
+    def chord_deviation(self, controls: np.ndarray, substeps: int) -> np.ndarray:
+        """Per dense interval, a bound on how far the body origin strays from the chord
+        between the interval's end poses [m] (T * substeps,).
+
+        Under a constant control the origin runs on an arc of radius s / |w| (s: speed);
+        over a time tau it leaves the chord by at most the sagitta
+        ``s / |w| * (1 - cos(|w| tau / 2)) <= s |w| tau^2 / 8``. ``dct`` moves along
+        its chord between steps (zeros).
+        """
+        controls = np.asarray(controls, dtype=float).reshape(-1, self.nu)
+        n = max(int(substeps), 1)
+        if self.name == "dct" or len(controls) == 0:
+            return np.zeros(len(controls) * n)
+        speed = (
+            np.hypot(controls[:, 0], controls[:, 1])
+            if self.name == "omni"
+            else np.abs(controls[:, 0])
+        )
+        turn = np.abs(controls[:, -1])
+        tau = self.dt / n
+        bound = speed * turn * tau**2 / 8
+        return np.repeat(bound, n)
+
+    def substeps_for(self, controls: np.ndarray, margin: float = SWEEP_MARGIN) -> int:
+        """Dense samples per step that keep :meth:`chord_deviation` at most ``margin`` [m].
+
+        At least ``MIN_SUBSTEPS``; at most ``MAX_SUBSTEPS`` (past it the deviation is
+        larger than the margin, and the swept robot is grown by what remains).
+        """
+        controls = np.asarray(controls, dtype=float).reshape(-1, self.nu)
+        worst = float(np.max(self.chord_deviation(controls, 1), initial=0.0))
+        if worst <= 0.0:
+            return MIN_SUBSTEPS
+        needed = math.ceil(math.sqrt(worst / margin))  # the bound falls as 1 / substeps^2
+        return int(min(max(needed, MIN_SUBSTEPS), MAX_SUBSTEPS))
+
     def densify(self, states: np.ndarray, controls: np.ndarray, substeps: int = 4) -> np.ndarray:
         """Poses between the states, for checks between samples: (T * substeps + 1, 3).
 
-        ``omni`` and ``unicycle`` integrate the same constant control over each
-        step in ``substeps`` RK4 pieces (the motion the robot really makes);
-        ``dct`` has no motion between steps, so its poses are interpolated
-        linearly in x, y and theta. The given states are kept exactly.
+        ``omni`` and ``unicycle`` follow the exact flow of each step's control (the
+        motion the robot really makes); ``dct`` moves along its chord between steps,
+        so its poses are interpolated linearly in x, y and theta. The given states are
+        kept exactly.
         """
         states = np.asarray(states, dtype=float).reshape(-1, 3)
         controls = np.asarray(controls, dtype=float).reshape(-1, self.nu)
@@ -90,13 +135,7 @@ class RobotModel:
             delta = states[1:] - states[:-1]  # (T, 3)
             inner = states[:-1, None, :] + fractions[None, :, None] * delta[:, None, :]
         else:
-            piece = _rk4_step(self.name, self.dt / substeps).mapaccum(substeps - 1)
-            inner = np.stack(
-                [
-                    np.asarray(piece(x, np.tile(u[:, None], (1, substeps - 1)))).T
-                    for x, u in zip(states[:-1], controls, strict=True)
-                ]
-            )  # (T, substeps - 1, 3)
+            inner = exact_flow(self.name, states[:-1], controls, fractions * self.dt)
         dense = np.concatenate([states[:-1, None, :], inner], axis=1).reshape(-1, 3)
         return np.vstack([dense, states[-1:]])
 
@@ -133,15 +172,77 @@ def _continuous_rhs(name: str) -> tuple[cs.SX, cs.SX, cs.SX]:
     return x, u, xdot
 
 
+def _arc_factors(a: Any, small: Any, lib: Any) -> tuple[Any, Any]:
+    """``sin(a) / a`` and ``(1 - cos(a)) / a``, with their series where |a| is small.
+
+    ``lib`` is numpy or casadi; ``small`` says where the series is used (there the
+    exact branch is evaluated at a = 1, so neither branch is ever 0 / 0).
+    """
+    safe = lib.where(small, 1.0, a) if lib is np else cs.if_else(small, 1.0, a)
+    exact_s = lib.sin(safe) / safe
+    exact_c = (1.0 - lib.cos(safe)) / safe
+    a2 = a * a
+    series_s = 1.0 - a2 / 6.0 + a2 * a2 / 120.0
+    series_c = a / 2.0 - a * a2 / 24.0 + a * a2 * a2 / 720.0
+    if lib is np:
+        return np.where(small, series_s, exact_s), np.where(small, series_c, exact_c)
+    return cs.if_else(small, series_s, exact_s), cs.if_else(small, series_c, exact_c)
+
+
+_SERIES_BELOW = 1e-3
+"""|w tau| below which the arc factors use their series (error < 1e-16)."""
+
+
+def exact_flow(name: str, states: np.ndarray, controls: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """Poses after holding each control for each time: (T, len(taus), 3).
+
+    Args:
+        name: ``omni`` or ``unicycle``.
+        states: start poses (T, 3).
+        controls: one control per start pose (T, nu).
+        taus: times [s] (F,).
+    """
+    states = np.asarray(states, dtype=float).reshape(-1, 3)
+    controls = np.asarray(controls, dtype=float).reshape(len(states), -1)
+    tau = np.asarray(taus, dtype=float)[None, :]  # (1, F)
+    if name == "omni":
+        u, v, w = controls[:, 0:1], controls[:, 1:2], controls[:, 2:3]  # (T, 1) each
+    else:
+        u, v, w = controls[:, 0:1], np.zeros((len(states), 1)), controls[:, 1:2]
+    a = w * tau  # (T, F) turn over tau
+    fs, fc = _arc_factors(a, np.abs(a) < _SERIES_BELOW, np)
+    # Body-frame displacement: integral of R(w t) [u, v] dt over [0, tau].
+    bx = tau * (fs * u - fc * v)
+    by = tau * (fc * u + fs * v)
+    theta = states[:, 2:3]
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.empty((*a.shape, 3))
+    out[..., 0] = states[:, 0:1] + c * bx - s * by
+    out[..., 1] = states[:, 1:2] + s * bx + c * by
+    out[..., 2] = theta + a
+    return out
+
+
 @lru_cache(maxsize=64)
-def _rk4_step(name: str, dt: float) -> cs.Function:
-    x, u, xdot = _continuous_rhs(name)
-    f = cs.Function(f"{name}_rhs", [x, u], [xdot])
-    k1 = f(x, u)
-    k2 = f(x + dt / 2 * k1, u)
-    k3 = f(x + dt / 2 * k2, u)
-    k4 = f(x + dt * k3, u)
-    x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+def _exact_step(name: str, dt: float) -> cs.Function:
+    """The exact flow of ``omni`` / ``unicycle`` over dt as a CasADi function (see exact_flow)."""
+    x = cs.SX.sym("x", 3)
+    if name == "omni":
+        u = cs.SX.sym("u", 3)
+        vx, vy, w = u[0], u[1], u[2]
+    else:
+        u = cs.SX.sym("u", 2)
+        vx, vy, w = u[0], cs.SX(0.0), u[1]
+    a = w * dt
+    fs, fc = _arc_factors(a, cs.fabs(a) < _SERIES_BELOW, cs)
+    bx = dt * (fs * vx - fc * vy)
+    by = dt * (fc * vx + fs * vy)
+    theta = x[2]
+    x_next = x + cs.vertcat(
+        cs.cos(theta) * bx - cs.sin(theta) * by,
+        cs.sin(theta) * bx + cs.cos(theta) * by,
+        a,
+    )
     return cs.Function(f"{name}_step", [x, u], [x_next], ["x", "u"], ["x_next"])
 
 
@@ -184,7 +285,7 @@ def robot_model(
                 f"limit {key!r} of model {name!r} must be finite and > 0, got {value!r}"
             )
         merged[key] = float(value)
-    step = _dct_step() if name == "dct" else _rk4_step(name, dt)
+    step = _dct_step() if name == "dct" else _exact_step(name, dt)
     return RobotModel(
         name=name, dt=dt, step=step, u_max=tuple(merged[k] for k in LIMIT_NAMES[name])
     )
@@ -196,5 +297,6 @@ __all__ = [
     "LIMIT_NAMES",
     "RobotModel",
     "continuous_dynamics",
+    "exact_flow",
     "robot_model",
 ]

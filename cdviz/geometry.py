@@ -19,6 +19,7 @@ from shapely.geometry import MultiPoint
 from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
+from cdviz.tolerances import SWEPT_MAX_ANGLE
 from cdviz.world import Box, Circle, Pose, Shape
 
 if TYPE_CHECKING:
@@ -92,9 +93,15 @@ def swept_footprint(
     shape: Shape,
     pose_a: Pose | Sequence[float],
     pose_b: Pose | Sequence[float],
-    max_angle: float = 0.05,
+    max_angle: float = SWEPT_MAX_ANGLE,
+    slack: float = 0.0,
 ) -> BaseGeometry:
     """The area the shape covers moving from pose_a to pose_b.
+
+    ``slack`` [m] is how far the body origin may stray from the straight chord
+    between the two poses (the sagitta of an arc, :meth:`cdviz.dynamics.RobotModel.
+    chord_deviation`); every part is grown by it too, so the result also contains
+    the area swept along the real, curved path.
 
     The motion interpolates x, y and theta linearly (theta along the shorter way;
     a half turn, |dtheta| = pi, goes the way wrap_angle picks). It is split into
@@ -116,7 +123,7 @@ def swept_footprint(
     for part in convex_parts(shape):
         radius = float(np.max(np.linalg.norm(part, axis=1)))
         # |R(s d) p - ((1 - s) p + s R(d) p)| <= s (1 - s) / 2 * |p| d^2 <= |p| d^2 / 8
-        grow = radius * step_angle**2 / 8 * corner
+        grow = (radius * step_angle**2 / 8 + max(float(slack), 0.0)) * corner
         for k in range(pieces):
             s0, s1 = k / pieces, (k + 1) / pieces
             p0 = (a[0] + s0 * (b[0] - a[0]), a[1] + s0 * (b[1] - a[1]), a[2] + s0 * dtheta)
@@ -131,13 +138,24 @@ def swept_footprint(
     return shapely.union_all(geoms)
 
 
-def swept_path(shape: Shape, poses: np.ndarray, max_angle: float = 0.05) -> list[BaseGeometry]:
-    """Swept footprints between consecutive poses (T + 1, 3): a list of T geometries."""
+def swept_path(
+    shape: Shape,
+    poses: np.ndarray,
+    max_angle: float = SWEPT_MAX_ANGLE,
+    slack: np.ndarray | float = 0.0,
+) -> list[BaseGeometry]:
+    """Swept footprints between consecutive poses (T + 1, 3): a list of T geometries.
+
+    ``slack``: the chord deviation of each interval (T,) or one for all [m]
+    (see :func:`swept_footprint`).
+    """
     poses = np.asarray(poses, dtype=float)
     if len(poses) == 1:
         return [footprint(shape, poses[0])]
+    slacks = np.broadcast_to(np.asarray(slack, dtype=float), (len(poses) - 1,))
     return [
-        swept_footprint(shape, poses[k], poses[k + 1], max_angle) for k in range(len(poses) - 1)
+        swept_footprint(shape, poses[k], poses[k + 1], max_angle, float(slacks[k]))
+        for k in range(len(poses) - 1)
     ]
 
 

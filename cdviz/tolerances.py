@@ -20,3 +20,10 @@ CIRCLE_SEGMENTS = 64
 """Segments of the polygon that stands for a circle in shapely checks (circumscribed)."""
 OVERLAP_AREA = 1e-9
 """An intersection larger than this counts as an overlap [m^2] (stage 2 and the references)."""
+SWEEP_MARGIN = 1e-3
+"""Largest distance the real path between two dense samples may stray from their chord
+before more samples are taken [m]; what remains is covered by growing the swept robot."""
+MIN_SUBSTEPS = 4
+"""Fewest dense samples per step in the swept checks."""
+MAX_SUBSTEPS = 64
+"""Most dense samples per step (bounds the cost of the check at extreme limits and dt)."""

@@ -1,4 +1,4 @@
-"""Robot models: the paper's equations, exact derivatives, accurate RK4 steps, dense poses."""
+"""Robot models: the paper's equations, exact derivatives, exact steps, dense poses, sagitta bounds."""
 
 from __future__ import annotations
 
@@ -146,8 +146,8 @@ def test_step_jacobian_matches_finite_differences(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", CONTINUOUS)
-def test_rk4_step_is_close_to_a_fine_integration(name: str) -> None:
-    """One RK4 step of dt = 0.1 s lands within 1e-6 m / rad of the exact flow at full limits."""
+def test_step_is_close_to_a_fine_integration(name: str) -> None:
+    """One step of dt = 0.1 s lands within 1e-6 m / rad of the exact flow at full limits."""
     model = D.robot_model(name, dt=0.1)
     rng = np.random.default_rng(3)
     for _ in range(10):
@@ -160,7 +160,7 @@ def test_rk4_step_is_close_to_a_fine_integration(name: str) -> None:
 
 
 def test_unicycle_step_matches_the_closed_form_arc() -> None:
-    """Constant (v, w) drives an arc of radius v / w; RK4 lands on it to 1e-7."""
+    """Constant (v, w) drives an arc of radius v / w; the step lands on it to 1e-7."""
     model = D.robot_model("unicycle", dt=0.1)
     x0 = np.array([0.3, -0.2, 0.4])
     v, w = 0.5, 3.0
@@ -265,3 +265,93 @@ def test_limit_overrides_apply_and_bad_arguments_raise() -> None:
         D.robot_model("unicycle", limits={"v": -1.0})
     with pytest.raises(ValueError, match="must be finite and > 0"):
         D.robot_model("unicycle", limits={"v": math.nan})
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    name=st.sampled_from(CONTINUOUS),
+    speed=st.floats(0.01, 100.0),
+    turn=st.floats(1e-9, 20.0),
+    dt=st.floats(0.01, 1.0),
+    seed=st.integers(0, 2**16),
+)
+def test_step_is_the_exact_flow_at_any_limit_and_dt(name, speed, turn, dt, seed) -> None:
+    """At any speed, turn rate and dt the schema allows, one step equals a 1e-12 DOP853
+    integration of the continuous model to 1e-8 (no integration error to hide a collision)."""
+    model = D.robot_model(
+        name,
+        dt=dt,
+        limits={"u": speed, "v": speed, "w": turn} if name == "omni" else {"v": speed, "w": turn},
+    )
+    rng = np.random.default_rng(seed)
+    x0 = rng.uniform([-5, -5, -math.pi], [5, 5, math.pi])
+    u = _random_controls(model, rng, 1)[0]
+    exact = _fine_solution(name, x0, u, np.array([0.0, dt]))[-1]
+    step = np.asarray(model.step(x0, u)).ravel()
+    scale = max(1.0, speed * dt)
+    assert np.max(np.abs(step - exact)) <= 1e-8 * scale
+
+
+@pytest.mark.parametrize("name", CONTINUOUS)
+def test_step_is_smooth_through_zero_turn(name: str) -> None:
+    """Near w = 0 the series branch takes over: the step and its Jacobian are continuous."""
+    model = D.robot_model(name, dt=0.5)
+    x0 = np.array([0.1, 0.2, 0.3])
+    u = np.array([1.0, 0.5, 0.0]) if name == "omni" else np.array([1.0, 0.0])
+    x, uu = cs.SX.sym("x", 3), cs.SX.sym("u", len(u))
+    jac = cs.Function("J", [x, uu], [cs.jacobian(model.step(x, uu), cs.vertcat(x, uu))])
+    values = []
+    for w in (
+        -2e-3,
+        -1e-3 * (1 + 1e-9),
+        -1e-3 * (1 - 1e-9),
+        0.0,
+        1e-3 * (1 - 1e-9),
+        1e-3 * (1 + 1e-9),
+    ):
+        u[-1] = w
+        out = np.asarray(model.step(x0, u)).ravel()
+        values.append(out)
+        assert np.all(np.isfinite(out))
+        assert np.all(np.isfinite(np.asarray(jac(x0, u))))
+    assert np.max(np.abs(values[1] - values[2])) < 1e-9
+    assert np.max(np.abs(values[4] - values[5])) < 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    name=st.sampled_from(CONTINUOUS),
+    speed=st.floats(0.01, 100.0),
+    turn=st.floats(0.0, 20.0),
+    dt=st.floats(0.01, 1.0),
+    seed=st.integers(0, 2**16),
+)
+def test_chord_deviation_bounds_the_real_path(name, speed, turn, dt, seed) -> None:
+    """Between two dense samples (substeps_for), the real path strays from the chord by at
+    most chord_deviation, and that bound is at most the margin unless MAX_SUBSTEPS capped it."""
+    from cdviz.tolerances import MAX_SUBSTEPS, SWEEP_MARGIN
+
+    limits = (
+        {"u": speed, "v": speed, "w": turn + 1e-9}
+        if name == "omni"
+        else {"v": speed, "w": turn + 1e-9}
+    )
+    model = D.robot_model(name, dt=dt, limits=limits)
+    rng = np.random.default_rng(seed)
+    controls = _random_controls(model, rng, 3)
+    n = model.substeps_for(controls)
+    bound = model.chord_deviation(controls, n)
+    if n < MAX_SUBSTEPS:
+        assert np.max(bound) <= SWEEP_MARGIN * (1 + 1e-9)
+    states = model.simulate(np.zeros(3), controls)
+    fine = D.exact_flow(name, states[:-1], controls, np.linspace(0.0, dt / n, 33))  # (T, 33, 3)
+    for k in range(len(controls)):
+        a, b = fine[k, 0, :2], fine[k, -1, :2]
+        chord = b - a
+        length = float(np.hypot(*chord))
+        points = fine[k, :, :2] - a
+        if length < 1e-12:
+            off = np.hypot(points[:, 0], points[:, 1])
+        else:
+            off = np.abs(points[:, 0] * chord[1] - points[:, 1] * chord[0]) / length
+        assert np.max(off) <= bound[k * n] * (1 + 1e-6) + 1e-12
