@@ -1,0 +1,231 @@
+"""The world's types: shapes, robot, obstacles, planner settings and the world (frozen).
+
+A world holds the bounds, the robot (shape, model, start, goal), the obstacles
+and optional planner settings. Metres and radians everywhere. A pose
+``(x, y, theta)`` places a shape's body frame in the world:
+``world point = R(theta) @ p + (x, y)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Literal, TypeAlias
+
+import shapely
+from shapely.geometry import Polygon as ShapelyPolygon
+
+from cdviz.tolerances import CIRCLE_SEGMENTS
+
+Pose: TypeAlias = tuple[float, float, float]
+Objective: TypeAlias = Literal["mcd", "mcr", "shortest"]
+"""What the overlap stage minimises: displacement, obstacle count, or nothing (shortest path)."""
+Model: TypeAlias = Literal["omni", "dct", "unicycle"]
+"""Robot motion models (:mod:`cdviz.dynamics`)."""
+Motion: TypeAlias = Literal["rigid", "translate", "rotate"]
+"""How a movable obstacle may be displaced."""
+OBJECTIVES: tuple[Objective, ...] = ("mcd", "mcr", "shortest")
+MODELS: tuple[Model, ...] = ("omni", "dct", "unicycle")
+MOTIONS: tuple[Motion, ...] = ("rigid", "translate", "rotate")
+LIMIT_NAMES: dict[str, tuple[str, ...]] = {
+    "omni": ("u", "v", "w"),
+    "dct": ("down", "cross", "turn"),
+    "unicycle": ("v", "w"),
+}
+"""Limit names per model; each limit bounds a control symmetrically, |u_k| <= limit."""
+SHAPE_TYPES: tuple[str, ...] = ("circle", "box", "polygon")
+
+
+# --------------------------------------------------------------------------- shapes
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A disk centred on the body origin."""
+
+    radius: float
+    """Radius [m], > 0."""
+
+    type: Literal["circle"] = "circle"
+
+    def body_polygon(self) -> ShapelyPolygon:
+        """The disk as a shapely polygon in the body frame.
+
+        The polygon circumscribes the circle (its edges are tangent), so a check
+        that finds it clear also finds the true disk clear.
+        """
+        n = CIRCLE_SEGMENTS
+        r = self.radius / math.cos(math.pi / n)
+        return ShapelyPolygon(
+            [
+                (r * math.cos(2 * math.pi * k / n), r * math.sin(2 * math.pi * k / n))
+                for k in range(n)
+            ]
+        )
+
+    @property
+    def vertices(self) -> tuple[tuple[float, float], ...]:
+        """Vertices of the circumscribing polygon (body frame) [m]."""
+        return tuple(self.body_polygon().exterior.coords[:-1])  # type: ignore[return-value]
+
+    @property
+    def area(self) -> float:
+        return math.pi * self.radius**2
+
+    @property
+    def extent(self) -> float:
+        """Largest distance of a shape point from the body origin [m]."""
+        return self.radius
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned rectangle (in the body frame) centred on the body origin."""
+
+    size: tuple[float, float]
+    """Width along body x and height along body y [m], both > 0."""
+
+    type: Literal["box"] = "box"
+
+    @property
+    def vertices(self) -> tuple[tuple[float, float], ...]:
+        """Corners, counter-clockwise (body frame) [m]."""
+        w, h = self.size[0] / 2, self.size[1] / 2
+        return ((-w, -h), (w, -h), (w, h), (-w, h))
+
+    def body_polygon(self) -> ShapelyPolygon:
+        return ShapelyPolygon(self.vertices)
+
+    @property
+    def area(self) -> float:
+        return self.size[0] * self.size[1]
+
+    @property
+    def extent(self) -> float:
+        return math.hypot(self.size[0], self.size[1]) / 2
+
+
+@dataclass(frozen=True)
+class Polygon:
+    """A simple polygon given by its vertices in the body frame."""
+
+    vertices: tuple[tuple[float, float], ...]
+    """At least 3 vertices [m]; the polygon must be simple with non-zero area."""
+
+    type: Literal["polygon"] = "polygon"
+
+    def body_polygon(self) -> ShapelyPolygon:
+        return shapely.geometry.polygon.orient(ShapelyPolygon(self.vertices), 1.0)
+
+    @property
+    def area(self) -> float:
+        return float(self.body_polygon().area)
+
+    @property
+    def extent(self) -> float:
+        return max(math.hypot(x, y) for x, y in self.vertices)
+
+
+Shape: TypeAlias = Circle | Box | Polygon
+
+
+# --------------------------------------------------------------------------- world parts
+
+
+@dataclass(frozen=True)
+class Robot:
+    """The robot: footprint, motion model, start and goal."""
+
+    shape: Shape
+    """Footprint in the body frame."""
+    model: Model = "omni"
+    """Motion model: one of ``MODELS``."""
+    limits: Mapping[str, float] = field(default_factory=dict)
+    """Model-specific limits overriding the defaults of :mod:`cdviz.dynamics`."""
+    start: Pose = (0.0, 0.0, 0.0)
+    """Start pose (x [m], y [m], theta [rad])."""
+    goal: Pose = (1.0, 0.0, 0.0)
+    """Goal pose (x [m], y [m], theta [rad])."""
+
+    def __hash__(self) -> int:
+        # limits is a dict, so the generated hash would fail; hash its items instead
+        # (robots key caches of built solvers).
+        return hash(
+            (self.shape, self.model, tuple(sorted(self.limits.items())), self.start, self.goal)
+        )
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """One obstacle: a shape at a pose; movable ones may be displaced."""
+
+    id: str
+    """Unique identifier within the world."""
+    shape: Shape
+    """Footprint in the body frame."""
+    pose: Pose = (0.0, 0.0, 0.0)
+    """Pose of the body frame in the world (x [m], y [m], theta [rad])."""
+    movable: bool = True
+    """Whether the planner may displace it; fixed obstacles are never overlapped."""
+    motion: Motion = "rigid"
+    """How it may move: ``rigid`` (translate and rotate), ``translate``, ``rotate``."""
+    weight: float = 1.0
+    """Difficulty of moving it; multiplies M_i in the overlap stage (> 0)."""
+    max_displacement: float | None = None
+    """Largest distance its pose origin may move [m]; None for no bound."""
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Weights and horizon of the two-stage planner (the paper's notation)."""
+
+    objective: Objective = "mcd"
+    """``mcd`` (minimum displacement), ``mcr`` (fewest obstacles) or ``shortest``."""
+    horizon: int = 21
+    """MPC look-ahead L [steps]."""
+    dt: float = 0.1
+    """MPC step [s]."""
+    M_x: float = 0.5
+    """Weight of the state term."""
+    M_i: float = 0.5
+    """Weight of the overlap term (times each obstacle's weight)."""
+    M_u: float = 0.1
+    """Weight of the control term."""
+    M_g: float = 10.0
+    """Weight of the terminal goal term."""
+
+
+@dataclass(frozen=True)
+class World:
+    """A constraint displacement problem."""
+
+    name: str
+    bounds: tuple[float, float, float, float]
+    """(xmin, ymin, xmax, ymax) [m]."""
+    robot: Robot
+    obstacles: tuple[Obstacle, ...] = ()
+    planner: PlannerSettings = field(default_factory=PlannerSettings)
+    description: str = ""
+
+    def obstacle(self, obstacle_id: str) -> Obstacle:
+        """The obstacle with this id (KeyError if none)."""
+        for obstacle in self.obstacles:
+            if obstacle.id == obstacle_id:
+                return obstacle
+        raise KeyError(obstacle_id)
+
+    @property
+    def movable(self) -> tuple[Obstacle, ...]:
+        return tuple(o for o in self.obstacles if o.movable)
+
+    @property
+    def fixed(self) -> tuple[Obstacle, ...]:
+        return tuple(o for o in self.obstacles if not o.movable)
+
+    def replace_obstacle(self, obstacle: Obstacle) -> World:
+        """A copy with the obstacle of the same id replaced."""
+        return dataclasses.replace(
+            self, obstacles=tuple(obstacle if o.id == obstacle.id else o for o in self.obstacles)
+        )
