@@ -246,17 +246,13 @@ def planner_settings(world: World, args: argparse.Namespace) -> PlannerSettings:
         "M_g": args.mg,
         "dt": args.dt,
     }
-    settings = dataclasses.replace(
-        world.planner, **{k: v for k, v in overrides.items() if v is not None}
-    )
-    if not 2 <= settings.horizon <= 200:
-        raise WorldError("--horizon", "", settings.horizon, "expected an integer in [2, 200]")
-    for name in ("M_i", "M_x", "M_u", "M_g"):
-        value = getattr(settings, name)
-        if not math.isfinite(value) or value < 0:
-            raise WorldError(f"--{name.lower().replace('_', '')}", "", value, "expected >= 0")
-    if not (math.isfinite(settings.dt) and 0 < settings.dt <= 10):
-        raise WorldError("--dt", "", settings.dt, "expected a step in (0, 10] s")
+    try:  # PlannerSettings checks itself; name the flag, not the field, in the error
+        settings = dataclasses.replace(
+            world.planner, **{k: v for k, v in overrides.items() if v is not None}
+        )
+    except WorldError as error:
+        flag = f"--{error.field.lower().replace('_', '')}"
+        raise WorldError(flag, "", error.value, error.allowed) from None
     return settings
 
 

@@ -19,9 +19,7 @@ class WorldError(CdvizError):
         self.field = field
         self.value = value
         self.allowed = allowed
-        shown = repr(value)
-        if len(shown) > 80:
-            shown = shown[:77] + "..."
+        shown = _shown(value)
         where = f"{source}: {field}" if field else source
         super().__init__(f"{where}: found {shown}; {allowed}")
 
@@ -29,6 +27,30 @@ class WorldError(CdvizError):
         # The default pickling calls cls(message) and fails on this signature;
         # errors cross process boundaries (worker pools), so rebuild from the parts.
         return (type(self), (self.source, self.field, self.value, self.allowed))
+
+
+SHOWN_WIDTH = 80
+"""Longest value an error message shows [characters]; longer ones end in "..."."""
+
+
+def _shown(value: object) -> str:
+    """The value as a message shows it: its repr, cut to SHOWN_WIDTH, never raising.
+
+    repr itself can fail on what a bad input holds: a list nested a thousand deep
+    (RecursionError) or an integer past Python's 4300-digit string limit
+    (ValueError). The error being reported must still come out, so those get a
+    summary such as ``<integer of 5000 digits>``.
+    """
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 10_000:
+        digits = int(value.bit_length() * 0.30103) + 1  # log10(2): about this many digits
+        return f"<integer of about {digits} digits>"
+    try:
+        shown = repr(value)
+    except (RecursionError, ValueError):
+        shown = f"<{type(value).__name__} too deep or too large to show>"
+    if len(shown) > SHOWN_WIDTH:
+        shown = shown[: SHOWN_WIDTH - 3] + "..."
+    return shown
 
 
 class SolverError(CdvizError):

@@ -6,8 +6,9 @@ and optional planner settings. Metres and radians everywhere. A pose
 ``world point = R(theta) @ p + (x, y)``.
 
 The package is split by job: :mod:`~cdviz.world.types` (the dataclasses and
-the Literal option types), :mod:`~cdviz.world.rules` (format name, caps, the
-field reader), :mod:`~cdviz.world.parse` (JSON data to a checked World) and
+the Literal option types), :mod:`~cdviz.world.rules` (format name, caps and
+floors, the field reader), :mod:`~cdviz.world.jsontext` (strict UTF-8, bounded
+JSON), :mod:`~cdviz.world.parse` (JSON data to a checked World) and
 :mod:`~cdviz.world.io` (text, files, shipped worlds, schema). This module is the
 public face: ``from cdviz.world import X`` for every public name.
 
@@ -29,17 +30,26 @@ from cdviz.world.io import (
     world_schema,
     world_to_dict,
 )
+from cdviz.world.jsontext import MAX_INTEGER_DIGITS
 from cdviz.world.parse import (
+    check_settings,
     check_world,
     parse_world,
 )
 from cdviz.world.rules import (
+    DT_RANGE,
     FORMAT,
+    HORIZON_RANGE,
     MAX_COORDINATE,
     MAX_FILE_BYTES,
+    MAX_JSON_DEPTH,
+    MAX_LIMIT,
     MAX_OBSTACLES,
     MAX_POLYGON_VERTICES,
+    MAX_WEIGHT,
+    MIN_LIMIT,
     MIN_POLYGON_AREA,
+    MIN_SHAPE_SIZE,
     VERSION,
 )
 from cdviz.world.types import (
@@ -47,6 +57,7 @@ from cdviz.world.types import (
     MODELS,
     MOTIONS,
     OBJECTIVES,
+    SETTINGS_SOURCE,
     SHAPE_TYPES,
     Box,
     Circle,
@@ -63,16 +74,25 @@ from cdviz.world.types import (
 )
 
 __all__ = [
+    "DT_RANGE",
     "FORMAT",
+    "HORIZON_RANGE",
     "LIMIT_NAMES",
     "MAX_COORDINATE",
     "MAX_FILE_BYTES",
+    "MAX_INTEGER_DIGITS",
+    "MAX_JSON_DEPTH",
+    "MAX_LIMIT",
     "MAX_OBSTACLES",
     "MAX_POLYGON_VERTICES",
+    "MAX_WEIGHT",
+    "MIN_LIMIT",
     "MIN_POLYGON_AREA",
+    "MIN_SHAPE_SIZE",
     "MODELS",
     "MOTIONS",
     "OBJECTIVES",
+    "SETTINGS_SOURCE",
     "SHAPE_TYPES",
     "VERSION",
     "Box",
@@ -87,6 +107,7 @@ __all__ = [
     "Robot",
     "Shape",
     "World",
+    "check_settings",
     "check_world",
     "dumps_world",
     "load_world",

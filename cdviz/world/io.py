@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from cdviz.errors import WorldError
+from cdviz.world.jsontext import decode_json
 from cdviz.world.parse import parse_world
 from cdviz.world.rules import FORMAT, MAX_FILE_BYTES, VERSION
 from cdviz.world.types import Box, Circle, Shape, World
@@ -82,42 +83,16 @@ def world_to_dict(world: World) -> dict[str, Any]:
 def loads_world(text: str | bytes, source: str = "<world>") -> World:
     """Parse a world from JSON text, with the size cap and JSON errors reported as WorldError.
 
-    Python's json module accepts the non-standard literals ``NaN``, ``Infinity``
-    and ``-Infinity``; they are decoded to marked non-finite numbers so that
-    validation rejects them with the path of the field that holds them.
+    Bytes must be UTF-8; nesting is bounded; ``NaN``, ``Infinity`` and integers
+    too long to convert reach validation, which refuses them at their field path
+    (see :mod:`cdviz.world.jsontext`).
     """
     size = len(text.encode("utf-8", "surrogatepass")) if isinstance(text, str) else len(text)
     if size > MAX_FILE_BYTES:
         raise WorldError(
             source, "<file>", f"{size} bytes", f"world files are capped at {MAX_FILE_BYTES} bytes"
         )
-    try:
-        data = json.loads(text, parse_constant=_JsonConstant)
-    except UnicodeDecodeError as error:
-        raise WorldError(
-            source, "<file>", "undecodable bytes", f"expected UTF-8 JSON ({error.reason})"
-        ) from error
-    except json.JSONDecodeError as error:
-        raise WorldError(
-            source, f"line {error.lineno} column {error.colno}", error.msg, "expected valid JSON"
-        ) from error
-    except (ValueError, RecursionError) as error:  # e.g. integers past Python's digit cap
-        raise WorldError(source, "<file>", str(error)[:60], "expected valid JSON") from error
-    return parse_world(data, source)
-
-
-class _JsonConstant(float):
-    """A ``NaN`` / ``Infinity`` literal from the JSON text; shows as written."""
-
-    literal: str
-
-    def __new__(cls, name: str) -> _JsonConstant:
-        number = super().__new__(cls, name)
-        number.literal = name
-        return number
-
-    def __repr__(self) -> str:
-        return self.literal
+    return parse_world(decode_json(text, source), source)
 
 
 def dumps_world(world: World) -> str:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
+import numpy as np
 import shapely
 import shapely.affinity
 from shapely.geometry import Polygon as ShapelyPolygon
@@ -16,9 +17,13 @@ from shapely.geometry import Polygon as ShapelyPolygon
 from cdviz.errors import WorldError
 from cdviz.world.rules import (
     FORMAT,
+    MAX_LIMIT,
     MAX_OBSTACLES,
     MAX_POLYGON_VERTICES,
+    MAX_WEIGHT,
+    MIN_LIMIT,
     MIN_POLYGON_AREA,
+    MIN_SHAPE_SIZE,
     VERSION,
     Reader,
 )
@@ -26,7 +31,7 @@ from cdviz.world.types import (
     LIMIT_NAMES,
     MODELS,
     MOTIONS,
-    OBJECTIVES,
+    SETTINGS_SOURCE,
     SHAPE_TYPES,
     Box,
     Circle,
@@ -52,12 +57,14 @@ def read_shape(r: Reader, value: object, path: str) -> Shape:
         raise r.fail(f"{path}.{needed}", "<missing>", f"a {kind} shape needs {needed!r}")
     if kind == "circle":
         radius = r.number(data["radius"], f"{path}.radius", positive=True)
+        _check_size(r, radius, f"{path}.radius", "a radius")
         return Circle(radius=radius)
     if kind == "box":
         size = r.vector(data["size"], f"{path}.size", 2)
         for k, s in enumerate(size):
             if s <= 0:
                 raise r.fail(f"{path}.size[{k}]", s, "expected a number > 0")
+            _check_size(r, s, f"{path}.size[{k}]", "a box side")
         return Box(size=(size[0], size[1]))
     vertices = data["vertices"]
     if not isinstance(vertices, (list, tuple)):
@@ -90,7 +97,43 @@ def read_shape(r: Reader, value: object, path: str) -> Shape:
             vertices,
             f"the polygon must have non-zero area (> {MIN_POLYGON_AREA:g} m^2)",
         )
+    width = _width(polygon)
+    if width < MIN_SHAPE_SIZE:
+        raise r.fail(
+            f"{path}.vertices",
+            vertices,
+            f"the polygon must be at least {MIN_SHAPE_SIZE:g} m wide in every direction "
+            f"(it is {width:.3g} m; MIN_SHAPE_SIZE, below which the geometry degenerates)",
+        )
     return Polygon(vertices=points)
+
+
+def _check_size(r: Reader, size: float, path: str, what: str) -> None:
+    if size < MIN_SHAPE_SIZE:
+        raise r.fail(
+            path,
+            size,
+            f"expected {what} >= {MIN_SHAPE_SIZE:g} m "
+            "(MIN_SHAPE_SIZE, below which the geometry degenerates)",
+        )
+
+
+def _width(polygon: ShapelyPolygon) -> float:
+    """The polygon's smallest width [m]: its extent across, minimised over directions.
+
+    The minimum over all directions is reached across one of the convex hull's
+    edges (rotating calipers), so only the edges' normals need checking.
+    """
+    hull = polygon.convex_hull
+    if not isinstance(hull, ShapelyPolygon):  # a segment or a point
+        return 0.0
+    points = np.asarray(hull.exterior.coords)
+    edges = np.diff(points, axis=0)
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    keep = lengths > 0
+    normals = np.stack([-edges[keep, 1], edges[keep, 0]], axis=1) / lengths[keep, None]
+    spans = points @ normals.T  # projection of every hull point on every edge normal
+    return float(np.min(spans.max(axis=0) - spans.min(axis=0)))
 
 
 def parse_world(data: object, source: str = "<world>") -> World:
@@ -125,35 +168,53 @@ def parse_world(data: object, source: str = "<world>") -> World:
         )
     bounds = (xmin, ymin, xmax, ymax)
 
-    robot_data = r.mapping(top["robot"], "robot", ["shape", "start", "goal"], ["model", "limits"])
-    shape = read_shape(r, robot_data["shape"], "robot.shape")
-    model = r.choice(robot_data.get("model", "omni"), "robot.model", MODELS)
-    limits_data = robot_data.get("limits", {})
+    world = World(
+        name=name,
+        description=description,
+        bounds=bounds,
+        robot=_read_robot(r, top["robot"]),
+        obstacles=_read_obstacles(r, top["obstacles"]),
+        planner=_read_planner(r, top.get("planner", {})),
+    )
+    check_world(world, source)
+    return world
+
+
+def _read_robot(r: Reader, value: object) -> Robot:
+    data = r.mapping(value, "robot", ["shape", "start", "goal"], ["model", "limits"])
+    shape = read_shape(r, data["shape"], "robot.shape")
+    model = r.choice(data.get("model", "omni"), "robot.model", MODELS)
+    limits_data = data.get("limits", {})
     if not isinstance(limits_data, Mapping):
         raise r.fail("robot.limits", limits_data, "expected a JSON object of named limits")
     limits: dict[str, float] = {}
-    for key, value in limits_data.items():
+    for key, limit in limits_data.items():
         if key not in LIMIT_NAMES[model]:
             raise r.fail(
                 f"robot.limits.{key}",
                 key,
                 f"model {model!r} has limits {', '.join(LIMIT_NAMES[model])}",
             )
-        limits[key] = r.number(value, f"robot.limits.{key}", positive=True)
-    start = r.pose(robot_data["start"], "robot.start")
-    goal = r.pose(robot_data["goal"], "robot.goal")
-    robot = Robot(shape=shape, model=model, limits=limits, start=start, goal=goal)
-
-    obstacles_data = top["obstacles"]
-    if not isinstance(obstacles_data, list):
-        raise r.fail("obstacles", obstacles_data, "expected a list of obstacles")
-    if len(obstacles_data) > MAX_OBSTACLES:
-        raise r.fail(
-            "obstacles", f"{len(obstacles_data)} obstacles", f"at most {MAX_OBSTACLES} are allowed"
+        limits[key] = r.in_range(
+            limit,
+            f"robot.limits.{key}",
+            MIN_LIMIT,
+            MAX_LIMIT,
+            why="MIN_LIMIT: slower limits leave the solver creeping without end",
         )
+    start = r.pose(data["start"], "robot.start")
+    goal = r.pose(data["goal"], "robot.goal")
+    return Robot(shape=shape, model=model, limits=limits, start=start, goal=goal)
+
+
+def _read_obstacles(r: Reader, value: object) -> tuple[Obstacle, ...]:
+    if not isinstance(value, list):
+        raise r.fail("obstacles", value, "expected a list of obstacles")
+    if len(value) > MAX_OBSTACLES:
+        raise r.fail("obstacles", f"{len(value)} obstacles", f"at most {MAX_OBSTACLES} are allowed")
     obstacles: list[Obstacle] = []
     seen: dict[str, int] = {}
-    for k, item in enumerate(obstacles_data):
+    for k, item in enumerate(value):
         path = f"obstacles[{k}]"
         o = r.mapping(
             item, path, ["id", "shape", "pose"], ["movable", "motion", "weight", "max_displacement"]
@@ -174,43 +235,41 @@ def parse_world(data: object, source: str = "<world>") -> World:
                 pose=r.pose(o["pose"], f"{path}.pose"),
                 movable=r.boolean(o.get("movable", True), f"{path}.movable"),
                 motion=r.choice(o.get("motion", "rigid"), f"{path}.motion", MOTIONS),
-                weight=r.number(o.get("weight", 1.0), f"{path}.weight", positive=True),
+                weight=r.number(
+                    o.get("weight", 1.0), f"{path}.weight", positive=True, limit=MAX_WEIGHT
+                ),
                 max_displacement=None
                 if max_disp is None
                 else r.number(max_disp, f"{path}.max_displacement", non_negative=True),
             )
         )
+    return tuple(obstacles)
 
-    planner = PlannerSettings()
-    if "planner" in top:
-        p = r.mapping(
-            top["planner"],
-            "planner",
-            [],
-            ["objective", "horizon", "dt", "M_x", "M_i", "M_u", "M_g"],
-        )
-        planner = PlannerSettings(
-            objective=r.choice(
-                p.get("objective", planner.objective), "planner.objective", OBJECTIVES
-            ),
-            horizon=r.integer(p.get("horizon", planner.horizon), "planner.horizon", 2, 200),
-            dt=r.number(p.get("dt", planner.dt), "planner.dt", positive=True, limit=10.0),
-            M_x=r.number(p.get("M_x", planner.M_x), "planner.M_x", non_negative=True),
-            M_i=r.number(p.get("M_i", planner.M_i), "planner.M_i", non_negative=True),
-            M_u=r.number(p.get("M_u", planner.M_u), "planner.M_u", non_negative=True),
-            M_g=r.number(p.get("M_g", planner.M_g), "planner.M_g", non_negative=True),
-        )
 
-    world = World(
-        name=name,
-        description=description,
-        bounds=bounds,
-        robot=robot,
-        obstacles=tuple(obstacles),
-        planner=planner,
+def _read_planner(r: Reader, value: object) -> PlannerSettings:
+    fields = ["objective", "horizon", "dt", "M_x", "M_i", "M_u", "M_g"]
+    return PlannerSettings.read(r, r.mapping(value, "planner", [], fields), "planner.")
+
+
+def check_settings(settings: object) -> PlannerSettings:
+    """The settings, if they are a :class:`PlannerSettings` (for ``solve(world, settings)``).
+
+    A PlannerSettings checks its own fields on construction; this refuses what
+    is not one at all (a dict, a string), which would otherwise fail deep inside
+    the planner with an AttributeError.
+
+    Raises:
+        WorldError: source ``<settings>``, field ``settings``, naming the type found.
+    """
+    if isinstance(settings, PlannerSettings):
+        return settings
+    raise WorldError(
+        SETTINGS_SOURCE,
+        "settings",
+        settings,
+        f"expected a cdviz.PlannerSettings, not a {type(settings).__name__} "
+        "(build one: PlannerSettings(objective='mcd', horizon=21, dt=0.1, ...))",
     )
-    check_world(world, source)
-    return world
 
 
 def _placed(shape: Shape, pose: Pose) -> ShapelyPolygon:

@@ -30,8 +30,45 @@ MAX_COORDINATE = 1.0e4
 """Largest absolute coordinate accepted [m]."""
 MIN_POLYGON_AREA = 1.0e-9
 """Smallest area a polygon shape may have [m^2]."""
+MIN_SHAPE_SIZE = 1.0e-3
+"""Smallest radius, box side and polygon width [m] (1 mm).
+
+Below it the geometry degenerates: a 1e-300 m box divides by zero in the planner,
+and nothing that small is worth planning around.
+"""
+MAX_JSON_DEPTH = 32
+"""Deepest nesting of JSON arrays and objects a world file may have (v1 needs 6)."""
+
+MIN_LIMIT = 1.0e-3
+"""Smallest robot limit [m/s or rad/s; m or rad per step for ``dct``].
+
+A speed limit of 1e-160 leaves the solver creeping for hours; 1 mm/s (or
+1 mrad/s) is far below any real robot and still solvable.
+"""
+MAX_LIMIT = MAX_COORDINATE
+"""Largest robot limit, the coordinate cap [m/s or rad/s; m or rad per step for ``dct``]."""
+HORIZON_RANGE = (2, 200)
+"""Allowed MPC horizon L [steps]: at least one step ahead, at most what solves in seconds."""
+DT_RANGE = (1.0e-3, 10.0)
+"""Allowed MPC step dt [s]."""
+MAX_WEIGHT = 1.0e4
+"""Largest planner weight (M_x, M_i, M_u, M_g) and obstacle weight; weights are finite."""
 
 _Choice = TypeVar("_Choice", bound=str)
+
+
+class HugeInteger:
+    """An integer literal too long for Python to convert (past its 4300-digit limit).
+
+    The JSON decoder returns this in its place so that validation refuses it at
+    the field that holds it, as it does any number past a cap.
+    """
+
+    def __init__(self, digits: int) -> None:
+        self.digits = digits
+
+    def __repr__(self) -> str:
+        return f"<integer of {self.digits} digits>"
 
 
 class Reader:
@@ -74,6 +111,8 @@ class Reader:
         non_negative: bool = False,
         limit: float = MAX_COORDINATE,
     ) -> float:
+        if isinstance(value, HugeInteger):
+            raise self.fail(path, value, f"expected |value| <= {limit:g}")
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(path, value, "expected a number")
         try:
@@ -90,6 +129,25 @@ class Reader:
             raise self.fail(path, value, "expected a number >= 0")
         return number
 
+    def in_range(
+        self, value: object, path: str, low: float, high: float, unit: str = "", why: str = ""
+    ) -> float:
+        """A finite number in [low, high]; the message states the range, its unit and why."""
+        span = f"in [{low:g}, {high:g}]{unit}" + (f" ({why})" if why else "")
+        if isinstance(value, HugeInteger):
+            raise self.fail(path, value, f"expected a number {span}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(path, value, "expected a number")
+        try:
+            number = float(value)
+        except OverflowError:  # an integer too large for a float
+            raise self.fail(path, value, f"expected a number {span}") from None
+        if not math.isfinite(number):
+            raise self.fail(path, value, f"expected a finite number {span} (no NaN or infinity)")
+        if not low <= number <= high:
+            raise self.fail(path, value, f"expected a number {span}")
+        return number
+
     def integer(self, value: object, path: str, low: int, high: int) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
@@ -103,6 +161,12 @@ class Reader:
     def string(self, value: object, path: str, choices: Sequence[str] | None = None) -> str:
         if not isinstance(value, str):
             raise self.fail(path, value, "expected a string")
+        if not _is_unicode(value):
+            # JSON's "\ud800" escape decodes to a lone surrogate, which no output
+            # can encode: printing the name later would crash (after a solve).
+            raise self.fail(
+                path, value, "expected valid Unicode text (a lone surrogate such as \\ud800 is not)"
+            )
         if choices is not None and value not in choices:
             raise self.fail(path, value, f"allowed values are {', '.join(choices)}")
         return value
@@ -125,3 +189,12 @@ class Reader:
     def pose(self, value: object, path: str) -> tuple[float, float, float]:
         x, y, theta = self.vector(value, path, 3)
         return (x, y, theta)
+
+
+def _is_unicode(text: str) -> bool:
+    """Whether the text is valid Unicode (encodable as UTF-8, so no lone surrogates)."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True

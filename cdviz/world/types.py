@@ -12,12 +12,13 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal, TypeAlias
+from typing import Any, Literal, TypeAlias
 
 import shapely
 from shapely.geometry import Polygon as ShapelyPolygon
 
 from cdviz.tolerances import CIRCLE_SEGMENTS
+from cdviz.world.rules import DT_RANGE, HORIZON_RANGE, MAX_WEIGHT, Reader
 
 Pose: TypeAlias = tuple[float, float, float]
 Objective: TypeAlias = Literal["mcd", "mcr", "shortest"]
@@ -177,24 +178,70 @@ class Obstacle:
     """Largest distance its pose origin may move [m]; None for no bound."""
 
 
+SETTINGS_SOURCE = "<settings>"
+"""What errors call planner settings built in Python (not read from a file)."""
+
+
 @dataclass(frozen=True)
 class PlannerSettings:
-    """Weights and horizon of the two-stage planner (the paper's notation)."""
+    """Weights and horizon of the two-stage planner (the paper's notation).
+
+    Checked on construction by the rules of the world file's ``planner`` block
+    (see :meth:`read`), so ``PlannerSettings(horizon="21")`` raises
+    :class:`cdviz.errors.WorldError` with source ``<settings>``, naming the field,
+    the value and the allowed range. Integral floats (``horizon=21.0``) and
+    integer weights (``dt=1``) are stored as int and float respectively.
+    """
 
     objective: Objective = "mcd"
     """``mcd`` (minimum displacement), ``mcr`` (fewest obstacles) or ``shortest``."""
     horizon: int = 21
-    """MPC look-ahead L [steps]."""
+    """MPC look-ahead L [steps], in ``HORIZON_RANGE`` (2 to 200)."""
     dt: float = 0.1
-    """MPC step [s]."""
+    """MPC step [s], in ``DT_RANGE`` (0.001 to 10 s)."""
     M_x: float = 0.5
-    """Weight of the state term."""
+    """Weight of the state term, in [0, ``MAX_WEIGHT``]."""
     M_i: float = 0.5
-    """Weight of the overlap term (times each obstacle's weight)."""
+    """Weight of the overlap term (times each obstacle's weight), in [0, ``MAX_WEIGHT``]."""
     M_u: float = 0.1
-    """Weight of the control term."""
+    """Weight of the control term, in [0, ``MAX_WEIGHT``]."""
     M_g: float = 10.0
-    """Weight of the terminal goal term."""
+    """Weight of the terminal goal term, in [0, ``MAX_WEIGHT``]."""
+
+    def __post_init__(self) -> None:
+        given = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        checked = _checked_settings(Reader(SETTINGS_SOURCE), given, "")
+        for name, value in checked.items():
+            if type(value) is not type(given[name]):  # 21.0 -> 21, 1 -> 1.0
+                object.__setattr__(self, name, value)
+
+    @classmethod
+    def read(cls, r: Reader, data: Mapping[str, object], prefix: str) -> PlannerSettings:
+        """Settings from a JSON object whose missing fields take the defaults.
+
+        Args:
+            r: the reader, which names the source in errors.
+            data: field name -> JSON value (unknown names already refused).
+            prefix: the field path before each name, e.g. ``"planner."``.
+
+        Raises:
+            WorldError: naming ``prefix + field``, the value and the allowed range.
+        """
+        defaults = {f.name: f.default for f in dataclasses.fields(cls)}
+        return cls(**_checked_settings(r, {**defaults, **data}, prefix))
+
+
+def _checked_settings(r: Reader, data: Mapping[str, object], prefix: str) -> dict[str, Any]:
+    """Each planner setting checked against its rule (the one rule set for files and the API)."""
+    low, high = HORIZON_RANGE
+    checked: dict[str, Any] = {
+        "objective": r.choice(data["objective"], f"{prefix}objective", OBJECTIVES),
+        "horizon": r.integer(data["horizon"], f"{prefix}horizon", low, high),
+        "dt": r.in_range(data["dt"], f"{prefix}dt", *DT_RANGE, " s"),
+    }
+    for name in ("M_x", "M_i", "M_u", "M_g"):
+        checked[name] = r.in_range(data[name], f"{prefix}{name}", 0.0, MAX_WEIGHT)
+    return checked
 
 
 @dataclass(frozen=True)
