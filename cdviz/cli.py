@@ -16,7 +16,7 @@ import math
 import sys
 from collections import Counter
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TextIO
 
 from cdviz import __version__
 from cdviz.errors import CdvizError, WorldError
@@ -54,9 +54,24 @@ def _world_help() -> str:
     return WORLD_HELP.format(names=names)
 
 
+def _printable(text: str, stream: TextIO) -> str:
+    """The text with what the stream cannot encode backslash-escaped.
+
+    A file name from the command line may hold undecodable bytes (as lone
+    surrogates) and a terminal may not be UTF-8; printing must not raise.
+    """
+    encoding = getattr(stream, "encoding", None) or "utf-8"
+    return text.encode(encoding, "backslashreplace").decode(encoding, "replace")
+
+
+def _say(line: str) -> None:
+    """Print one line to stdout (escaping what it cannot show)."""
+    print(_printable(line, sys.stdout))
+
+
 def _error(message: object) -> None:
-    """Print one error line to stderr."""
-    print(f"error: {message}", file=sys.stderr)
+    """Print one error line to stderr (escaping what it cannot show)."""
+    print(_printable(f"error: {message}", sys.stderr), file=sys.stderr)
 
 
 # --------------------------------------------------------------------------- validate
@@ -85,7 +100,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             _error(error)
             status = EXIT_BAD_INPUT
             continue
-        print(
+        _say(
             f"OK {argument}: {world.name!r}, {len(world.obstacles)} obstacles "
             f"({len(world.movable)} movable, {len(world.fixed)} fixed)"
         )
@@ -182,7 +197,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     rows = info_rows(world)
     width = max(len(label) for label, _ in rows)
     for label, value in rows:
-        print(f"{label:<{width}}  {value}")
+        _say(f"{label:<{width}}  {value}")
     return EXIT_OK
 
 

@@ -662,3 +662,230 @@ def test_schema_rejects_structural_corruptions(
 def test_generated_worlds_satisfy_schema(world: World) -> None:
     """What world_to_dict writes is valid under the schema."""
     assert list(_validator().iter_errors(W.world_to_dict(world))) == []
+
+
+# --------------------------------------------------------------------------- hardening (issue 14)
+
+
+def _text_with(world_data: dict[str, Any], literal: str, *path: Any) -> str:
+    """The world's JSON text with the value at ``path`` written as the raw ``literal``."""
+    _set(list(path), "@@")(world_data)
+    return json.dumps(world_data).replace('"@@"', literal)
+
+
+@pytest.mark.parametrize(
+    "path",
+    [["name"], ["description"], ["obstacles", 1, "id"]],
+    ids=lambda p: ".".join(map(str, p)),
+)
+def test_lone_surrogate_in_text_is_refused(world_data: dict[str, Any], path: list[Any]) -> None:
+    """JSON's "\\ud800" decodes to a lone surrogate that no output can encode: refused at its field."""
+    text = _text_with(world_data, '"room \\ud800"', *path)
+    field = ".".join(str(p) for p in path).replace(".1.", "[1].")
+    error = _rejection(text)
+    _assert_names(error, field, "'room \\ud800'", "expected valid Unicode text")
+    str(error).encode("utf-8")  # the message itself prints on a UTF-8 terminal
+
+
+@pytest.mark.parametrize(
+    ("path", "shape", "field", "shown"),
+    [
+        (["obstacles", 1], {"type": "box", "size": [1e-300, 1e-300]}, "size[0]", "1e-300"),
+        (["robot"], {"type": "box", "size": [0.4, 1e-200]}, "size[1]", "1e-200"),
+        (["obstacles", 0], {"type": "circle", "radius": 5e-4}, "radius", "0.0005"),
+        (["robot"], {"type": "circle", "radius": 1e-9}, "radius", "1e-09"),
+    ],
+    ids=["box 1e-300", "robot box 1e-200", "circle 0.5 mm", "robot disk 1 nm"],
+)
+def test_shapes_below_the_minimum_size_are_refused(
+    world_data: dict[str, Any], path: list[Any], shape: dict[str, Any], field: str, shown: str
+) -> None:
+    """Radii and box sides under MIN_SHAPE_SIZE (1 mm) are refused, naming the field and the floor."""
+    _set([*path, "shape"], shape)(world_data)
+    where = f"{path[0]}[{path[1]}]" if len(path) == 2 else path[0]
+    error = _rejection(json.dumps(world_data))
+    _assert_names(error, f"{where}.shape.{field}", shown, f">= {W.MIN_SHAPE_SIZE:g} m")
+    assert W.MIN_SHAPE_SIZE == 1e-3
+
+
+def test_polygon_thinner_than_the_minimum_size_is_refused(world_data: dict[str, Any]) -> None:
+    """A sliver polygon (0.2 mm across, though 1 m long) is refused; one 1 mm across is accepted."""
+    _set(["obstacles", 2, "shape", "vertices"], [[0, 0], [1, 0], [0.5, 2e-4]])(world_data)
+    error = _rejection(json.dumps(world_data))
+    _assert_names(error, "obstacles[2].shape.vertices", "[[0, 0], [1, 0], [0.5, 0.0002]]", "wide")
+    assert "0.001 m wide in every direction (it is 0.0002 m" in str(error)
+    _set(["obstacles", 2, "shape", "vertices"], [[0, 0], [1, 0], [1, 1.01e-3], [0, 1.01e-3]])(
+        world_data
+    )
+    assert W.loads_world(json.dumps(world_data), SOURCE).obstacle("p1").shape.area > 1e-3
+
+
+def test_shapes_at_the_minimum_size_are_accepted(world_data: dict[str, Any]) -> None:
+    """The floor is inclusive: a 1 mm circle and a 1 mm box are valid."""
+    _set(["obstacles", 0, "shape"], {"type": "circle", "radius": 1e-3})(world_data)
+    _set(["obstacles", 1, "shape"], {"type": "box", "size": [1e-3, 1e-3]})(world_data)
+    world = W.loads_world(json.dumps(world_data), SOURCE)
+    assert world.obstacle("c1").shape == Circle(radius=1e-3)
+    assert world.obstacle("b1").shape == Box(size=(1e-3, 1e-3))
+
+
+@pytest.mark.parametrize("depth", [33, 990, 100_000])
+def test_deep_nesting_is_refused_before_parsing(world_data: dict[str, Any], depth: int) -> None:
+    """Arrays nested past MAX_JSON_DEPTH are refused with their line and column, not RecursionError."""
+    text = _text_with(world_data, "[" * depth + "]" * depth, "obstacles", 0, "pose")
+    error = _rejection(text)
+    # The pose sits 3 deep (top object, obstacles list, obstacle object), so the
+    # bracket that goes one level too deep is the pose's (MAX_JSON_DEPTH - 2)-th.
+    column = text.index("[" * depth) + W.MAX_JSON_DEPTH - 2
+    _assert_names(
+        error, f"line 1 column {column}", f"'nesting deeper than {W.MAX_JSON_DEPTH} levels'", "deep"
+    )
+
+
+def test_brackets_inside_strings_do_not_count_as_nesting(world_data: dict[str, Any]) -> None:
+    """A description full of brackets (and escaped quotes) is text, not nesting: it loads."""
+    world_data["description"] = '\\"[' * 500 + "{" * 500
+    assert W.loads_world(json.dumps(world_data), SOURCE).description == world_data["description"]
+
+
+@pytest.mark.parametrize(
+    ("encode", "field", "hint"),
+    [
+        (lambda t: t.encode("utf-16"), "line 1 column 1", "UTF-16 mark"),
+        (lambda t: t.encode("utf-16-be"), "line 1 column 1", "NUL character"),
+        (lambda t: t.encode("utf-32"), "line 1 column 1", "UTF-32 mark"),
+        (lambda t: t.encode("utf-8-sig"), "line 1 column 1", "UTF-8 byte-order mark"),
+        (lambda t: t.replace("A box", "\nA b\xe9x").encode("latin-1"), "line 2 column 4", ""),
+    ],
+    ids=["utf-16", "utf-16-be without mark", "utf-32", "utf-8 with mark", "latin-1"],
+)
+def test_files_that_are_not_plain_utf8_are_refused(
+    world_data: dict[str, Any], encode: Callable[[str], bytes], field: str, hint: str
+) -> None:
+    """World files are UTF-8: other encodings and byte-order marks are refused where they start."""
+    with pytest.raises(WorldError) as info:
+        W.loads_world(encode(json.dumps(world_data)), SOURCE)
+    assert info.value.field == field
+    assert str(info.value).startswith(f"{SOURCE}: {field}: found ")
+    assert "expected UTF-8 text" in str(info.value) and hint in str(info.value)
+
+
+def test_byte_order_mark_in_text_is_refused(world_data: dict[str, Any]) -> None:
+    """Text (not bytes) that starts with U+FEFF is refused too, naming UTF-8."""
+    error = _rejection("\ufeff" + json.dumps(world_data))
+    assert error.field == "line 1 column 1" and "without a byte-order mark" in str(error)
+
+
+@pytest.mark.parametrize(
+    ("path", "field", "allowed"),
+    [
+        (["planner", "horizon"], "planner.horizon", "expected an integer in [2, 200]"),
+        (["obstacles", 0, "shape", "radius"], "obstacles[0].shape.radius", "|value| <= 10000"),
+        (["version"], "version", "this cdviz reads version 1"),
+    ],
+)
+def test_integer_past_the_digit_limit_is_refused_at_its_field(
+    world_data: dict[str, Any], path: list[Any], field: str, allowed: str
+) -> None:
+    """A 5,000-digit integer (past Python's conversion limit) is refused at its field, message whole."""
+    error = _rejection(_text_with(world_data, "9" * 5000, *path))
+    _assert_names(error, field, "<integer of 5000 digits>", allowed)
+    assert str(error).endswith(allowed)
+
+
+@pytest.mark.parametrize("limit", [1e-160, 0, 9.9e-4, math.nan, 2e4])
+def test_robot_limits_outside_the_useful_range_are_refused(
+    world_data: dict[str, Any], limit: float
+) -> None:
+    """Robot limits must lie in [MIN_LIMIT, MAX_LIMIT]: 1e-160 (which stalled the solver) is refused."""
+    world_data["robot"]["limits"] = {"w": limit}
+    error = _rejection(json.dumps(world_data))
+    assert error.field == "robot.limits.w"
+    assert f"in [{W.MIN_LIMIT:g}, {W.MAX_LIMIT:g}]" in str(error) and "MIN_LIMIT" in str(error)
+    world_data["robot"]["limits"] = {"w": W.MIN_LIMIT}
+    assert W.loads_world(json.dumps(world_data), SOURCE).robot.limits == {"w": 1e-3}
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "allowed"),
+    [
+        ("dt", 1e-300, "expected a number in [0.001, 10] s"),
+        ("dt", 11, "expected a number in [0.001, 10] s"),
+        ("horizon", 201, "expected an integer in [2, 200]"),
+        ("horizon", 1, "expected an integer in [2, 200]"),
+        ("M_g", 1e300, "expected a number in [0, 10000]"),
+        ("M_i", -1, "expected a number in [0, 10000]"),
+    ],
+)
+def test_planner_settings_outside_their_range_are_refused(
+    world_data: dict[str, Any], field: str, value: float, allowed: str
+) -> None:
+    """The planner block's horizon, dt and weights have stated ranges; values outside are refused."""
+    world_data["planner"][field] = value
+    _assert_names(_rejection(json.dumps(world_data)), f"planner.{field}", repr(value), allowed)
+
+
+SETTINGS_CASES: list[tuple[str, object]] = [
+    ("horizon", "21"),
+    ("horizon", 21.5),
+    ("horizon", 1),
+    ("horizon", 0),
+    ("horizon", True),
+    ("horizon", 10_000),
+    ("M_i", math.nan),
+    ("M_i", -1),
+    ("M_g", math.inf),
+    ("dt", 0.0),
+    ("dt", "0.1"),
+    ("objective", "fastest"),
+    ("objective", None),
+]
+
+
+@pytest.mark.parametrize(("field", "value"), SETTINGS_CASES)
+def test_planner_settings_check_themselves_like_the_file(
+    world_data: dict[str, Any], field: str, value: object
+) -> None:
+    """PlannerSettings(...) refuses what the world file refuses, with the same rule, source <settings>."""
+    with pytest.raises(WorldError) as info:
+        PlannerSettings(**{field: value})  # type: ignore[arg-type]
+    error = info.value
+    assert (error.source, error.field) == ("<settings>", field)
+    assert str(error).startswith(f"<settings>: {field}: found ")
+    world_data["planner"][field] = value
+    from_file = _rejection(json.dumps(world_data))
+    assert from_file.field == f"planner.{field}"
+    assert from_file.allowed == error.allowed
+
+
+def test_planner_settings_store_integral_values_as_their_types() -> None:
+    """horizon=21.0 is stored as the int 21 and dt=1 as the float 1.0 (as the file reader does)."""
+    settings = PlannerSettings(horizon=21.0, dt=1)  # type: ignore[arg-type]
+    assert settings.horizon == 21 and type(settings.horizon) is int
+    assert settings.dt == 1.0 and type(settings.dt) is float
+    assert dataclasses.replace(settings, M_i=0.7).horizon == 21
+    with pytest.raises(WorldError, match=r"<settings>: horizon: found 0;"):
+        dataclasses.replace(settings, horizon=0)
+
+
+@pytest.mark.parametrize("settings", ["mcd", {"horizon": 21}, 21, None])
+def test_check_settings_refuses_what_is_not_planner_settings(settings: object) -> None:
+    """check_settings names what it got and how to build PlannerSettings; a real one passes through."""
+    with pytest.raises(WorldError) as info:
+        W.check_settings(settings)
+    assert (info.value.source, info.value.field) == ("<settings>", "settings")
+    assert f"not a {type(settings).__name__}" in str(info.value)
+    assert "PlannerSettings(" in str(info.value)
+    real = PlannerSettings(horizon=11)
+    assert W.check_settings(real) is real
+
+
+def test_error_messages_show_values_that_repr_cannot() -> None:
+    """A value nested 100,000 deep or an integer of 5,000 digits still gives a one-line message."""
+    deep: list[Any] = []
+    for _ in range(100_000):
+        deep = [deep]
+    for value, shown in ((deep, "<list too deep"), (10**5000, "<integer of about 5001 digits>")):
+        message = str(WorldError(SOURCE, "bounds", value, "expected a list of 4 numbers"))
+        assert message.startswith(f"{SOURCE}: bounds: found {shown}")
+        assert "\n" not in message and message.endswith("expected a list of 4 numbers")
