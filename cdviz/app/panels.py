@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import viser
 from viser._messages import GuiSliderMark
@@ -24,9 +24,12 @@ ObstacleEdit = Callable[[str], Callable[[World], World]]
 MOTION_OF: dict[str, Motion] = {m: m for m in MOTIONS}
 """The Motion dropdown's labels (checked against its options before they arrive)."""
 
+if TYPE_CHECKING:
+    from cdviz.plan import Seed
+
 OBJECTIVE_LABELS: dict[str, str] = {"mcd": "MCD", "mcr": "MCR", "shortest": "Shortest path"}
-STEERING_LABELS: dict[str | None, str] = {
-    None: "Default",
+STEERING_LABELS: dict[Seed, str] = {
+    "default": "Default",
     "off": "Paper's plain MPC",
     "mcr-exact": "Exact MCR route",
 }
@@ -162,7 +165,7 @@ class SolvePanel:
                 self.steering = gui.add_dropdown(
                     "Steering",
                     tuple(STEERING_LABELS.values()),
-                    initial_value=STEERING_LABELS[None],
+                    initial_value=STEERING_LABELS["default"],
                     hint="How stage 1 is steered: MCR's weighted grid path (default), the "
                     "paper's plain MPC, or the exact grid MCR route.",
                 )
@@ -200,7 +203,7 @@ class SolvePanel:
         return callback
 
     @property
-    def seed(self) -> str | None:
+    def seed(self) -> Seed:
         """The chosen steering as :func:`cdviz.plan.solve`'s ``seed``."""
         return STEERING_SEEDS[self.steering.value]
 
