@@ -210,7 +210,7 @@ def main() -> None:
         ]
         edit_solver = list(SOLVER_S)
         app.solve_panel.solve_on_edit.value = False
-        stage = app.plan.to_dict()["metrics"] if app.plan is not None else {}
+        metrics = app.plan.metrics if app.plan is not None else None
         cancel_times = [cancel_to_idle(app) for _ in range(args.repeats)]
 
         # Playback with 60 obstacles: frame cost and achieved frame rate.
@@ -252,9 +252,9 @@ def main() -> None:
             ]
         ),
         "last_plan_stage_s": {
-            k: stage[k]
+            k: getattr(metrics, k)
             for k in ("overlap_stage_s", "displacement_stage_s", "verify_s")
-            if k in stage
+            if metrics is not None
         },
         "playback_60_obstacles": {
             "fps": fps,

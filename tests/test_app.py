@@ -384,16 +384,19 @@ def test_solve_on_edit_shows_the_plan_of_the_latest_world(server, tutorial):
 
 def test_unverified_plan_is_labelled_with_its_problems(tutorial):
     from cdviz.app.planview import plan_view, results_markdown
+    from cdviz.result import Plan
 
-    data = {
-        "states": [list(tutorial.robot.start), list(tutorial.robot.goal)],
-        "dt": 0.1,
-        "displaced": [],
-        "metrics": {"reached_goal": False},
-        "verified": False,
-        "problems": ["robot overlaps c1 at step 3"],
-    }
-    text = results_markdown(plan_view(tutorial, data))
+    plan = Plan(
+        world=tutorial.name,
+        objective="mcd",
+        settings={},
+        dt=0.1,
+        states=(tutorial.robot.start, tutorial.robot.goal),
+        controls=((0.0, 0.0, 0.0),),
+        verified=False,
+        problems=("robot overlaps c1 at step 3",),
+    )
+    text = results_markdown(plan_view(tutorial, plan))
     assert "Unverified plan" in text and "robot overlaps c1 at step 3" in text
     assert "| reached goal | no |" in text
 

@@ -104,7 +104,7 @@ def test_forged_gui_values_are_refused_and_valid_ones_pass(editor):
     assert app.state.world.planner.dt == load_world("tutorial").planner.dt
     assert "Horizon: only a value may be set" in app.last_error
     job = app.request_solve()  # raised KeyError with a forged Steering value
-    assert job.seed is None and job.settings.horizon == 30
+    assert job.seed == "default" and job.settings.horizon == 30
     app.worker.cancel()
 
 

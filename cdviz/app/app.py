@@ -335,8 +335,7 @@ class EditorApp:
                 )
                 self.last_outcome = outcome
                 return
-            data = outcome.plan.to_dict()
-            view = plan_view(job.world, data)
+            view = plan_view(job.world, outcome.plan)
             # last_outcome is published with the plan, never before it: readers that see
             # a successful outcome can rely on plan_view being the plan it produced.
             self.plan, self.plan_view, self.plan_revision = outcome.plan, view, job.revision

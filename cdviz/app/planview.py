@@ -1,39 +1,30 @@
-"""What the editor draws of a plan: arrays and per-state overlaps, from Plan JSON v1.
+"""What the editor draws of a plan: arrays and per-state overlaps, read from a typed Plan.
 
-The app reads plans through ``plan.to_dict()`` (the Plan JSON v1 fields), so it
-does not depend on the Plan class's attributes. Pure numpy and shapely; no viser.
+:func:`plan_view` is the one place the app reads a :class:`cdviz.result.Plan`;
+the rest of the app uses the :class:`PlanView`. Pure numpy and shapely; no viser.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 import shapely
 
+from cdviz.displace import Displacement
 from cdviz.geometry import footprint
-from cdviz.world import Pose, World
+from cdviz.result import OverlapSummary, Plan, PlanMetrics
+from cdviz.world import World
 
-
-@dataclass(frozen=True)
-class Move:
-    """One displaced obstacle."""
-
-    id: str
-    from_pose: Pose
-    to_pose: Pose
-    distance: float
-    rotation: float
+Move = Displacement
+"""One displaced obstacle (id, from_pose, to_pose, distance, rotation)."""
 
 
 @dataclass(frozen=True)
 class PlanView:
     """A plan as the editor shows it."""
 
-    data: dict[str, Any]
-    """The Plan JSON v1 document."""
     states: np.ndarray
     """Robot poses (T + 1, 3)."""
     dt: float
@@ -44,7 +35,8 @@ class PlanView:
     """Per state: ids of movable obstacles (at their original poses) the robot overlaps."""
     verified: bool
     problems: tuple[str, ...]
-    metrics: dict[str, Any] = field(default_factory=dict)
+    metrics: PlanMetrics
+    overlap: OverlapSummary
 
     @property
     def touched(self) -> frozenset[str]:
@@ -65,30 +57,20 @@ class PlanView:
         return np.array([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * dtheta])
 
 
-def plan_view(world: World, data: dict[str, Any]) -> PlanView:
-    """Read a Plan JSON v1 document against the world it was solved for."""
-    states = np.asarray(data.get("states", []), dtype=float).reshape(-1, 3)
+def plan_view(world: World, plan: Plan) -> PlanView:
+    """Read a plan against the world it was solved for."""
+    states = np.asarray(plan.states, dtype=float).reshape(-1, 3)
     if len(states) == 0:
         states = np.asarray([world.robot.start], dtype=float)
-    moves = tuple(
-        Move(
-            id=str(d["id"]),
-            from_pose=tuple(float(v) for v in d["from"]),  # type: ignore[arg-type]
-            to_pose=tuple(float(v) for v in d["to"]),  # type: ignore[arg-type]
-            distance=float(d.get("distance", 0.0)),
-            rotation=float(d.get("rotation", 0.0)),
-        )
-        for d in data.get("displaced", [])
-    )
     return PlanView(
-        data=data,
         states=states,
-        dt=float(data.get("dt", world.planner.dt)),
-        moves=moves,
+        dt=float(plan.dt),
+        moves=tuple(plan.displacement.displacements),
         overlapped=overlaps_per_state(world, states),
-        verified=bool(data.get("verified", False)),
-        problems=tuple(str(p) for p in data.get("problems", [])),
-        metrics=dict(data.get("metrics", {})),
+        verified=bool(plan.verified),
+        problems=tuple(str(p) for p in plan.problems),
+        metrics=plan.metrics,
+        overlap=plan.overlap,
     )
 
 
@@ -112,25 +94,20 @@ def results_markdown(view: PlanView, stage_times: dict[str, float] | None = None
     lines = [
         "| | |",
         "| --- | --- |",
-        f"| reached goal | {'yes' if m.get('reached_goal') else 'no'} |",
-        f"| displaced | {m.get('displaced_count', len(view.moves))} |",
-        f"| total displacement | {float(m.get('total_displacement', 0.0)):.2f} m |",
-        f"| total rotation | {float(m.get('total_rotation', 0.0)):.2f} rad |",
-        f"| path length | {float(m.get('path_length', 0.0)):.2f} m |",
+        f"| reached goal | {'yes' if m.reached_goal else 'no'} |",
+        f"| displaced | {m.displaced_count} |",
+        f"| total displacement | {m.total_displacement:.2f} m |",
+        f"| total rotation | {m.total_rotation:.2f} rad |",
+        f"| path length | {m.path_length:.2f} m |",
+        f"| overlap stage | {m.overlap_stage_s:.2f} s |",
+        f"| displacement stage | {m.displacement_stage_s:.2f} s |",
+        f"| verification | {m.verify_s:.2f} s |",
     ]
-    for key, label in (
-        ("overlap_stage_s", "overlap stage"),
-        ("displacement_stage_s", "displacement stage"),
-        ("verify_s", "verification"),
-    ):
-        if key in m:
-            lines.append(f"| {label} | {float(m[key]):.2f} s |")
     for label, seconds in (stage_times or {}).items():
         lines.append(f"| {label} | {seconds:.2f} s |")
-    overlap = view.data.get("overlap", {})
-    status = overlap.get("status", "")
+    status = view.overlap.status
     if status and status != "reached_goal":
-        lines.append(f"| overlap stage status | {status}: {overlap.get('message', '')} |")
+        lines.append(f"| overlap stage status | {status}: {view.overlap.message} |")
     if view.verified:
         head = "**Verified plan**"
     else:
