@@ -665,3 +665,22 @@ def test_shape_fields_edit_the_selected_obstacle(server, tutorial):
         assert app.state.revision == revision
     finally:
         app.close()
+
+
+def test_only_the_selected_thing_has_a_gizmo(server, tutorial):
+    """At start no gizmo covers the start or goal; selecting one shows only its gizmo."""
+    app = make_app(server, tutorial)
+    try:
+        editor = app.editor
+        assert not editor.start_gizmo.visible and not editor.goal_gizmo.visible
+        editor.select_robot("start")
+        assert editor.start_gizmo.visible and not editor.goal_gizmo.visible
+        assert editor.obstacle_gizmo is None
+        editor.select("c1")
+        assert editor.obstacle_gizmo is not None
+        assert not editor.start_gizmo.visible and editor.robot_selected is None
+        editor.select_robot("goal")
+        assert editor.goal_gizmo.visible and editor.obstacle_gizmo is None
+        assert editor.selected is None
+    finally:
+        app.close()

@@ -93,7 +93,7 @@ class EditorApp:
         """Why the warm-up failed, None when it succeeded (or has not run)."""
 
         server.gui.configure_theme(control_width="medium", dark_mode=False)
-        self.view = SceneView(server, on_click=self._clicked)
+        self.view = SceneView(server, on_click=self._clicked, on_robot_click=self._robot_clicked)
         self.solve_panel = SolvePanel(server, world.planner, self._set_settings, self.request_solve)
         self.results = ResultsPanel(server)
         self.playback = PlaybackPanel(server, self._play, self._pause, self._set_speed, self._seek)
@@ -269,6 +269,9 @@ class EditorApp:
 
     def _clicked(self, oid: str) -> None:
         self.editor.select(oid)
+
+    def _robot_clicked(self, which: str) -> None:
+        self.editor.select_robot(which)
 
     def _select(self, oid: str | None) -> None:
         self.editor.select(oid)

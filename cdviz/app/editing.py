@@ -188,6 +188,8 @@ class Editor:
         self._dragging: set[str] = set()
         self.obstacle_gizmo: viser.TransformControlsHandle | None = None
         world = state.world
+        self.robot_selected: str | None = None
+        """"start" or "goal" when the robot's start or goal is selected (its gizmo shows)."""
         self.start_gizmo = self._robot_gizmo("start", world)
         self.goal_gizmo = self._robot_gizmo("goal", world)
 
@@ -203,6 +205,7 @@ class Editor:
             depth_test=False,
             position=(pose[0], pose[1], 0.05),
             wxyz=yaw_wxyz(pose[2]),
+            visible=False,  # shown when the start (or goal) is clicked: arrows hide markers
         )
 
         self._wire_gizmo(
@@ -215,13 +218,25 @@ class Editor:
 
     # ------------------------------------------------------------------ selection
 
+    def select_robot(self, which: str | None) -> None:
+        """Select the robot's "start" or "goal" (its gizmo shows; the obstacle's goes)."""
+        if which not in ("start", "goal", None):
+            raise ValueError(f"which must be 'start', 'goal' or None, got {which!r}")
+        self.select(None)
+        with self._lock:
+            self.robot_selected = which
+            self.start_gizmo.visible = which == "start"
+            self.goal_gizmo.visible = which == "goal"
+
     def select(self, oid: str | None) -> None:
-        """Put the obstacle gizmo on ``oid`` (None removes it)."""
+        """Put the obstacle gizmo on ``oid`` (None removes it); only one thing has a gizmo."""
         with self._lock:
             world = self.state.world
             if oid is not None and oid not in {o.id for o in world.obstacles}:
                 oid = None
             self.selected = oid
+            self.robot_selected = None
+            self.start_gizmo.visible = self.goal_gizmo.visible = False
             if self.obstacle_gizmo is not None:
                 self.obstacle_gizmo.remove()
                 self.obstacle_gizmo = None

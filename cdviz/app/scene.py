@@ -44,10 +44,17 @@ class _ObstacleNode:
 class SceneView:
     """Draws a world and a plan into a viser scene (shared by every client)."""
 
-    def __init__(self, server: viser.ViserServer, on_click: Callable[[str], None]) -> None:
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        on_click: Callable[[str], None],
+        on_robot_click: Callable[[str], None] | None = None,
+    ) -> None:
+        """``on_click(obstacle_id)``; ``on_robot_click("start" | "goal")``."""
         self.server = server
         self.scene = server.scene
         self._on_click = on_click
+        self._on_robot_click = on_robot_click
         self._lock = threading.RLock()
         self._obstacles: dict[str, _ObstacleNode] = {}
         self._selected: str | None = None
@@ -126,6 +133,12 @@ class SceneView:
         def _(_event: viser.SceneNodePointerEvent) -> None:
             self._on_click(oid)
 
+    def _wire_robot_click(self, handle: viser.MeshHandle, which: str) -> None:
+        @handle.on_click
+        def _(_event: viser.SceneNodePointerEvent) -> None:
+            if self._on_robot_click is not None:
+                self._on_robot_click(which)
+
     def set_obstacle_pose(self, oid: str, pose: Pose) -> None:
         """Move one obstacle's mesh (live feedback while its gizmo is dragged)."""
         node = self._obstacles.get(oid)
@@ -195,6 +208,14 @@ class SceneView:
         self.goal_marker = self.scene.add_mesh_simple(
             "/world/goal_marker", av, af, color=COLORS["goal"]
         )
+        # Clicking the robot or a marker selects the start or the goal (shows its gizmo).
+        for handle, which in (
+            (self.robot, "start"),
+            (self.start_marker, "start"),
+            (self.goal_marker, "goal"),
+            (self.goal_outline, "goal"),
+        ):
+            self._wire_robot_click(handle, which)
         # Labels ride on the markers (child nodes), so they follow every pose change.
         for which in ("start", "goal"):
             self.scene.add_label(

@@ -283,3 +283,14 @@ def test_a_refused_upload_shows_only_the_refusal(fresh):
     success = page.locator(".mantine-Notification-root", has_text="File uploaded successfully")
     assert all(not success.nth(k).is_visible() for k in range(success.count()))
     assert fresh.app.state.world == fresh.world
+
+
+def test_clicking_the_robot_shows_its_gizmo_only(fresh):
+    """A click on the robot at its start selects the start: its gizmo shows, no other does."""
+    page, app = fresh.page, fresh.app
+    start = fresh.world.robot.start
+    fresh.look_at(start[:2], 4.0)
+    page.mouse.click(*fresh.project((start[0], start[1], 0.1)))
+    wait_for(lambda: app.editor.robot_selected == "start", 10, "the start selected by a click")
+    assert app.editor.start_gizmo.visible and not app.editor.goal_gizmo.visible
+    assert app.editor.obstacle_gizmo is None
