@@ -684,3 +684,31 @@ def test_only_the_selected_thing_has_a_gizmo(server, tutorial):
         assert editor.selected is None
     finally:
         app.close()
+
+
+def test_mcd_and_mcr_plans_can_be_compared_on_one_scene(server, tutorial):
+    """A settings change keeps the last MCD plan; after an MCR solve both are kept, MCD is
+    drawn beside MCR with a two-column table, and an edit marks the compared plan stale."""
+    app = make_app(server, tutorial)
+    try:
+        app.request_solve()
+        assert app.worker.wait_idle(180) and app.plan is not None
+        app.state.set_settings(objective="mcr")
+        assert app.plan is None  # the shown plan is for other settings
+        app.request_solve()
+        assert app.worker.wait_idle(180) and app.plan is not None
+        assert app.kept.labels() == ["MCD", "MCR"]
+        assert "MCD" in app.results.compare.options
+        app._compare("MCD")
+        assert app.comparison.shown == "MCD"
+        assert app.comparison._nodes, "nothing drawn for the compared plan"
+        table = app.results.comparison.content
+        assert "| | MCR | MCD |" in table and "stale" not in table
+        mcd = app.kept.get("MCD")
+        assert mcd is not None and mcd.view.moves  # the tutorial world needs displacements
+        app.state.apply(move_obstacle("c1", (5.0, 0.5, 0.0)), "move c1")
+        assert "stale" in app.results.comparison.content
+        app._compare(None)
+        assert app.comparison.shown is None and app.results.comparison.content == ""
+    finally:
+        app.close()

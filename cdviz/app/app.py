@@ -19,6 +19,7 @@ import viser
 
 from cdviz.app import client_patch
 from cdviz.app.animation import PHASES, Animator
+from cdviz.app.compare import ComparisonView, KeptPlan, PlanStore, comparison_markdown
 from cdviz.app.editing import Editor
 from cdviz.app.framing import TILT_3D, TILT_TOP, camera_pose
 from cdviz.app.guard import allowed_origins, guard_gui_updates, restrict_origins
@@ -30,6 +31,7 @@ from cdviz.app.panels import (
     ResultsPanel,
     SolvePanel,
     ViewPanel,
+    plan_label,
 )
 from cdviz.app.planview import PlanView, plan_view, results_markdown
 from cdviz.app.problems import read_world
@@ -83,6 +85,8 @@ class EditorApp:
         self.plan_view: PlanView | None = None
         self.plan_revision: int | None = None
         """The revision the shown plan was solved for."""
+        self.shown_label: str | None = None
+        """The kept-plan label of the shown plan (see :func:`cdviz.app.panels.plan_label`)."""
         self.last_outcome: SolveOutcome | None = None
         """The last solve outcome that belonged to the current revision."""
         self.last_error: str = ""
@@ -95,7 +99,10 @@ class EditorApp:
         server.gui.configure_theme(control_width="medium", dark_mode=False)
         self.view = SceneView(server, on_click=self._clicked, on_robot_click=self._robot_clicked)
         self.solve_panel = SolvePanel(server, world.planner, self._set_settings, self.request_solve)
-        self.results = ResultsPanel(server)
+        self.results = ResultsPanel(server, self._compare)
+        self.kept = PlanStore()
+        """The last plan of each objective and steering, for comparison."""
+        self.comparison = ComparisonView(server)
         self.playback = PlaybackPanel(server, self._play, self._pause, self._set_speed, self._seek)
         self.edit_panel = EditPanel(
             server,
@@ -238,6 +245,7 @@ class EditorApp:
         if latest.world.bounds != self._bounds:  # an import, or an undo past one
             self._bounds = latest.world.bounds
             self._frame_camera(latest.world)
+        self._refresh_comparison()  # the compared plan may have gone stale
         if origin is not None:
             for client_id, client in self.server.get_clients().items():
                 if client_id != origin:
@@ -354,6 +362,34 @@ class EditorApp:
             self.results.show(
                 results_markdown(view, {"wall time (solve + editor)": outcome.elapsed_s})
             )
+            label = plan_label(job.settings.objective, job.seed)
+            self.kept.keep(KeptPlan(label, view, job.world, outcome.elapsed_s))
+            self.shown_label = label
+            self._refresh_comparison()
+
+    # ------------------------------------------------------------------ comparing
+
+    def _compare(self, label: str | None) -> None:
+        """Draw the kept plan ``label`` beside the shown one (None: stop comparing)."""
+        kept = self.kept.get(label) if label is not None else None
+        if kept is None:
+            self.comparison.clear()
+        else:
+            self.comparison.show(kept)
+        self._refresh_comparison()
+
+    def _refresh_comparison(self) -> None:
+        chosen = self.comparison.shown
+        self.results.show_kept(self.kept.labels(), chosen)
+        other = self.kept.get(chosen) if chosen is not None else None
+        if other is None:
+            self.results.show_comparison("")
+            return
+        with self._plan_lock:
+            shown_label = self.shown_label if self.plan_view is not None else None
+        shown = self.kept.get(shown_label) if shown_label not in (None, chosen) else None
+        stale = self.kept.is_stale(other.label, self.state.world)
+        self.results.show_comparison(comparison_markdown(shown, other, stale))
 
     # ------------------------------------------------------------------ playback
 

@@ -223,15 +223,48 @@ class SolvePanel:
             self.status.content = text
 
 
-class ResultsPanel:
-    """The last plan's metrics, or why there is none."""
+def plan_label(objective: str, seed: Seed) -> str:
+    """How a kept plan is named: its objective, and its steering when not the default."""
+    label = OBJECTIVE_LABELS.get(objective, objective)
+    return label if seed == "default" else f"{label}, {STEERING_LABELS[seed]}"
 
-    def __init__(self, server: viser.ViserServer) -> None:
-        with server.gui.add_folder("Results"):
-            self.text = server.gui.add_markdown("No plan yet: press **Solve**.")
+
+class ResultsPanel:
+    """The last plan's metrics (or why there is none), and a second plan to compare with."""
+
+    def __init__(
+        self, server: viser.ViserServer, on_compare: Callable[[str | None], None] | None = None
+    ) -> None:
+        gui = server.gui
+        with gui.add_folder("Results"):
+            self.text = gui.add_markdown("No plan yet: press **Solve**.")
+            self.compare = gui.add_dropdown(
+                "Compare with",
+                (NO_SELECTION,),
+                initial_value=NO_SELECTION,
+                hint="Draw another kept plan (the last one of each objective and steering) "
+                "beside the shown one, with both plans' numbers in one table.",
+            )
+            self.comparison = gui.add_markdown("")
+
+        @self.compare.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if _from_user(event) and on_compare is not None:
+                value = str(event.target.value)
+                on_compare(None if value == NO_SELECTION else value)
 
     def show(self, markdown: str) -> None:
         self.text.content = markdown
+
+    def show_kept(self, labels: list[str], chosen: str | None) -> None:
+        """Offer the kept plans' labels; ``chosen`` is the one drawn (or None)."""
+        options = (NO_SELECTION, *labels)
+        if tuple(self.compare.options) != options:
+            self.compare.options = options
+        _assign(self.compare, chosen if chosen in labels else NO_SELECTION)
+
+    def show_comparison(self, markdown: str) -> None:
+        self.comparison.content = markdown
 
 
 class PlaybackPanel:
@@ -500,4 +533,5 @@ __all__ = [
     "SolvePanel",
     "ViewPanel",
     "legend_html",
+    "plan_label",
 ]
