@@ -99,6 +99,9 @@ class EditorApp:
         server.gui.configure_theme(control_width="medium", dark_mode=False)
         self.view = SceneView(server, on_click=self._clicked, on_robot_click=self._robot_clicked)
         self.solve_panel = SolvePanel(server, world.planner, self._set_settings, self.request_solve)
+        self.files = FilesPanel(
+            server, self._export_world, self._export_plan, self._export_glb, self.import_bytes
+        )
         self.results = ResultsPanel(server, self._compare)
         self.kept = PlanStore()
         """The last plan of each objective and steering, for comparison."""
@@ -111,9 +114,6 @@ class EditorApp:
             on_add=self._add,
             on_delete=self._delete,
             on_undo=self.undo,
-        )
-        self.files = FilesPanel(
-            server, self._export_world, self._export_plan, self._export_glb, self.import_bytes
         )
         self.view_panel = ViewPanel(server, self._reframe)
         self.editor = Editor(server, self.state, self.view, self.notify, self._refresh_edit_panel)

@@ -496,7 +496,8 @@ class FilesPanel:
         on_import: Callable[[viser.ClientHandle, str, bytes], object],
     ) -> None:
         gui = server.gui
-        with gui.add_folder("Files"):
+        # Second in the panel and closed: its header stays above the fold at 1280x800.
+        with gui.add_folder("Files", expand_by_default=False):
             self.export_world = gui.add_button("Export world JSON")
             self.export_plan = gui.add_button("Export plan JSON", disabled=True)
             self.export_glb = gui.add_button("Export scene GLB")

@@ -24,6 +24,14 @@ def canvas_pixels(page) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float)
 
 
+def open_files(page) -> None:
+    """Open the Files folder (closed by default) if its buttons are hidden."""
+    button = page.get_by_role("button", name="Export world JSON")
+    if not button.is_visible():
+        page.get_by_text("Files", exact=True).first.click()
+        button.wait_for(timeout=10_000)
+
+
 def slider(page, label: str):
     return page.locator(
         f'xpath=//label[normalize-space()="{label}"]/following::*[@role="slider"][1]'
@@ -72,6 +80,7 @@ def test_solve_shows_results(fresh):
     from cdviz.plan import Plan
 
     with page.expect_download(timeout=20_000) as download:
+        open_files(page)
         page.get_by_role("button", name="Export plan JSON").click()
     with open(download.value.path(), "rb") as f:
         downloaded = Plan.from_dict(json.loads(f.read()), "download")
@@ -137,6 +146,7 @@ def test_upload_world_shows_it(fresh):
 def test_download_world_validates(fresh):
     page, app = fresh.page, fresh.app
     with page.expect_download(timeout=20_000) as download:
+        open_files(page)
         page.get_by_role("button", name="Export world JSON").click()
     with open(download.value.path(), "rb") as f:
         world = loads_world(f.read(), download.value.suggested_filename)
