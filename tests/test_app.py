@@ -712,3 +712,48 @@ def test_mcd_and_mcr_plans_can_be_compared_on_one_scene(server, tutorial):
         assert app.comparison.shown is None and app.results.comparison.content == ""
     finally:
         app.close()
+
+
+def test_polygon_vertices_can_be_moved_added_and_deleted(server, tutorial):
+    """Selecting polygon p1 puts a handle on each vertex; a vertex drag, an added vertex and a
+    deleted one change its shape; a self-intersecting drag and a 2-vertex polygon are
+    refused with the world's message and the handles stay on the world's vertices."""
+    from cdviz.app.vertices import to_world
+
+    app = make_app(server, tutorial)
+    try:
+        vertices = app.editor.vertices
+        app.editor.select("p1")
+        p1 = app.state.world.obstacle("p1")
+        assert vertices.oid == "p1" and len(vertices._handles) == len(p1.shape.vertices) == 3
+        assert app.edit_panel.vertex.visible
+        x, y = to_world(p1.pose, 0.8, -0.5)
+        assert vertices.drag_end("p1", 1, (x, y), None).accepted
+        moved = app.state.world.obstacle("p1").shape.vertices[1]
+        assert moved == pytest.approx((0.8, -0.5))
+        assert vertices.add_vertex(None).accepted
+        assert len(app.state.world.obstacle("p1").shape.vertices) == 4
+        assert len(vertices._handles) == 4
+        assert vertices.delete_vertex(None).accepted
+        revision = app.state.revision
+        refused = vertices.delete_vertex(None)  # 2 vertices left: not a polygon
+        assert not refused.accepted and "p1.shape" in refused.message, refused.message
+        assert app.state.revision == revision
+        # A unit square whose vertex 1 is dragged across the top edge crosses itself.
+        from cdviz.app.editing import set_shape
+        from cdviz.world import Polygon
+
+        square = Polygon(vertices=((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)))
+        assert app.state.apply(set_shape("p1", square), "square").accepted
+        pose = app.state.world.obstacle("p1").pose
+        revision = app.state.revision
+        crossed = vertices.drag_end("p1", 1, to_world(pose, 0.5, 1.5), None)
+        assert not crossed.accepted, "a self-intersecting polygon was accepted"
+        assert app.state.revision == revision
+        assert app.state.world.obstacle("p1").shape == square
+        # The handles stand on the world's vertices (rebuilt after the refusal).
+        corners = [tuple(h.position[:2]) for h in vertices._handles]
+        expected = [to_world(pose, u, v) for u, v in square.vertices]
+        assert corners == pytest.approx(expected)
+    finally:
+        app.close()

@@ -114,6 +114,7 @@ class EditorApp:
             on_add=self._add,
             on_delete=self._delete,
             on_undo=self.undo,
+            on_vertex=self._vertex,
         )
         self.view_panel = ViewPanel(server, self._reframe)
         self.editor = Editor(server, self.state, self.view, self.notify, self._refresh_edit_panel)
@@ -302,6 +303,12 @@ class EditorApp:
 
     def _delete(self, client: viser.ClientHandle | None) -> None:
         self.editor.delete(client)
+
+    def _vertex(self, action: str, client: viser.ClientHandle | None) -> None:
+        if action == "Add vertex":
+            self.editor.vertices.add_vertex(client)
+        elif action == "Delete vertex":
+            self.editor.vertices.delete_vertex(client)
 
     def _set_settings(self, changes: dict[str, Any], origin: int | None = None) -> None:
         outcome = self.state.set_settings(origin, **changes)

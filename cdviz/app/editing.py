@@ -21,6 +21,7 @@ import viser
 from cdviz.app.meshes import OBSTACLE_HEIGHT, marker_length, wxyz_yaw, yaw_wxyz
 from cdviz.app.scene import SceneView
 from cdviz.app.state import EditorState, EditOutcome
+from cdviz.app.vertices import VertexHandles
 from cdviz.geometry import footprint
 from cdviz.world import Box, Circle, Motion, Obstacle, Polygon, Pose, Shape, World
 
@@ -192,6 +193,8 @@ class Editor:
         """"start" or "goal" when the robot's start or goal is selected (its gizmo shows)."""
         self.start_gizmo = self._robot_gizmo("start", world)
         self.goal_gizmo = self._robot_gizmo("goal", world)
+        self.vertices = VertexHandles(server, self.commit)
+        """Handles on the vertices of the selected polygon."""
 
     def _gizmo_scale(self, world: World) -> float:
         return max(0.5, 1.5 * marker_length(world))
@@ -252,6 +255,7 @@ class Editor:
                 )
                 self._wire_obstacle_gizmo(gizmo, oid)
                 self.obstacle_gizmo = gizmo
+            self.vertices.show(world.obstacle(oid) if oid is not None else None)
             self.view.sync(world, oid)
         self._on_selection()
 
@@ -319,6 +323,9 @@ class Editor:
         if not outcome.accepted:
             self._notify(client, "Edit refused", outcome.message)
             self.refresh(self.state.world)
+            world = self.state.world
+            if self.selected is not None and self.selected in {o.id for o in world.obstacles}:
+                self.vertices.show(world.obstacle(self.selected), force=True)
             self._on_selection()  # the panel's widgets go back to the world's values
         return outcome
 
@@ -341,6 +348,8 @@ class Editor:
                 o = world.obstacle(self.selected)
                 self.obstacle_gizmo.position = (o.pose[0], o.pose[1], OBSTACLE_HEIGHT + 0.02)
                 self.obstacle_gizmo.wxyz = yaw_wxyz(o.pose[2])
+            # Rebuilt on every change: a refused vertex drag snaps back this way.
+            self.vertices.show(world.obstacle(self.selected) if self.selected is not None else None)
             self.view.sync(world, self.selected)
 
     def change_selected(

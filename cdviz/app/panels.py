@@ -17,7 +17,7 @@ from viser._messages import GuiSliderMark
 
 from cdviz.app.editing import set_motion, set_movable, set_shape, set_weight
 from cdviz.app.meshes import COLORS, HEAVY_WEIGHT
-from cdviz.world import MOTIONS, Box, Circle, Motion, Obstacle, PlannerSettings, World
+from cdviz.world import MOTIONS, Box, Circle, Motion, Obstacle, PlannerSettings, Polygon, World
 
 ObstacleEdit = Callable[[str], Callable[[World], World]]
 """Given the selected obstacle's id, the edit to apply (one of the ``set_*`` edits)."""
@@ -337,6 +337,7 @@ class EditPanel:
         on_add: Callable[[str, viser.ClientHandle | None], object],
         on_delete: Callable[[viser.ClientHandle | None], object],
         on_undo: Callable[[viser.ClientHandle | None], None],
+        on_vertex: Callable[[str, viser.ClientHandle | None], object] | None = None,
     ) -> None:
         gui = server.gui
         with gui.add_folder("Edit"):
@@ -358,6 +359,9 @@ class EditPanel:
                 max=(100.0, 100.0),
                 step=0.05,
                 visible=False,
+            )
+            self.vertex = gui.add_button_group(
+                "Vertices", ("Add vertex", "Delete vertex"), visible=False
             )
             self.delete = gui.add_button("Delete obstacle", color="red", visible=False)
             self.add = gui.add_button_group("Add", ("Circle", "Box", "Polygon"))
@@ -404,6 +408,11 @@ class EditPanel:
         def _(event: viser.GuiEvent) -> None:
             on_delete(event.client)
 
+        @self.vertex.on_click
+        def _(event: viser.GuiEvent) -> None:
+            if on_vertex is not None:
+                on_vertex(str(event.target.value), event.client)
+
         @self.add.on_click
         def _(event: viser.GuiEvent) -> None:
             on_add(str(event.target.value).lower(), event.client)
@@ -431,6 +440,7 @@ class EditPanel:
         shape = obstacle.shape if obstacle is not None else None
         self.radius.visible = isinstance(shape, Circle)
         self.size.visible = isinstance(shape, Box)
+        self.vertex.visible = isinstance(shape, Polygon)
         self.undo.disabled = not can_undo
 
 
