@@ -30,7 +30,12 @@ from cdviz.world import Box, Circle, Obstacle, World, load_world
 
 # The headless-Chromium helper is test code (tests/browser/chromium.py), not part of cdviz.
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from browser.chromium import close_webgl_notice, find_chromium, launch_chromium  # noqa: E402
+from browser.chromium import (  # noqa: E402
+    close_webgl_notice,
+    find_chromium,
+    launch_chromium,
+    project,
+)
 
 RESULTS = Path(__file__).resolve().parent / "results" / "app.json"
 
@@ -82,6 +87,96 @@ def edit_to_frame(app: EditorApp, oid: str, dy: float) -> float:
     assert app.animator.first_frame_at is not None and app.last_outcome is not None
     SOLVER_S.append(app.last_outcome.elapsed_s)
     return app.animator.first_frame_at - t0
+
+
+def _message_bytes(frame: bytes) -> bytes:
+    """The msgpack messages of one viser websocket frame (16-byte header, zstd payload)."""
+    import zstandard
+
+    if len(frame) < 16:
+        return frame
+    size = int.from_bytes(frame[0:8], "little")
+    compressed = int.from_bytes(frame[8:16], "little")
+    try:
+        return zstandard.ZstdDecompressor().decompress(
+            frame[16 : 16 + compressed], max_output_size=size
+        )
+    except zstandard.ZstdError:
+        return frame
+
+
+class FrameLog:
+    """Websocket frames the page received, with ``time.perf_counter()`` on arrival."""
+
+    def __init__(self, page) -> None:
+        self.frames: list[tuple[float, bytes]] = []
+        page.on("websocket", lambda ws: ws.on("framereceived", self._received))
+
+    def _received(self, payload) -> None:
+        now = time.perf_counter()
+        data = payload if isinstance(payload, bytes) else str(payload).encode()
+        self.frames.append((now, _message_bytes(data)))
+
+    def first_after(self, t0: float, *markers: bytes) -> float | None:
+        """When the first frame after ``t0`` holding every marker arrived."""
+        for t, data in list(self.frames):
+            if t >= t0 and all(m in data for m in markers):
+                return t
+        return None
+
+
+NEW_PATH = (b"/plan/path", b"LineSegmentsMessage")
+"""A frame that adds the plan's path (its removal, on the edit, says RemoveSceneNode)."""
+
+
+def browser_drag(app: EditorApp, page, log: FrameLog, oid: str, dy_m: float) -> tuple[float, float]:
+    """Drag ``oid``'s gizmo in the browser with Solve on edit; seconds from mouse-up to
+    (the page receiving the new plan's path, the server showing the verified plan).
+
+    The page's receive time is Playwright's websocket event, seen when the benchmark
+    polls Playwright (every 5 ms), so it is an upper bound by about that much.
+    """
+    client = list(app.server.get_clients().values())[-1]
+    app.editor.select(oid)
+    o = app.state.world.obstacle(oid)
+    assert app.editor.obstacle_gizmo is not None
+    distance = 4.5 * max(1.0, app.editor.obstacle_gizmo.scale)  # the whole gizmo in view
+    camera = client.camera
+    before = camera.update_timestamp
+    camera.position = (o.pose[0], o.pose[1] - 0.35 * distance, distance)
+    camera.look_at = (o.pose[0], o.pose[1], 0.0)
+    wait(lambda: client.camera.update_timestamp > before, 20)
+    page.wait_for_timeout(1200)
+    assert app.editor.obstacle_gizmo is not None
+    scale = app.editor.obstacle_gizmo.scale
+    z = 0.32
+    start = project(page, client.camera, (o.pose[0], o.pose[1] + 0.8 * scale, z))
+    end = project(page, client.camera, (o.pose[0], o.pose[1] + 0.8 * scale + dy_m, z))
+    revision = app.state.revision
+    token = app.animator.plan_token
+    page.mouse.move(*start)
+    page.mouse.down()
+    for k in range(1, 5):
+        f = k / 4
+        page.mouse.move(start[0] + f * (end[0] - start[0]), start[1] + f * (end[1] - start[1]))
+    t_up = time.perf_counter()
+    page.mouse.up()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        page.wait_for_timeout(5)  # lets Playwright deliver the frame events
+        done = (
+            app.state.revision > revision
+            and app.animator.plan_token > token
+            and app.plan_revision == app.state.revision
+            and app.animator.first_frame_at is not None
+        )
+        if done and log.first_after(t_up, *NEW_PATH) is not None:
+            break
+    else:
+        raise TimeoutError("the drag produced no new plan")
+    received = log.first_after(t_up, *NEW_PATH)
+    assert received is not None and app.animator.first_frame_at is not None
+    return received - t_up, app.animator.first_frame_at - t_up
 
 
 def cancel_to_idle(app: EditorApp, running_s: float = 0.6) -> float:
@@ -178,9 +273,11 @@ def main() -> None:
         playwright = sync_playwright().start()
         context = launch_chromium(playwright, {"width": 800, "height": 600}, executable=executable)
         page = context.new_page()
+        frame_log = FrameLog(page)
         page.goto(f"http://127.0.0.1:{server.get_port()}")
         page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
         wait(lambda: len(server.get_clients()) == 1, 60)
+        close_webgl_notice(page)
         browser = "chromium (headless, software WebGL)"
     try:
         cold = solve_to_frame(app)  # builds or loads the solver: the warm-up
@@ -209,6 +306,19 @@ def main() -> None:
             edit_to_frame(app, oid, 0.05 if k % 2 == 0 else -0.05) for k in range(args.repeats)
         ]
         edit_solver = list(SOLVER_S)
+        drag_page: list[float] = []  # mouse-up -> the page receives the new path
+        drag_server: list[float] = []  # mouse-up -> the verified plan's first frame
+        if page is not None:
+            for k in range(args.repeats):
+                try:
+                    received, shown = browser_drag(
+                        app, page, frame_log, oid, 0.4 if k % 2 == 0 else -0.4
+                    )
+                except (TimeoutError, AssertionError) as error:
+                    print(f"browser drag {k}: no sample ({error})")
+                    continue
+                drag_page.append(received)
+                drag_server.append(shown)
         app.solve_panel.solve_on_edit.value = False
         metrics = app.plan.metrics if app.plan is not None else None
         cancel_times = [cancel_to_idle(app) for _ in range(args.repeats)]
@@ -244,6 +354,8 @@ def main() -> None:
         "browser_click_solver_s": stats(click_solver) if click_solver else None,
         "edit_to_new_trajectory_s": stats(edit_times),
         "cancel_to_worker_idle_s": stats(cancel_times),
+        "browser_mouse_up_to_new_path_received_s": stats(drag_page) if drag_page else None,
+        "browser_mouse_up_to_verified_plan_s": stats(drag_server) if drag_server else None,
         "solver_share_s": {"solve": stats(solve_solver), "edit": stats(edit_solver)},
         "app_overhead_s": stats(
             [
@@ -278,6 +390,14 @@ def main() -> None:
     row("  of which solve_fn [s]", results["browser_click_solver_s"])
     row("edit end -> verified plan shown [s]", results["edit_to_new_trajectory_s"])
     row("cancel (solve running 0.6 s) -> worker idle [s]", results["cancel_to_worker_idle_s"])
+    row(
+        "mouse-up (browser drag) -> path in page [s]",
+        results["browser_mouse_up_to_new_path_received_s"],
+    )
+    row(
+        "mouse-up (browser drag) -> verified plan [s]",
+        results["browser_mouse_up_to_verified_plan_s"],
+    )
     row("  of which solve_fn, Solve runs [s]", results["solver_share_s"]["solve"])
     row("  of which solve_fn, edit runs [s]", results["solver_share_s"]["edit"])
     row("  app overhead (queue, plan view, draw) [s]", results["app_overhead_s"])

@@ -7,9 +7,12 @@ import this module.
 
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
 from typing import Any
+
+import numpy as np
 
 CHROMIUM_ARGS: tuple[str, ...] = (
     "--headless",
@@ -56,3 +59,22 @@ def close_webgl_notice(page: Any, timeout_ms: float = 3000) -> None:
         notice.first.locator("button").first.click()
     except Exception:  # the notice did not appear (a real GPU); nothing to close
         pass
+
+
+def project(page: Any, camera: Any, point: tuple[float, float, float]) -> tuple[float, float]:
+    """Page pixels of a world point seen by a viser client's camera (wxyz: OpenCV axes)."""
+    w, x, y, z = camera.wxyz
+    rotation = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    p = rotation.T @ (np.asarray(point, dtype=float) - np.asarray(camera.position))
+    box = page.locator("canvas").first.bounding_box()
+    fy = (box["height"] / 2) / math.tan(camera.fov / 2)
+    return (
+        box["x"] + box["width"] / 2 + fy * p[0] / p[2],
+        box["y"] + box["height"] / 2 + fy * p[1] / p[2],
+    )

@@ -7,18 +7,16 @@ fail (they never skip). The recipe is ../shared/BROWSER_TESTING.md's.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from collections.abc import Callable, Iterator
 
-import numpy as np
 import pytest
 import viser
 
 from cdviz.app import EditorApp
 from cdviz.world import World, load_world
 
-from .chromium import close_webgl_notice, find_chromium, launch_chromium
+from .chromium import close_webgl_notice, find_chromium, launch_chromium, project
 
 VIEWPORT = {"width": 800, "height": 600}
 
@@ -68,22 +66,7 @@ class Editor:
 
     def project(self, point: tuple[float, float, float]) -> tuple[float, float]:
         """Page pixels of a world point, through the client's camera (OpenCV axes)."""
-        camera = self.client().camera
-        w, x, y, z = camera.wxyz
-        R = np.array(
-            [
-                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-            ]
-        )
-        p = R.T @ (np.asarray(point, dtype=float) - np.asarray(camera.position))
-        box = self.page.locator("canvas").first.bounding_box()
-        fy = (box["height"] / 2) / math.tan(camera.fov / 2)
-        return (
-            box["x"] + box["width"] / 2 + fy * p[0] / p[2],
-            box["y"] + box["height"] / 2 + fy * p[1] / p[2],
-        )
+        return project(self.page, self.client().camera, point)
 
     def look_at(self, target: tuple[float, float], distance: float) -> None:
         """Put the camera above ``target``, tilted a little, and wait until the browser reports it."""
