@@ -129,9 +129,12 @@ NEW_PATH = (b"/plan/path", b"LineSegmentsMessage")
 """A frame that adds the plan's path (its removal, on the edit, says RemoveSceneNode)."""
 
 
-def browser_drag(app: EditorApp, page, log: FrameLog, oid: str, dy_m: float) -> tuple[float, float]:
+def browser_drag(
+    app: EditorApp, page, log: FrameLog, oid: str, dy_m: float
+) -> tuple[float, float, float]:
     """Drag ``oid``'s gizmo in the browser with Solve on edit; seconds from mouse-up to
-    (the page receiving the new plan's path, the server showing the verified plan).
+    (the page receiving the new plan's path, the server showing the verified plan, the
+    server committing the drag's edit).
 
     The page's receive time is Playwright's websocket event, seen when the benchmark
     polls Playwright (every 5 ms), so it is an upper bound by about that much.
@@ -154,6 +157,8 @@ def browser_drag(app: EditorApp, page, log: FrameLog, oid: str, dy_m: float) -> 
     end = project(page, client.camera, (o.pose[0], o.pose[1] + 0.8 * scale + dy_m, z))
     revision = app.state.revision
     token = app.animator.plan_token
+    committed: list[float] = []
+    app.state.on_change(lambda snap, label, origin: committed.append(time.perf_counter()))
     page.mouse.move(*start)
     page.mouse.down()
     for k in range(1, 5):
@@ -175,8 +180,9 @@ def browser_drag(app: EditorApp, page, log: FrameLog, oid: str, dy_m: float) -> 
     else:
         raise TimeoutError("the drag produced no new plan")
     received = log.first_after(t_up, *NEW_PATH)
-    assert received is not None and app.animator.first_frame_at is not None
-    return received - t_up, app.animator.first_frame_at - t_up
+    assert received is not None and app.animator.first_frame_at is not None and committed
+    app.state._listeners.pop()  # the listener added above
+    return received - t_up, app.animator.first_frame_at - t_up, committed[0] - t_up
 
 
 def cancel_to_idle(app: EditorApp, running_s: float = 0.6) -> float:
@@ -308,10 +314,11 @@ def main() -> None:
         edit_solver = list(SOLVER_S)
         drag_page: list[float] = []  # mouse-up -> the page receives the new path
         drag_server: list[float] = []  # mouse-up -> the verified plan's first frame
+        drag_commit: list[float] = []  # mouse-up -> the edit committed on the server
         if page is not None:
             for k in range(args.repeats):
                 try:
-                    received, shown = browser_drag(
+                    received, shown, commit = browser_drag(
                         app, page, frame_log, oid, 0.4 if k % 2 == 0 else -0.4
                     )
                 except (TimeoutError, AssertionError) as error:
@@ -319,6 +326,7 @@ def main() -> None:
                     continue
                 drag_page.append(received)
                 drag_server.append(shown)
+                drag_commit.append(commit)
         app.solve_panel.solve_on_edit.value = False
         metrics = app.plan.metrics if app.plan is not None else None
         cancel_times = [cancel_to_idle(app) for _ in range(args.repeats)]
@@ -356,6 +364,7 @@ def main() -> None:
         "cancel_to_worker_idle_s": stats(cancel_times),
         "browser_mouse_up_to_new_path_received_s": stats(drag_page) if drag_page else None,
         "browser_mouse_up_to_verified_plan_s": stats(drag_server) if drag_server else None,
+        "browser_mouse_up_to_edit_committed_s": stats(drag_commit) if drag_commit else None,
         "solver_share_s": {"solve": stats(solve_solver), "edit": stats(edit_solver)},
         "app_overhead_s": stats(
             [
@@ -397,6 +406,9 @@ def main() -> None:
     row(
         "mouse-up (browser drag) -> verified plan [s]",
         results["browser_mouse_up_to_verified_plan_s"],
+    )
+    row(
+        "  of which mouse-up -> edit committed [s]", results["browser_mouse_up_to_edit_committed_s"]
     )
     row("  of which solve_fn, Solve runs [s]", results["solver_share_s"]["solve"])
     row("  of which solve_fn, edit runs [s]", results["solver_share_s"]["edit"])
