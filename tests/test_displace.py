@@ -15,13 +15,11 @@ import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cdviz.displace import (
-    _convex,
-    _Pairs,
-    _rot,
-    run_displacement_stage,
-    swept_pieces,
-)
+from cdviz.displace import run_displacement_stage, swept_pieces
+from cdviz.displace.polygon_nlp import PolygonProblem
+from cdviz.displace.scene import Scene
+from cdviz.displace.separation import Pairs, convex, rot
+from cdviz.displace.swept import sweep
 from cdviz.errors import CancelledError
 from cdviz.geometry import footprint, swept_path, wrap_angle
 from cdviz.world import Box, Circle, Obstacle, Polygon, Robot, World
@@ -303,19 +301,19 @@ def test_swept_pieces_contain_the_true_sweep(offsets, turn):
 def test_separating_axis_distance_bounds_the_true_distance_and_its_gradient(dx, dy, dtheta, bx, by):
     """The SAT value is <= the true distance when apart, = -depth-ish when overlapping
     (never positive then), and its analytic gradient matches finite differences."""
-    part = _convex(np.array([[-0.5, -0.2], [0.5, -0.2], [0.3, 0.3], [-0.4, 0.25]]))
-    piece = _convex(np.array([[0.0, 0.0], [0.7, 0.1], [0.5, 0.6], [0.1, 0.5]]) + (bx, by))
-    pairs = _Pairs([part], [piece], [(0, 0)])
+    part = convex(np.array([[-0.5, -0.2], [0.5, -0.2], [0.3, 0.3], [-0.4, 0.25]]))
+    piece = convex(np.array([[0.0, 0.0], [0.7, 0.1], [0.5, 0.6], [0.1, 0.5]]) + (bx, by))
+    pairs = Pairs([part], [piece], [(0, 0)])
     c0 = np.array([0.2, -0.1])
     theta0 = 0.3
 
     def sd(t):
-        value, grad = pairs.distance(_rot(theta0 + t[2]), c0 + t[:2])
+        value, grad = pairs.distance(rot(theta0 + t[2]), c0 + t[:2])
         return float(value[0]), grad[0]
 
     t = np.array([dx, dy, dtheta])
     value, grad = sd(t)
-    a = shapely.Polygon(part.vertices @ _rot(theta0 + dtheta).T + c0 + t[:2])
+    a = shapely.Polygon(part.vertices @ rot(theta0 + dtheta).T + c0 + t[:2])
     b = shapely.Polygon(piece.vertices)
     true = a.distance(b)
     if true > 0:
@@ -395,7 +393,7 @@ def test_rigid_box_on_a_straight_path_matches_a_brute_force_over_turns(theta0):
     p = np.array(Box(size).vertices)  # centred: sum p = 0, so the costs separate
 
     def cost(phi, dy):  # phi, dy: (M,)
-        turn = np.einsum("mij,vj->mvi", _rots(phi), p) - p @ _rot(theta0).T  # (M, 4, 2)
+        turn = np.einsum("mij,vj->mvi", _rots(phi), p) - p @ rot(theta0).T  # (M, 4, 2)
         return 4 * dy**2 + np.sum(turn**2, axis=(1, 2))
 
     phi = np.linspace(theta0 - math.pi, theta0 + math.pi, 40001)
@@ -415,14 +413,12 @@ def test_rigid_box_on_a_straight_path_matches_a_brute_force_over_turns(theta0):
 def test_objective_is_the_summed_squared_vertex_displacement(dx, dy, dtheta, theta0):
     """The NLP's closed-form objective equals the paper's sum over vertices of the squared
     displacement, and its gradient matches finite differences."""
-    from cdviz.displace import _PolygonProblem, _Scene, _swept
-
     shape = Polygon(((-0.5, -0.3), (0.6, -0.4), (0.2, 0.1), (0.5, 0.6), (-0.4, 0.4)))
     obstacle = Obstacle("p", shape, (3.0, 1.0, theta0))
     w = world(obstacle)
     poses = straight()
-    pieces, steps = _swept(w.robot.shape, poses)
-    scene = _Scene(
+    pieces, steps = sweep(w.robot.shape, poses)
+    scene = Scene(
         w,
         pieces,
         shapely.STRtree(pieces),
@@ -433,7 +429,7 @@ def test_objective_is_the_summed_squared_vertex_displacement(dx, dy, dtheta, the
         shapely.box(*w.bounds),
         steps=steps,
     )
-    problem = _PolygonProblem(scene, obstacle)
+    problem = PolygonProblem(scene, obstacle)
     z = np.array([dx, dy, dtheta])
     value, grad = problem.objective(z)
     before = np.asarray(footprint(shape, obstacle.pose).exterior.coords)[:-1]

@@ -1,0 +1,74 @@
+"""Circle obstacles in closed form: the nearest centre outside the forbidden region.
+
+The forbidden region is the swept area and the other obstacles in the way,
+grown by the radius (plus the margin), computed with shapely on a circumscribing
+buffer; the answer is at most ~0.1 % of the radius plus the margin (1 mm) from
+the exact optimum, and never infeasible.
+"""
+
+from __future__ import annotations
+
+import math
+
+import shapely
+from shapely.geometry import Point
+
+from cdviz.displace.scene import MARGIN, Scene, violations
+from cdviz.tolerances import CIRCLE_SEGMENTS
+from cdviz.world import Circle, Obstacle, Pose
+
+CIRCLE_QUAD_SEGS = 16
+"""Segments per quarter circle of the buffers that place circles."""
+
+
+def place_circle(scene: Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
+    """The least translation of a circle clear of everything; (None, reason) if none."""
+    shape = obstacle.shape
+    assert isinstance(shape, Circle)
+    if obstacle.motion == "rotate":
+        return None, "a circle that may only rotate cannot clear the path"
+    x0, y0, theta0 = obstacle.pose
+    centre = Point(x0, y0)
+    # The checks use the circle's circumscribed polygon; grow by its circumradius,
+    # plus the margin, circumscribed again by the buffer's own segments.
+    r_poly = shape.radius / math.cos(math.pi / CIRCLE_SEGMENTS)
+    r_eff = (r_poly + MARGIN) / math.cos(math.pi / (4 * CIRCLE_QUAD_SEGS))
+    xmin, ymin, xmax, ymax = scene.world.bounds
+    inner = r_poly + 1e-6
+    if xmax - xmin <= 2 * inner or ymax - ymin <= 2 * inner:
+        return None, "the circle does not fit inside the world bounds"
+    inside = shapely.box(xmin + inner, ymin + inner, xmax - inner, ymax - inner)
+    limit = (
+        obstacle.max_displacement
+        if obstacle.max_displacement is not None
+        else math.hypot(xmax - xmin, ymax - ymin)
+    )
+    radius = min(limit, shape.radius + 2 * scene.world.robot.shape.extent + 0.5)
+    while True:
+        window = centre.buffer(radius, quad_segs=16)  # inscribed: stays within the limit
+        # What lies within reach of the window; clipping further out cannot change it.
+        reach = radius + r_eff + 0.01
+        near = [
+            shapely.clip_by_rect(
+                scene.sweep_union(), x0 - reach, y0 - reach, x0 + reach, y0 + reach
+            )
+        ]
+        near += [scene.footprints[k] for k in scene.blockers_near(centre, reach, obstacle.id)]
+        forbidden = shapely.union_all(near).buffer(r_eff, quad_segs=CIRCLE_QUAD_SEGS)
+        allowed = window.intersection(inside).difference(forbidden)
+        if not allowed.is_empty and allowed.area > 0:
+            break
+        if radius >= limit:
+            if obstacle.max_displacement is not None:
+                return None, (
+                    f"no place clear of the path within max_displacement "
+                    f"{obstacle.max_displacement:g} m"
+                )
+            return None, "no free place for it in the world"
+        radius = min(limit, 2 * radius)
+    target = shapely.shortest_line(allowed, centre).coords[0]
+    pose: Pose = (float(target[0]), float(target[1]), theta0)
+    bad_pieces, bad_ids, outside = violations(scene, obstacle, pose)
+    if bad_pieces or bad_ids or outside:
+        return None, "placement failed the exact check (numerical trouble)"
+    return pose, ""

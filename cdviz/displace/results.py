@@ -1,0 +1,88 @@
+"""What stage 2 returns: how each obstacle moved, and what could not be cleared."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from cdviz.geometry import wrap_angle
+from cdviz.world import Obstacle, Pose
+
+
+@dataclass(frozen=True)
+class Displacement:
+    """How one obstacle moved."""
+
+    id: str
+    """Obstacle id."""
+    from_pose: Pose
+    """Pose before (x [m], y [m], theta [rad]); JSON key ``from``."""
+    to_pose: Pose
+    """Pose after; JSON key ``to``."""
+    distance: float
+    """|to.xy - from.xy| [m]."""
+    rotation: float
+    """|wrapped to.theta - from.theta| [rad]."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "from": list(self.from_pose),
+            "to": list(self.to_pose),
+            "distance": self.distance,
+            "rotation": self.rotation,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Displacement:
+        f, t = data["from"], data["to"]
+        return cls(
+            id=str(data["id"]),
+            from_pose=(float(f[0]), float(f[1]), float(f[2])),
+            to_pose=(float(t[0]), float(t[1]), float(t[2])),
+            distance=float(data["distance"]),
+            rotation=float(data["rotation"]),
+        )
+
+
+def displacement_of(obstacle: Obstacle, pose: Pose) -> Displacement:
+    """The move of ``obstacle`` from its original pose to ``pose``."""
+    a = obstacle.pose
+    return Displacement(
+        id=obstacle.id,
+        from_pose=a,
+        to_pose=pose,
+        distance=math.hypot(pose[0] - a[0], pose[1] - a[1]),
+        rotation=abs(wrap_angle(pose[2] - a[2])),
+    )
+
+
+@dataclass(frozen=True)
+class DisplacementResult:
+    """What stage 2 did."""
+
+    displacements: tuple[Displacement, ...]
+    """Obstacles that moved, in the order they were placed."""
+    unresolved: tuple[tuple[str, str], ...]
+    """(obstacle id, reason) for each obstacle the path overlaps that could not be cleared."""
+    elapsed_s: float
+    """Wall time of the whole stage [s]."""
+    per_obstacle_ms: tuple[float, ...]
+    """Wall time spent on each overlapped movable obstacle [ms], in ``timed_ids`` order."""
+    timed_ids: tuple[str, ...] = ()
+    """Obstacle ids matching ``per_obstacle_ms``."""
+    overlapped: tuple[str, ...] = field(default=())
+    """Every obstacle (movable or fixed) the swept path overlapped at its original pose."""
+    per_obstacle_cpu_ms: tuple[float, ...] = ()
+    """Process CPU time per obstacle [ms] (steadier than wall time on a shared machine)."""
+    setup_s: float = 0.0
+    """Time building what all obstacles share (swept pieces, their union, merged pieces) [s]."""
+
+    @property
+    def resolved(self) -> bool:
+        return not self.unresolved
+
+    @property
+    def total_displacement(self) -> float:
+        return float(sum(d.distance for d in self.displacements))

@@ -1,0 +1,146 @@
+"""Convex polygons and the separating-axis signed distance between them (batched numpy).
+
+The bound is the largest gap over the edge normals of both polygons: a lower
+bound of the true distance between separated convex polygons, so a constraint
+on it is conservative. Its gradient in a rigid pose change (dx, dy, dtheta) of
+the moving polygon is analytic.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry.base import BaseGeometry
+
+
+@dataclass
+class Convex:
+    """A convex polygon with counter-clockwise vertices and outward edge normals."""
+
+    vertices: np.ndarray  # (V, 2)
+    normals: np.ndarray  # (V, 2); normal k belongs to edge vertices[k] -> vertices[k + 1]
+
+
+def convex(points: np.ndarray) -> Convex:
+    """The :class:`Convex` of a convex ring (V, 2), either orientation, closed or not."""
+    v = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(v) > 1 and v[0, 0] == v[-1, 0] and v[0, 1] == v[-1, 1]:
+        v = v[:-1]
+    nxt = np.concatenate([v[1:], v[:1]])
+    if np.sum(v[:, 0] * nxt[:, 1] - nxt[:, 0] * v[:, 1]) < 0:
+        v = v[::-1]
+        nxt = np.concatenate([v[1:], v[:1]])
+    edge = nxt - v
+    length = np.hypot(edge[:, 0], edge[:, 1])
+    keep = length > 1e-12
+    v, edge, length = v[keep], edge[keep], length[keep]
+    normals = np.column_stack([edge[:, 1], -edge[:, 0]]) / length[:, None]
+    return Convex(v, normals)
+
+
+def polygon_convex(polygon: BaseGeometry) -> Convex:
+    """The :class:`Convex` of a convex shapely polygon's exterior."""
+    return convex(shapely.get_coordinates(polygon.exterior))
+
+
+def pad(array: np.ndarray, size: int) -> np.ndarray:
+    """Rows of ``array`` padded to ``size`` by repeating its first row."""
+    if len(array) == size:
+        return array
+    return np.vstack([array, np.repeat(array[:1], size - len(array), axis=0)])
+
+
+def rot(theta: float) -> np.ndarray:
+    """The 2 x 2 rotation matrix of ``theta`` [rad]."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+class Pairs:
+    """Obstacle convex parts against fixed convex pieces, padded for batched numpy.
+
+    For pair p with moving part A (body frame) and fixed piece B (world frame),
+    the signed distance lower bound is the largest gap over the edge normals of
+    both: gap(n) = min_b n.b - max_a n.a for n an outward normal of A, and
+    min_a m.a - max_b m.b for m an outward normal of B.
+    """
+
+    def __init__(self, parts: Sequence[Convex], pieces: Sequence[Convex], pair_index):
+        va = max(len(parts[i].vertices) for i, _ in pair_index)
+        vb = max(len(pieces[j].vertices) for _, j in pair_index)
+        P = len(pair_index)
+        self.A = np.empty((P, va, 2))
+        self.An = np.empty((P, va, 2))
+        self.B = np.empty((P, vb, 2))
+        self.Bn = np.empty((P, vb, 2))
+        for p, (i, j) in enumerate(pair_index):
+            # Padding repeats the first vertex / normal: supports and gaps are unchanged.
+            self.A[p] = pad(parts[i].vertices, va)
+            self.An[p] = pad(parts[i].normals, va)
+            self.B[p] = pad(pieces[j].vertices, vb)
+            self.Bn[p] = pad(pieces[j].normals, vb)
+        self.Bt = self.B.transpose(0, 2, 1).copy()  # (P, 2, Vb)
+        self.NB = -self.Bn  # (P, Vb, 2) fixed axes: the inward normals of B
+        self.va = va
+        self.rows = np.arange(P)
+
+    @classmethod
+    def all_against_all(cls, parts: Sequence[Convex], pieces: Sequence[Convex]) -> Pairs:
+        """Every part of the moving obstacle against every fixed piece."""
+        return cls(parts, pieces, [(i, j) for i in range(len(parts)) for j in range(len(pieces))])
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def min_distance_at(self, thetas: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """The smallest bound over all pairs with A turned to each of ``thetas`` (M,)."""
+        return min_distance_at(self, thetas, c)
+
+    def distance(self, R: np.ndarray, c: np.ndarray, grad: bool = True):
+        """Signed distance lower bounds (P,) and their gradients (P, 3) in (dx, dy, dtheta).
+
+        Over all axes n (A's outward normals, turning with A, then B's inward
+        normals, fixed): gap(n) = min_b n.b - max_a n.a; the bound is the largest.
+        """
+        rows = self.rows
+        A = self.A @ R.T + c  # (P, Va, 2)
+        N = np.concatenate([self.An @ R.T, self.NB], axis=1)  # (P, K, 2)
+        projB = N @ self.Bt  # (P, K, Vb)
+        projA = N @ A.transpose(0, 2, 1)  # (P, K, Va)
+        ib = projB.argmin(axis=2)  # (P, K)
+        ia = projA.argmax(axis=2)
+        # (argmin and a gather: faster than min() over a short last axis)
+        gap = (
+            np.take_along_axis(projB, ib[..., None], 2)[..., 0]
+            - np.take_along_axis(projA, ia[..., None], 2)[..., 0]
+        )  # (P, K)
+        k = gap.argmax(axis=1)
+        sd = gap[rows, k]
+        if not grad:
+            return sd, None
+        n = N[rows, k]  # (P, 2)
+        b_star = self.B[rows, ib[rows, k]]
+        a_star = A[rows, ia[rows, k]]
+        g = np.empty((len(rows), 3))
+        g[:, :2] = -n
+        # A turning axis: d gap / d theta = (J n).(b* - c); a fixed one: -n . J (a* - c).
+        turning = -n[:, 1] * (b_star[:, 0] - c[0]) + n[:, 0] * (b_star[:, 1] - c[1])
+        fixed = -(-n[:, 0] * (a_star[:, 1] - c[1]) + n[:, 1] * (a_star[:, 0] - c[0]))
+        g[:, 2] = np.where(k < self.va, turning, fixed)
+        return sd, g
+
+
+def min_distance_at(pairs: Pairs, thetas: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The smallest signed distance bound over all pairs, for A turned to each of thetas (M,)."""
+    cos, sin = np.cos(thetas), np.sin(thetas)
+    R = np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)  # (M, 2, 2)
+    A = np.einsum("mij,pvj->mpvi", R, pairs.A) + c  # (M, P, Va, 2)
+    nA = np.einsum("mij,pvj->mpvi", R, pairs.An)
+    NB = np.broadcast_to(pairs.NB, (len(thetas), *pairs.NB.shape))
+    N = np.concatenate([nA, NB], axis=2)  # (M, P, K, 2)
+    gap = (N @ pairs.Bt[None]).min(axis=3) - (N @ A.swapaxes(-1, -2)).max(axis=3)  # (M, P, K)
+    return gap.max(axis=2).min(axis=1)

@@ -1,0 +1,187 @@
+"""The stage runner: which obstacles the path overlaps, in which order they move.
+
+Every movable obstacle whose exact footprint overlaps a swept piece is moved,
+one at a time in the order the path meets them, to its least displacement
+(:mod:`cdviz.displace.circle`, :mod:`cdviz.displace.polygon`). If some obstacle
+fails, the whole sequence is tried once more with the failed ones first, and the
+better outcome kept. What cannot be cleared is returned in ``unresolved`` with a
+reason, never dropped.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry.base import BaseGeometry
+
+from cdviz.cancel import Cancel
+from cdviz.displace.circle import place_circle
+from cdviz.displace.polygon import place_polygon
+from cdviz.displace.results import Displacement, DisplacementResult, displacement_of
+from cdviz.displace.scene import Scene
+from cdviz.displace.separation import Convex
+from cdviz.displace.swept import footprint_at, sweep
+from cdviz.errors import CancelledError
+from cdviz.tolerances import OVERLAP_AREA
+from cdviz.world import Circle, Obstacle, Pose, World
+
+
+def run_displacement_stage(
+    world: World,
+    poses: np.ndarray,
+    *,
+    cancel: Cancel | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> DisplacementResult:
+    """Displace every movable obstacle the swept trajectory overlaps, as little as possible.
+
+    Args:
+        world: the world, obstacles at their original poses.
+        poses: dense robot poses (N, 3); the footprint is swept between consecutive poses.
+        cancel: checked between obstacles; raises :class:`cdviz.errors.CancelledError`.
+        progress: called as ``progress(done, total)`` over the overlapped obstacles.
+
+    Returns:
+        The displacements, and (id, reason) for every overlapped obstacle that
+        could not be cleared: fixed ones, ones whose ``motion`` or
+        ``max_displacement`` cannot clear the path, ones with no free place.
+    """
+    started = time.perf_counter()
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    pieces, steps = sweep(world.robot.shape, poses)
+    tree = shapely.STRtree(pieces)
+    first_touch = _first_touch_steps(world, pieces, steps, tree)
+    overlapped = tuple(o.id for o in world.obstacles if o.id in first_touch)
+    fixed_hit = [
+        (oid, "fixed obstacle overlapped by the trajectory")
+        for oid in overlapped
+        if not world.obstacle(oid).movable
+    ]
+    movable = [oid for oid in overlapped if world.obstacle(oid).movable]
+    order = sorted(movable, key=lambda oid: first_touch[oid])
+
+    runs = _Sequencer(world, poses, pieces, steps, tree, len(order), cancel, progress)
+    # What the obstacles share, built up front so per-obstacle times are their own.
+    runs.build_shared([world.obstacle(oid) for oid in order])
+    setup_s = time.perf_counter() - started
+
+    placed, failed = runs.attempt(order)
+    if failed and len(order) > 1:
+        # Another order: the obstacles that failed go first, before others take their room.
+        failed_ids = [oid for oid, _ in failed]
+        retry_order = failed_ids + [oid for oid in order if oid not in failed_ids]
+        placed2, failed2 = runs.attempt(retry_order)
+        total = sum(d.distance for d in placed)
+        total2 = sum(d.distance for d in placed2)
+        if (len(failed2), total2) < (len(failed), total):
+            placed, failed = placed2, failed2
+    runs.tick()
+    return DisplacementResult(
+        displacements=tuple(placed),
+        unresolved=tuple(fixed_hit + failed),
+        elapsed_s=time.perf_counter() - started,
+        per_obstacle_ms=tuple(runs.wall_ms[oid] for oid in order),
+        timed_ids=tuple(order),
+        overlapped=overlapped,
+        setup_s=setup_s,
+        per_obstacle_cpu_ms=tuple(runs.cpu_ms[oid] for oid in order),
+    )
+
+
+def _first_touch_steps(
+    world: World, pieces: list[BaseGeometry], steps: np.ndarray, tree: shapely.STRtree
+) -> dict[str, int]:
+    """Obstacle id -> first dense step whose swept piece overlaps it (by > OVERLAP_AREA)."""
+    first_touch: dict[str, int] = {}
+    polys = [footprint_at(o.shape, o.pose) for o in world.obstacles]
+    if not polys:
+        return first_touch
+    which, hit = tree.query(polys, predicate="intersects")  # (2, hits)
+    areas = shapely.area(
+        shapely.intersection(np.asarray(polys, dtype=object)[which], np.asarray(pieces)[hit])
+    )
+    for k, j, area in zip(which, hit, areas, strict=True):
+        oid = world.obstacles[int(k)].id
+        if area > OVERLAP_AREA:
+            step = int(steps[j])
+            first_touch[oid] = min(first_touch.get(oid, step), step)
+    return first_touch
+
+
+def _place(scene: Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
+    if isinstance(obstacle.shape, Circle):
+        return place_circle(scene, obstacle)
+    return place_polygon(scene, obstacle)
+
+
+@dataclass
+class _Sequencer:
+    """Places obstacles one after another in a given order; times add up over attempts."""
+
+    world: World
+    poses: np.ndarray
+    pieces: list[BaseGeometry]
+    steps: np.ndarray
+    tree: shapely.STRtree
+    total: int
+    cancel: Cancel | None
+    progress: Callable[[int, int], None] | None
+    wall_ms: dict[str, float] = field(default_factory=dict)
+    cpu_ms: dict[str, float] = field(default_factory=dict)
+    done: int = 0
+    piece_convex: dict[int, Convex] = field(default_factory=dict)  # shared by every attempt
+    shared: dict[str, Any] = field(default_factory=dict)  # Scene's lazy union / coarse pieces
+
+    def tick(self) -> None:
+        if self.cancel is not None and self.cancel.cancelled:
+            raise CancelledError("displacement stage cancelled")
+        if self.progress is not None:
+            self.progress(min(self.done, self.total), self.total)
+
+    def new_scene(self, sequence: list[str]) -> Scene:
+        return Scene(
+            world=self.world,
+            pieces=self.pieces,
+            piece_tree=self.tree,
+            piece_convex=self.piece_convex,
+            poses=self.poses,
+            current={o.id: o.pose for o in self.world.obstacles},
+            pending=set(sequence),
+            bounds_box=shapely.box(*self.world.bounds),
+            steps=self.steps,
+            shared=self.shared,
+        )
+
+    def build_shared(self, obstacles: list[Obstacle]) -> None:
+        """The swept union (for circles) and the coarse pieces (for polygons), once."""
+        scene = self.new_scene([])
+        if any(isinstance(o.shape, Circle) for o in obstacles):
+            scene.sweep_union()
+        if any(not isinstance(o.shape, Circle) for o in obstacles):
+            scene.coarse()
+
+    def attempt(self, sequence: list[str]) -> tuple[list[Displacement], list[tuple[str, str]]]:
+        """Place each obstacle in ``sequence`` order; (placed, (id, reason) of the failed)."""
+        scene = self.new_scene(sequence)
+        placed: list[Displacement] = []
+        failed: list[tuple[str, str]] = []
+        for oid in sequence:
+            self.tick()
+            t0, c0 = time.perf_counter(), time.process_time()
+            obstacle = self.world.obstacle(oid)
+            scene.pending.discard(oid)
+            pose, reason = _place(scene, obstacle)
+            self.wall_ms[oid] = self.wall_ms.get(oid, 0.0) + 1e3 * (time.perf_counter() - t0)
+            self.cpu_ms[oid] = self.cpu_ms.get(oid, 0.0) + 1e3 * (time.process_time() - c0)
+            if pose is None:
+                failed.append((oid, reason))
+            else:
+                scene.move(oid, pose)
+                placed.append(displacement_of(obstacle, pose))
+            self.done += 1
+        return placed, failed
