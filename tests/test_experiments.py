@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from pathlib import Path
@@ -10,6 +11,7 @@ import pytest
 
 from cdviz import experiments as ex
 from cdviz.errors import CdvizError
+from cdviz.experiments.runner import held_up_steps, prepare
 from cdviz.world import load_world
 
 # Report headers -> metric names, written out here independently of the module's table
@@ -218,15 +220,15 @@ def test_a_failed_row_is_shown_not_hidden(tmp_path):
 
 def test_prepare_replaces_settings_and_can_equalise_weights():
     world = load_world("tutorial")
-    heavy = ex.dataclasses.replace(
-        world, obstacles=tuple(ex.dataclasses.replace(o, weight=10.0) for o in world.obstacles)
+    heavy = dataclasses.replace(
+        world, obstacles=tuple(dataclasses.replace(o, weight=10.0) for o in world.obstacles)
     )
     exp = ex.Experiment("k", "quick", "tutorial", "x", {"horizon": 7, "M_i": 0.9}, "equal")
-    prepared, settings = ex._prepare(heavy, exp)
+    prepared, settings = prepare(heavy, exp)
     assert (settings.horizon, settings.M_i, settings.M_x) == (7, 0.9, world.planner.M_x)
     assert {o.weight for o in prepared.obstacles} == {1.0}
     with pytest.raises(CdvizError, match="M_q"):
-        ex._prepare(world, ex.Experiment("k", "quick", "tutorial", "x", {"M_q": 1}))
+        prepare(world, ex.Experiment("k", "quick", "tutorial", "x", {"M_q": 1}))
 
 
 def test_every_paper_row_has_a_table_and_paper_numbers():
@@ -286,9 +288,9 @@ def test_a_solver_crash_fails_its_row_and_the_run_goes_on(tmp_path):
 def test_held_up_steps_counts_the_steps_where_the_robot_barely_moved():
     states = [[0.1 * k, 0.0, 0.0] for k in range(10)]
     paused = states[:5] + [[0.4 + 0.001 * k, 0.0, 0.0] for k in range(1, 4)] + states[5:]
-    assert ex._held_up_steps(states) == 0
-    assert ex._held_up_steps(paused) == 3
-    assert ex._held_up_steps([[0.0, 0.0, 0.0]]) == 0
+    assert held_up_steps(states) == 0
+    assert held_up_steps(paused) == 3
+    assert held_up_steps([[0.0, 0.0, 0.0]]) == 0
 
 
 def test_reasons_built_from_numbers_quote_them():
