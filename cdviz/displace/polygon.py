@@ -150,6 +150,7 @@ def solve_from(
 
 
 def place_polygon(scene: Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
+    """The least displacement of a polygon in its ``motion``; (None, reason) if none."""
     problem = PolygonProblem(scene, obstacle)
     candidates: list[np.ndarray] = []
     reasons: list[str] = []
@@ -163,53 +164,9 @@ def place_polygon(scene: Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
         else:
             reasons.append(reason)
     if obstacle.motion == "rigid":
-        # Let it turn too: from the best translation, and from the paper's push away
-        # from the path (which may find the other side).
-        starts = list(candidates)
-        away = problem.away_direction()
-        for T in candidates[:1]:
-            # The best translation turned a little either way, pushed clear along the
-            # translation: reaches the rotated optima a polish from T alone misses.
-            norm = float(np.linalg.norm(T[:2]))
-            u = T[:2] / norm if norm > 1e-9 else away
-            if u is not None:
-                starts += [problem.push(u, turn, T[:2]) for turn in ROTATED_STARTS]
-        if away is not None:
-            push = problem.push(away)
-            # Worth a solve unless it starts far worse than the best translation.
-            best_cost = min((problem.objective(z)[0] for z in candidates), default=math.inf)
-            if problem.objective(push)[0] <= PUSH_START_RATIO * best_cost:
-                starts.append(push)
-        # A start whose result costs more than the best translation cannot win: it
-        # stops there instead of adding pieces and solving again.
-        bound = problem.objective(candidates[0])[0] if candidates else math.inf
-        solved_any = False
-        for z0 in starts:
-            solved, reason = solve_from(problem, z0, None, bound * (1 + 1e-9) + 1e-12)
-            if solved is not None:
-                candidates.append(solved)
-                solved_any = True
-            else:
-                reasons.append(reason)
-        if solved_any and POLISH:
-            best = min(candidates, key=lambda z: problem.objective(z)[0])
-            fine = problem.pieces_near(problem.polygon(problem.full(best)), 0.05)
-            polished, _ = solve_from(problem, best, fine, problem.objective(best)[0])
-            if polished is not None:
-                candidates.append(polished)
+        _solve_rigid(problem, candidates, reasons)
     elif obstacle.motion == "rotate":
-        for z0 in problem.rotation_starts():
-            solved, reason = solve_from(problem, z0)
-            if solved is not None:
-                candidates.append(solved)
-            else:
-                reasons.append(reason)
-        if not candidates and problem.no_clear_turn:
-            reasons.insert(
-                0,
-                "no turn about its pose origin clears the path (a 2.5 degree scan found "
-                "none either way, nor did the optimiser)",
-            )
+        _solve_rotate(problem, candidates, reasons)
     elif not candidates:
         # translate: the exact answer failed its check (numerics); fall back to the NLP.
         for z0 in problem.starts():
@@ -222,3 +179,64 @@ def place_polygon(scene: Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
         return None, reasons[0] if reasons else "the optimiser found no pose clear of the path"
     best = min(candidates, key=lambda z: problem.objective(z)[0])
     return problem.pose(best), ""
+
+
+def _rigid_starts(problem: PolygonProblem, candidates: list[np.ndarray]) -> list[np.ndarray]:
+    """Starts that let it turn too: the best translation, it turned a little either way,
+    and the paper's push away from the path (which may find the other side)."""
+    starts = list(candidates)
+    away = problem.away_direction()
+    for T in candidates[:1]:
+        # The best translation turned a little either way, pushed clear along the
+        # translation: reaches the rotated optima a polish from T alone misses.
+        norm = float(np.linalg.norm(T[:2]))
+        u = T[:2] / norm if norm > 1e-9 else away
+        if u is not None:
+            starts += [problem.push(u, turn, T[:2]) for turn in ROTATED_STARTS]
+    if away is not None:
+        push = problem.push(away)
+        # Worth a solve unless it starts far worse than the best translation.
+        best_cost = min((problem.objective(z)[0] for z in candidates), default=math.inf)
+        if problem.objective(push)[0] <= PUSH_START_RATIO * best_cost:
+            starts.append(push)
+    return starts
+
+
+def _solve_rigid(problem: PolygonProblem, candidates: list[np.ndarray], reasons: list[str]) -> None:
+    """Add to ``candidates`` the rigid results from every start (and a polish of the best)."""
+    starts = _rigid_starts(problem, candidates)
+    # A start whose result costs more than the best translation cannot win: it
+    # stops there instead of adding pieces and solving again.
+    bound = problem.objective(candidates[0])[0] if candidates else math.inf
+    solved_any = False
+    for z0 in starts:
+        solved, reason = solve_from(problem, z0, None, bound * (1 + 1e-9) + 1e-12)
+        if solved is not None:
+            candidates.append(solved)
+            solved_any = True
+        else:
+            reasons.append(reason)
+    if solved_any and POLISH:
+        best = min(candidates, key=lambda z: problem.objective(z)[0])
+        fine = problem.pieces_near(problem.polygon(problem.full(best)), 0.05)
+        polished, _ = solve_from(problem, best, fine, problem.objective(best)[0])
+        if polished is not None:
+            candidates.append(polished)
+
+
+def _solve_rotate(
+    problem: PolygonProblem, candidates: list[np.ndarray], reasons: list[str]
+) -> None:
+    """Add to ``candidates`` the turns found from the smallest clearing turn either way."""
+    for z0 in problem.rotation_starts():
+        solved, reason = solve_from(problem, z0)
+        if solved is not None:
+            candidates.append(solved)
+        else:
+            reasons.append(reason)
+    if not candidates and problem.no_clear_turn:
+        reasons.insert(
+            0,
+            "no turn about its pose origin clears the path (a 2.5 degree scan found "
+            "none either way, nor did the optimiser)",
+        )
