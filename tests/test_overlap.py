@@ -19,6 +19,7 @@ from hypothesis import settings as hypothesis_settings
 from hypothesis import strategies as st
 
 from cdviz.dynamics import robot_model
+from cdviz.errors import WorldError
 from cdviz.geometry import default_cover, footprint, pair_depths
 from cdviz.overlap import (
     CancelToken,
@@ -362,7 +363,8 @@ def test_robot_cover_defaults_and_overrides():
     world = _world()
     s = structure_for(world, world.planner, FAST)
     assert s.robot_radii == default_cover(world.robot.shape).radii
-    with pytest.raises(ValueError):
+    with pytest.raises(WorldError, match="objective: found 'fastest'"):
+        # settings check themselves now, before any stage sees them
         run_overlap_stage(world, dataclasses.replace(world.planner, objective="fastest"))
 
 
