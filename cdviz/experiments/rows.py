@@ -10,7 +10,10 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from cdviz.plan import Seed
 
 PAPER_MACHINE = (
     "Intel Core i7-10510U CPU @ 1.80GHz x 8, 16 GB RAM, Ubuntu 18.04 LTS; overlap stage "
@@ -37,7 +40,7 @@ class Experiment:
     """Obstacle weights: ``file`` as in the world, ``equal`` all set to 1."""
     paper: Mapping[str, Any] = field(default_factory=dict)
     """The paper's numbers for this row (same names as the metrics)."""
-    seed: str = "default"
+    seed: Seed = "default"
     """How the overlap stage is steered: ``default`` (cdviz's :func:`cdviz.plan.solve`
     defaults; MCR follows a weighted grid path) or a ``seed`` value of
     :func:`cdviz.plan.solve` (``off``: the paper's plain MPC)."""
