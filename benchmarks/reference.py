@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from cdviz.reference import gap_report, solve_mcd, solve_mcr
+from cdviz.compare import gap_report
+from cdviz.grid import solve_mcd, solve_mcr
 from cdviz.world import Circle, Obstacle, Robot, World, load_world, shipped_worlds
 
 RESULTS = Path(__file__).resolve().parent / "results" / "reference.json"

@@ -319,7 +319,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         return _solve_overlap_only(world, settings, args)
     progress = _progress_printer(sys.stderr.isatty())
     if args.objective in REFERENCE_OBJECTIVES:
-        from cdviz.reference import reference_plan
+        from cdviz.compare import reference_plan
 
         plan = reference_plan(world, args.objective, args.resolution)
     else:
@@ -479,7 +479,7 @@ def _cmd_gap(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from cdviz.reference import gap_report, gap_table
+    from cdviz.compare import gap_report, gap_table
 
     reports = []
     for argument in args.worlds:

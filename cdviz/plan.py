@@ -309,8 +309,8 @@ def solve(
         options = OverlapOptions(mcr_route=False)
         seed_metrics = {"seed": seed}
     if seed == "mcr-exact":
+        from cdviz.grid import seed_route
         from cdviz.overlap import OverlapOptions
-        from cdviz.reference import seed_route
 
         stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
         route, ref = seed_route(world, cancel=stop)

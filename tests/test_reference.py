@@ -10,21 +10,14 @@ import numpy as np
 import pytest
 import shapely
 
+from cdviz.compare import gap_report, gap_table, reference_plan
 from cdviz.geometry import footprint, swept_footprint
+from cdviz.grid import candidates, path_motion, solve_mcd, solve_mcr
+from cdviz.grid.cspace import Item
+from cdviz.grid.graph import build_graph
+from cdviz.grid.lattice import make_grid
+from cdviz.grid.mcr import movable_items
 from cdviz.plan import verify_plan
-from cdviz.reference import (
-    _build_graph,
-    _Item,
-    _make_grid,
-    _movable_items,
-    candidates,
-    gap_report,
-    gap_table,
-    path_motion,
-    reference_plan,
-    solve_mcd,
-    solve_mcr,
-)
 from cdviz.world import Box, Circle, Obstacle, Polygon, Robot, World
 
 L_SHAPE = Polygon(
@@ -217,7 +210,7 @@ def test_exact_matches_brute_force_over_subsets(seed):
     opens a grid path (enumerated over all subsets)."""
     world = clutter_world(seed, n=8, size=(10.0, 4.0))
     result = solve_mcr(world, 0.2, cost="count")
-    graph = _build_graph(world, _make_grid(world, 0.2, 1), _movable_items(world))
+    graph = build_graph(world, make_grid(world, 0.2, 1), movable_items(world))
     n = len(world.movable)
     best = math.inf
     for size in range(n + 1):
@@ -248,8 +241,8 @@ def test_mcd_matches_brute_force_over_candidate_assignments():
     kwargs = {"directions": 4, "distances": (0.6, 1.2)}
     result = solve_mcd(world, 0.1, **kwargs)
     groups = [candidates(world, o, resolution=0.1, **kwargs) for o in world.movable]
-    items = [_Item(o, c.pose) for o, g in zip(world.movable, groups, strict=True) for c in g]
-    graph = _build_graph(world, _make_grid(world, 0.1, 1), items)
+    items = [Item(o, c.pose) for o, g in zip(world.movable, groups, strict=True) for c in g]
+    graph = build_graph(world, make_grid(world, 0.1, 1), items)
     offsets = np.cumsum([0] + [len(g) for g in groups])
     all_items = (1 << len(items)) - 1
     best = math.inf
@@ -351,19 +344,20 @@ def test_gap_report_agrees_with_the_plans_it_reads():
 def test_shifted_raster_equals_a_fresh_one(name):
     """MCD candidates share one raster shifted by whole grid steps: node masks and
     crossing edges of a fresh raster at the shifted pose must be the same."""
-    from cdviz.reference import _rasterise, _Robot
+    from cdviz.grid.cspace import RobotCSpace
+    from cdviz.grid.raster import rasterise
     from cdviz.world import load_world
 
     world = load_world(name)
-    grid = _make_grid(world, 0.1, 4)
-    robot = _Robot(world, grid)
+    grid = make_grid(world, 0.1, 4)
+    robot = RobotCSpace(world, grid)
     for obstacle in world.movable[:4]:
-        base = _rasterise(grid, robot.cspace(_Item(obstacle, obstacle.pose), 1), True)
+        base = rasterise(grid, robot.cspace(Item(obstacle, obstacle.pose), 1), True)
         for cand in candidates(world, obstacle, resolution=0.1)[1::5]:
             mi = round((cand.pose[0] - obstacle.pose[0]) / 0.1)
             mj = round((cand.pose[1] - obstacle.pose[1]) / 0.1)
-            box, inside, crossing = _rasterise(
-                grid, robot.cspace(_Item(obstacle, cand.pose), 1), True
+            box, inside, crossing = rasterise(
+                grid, robot.cspace(Item(obstacle, cand.pose), 1), True
             )
             assert (box[0] - base[0][0], box[2] - base[0][2]) == (mi, mj)
             assert np.array_equal(inside, base[1])
@@ -374,9 +368,9 @@ def test_disk_robot_radius_covers_the_displacement_stage_polygon():
     """Stage 2 sweeps a disk robot as a coarser polygon; the reference's disk must hold
     it, or stage 2 sees contacts the reference did not count."""
     from cdviz import displace
-    from cdviz.reference import _STAGE2_CIRCLE_SIDES
+    from cdviz.grid.cspace import STAGE2_CIRCLE_SIDES
 
-    assert displace.CIRCLE_PIECE_SEGMENTS == _STAGE2_CIRCLE_SIDES
+    assert displace.CIRCLE_PIECE_SEGMENTS == STAGE2_CIRCLE_SIDES
 
 
 def test_reference_plan_displaces_exactly_the_reference_obstacles_on_two_rooms():
@@ -399,7 +393,7 @@ def test_infeasible_world_says_why():
 
 def test_route_waypoints_lie_on_the_path_and_are_spaced():
     """Waypoints keep both ends, lie on the path and are at most `spacing` apart."""
-    from cdviz.reference import route_waypoints
+    from cdviz.grid import route_waypoints
 
     path = solve_mcr(maze_world(), 0.1).path
     points = route_waypoints(path, 0.5)
@@ -435,8 +429,8 @@ def _two_walls_and_a_shelf():
 def test_seeded_overlap_stage_takes_the_reference_detour():
     """The paper's MPC crosses both walls (2 obstacles); the exact MCR goes through the
     shelf (1); the overlap stage seeded with that route touches just the shelf."""
+    from cdviz.grid import seed_route
     from cdviz.overlap import OverlapOptions, run_overlap_stage
-    from cdviz.reference import seed_route
 
     world = _two_walls_and_a_shelf()
     fast = OverlapOptions(compile=False, obstacle_budget=4, fixed_budget=4)
@@ -469,7 +463,7 @@ def test_seed_route_of_a_walled_off_goal_is_empty():
         robot=Robot(shape=Circle(0.3), start=(0.5, 0.0, 0.0), goal=(6.5, 0.0, 0.0)),
         obstacles=(wall,),
     )
-    from cdviz.reference import seed_route
+    from cdviz.grid import seed_route
 
     route, ref = seed_route(world)
     assert route.shape == (0, 3) and not ref.feasible

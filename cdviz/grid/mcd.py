@@ -1,0 +1,295 @@
+"""Resolution-optimal MCD: least summed displacement over grid paths and candidate poses.
+
+Each movable obstacle gets a small set of candidate poses: its own pose (cost 0)
+and pushes in ``directions`` directions at ``distances`` (rotations for
+``motion="rotate"`` obstacles), each kept only if it stays in bounds, respects
+``max_displacement`` and adds no overlap with fixed obstacles or with other
+obstacles at their original poses. A label's set holds every (obstacle,
+candidate) pair the path so far overlaps; its cost is, summed over obstacles, the
+cheapest candidate the path has not ruled out. Two displaced obstacles landing on
+each other are not modelled (checked afterwards; the next cheapest compatible
+candidates are tried), nor displacements off the candidate set.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import shapely
+from shapely.geometry.base import BaseGeometry
+
+from cdviz.errors import CdvizError
+from cdviz.geometry import footprint
+from cdviz.grid.cspace import Item
+from cdviz.grid.graph import build_graph
+from cdviz.grid.lattice import default_headings, make_grid
+from cdviz.grid.outcome import Decode, finish
+from cdviz.grid.result import Method, ReferenceResult
+from cdviz.grid.search import bits
+from cdviz.tolerances import OVERLAP_AREA
+from cdviz.world import Circle, Obstacle, World
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One place an obstacle may go in the MCD reference."""
+
+    pose: tuple[float, float, float]
+    """The obstacle's pose there (x [m], y [m], theta [rad])."""
+    cost: float
+    """Its displacement: |dxy| [m], or extent * |dtheta| [m] for rotations."""
+
+
+def default_distances(world: World) -> tuple[float, ...]:
+    """Push distances [m]: fractions and multiples of the robot's diameter."""
+    d = 2 * world.robot.shape.extent
+    return tuple(d * f for f in (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0))
+
+
+def candidates(
+    world: World,
+    obstacle: Obstacle,
+    *,
+    resolution: float,
+    directions: int = 8,
+    distances: Sequence[float] | None = None,
+    angles: Sequence[float] = (math.pi / 8, math.pi / 4, math.pi / 2),
+) -> list[Candidate]:
+    """The candidate poses of one movable obstacle, cheapest first; the first is its own.
+
+    Translations (``rigid``, ``translate``): ``directions`` evenly spaced directions
+    times ``distances``, snapped to whole grid steps (so the grid raster is shared).
+    Rotations (``rotate``, not circles): +-``angles``. Kept only if the obstacle there
+    stays in bounds, respects ``max_displacement`` and adds no overlap with fixed
+    obstacles or other obstacles at their original poses.
+    """
+    dists = default_distances(world) if distances is None else tuple(distances)
+    x, y, th = obstacle.pose
+    raw: dict[tuple[float, float, float], float] = {}
+    if obstacle.motion in ("rigid", "translate"):
+        for d in dists:
+            for k in range(directions):
+                phi = 2 * math.pi * k / directions
+                mx = round(d * math.cos(phi) / resolution)
+                my = round(d * math.sin(phi) / resolution)
+                if mx == 0 and my == 0:
+                    continue
+                dx, dy = mx * resolution, my * resolution
+                raw.setdefault((x + dx, y + dy, th), math.hypot(dx, dy))
+    elif obstacle.motion == "rotate" and not isinstance(obstacle.shape, Circle):
+        for a in angles:
+            for sgn in (1.0, -1.0):
+                raw.setdefault((x, y, th + sgn * a), obstacle.shape.extent * a)
+    limit = obstacle.max_displacement
+    box = shapely.box(*world.bounds).buffer(1e-9)
+    here = footprint(obstacle.shape, obstacle.pose)
+    others = [o for o in world.obstacles if o.id != obstacle.id]
+    geoms = [footprint(o.shape, o.pose) for o in others]
+    tree = shapely.STRtree(geoms) if geoms else None
+    before = {
+        int(q): here.intersection(geoms[int(q)]).area
+        for q in (tree.query(here, predicate="intersects") if tree is not None else [])
+    }
+    out = [Candidate(pose=(x, y, th), cost=0.0)]
+    for pose, cost in sorted(raw.items(), key=lambda kv: (kv[1], kv[0])):
+        if limit is not None and math.hypot(pose[0] - x, pose[1] - y) > limit + 1e-9:
+            continue
+        there = footprint(obstacle.shape, pose)
+        if not box.contains(there):
+            continue
+        ok = True
+        if tree is not None:
+            for q in tree.query(there, predicate="intersects"):
+                if there.intersection(geoms[int(q)]).area > before.get(int(q), 0.0) + OVERLAP_AREA:
+                    ok = False
+                    break
+        if ok:
+            out.append(Candidate(pose=pose, cost=cost))
+    return out
+
+
+def solve_mcd(
+    world: World,
+    resolution: float = 0.1,
+    *,
+    headings: int | None = None,
+    method: Method = "exact",
+    directions: int = 8,
+    distances: Sequence[float] | None = None,
+    time_limit: float = 60.0,
+    cancel: Callable[[], bool] | None = None,
+) -> ReferenceResult:
+    """Least summed displacement over grid paths and candidate poses (resolution-optimal MCD).
+
+    What it optimises over: every grid path (see the module docstring) and, per
+    movable obstacle, one pose from :func:`candidates` (its own pose at cost 0,
+    pushes in ``directions`` directions at ``distances`` [m]). It minimises the
+    summed candidate cost subject to each obstacle at its candidate clearing the
+    whole swept path. Two displaced obstacles landing on each other are not part
+    of the search; the answer is checked afterwards and the next compatible
+    candidates tried (``conflicts`` lists what remains).
+
+    Args:
+        world: the problem.
+        resolution: grid spacing [m]; pushes are snapped to it.
+        headings: headings per grid point; default 1 for a circular robot, else 16.
+        method: ``exact`` (greedy pass, then best-first with dominance) or ``greedy``.
+        directions: push directions per obstacle.
+        distances: push distances [m]; default :func:`default_distances`.
+        time_limit: wall-time budget for the searches [s].
+        cancel: a callable returning True to stop early.
+    """
+    t0 = time.perf_counter()
+    if method not in ("exact", "greedy"):
+        raise CdvizError(f"unknown method {method!r}; allowed: exact, greedy")
+    k = default_headings(world) if headings is None else headings
+    grid = make_grid(world, resolution, k)
+    movable = world.movable
+    groups: list[list[Candidate]] = [
+        candidates(world, o, resolution=resolution, directions=directions, distances=distances)
+        for o in movable
+    ]
+    items: list[Item] = []
+    base: list[int] = []
+    for o, group in zip(movable, groups, strict=True):
+        base.append(len(items))
+        items.extend(Item(o, c.pose) for c in group)
+    graph = build_graph(world, grid, items, cancel)
+    cost_of, decode = _candidate_costs(movable, groups, base)
+    result = finish(
+        graph,
+        cost_of,
+        method=method,
+        time_limit=time_limit,
+        t0=t0,
+        objective="mcd",
+        cost_kind="distance",
+        decode=decode,
+        cancel=cancel,
+    )
+    return _repriced(result, movable, groups)
+
+
+def _candidate_costs(
+    movable: Sequence[Obstacle], groups: Sequence[Sequence[Candidate]], base: Sequence[int]
+) -> tuple[Callable[[int], float], Decode]:
+    """The search's cost of an item set, and what a final set means.
+
+    Bit ``base[n] + c`` is obstacle n's candidate c; an obstacle whose own pose
+    (candidate 0) the path overlaps pays its cheapest candidate the path left free.
+    """
+    stay_mask = sum(1 << b for b in base)
+    group_of = {b: n for n, b in enumerate(base)}
+    costs = [[c.cost for c in g] for g in groups]
+    fulls = [(1 << len(g)) - 1 for g in groups]
+    cache: dict[int, float] = {}
+
+    def first_free(s: int, n: int) -> int:
+        g = (s >> base[n]) & fulls[n]
+        return ((~g) & (g + 1)).bit_length() - 1
+
+    def cost_of(s: int) -> float:
+        v = cache.get(s)
+        if v is None:
+            v = 0.0
+            for b in bits(s & stay_mask):
+                n = group_of[b]
+                c = first_free(s, n)
+                if c >= len(costs[n]):
+                    v = math.inf
+                    break
+                v += costs[n][c]
+            cache[s] = v
+        return v
+
+    def decode(s: int) -> tuple[tuple[str, ...], tuple, tuple]:
+        blocked = {group_of[b] for b in bits(s & stay_mask)}
+        choice = {n: first_free(s, n) for n in blocked}
+        conflicts = _resolve_conflicts(movable, groups, base, s, choice)
+        ids = tuple(movable[n].id for n in sorted(choice))
+        targets = tuple((movable[n].id, groups[n][choice[n]].pose) for n in sorted(choice))
+        return ids, targets, conflicts
+
+    return cost_of, decode
+
+
+def _repriced(
+    result: ReferenceResult, movable: Sequence[Obstacle], groups: Sequence[Sequence[Candidate]]
+) -> ReferenceResult:
+    """The result with the cost of the targets it reports (the conflict repair may
+    have picked dearer candidates than the search priced)."""
+    if not result.targets:
+        return result
+    total = sum(
+        cand.cost
+        for n, g in enumerate(groups)
+        for c, cand in enumerate(g)
+        for tid, tpose in result.targets
+        if tid == movable[n].id and cand.pose == tpose
+    )
+    if abs(total - result.cost) > 1e-9:
+        result = dataclasses.replace(
+            result,
+            cost=total,
+            optimal=False,
+            status="time_limit" if result.optimal else result.status,
+            message=result.message + f"; conflict repair raised the cost to {total:g}",
+        )
+    return result
+
+
+def _resolve_conflicts(movable, groups, base, s, choice) -> tuple[tuple[str, str], ...]:
+    """Change `choice` in place so displaced obstacles do not overlap each other.
+
+    Tries, for each conflicting pair, the next cheapest candidate of either obstacle
+    the path left free; a few rounds. Returns the pairs that still overlap.
+    """
+
+    def geom(n: int) -> BaseGeometry:
+        return footprint(movable[n].shape, groups[n][choice[n]].pose)
+
+    def original_overlap(a: int, b: int) -> float:
+        return (
+            footprint(movable[a].shape, movable[a].pose)
+            .intersection(footprint(movable[b].shape, movable[b].pose))
+            .area
+        )
+
+    def conflicts() -> list[tuple[int, int]]:
+        moved = sorted(choice)
+        out = []
+        for a, b in itertools.combinations(moved, 2):
+            if geom(a).intersection(geom(b)).area > original_overlap(a, b) + OVERLAP_AREA:
+                out.append((a, b))
+        return out
+
+    def free_choices(n: int) -> list[int]:
+        g = (s >> base[n]) & ((1 << len(groups[n])) - 1)
+        return [c for c in range(len(groups[n])) if not (g >> c) & 1]
+
+    for _ in range(4 * len(choice) + 1):
+        bad = conflicts()
+        if not bad:
+            return ()
+        a, b = bad[0]
+        best = None
+        for n in (a, b):
+            current = choice[n]
+            for c in free_choices(n):
+                if c == current:
+                    continue
+                choice[n] = c
+                if not any(n in pair for pair in conflicts()):
+                    extra = groups[n][c].cost - groups[n][current].cost
+                    if best is None or extra < best[0]:
+                        best = (extra, n, c)
+                choice[n] = current
+        if best is None:
+            break
+        choice[best[1]] = best[2]
+    return tuple((movable[a].id, movable[b].id) for a, b in conflicts())

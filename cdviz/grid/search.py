@@ -1,0 +1,242 @@
+"""Best-first searches over (region, item set) labels, and the path they find.
+
+Labels are (region, item set) with the set a Python int bitset. Exact: best-first
+with dominance pruning (a label is dropped when its region already holds a label
+whose set is a subset), ordered by max(cost, bottleneck bound), so the first label
+to reach the goal is optimal on this discretisation (Hauser's exact MCR). Greedy:
+one label per region, ordered by cost. Ties break on fewer region hops.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse.csgraph import breadth_first_order
+
+from cdviz.errors import CdvizError
+from cdviz.geometry import wrap_angle
+from cdviz.grid.graph import Graph
+
+
+def bits(s: int) -> list[int]:
+    """The indices of the set bits of ``s``, lowest first."""
+    out = []
+    while s:
+        low = s & -s
+        out.append(low.bit_length() - 1)
+        s ^= low
+    return out
+
+
+@dataclass
+class SearchOut:
+    """What one search found (``found``) and what it proved (``lower_bound``, ``exhausted``)."""
+
+    labels_path: list[tuple[int, int, int]]  # (region, node a, node b) per hop; first is start
+    items: int
+    cost: float
+    lower_bound: float
+    exhausted: bool
+    found: bool
+    expanded: int
+    created: int
+
+
+def search(
+    graph: Graph,
+    cost_of: Callable[[int], float],
+    *,
+    greedy: bool,
+    deadline: float,
+    upper_bound: float = math.inf,
+    cancel: Callable[[], bool] | None = None,
+) -> SearchOut:
+    """Best-first search over (region, item set) labels.
+
+    One loop of about 120 lines on purpose: it is the hot path (millions of label
+    pushes on large worlds) and keeps its state in locals; a helper per edge would
+    cost a call each.
+
+    ``cost_of`` must be monotone (a superset never costs less) and inf for an
+    infeasible set. Exact: a label is dropped when its region holds a label
+    with a subset of its items. Greedy: a region keeps one label, the first
+    settled. Labels that cannot beat ``upper_bound`` are dropped.
+    """
+    start_region = int(graph.comp[graph.start_node])
+    if start_region < 0:
+        return SearchOut([], 0, math.inf, math.inf, True, False, 0, 0)
+    s0 = graph.comp_mask[start_region]
+    c0 = cost_of(s0)
+    # Exact search: order by max(cost, bottleneck bound), still a lower bound on the
+    # final cost and never falling along a path (see _bottleneck).
+    bound = _bottleneck(graph, cost_of) if not greedy else None
+    if bound is not None:
+        c0 = max(c0, bound[start_region])
+    lab_set: list[int] = [s0]
+    lab_region: list[int] = [start_region]
+    lab_parent: list[int] = [-1]
+    lab_edge: list[tuple[int, int]] = [(-1, graph.start_node)]
+    alive: list[bool] = [True]
+    front: dict[int, list[int]] = {start_region: [0]}
+    closed: set[int] = set()
+    heap: list[tuple[float, int, int]] = [(c0, 0, 0)]
+    expanded = 0
+    found = -1
+    comp_mask = graph.comp_mask
+    adj = graph.adj
+    goal = graph.goal_region
+    check = 0
+    timed_out = False
+    while heap:
+        cost, hops, lab = heapq.heappop(heap)
+        if not alive[lab]:
+            continue
+        if cost >= upper_bound:
+            # Every open label costs at least the bound: nothing can beat it.
+            heap.clear()
+            break
+        region = lab_region[lab]
+        if region == goal:
+            found = lab
+            break
+        if greedy:
+            if region in closed:
+                continue
+            closed.add(region)
+        check += 1
+        if check >= 256:
+            check = 0
+            if time.perf_counter() > deadline or (cancel is not None and cancel()):
+                heapq.heappush(heap, (cost, hops, lab))
+                timed_out = True
+                break
+        expanded += 1
+        s = lab_set[lab]
+        for nxt, extra, na, nb in adj[region]:
+            s2 = s | comp_mask[nxt] | extra
+            c2 = cost if s2 == s and bound is None else cost_of(s2)
+            if bound is not None:
+                c2 = max(c2, bound[nxt])
+            if c2 >= upper_bound or c2 == math.inf:
+                continue
+            labs = front.get(nxt)
+            if labs is None:
+                labs = front[nxt] = []
+            elif greedy:
+                if nxt in closed:
+                    continue
+                old = labs[0]
+                oc = cost_of(lab_set[old])
+                if oc < c2 or (oc == c2 and lab_set[old] & ~s2 == 0):
+                    continue
+                alive[old] = False
+                labs.clear()
+            else:
+                dominated = False
+                for other in labs:
+                    if lab_set[other] & ~s2 == 0:
+                        dominated = True
+                        break
+                if dominated:
+                    continue
+                keep = []
+                for other in labs:
+                    if s2 & ~lab_set[other] == 0:
+                        alive[other] = False
+                    else:
+                        keep.append(other)
+                labs[:] = keep
+            new = len(lab_set)
+            lab_set.append(s2)
+            lab_region.append(nxt)
+            lab_parent.append(lab)
+            lab_edge.append((na, nb))
+            alive.append(True)
+            labs.append(new)
+            heapq.heappush(heap, (c2, hops + 1, new))
+    # What is still open bounds the optimum from below.
+    while heap and not alive[heap[0][2]]:
+        heapq.heappop(heap)
+    open_min = heap[0][0] if heap else math.inf
+    exhausted = not heap and not timed_out
+    if found < 0:
+        return SearchOut(
+            [], 0, math.inf, min(open_min, upper_bound), exhausted, False, expanded, len(lab_set)
+        )
+    chain = []
+    lab = found
+    while lab >= 0:
+        chain.append((lab_region[lab], *lab_edge[lab]))
+        lab = lab_parent[lab]
+    chain.reverse()
+    best = cost_of(lab_set[found])
+    return SearchOut(chain, lab_set[found], best, best, True, True, expanded, len(lab_set))
+
+
+def _bottleneck(graph: Graph, cost_of: Callable[[int], float]) -> list[float]:
+    """Per region, the least over paths to the goal of the largest single-edge cost.
+
+    An edge u -> v costs cost(mask(u) | mask(v) | extra); every path's final set holds
+    each of its edges' sets, so its cost is at least the largest edge cost (cost is
+    monotone). Hence the value bounds any completion from below, and for a label at
+    u with cost g, max(g, value(u)) never decreases along an edge.
+    """
+    n = graph.n_regions + 1
+    reverse: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+    for u, edges in enumerate(graph.adj):
+        for v, extra, _, _ in edges:
+            reverse[v].append((u, extra))
+    value = [math.inf] * n
+    value[graph.goal_region] = 0.0
+    heap = [(0.0, graph.goal_region)]
+    masks = graph.comp_mask
+    while heap:
+        hv, v = heapq.heappop(heap)
+        if hv > value[v]:
+            continue
+        for u, extra in reverse[v]:
+            cand = max(hv, cost_of(masks[u] | masks[v] | extra))
+            if cand < value[u]:
+                value[u] = cand
+                heapq.heappush(heap, (cand, u))
+    return value
+
+
+def node_path(graph: Graph, chain: list[tuple[int, int, int]]) -> np.ndarray:
+    """Grid poses along a label chain: walk inside each region between its entry and exit."""
+    nodes: list[int] = []
+    entry = graph.start_node
+    for hop in range(1, len(chain)):
+        _, exit_node, next_entry = chain[hop]
+        nodes.extend(_walk(graph, entry, exit_node))
+        entry = next_entry
+    poses = np.array([graph.grid.pose(n) for n in nodes], dtype=float)
+    # Continuous headings: unwrap along the path.
+    poses[:, 2] = np.unwrap(poses[:, 2])
+    gx, gy, gt = graph.goal_pose
+    last = poses[-1, 2]
+    tail = [(gx, gy, last)]
+    turn = wrap_angle(gt - last)
+    if abs(turn) > 1e-12:
+        tail.append((gx, gy, last + turn))
+    return np.vstack([poses, np.array(tail)])
+
+
+def _walk(graph: Graph, a: int, b: int) -> list[int]:
+    """Grid nodes from a to b inside one region (breadth-first over its edges)."""
+    if a == b:
+        return [a]
+    order, pred = breadth_first_order(graph.intra, a, directed=False, return_predecessors=True)
+    path = [b]
+    while path[-1] != a:
+        p = int(pred[path[-1]])
+        if p < 0:
+            raise CdvizError("internal: region walk lost its way")
+        path.append(p)
+    path.reverse()
+    return path
