@@ -467,3 +467,20 @@ def test_seed_route_of_a_walled_off_goal_is_empty():
 
     route, ref = seed_route(world)
     assert route.shape == (0, 3) and not ref.feasible
+
+
+def test_grid_package_does_not_import_plan():
+    """cdviz.grid sits below cdviz.plan: importing it (all its modules) loads neither
+    cdviz.plan nor cdviz.compare, so plan can import seed_route without a cycle."""
+    import subprocess
+    import sys
+
+    code = (
+        "import pkgutil, importlib, sys, cdviz.grid as g\n"
+        "for m in pkgutil.iter_modules(g.__path__):\n"
+        "    importlib.import_module('cdviz.grid.' + m.name)\n"
+        "bad = [n for n in ('cdviz.plan', 'cdviz.compare') if n in sys.modules]\n"
+        "print(','.join(bad))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""

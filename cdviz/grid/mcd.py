@@ -243,7 +243,13 @@ def _repriced(
     return result
 
 
-def _resolve_conflicts(movable, groups, base, s, choice) -> tuple[tuple[str, str], ...]:
+def _resolve_conflicts(
+    movable: Sequence[Obstacle],
+    groups: Sequence[Sequence[Candidate]],
+    base: Sequence[int],
+    s: int,
+    choice: dict[int, int],
+) -> tuple[tuple[str, str], ...]:
     """Change `choice` in place so displaced obstacles do not overlap each other.
 
     Tries, for each conflicting pair, the next cheapest candidate of either obstacle
