@@ -61,6 +61,7 @@ class ReferenceResult:
 
     @property
     def feasible(self) -> bool:
+        """Whether the search found a path."""
         return len(self.path) > 0
 
     @property
