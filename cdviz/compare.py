@@ -18,7 +18,8 @@ from cdviz.cancel import Cancel
 from cdviz.displace import run_displacement_stage
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.grid import CostKind, Method, ReferenceResult, path_motion, solve_mcd, solve_mcr
-from cdviz.plan import Plan, outcome_metrics, solve, verify_plan
+from cdviz.plan import checked_plan, outcome_metrics, solve
+from cdviz.result import OverlapSummary, Plan, PlanMetrics
 from cdviz.world import Objective, World
 
 REFERENCE_KINDS: dict[str, tuple[Objective, Method]] = {
@@ -78,25 +79,32 @@ def reference_plan(
         dt=world.planner.dt,
         model=world.robot.model,
         limits=dict(world.robot.limits),
-        overlap_message=result.message,
-        overlap_ids=tuple(o.id for o in world.movable),
-        overlap_touched=result.obstacle_ids,
     )
-    metrics = _reference_metrics(result)
+    summary = OverlapSummary(
+        message=result.message,
+        obstacle_ids=tuple(o.id for o in world.movable),
+        touched=result.obstacle_ids,
+    )
+    extras = _reference_extras(result)
     if not result.feasible:
         sx, sy, st = (float(v) for v in world.robot.start)
         return Plan(
             states=((sx, sy, st),),
             controls=(),
-            metrics=metrics,
+            metrics=PlanMetrics(extras=extras),
             verified=False,
             problems=(f"reference found no path: {result.message}",),
-            overlap_status="stalled",
+            overlap=dataclasses.replace(summary, status="stalled"),
             **common,
         )
     states, controls = path_motion(world, result.path, world.planner.dt)
-    probe = Plan(states=tuple(map(tuple, states)), controls=tuple(map(tuple, controls)), **common)
-    return _displace_and_verify(world, probe, metrics, cancel)
+    probe = Plan(
+        states=tuple(map(tuple, states)),
+        controls=tuple(map(tuple, controls)),
+        overlap=summary,
+        **common,
+    )
+    return _displace_and_verify(world, probe, extras, cancel)
 
 
 def _search(
@@ -126,8 +134,8 @@ def _search(
     )
 
 
-def _reference_metrics(result: ReferenceResult) -> dict[str, Any]:
-    """The search's figures as plan metrics (``reference_*``)."""
+def _reference_extras(result: ReferenceResult) -> dict[str, Any]:
+    """The search's figures as plan metrics extras (``reference_*``)."""
     return {
         "reference_status": result.status,
         "reference_cost": result.cost if math.isfinite(result.cost) else None,
@@ -143,28 +151,18 @@ def _reference_metrics(result: ReferenceResult) -> dict[str, Any]:
 
 
 def _displace_and_verify(
-    world: World, probe: Plan, metrics: dict[str, Any], cancel: Cancel | None
+    world: World, probe: Plan, extras: dict[str, Any], cancel: Cancel | None
 ) -> Plan:
     """Stage 2 on the reference motion, then plan's own metrics and check."""
     dense = probe.dense_poses()
     t0 = time.perf_counter()
     stage2 = run_displacement_stage(world, dense, cancel=cancel)
-    metrics = {
-        **metrics,
-        **outcome_metrics(world, probe.states_array, dense, stage2),
-        "displacement_stage_s": time.perf_counter() - t0,
-        "overlap_steps": len(probe.controls),
-    }
-    plan = dataclasses.replace(
-        probe, displaced=stage2.displacements, metrics=metrics, unresolved=stage2.unresolved
+    metrics = dataclasses.replace(
+        outcome_metrics(world, probe.states_array, dense, stage2),
+        displacement_stage_s=time.perf_counter() - t0,
+        extras={**extras, "overlap_steps": len(probe.controls)},
     )
-    t1 = time.perf_counter()
-    problems = [f"obstacle {oid!r} not displaced: {why}" for oid, why in stage2.unresolved]
-    problems += list(verify_plan(world, plan))
-    metrics["verify_s"] = time.perf_counter() - t1
-    return dataclasses.replace(
-        plan, verified=not problems, problems=tuple(problems), metrics=metrics
-    )
+    return checked_plan(world, dataclasses.replace(probe, displacement=stage2, metrics=metrics))
 
 
 # --------------------------------------------------------------------------- gap report
@@ -183,10 +181,10 @@ def _plan_summary(world: World, plan: Plan, reference: bool) -> dict[str, Any]:
     m = plan.metrics
     weights = {o.id: o.weight for o in world.obstacles}
     if reference:
-        search = float(m.get("reference_s", 0.0))
+        search = float(m.extras.get("reference_s", 0.0))
     else:
-        search = float(m.get("overlap_stage_s", 0.0))
-    total = search + float(m.get("displacement_stage_s", 0.0)) + float(m.get("verify_s", 0.0))
+        search = m.overlap_stage_s
+    total = search + m.displacement_stage_s + m.verify_s
     return {
         "objective": plan.objective,
         "verified": plan.verified,
@@ -250,7 +248,7 @@ def gap_report(
                 world, ref_name, resolution, headings=headings, time_limit=time_limit
             )
         a, b = _plan_summary(world, ours, False), _plan_summary(world, ref, True)
-        rm = ref.metrics
+        rm = ref.metrics.extras
         b.update(
             {
                 "cost": rm.get("reference_cost"),
