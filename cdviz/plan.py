@@ -222,8 +222,8 @@ def _exact_mcr_options(
     world: World, settings: PlannerSettings, cancel: Cancel | None
 ) -> tuple[OverlapOptions | None, dict[str, Any]]:
     """Options that make stage 1 follow the exact grid MCR route, and what the search found."""
+    from cdviz.grid import seed_route
     from cdviz.overlap import OverlapOptions
-    from cdviz.reference import seed_route
 
     stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
     route, ref = seed_route(world, cancel=stop)
