@@ -10,15 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 from cdviz.cancel import Cancel
-from cdviz.displace import run_displacement_stage
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.grid import CostKind, Method, ReferenceResult, path_motion, solve_mcd, solve_mcr
-from cdviz.plan import checked_plan, outcome_metrics, solve
+from cdviz.plan import displace_and_check, solve
 from cdviz.result import OverlapSummary, Plan, PlanMetrics
 from cdviz.world import Objective, World
 
@@ -104,7 +102,9 @@ def reference_plan(
         overlap=summary,
         **common,
     )
-    return _displace_and_verify(world, probe, extras, cancel)
+    return displace_and_check(
+        world, probe, cancel=cancel, extras={**extras, "overlap_steps": len(probe.controls)}
+    )
 
 
 def _search(
@@ -148,21 +148,6 @@ def _reference_extras(result: ReferenceResult) -> dict[str, Any]:
         "reference_nodes_expanded": result.nodes_expanded,
         "reference_regions": result.regions,
     }
-
-
-def _displace_and_verify(
-    world: World, probe: Plan, extras: dict[str, Any], cancel: Cancel | None
-) -> Plan:
-    """Stage 2 on the reference motion, then plan's own metrics and check."""
-    dense = probe.dense_poses()
-    t0 = time.perf_counter()
-    stage2 = run_displacement_stage(world, dense, cancel=cancel)
-    metrics = dataclasses.replace(
-        outcome_metrics(world, probe.states_array, dense, stage2),
-        displacement_stage_s=time.perf_counter() - t0,
-        extras={**extras, "overlap_steps": len(probe.controls)},
-    )
-    return checked_plan(world, dataclasses.replace(probe, displacement=stage2, metrics=metrics))
 
 
 # --------------------------------------------------------------------------- gap report

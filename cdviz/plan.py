@@ -2,7 +2,7 @@
 
 :func:`solve` runs the overlap stage (:mod:`cdviz.overlap`), densifies its
 controls into the poses the robot really passes through
-(:meth:`cdviz.dynamics.RobotModel.densify`, ``SUBSTEPS`` per step), displaces
+(:meth:`cdviz.dynamics.RobotModel.densify`, samples per step chosen from the motion), displaces
 the obstacles those poses overlap (:mod:`cdviz.displace`) and checks the result
 with :func:`cdviz.verify.verify_plan`, which trusts neither stage.
 
@@ -102,35 +102,13 @@ def solve(
     overlap, overlap_s, seed_extras = _run_stage1(
         world, settings, seed, options, report, cancel, verbose
     )
-    states = np.asarray(overlap.states, dtype=float).reshape(-1, 3)
-    controls = np.asarray(overlap.controls, dtype=float)
-    model = robot_model(world.robot.model, settings.dt, world.robot.limits)
-    dense = model.densify(states, controls, SUBSTEPS)
-
-    report("displacement", 0.0)
-    stage2 = run_displacement_stage(
-        world, dense, cancel=cancel, progress=lambda k, n: report("displacement", k / max(n, 1))
-    )
-    report("displacement", 1.0)
-    if verbose:
-        print(
-            f"displacement stage: {len(stage2.displacements)} moved, "
-            f"{len(stage2.unresolved)} unresolved in {stage2.elapsed_s:.2f} s"
-        )
-    metrics = dataclasses.replace(
-        outcome_metrics(world, states, dense, stage2),
-        overlap_stage_s=overlap_s,
-        displacement_stage_s=stage2.elapsed_s,
-        extras={**_stage_extras(overlap, stage2), **seed_extras},
-    )
-    plan = Plan(
+    probe = Plan(
         world=world.name,
         objective=settings.objective,
         settings=settings_record(settings),
         dt=settings.dt,
-        states=tuple((float(x), float(y), float(t)) for x, y, t in states),
-        controls=tuple(tuple(float(v) for v in u) for u in controls),
-        displacement=stage2,
+        states=tuple((float(x), float(y), float(t)) for x, y, t in overlap.states),
+        controls=tuple(tuple(float(v) for v in u) for u in overlap.controls),
         overlap=OverlapSummary(
             status=overlap.status,
             message=overlap.message,
@@ -138,15 +116,79 @@ def solve(
             depths=tuple(tuple(float(v) for v in row) for row in np.asarray(overlap.overlaps)),
             touched=tuple(overlap.touched),
         ),
-        metrics=metrics,
         model=world.robot.model,
         limits=dict(world.robot.limits),
     )
-    report("verify", 0.0)
-    checked = checked_plan(world, plan)
-    report("verify", 1.0)
+    checked = displace_and_check(
+        world,
+        probe,
+        cancel=cancel,
+        report=report,
+        overlap_stage_s=overlap_s,
+        extras={**_overlap_extras(overlap), **seed_extras},
+    )
     if verbose:
+        print(
+            f"displacement stage: {len(checked.displaced)} moved, "
+            f"{len(checked.unresolved)} unresolved in {checked.metrics.displacement_stage_s:.2f} s"
+        )
         print(f"verify: {len(checked.problems)} problems in {checked.metrics.verify_s:.2f} s")
+    return checked
+
+
+def displace_and_check(
+    world: World,
+    probe: Plan,
+    *,
+    cancel: Cancel | None = None,
+    report: Progress | None = None,
+    overlap_stage_s: float = 0.0,
+    extras: dict[str, Any] | None = None,
+) -> Plan:
+    """Stage 2 and the exact check for a plan whose motion is set (states, controls, overlap).
+
+    The one tail every way of making a plan shares (a stage-1 run, a grid reference, a
+    planner's candidate route): it picks the dense samples per step from the motion
+    (:meth:`cdviz.dynamics.RobotModel.substeps_for`), lets stage 2 clear the swept robot
+    grown by the chord deviation between samples, and checks the result with the same
+    samples and growth (:func:`cdviz.verify.verify_plan`).
+
+    Args:
+        world: the problem.
+        probe: the plan so far; its displacement, metrics and checks are replaced.
+        cancel: a cancel token; cancelling raises in stage 2.
+        report: ``report(stage, fraction)`` for ``"displacement"`` and ``"verify"``.
+        overlap_stage_s: time spent making the motion [s], recorded in the metrics.
+        extras: more entries for ``metrics.extras``.
+    """
+    model = robot_model(probe.model, probe.dt, probe.limits)
+    states, controls = probe.states_array, probe.controls_array
+    substeps = model.substeps_for(controls)
+    dense = model.densify(states, controls, substeps)
+    if report is not None:
+        report("displacement", 0.0)
+    stage2 = run_displacement_stage(
+        world,
+        dense,
+        cancel=cancel,
+        progress=None if report is None else lambda k, n: report("displacement", k / max(n, 1)),
+        chord_slack=model.chord_deviation(controls, substeps),
+    )
+    metrics = dataclasses.replace(
+        outcome_metrics(world, states, dense, stage2),
+        overlap_stage_s=overlap_stage_s,
+        displacement_stage_s=stage2.elapsed_s,
+        extras={**_displacement_extras(stage2), **(extras or {})},
+    )
+    if report is not None:
+        report("displacement", 1.0)
+        report("verify", 0.0)
+    checked = checked_plan(
+        world,
+        dataclasses.replace(probe, displacement=stage2, metrics=metrics, substeps=substeps),
+    )
+    if report is not None:
+        report("verify", 1.0)
     return checked
 
 
@@ -245,9 +287,8 @@ def _exact_mcr_options(
     return options, extras
 
 
-def _stage_extras(overlap: OverlapResult, stage2: DisplacementResult) -> dict[str, Any]:
-    """Stage details kept in ``PlanMetrics.extras`` under their Plan JSON v1 names."""
-    per_ms = np.asarray(stage2.per_obstacle_ms, dtype=float)
+def _overlap_extras(overlap: OverlapResult) -> dict[str, Any]:
+    """Stage-1 details kept in ``PlanMetrics.extras`` under their Plan JSON v1 names."""
     return {
         "overlap_status": overlap.status,
         "overlap_build_s": overlap.build_s,
@@ -256,6 +297,13 @@ def _stage_extras(overlap: OverlapResult, stage2: DisplacementResult) -> dict[st
         "overlap_iterations": overlap.iterations,
         "overlap_failures": overlap.failures,
         "touched_count": len(overlap.touched),
+    }
+
+
+def _displacement_extras(stage2: DisplacementResult) -> dict[str, Any]:
+    """Stage-2 timings kept in ``PlanMetrics.extras`` under their Plan JSON v1 names."""
+    per_ms = np.asarray(stage2.per_obstacle_ms, dtype=float)
+    return {
         "displacement_ms_median": float(np.median(per_ms)) if len(per_ms) else 0.0,
         "displacement_ms_max": float(np.max(per_ms)) if len(per_ms) else 0.0,
     }
@@ -300,6 +348,7 @@ __all__ = [
     "load_plan",
     "outcome_metrics",
     "save_plan",
+    "displace_and_check",
     "solve",
     "verify_plan",
 ]

@@ -210,6 +210,11 @@ class Plan:
         model = robot_model(self.model, self.dt, self.limits)
         return model.densify(self.states_array, self.controls_array, self.substeps)
 
+    def chord_slack(self) -> np.ndarray:
+        """Per dense interval, how far the real path may stray from its chord [m] (N - 1,)."""
+        model = robot_model(self.model, self.dt, self.limits)
+        return model.chord_deviation(self.controls_array, self.substeps)
+
     def displaced_world(self, world: World) -> World:
         """The world with each displaced obstacle at its new pose.
 

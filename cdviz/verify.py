@@ -10,8 +10,10 @@ problems as lines that name the obstacle and the step:
 - :func:`check_dynamics`: states start at the world's start, controls keep the
   limits, and re-simulating the controls gives the states;
 - :func:`check_sweep`: the robot, swept between consecutive dense poses
-  (:func:`cdviz.geometry.swept_path`), overlaps no obstacle at its final pose
-  by more than ``AREA_TOLERANCE`` and stays inside the bounds;
+  (:func:`cdviz.geometry.swept_path`) and grown by the bound on how far the real
+  arc strays from each chord (:meth:`cdviz.dynamics.RobotModel.chord_deviation`),
+  overlaps no obstacle at its final pose by more than ``AREA_TOLERANCE`` and stays
+  inside the bounds. So the check covers the real motion, at any limits and dt;
 - :func:`check_displaced_obstacles`: moved obstacles overlap no other obstacle
   and stay inside the bounds;
 - :func:`check_goal`: the robot ends within the plan's goal tolerance.
@@ -126,7 +128,8 @@ def check_sweep(world: World, final: World, plan: Plan, dense: np.ndarray) -> li
     problems: list[str] = []
     moved = {d.id for d in plan.displaced}
     per_state = max(plan.substeps, 1)
-    sweeps = swept_path(world.robot.shape, dense)  # one per dense step
+    # grown by the chord deviation: the real path between samples is an arc
+    sweeps = swept_path(world.robot.shape, dense, slack=plan.chord_slack())  # one per interval
     polys = [footprint(o.shape, o.pose) for o in final.obstacles]
     if polys:
         step_idx, obstacle_idx = shapely.STRtree(polys).query(sweeps, predicate="intersects")

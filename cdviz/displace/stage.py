@@ -37,6 +37,7 @@ def run_displacement_stage(
     *,
     cancel: Cancel | None = None,
     progress: Callable[[int, int], None] | None = None,
+    chord_slack: np.ndarray | float = 0.0,
 ) -> DisplacementResult:
     """Displace every movable obstacle the swept trajectory overlaps, as little as possible.
 
@@ -45,6 +46,9 @@ def run_displacement_stage(
         poses: dense robot poses (N, 3); the footprint is swept between consecutive poses.
         cancel: checked between obstacles; raises :class:`cdviz.errors.CancelledError`.
         progress: called as ``progress(done, total)`` over the overlapped obstacles.
+        chord_slack: how far the real path strays from the chord of each dense
+            interval (N - 1,) or of all [m]; the swept robot grows by it (the exact
+            check grows by the same bound, ``RobotModel.chord_deviation``).
 
     Returns:
         The displacements, and (id, reason) for every overlapped obstacle that
@@ -53,7 +57,7 @@ def run_displacement_stage(
     """
     started = time.perf_counter()
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-    pieces, steps = sweep(world.robot.shape, poses)
+    pieces, steps = sweep(world.robot.shape, poses, chord_slack=chord_slack)
     tree = shapely.STRtree(pieces)
     first_touch = _first_touch_steps(world, pieces, steps, tree)
     overlapped = tuple(o.id for o in world.obstacles if o.id in first_touch)

@@ -110,9 +110,18 @@ def merged_parts(shape: Shape) -> tuple[np.ndarray, ...]:
 
 
 def sweep(
-    shape: Shape, poses: np.ndarray, max_angle: float = MAX_ANGLE
+    shape: Shape,
+    poses: np.ndarray,
+    max_angle: float = MAX_ANGLE,
+    chord_slack: np.ndarray | float = 0.0,
 ) -> tuple[list[BaseGeometry], np.ndarray]:
-    """Swept convex pieces, part by part along the path, and the dense step of each."""
+    """Swept convex pieces, part by part along the path, and the dense step of each.
+
+    ``chord_slack``: per dense interval (N - 1,) or one for all, how far the real path
+    strays from the chord between its poses [m] (``RobotModel.chord_deviation``); the
+    pieces grow by it, as :func:`cdviz.geometry.swept_footprint` does, so stage 2 clears
+    the area the exact check checks.
+    """
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     parts = merged_parts(shape)
     if len(poses) == 1:
@@ -131,13 +140,14 @@ def sweep(
     p0 = a[step_of] + s0[:, None] * d  # (M, 3)
     p1 = a[step_of] + s1[:, None] * d
     sub_angle = np.abs(dtheta[step_of]) / n  # (M,)
+    stray = np.broadcast_to(np.asarray(chord_slack, dtype=float), (len(a),))[step_of]  # (M,)
     pieces: list[BaseGeometry] = []
     steps: list[np.ndarray] = []
     for part in parts:
         radius = float(np.max(np.linalg.norm(part, axis=1)))
         # geometry.swept_footprint's bound on the stray from the chord, r d^2 / 8,
         # circumscribed the same way, so these pieces contain its result.
-        grow = radius * sub_angle**2 / 8 / math.cos(math.pi / 8)  # (M,)
+        grow = (radius * sub_angle**2 / 8 + np.maximum(stray, 0.0)) / math.cos(math.pi / 8)
         ends = np.concatenate([_place_points(part, p0), _place_points(part, p1)], axis=1)
         # Each end point grown by an octagon circumscribing the sagitta disk: the hull
         # contains the rounded buffer and keeps few vertices.
