@@ -19,8 +19,8 @@ class WorldError(CdvizError):
         self.field = field
         self.value = value
         self.allowed = allowed
-        shown = _shown(value)
-        where = f"{source}: {field}" if field else source
+        shown = _one_line(_shown(value))
+        where = _one_line(f"{source}: {field}" if field else source)
         super().__init__(f"{where}: found {shown}; {allowed}")
 
     def __reduce__(self) -> tuple[type[WorldError], tuple[str, str, object, str]]:
@@ -31,6 +31,17 @@ class WorldError(CdvizError):
 
 SHOWN_WIDTH = 80
 """Longest value an error message shows [characters]; longer ones end in "..."."""
+
+
+def _one_line(text: str) -> str:
+    """The text with unprintable characters (newlines, surrogates, controls) escaped.
+
+    File names and field names come from the input (a JSON key may be ``"\\n"``);
+    the message must stay one printable line.
+    """
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def _shown(value: object) -> str:

@@ -12,6 +12,7 @@ it to check themselves on construction.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any, TypeVar
 
@@ -113,7 +114,7 @@ class Reader:
     ) -> float:
         if isinstance(value, HugeInteger):
             raise self.fail(path, value, f"expected |value| <= {limit:g}")
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise self.fail(path, value, "expected a number")
         try:
             number = float(value)
@@ -136,7 +137,7 @@ class Reader:
         span = f"in [{low:g}, {high:g}]{unit}" + (f" ({why})" if why else "")
         if isinstance(value, HugeInteger):
             raise self.fail(path, value, f"expected a number {span}")
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise self.fail(path, value, "expected a number")
         try:
             number = float(value)
@@ -149,11 +150,12 @@ class Reader:
         return number
 
     def integer(self, value: object, path: str, low: int, high: int) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             if isinstance(value, float) and value.is_integer():
                 value = int(value)
             else:
                 raise self.fail(path, value, f"expected an integer in [{low}, {high}]")
+        value = int(value)  # numpy integers too
         if not low <= value <= high:
             raise self.fail(path, value, f"expected an integer in [{low}, {high}]")
         return value
