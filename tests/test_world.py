@@ -580,6 +580,13 @@ def test_schema_is_draft_2020_12_and_matches_the_constants() -> None:
     assert schema["properties"]["obstacles"]["maxItems"] == W.MAX_OBSTACLES
     assert defs["polygon"]["properties"]["vertices"]["maxItems"] == W.MAX_POLYGON_VERTICES
     assert defs["coordinate"]["maximum"] == W.MAX_COORDINATE
+    # The floors and ranges of issue 14 (shapes, limits, settings) agree too.
+    assert defs["size"]["minimum"] == W.MIN_SHAPE_SIZE
+    assert (defs["limit"]["minimum"], defs["limit"]["maximum"]) == (W.MIN_LIMIT, W.MAX_LIMIT)
+    planner = defs["planner"]["properties"]
+    assert (planner["dt"]["minimum"], planner["dt"]["maximum"]) == W.DT_RANGE
+    assert (planner["horizon"]["minimum"], planner["horizon"]["maximum"]) == W.HORIZON_RANGE
+    assert (defs["nonNegative"]["minimum"], defs["nonNegative"]["maximum"]) == (0, W.MAX_WEIGHT)
     # Field lists agree with the dataclasses (every field is in the schema).
     assert set(defs["planner"]["properties"]) == set(PlannerSettings.__dataclass_fields__)
     obstacle_fields = set(Obstacle.__dataclass_fields__)
@@ -889,3 +896,21 @@ def test_error_messages_show_values_that_repr_cannot() -> None:
         message = str(WorldError(SOURCE, "bounds", value, "expected a list of 4 numbers"))
         assert message.startswith(f"{SOURCE}: bounds: found {shown}")
         assert "\n" not in message and message.endswith("expected a list of 4 numbers")
+
+
+@pytest.mark.parametrize(
+    "mutate",
+    [
+        _set(["obstacles", 1, "shape", "size"], [1e-300, 1e-300]),
+        _set(["obstacles", 0, "shape", "radius"], 5e-4),
+        _set(["robot", "limits"], {"w": 1e-160}),
+        _set(["planner", "dt"], 1e-300),
+    ],
+    ids=["box 1e-300", "circle 0.5 mm", "limit 1e-160", "dt 1e-300"],
+)
+def test_schema_states_the_floors(world_data: dict[str, Any], mutate: Mutation) -> None:
+    """The schema refuses shapes under 1 mm, limits under 1e-3 and dt under 1 ms, as parse_world does."""
+    mutate(world_data)
+    assert list(_validator().iter_errors(world_data)) != []
+    with pytest.raises(WorldError):
+        W.parse_world(world_data, SOURCE)
