@@ -166,7 +166,8 @@ def load_world(name_or_path: str | Path) -> World:
                 f"{size} bytes",
                 f"world files are capped at {MAX_FILE_BYTES} bytes",
             )
-        text = path.read_bytes()
+        with path.open("rb") as file:  # at most one byte past the cap: a file may grow
+            text = file.read(MAX_FILE_BYTES + 1)
     except OSError as error:
         raise WorldError(
             source, "<file>", error.strerror or str(error), "expected a readable file"
@@ -175,5 +176,5 @@ def load_world(name_or_path: str | Path) -> World:
 
 
 def save_world(world: World, path: str | Path) -> None:
-    """Write the world as v1 JSON."""
-    Path(path).write_text(dumps_world(world))
+    """Write the world as v1 JSON (UTF-8, whatever the locale)."""
+    Path(path).write_text(dumps_world(world), encoding="utf-8")
