@@ -23,8 +23,11 @@ from cdviz.errors import CdvizError, WorldError
 from cdviz.world import (
     MAX_COORDINATE,
     MAX_FILE_BYTES,
+    MAX_JSON_DEPTH,
     MAX_OBSTACLES,
     MAX_POLYGON_VERTICES,
+    MIN_LIMIT,
+    MIN_SHAPE_SIZE,
     Box,
     Circle,
     PlannerSettings,
@@ -84,7 +87,9 @@ def _add_validate(subparsers: argparse._SubParsersAction) -> None:
         description="Check world files against world format v1. Prints one OK line per valid "
         "world and one error line (stderr) per invalid one; exits 2 if any is invalid.",
         epilog=f"Caps: files up to {MAX_FILE_BYTES} bytes, {MAX_OBSTACLES} obstacles, "
-        f"{MAX_POLYGON_VERTICES} vertices per polygon, |coordinates| <= {MAX_COORDINATE:g} m. "
+        f"{MAX_POLYGON_VERTICES} vertices per polygon, |coordinates| <= {MAX_COORDINATE:g} m, "
+        f"nesting <= {MAX_JSON_DEPTH}. Floors: shapes >= {MIN_SHAPE_SIZE:g} m across, robot "
+        f"limits >= {MIN_LIMIT:g}. Files are UTF-8 without a byte-order mark. "
         "The JSON Schema ships as cdviz/schema/world.schema.json.",
     )
     parser.add_argument("worlds", nargs="+", metavar="WORLD", help=_world_help())
