@@ -68,7 +68,13 @@ def _printable(text: str, stream: TextIO) -> str:
 
 
 def _say(line: str) -> None:
-    """Print one line to stdout (escaping what it cannot show)."""
+    """Print one line to stdout, escaping control characters and what it cannot encode.
+
+    World names and descriptions are the file's text: an escape sequence in
+    them must not reach the terminal as one.
+    """
+    if not line.isprintable():
+        line = "".join(c if c.isprintable() else repr(c)[1:-1] for c in line)
     print(_printable(line, sys.stdout))
 
 

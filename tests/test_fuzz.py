@@ -15,6 +15,7 @@ import contextlib
 import copy
 import io
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -162,6 +163,7 @@ def _run(argv: list[str]) -> tuple[int, str, str]:
 def _assert_clean(code: int, out: str, err: str, path: Path) -> None:
     """Exit 0 with no error, or exit 2 with one error line naming the file (no traceback)."""
     assert "Traceback" not in out + err
+    assert all(line.isprintable() for line in (out + err).splitlines())  # no escape sequences
     if code == 0:
         assert err == ""
         return
@@ -195,6 +197,26 @@ def test_validate_and_info_never_show_a_traceback(fuzz_dir: Path, content: bytes
     _assert_clean(*informed, path)
     assert informed[0] == validated[0]
     assert informed[2] == validated[2]  # the same error line, or none
+
+
+def test_hostile_file_and_world_names_print_escaped(tmp_path: Path) -> None:
+    """A file name with undecodable bytes and a world name with an escape sequence print escaped."""
+    data = copy.deepcopy(DATA["tutorial"])
+    data["name"] = "room\x1b[2J\u202e"
+    path = tmp_path / os.fsdecode(b"world-\xff.json")  # a lone surrogate in the str path
+    path.write_text(json.dumps(data))
+    code, out, err = _run(["validate", str(path)])
+    assert (code, err) == (0, "")
+    assert (
+        out
+        == f"OK {tmp_path}/world-\\udcff.json: 'room\\x1b[2J\\u202e', 4 obstacles (3 movable, 1 fixed)\n"
+    )
+    code, out, err = _run(["info", str(path)])
+    assert (code, err) == (0, "")
+    assert out.splitlines()[0].split() == ["name", "room\\x1b[2J\\u202e"]
+    path.write_text("{")
+    code, out, err = _run(["validate", str(path)])
+    assert code == 2 and err.startswith(f"error: {tmp_path}/world-\\udcff.json: line 1 column 2")
 
 
 def _edited(name: str, edit: Any) -> dict[str, Any]:
