@@ -35,7 +35,7 @@ from cdviz.geometry import wrap_angle
 from cdviz.result import SUBSTEPS, OverlapSummary, Plan, PlanMetrics, load_plan, save_plan
 from cdviz.tolerances import GOAL_TOLERANCE
 from cdviz.verify import verify_plan
-from cdviz.world import PlannerSettings, World
+from cdviz.world import PlannerSettings, World, check_settings
 
 if TYPE_CHECKING:
     from cdviz.overlap import OverlapOptions, OverlapResult
@@ -89,7 +89,7 @@ def solve(
         CancelledError: the token was cancelled during either stage.
         CdvizError: an unknown seed, or both seed and options.
     """
-    settings = settings or world.planner
+    settings = world.planner if settings is None else check_settings(settings)
     if seed not in SEEDS:
         raise CdvizError(f"unknown seed {seed!r}; allowed values are {', '.join(SEEDS)}")
     if options is not None and seed != "default":

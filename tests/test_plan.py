@@ -366,3 +366,14 @@ def test_seeded_solve_follows_the_exact_mcr_route():
     assert plan.metrics.overlap_stage_s >= extras["seed_s"] > 0
     with pytest.raises(CdvizError):
         solve(world, seed="mcr-greedy")
+
+
+@pytest.mark.parametrize("bad", ["mcd", {"horizon": 21}, 21])
+def test_solve_refuses_settings_that_are_not_planner_settings(bad):
+    """solve() names the settings argument and the type it got, instead of failing deep in
+    the planner with an AttributeError (issue 14, item 5)."""
+    from cdviz.errors import WorldError
+
+    world = corridor(Obstacle("c", Circle(0.5), (5.0, 0.0, 0.0)))
+    with pytest.raises(WorldError, match=f"settings: .*not a {type(bad).__name__}"):
+        solve(world, bad)
