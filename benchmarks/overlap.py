@@ -26,7 +26,7 @@ from pathlib import Path
 import casadi as cs
 import numpy as np
 
-from cdviz.overlap import OverlapOptions, clear_solver_cache, run_overlap_stage
+from cdviz.overlap import OverlapOptions, SolverCache, run_overlap_stage
 from cdviz.world import load_world, shipped_worlds
 
 RESULTS = Path(__file__).resolve().parent / "results" / "overlap.json"
@@ -34,18 +34,25 @@ TARGETS = {("abcd", "mcd", 21): (0.5, 10.0), ("abcd", "mcd", 11): (0.3, None)}
 """Issue 3's speed targets: (whole-stage median [s], p95 per MPC step [ms])."""
 
 
-def bench(world_name: str, objective: str, horizon: int, repeats: int, options: OverlapOptions):
+def bench(
+    world_name: str,
+    objective: str,
+    horizon: int,
+    repeats: int,
+    options: OverlapOptions,
+    cache: SolverCache,
+):
     world = load_world(world_name)
     settings = dataclasses.replace(world.planner, objective=objective, horizon=horizon)
     t0 = time.perf_counter()
-    first = run_overlap_stage(world, settings, options=options)
+    first = run_overlap_stage(world, settings, options=options, cache=cache)
     first_s = time.perf_counter() - t0
     runs = []
     cpu = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         c0 = time.process_time()
-        result = run_overlap_stage(world, settings, options=options)
+        result = run_overlap_stage(world, settings, options=options, cache=cache)
         cpu.append(time.process_time() - c0)
         runs.append((time.perf_counter() - t0, result))
     totals = np.array([t for t, _ in runs])
@@ -96,10 +103,9 @@ def main() -> None:
         for name in names:
             world = load_world(name)
             with tempfile.TemporaryDirectory() as tmp:
-                clear_solver_cache()
                 cold_options = dataclasses.replace(options, cache_dir=tmp)
                 t0 = time.perf_counter()
-                result = run_overlap_stage(world, options=cold_options)
+                result = run_overlap_stage(world, options=cold_options, cache=SolverCache())
                 total = time.perf_counter() - t0
             cold.append(
                 {
@@ -115,7 +121,7 @@ def main() -> None:
                 f"cold {name:10s} {world.planner.objective:8s} L={world.planner.horizon}: "
                 f"build {result.build_s:.2f} s, build + run {total:.2f} s ({result.status})"
             )
-        clear_solver_cache()
+    cache = SolverCache()
     header = (
         f"{'world':10s} {'objective':9s} {'L':>3s} {'status':13s} {'T':>4s} {'first s':>8s} "
         f"{'warm med s':>10s} {'cpu med s':>9s} {'step med':>9s} {'step p95':>9s} {'cpu p95':>8s} {'fail':>4s} "
@@ -126,7 +132,7 @@ def main() -> None:
     for name in names:
         for horizon in (int(h) for h in args.horizons.split(",")):
             for objective in args.objectives.split(","):
-                row = bench(name, objective, horizon, args.repeats, options)
+                row = bench(name, objective, horizon, args.repeats, options, cache)
                 rows.append(row)
                 print(
                     f"{name:10s} {objective:9s} {horizon:3d} {row['status']:13s} "

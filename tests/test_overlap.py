@@ -18,16 +18,14 @@ from hypothesis import given
 from hypothesis import settings as hypothesis_settings
 from hypothesis import strategies as st
 
+from cdviz.cancel import CancelToken
 from cdviz.dynamics import robot_model
 from cdviz.geometry import default_cover, footprint, pair_depths
 from cdviz.overlap import (
-    CancelToken,
     OverlapOptions,
     OverlapResult,
+    SolverCache,
     cache_dir,
-    clear_solver_cache,
-    get_solver,
-    prepare_overlap_solver,
     run_overlap_stage,
     structure_for,
 )
@@ -302,16 +300,17 @@ def test_step_limit_is_reported():
 def test_in_process_cache_is_keyed_by_structure():
     """Same structure -> the same solver; a changed horizon or cover -> a new one."""
     world = _world((_disk("a", 3.0, 0.0, 0.5),))
-    a, _ = get_solver(structure_for(world, world.planner, FAST), FAST)
-    b, built = get_solver(structure_for(world, world.planner, FAST), FAST)
+    cache = SolverCache()
+    a, _ = cache.get(structure_for(world, world.planner, FAST), FAST)
+    b, built = cache.get(structure_for(world, world.planner, FAST), FAST)
     assert a is b and not built
     longer = dataclasses.replace(world.planner, horizon=world.planner.horizon + 1)
-    c, built = get_solver(structure_for(world, longer, FAST), FAST)
+    c, built = cache.get(structure_for(world, longer, FAST), FAST)
     assert built and c is not a
     other_cover = dataclasses.replace(
         world, robot=dataclasses.replace(world.robot, shape=Circle(0.25))
     )
-    d, built = get_solver(structure_for(other_cover, world.planner, FAST), FAST)
+    d, built = cache.get(structure_for(other_cover, world.planner, FAST), FAST)
     assert built and d is not a
     # Editing obstacles, weights, start or goal does not change the structure.
     moved = _world((_disk("a", 4.0, 0.5, 0.9, weight=3.0),), goal=(6.0, 1.0, 0.0))
@@ -322,12 +321,10 @@ def test_compiled_cache_on_disk_is_keyed_and_not_reused_across_structures(tmp_pa
     """A compiled solver is saved and reloaded; another structure's file is never used."""
     options = OverlapOptions(cache_dir=str(tmp_path), obstacle_budget=2, fixed_budget=2)
     world = _world((_disk("a", 3.0, 0.1, 0.5),), horizon=4)
-    clear_solver_cache()
-    first = prepare_overlap_solver(world, options=options)
+    first = SolverCache().prepare(world, options=options)
     assert first.compiled and first.library is not None
     assert first.library.parent == tmp_path / "overlap"
-    clear_solver_cache()
-    again = prepare_overlap_solver(world, options=options)
+    again = SolverCache().prepare(world, options=options)
     assert again.library == first.library and again.build_s < first.build_s
 
     # Plant the first structure's library under the second structure's key: the
@@ -338,8 +335,7 @@ def test_compiled_cache_on_disk_is_keyed_and_not_reused_across_structures(tmp_pa
     planted = tmp_path / "overlap" / f"{key}.so"
     shutil.copy(first.library, planted)
     shutil.copy(first.library.with_suffix(".json"), planted.with_suffix(".json"))
-    clear_solver_cache()
-    second = prepare_overlap_solver(world, other, options)
+    second = SolverCache().prepare(world, other, options)
     meta = json.loads(planted.with_suffix(".json").read_text())
     assert meta["key"] == key and meta["structure"]["horizon"] == 5
     assert second.solver.size_in(0) != first.solver.size_in(0)  # a horizon-5 NLP
@@ -400,13 +396,14 @@ def test_shipped_worlds_quality():
 
 
 def test_prepare_builds_every_requested_objective():
-    """prepare_overlap_solver warms one solver per objective structure it is asked for."""
+    """SolverCache.prepare warms one solver per objective structure it is asked for."""
     world = _world((_disk("a", 3.0, 0.0, 0.5),), horizon=5)
-    clear_solver_cache()
-    prepare_overlap_solver(world, options=FAST, objectives=("mcd", "mcr", "shortest"))
+    cache = SolverCache()
+    cache.prepare(world, options=FAST, objectives=("mcd", "mcr", "shortest"))
+    assert cache.builds == 3
     for objective in ("mcd", "mcr", "shortest"):
         settings = dataclasses.replace(world.planner, objective=objective)
-        _, built = get_solver(structure_for(world, settings, FAST), FAST)
+        _, built = cache.get(structure_for(world, settings, FAST), FAST)
         assert not built, objective
 
 
@@ -422,15 +419,15 @@ def test_prepare_builds_every_requested_objective():
 def test_overlaps_are_summed_circle_pair_depths(poses, obstacle):
     """The result's per-state overlap equals geometry.overlap_depth of the two covers."""
     from cdviz.geometry import overlap_depth
-    from cdviz.overlap import _Circles, _depth_per_obstacle
+    from cdviz.overlap.circles import Circles, depth_per_obstacle
     from cdviz.world import Box
 
     robot = Box(size=(0.8, 0.3))
     cover = default_cover(robot)
     ox, oy, r = obstacle
     obstacles = (Obstacle(id="o", shape=Box(size=(2 * r, r)), pose=(ox, oy, 0.4)),)
-    circles = _Circles.of(obstacles)
-    got = _depth_per_obstacle(cover, np.asarray(poses), circles, 1)[:, 0]
+    circles = Circles.of(obstacles)
+    got = depth_per_obstacle(cover, np.asarray(poses), circles, 1)[:, 0]
     o_cover = default_cover(obstacles[0].shape)
     expected = [overlap_depth(cover, pose, o_cover, obstacles[0].pose) for pose in poses]
     assert np.allclose(got, expected)
@@ -449,14 +446,14 @@ def test_disk_cache_is_pruned_to_the_most_recent_entries(tmp_path):
     """Old compiled solvers are deleted (with their metadata); the newest are kept."""
     import os
 
-    from cdviz.overlap import _prune_cache
+    from cdviz.overlap.codegen import prune_cache
 
     for k in range(5):
         for suffix in (".so", ".json"):
             path = tmp_path / f"entry{k}{suffix}"
             path.write_text("x")
             os.utime(path, (1000 + k, 1000 + k))
-    _prune_cache(tmp_path, keep=2)
+    prune_cache(tmp_path, keep=2)
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "entry3.json",
         "entry3.so",
@@ -558,3 +555,106 @@ def test_unusable_cache_falls_back_to_the_uncompiled_solver(tmp_path):
     with pytest.warns(RuntimeWarning, match="uncompiled solver"):
         result = _run(world, "shortest", options=options)
     assert result.reached_goal
+
+
+# --------------------------------------------------------------------------- the cache object
+
+
+def test_solver_cache_builds_once_and_reuses_across_runs():
+    """A SolverCache held by the caller builds a structure's solver on the first run only:
+    a second run with the same structure (an edited obstacle, a new goal) adds no build
+    and uses the same solver object; a new horizon builds a second one."""
+    cache = SolverCache()
+    world = _world((_disk("a", 3.0, 0.0, 0.5),), horizon=5)
+    first = run_overlap_stage(world, options=FAST, cache=cache, max_steps=3)
+    assert cache.builds == 1 and len(cache) == 1
+    solver, built = cache.get(structure_for(world, world.planner, FAST), FAST)
+    assert not built
+    edited = _world((_disk("a", 3.5, 0.3, 0.7, weight=2.0),), horizon=5, goal=(6.0, 0.5, 0.0))
+    second = run_overlap_stage(edited, options=FAST, cache=cache, max_steps=3)
+    assert cache.builds == 1 and len(cache) == 1
+    assert cache.get(structure_for(edited, edited.planner, FAST), FAST) == (solver, False)
+    assert len(first.step_ms) == len(second.step_ms) == 3
+    longer = dataclasses.replace(world.planner, horizon=6)
+    run_overlap_stage(world, longer, options=FAST, cache=cache, max_steps=1)
+    assert cache.builds == 2 and len(cache) == 2
+
+
+def test_separate_caches_do_not_share_solvers():
+    """Two SolverCache objects each build their own solver (the editor's warm cache is
+    its own, not the library default's)."""
+    world = _world(horizon=4)
+    a, b = SolverCache(), SolverCache()
+    sa = a.prepare(world, options=FAST)
+    sb = b.prepare(world, options=FAST)
+    assert sa is not sb and a.builds == b.builds == 1
+
+
+def test_verbose_prints_the_solver_log(capfd):
+    """verbose=True shows the NLP solver's own iteration log (fatrop's and IPOPT's
+    'iter  objective' table), not only cdviz's line per step; quiet runs print nothing."""
+    world = _world(horizon=4)
+    cache = SolverCache()
+    run_overlap_stage(world, options=FAST, cache=cache, max_steps=2)
+    assert capfd.readouterr().out == ""
+    for solver in ("fatrop", "ipopt"):
+        options = dataclasses.replace(FAST, solver=solver)
+        run_overlap_stage(world, options=options, cache=cache, max_steps=2, verbose=True)
+        out = capfd.readouterr().out
+        assert "objective" in out and "inf_pr" in out, solver  # the solver's table header
+        assert "step    0" in out, solver
+
+
+# --------------------------------------------------------------------------- options
+
+
+def test_option_keywords_and_groups_are_the_same_options():
+    """A short keyword sets the field of its group: OverlapOptions(obstacle_budget=4) equals
+    OverlapOptions(budgets=Budgets(movable=4)), also through dataclasses.replace; an
+    unknown keyword is a TypeError naming it and the allowed ones."""
+    from cdviz.overlap import Budgets, McrCost, Steering
+
+    assert OverlapOptions(obstacle_budget=4, mcr_relax=0.5) == OverlapOptions(
+        budgets=Budgets(movable=4), mcr=McrCost(relax=0.5)
+    )
+    replaced = dataclasses.replace(OverlapOptions(), mcr_route=False, route_lookahead=0.5)
+    assert replaced.steering == Steering(mcr_route=False, route_lookahead=0.5)
+    assert replaced.budgets == Budgets()
+    with pytest.raises(TypeError, match="obstacle_budgets.*allowed:.*obstacle_budget"):
+        OverlapOptions(obstacle_budgets=4)
+
+
+def test_option_defaults_are_unchanged():
+    """The grouped options keep the defaults the flat OverlapOptions had (figures stay)."""
+    o = OverlapOptions()
+    flat = {
+        "obstacle_budget": (o.budgets.movable, 12),
+        "fixed_budget": (o.budgets.fixed, 8),
+        "max_steps": (o.budgets.max_steps, None),
+        "robot_circles": (o.budgets.robot_circles, None),
+        "interpolation": (o.budgets.interpolation, None),
+        "goal_tolerance": (o.stall.goal_tolerance, 0.05),
+        "solver": (o.nlp.name, "fatrop"),
+        "compile": (o.nlp.compile, True),
+        "cache_dir": (o.nlp.cache_dir, None),
+        "stall_steps": (o.stall.steps, 30),
+        "stall_distance": (o.stall.distance, 0.05),
+        "max_failures": (o.stall.max_failures, 5),
+        "fixed_margin": (o.fixed_margin, 0.005),
+        "guide": (o.steering.guide, True),
+        "mcr_eta": (o.mcr.eta, 100.0),
+        "mcr_eps": (o.mcr.eps, 0.05),
+        "max_iter": (o.nlp.max_iter, 100),
+        "terminal_delta": (o.terminal_delta, 1.0),
+        "mcr_smooth": (o.mcr.smooth, 0.05),
+        "mcr_patience": (o.mcr.patience, 4),
+        "mcr_relax": (o.mcr.relax, 0.3),
+        "mcr_scale": (o.mcr.scale, 1e-3),
+        "tol": (o.nlp.tol, 1e-4),
+        "guide_route": (o.steering.guide_route, None),
+        "route_lookahead": (o.steering.route_lookahead, None),
+        "mcr_route": (o.steering.mcr_route, True),
+        "mcr_route_penalty": (o.steering.mcr_route_penalty, 10.0),
+        "route_release": (o.steering.route_release, ()),
+    }
+    assert {k: v[0] for k, v in flat.items()} == {k: v[1] for k, v in flat.items()}
