@@ -16,7 +16,7 @@ import math
 import sys
 from collections import Counter
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TextIO
 
 from cdviz import __version__
 from cdviz.errors import CdvizError, WorldError
@@ -54,9 +54,24 @@ def _world_help() -> str:
     return WORLD_HELP.format(names=names)
 
 
+def _printable(text: str, stream: TextIO) -> str:
+    """The text with what the stream cannot encode backslash-escaped.
+
+    A file name from the command line may hold undecodable bytes (as lone
+    surrogates) and a terminal may not be UTF-8; printing must not raise.
+    """
+    encoding = getattr(stream, "encoding", None) or "utf-8"
+    return text.encode(encoding, "backslashreplace").decode(encoding, "replace")
+
+
+def _say(line: str) -> None:
+    """Print one line to stdout (escaping what it cannot show)."""
+    print(_printable(line, sys.stdout))
+
+
 def _error(message: object) -> None:
-    """Print one error line to stderr."""
-    print(f"error: {message}", file=sys.stderr)
+    """Print one error line to stderr (escaping what it cannot show)."""
+    print(_printable(f"error: {message}", sys.stderr), file=sys.stderr)
 
 
 # --------------------------------------------------------------------------- validate
@@ -85,7 +100,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             _error(error)
             status = EXIT_BAD_INPUT
             continue
-        print(
+        _say(
             f"OK {argument}: {world.name!r}, {len(world.obstacles)} obstacles "
             f"({len(world.movable)} movable, {len(world.fixed)} fixed)"
         )
@@ -182,7 +197,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     rows = info_rows(world)
     width = max(len(label) for label, _ in rows)
     for label, value in rows:
-        print(f"{label:<{width}}  {value}")
+        _say(f"{label:<{width}}  {value}")
     return EXIT_OK
 
 
@@ -246,17 +261,13 @@ def planner_settings(world: World, args: argparse.Namespace) -> PlannerSettings:
         "M_g": args.mg,
         "dt": args.dt,
     }
-    settings = dataclasses.replace(
-        world.planner, **{k: v for k, v in overrides.items() if v is not None}
-    )
-    if not 2 <= settings.horizon <= 200:
-        raise WorldError("--horizon", "", settings.horizon, "expected an integer in [2, 200]")
-    for name in ("M_i", "M_x", "M_u", "M_g"):
-        value = getattr(settings, name)
-        if not math.isfinite(value) or value < 0:
-            raise WorldError(f"--{name.lower().replace('_', '')}", "", value, "expected >= 0")
-    if not (math.isfinite(settings.dt) and 0 < settings.dt <= 10):
-        raise WorldError("--dt", "", settings.dt, "expected a step in (0, 10] s")
+    try:  # PlannerSettings checks itself; name the flag, not the field, in the error
+        settings = dataclasses.replace(
+            world.planner, **{k: v for k, v in overrides.items() if v is not None}
+        )
+    except WorldError as error:
+        flag = f"--{error.field.lower().replace('_', '')}"
+        raise WorldError(flag, "", error.value, error.allowed) from None
     return settings
 
 
@@ -282,24 +293,21 @@ def plan_rows(plan: Plan) -> list[tuple[str, str]]:
     rows = [
         ("world", plan.world),
         ("objective", plan.objective),
-        (
-            "reached goal",
-            f"{'yes' if m.get('reached_goal') else 'no'} "
-            f"(error {m.get('goal_error', float('nan')):.3f} m)",
-        ),
-        ("displaced obstacles", str(m.get("displaced_count", 0))),
-        ("total displacement", f"{m.get('total_displacement', 0.0):.3f} m"),
-        ("total rotation", f"{m.get('total_rotation', 0.0):.3f} rad"),
-        ("path length", f"{m.get('path_length', 0.0):.3f} m"),
-        ("overlap stage", f"{m.get('overlap_stage_s', 0.0):.3f} s ({plan.overlap_status})"),
-        ("displacement stage", f"{m.get('displacement_stage_s', 0.0):.3f} s"),
+        ("reached goal", f"{'yes' if m.reached_goal else 'no'} (error {m.goal_error:.3f} m)"),
+        ("displaced obstacles", str(m.displaced_count)),
+        ("total displacement", f"{m.total_displacement:.3f} m"),
+        ("total rotation", f"{m.total_rotation:.3f} rad"),
+        ("path length", f"{m.path_length:.3f} m"),
+        ("overlap stage", f"{m.overlap_stage_s:.3f} s ({plan.overlap.status})"),
+        ("displacement stage", f"{m.displacement_stage_s:.3f} s"),
         ("verified", "yes" if plan.verified else "NO"),
     ]
-    if "reference_s" in m:  # a grid reference: its search replaces the overlap stage
+    ref = m.extras
+    if "reference_s" in ref:  # a grid reference: its search replaces the overlap stage
         rows[7] = (
             "reference search",
-            f"{m['reference_s']:.3f} s ({m.get('reference_status', 'done')}, "
-            f"cost {m.get('reference_cost')}, lower bound {m.get('reference_lower_bound')})",
+            f"{ref['reference_s']:.3f} s ({ref.get('reference_status', 'done')}, "
+            f"cost {ref.get('reference_cost')}, lower bound {ref.get('reference_lower_bound')})",
         )
     if plan.displaced:
         rows.insert(4, ("moved", ", ".join(d.id for d in plan.displaced)))
@@ -325,8 +333,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     else:
         from cdviz.plan import solve
 
-        seed = None if args.seed == "default" else args.seed
-        plan = solve(world, settings, progress=progress, verbose=args.verbose, seed=seed)
+        plan = solve(world, settings, progress=progress, verbose=args.verbose, seed=args.seed)
     _print_rows(plan_rows(plan))
     if args.output:
         from cdviz.plan import save_plan
