@@ -354,12 +354,20 @@ def test_compiled_and_uncompiled_solvers_agree(tmp_path):
 
 
 def test_robot_cover_defaults_and_overrides():
-    """The robot cover is geometry.default_cover unless a circle count is given."""
+    """The robot cover is geometry.default_cover unless a circle count is given; an
+    unknown objective is refused by PlannerSettings, and by the stage itself if one
+    slips past it."""
+    from cdviz.errors import WorldError
+
     world = _world()
     s = structure_for(world, world.planner, FAST)
     assert s.robot_radii == default_cover(world.robot.shape).radii
-    with pytest.raises(ValueError):
-        run_overlap_stage(world, dataclasses.replace(world.planner, objective="fastest"))
+    with pytest.raises(WorldError, match="objective"):
+        dataclasses.replace(world.planner, objective="fastest")
+    forged = dataclasses.replace(world.planner)
+    object.__setattr__(forged, "objective", "fastest")
+    with pytest.raises(ValueError, match="fastest"):
+        run_overlap_stage(world, forged)
 
 
 # --------------------------------------------------------------------------- shipped worlds

@@ -2,7 +2,8 @@
 
 A run is :func:`run_overlap_stage`. What stays fixed during a run is a
 :class:`~cdviz.overlap.run_state.Run` (set up once by ``set_up``); what changes
-from step to step is a :class:`~cdviz.overlap.run_state.LoopState`. One MPC step (:func:`_mpc_step`) is four small steps:
+from step to step is a :class:`~cdviz.overlap.run_state.LoopState`. One MPC step
+(:func:`_mpc_step`) is four small steps:
 
 1. :func:`_set_parameters`: start, steered goal, the K nearest movable circles, bounds;
 2. :func:`_solve_culled`: solve, adding fixed circles the plan runs into (up to 3 tries);
@@ -22,7 +23,7 @@ from typing import Any
 import casadi as cs
 import numpy as np
 
-from cdviz.cancel import CancelToken
+from cdviz.cancel import Cancel
 from cdviz.overlap.circles import (
     FAR,
     clearance,
@@ -48,7 +49,7 @@ def run_overlap_stage(
     settings: PlannerSettings | None = None,
     *,
     progress: Progress | None = None,
-    cancel: CancelToken | None = None,
+    cancel: Cancel | None = None,
     verbose: bool = False,
     max_steps: int | None = None,
     options: OverlapOptions | None = None,
@@ -60,7 +61,8 @@ def run_overlap_stage(
         world: the problem.
         settings: objective, horizon and weights; default ``world.planner``.
         progress: called after every MPC step with (step, max_steps).
-        cancel: checked before every MPC step; a cancelled run returns
+        cancel: a :class:`cdviz.cancel.CancelToken` (or anything with a ``cancelled``
+            flag), checked before every MPC step; a cancelled run returns
             status ``"cancelled"`` with the trajectory so far.
         verbose: print the solver's iteration log and a line per step.
         max_steps: MPC step limit (overrides ``options.budgets.max_steps``).
