@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 
 from cdviz.cancel import CancelToken
 from cdviz.dynamics import robot_model
+from cdviz.errors import WorldError
 from cdviz.geometry import default_cover, footprint, pair_depths
 from cdviz.overlap import (
     OverlapOptions,
@@ -357,12 +358,10 @@ def test_robot_cover_defaults_and_overrides():
     """The robot cover is geometry.default_cover unless a circle count is given; an
     unknown objective is refused by PlannerSettings, and by the stage itself if one
     slips past it."""
-    from cdviz.errors import WorldError
-
     world = _world()
     s = structure_for(world, world.planner, FAST)
     assert s.robot_radii == default_cover(world.robot.shape).radii
-    with pytest.raises(WorldError, match="objective"):
+    with pytest.raises(WorldError, match="objective: found 'fastest'"):
         dataclasses.replace(world.planner, objective="fastest")
     forged = dataclasses.replace(world.planner)
     object.__setattr__(forged, "objective", "fastest")
