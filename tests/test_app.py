@@ -606,13 +606,33 @@ def test_a_refused_upload_names_several_problems(server, tutorial):
 
 
 def test_solver_warm_up_runs_at_start(server, tutorial):
-    """warm_solver=True (what serve uses) builds the overlap solvers in the background."""
-    app = EditorApp(server, tutorial, warm_solver=True)
+    """warm_solver=True (what serve uses) fills the editor's solver cache for every objective
+    in the background, so the first solve of each finds its solver built."""
+    import dataclasses as dc
+
+    from cdviz.overlap import DEFAULT_CACHE, SolverCache, structure_for
+    from cdviz.world import OBJECTIVES
+
+    cache = SolverCache()
+    app = EditorApp(server, tutorial, warm_solver=True, solver_cache=cache)
     try:
         assert app.solver_ready.wait(300)
         assert app.warm_error is None
+        assert cache.builds == len(OBJECTIVES)
+        for objective in OBJECTIVES:
+            settings = dc.replace(tutorial.planner, objective=objective)
+            _solver, built = cache.get(structure_for(tutorial, settings))
+            assert not built, f"{objective} was not warmed"
     finally:
         app.close()
+    # Without one given, the editor warms the cache plan.solve reads.
+    other = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        default = make_app(other, tutorial)
+        assert default.solver_cache is DEFAULT_CACHE
+        default.close()
+    finally:
+        other.stop()
 
 
 def test_a_run_of_settings_changes_makes_one_revision():

@@ -13,12 +13,12 @@ import time
 import webbrowser
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import viser
 
-from cdviz.app import client_patch
 from cdviz.app.animation import PHASES, Animator
+from cdviz.app.client_patch import install as install_client_patch
 from cdviz.app.compare import ComparisonView, KeptPlan, PlanStore, comparison_markdown
 from cdviz.app.editing import Editor
 from cdviz.app.framing import TILT_3D, TILT_TOP, camera_pose
@@ -40,6 +40,9 @@ from cdviz.app.solver_worker import SolveFn, SolveJob, SolveOutcome, SolverWorke
 from cdviz.app.state import EditorState, Snapshot
 from cdviz.errors import CdvizError, WorldError
 from cdviz.world import World, dumps_world, load_world
+
+if TYPE_CHECKING:
+    from cdviz.overlap import SolverCache
 
 MAX_UPLOAD_BYTES = 2_000_000
 """Largest world upload accepted [bytes]."""
@@ -70,13 +73,14 @@ class EditorApp:
         solve_fn: SolveFn | None = None,
         allow_origins: Iterable[str] = (),
         warm_solver: bool = False,
+        solver_cache: SolverCache | None = None,
     ) -> None:
         # Guards first: no client message may reach a widget before its check is in place.
         restrict_origins(
             server, allowed_origins(server.get_host(), server.get_port(), allow_origins)
         )
         guard_gui_updates(server, self._refused_value)
-        client_patch.install(server)
+        install_client_patch(server)
         self.server = server
         self.state = EditorState(world)
         self._plan_lock = threading.RLock()
@@ -95,6 +99,7 @@ class EditorApp:
         """Set once the start-up warm-up has built (or loaded) the overlap-stage solvers."""
         self.warm_error: str | None = None
         """Why the warm-up failed, None when it succeeded (or has not run)."""
+        self._solver_cache = solver_cache
 
         server.gui.configure_theme(control_width="medium", dark_mode=False)
         self.view = SceneView(server, on_click=self._clicked, on_robot_click=self._robot_clicked)
@@ -156,10 +161,9 @@ class EditorApp:
 
         def warm() -> None:
             try:
-                from cdviz.overlap import prepare_overlap_solver
                 from cdviz.world import OBJECTIVES
 
-                prepare_overlap_solver(world, objectives=OBJECTIVES)
+                self.solver_cache.prepare(world, objectives=OBJECTIVES)
             except Exception as error:  # never fatal: the solve reports real errors
                 self.warm_error = f"{type(error).__name__}: {error}"
                 print(f"cdviz: solver warm-up failed ({error}); the first solve builds it")
@@ -169,6 +173,19 @@ class EditorApp:
         thread = threading.Thread(target=warm, name="cdviz-warm-solver", daemon=True)
         thread.start()
         return thread
+
+    @property
+    def solver_cache(self) -> SolverCache:
+        """The overlap-stage solver cache the editor warms: the one :func:`cdviz.plan.solve`
+        uses (``cdviz.overlap.DEFAULT_CACHE``) unless another was given.
+
+        Imported on first use: CasADi is heavy, and the editor starts without it.
+        """
+        if self._solver_cache is None:
+            from cdviz.overlap import DEFAULT_CACHE
+
+            self._solver_cache = DEFAULT_CACHE
+        return self._solver_cache
 
     def _reframe(self) -> None:
         self._frame_camera(self.state.world)
