@@ -38,7 +38,7 @@ from cdviz.verify import verify_plan
 from cdviz.world import PlannerSettings, World, check_settings
 
 if TYPE_CHECKING:
-    from cdviz.overlap import OverlapOptions, OverlapResult
+    from cdviz.overlap import OverlapOptions, OverlapResult, SolverCache
 
 Progress = Callable[[str, float], None]
 Seed: TypeAlias = Literal["default", "off", "mcr-exact"]
@@ -60,6 +60,7 @@ def solve(
     verbose: bool = False,
     seed: Seed = "default",
     options: OverlapOptions | None = None,
+    cache: SolverCache | None = None,
 ) -> Plan:
     """Plan a path and the displacements that clear it, then check both exactly.
 
@@ -80,6 +81,8 @@ def solve(
             the fixed-obstacle guide still helps out of dead ends).
         options: overlap-stage options to use as given (e.g. a ``guide_route`` found by
             a global search); only with the default ``seed``.
+        cache: the compiled-solver cache to build in or load from (the editor holds
+            one and warms it at start-up); default ``cdviz.overlap.DEFAULT_CACHE``.
 
     Returns:
         The plan; ``plan.verified`` says whether it passed
@@ -100,7 +103,7 @@ def solve(
             progress(stage, min(1.0, max(0.0, fraction)))
 
     overlap, overlap_s, seed_extras = _run_stage1(
-        world, settings, seed, options, report, cancel, verbose
+        world, settings, seed, options, report, cancel, verbose, cache
     )
     probe = Plan(
         world=world.name,
@@ -230,6 +233,7 @@ def _run_stage1(
     report: Progress,
     cancel: Cancel | None,
     verbose: bool,
+    cache: SolverCache | None,
 ) -> tuple[OverlapResult, float, dict[str, Any]]:
     """Stage 1 with its steering: (result, wall time with the seed search, seed extras)."""
     from cdviz.overlap import OverlapOptions, run_overlap_stage  # heavy: CasADi, on use
@@ -247,9 +251,10 @@ def _run_stage1(
         world,
         settings,
         progress=lambda k, n: report("overlap", k / max(n, 1)),
-        cancel=cancel,  # type: ignore[arg-type]
+        cancel=cancel,
         verbose=verbose,
         options=options,
+        cache=cache,
     )
     overlap_s = time.perf_counter() - t0
     if overlap.status == "cancelled" or (cancel is not None and cancel.cancelled):

@@ -50,7 +50,8 @@ lower or equal rank (equal: within its own package or a sibling of the same laye
 
 
 def cdviz_imports(path: Path) -> set[str]:
-    """The cdviz modules a source file imports (dotted names), wherever the import stands."""
+    """The cdviz modules a source file imports, wherever the import stands: dotted names,
+    and ``module|name`` for each name of a ``from module import name``."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     found: set[str] = set()
     for node in ast.walk(tree):
@@ -58,7 +59,9 @@ def cdviz_imports(path: Path) -> set[str]:
             found.update(a.name for a in node.names if a.name.split(".")[0] == "cdviz")
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             if node.module.split(".")[0] == "cdviz":
-                found.add(node.module)
+                # `from cdviz.overlap import codegen` names a submodule, `from cdviz.overlap
+                # import run_overlap_stage` an attribute: graph() resolves each with "|"
+                found.update(f"{node.module}|{a.name}" for a in node.names)
     return found
 
 
@@ -97,11 +100,13 @@ def graph(package: Path = PACKAGE) -> dict[str, set[str]]:
     for name, path in modules.items():
         targets = set()
         for imported in cdviz_imports(path):
-            # `from cdviz.overlap import x` may name a module or a package's attribute
-            while imported not in modules and imported.count(".") > 1:
-                imported = imported.rsplit(".", 1)[0]
-            if imported in modules and imported != name:
-                targets.add(imported)
+            module, _, attribute = imported.partition("|")
+            if attribute and f"{module}.{attribute}" in modules:
+                module = f"{module}.{attribute}"  # a submodule, not the package's attribute
+            while module not in modules and module.count(".") > 1:
+                module = module.rsplit(".", 1)[0]
+            if module in modules and module != name:
+                targets.add(module)
         edges[name] = targets
     return edges
 

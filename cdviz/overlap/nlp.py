@@ -73,10 +73,11 @@ def _source_hash() -> str:
     """Hash of the code the generated C depends on: the formulation, its code
     generation and the robot models (read once, so it describes the running code)."""
     from cdviz import dynamics
-    from cdviz.overlap import codegen
 
-    digest = hashlib.sha256(Path(__file__).read_bytes())
-    digest.update(Path(codegen.__file__).read_bytes())
+    here = Path(__file__)
+    digest = hashlib.sha256(here.read_bytes())
+    # read, not imported: codegen builds on this module
+    digest.update(here.with_name("codegen.py").read_bytes())
     digest.update(Path(dynamics.__file__).read_bytes())
     return digest.hexdigest()
 

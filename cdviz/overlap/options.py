@@ -95,7 +95,7 @@ class Steering:
     guide: bool = True
     """Steer along a grid path around fixed obstacles while they hide the goal."""
     guide_route: tuple[tuple[float, float, float], ...] | None = None
-    """A route to follow, start to goal (e.g. ``cdviz.reference.seed_route``: the exact
+    """A route to follow, start to goal (e.g. ``cdviz.grid.seed_route``: the exact
     MCR path on a grid). The goal parameter of every MPC step is then a carrot point
     ``route_lookahead`` [m] along the route ahead of the robot's progress on it (the
     goal itself near the end); the overlap cost is unchanged, so the robot passes
