@@ -128,7 +128,7 @@ class EditorApp:
             on_time=self.playback.show_time,
             on_phase=lambda k: self.playback.show_phase(PHASES[k]),
         )
-        self.worker = SolverWorker(self._solved, self._progress, solve_fn)
+        self.worker = SolverWorker(self._solved, self._progress, solve_fn or self._solve)
         self.state.on_change(self._changed)
         self.view.sync(world, None)
         self._refresh_edit_panel()
@@ -174,10 +174,20 @@ class EditorApp:
         thread.start()
         return thread
 
+    def _solve(
+        self, world: World, settings: Any, *, progress: Any, cancel: Any, seed: Any = "default"
+    ) -> Any:
+        """:func:`cdviz.plan.solve` with the editor's (warmed) solver cache."""
+        from cdviz.plan import solve
+
+        return solve(
+            world, settings, progress=progress, cancel=cancel, seed=seed, cache=self.solver_cache
+        )
+
     @property
     def solver_cache(self) -> SolverCache:
-        """The overlap-stage solver cache the editor warms: the one :func:`cdviz.plan.solve`
-        uses (``cdviz.overlap.DEFAULT_CACHE``) unless another was given.
+        """The overlap-stage solver cache the editor warms and solves with
+        (``cdviz.overlap.DEFAULT_CACHE`` unless another was given).
 
         Imported on first use: CasADi is heavy, and the editor starts without it.
         """
