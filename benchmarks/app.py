@@ -9,6 +9,7 @@ writes benchmarks/results/app.json.
 
     python benchmarks/app.py [--world abcd] [--repeats 5] [--no-browser]
     python benchmarks/app.py --screenshot assets/app-abcd.png   # the README's picture
+    python benchmarks/app.py --phases assets/app-phases.png     # the playback phases
 """
 
 from __future__ import annotations
@@ -256,15 +257,67 @@ def screenshot(world_name: str, path: Path) -> None:
     print(f"wrote {path}")
 
 
+def phase_strip(world_name: str, path: Path) -> None:
+    """Solve ``world_name``, take the middle of each playback phase, save them side by side."""
+    import io
+
+    from PIL import Image, ImageDraw
+    from playwright.sync_api import sync_playwright
+
+    from cdviz.app.animation import PHASES, Animator
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = EditorApp(server, load_world(world_name))
+    shots: list[Image.Image] = []
+    try:
+        with sync_playwright() as p:
+            context = launch_chromium(p, {"width": 1280, "height": 800})
+            page = context.new_page()
+            page.goto(f"http://127.0.0.1:{server.get_port()}")
+            page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
+            wait(lambda: len(server.get_clients()) == 1, 60)
+            close_webgl_notice(page)
+            token = app.animator.plan_token
+            app.request_solve()
+            wait_for_plan(app, token)
+            assert app.plan_view is not None
+            starts = (*Animator.phase_starts(app.plan_view), 1.0)
+            for k in range(3):
+                app.animator.seek(0.5 * (starts[k] + starts[k + 1]))
+                time.sleep(2.5)
+                png = page.screenshot(clip={"x": 0, "y": 250, "width": 900, "height": 300})
+                shot = Image.open(io.BytesIO(png)).convert("RGB")
+                ImageDraw.Draw(shot).text((12, 10), f"Phase {PHASES[k]}", fill=(20, 20, 20))
+                shots.append(shot)
+            context.close()
+    finally:
+        app.close()
+        server.stop()
+    strip = Image.new("RGB", (shots[0].width, sum(s.height for s in shots)), "white")
+    y = 0
+    for shot in shots:
+        strip.paste(shot, (0, y))
+        y += shot.height
+    path.parent.mkdir(parents=True, exist_ok=True)
+    strip.save(path)
+    print(f"wrote {path}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--world", default="abcd")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-browser", action="store_true")
     parser.add_argument("--screenshot", type=Path, help="only save a PNG of the solved world")
+    parser.add_argument(
+        "--phases", type=Path, help="only save a strip of the three playback phases (PNG)"
+    )
     args = parser.parse_args()
     if args.screenshot is not None:
         screenshot(args.world, args.screenshot)
+        return
+    if args.phases is not None:
+        phase_strip(args.world, args.phases)
         return
 
     world = load_world(args.world)
