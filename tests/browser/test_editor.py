@@ -208,7 +208,8 @@ def test_click_then_drag_obstacle_moves_it_on_the_server(fresh):
 
 
 def test_two_tabs_share_edits(fresh, browser_context):
-    """An obstacle added in one tab shows in the other tab's obstacle list."""
+    """An obstacle added in one tab shows in the other tab's obstacle list, with a notice
+    there that names the change."""
     app = fresh.app
     other = open_page(browser_context, fresh.url, fresh.server, clients=2)
     try:
@@ -219,6 +220,12 @@ def test_two_tabs_share_edits(fresh, browser_context):
             "the new box on the server",
         )
         new_id = app.state.world.obstacles[-1].id
+        # The other tab is told who changed what; the tab that made the edit is not.
+        other.locator(
+            ".mantine-Notification-root", has_text="World changed in another tab"
+        ).filter(has_text=f"add {new_id}").first.wait_for(timeout=10_000)
+        mine = fresh.page.locator(".mantine-Notification-root", has_text="another tab")
+        assert mine.count() == 0
         other.get_by_role("combobox", name="Obstacle", exact=True).click()
         other.get_by_role("option", name=new_id, exact=True).wait_for(timeout=10_000)
     finally:
