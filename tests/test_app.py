@@ -780,3 +780,29 @@ def test_polygon_vertices_can_be_moved_added_and_deleted(server, tutorial):
         assert corners == pytest.approx(expected)
     finally:
         app.close()
+
+
+def test_robot_footprint_fields_edit_the_robot(server, tutorial):
+    """Selecting the start shows the robot's size; a new size reshapes the robot (and its
+    meshes); a footprint that would cover the fixed wall at the goal is refused."""
+    from cdviz.app.editing import set_robot_shape
+    from cdviz.world import Box
+
+    app = make_app(server, tutorial)
+    try:
+        app.editor.select_robot("start")
+        panel = app.edit_panel
+        assert panel.robot_size.visible and not panel.robot_radius.visible
+        assert tuple(panel.robot_size.value) == pytest.approx((0.6, 0.4))
+        assert app.editor.commit(set_robot_shape(Box(size=(0.8, 0.5))), "size", None).accepted
+        assert app.state.world.robot.shape == Box(size=(0.8, 0.5))
+        assert tuple(panel.robot_size.value) == pytest.approx((0.8, 0.5))
+        assert app.view._robot_shape == Box(size=(0.8, 0.5))  # the meshes were redrawn
+        revision = app.state.revision
+        refused = app.editor.commit(set_robot_shape(Box(size=(9.0, 5.0))), "size", None)
+        assert not refused.accepted and "robot" in refused.message
+        assert app.state.revision == revision
+        app.editor.select("c1")
+        assert not panel.robot_size.visible
+    finally:
+        app.close()

@@ -120,6 +120,7 @@ class EditorApp:
             on_delete=self._delete,
             on_undo=self.undo,
             on_vertex=self._vertex,
+            on_robot=self._edit_robot,
         )
         self.view_panel = ViewPanel(server, self._reframe)
         self.editor = Editor(server, self.state, self.view, self.notify, self._refresh_edit_panel)
@@ -301,7 +302,10 @@ class EditorApp:
                 obstacle = world.obstacle(selected)
             except KeyError:
                 obstacle = None
-        self.edit_panel.show([o.id for o in world.obstacles], obstacle, self.state.can_undo)
+        robot = None
+        if hasattr(self, "editor") and self.editor.robot_selected is not None:
+            robot = world.robot.shape
+        self.edit_panel.show([o.id for o in world.obstacles], obstacle, self.state.can_undo, robot)
 
     def _clicked(self, oid: str) -> None:
         self.editor.select(oid)
@@ -330,6 +334,11 @@ class EditorApp:
 
     def _delete(self, client: viser.ClientHandle | None) -> None:
         self.editor.delete(client)
+
+    def _edit_robot(
+        self, edit: Callable[[World], World], label: str, client: viser.ClientHandle | None
+    ) -> None:
+        self.editor.commit(edit, label, client)
 
     def _vertex(self, action: str, client: viser.ClientHandle | None) -> None:
         if action == "Add vertex":

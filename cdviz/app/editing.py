@@ -71,6 +71,15 @@ def set_shape(oid: str, shape: Shape) -> Callable[[World], World]:
     return _change_obstacle(oid, shape=shape)
 
 
+def set_robot_shape(shape: Shape) -> Callable[[World], World]:
+    """Give the robot a new footprint (validation refuses one that hits fixed obstacles)."""
+
+    def edit(world: World) -> World:
+        return dataclasses.replace(world, robot=dataclasses.replace(world.robot, shape=shape))
+
+    return edit
+
+
 def move_robot(which: str, pose: Pose) -> Callable[[World], World]:
     def edit(world: World) -> World:
         robot = world.robot
@@ -230,6 +239,7 @@ class Editor:
             self.robot_selected = which
             self.start_gizmo.visible = which == "start"
             self.goal_gizmo.visible = which == "goal"
+        self._on_selection()  # the panel shows the robot's footprint fields
 
     def select(self, oid: str | None) -> None:
         """Put the obstacle gizmo on ``oid`` (None removes it); only one thing has a gizmo."""
@@ -392,6 +402,7 @@ __all__ = [
     "free_spot",
     "new_obstacle",
     "set_motion",
+    "set_robot_shape",
     "set_movable",
     "set_shape",
     "set_weight",

@@ -15,9 +15,19 @@ from typing import TYPE_CHECKING, Any
 import viser
 from viser._messages import GuiSliderMark
 
-from cdviz.app.editing import set_motion, set_movable, set_shape, set_weight
+from cdviz.app.editing import set_motion, set_movable, set_robot_shape, set_shape, set_weight
 from cdviz.app.meshes import COLORS, HEAVY_WEIGHT
-from cdviz.world import MOTIONS, Box, Circle, Motion, Obstacle, PlannerSettings, Polygon, World
+from cdviz.world import (
+    MOTIONS,
+    Box,
+    Circle,
+    Motion,
+    Obstacle,
+    PlannerSettings,
+    Polygon,
+    Shape,
+    World,
+)
 
 ObstacleEdit = Callable[[str], Callable[[World], World]]
 """Given the selected obstacle's id, the edit to apply (one of the ``set_*`` edits)."""
@@ -338,6 +348,8 @@ class EditPanel:
         on_delete: Callable[[viser.ClientHandle | None], object],
         on_undo: Callable[[viser.ClientHandle | None], None],
         on_vertex: Callable[[str, viser.ClientHandle | None], object] | None = None,
+        on_robot: Callable[[Callable[[World], World], str, viser.ClientHandle | None], object]
+        | None = None,
     ) -> None:
         gui = server.gui
         with gui.add_folder("Edit"):
@@ -364,6 +376,17 @@ class EditPanel:
                 "Vertices", ("Add vertex", "Delete vertex"), visible=False
             )
             self.delete = gui.add_button("Delete obstacle", color="red", visible=False)
+            self.robot_radius = gui.add_number(
+                "Robot radius", initial_value=0.3, min=0.01, max=50.0, step=0.05, visible=False
+            )
+            self.robot_size = gui.add_vector2(
+                "Robot size",
+                initial_value=(0.6, 0.4),
+                min=(0.01, 0.01),
+                max=(50.0, 50.0),
+                step=0.05,
+                visible=False,
+            )
             self.add = gui.add_button_group("Add", ("Circle", "Box", "Polygon"))
             self.undo = gui.add_button("Undo", disabled=True)
 
@@ -408,6 +431,18 @@ class EditPanel:
         def _(event: viser.GuiEvent) -> None:
             on_delete(event.client)
 
+        @self.robot_radius.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if _from_user(event) and on_robot is not None:
+                shape = Circle(radius=float(event.target.value))
+                on_robot(set_robot_shape(shape), "set robot radius", event.client)
+
+        @self.robot_size.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if _from_user(event) and on_robot is not None:
+                w, h = (float(v) for v in event.target.value)
+                on_robot(set_robot_shape(Box(size=(w, h))), "set robot size", event.client)
+
         @self.vertex.on_click
         def _(event: viser.GuiEvent) -> None:
             if on_vertex is not None:
@@ -421,8 +456,17 @@ class EditPanel:
         def _(event: viser.GuiEvent) -> None:
             on_undo(event.client)
 
-    def show(self, ids: list[str], obstacle: Obstacle | None, can_undo: bool) -> None:
-        """Refresh the widgets for the obstacle ids and the selected obstacle (or None)."""
+    def show(
+        self,
+        ids: list[str],
+        obstacle: Obstacle | None,
+        can_undo: bool,
+        robot: Shape | None = None,
+    ) -> None:
+        """Refresh the widgets for the obstacle ids and the selected obstacle (or None).
+
+        ``robot`` is the robot's footprint when the start or goal is selected.
+        """
         options = (NO_SELECTION, *ids)
         if tuple(self.selected.options) != options:
             self.selected.options = options
@@ -441,6 +485,12 @@ class EditPanel:
         self.radius.visible = isinstance(shape, Circle)
         self.size.visible = isinstance(shape, Box)
         self.vertex.visible = isinstance(shape, Polygon)
+        if isinstance(robot, Circle):
+            _assign(self.robot_radius, robot.radius)
+        if isinstance(robot, Box):
+            _assign(self.robot_size, tuple(robot.size))
+        self.robot_radius.visible = isinstance(robot, Circle)
+        self.robot_size.visible = isinstance(robot, Box)
         self.undo.disabled = not can_undo
 
 
