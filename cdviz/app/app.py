@@ -20,12 +20,12 @@ import viser
 from cdviz.app.animation import PHASES, Animator
 from cdviz.app.client_patch import install as install_client_patch
 from cdviz.app.compare import ComparisonView, KeptPlan, PlanStore, comparison_markdown
+from cdviz.app.edit_panel import EditPanel
 from cdviz.app.editing import Editor
 from cdviz.app.framing import TILT_3D, TILT_TOP, camera_pose
 from cdviz.app.guard import allowed_origins, guard_gui_updates, restrict_origins
 from cdviz.app.meshes import scene_glb
 from cdviz.app.panels import (
-    EditPanel,
     FilesPanel,
     PlaybackPanel,
     ResultsPanel,

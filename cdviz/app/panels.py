@@ -15,24 +15,10 @@ from typing import TYPE_CHECKING, Any
 import viser
 from viser._messages import GuiSliderMark
 
-from cdviz.app.editing import set_motion, set_movable, set_robot_shape, set_shape, set_weight
 from cdviz.app.meshes import COLORS, HEAVY_WEIGHT
 from cdviz.world import (
-    MOTIONS,
-    Box,
-    Circle,
-    Motion,
-    Obstacle,
     PlannerSettings,
-    Polygon,
-    Shape,
-    World,
 )
-
-ObstacleEdit = Callable[[str], Callable[[World], World]]
-"""Given the selected obstacle's id, the edit to apply (one of the ``set_*`` edits)."""
-MOTION_OF: dict[str, Motion] = {m: m for m in MOTIONS}
-"""The Motion dropdown's labels (checked against its options before they arrive)."""
 
 if TYPE_CHECKING:
     from cdviz.plan import Seed
@@ -332,168 +318,6 @@ class PlaybackPanel:
         self.phase.content = f"**Phase {label}**"
 
 
-class EditPanel:
-    """The selected obstacle (movable, weight, motion, delete), adding obstacles, undo.
-
-    The obstacle's fields are hidden while nothing is selected, so they never show a
-    value of an obstacle that is gone or no longer selected.
-    """
-
-    def __init__(
-        self,
-        server: viser.ViserServer,
-        on_select: Callable[[str | None], None],
-        on_set: Callable[[ObstacleEdit, str, viser.ClientHandle | None], None],
-        on_add: Callable[[str, viser.ClientHandle | None], object],
-        on_delete: Callable[[viser.ClientHandle | None], object],
-        on_undo: Callable[[viser.ClientHandle | None], None],
-        on_vertex: Callable[[str, viser.ClientHandle | None], object] | None = None,
-        on_robot: Callable[[Callable[[World], World], str, viser.ClientHandle | None], object]
-        | None = None,
-    ) -> None:
-        gui = server.gui
-        with gui.add_folder("Edit"):
-            self.selected = gui.add_dropdown(
-                "Obstacle", (NO_SELECTION,), initial_value=NO_SELECTION
-            )
-            self.movable = gui.add_checkbox("Movable", initial_value=True, visible=False)
-            self.weight = gui.add_number(
-                "Weight", initial_value=1.0, min=0.01, max=1000.0, step=0.1, visible=False
-            )
-            self.motion = gui.add_dropdown("Motion", MOTIONS, initial_value="rigid", visible=False)
-            self.radius = gui.add_number(
-                "Radius", initial_value=0.5, min=0.01, max=100.0, step=0.05, visible=False
-            )
-            self.size = gui.add_vector2(
-                "Size",
-                initial_value=(1.0, 1.0),
-                min=(0.01, 0.01),
-                max=(100.0, 100.0),
-                step=0.05,
-                visible=False,
-            )
-            self.vertex = gui.add_button_group(
-                "Vertices", ("Add vertex", "Delete vertex"), visible=False
-            )
-            self.delete = gui.add_button("Delete obstacle", color="red", visible=False)
-            self.robot_radius = gui.add_number(
-                "Robot radius", initial_value=0.3, min=0.01, max=50.0, step=0.05, visible=False
-            )
-            self.robot_size = gui.add_vector2(
-                "Robot size",
-                initial_value=(0.6, 0.4),
-                min=(0.01, 0.01),
-                max=(50.0, 50.0),
-                step=0.05,
-                visible=False,
-            )
-            self.add = gui.add_button_group("Add", ("Circle", "Box", "Polygon"))
-            self.undo = gui.add_button("Undo", disabled=True)
-
-        @self.selected.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event):
-                value = event.target.value
-                on_select(None if value == NO_SELECTION else value)
-
-        @self.movable.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event):
-                value = bool(event.target.value)
-                on_set(lambda oid: set_movable(oid, value), "set movable", event.client)
-
-        @self.weight.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event):
-                value = float(event.target.value)
-                on_set(lambda oid: set_weight(oid, value), "set weight", event.client)
-
-        @self.motion.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event):
-                motion = MOTION_OF[str(event.target.value)]
-                on_set(lambda oid: set_motion(oid, motion), "set motion", event.client)
-
-        @self.radius.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event):
-                shape = Circle(radius=float(event.target.value))
-                on_set(lambda oid: set_shape(oid, shape), "set radius", event.client)
-
-        @self.size.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event):
-                w, h = (float(v) for v in event.target.value)
-                shape = Box(size=(w, h))
-                on_set(lambda oid: set_shape(oid, shape), "set size", event.client)
-
-        @self.delete.on_click
-        def _(event: viser.GuiEvent) -> None:
-            on_delete(event.client)
-
-        @self.robot_radius.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event) and on_robot is not None:
-                shape = Circle(radius=float(event.target.value))
-                on_robot(set_robot_shape(shape), "set robot radius", event.client)
-
-        @self.robot_size.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event) and on_robot is not None:
-                w, h = (float(v) for v in event.target.value)
-                on_robot(set_robot_shape(Box(size=(w, h))), "set robot size", event.client)
-
-        @self.vertex.on_click
-        def _(event: viser.GuiEvent) -> None:
-            if on_vertex is not None:
-                on_vertex(str(event.target.value), event.client)
-
-        @self.add.on_click
-        def _(event: viser.GuiEvent) -> None:
-            on_add(str(event.target.value).lower(), event.client)
-
-        @self.undo.on_click
-        def _(event: viser.GuiEvent) -> None:
-            on_undo(event.client)
-
-    def show(
-        self,
-        ids: list[str],
-        obstacle: Obstacle | None,
-        can_undo: bool,
-        robot: Shape | None = None,
-    ) -> None:
-        """Refresh the widgets for the obstacle ids and the selected obstacle (or None).
-
-        ``robot`` is the robot's footprint when the start or goal is selected.
-        """
-        options = (NO_SELECTION, *ids)
-        if tuple(self.selected.options) != options:
-            self.selected.options = options
-        _assign(self.selected, NO_SELECTION if obstacle is None else obstacle.id)
-        if obstacle is not None:  # values first, so the fields never show stale ones
-            _assign(self.movable, obstacle.movable)
-            _assign(self.weight, obstacle.weight)
-            _assign(self.motion, obstacle.motion)
-            if isinstance(obstacle.shape, Circle):
-                _assign(self.radius, obstacle.shape.radius)
-            if isinstance(obstacle.shape, Box):
-                _assign(self.size, tuple(obstacle.shape.size))
-        for widget in (self.movable, self.weight, self.motion, self.delete):
-            widget.visible = obstacle is not None
-        shape = obstacle.shape if obstacle is not None else None
-        self.radius.visible = isinstance(shape, Circle)
-        self.size.visible = isinstance(shape, Box)
-        self.vertex.visible = isinstance(shape, Polygon)
-        if isinstance(robot, Circle):
-            _assign(self.robot_radius, robot.radius)
-        if isinstance(robot, Box):
-            _assign(self.robot_size, tuple(robot.size))
-        self.robot_radius.visible = isinstance(robot, Circle)
-        self.robot_size.visible = isinstance(robot, Box)
-        self.undo.disabled = not can_undo
-
-
 class ViewPanel:
     """Frame the world, the top-down view, and the colour legend."""
 
@@ -587,7 +411,6 @@ def _wire_download(
 
 
 __all__ = [
-    "EditPanel",
     "FilesPanel",
     "PlaybackPanel",
     "ResultsPanel",
