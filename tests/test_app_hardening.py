@@ -16,7 +16,7 @@ from websockets.sync.client import connect
 
 from cdviz.app import EditorApp
 from cdviz.app.guard import allowed_origins, origin_refusal, value_refusal
-from cdviz.world import load_world
+from cdviz.world import dumps_world, load_world
 
 
 @pytest.fixture
@@ -177,3 +177,37 @@ def test_origin_and_value_rules():
         assert value_refusal(box, True) == "the widget is disabled"
     finally:
         server.stop()
+
+
+def test_a_forged_oversized_upload_is_never_buffered(editor):
+    """An upload declaring 1 GB is dropped at its start message (told why); parts past a
+    small upload's declared size are never buffered; a proper upload still imports."""
+    app = editor
+    uuid = app.files.import_world._impl.uuid
+    states = app.server.gui._current_file_upload_states
+    with _ws(app, origin=None) as ws:
+        _camera(ws)
+        assert _wait(lambda: len(app.server.get_clients()) == 1)
+        start = {
+            "type": "FileTransferStartUpload",
+            "source_component_uuid": uuid,
+            "filename": "huge.json",
+            "mime_type": "application/json",
+        }
+        _send(ws, {**start, "transfer_uuid": "t-huge", "part_count": 2000, "size_bytes": 10**9})
+        assert _wait(lambda: "capped" in app.last_error)
+        assert "t-huge" not in states
+        _send(ws, {**start, "transfer_uuid": "t-small", "part_count": 2, "size_bytes": 10})
+        assert _wait(lambda: "t-small" in states)
+        part = {
+            "type": "FileTransferPart",
+            "source_component_uuid": uuid,
+            "transfer_uuid": "t-small",
+        }
+        _send(ws, {**part, "part_index": 0, "content": b"x" * 10_000})
+        time.sleep(0.3)
+        assert states["t-small"]["transferred_bytes"] == 0
+        data = dumps_world(load_world("tutorial")).replace('"tutorial"', '"sent"', 1).encode()
+        _send(ws, {**start, "transfer_uuid": "t-ok", "part_count": 1, "size_bytes": len(data)})
+        _send(ws, {**part, "transfer_uuid": "t-ok", "part_index": 0, "content": data})
+        assert _wait(lambda: app.state.world.name == "sent"), app.last_error

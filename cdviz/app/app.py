@@ -23,7 +23,12 @@ from cdviz.app.compare import ComparisonView, KeptPlan, PlanStore, comparison_ma
 from cdviz.app.edit_panel import EditPanel
 from cdviz.app.editing import Editor
 from cdviz.app.framing import TILT_3D, TILT_TOP, camera_pose
-from cdviz.app.guard import allowed_origins, guard_gui_updates, restrict_origins
+from cdviz.app.guard import (
+    allowed_origins,
+    guard_gui_updates,
+    guard_uploads,
+    restrict_origins,
+)
 from cdviz.app.meshes import scene_glb
 from cdviz.app.panels import (
     FilesPanel,
@@ -80,6 +85,7 @@ class EditorApp:
             server, allowed_origins(server.get_host(), server.get_port(), allow_origins)
         )
         guard_gui_updates(server, self._refused_value)
+        guard_uploads(server, MAX_UPLOAD_BYTES, self._refused_value)
         install_client_patch(server)
         self.server = server
         self.state = EditorState(world)

@@ -200,7 +200,50 @@ def guard_gui_updates(server: viser.ViserServer, on_refused: Refusal | None = No
     handlers[handlers.index(inner)] = guarded
 
 
+def guard_uploads(
+    server: viser.ViserServer, max_bytes: int, on_refused: Refusal | None = None
+) -> None:
+    """Bound what an upload may hold in memory before the editor ever reads it.
+
+    viser buffers every declared part of an upload until it is complete; a client
+    could declare gigabytes. A start message declaring more than ``max_bytes`` (or
+    more parts than bytes) is dropped, and so is any part that would carry the
+    transfer past its declared size.
+    """
+    gui = server.gui
+    infra = server._websock_server
+    starts: list[Any] = infra._incoming_handlers[_messages.FileTransferStartUpload]
+    parts: list[Any] = infra._incoming_handlers[_messages.FileTransferPart]
+    start_inner: Any = gui._handle_file_transfer_start
+    part_inner: Any = gui._handle_file_transfer_part
+
+    def start(client_id: Any, message: _messages.FileTransferStartUpload) -> None:
+        size, count = message.size_bytes, message.part_count
+        if not (0 <= size <= max_bytes and 0 <= count <= max(size, 1)):
+            if on_refused is not None:
+                on_refused(
+                    client_id,
+                    str(message.filename)[:80],
+                    f"an upload of {size} bytes in {count} parts; uploads are capped at "
+                    f"{max_bytes} bytes",
+                )
+            return
+        start_inner(client_id, message)
+
+    def part(client_id: Any, message: _messages.FileTransferPart) -> None:
+        state = gui._current_file_upload_states.get(message.transfer_uuid)
+        if state is None:
+            return
+        if state["transferred_bytes"] + len(message.content) > state["total_bytes"]:
+            return  # more than was declared: never buffered
+        part_inner(client_id, message)
+
+    starts[starts.index(start_inner)] = start
+    parts[parts.index(part_inner)] = part
+
+
 __all__ = [
+    "guard_uploads",
     "allowed_origins",
     "guard_gui_updates",
     "origin_refusal",
