@@ -221,9 +221,9 @@ def test_two_tabs_share_edits(fresh, browser_context):
         )
         new_id = app.state.world.obstacles[-1].id
         # The other tab is told who changed what; the tab that made the edit is not.
-        other.locator(
-            ".mantine-Notification-root", has_text="World changed in another tab"
-        ).filter(has_text=f"add {new_id}").first.wait_for(timeout=10_000)
+        other.locator(".mantine-Notification-root", has_text="World changed in another tab").filter(
+            has_text=f"add {new_id}"
+        ).first.wait_for(timeout=10_000)
         mine = fresh.page.locator(".mantine-Notification-root", has_text="another tab")
         assert mine.count() == 0
         other.get_by_role("combobox", name="Obstacle", exact=True).click()
@@ -311,3 +311,32 @@ def test_clicking_the_robot_shows_its_gizmo_only(fresh):
     wait_for(lambda: app.editor.robot_selected == "start", 10, "the start selected by a click")
     assert app.editor.start_gizmo.visible and not app.editor.goal_gizmo.visible
     assert app.editor.obstacle_gizmo is None
+
+
+def test_world_fills_the_free_canvas_and_top_down_looks_down(fresh):
+    """Frame world puts all four corners of the bounds inside the canvas left of the panel,
+    spanning most of its width or height; Top-down view then looks straight down."""
+    page, app = fresh.page, fresh.app
+    fresh.look_at(fresh.world.robot.start[:2], 3.0)  # somewhere else first
+    frame = page.get_by_role("button", name="Frame world")
+    frame.scroll_into_view_if_needed()
+    before = fresh.client().camera.update_timestamp
+    frame.click()
+    wait_for(lambda: fresh.client().camera.update_timestamp > before, 10, "the camera framed")
+    time.sleep(1.0)
+    xmin, ymin, xmax, ymax = fresh.world.bounds
+    corners = [fresh.project((x, y, 0.0)) for x in (xmin, xmax) for y in (ymin, ymax)]
+    box = page.locator("canvas").first.bounding_box()
+    free = box["width"] - app.PANEL_PX
+    us, vs = [u - box["x"] for u, _ in corners], [v - box["y"] for _, v in corners]
+    assert min(us) >= 0 and max(us) <= free + 2, us
+    assert min(vs) >= 0 and max(vs) <= box["height"], vs
+    assert (max(us) - min(us)) / free > 0.75 or (max(vs) - min(vs)) / box["height"] > 0.75
+    before = fresh.client().camera.update_timestamp
+    page.get_by_label("Top-down view", exact=True).click(force=True)
+    wait_for(lambda: fresh.client().camera.update_timestamp > before, 10, "the top-down camera")
+    time.sleep(0.5)
+    camera = fresh.client().camera
+    look = np.asarray(camera.look_at) - np.asarray(camera.position)
+    assert abs(look[2]) / np.linalg.norm(look) > 0.999, "not looking straight down"
+    page.get_by_label("Top-down view", exact=True).click(force=True)  # back to 3D
