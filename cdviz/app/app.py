@@ -106,6 +106,8 @@ class EditorApp:
         self.warm_error: str | None = None
         """Why the warm-up failed, None when it succeeded (or has not run)."""
         self._solver_cache = solver_cache
+        self._canvas_px: dict[int, tuple[int, int]] = {}
+        """Largest canvas size [px] each client reported (see _frame_client)."""
 
         server.gui.configure_theme(control_width="medium", dark_mode=False)
         self.view = SceneView(server, on_click=self._clicked, on_robot_click=self._robot_clicked)
@@ -226,9 +228,13 @@ class EditorApp:
         if client.client_id not in self.server.get_clients():
             return
         cam = client.camera
-        width = cam.image_width or 800
-        height = cam.image_height or 600
-        look_at, position = self._camera_pose(world, width, height, cam.fov)
+        # viser lowers its render resolution when frames are slow and reports that size,
+        # while the GUI panel keeps its CSS width: frame for the largest size seen.
+        seen = self._canvas_px.get(client.client_id, (0, 0))
+        reported = (cam.image_width or 800, cam.image_height or 600)
+        if reported[0] * reported[1] > seen[0] * seen[1]:
+            self._canvas_px[client.client_id] = seen = reported
+        look_at, position = self._camera_pose(world, seen[0], seen[1], cam.fov)
         cam.position = position  # moves look_at along with it, so set look_at after
         cam.look_at = look_at
 

@@ -67,9 +67,16 @@ def test_solve_shows_results(fresh):
     timeline.focus()
     timeline.press("End")
     wait_for(lambda: app.playback.timeline.value == 100.0, 10, "the timeline at its end")
-    for move in app.plan_view.moves:
-        position = app.view.displaced[move.id].position
-        assert tuple(position[:2]) == pytest.approx(move.to_pose[:2], abs=1e-6)
+
+    def at_new_poses() -> bool:
+        return all(
+            np.allclose(app.view.displaced[m.id].position[:2], m.to_pose[:2], atol=1e-6)
+            for m in app.plan_view.moves
+        )
+
+    # Polled: the slider may echo one stale value after End (a frame's time sent just
+    # before the key press), which seeks back once before the End seek lands again.
+    wait_for(at_new_poses, 10, "the displaced obstacles at their new poses")
     # Clicking a displaced (cyan) copy selects that obstacle.
     assert app.plan_view.moves, "the tutorial world is blocked: a plan must displace something"
     move = app.plan_view.moves[0]
@@ -136,7 +143,8 @@ def test_upload_world_shows_it(fresh):
     wait_for(lambda: app.state.world.name == "uploaded", 20, "the uploaded world on the server")
     ids = [o["id"] for o in data["obstacles"]]
     assert [o.id for o in app.state.world.obstacles] == ids
-    assert sorted(app.view.obstacle_ids()) == sorted(ids)
+    # The state changes before its listeners redraw the scene: wait for the scene.
+    wait_for(lambda: sorted(app.view.obstacle_ids()) == sorted(ids), 10, "the scene redrawn")
     time.sleep(2.0)
     after = canvas_pixels(page)
     changed = np.abs(after - before).max(axis=2) > 30
@@ -331,7 +339,16 @@ def test_world_fills_the_free_canvas_and_top_down_looks_down(fresh):
     us, vs = [u - box["x"] for u, _ in corners], [v - box["y"] for _, v in corners]
     assert min(us) >= 0 and max(us) <= free + 2, us
     assert min(vs) >= 0 and max(vs) <= box["height"], vs
-    assert (max(us) - min(us)) / free > 0.75 or (max(vs) - min(vs)) / box["height"] > 0.75
+    camera = fresh.client().camera
+    assert (max(us) - min(us)) / free > 0.75 or (max(vs) - min(vs)) / box["height"] > 0.75, (
+        us,
+        vs,
+        camera.position,
+        camera.look_at,
+        camera.image_width,
+        camera.image_height,
+        camera.fov,
+    )
     before = fresh.client().camera.update_timestamp
     page.get_by_label("Top-down view", exact=True).click(force=True)
     wait_for(lambda: fresh.client().camera.update_timestamp > before, 10, "the top-down camera")
