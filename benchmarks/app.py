@@ -10,6 +10,7 @@ writes benchmarks/results/app.json.
     python benchmarks/app.py [--world abcd] [--repeats 5] [--no-browser]
     python benchmarks/app.py --screenshot assets/app-abcd.png   # the README's picture
     python benchmarks/app.py --phases assets/app-phases.png     # the playback phases
+    python benchmarks/app.py --compare assets/app-compare.png   # MCR beside MCD
 """
 
 from __future__ import annotations
@@ -227,8 +228,11 @@ def stats(values: list[float]) -> dict[str, float]:
     }
 
 
-def screenshot(world_name: str, path: Path) -> None:
-    """Solve ``world_name`` in the editor, show the plan's last frame, save a 1280x800 PNG."""
+def screenshot(world_name: str, path: Path, compare: bool = False) -> None:
+    """Solve ``world_name`` in the editor, show the plan's last frame, save a 1280x800 PNG.
+
+    With ``compare``: solve MCD, then MCR, and draw the MCD plan beside the MCR one.
+    """
     from playwright.sync_api import sync_playwright
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
@@ -246,6 +250,12 @@ def screenshot(world_name: str, path: Path) -> None:
             token = app.animator.plan_token
             page.get_by_role("button", name="Solve").click()
             wait_for_plan(app, token)
+            if compare:
+                app.state.set_settings(objective="mcr")
+                token = app.animator.plan_token
+                app.request_solve()
+                wait_for_plan(app, token)
+                app._compare("MCD")
             app.animator.seek(1.0)  # displaced obstacles in cyan, ghosts at the old poses
             time.sleep(3.0)
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -312,9 +322,15 @@ def main() -> None:
     parser.add_argument(
         "--phases", type=Path, help="only save a strip of the three playback phases (PNG)"
     )
+    parser.add_argument(
+        "--compare", type=Path, help="only save a PNG of MCR with the MCD plan beside it"
+    )
     args = parser.parse_args()
     if args.screenshot is not None:
         screenshot(args.world, args.screenshot)
+        return
+    if args.compare is not None:
+        screenshot(args.world, args.compare, compare=True)
         return
     if args.phases is not None:
         phase_strip(args.world, args.phases)
