@@ -211,3 +211,43 @@ def test_a_forged_oversized_upload_is_never_buffered(editor):
         _send(ws, {**start, "transfer_uuid": "t-ok", "part_count": 1, "size_bytes": len(data)})
         _send(ws, {**part, "transfer_uuid": "t-ok", "part_index": 0, "content": data})
         assert _wait(lambda: app.state.world.name == "sent"), app.last_error
+
+
+def test_a_forged_gizmo_pose_is_refused_by_validation(editor):
+    """A drag of the obstacle gizmo to a NaN or huge pose, sent as raw messages, changes
+    nothing and says why; a sane forged pose is an ordinary edit."""
+    app = editor
+    oid = app.state.world.movable[0].id
+    app.editor.select(oid)
+    name = "/gizmos/obstacle"
+    with _ws(app, origin=None) as ws:
+        _camera(ws)
+        assert _wait(lambda: len(app.server.get_clients()) == 1)
+        for position, reason in (([float("nan"), 0.0, 0.3], "finite"), ([1e300, 0.0, 0.3], "<=")):
+            _send(ws, {"type": "TransformControlsDragStartMessage", "name": name})
+            _send(
+                ws,
+                {
+                    "type": "TransformControlsUpdateMessage",
+                    "name": name,
+                    "wxyz": [1.0, 0.0, 0.0, 0.0],
+                    "position": position,
+                },
+            )
+            _send(ws, {"type": "TransformControlsDragEndMessage", "name": name})
+            assert _wait(lambda reason=reason: reason in app.last_error), app.last_error
+            assert app.state.revision == 0
+        x, y, _ = app.state.world.obstacle(oid).pose
+        _send(ws, {"type": "TransformControlsDragStartMessage", "name": name})
+        _send(
+            ws,
+            {
+                "type": "TransformControlsUpdateMessage",
+                "name": name,
+                "wxyz": [1.0, 0.0, 0.0, 0.0],
+                "position": [x, y + 0.1, 0.3],
+            },
+        )
+        _send(ws, {"type": "TransformControlsDragEndMessage", "name": name})
+        assert _wait(lambda: app.state.revision == 1)
+    assert app.state.world.obstacle(oid).pose[1] == pytest.approx(y + 0.1)
