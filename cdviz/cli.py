@@ -403,6 +403,15 @@ def _add_serve(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("world", nargs="?", default="abcd", metavar="WORLD", help=_world_help())
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=8080, help="port (default 8080)")
+    parser.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="also accept browser connections from this origin (e.g. http://lab-pc:8080; "
+        "repeatable; '*' accepts any). By default only pages served by this editor may "
+        "connect, so other web pages cannot drive it.",
+    )
     parser.set_defaults(func=_cmd_serve)
 
 
@@ -410,7 +419,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     load_world(args.world)  # a bad world fails here with the usual one-line error
     from cdviz.app import serve
 
-    serve(args.world, host=args.host, port=args.port)
+    serve(args.world, host=args.host, port=args.port, allow_origins=args.allow_origin)
     return EXIT_OK
 
 

@@ -61,6 +61,7 @@ def solve(
     seed: Seed = "default",
     options: OverlapOptions | None = None,
     cache: SolverCache | None = None,
+    on_motion: Callable[[Plan], None] | None = None,
 ) -> Plan:
     """Plan a path and the displacements that clear it, then check both exactly.
 
@@ -83,6 +84,9 @@ def solve(
             a global search); only with the default ``seed``.
         cache: the compiled-solver cache to build in or load from (the editor holds
             one and warms it at start-up); default ``cdviz.overlap.DEFAULT_CACHE``.
+        on_motion: called with the unverified plan of stage 1 (states, controls, overlap
+            summary; nothing displaced yet) as soon as it exists, so an editor can draw the
+            trajectory while stage 2 and the check run.
 
     Returns:
         The plan; ``plan.verified`` says whether it passed
@@ -122,6 +126,8 @@ def solve(
         model=world.robot.model,
         limits=dict(world.robot.limits),
     )
+    if on_motion is not None:
+        on_motion(probe)
     checked = displace_and_check(
         world,
         probe,
