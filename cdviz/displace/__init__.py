@@ -26,11 +26,11 @@ last word on every result. What cannot be cleared is returned in
 
 from __future__ import annotations
 
+from cdviz.displace.parts import CIRCLE_PIECE_SEGMENTS as CIRCLE_PIECE_SEGMENTS
 from cdviz.displace.results import Displacement as Displacement
 from cdviz.displace.results import DisplacementResult as DisplacementResult
 from cdviz.displace.scene import MARGIN as MARGIN
 from cdviz.displace.stage import run_displacement_stage as run_displacement_stage
-from cdviz.displace.swept import CIRCLE_PIECE_SEGMENTS as CIRCLE_PIECE_SEGMENTS
 from cdviz.displace.swept import swept_pieces as swept_pieces
 
 __all__ = [

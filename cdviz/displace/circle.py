@@ -45,6 +45,7 @@ def place_circle(scene: Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
     )
     radius = min(limit, shape.radius + 2 * scene.world.robot.shape.extent + 0.5)
     while True:
+        scene.check_cancel()
         window = centre.buffer(radius, quad_segs=16)  # inscribed: stays within the limit
         # What lies within reach of the window; clipping further out cannot change it.
         reach = radius + r_eff + 0.01

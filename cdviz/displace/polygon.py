@@ -12,16 +12,18 @@ runs into are added and the NLP (:mod:`cdviz.displace.polygon_nlp`) re-solved.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import shapely
 from shapely.geometry import Point
 from shapely.geometry import Polygon as ShapelyPolygon
+from shapely.geometry.base import BaseGeometry
 
+from cdviz.displace.parts import merged_parts
 from cdviz.displace.polygon_nlp import PolygonProblem
 from cdviz.displace.scene import MARGIN, Scene, violations
 from cdviz.displace.separation import pad, rot
-from cdviz.displace.swept import merged_parts
 from cdviz.geometry import transform_points
 from cdviz.world import Obstacle, Pose
 
@@ -32,6 +34,8 @@ PUSH_START_RATIO = 2.5
 SOLVE_ROUNDS = 4
 """Rounds of (solve, shapely check, add violated pieces) per start."""
 POLISH = True
+MINKOWSKI_BATCH_POINTS = 1_000_000
+"""Most padded vertex differences built at once for the Minkowski sums (16 MB)."""
 """Re-solve the best rigid result on the fine pieces near it (a few cheap iterations)."""
 
 
@@ -64,6 +68,7 @@ def translation_optimum(problem: PolygonProblem, theta: float) -> tuple[np.ndarr
     cap = diagonal if limit is None else limit
     radius = min(cap, obstacle.shape.extent + scene.world.robot.shape.extent + 0.1)
     while True:
+        scene.check_cancel()
         _, others = problem.pieces_near(here, radius + MARGIN)
         _, coarse_tree, coarse_vertices = scene.coarse()
         robot = coarse_tree.query(here, predicate="dwithin", distance=radius + MARGIN)
@@ -74,12 +79,7 @@ def translation_optimum(problem: PolygonProblem, theta: float) -> tuple[np.ndarr
             convex.extend(transform_points(q, pose) for q in merged_parts(o.shape))
         window = Point(0.0, 0.0).buffer(radius, quad_segs=16).intersection(box)
         if convex:
-            sums = [(b[:, None, :] - a[None, :, :]).reshape(-1, 2) for a in parts for b in convex]
-            size = max(len(q) for q in sums)
-            padded = np.stack([pad(q, size) for q in sums])
-            hulls = shapely.convex_hull(shapely.polygons(padded))  # (as in swept.sweep)
-            # Only what reaches into the window can shape the free part of it.
-            hulls = hulls[shapely.intersects(hulls, window.buffer(2 * MARGIN))]
+            hulls = minkowski_hulls(parts, convex, window.buffer(2 * MARGIN), scene.check_cancel)
             grown = shapely.buffer(hulls, 1.2 * MARGIN, join_style="mitre", mitre_limit=10.0)
             allowed = window.difference(shapely.union_all(grown)) if len(grown) else window
         else:
@@ -93,6 +93,38 @@ def translation_optimum(problem: PolygonProblem, theta: float) -> tuple[np.ndarr
         radius = min(cap, 2 * radius)
     d = np.asarray(shapely.shortest_line(allowed, Point(0.0, 0.0)).coords[0], dtype=float)
     return d, ""
+
+
+def minkowski_hulls(
+    parts: list[np.ndarray],
+    convex: list[np.ndarray],
+    window: BaseGeometry,
+    check_cancel: Callable[[], None],
+) -> np.ndarray:
+    """The Minkowski sums B - A (hulls of the pairwise vertex differences) that meet
+    ``window``, for every part A and piece B, built in batches of at most
+    ``MINKOWSKI_BATCH_POINTS`` points (many large parts would otherwise ask for
+    gigabytes at once)."""
+    pairs = [(a, b) for a in parts for b in convex]
+    out: list[np.ndarray] = []
+    start = 0
+    while start < len(pairs):
+        check_cancel()
+        stop, size = start, 0  # the batch pads every sum to its largest, size
+        while stop < len(pairs):
+            a, b = pairs[stop]
+            grown = max(size, len(a) * len(b))
+            if stop > start and grown * (stop - start + 1) > MINKOWSKI_BATCH_POINTS:
+                break
+            size, stop = grown, stop + 1
+        sums = [(b[:, None, :] - a[None, :, :]).reshape(-1, 2) for a, b in pairs[start:stop]]
+        size = max(len(q) for q in sums)
+        padded = np.stack([pad(q, size) for q in sums])
+        hulls = shapely.convex_hull(shapely.polygons(padded))  # (as in swept.sweep)
+        # Only what reaches into the window can shape the free part of it.
+        out.append(hulls[shapely.intersects(hulls, window)])
+        start = stop
+    return np.concatenate(out) if out else np.zeros(0, dtype=object)
 
 
 def solve_from(
@@ -119,6 +151,7 @@ def solve_from(
         robot, others = set(near[0]), set(near[1])
     z = z0
     for _ in range(SOLVE_ROUNDS):
+        scene.check_cancel()
         pairs = problem.build_pairs(robot, others)
         z = problem.solve(z, pairs)
         if problem.objective(z)[0] > bound:

@@ -20,9 +20,10 @@ from shapely.geometry import Point
 from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
+from cdviz.displace.parts import merged_parts
 from cdviz.displace.scene import MARGIN, Scene
 from cdviz.displace.separation import Convex, Pairs, convex, rot
-from cdviz.displace.swept import body_of, footprint_at, merged_parts
+from cdviz.displace.swept import body_of, footprint_at
 from cdviz.geometry import transform_points
 from cdviz.world import Obstacle, Pose
 
@@ -186,6 +187,7 @@ class PolygonProblem:
         def evaluate(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             key = z.tobytes()
             if key not in cache:
+                self.scene.check_cancel()
                 if count[0] >= SLSQP_EVALUATIONS:
                     raise _OutOfBudget
                 count[0] += 1
@@ -293,6 +295,7 @@ class PolygonProblem:
         for sign in (1.0, -1.0):
             best, best_angle = -math.inf, 0.0
             for chunk in np.array_split(angles, 9):  # small batches: stop at the first clear turn
+                self.scene.check_cancel()
                 clearance = pairs.min_distance_at(self.theta0 + sign * chunk, self.c0)  # (M,)
                 ok = np.flatnonzero(clearance >= MARGIN)
                 if len(ok):

@@ -15,8 +15,10 @@ import shapely
 from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
+from cdviz.cancel import Cancel
 from cdviz.displace.separation import Convex, polygon_convex
 from cdviz.displace.swept import MERGE_SLACK, footprint_at, merge_pieces
+from cdviz.errors import CancelledError
 from cdviz.world import Obstacle, Pose, World
 
 MARGIN = 1e-3
@@ -40,6 +42,17 @@ class Scene:
     _tree: shapely.STRtree | None = None
     steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     shared: dict[str, Any] = field(default_factory=dict)  # lazy results kept across attempts
+    cancel: Cancel | None = None
+
+    def check_cancel(self) -> None:
+        """Raise :class:`cdviz.errors.CancelledError` if the stage was cancelled.
+
+        Called inside every loop of a placement (each SLSQP evaluation, each start,
+        each search window), so a cancel lands within milliseconds, not after the
+        obstacle.
+        """
+        if self.cancel is not None and self.cancel.cancelled:
+            raise CancelledError("displacement stage cancelled")
 
     def coarse(self) -> tuple[list[BaseGeometry], shapely.STRtree, list[np.ndarray]]:
         """Merged pieces (``MERGE_SLACK``), their tree and vertices (computed once)."""

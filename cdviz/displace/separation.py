@@ -60,6 +60,11 @@ def rot(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+BATCH_ELEMENTS = 4_000_000
+"""Most elements of one (angles, pairs, axes, vertices) temporary of the batched distances
+(32 MB); more pairs are taken in batches."""
+
+
 class Pairs:
     """Obstacle convex parts against fixed convex pieces, padded for batched numpy.
 
@@ -105,11 +110,23 @@ class Pairs:
 
         Over all axes n (A's outward normals, turning with A, then B's inward
         normals, fixed): gap(n) = min_b n.b - max_a n.a; the bound is the largest.
+        Many pairs of many vertices are taken in batches of ``BATCH_ELEMENTS``.
         """
-        rows = self.rows
-        A = self.A @ R.T + c  # (P, Va, 2)
-        N = np.concatenate([self.An @ R.T, self.NB], axis=1)  # (P, K, 2)
-        projB = N @ self.Bt  # (P, K, Vb)
+        P, va, vb = len(self.rows), self.A.shape[1], self.B.shape[1]
+        batch = max(1, BATCH_ELEMENTS // ((va + vb) * max(va, vb)))
+        if P <= batch:
+            return self._distance(slice(None), R, c, grad)
+        parts = [self._distance(slice(p, p + batch), R, c, grad) for p in range(0, P, batch)]
+        sd = np.concatenate([q[0] for q in parts])
+        return sd, (np.concatenate([q[1] for q in parts]) if grad else None)
+
+    def _distance(self, sl: slice, R: np.ndarray, c: np.ndarray, grad: bool):
+        """:meth:`distance` over the pairs ``sl``."""
+        A = self.A[sl] @ R.T + c  # (P, Va, 2)
+        N = np.concatenate([self.An[sl] @ R.T, self.NB[sl]], axis=1)  # (P, K, 2)
+        rows = np.arange(len(A))
+        B = self.B[sl]
+        projB = N @ self.Bt[sl]  # (P, K, Vb)
         projA = N @ A.transpose(0, 2, 1)  # (P, K, Va)
         ib = projB.argmin(axis=2)  # (P, K)
         ia = projA.argmax(axis=2)
@@ -123,7 +140,7 @@ class Pairs:
         if not grad:
             return sd, None
         n = N[rows, k]  # (P, 2)
-        b_star = self.B[rows, ib[rows, k]]
+        b_star = B[rows, ib[rows, k]]
         a_star = A[rows, ia[rows, k]]
         g = np.empty((len(rows), 3))
         g[:, :2] = -n
@@ -138,9 +155,16 @@ def min_distance_at(pairs: Pairs, thetas: np.ndarray, c: np.ndarray) -> np.ndarr
     """The smallest signed distance bound over all pairs, for A turned to each of thetas (M,)."""
     cos, sin = np.cos(thetas), np.sin(thetas)
     R = np.stack([np.stack([cos, -sin], -1), np.stack([sin, cos], -1)], -2)  # (M, 2, 2)
-    A = np.einsum("mij,pvj->mpvi", R, pairs.A) + c  # (M, P, Va, 2)
-    nA = np.einsum("mij,pvj->mpvi", R, pairs.An)
-    NB = np.broadcast_to(pairs.NB, (len(thetas), *pairs.NB.shape))
-    N = np.concatenate([nA, NB], axis=2)  # (M, P, K, 2)
-    gap = (N @ pairs.Bt[None]).min(axis=3) - (N @ A.swapaxes(-1, -2)).max(axis=3)  # (M, P, K)
-    return gap.max(axis=2).min(axis=1)
+    P, va, vb = len(pairs.rows), pairs.A.shape[1], pairs.B.shape[1]
+    per_pair = len(thetas) * (va + vb) * max(va, vb)
+    batch = max(1, BATCH_ELEMENTS // max(per_pair, 1))
+    best = np.full(len(thetas), np.inf)
+    for p0 in range(0, P, batch):
+        sl = slice(p0, p0 + batch)
+        A = np.einsum("mij,pvj->mpvi", R, pairs.A[sl]) + c  # (M, p, Va, 2)
+        nA = np.einsum("mij,pvj->mpvi", R, pairs.An[sl])
+        NB = np.broadcast_to(pairs.NB[sl], (len(thetas), *pairs.NB[sl].shape))
+        N = np.concatenate([nA, NB], axis=2)  # (M, p, K, 2)
+        gap = (N @ pairs.Bt[sl][None]).min(axis=3) - (N @ A.swapaxes(-1, -2)).max(axis=3)
+        best = np.minimum(best, gap.max(axis=2).min(axis=1))  # gap: (M, p, K)
+    return best

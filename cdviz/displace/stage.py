@@ -159,6 +159,7 @@ class _Sequencer:
             bounds_box=shapely.box(*self.world.bounds),
             steps=self.steps,
             shared=self.shared,
+            cancel=self.cancel,
         )
 
     def build_shared(self, obstacles: list[Obstacle]) -> None:

@@ -17,15 +17,13 @@ import shapely
 from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
-from cdviz.displace.separation import convex
-from cdviz.geometry import body_vertices, convex_parts, transform_points
-from cdviz.tolerances import CIRCLE_SEGMENTS, SWEPT_MAX_ANGLE
-from cdviz.world import Circle, Pose, Shape
+from cdviz.displace.parts import merged_parts
+from cdviz.geometry import body_vertices, transform_points
+from cdviz.tolerances import SWEPT_MAX_ANGLE
+from cdviz.world import Pose, Shape
 
 MAX_ANGLE = SWEPT_MAX_ANGLE
 """Largest turn of one swept piece [rad] (as :func:`cdviz.geometry.swept_footprint`)."""
-CIRCLE_PIECE_SEGMENTS = 32
-"""Sides of the polygon standing for a circular robot or blocker inside stage 2."""
 MERGE_SLACK = 1e-4
 """Largest area merging a run of consecutive swept pieces may add beyond their union [m^2].
 
@@ -73,40 +71,6 @@ def footprint_at(shape: Shape, pose: Pose | Sequence[float]) -> ShapelyPolygon:
     x = c * v[:, 0] - s * v[:, 1] + pose[0]
     y = s * v[:, 0] + c * v[:, 1] + pose[1]
     return shapely.polygons(np.column_stack([x, y]))
-
-
-@lru_cache(maxsize=512)
-def merged_parts(shape: Shape) -> tuple[np.ndarray, ...]:
-    """geometry.convex_parts with neighbours merged while their union stays convex.
-
-    An L-shaped robot comes as four triangles and leaves as two rectangles: half
-    the swept pieces, same union.
-    """
-    if isinstance(shape, Circle):
-        # A coarser polygon around the 64-gon that stands for the circle: half the
-        # vertices for every swept piece and SAT pair, 0.5 % of the radius larger.
-        n = CIRCLE_PIECE_SEGMENTS
-        r = shape.radius / math.cos(math.pi / CIRCLE_SEGMENTS) / math.cos(math.pi / n)
-        a = 2 * math.pi * np.arange(n) / n
-        return (np.column_stack([r * np.cos(a), r * np.sin(a)]),)
-    polys = [ShapelyPolygon(p) for p in convex_parts(shape)]
-    merged = True
-    while merged and len(polys) > 1:
-        merged = False
-        for i in range(len(polys)):
-            for j in range(i + 1, len(polys)):
-                union = shapely.union(polys[i], polys[j])
-                if union.geom_type != "Polygon":
-                    continue
-                hull = union.convex_hull
-                if hull.area - union.area <= 1e-12 * max(1.0, hull.area):
-                    polys[i] = hull
-                    del polys[j]
-                    merged = True
-                    break
-            if merged:
-                break
-    return tuple(convex(shapely.get_coordinates(p.exterior)).vertices for p in polys)
 
 
 def sweep(

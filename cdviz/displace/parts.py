@@ -1,0 +1,245 @@
+"""Convex parts of a shape for stage 2: few, small, and their union contains the shape.
+
+A 256-vertex star comes out of :func:`cdviz.geometry.convex_parts` as 254
+triangles. Every swept piece, Minkowski sum and separating-axis pair of stage 2
+multiplies with the part count and the vertices per part, so a shape that needs
+more than ``MAX_PARTS`` parts or ``MAX_PART_VERTICES`` vertices per part is
+*covered* instead: neighbouring parts are merged into their hull (least added
+area first), and parts with too many vertices are circumscribed by fewer edges.
+The union then contains the shape, so whatever clears the cover clears the shape
+(stage 2 is conservative there; shapely's exact check has the last word). Every
+shape of the shipped worlds stays below both caps and keeps its exact parts.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from functools import lru_cache
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon as ShapelyPolygon
+
+from cdviz.displace.separation import convex
+from cdviz.geometry import convex_parts
+from cdviz.tolerances import CIRCLE_SEGMENTS
+from cdviz.world import Circle, Shape
+
+CIRCLE_PIECE_SEGMENTS = 32
+"""Sides of the polygon standing for a circular robot or blocker inside stage 2."""
+MAX_PARTS = 16
+"""Most convex parts stage 2 keeps per shape; more are merged into covering hulls."""
+MAX_PART_VERTICES = 64
+"""Most vertices stage 2 keeps per convex part; more are circumscribed by fewer edges."""
+EXACT_MERGE_PARTS = 64
+"""Shapes of more triangles than this skip the exact merge (quadratic in the triangles)
+and are covered at once by :data:`MAX_PARTS` hulls of neighbouring triangles."""
+
+
+@lru_cache(maxsize=512)
+def merged_parts(shape: Shape) -> tuple[np.ndarray, ...]:
+    """Convex parts (body frame, each (V, 2) counter-clockwise) whose union contains the shape.
+
+    :func:`cdviz.geometry.convex_parts` with neighbours merged while their union stays
+    convex (an L-shaped robot comes as four triangles and leaves as two rectangles),
+    then, past ``MAX_PARTS`` / ``MAX_PART_VERTICES``, covered by fewer, coarser parts.
+    """
+    if isinstance(shape, Circle):
+        # A coarser polygon around the 64-gon that stands for the circle: half the
+        # vertices for every swept piece and SAT pair, 0.5 % of the radius larger.
+        n = CIRCLE_PIECE_SEGMENTS
+        r = shape.radius / math.cos(math.pi / CIRCLE_SEGMENTS) / math.cos(math.pi / n)
+        a = 2 * math.pi * np.arange(n) / n
+        return (np.column_stack([r * np.cos(a), r * np.sin(a)]),)
+    triangles = convex_parts(shape)
+    if len(triangles) > EXACT_MERGE_PARTS:
+        polys = _chunk_cover(triangles, MAX_PARTS)
+    else:
+        polys, neighbours = _merge_exact(triangles)
+        if len(polys) > MAX_PARTS:
+            polys = _coarsen(polys, neighbours, MAX_PARTS)
+    out = []
+    for p in polys:
+        v = convex(shapely.get_coordinates(p.exterior)).vertices
+        if len(v) > MAX_PART_VERTICES:
+            v = circumscribe(v, MAX_PART_VERTICES)
+        out.append(v)
+    return tuple(out)
+
+
+def _merge_exact(
+    parts: tuple[np.ndarray, ...],
+) -> tuple[list[ShapelyPolygon], dict[int, set[int]]]:
+    """Merge neighbouring parts whose union is convex (to 1e-12 of its area).
+
+    The merges happen in the order of a scan over all pairs restarted after each
+    merge (the first pair (i, j), i < j, in list order), which is the order the
+    quadratic scan this replaces used, so the parts are the same; only neighbours
+    (parts sharing an edge of the triangulation) are ever tried, and a heap of
+    the mergeable pairs keeps it near-linear (a 256-vertex star: 254 triangles in
+    milliseconds instead of half a minute). Returns the parts (in slot order) and
+    which of them are neighbours.
+    """
+    polys: dict[int, ShapelyPolygon] = {k: ShapelyPolygon(p) for k, p in enumerate(parts)}
+    neighbours: dict[int, set[int]] = {k: set() for k in polys}
+    edge_owner: dict[tuple[tuple[float, float], tuple[float, float]], int] = {}
+    for k, p in enumerate(parts):
+        pts = [tuple(map(float, q)) for q in p]
+        for a, b in zip(pts, pts[1:] + pts[:1], strict=True):
+            key = (a, b) if a <= b else (b, a)
+            other = edge_owner.setdefault(key, k)
+            if other != k:
+                neighbours[k].add(other)
+                neighbours[other].add(k)
+    version = dict.fromkeys(polys, 0)
+    heap: list[tuple[int, int, int, int]] = []
+
+    def consider(i: int, j: int) -> None:
+        i, j = min(i, j), max(i, j)
+        union = shapely.union(polys[i], polys[j])
+        if union.geom_type != "Polygon":
+            return
+        hull = union.convex_hull
+        if hull.area - union.area <= 1e-12 * max(1.0, hull.area):
+            heapq.heappush(heap, (i, j, version[i], version[j]))
+
+    for i in polys:
+        for j in neighbours[i]:
+            if i < j:
+                consider(i, j)
+    while heap:
+        i, j, vi, vj = heapq.heappop(heap)
+        if i not in polys or j not in polys or version[i] != vi or version[j] != vj:
+            continue
+        polys[i] = shapely.union(polys[i], polys[j]).convex_hull
+        del polys[j]
+        version[i] += 1
+        near = (neighbours[i] | neighbours.pop(j)) - {i, j}
+        neighbours[i] = near
+        for k in near:
+            neighbours[k].discard(j)
+            neighbours[k].add(i)
+            consider(i, k)
+    order = sorted(polys)
+    slot = {k: n for n, k in enumerate(order)}
+    return [polys[k] for k in order], {slot[k]: {slot[m] for m in neighbours[k]} for k in order}
+
+
+def _coarsen(
+    polys: list[ShapelyPolygon], neighbours: dict[int, set[int]], count: int
+) -> list[ShapelyPolygon]:
+    """Merge neighbouring parts into their hull, least added area first, to ``count`` parts.
+
+    Each hull contains the parts it replaces, so the union keeps containing the shape.
+    """
+    alive: dict[int, ShapelyPolygon] = dict(enumerate(polys))
+    near = {k: set(v) for k, v in neighbours.items()}
+    version = dict.fromkeys(alive, 0)
+    heap: list[tuple[float, int, int, int, int]] = []
+
+    def push(i: int, j: int) -> None:
+        hull = shapely.union(alive[i], alive[j]).convex_hull
+        added = hull.area - alive[i].area - alive[j].area
+        heapq.heappush(heap, (added, min(i, j), max(i, j), version[i], version[j]))
+
+    for i in alive:
+        for j in near[i]:
+            if i < j:
+                push(i, j)
+    while len(alive) > count and heap:
+        _, i, j, vi, vj = heapq.heappop(heap)
+        if i not in alive or j not in alive:
+            continue
+        if version[i] != vi or version[j] != vj:
+            # Priced before one of them grew: price again, lazily (a part with a hundred
+            # neighbours would otherwise re-price them all after each merge).
+            push(i, j)
+            continue
+        alive[i] = shapely.union(alive[i], alive[j]).convex_hull
+        del alive[j]
+        version[i] += 1
+        near[i] = (near[i] | near.pop(j)) - {i, j}
+        for k in near[i]:
+            near[k].discard(j)
+            if i not in near[k]:
+                near[k].add(i)
+                push(i, k)
+    if len(alive) > count:  # parts that share no edge (a shape of several pieces)
+        rest = sorted(alive, key=lambda k: alive[k].area)
+        keep = rest[len(rest) - count + 1 :]
+        merged = shapely.union_all([alive[k] for k in rest[: len(rest) - count + 1]]).convex_hull
+        return [merged, *(alive[k] for k in sorted(keep))]
+    return [alive[k] for k in sorted(alive)]
+
+
+def _chunk_cover(parts: tuple[np.ndarray, ...], count: int) -> list[ShapelyPolygon]:
+    """``count`` hulls of runs of neighbouring parts (a walk over shared edges): linear time.
+
+    The parts are ordered by a depth-first walk from part to edge-sharing part, so each
+    run of the walk is a connected patch of the shape; its hull contains it.
+    """
+    edge_owner: dict[tuple[tuple[float, float], tuple[float, float]], list[int]] = {}
+    for k, p in enumerate(parts):
+        pts = [tuple(map(float, q)) for q in p]
+        for a, b in zip(pts, pts[1:] + pts[:1], strict=True):
+            edge_owner.setdefault((a, b) if a <= b else (b, a), []).append(k)
+    near: list[list[int]] = [[] for _ in parts]
+    for owners in edge_owner.values():
+        for a in owners:
+            near[a].extend(b for b in owners if b != a)
+    order: list[int] = []
+    seen = [False] * len(parts)
+    for root in range(len(parts)):
+        stack = [root]
+        while stack:
+            k = stack.pop()
+            if seen[k]:
+                continue
+            seen[k] = True
+            order.append(k)
+            stack.extend(m for m in near[k] if not seen[m])
+    runs = np.array_split(np.asarray(order), min(count, len(order)))
+    return [ShapelyPolygon(hull_of(np.vstack([parts[k] for k in run]))) for run in runs]
+
+
+def hull_of(points: np.ndarray) -> np.ndarray:
+    """Convex hull vertices (V, 2) of points (n, 2)."""
+    hull = shapely.convex_hull(shapely.multipoints(points))
+    return shapely.get_coordinates(hull.exterior)[:-1]
+
+
+def circumscribe(vertices: np.ndarray, count: int) -> np.ndarray:
+    """A convex polygon of at most ``count`` vertices containing the convex ``vertices``.
+
+    Removes one edge at a time by extending its two neighbours to where they meet
+    (possible when the two turns at its ends add up to less than a half turn),
+    always the edge whose removal adds the least area.
+    """
+    v = np.asarray(vertices, dtype=float)
+    while len(v) > max(count, 3):
+        n = len(v)
+        a, b = v, np.roll(v, -1, axis=0)  # edge k: v[k] -> v[k + 1]
+        prev_dir = a - np.roll(v, 1, axis=0)  # edge k - 1
+        next_dir = np.roll(v, -2, axis=0) - b  # edge k + 1
+        # Intersection of line (a, prev_dir) with line (b, next_dir): a + s prev_dir.
+        denom = prev_dir[:, 0] * next_dir[:, 1] - prev_dir[:, 1] * next_dir[:, 0]
+        rel = b - a
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = (rel[:, 0] * next_dir[:, 1] - rel[:, 1] * next_dir[:, 0]) / denom
+        apex = a + s[:, None] * prev_dir
+        edge = b - a
+        # Triangle (a, apex, b) area; valid only if the apex lies ahead of a (s > 0).
+        area = 0.5 * np.abs(
+            edge[:, 0] * (apex[:, 1] - a[:, 1]) - edge[:, 1] * (apex[:, 0] - a[:, 0])
+        )
+        area = np.where((denom > 1e-15) & (s > 0) & np.isfinite(s), area, np.inf)
+        k = int(np.argmin(area))
+        if not math.isfinite(float(area[k])):
+            break  # no edge can go (a triangle-like polygon): keep what there is
+        v = (
+            np.vstack([v[:k], apex[k : k + 1], v[k + 2 :]])
+            if k + 1 < n
+            else np.vstack([apex[k : k + 1], v[1:k]])
+        )
+    return v
