@@ -156,7 +156,7 @@ def displace_and_check(
     Args:
         world: the problem.
         probe: the plan so far; its displacement, metrics and checks are replaced.
-        cancel: a cancel token; cancelling raises in stage 2.
+        cancel: a cancel token; cancelling raises in stage 2 or the check.
         report: ``report(stage, fraction)`` for ``"displacement"`` and ``"verify"``.
         overlap_stage_s: time spent making the motion [s], recorded in the metrics.
         extras: more entries for ``metrics.extras``.
@@ -186,6 +186,7 @@ def displace_and_check(
     checked = checked_plan(
         world,
         dataclasses.replace(probe, displacement=stage2, metrics=metrics, substeps=substeps),
+        cancel=cancel,
     )
     if report is not None:
         report("verify", 1.0)
@@ -204,18 +205,19 @@ def settings_record(settings: PlannerSettings) -> dict[str, float]:
     }
 
 
-def checked_plan(world: World, plan: Plan) -> Plan:
+def checked_plan(world: World, plan: Plan, cancel: Cancel | None = None) -> Plan:
     """The plan with ``verified``, ``problems`` and ``metrics.verify_s`` filled in.
 
     Problems are stage 1 not reaching the goal, stage 2's unresolved obstacles, and
-    whatever :func:`cdviz.verify.verify_plan` finds.
+    whatever :func:`cdviz.verify.verify_plan` finds; cancelling ``cancel`` raises
+    :class:`cdviz.errors.CancelledError` during the check.
     """
     t0 = time.perf_counter()
     problems: list[str] = []
     if not plan.overlap.reached_goal:
         problems.append(f"overlap stage ended with {plan.overlap.status}: {plan.overlap.message}")
     problems += [f"obstacle {oid!r} not displaced: {why}" for oid, why in plan.unresolved]
-    problems += verify_plan(world, plan)
+    problems += verify_plan(world, plan, cancel=cancel)
     metrics = dataclasses.replace(plan.metrics, verify_s=time.perf_counter() - t0)
     return dataclasses.replace(
         plan, verified=not problems, problems=tuple(problems), metrics=metrics

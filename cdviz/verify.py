@@ -23,12 +23,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import shapely
 
+from cdviz.cancel import Cancel
 from cdviz.dynamics import RobotModel, robot_model
-from cdviz.geometry import footprint, swept_path, wrap_angle
+from cdviz.errors import CancelledError
+from cdviz.geometry import footprint, swept_footprint, swept_path, wrap_angle
 from cdviz.result import Plan
 from cdviz.tolerances import AREA_TOLERANCE, DYNAMICS_TOLERANCE
 from cdviz.world import World
@@ -123,22 +126,49 @@ def check_dynamics(world: World, plan: Plan, model: RobotModel) -> list[str]:
     return problems
 
 
-def check_sweep(world: World, final: World, plan: Plan, dense: np.ndarray) -> list[str]:
+AREA_BATCH = 2000
+"""Intersections computed between two looks at the cancel token."""
+
+
+def _stop_if_cancelled(cancel: Cancel | None) -> None:
+    if cancel is not None and cancel.cancelled:
+        raise CancelledError("verification cancelled")
+
+
+def _swept(world: World, plan: Plan, dense: np.ndarray, cancel: Cancel | None) -> list[Any]:
+    """:func:`cdviz.geometry.swept_path` one interval at a time, looking at the cancel token."""
+    if len(dense) == 1:
+        return swept_path(world.robot.shape, dense)
+    # grown by the chord deviation: the real path between samples is an arc
+    slack = np.broadcast_to(np.asarray(plan.chord_slack(), dtype=float), (len(dense) - 1,))
+    sweeps = []
+    for k in range(len(dense) - 1):
+        _stop_if_cancelled(cancel)
+        sweeps.append(
+            swept_footprint(world.robot.shape, dense[k], dense[k + 1], slack=float(slack[k]))
+        )
+    return sweeps
+
+
+def check_sweep(
+    world: World, final: World, plan: Plan, dense: np.ndarray, cancel: Cancel | None = None
+) -> list[str]:
     """The swept robot overlaps no obstacle at its final pose and stays in the bounds."""
     problems: list[str] = []
     moved = {d.id for d in plan.displaced}
     per_state = max(plan.substeps, 1)
-    # grown by the chord deviation: the real path between samples is an arc
-    sweeps = swept_path(world.robot.shape, dense, slack=plan.chord_slack())  # one per interval
+    sweeps = _swept(world, plan, dense, cancel)  # one per interval
     polys = [footprint(o.shape, o.pose) for o in final.obstacles]
     if polys:
         step_idx, obstacle_idx = shapely.STRtree(polys).query(sweeps, predicate="intersects")
-        areas = shapely.area(
-            shapely.intersection(
-                np.asarray(sweeps, dtype=object)[step_idx],
-                np.asarray(polys, dtype=object)[obstacle_idx],
+        swept_arr, poly_arr = np.asarray(sweeps, dtype=object), np.asarray(polys, dtype=object)
+        areas = np.zeros(len(step_idx))
+        for a in range(0, len(step_idx), AREA_BATCH):
+            _stop_if_cancelled(cancel)
+            b = slice(a, a + AREA_BATCH)
+            areas[b] = shapely.area(
+                shapely.intersection(swept_arr[step_idx[b]], poly_arr[obstacle_idx[b]])
             )
-        )
         worst: dict[int, tuple[float, int]] = {}  # obstacle -> (largest area, first step)
         for k, j, area in zip(step_idx, obstacle_idx, areas, strict=True):
             if area > AREA_TOLERANCE:
@@ -166,7 +196,9 @@ def check_sweep(world: World, final: World, plan: Plan, dense: np.ndarray) -> li
     return problems
 
 
-def check_displaced_obstacles(world: World, final: World, plan: Plan) -> list[str]:
+def check_displaced_obstacles(
+    world: World, final: World, plan: Plan, cancel: Cancel | None = None
+) -> list[str]:
     """Each moved obstacle overlaps no other obstacle and stays in the bounds."""
     problems: list[str] = []
     polys = [footprint(o.shape, o.pose) for o in final.obstacles]
@@ -177,6 +209,7 @@ def check_displaced_obstacles(world: World, final: World, plan: Plan) -> list[st
     box = shapely.box(*world.bounds)
     reported: set[frozenset[int]] = set()
     for d in plan.displaced:
+        _stop_if_cancelled(cancel)
         k = index.get(d.id)
         if k is None:
             continue
@@ -206,8 +239,14 @@ def check_goal(world: World, plan: Plan) -> list[str]:
     return []
 
 
-def verify_plan(world: World, plan: Plan) -> tuple[str, ...]:
+def verify_plan(world: World, plan: Plan, cancel: Cancel | None = None) -> tuple[str, ...]:
     """Check a plan against its world with exact geometry (the module docstring lists how).
+
+    Args:
+        world: the problem.
+        plan: the plan to check.
+        cancel: a cancel token, looked at between intervals of the sweep and batches
+            of intersections; cancelling raises :class:`cdviz.errors.CancelledError`.
 
     Returns:
         The problems, one line each; ``()`` when the plan is verified.
@@ -229,8 +268,9 @@ def verify_plan(world: World, plan: Plan) -> tuple[str, ...]:
     if len(plan.controls) != len(plan.states) - 1:
         return tuple(problems)
     dense = model.densify(plan.states_array, plan.controls_array, plan.substeps)
-    problems += check_sweep(world, final, plan, dense)
-    problems += check_displaced_obstacles(world, final, plan)
+    _stop_if_cancelled(cancel)
+    problems += check_sweep(world, final, plan, dense, cancel)
+    problems += check_displaced_obstacles(world, final, plan, cancel)
     problems += check_goal(world, plan)
     return tuple(problems)
 

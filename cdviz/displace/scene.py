@@ -57,7 +57,7 @@ class Scene:
     def coarse(self) -> tuple[list[BaseGeometry], shapely.STRtree, list[np.ndarray]]:
         """Merged pieces (``MERGE_SLACK``), their tree and vertices (computed once)."""
         if "coarse" not in self.shared:
-            merged, _ = merge_pieces(self.pieces, self.steps, MERGE_SLACK)
+            merged, _ = merge_pieces(self.pieces, self.steps, MERGE_SLACK, self.check_cancel)
             self.shared["coarse"] = (
                 merged,
                 shapely.STRtree(merged),

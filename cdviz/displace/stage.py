@@ -57,8 +57,12 @@ def run_displacement_stage(
     """
     started = time.perf_counter()
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    if cancel is not None and cancel.cancelled:
+        raise CancelledError("displacement stage cancelled")
     pieces, steps = sweep(world.robot.shape, poses, chord_slack=chord_slack)
     tree = shapely.STRtree(pieces)
+    if cancel is not None and cancel.cancelled:
+        raise CancelledError("displacement stage cancelled")
     first_touch = _first_touch_steps(world, pieces, steps, tree)
     overlapped = tuple(o.id for o in world.obstacles if o.id in first_touch)
     fixed_hit = [
@@ -70,6 +74,7 @@ def run_displacement_stage(
     order = sorted(movable, key=lambda oid: first_touch[oid])
 
     runs = _Sequencer(world, poses, pieces, steps, tree, len(order), cancel, progress)
+    runs.tick()
     # What the obstacles share, built up front so per-obstacle times are their own.
     runs.build_shared([world.obstacle(oid) for oid in order])
     setup_s = time.perf_counter() - started
@@ -167,8 +172,10 @@ class _Sequencer:
         scene = self.new_scene([])
         if any(isinstance(o.shape, Circle) for o in obstacles):
             scene.sweep_union()
+            self.tick()
         if any(not isinstance(o.shape, Circle) for o in obstacles):
             scene.coarse()
+            self.tick()
 
     def attempt(self, sequence: list[str]) -> tuple[list[Displacement], list[tuple[str, str]]]:
         """Place each obstacle in ``sequence`` order; (placed, (id, reason) of the failed)."""

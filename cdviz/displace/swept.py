@@ -9,7 +9,7 @@ be merged into coarser hulls (still containing) for cheaper queries.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import lru_cache
 
 import numpy as np
@@ -138,7 +138,10 @@ def _place_points(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 
 def merge_pieces(
-    pieces: list[BaseGeometry], steps: np.ndarray, slack: float
+    pieces: list[BaseGeometry],
+    steps: np.ndarray,
+    slack: float,
+    check_cancel: Callable[[], None] | None = None,
 ) -> tuple[list[BaseGeometry], np.ndarray]:
     """Merge runs of consecutive convex pieces whose union is (nearly) convex.
 
@@ -147,7 +150,8 @@ def merge_pieces(
     query cheaper. Neighbours are merged pairwise in vectorised rounds; a merged
     piece may carry at most ``slack`` [m^2] of area beyond the union of the
     pieces it replaces, so the result still contains every piece (conservative).
-    Returns the merged pieces and the first dense step of each.
+    Returns the merged pieces and the first dense step of each. ``check_cancel`` is
+    called before each round (it raises to stop).
     """
     geoms = np.asarray(pieces, dtype=object)
     first = np.asarray(steps, dtype=int)
@@ -156,6 +160,8 @@ def merge_pieces(
     for round_ in range(64):
         if len(geoms) < 2 or idle >= 2:
             break
+        if check_cancel is not None:
+            check_cancel()
         i = np.arange(round_ % 2, len(geoms) - 1, 2)
         a, b = geoms[i], geoms[i + 1]
         hull = shapely.convex_hull(shapely.union(a, b))

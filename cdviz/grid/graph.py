@@ -18,6 +18,7 @@ import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from cdviz.errors import CancelledError
 from cdviz.geometry import footprint, swept_footprint, wrap_angle
 from cdviz.grid.cspace import Item, RobotCSpace
 from cdviz.grid.lattice import DIRECTIONS, Grid
@@ -70,13 +71,22 @@ def build_graph(
 ) -> Graph:
     """Rasterise the items and the fixed obstacles over the grid; contract into regions."""
     t0 = time.perf_counter()
+
+    def stop_if_cancelled() -> None:
+        if cancel is not None and cancel():
+            raise CancelledError("reference cancelled while building the graph")
+
     occ = occupancy(world, grid, RobotCSpace(world, grid), items, cancel)
     N = grid.size
     flat_free = occ.free.reshape(N)
     words = occ.node_words.reshape(N, -1)
+    stop_if_cancelled()
     edges = _free_edges(grid, occ, flat_free, words)
+    stop_if_cancelled()
     intra_edge, intra, comp, n_regions, comp_mask = _contract(edges, flat_free, words)
+    stop_if_cancelled()
     adj = _region_adjacency(edges, intra_edge, comp, n_regions)
+    stop_if_cancelled()
     goal = (float(world.robot.goal[0]), float(world.robot.goal[1]), float(world.robot.goal[2]))
     _join_goal(world, grid, items, flat_free, comp, adj, goal_region=n_regions)
     start_node = grid.node(

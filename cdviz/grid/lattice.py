@@ -63,23 +63,88 @@ class Grid:
         )
 
 
-def make_grid(world: World, resolution: float, headings: int) -> Grid:
-    """The grid over the world's bounds with spacing ``resolution`` [m], the start a node."""
-    if not resolution > 0:
-        raise CdvizError(f"resolution must be > 0 [m], got {resolution}")
+GRID_MEMORY_BUDGET = 1.0e9
+"""Most memory a grid reference may take for its graph [bytes]; the search's labels have
+their own budget (:data:`cdviz.grid.search.LABEL_MEMORY_BUDGET`). Together with the rest
+of a solve this keeps every valid world within 2 GB."""
+NODE_BYTES = 800
+"""Memory per grid node, item sets aside [bytes] (measured: about 620 for a 30 x 30 m
+world at 0.1 m and 16 headings: rasters, free edges, contraction, regions)."""
+ITEM_WORD_BYTES = 24
+"""Memory per grid node and 64 items of its set [bytes]: node and turn bitsets and the
+regions' Python sets."""
+
+
+def grid_bytes(nodes: int, n_items: int) -> float:
+    """Estimated memory of a reference graph over ``nodes`` grid nodes and ``n_items`` items."""
+    words = max(1, (n_items + 63) // 64)
+    return float(nodes) * (NODE_BYTES + ITEM_WORD_BYTES * words)
+
+
+def _axis_range(lo: float, hi: float, origin: float, h: float) -> tuple[int, int]:
+    """Index range [i0, i1] of grid points origin + i h inside [lo, hi]."""
+    return math.ceil((lo - origin) / h), math.floor((hi - origin) / h)
+
+
+def node_count(world: World, resolution: float, headings: int) -> int:
+    """Grid nodes at this spacing [m] and headings, counted without building the grid."""
+    xmin, ymin, xmax, ymax = world.bounds
+    sx, sy, _ = world.robot.start
+    i0, i1 = _axis_range(xmin, xmax, sx, resolution)
+    j0, j1 = _axis_range(ymin, ymax, sy, resolution)
+    return max(0, i1 - i0 + 1) * max(0, j1 - j0 + 1) * headings
+
+
+def finest_resolution(world: World, headings: int, n_items: int = 0) -> float:
+    """The finest grid spacing [m] whose graph fits :data:`GRID_MEMORY_BUDGET`."""
+    xmin, ymin, xmax, ymax = world.bounds
+    per_node = grid_bytes(1, n_items)
+    nodes = GRID_MEMORY_BUDGET / per_node / headings  # x-y points the budget allows
+    # (w / h + 1)(d / h + 1) <= nodes, solved for h; then stepped up until it fits.
+    w, d = xmax - xmin, ymax - ymin
+    a = nodes - 1
+    h = (w + d + math.sqrt((w + d) ** 2 + 4 * a * w * d)) / (2 * a) if a > 0 else max(w, d)
+    h = float(f"{h:.2g}")  # a round number to show
+    while grid_bytes(node_count(world, h, headings), n_items) > GRID_MEMORY_BUDGET:
+        h = float(f"{h * 1.1:.2g}")
+    return h
+
+
+def check_grid_size(world: World, resolution: float, headings: int, n_items: int = 0) -> None:
+    """Refuse, naming the finest resolution that fits, a grid beyond the memory budget."""
+    nodes = node_count(world, resolution, headings)
+    need = grid_bytes(nodes, n_items)
+    if need > GRID_MEMORY_BUDGET:
+        xmin, ymin, xmax, ymax = world.bounds
+        raise CdvizError(
+            f"a grid reference over {xmax - xmin:g} x {ymax - ymin:g} m at resolution "
+            f"{resolution:g} m with {headings} headings and {n_items} items has {nodes} nodes "
+            f"and would need about {need / 1e9:.3g} GB (the budget is "
+            f"{GRID_MEMORY_BUDGET / 1e9:g} GB); use a resolution of at least "
+            f"{finest_resolution(world, headings, n_items):g} m, fewer headings, fewer "
+            "movable obstacles or smaller bounds"
+        )
+
+
+def make_grid(world: World, resolution: float, headings: int, n_items: int = 0) -> Grid:
+    """The grid over the world's bounds with spacing ``resolution`` [m], the start a node.
+
+    Raises:
+        CdvizError: a bad resolution or heading count, or a grid whose graph with
+            ``n_items`` items would pass :data:`GRID_MEMORY_BUDGET` (checked before
+            anything is allocated).
+    """
+    if not resolution > 0 or not math.isfinite(resolution):
+        raise CdvizError(f"resolution must be a finite number > 0 [m], got {resolution}")
     if headings < 1 or headings == 2:
         raise CdvizError(f"headings must be 1 or >= 3, got {headings}")
+    check_grid_size(world, resolution, headings, n_items)
     xmin, ymin, xmax, ymax = world.bounds
     sx, sy, st = world.robot.start
-    i0, i1 = math.ceil((xmin - sx) / resolution), math.floor((xmax - sx) / resolution)
-    j0, j1 = math.ceil((ymin - sy) / resolution), math.floor((ymax - sy) / resolution)
+    i0, i1 = _axis_range(xmin, xmax, sx, resolution)
+    j0, j1 = _axis_range(ymin, ymax, sy, resolution)
     xs = sx + resolution * np.arange(i0, i1 + 1)
     ys = sy + resolution * np.arange(j0, j1 + 1)
-    if len(xs) * len(ys) * headings > 20_000_000:
-        raise CdvizError(
-            f"a grid of {len(xs)} x {len(ys)} x {headings} nodes is too large; "
-            "use a coarser resolution or fewer headings"
-        )
     thetas = st + 2 * math.pi * np.arange(headings) / headings
     return Grid(xs=xs, ys=ys, thetas=thetas, h=resolution)
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import shapely
 from shapely.geometry.base import BaseGeometry
 
-from cdviz.errors import CdvizError
+from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import footprint
 from cdviz.grid.cspace import Item
 from cdviz.grid.graph import build_graph
@@ -148,12 +148,15 @@ def solve_mcd(
     if method not in ("exact", "greedy"):
         raise CdvizError(f"unknown method {method!r}; allowed: exact, greedy")
     k = default_headings(world) if headings is None else headings
-    grid = make_grid(world, resolution, k)
     movable = world.movable
-    groups: list[list[Candidate]] = [
-        candidates(world, o, resolution=resolution, directions=directions, distances=distances)
-        for o in movable
-    ]
+    groups: list[list[Candidate]] = []
+    for o in movable:
+        if cancel is not None and cancel():
+            raise CancelledError("reference cancelled while choosing candidates")
+        groups.append(
+            candidates(world, o, resolution=resolution, directions=directions, distances=distances)
+        )
+    grid = make_grid(world, resolution, k, sum(len(g) for g in groups))
     items: list[Item] = []
     base: list[int] = []
     for o, group in zip(movable, groups, strict=True):

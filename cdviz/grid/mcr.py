@@ -51,8 +51,8 @@ def solve_mcr(
     if cost not in ("weight", "count"):
         raise CdvizError(f"unknown cost {cost!r}; allowed: weight, count")
     k = default_headings(world) if headings is None else headings
-    grid = make_grid(world, resolution, k)
     movable = world.movable
+    grid = make_grid(world, resolution, k, len(movable))
     graph = build_graph(world, grid, movable_items(world), cancel)
     weights = [1.0 if cost == "count" else float(o.weight) for o in movable]
 

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cdviz.errors import CancelledError, CdvizError
+from cdviz.errors import CancelledError
 from cdviz.grid.cspace import Item, RobotCSpace
-from cdviz.grid.lattice import Grid
+from cdviz.grid.lattice import Grid, check_grid_size
 from cdviz.grid.raster import rasterise
 from cdviz.world import World
 
@@ -54,12 +54,8 @@ def occupancy(
     """Rasterise the bounds, the fixed obstacles and the items at every heading."""
     K, NX, NY = grid.shape
     W = words(len(items))
-    if 2 * grid.size * W * 8 > 4_000_000_000:
-        raise CdvizError(
-            f"{grid.size} grid nodes x {len(items)} items need "
-            f"{2 * grid.size * W * 8 / 1e9:.1f} GB of bitsets; "
-            "use a coarser resolution, fewer headings or fewer MCD candidates"
-        )
+    # Refused before anything is allocated (make_grid checks too, when it knows the items).
+    check_grid_size(world, grid.h, K, len(items))
     free, turn_free = _inside_bounds(world, grid, robot)
     occ = Occupancy(
         free=free,
@@ -71,7 +67,7 @@ def occupancy(
     )
     fixed_items = [Item(o, o.pose) for o in world.fixed]
     for k in range(K):
-        _add_fixed(occ, grid, robot, fixed_items, k)
+        _add_fixed(occ, grid, robot, fixed_items, k, cancel)
         _add_items(occ, grid, robot, items, k, cancel)
     return occ
 
@@ -116,19 +112,26 @@ def _on_grid(
 
 
 def _add_fixed(
-    occ: Occupancy, grid: Grid, robot: RobotCSpace, fixed_items: Sequence[Item], k: int
+    occ: Occupancy,
+    grid: Grid,
+    robot: RobotCSpace,
+    fixed_items: Sequence[Item],
+    k: int,
+    cancel: Callable[[], bool] | None,
 ) -> None:
     """Block the nodes, straight edges and turns at heading k that meet a fixed obstacle."""
     K = len(grid.thetas)
     for item in fixed_items:
-        box, inside, crossing = rasterise(grid, robot.cspace(item, k), True)
+        if cancel is not None and cancel():
+            raise CancelledError("reference cancelled while rasterising")
+        box, inside, crossing = rasterise(grid, robot.cspace(item, k), True, cancel)
         part = _clip(grid, box, inside)
         if part is not None:
             occ.free[k][part[0]] &= ~part[1]
         for d, i, j in _on_grid(grid, crossing):
             occ.blocked_edges.add((d, grid.node(k, i, j)))
         if K > 1:
-            box, inside, _ = rasterise(grid, robot.cspace(item, k, True), False)
+            box, inside, _ = rasterise(grid, robot.cspace(item, k, True), False, cancel)
             part = _clip(grid, box, inside)
             if part is not None:
                 occ.turn_free[k][part[0]] &= ~part[1]
@@ -159,8 +162,8 @@ def _add_items(
             (bi, bj), node_r, turn_r = cache[key]
             di, dj = mi - bi, mj - bj
         else:
-            node_r = rasterise(grid, robot.cspace(item, k), True)
-            turn_r = rasterise(grid, robot.cspace(item, k, True), False) if K > 1 else None
+            node_r = rasterise(grid, robot.cspace(item, k), True, cancel)
+            turn_r = rasterise(grid, robot.cspace(item, k, True), False, cancel) if K > 1 else None
             cache[key] = ((mi, mj), node_r, turn_r)
             di, dj = 0, 0
         (i0, i1, j0, j1), inside, crossing = node_r

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from cdviz.errors import CancelledError
 from cdviz.grid.cspace import Piece, Pieces
 from cdviz.grid.lattice import DIRECTIONS, Grid
 
 
 def rasterise(
-    grid: Grid, pieces: Sequence[Piece], edges: bool
+    grid: Grid,
+    pieces: Sequence[Piece],
+    edges: bool,
+    cancel: Callable[[], bool] | None = None,
 ) -> tuple[tuple[int, int, int, int], np.ndarray, list[tuple[int, int, int]]]:
     """Grid points strictly inside the union of pieces, and the straight edges that
     meet it with neither end inside (thin slivers between grid points).
@@ -19,7 +23,13 @@ def rasterise(
     Returns the virtual index box [i0, i1) x [j0, j1) (may reach past the grid),
     the (ni, nj) mask over it and the crossing edges as (direction, i, j) of
     their first node. Every other edge's set is the union of its end nodes' sets.
+    ``cancel`` is looked at between chunks (a large obstacle covers many points).
     """
+
+    def stop_if_cancelled() -> None:
+        if cancel is not None and cancel():
+            raise CancelledError("reference cancelled while rasterising")
+
     stack = Pieces(pieces)
     pad = 1 if edges else 0
     # Virtual indices (the grid extended past its ends), so a raster can be shifted.
@@ -36,6 +46,7 @@ def rasterise(
     # Chunks keep the (n, P, m) temporaries small on long fixed walls.
     chunk = max(1, 200_000 // (stack.V.shape[0] * stack.V.shape[1]))
     for a in range(0, len(pts), chunk):
+        stop_if_cancelled()
         inside[a : a + chunk] = stack.contains(pts[a : a + chunk])
     inside = inside.reshape(gx.shape)
     crossing: list[tuple[int, int, int]] = []
@@ -44,6 +55,7 @@ def rasterise(
         grown = Pieces(pieces, grow=0.75 * grid.h)
         near = np.zeros(len(pts), dtype=bool)
         for a in range(0, len(pts), chunk):
+            stop_if_cancelled()
             near[a : a + chunk] = grown.contains(pts[a : a + chunk])
         near = near.reshape(gx.shape) & ~inside
         ni, nj = gx.shape
@@ -63,6 +75,7 @@ def rasterise(
             p1 = np.stack([gx[ii + di, jj + dj], gy[ii + di, jj + dj]], axis=1)
             hit = np.zeros(len(p0), dtype=bool)
             for a in range(0, len(p0), chunk):
+                stop_if_cancelled()
                 hit[a : a + chunk] = stack.hits_segments(p0[a : a + chunk], p1[a : a + chunk])
             crossing.extend(
                 (d, int(i) + i0, int(j) + j0) for i, j in zip(ii[hit], jj[hit], strict=True)

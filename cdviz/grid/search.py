@@ -22,6 +22,12 @@ from cdviz.errors import CdvizError
 from cdviz.geometry import wrap_angle
 from cdviz.grid.graph import Graph
 
+LABEL_MEMORY_BUDGET = 6.0e8
+"""Most memory the labels of one search may take [bytes]; past it the search stops as
+at its time limit (the best answer and the lower bound so far stand)."""
+LABEL_BYTES = 250
+"""Memory per label besides its item set [bytes]: list slots, heap entry, edge tuple."""
+
 
 def bits(s: int) -> list[int]:
     """The indices of the set bits of ``s``, lowest first."""
@@ -67,6 +73,9 @@ def search(
     with a subset of its items. Greedy: a region keeps one label, the first
     settled. Labels that cannot beat ``upper_bound`` are dropped.
     """
+    # Labels past the memory budget end the search as the time limit does (its bound
+    # and best answer so far stand).
+    max_labels = max(10_000, int(LABEL_MEMORY_BUDGET // (LABEL_BYTES + graph.n_items // 8)))
     start_region = int(graph.comp[graph.start_node])
     if start_region < 0:
         return SearchOut([], 0, math.inf, math.inf, True, False, 0, 0)
@@ -74,7 +83,9 @@ def search(
     c0 = cost_of(s0)
     # Exact search: order by max(cost, bottleneck bound), still a lower bound on the
     # final cost and never falling along a path (see _bottleneck).
-    bound = _bottleneck(graph, cost_of) if not greedy else None
+    bound = _bottleneck(graph, cost_of, cancel) if not greedy else None
+    if bound is None and not greedy:  # cancelled while bounding
+        return SearchOut([], 0, math.inf, 0.0, False, False, 0, 0)
     if bound is not None:
         c0 = max(c0, bound[start_region])
     lab_set: list[int] = [s0]
@@ -111,7 +122,11 @@ def search(
         check += 1
         if check >= 256:
             check = 0
-            if time.perf_counter() > deadline or (cancel is not None and cancel()):
+            if (
+                time.perf_counter() > deadline
+                or (cancel is not None and cancel())
+                or len(lab_set) > max_labels
+            ):
                 heapq.heappush(heap, (cost, hops, lab))
                 timed_out = True
                 break
@@ -178,7 +193,9 @@ def search(
     return SearchOut(chain, lab_set[found], best, best, True, True, expanded, len(lab_set))
 
 
-def _bottleneck(graph: Graph, cost_of: Callable[[int], float]) -> list[float]:
+def _bottleneck(
+    graph: Graph, cost_of: Callable[[int], float], cancel: Callable[[], bool] | None = None
+) -> list[float] | None:
     """Per region, the least over paths to the goal of the largest single-edge cost.
 
     An edge u -> v costs cost(mask(u) | mask(v) | extra); every path's final set holds
@@ -186,6 +203,7 @@ def _bottleneck(graph: Graph, cost_of: Callable[[int], float]) -> list[float]:
     monotone). Hence the value bounds any completion from below, and for a label at
     u with cost g, max(g, value(u)) never decreases along an edge.
     """
+    # None when ``cancel`` says stop (looked at every 1024 regions settled).
     n = graph.n_regions + 1
     reverse: list[list[tuple[int, int]]] = [[] for _ in range(n)]
     for u, edges in enumerate(graph.adj):
@@ -195,10 +213,14 @@ def _bottleneck(graph: Graph, cost_of: Callable[[int], float]) -> list[float]:
     value[graph.goal_region] = 0.0
     heap = [(0.0, graph.goal_region)]
     masks = graph.comp_mask
+    settled = 0
     while heap:
         hv, v = heapq.heappop(heap)
         if hv > value[v]:
             continue
+        settled += 1
+        if settled % 1024 == 0 and cancel is not None and cancel():
+            return None
         for u, extra in reverse[v]:
             cand = max(hv, cost_of(masks[u] | masks[v] | extra))
             if cand < value[u]:

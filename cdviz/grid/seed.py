@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from cdviz.errors import CdvizError
+from cdviz.grid.lattice import finest_resolution
 from cdviz.grid.mcr import solve_mcr
 from cdviz.grid.result import CostKind, ReferenceResult
 from cdviz.world import Circle, World
@@ -36,12 +37,16 @@ def seed_resolution(world: World) -> tuple[float, int]:
     """Grid resolution [m] and headings :func:`seed_route` uses by default.
 
     0.05 m for a robot smaller than 0.25 m, else 0.1 m; a non-circular robot gets
-    16 headings and at least 0.2 m (abcd's L robot: about 3 s on 2 cores).
+    16 headings and at least 0.2 m (abcd's L robot: about 3 s on 2 cores); in a world too
+    large for that grid (:data:`cdviz.grid.lattice.GRID_MEMORY_BUDGET`), the finest
+    spacing that fits.
     """
     res = 0.05 if world.robot.shape.extent < 0.25 else 0.1
-    if isinstance(world.robot.shape, Circle):
-        return res, 1
-    return max(res, 0.2), 16
+    k = 1 if isinstance(world.robot.shape, Circle) else 16
+    if k > 1:
+        res = max(res, 0.2)
+    # Large worlds get a coarser grid: the finest one that fits the memory budget.
+    return max(res, finest_resolution(world, k, len(world.movable))), k
 
 
 def seed_route(
