@@ -126,8 +126,9 @@ def check_dynamics(world: World, plan: Plan, model: RobotModel) -> list[str]:
     return problems
 
 
-AREA_BATCH = 2000
-"""Intersections computed between two looks at the cancel token."""
+AREA_BATCH = 256
+"""Intersections computed between two looks at the cancel token (about 10 ms with
+256-vertex obstacles)."""
 
 
 def _stop_if_cancelled(cancel: Cancel | None) -> None:

@@ -200,7 +200,6 @@ def test_grid_references_refuse_or_adapt_within_2_gb():
         """
         from cdviz.errors import CdvizError
         from cdviz.grid import solve_mcd, solve_mcr, seed_resolution
-        from cdviz.grid.lattice import node_count, grid_bytes, GRID_MEMORY_BUDGET
         for world, solver in ((huge_world(), solve_mcr), (huge_world(15.0), solve_mcr),
                               (huge_world(), solve_mcd)):
             try:
@@ -210,6 +209,7 @@ def test_grid_references_refuse_or_adapt_within_2_gb():
                 assert "use a resolution of at least" in str(error), error
                 print("refused")
         res, k = seed_resolution(huge_world())
+        from cdviz.grid.lattice import node_count, grid_bytes, GRID_MEMORY_BUDGET
         assert grid_bytes(node_count(huge_world(), res, k), 1) <= GRID_MEMORY_BUDGET
         print("adapted", res)
         """
@@ -245,9 +245,11 @@ def test_seed_resolution_is_unchanged_on_small_worlds():
     assert seed_resolution(disk) == (0.1, 1)
 
 
-def run_and_cancel(work: Any, delay: float) -> tuple[BaseException | None, float]:
-    """Run ``work(token)`` in a thread, cancel after ``delay`` [s]; (what it raised, how
-    long after the cancel it ended [s])."""
+def run_and_cancel(
+    work: Any, delay: float, ready: threading.Event | None = None
+) -> tuple[BaseException | None, float]:
+    """Run ``work(token)`` in a thread, cancel ``delay`` [s] after it started (or after
+    ``ready`` is set); (what it raised, how long after the cancel it ended [s])."""
     token = CancelToken()
     outcome: dict[str, Any] = {}
 
@@ -260,6 +262,8 @@ def run_and_cancel(work: Any, delay: float) -> tuple[BaseException | None, float
 
     thread = threading.Thread(target=target, daemon=True)
     thread.start()
+    if ready is not None:
+        ready.wait(timeout=120.0)
     time.sleep(delay)
     cancelled_at = time.perf_counter()
     token.cancel()
@@ -269,8 +273,8 @@ def run_and_cancel(work: Any, delay: float) -> tuple[BaseException | None, float
 
 
 def test_cancel_during_placement_of_a_star_polygon():
-    """Cancelling while stage 2 places 256-vertex stars raises CancelledError within the
-    bound (main: 11.7 s, the placement of one obstacle ran to its end first)."""
+    """Cancelling 0.2 s into the placement of the second 256-vertex star raises
+    CancelledError within the bound (main: the placement ran to its end first)."""
     from cdviz.displace import run_displacement_stage
     from cdviz.dynamics import robot_model
 
@@ -278,8 +282,16 @@ def test_cancel_during_placement_of_a_star_polygon():
     probe = straight_probe(world)
     model = robot_model(probe.model, probe.dt, probe.limits)
     dense = model.densify(probe.states_array, probe.controls_array, 4)
+    placing = threading.Event()  # set when the second star's placement starts
+
+    def progress(done: int, total: int) -> None:
+        if done >= 1:
+            placing.set()
+
     error, latency = run_and_cancel(
-        lambda token: run_displacement_stage(world, dense, cancel=token), 0.5
+        lambda token: run_displacement_stage(world, dense, cancel=token, progress=progress),
+        0.2,
+        placing,
     )
     assert isinstance(error, CancelledError), error
     assert latency < CANCEL_BOUND, latency
@@ -329,3 +341,14 @@ def test_cancel_during_a_grid_reference_with_many_fixed_obstacles():
     error, latency = run_and_cancel(work, 0.5)
     assert isinstance(error, CancelledError), error
     assert latency < CANCEL_BOUND, latency
+
+
+def test_grid_rasters_past_their_time_limit_refuse_clearly():
+    """The rasters of a reference over 500 obstacles' MCD candidates stop at the build time
+    limit with a CdvizError saying what to change, not after minutes of work."""
+    from cdviz.grid import solve_mcd
+
+    t0 = time.perf_counter()
+    with pytest.raises(CdvizError, match="did not finish within its time limit; use a coarser"):
+        solve_mcd(crowd_world(500), 0.1, build_time_limit=0.5)
+    assert time.perf_counter() - t0 < 60.0

@@ -441,3 +441,58 @@ def test_objective_is_the_summed_squared_vertex_displacement(dx, dy, dtheta, the
         for e in np.eye(3)
     ]
     np.testing.assert_allclose(grad, numeric, atol=1e-5)
+
+
+# --------------------------------------------------------------------------- covering parts
+
+
+def _star(n_vertices: int, outer: float = 0.5, inner: float = 0.25) -> Polygon:
+    a = 2 * math.pi * np.arange(n_vertices) / n_vertices
+    r = np.where(np.arange(n_vertices) % 2 == 0, outer, inner)
+    return Polygon(
+        vertices=tuple(zip((r * np.cos(a)).tolist(), (r * np.sin(a)).tolist(), strict=True))
+    )
+
+
+@pytest.mark.parametrize("n_vertices", [8, 40, 256])
+def test_stage_parts_of_a_star_contain_it_within_the_caps(n_vertices):
+    """Stage 2's convex parts of a star of up to 256 vertices are at most MAX_PARTS, each of
+    at most MAX_PART_VERTICES vertices, convex, and their union contains the star; a small
+    star (under the caps) keeps exact parts whose union is the star itself."""
+    from cdviz.displace.parts import MAX_PART_VERTICES, MAX_PARTS, merged_parts
+
+    shape = _star(n_vertices)
+    parts = merged_parts(shape)
+    assert len(parts) <= MAX_PARTS
+    polys = [shapely.Polygon(p) for p in parts]
+    for p, v in zip(polys, parts, strict=True):
+        assert len(v) <= MAX_PART_VERTICES
+        assert p.is_valid and abs(p.convex_hull.area - p.area) <= 1e-9 * max(1.0, p.area)
+    union = shapely.union_all(polys)
+    assert union.buffer(1e-9).contains(shape.body_polygon())
+    if n_vertices == 8:
+        assert abs(union.area - shape.body_polygon().area) < 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(min_value=4, max_value=200),
+    count=st.integers(min_value=3, max_value=40),
+    seed=st.integers(min_value=0, max_value=10_000),
+)
+def test_circumscribe_contains_the_polygon_with_fewer_vertices(n, count, seed):
+    """circumscribe returns a convex polygon of at most max(count, 3) vertices containing the
+    convex input (the hull of n random points), whenever an edge can be removed."""
+    from cdviz.displace.parts import circumscribe, hull_of
+
+    rng = np.random.default_rng(seed)
+    points = rng.normal(size=(n, 2))
+    hull = hull_of(points)
+    ring = convex(hull).vertices
+    out = circumscribe(ring, count)
+    poly = shapely.Polygon(out)
+    assert poly.is_valid
+    assert poly.buffer(1e-7 * (1 + poly.length)).contains(shapely.Polygon(ring))
+    assert len(out) <= max(count, len(ring)) and (
+        len(out) <= max(count, 3) or len(out) == len(ring)
+    )

@@ -63,7 +63,7 @@ def run_displacement_stage(
     tree = shapely.STRtree(pieces)
     if cancel is not None and cancel.cancelled:
         raise CancelledError("displacement stage cancelled")
-    first_touch = _first_touch_steps(world, pieces, steps, tree)
+    first_touch = _first_touch_steps(world, pieces, steps, tree, cancel)
     overlapped = tuple(o.id for o in world.obstacles if o.id in first_touch)
     fixed_hit = [
         (oid, "fixed obstacle overlapped by the trajectory")
@@ -102,8 +102,17 @@ def run_displacement_stage(
     )
 
 
+TOUCH_BATCH = 256
+"""Exact intersections computed between two looks at the cancel token (256-vertex
+obstacles against swept pieces: about 10 ms a batch)."""
+
+
 def _first_touch_steps(
-    world: World, pieces: list[BaseGeometry], steps: np.ndarray, tree: shapely.STRtree
+    world: World,
+    pieces: list[BaseGeometry],
+    steps: np.ndarray,
+    tree: shapely.STRtree,
+    cancel: Cancel | None = None,
 ) -> dict[str, int]:
     """Obstacle id -> first dense step whose swept piece overlaps it (by > OVERLAP_AREA)."""
     first_touch: dict[str, int] = {}
@@ -111,9 +120,13 @@ def _first_touch_steps(
     if not polys:
         return first_touch
     which, hit = tree.query(polys, predicate="intersects")  # (2, hits)
-    areas = shapely.area(
-        shapely.intersection(np.asarray(polys, dtype=object)[which], np.asarray(pieces)[hit])
-    )
+    poly_arr, piece_arr = np.asarray(polys, dtype=object), np.asarray(pieces)
+    areas = np.zeros(len(which))
+    for a in range(0, len(which), TOUCH_BATCH):
+        if cancel is not None and cancel.cancelled:
+            raise CancelledError("displacement stage cancelled")
+        b = slice(a, a + TOUCH_BATCH)
+        areas[b] = shapely.area(shapely.intersection(poly_arr[which[b]], piece_arr[hit[b]]))
     for k, j, area in zip(which, hit, areas, strict=True):
         oid = world.obstacles[int(k)].id
         if area > OVERLAP_AREA:

@@ -17,10 +17,11 @@ import numpy as np
 from scipy.spatial import ConvexHull
 from shapely.geometry.base import BaseGeometry
 
+from cdviz.displace.parts import EXACT_MERGE_PARTS, merged_parts
 from cdviz.geometry import convex_parts, footprint, transform_points
 from cdviz.grid.lattice import Grid
 from cdviz.tolerances import CIRCLE_SEGMENTS, SWEPT_MAX_ANGLE
-from cdviz.world import Circle, Obstacle, World
+from cdviz.world import Circle, Obstacle, Shape, World
 
 TURN_SAGITTA = 0.005
 """Turns in place are split into pieces whose arc sagitta is at most this [m]."""
@@ -175,6 +176,21 @@ def _merge_convex(parts: Sequence[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
+def grid_parts(shape: Shape, merge: bool = False) -> list[np.ndarray]:
+    """Convex parts of a shape for the c-space: exact, or for a shape of more triangles
+    than :data:`cdviz.displace.parts.EXACT_MERGE_PARTS`, stage 2's covering parts.
+
+    Covering parts contain the shape, so every overlap set is a superset of the exact one
+    (conservative, like the rest of the grid); a 256-vertex star would otherwise give 254
+    triangles, times the robot's parts, c-space pieces per item and heading. ``merge``
+    merges the exact parts whose union is convex (the robot's).
+    """
+    parts = convex_parts(shape)
+    if len(parts) > EXACT_MERGE_PARTS:
+        return [np.asarray(p) for p in merged_parts(shape)]
+    return _merge_convex(parts) if merge else list(parts)
+
+
 class RobotCSpace:
     """The robot's footprint as seen from configuration space."""
 
@@ -182,7 +198,7 @@ class RobotCSpace:
         self.shape = world.robot.shape
         self.grid = grid
         self.circle = isinstance(self.shape, Circle)
-        self.parts = _merge_convex(convex_parts(self.shape))  # body frame, each (n, 2)
+        self.parts = grid_parts(self.shape, merge=True)  # body frame, each (n, 2)
         # A disk robot: the disk holding stage 2's coarser polygon around the 64-gon
         # (cdviz.displace.CIRCLE_PIECE_SEGMENTS sides), so stage 2 sees no extra contact.
         self.radius = (
@@ -240,7 +256,7 @@ class RobotCSpace:
             if turn:
                 return [Piece(q + centre, rc + g) for q, g in self.neg_turn[k]]
             return [Piece(q + centre, rc) for q in self.neg[k]]
-        parts = [transform_points(p, pose) for p in convex_parts(shape)]
+        parts = [transform_points(p, pose) for p in grid_parts(shape)]
         if self.circle:
             return [Piece(hull_ccw(p), self.radius) for p in parts]
         if turn:

@@ -68,15 +68,20 @@ def build_graph(
     grid: Grid,
     items: Sequence[Item],
     cancel: Callable[[], bool] | None = None,
+    deadline: float = float("inf"),
 ) -> Graph:
-    """Rasterise the items and the fixed obstacles over the grid; contract into regions."""
+    """Rasterise the items and the fixed obstacles over the grid; contract into regions.
+
+    The rasters stop with a :class:`cdviz.errors.CdvizError` past ``deadline``
+    (``time.perf_counter()`` [s]), with a :class:`cdviz.errors.CancelledError` on a cancel.
+    """
     t0 = time.perf_counter()
 
     def stop_if_cancelled() -> None:
         if cancel is not None and cancel():
             raise CancelledError("reference cancelled while building the graph")
 
-    occ = occupancy(world, grid, RobotCSpace(world, grid), items, cancel)
+    occ = occupancy(world, grid, RobotCSpace(world, grid), items, cancel, deadline)
     N = grid.size
     flat_free = occ.free.reshape(N)
     words = occ.node_words.reshape(N, -1)

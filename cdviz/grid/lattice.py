@@ -63,6 +63,9 @@ class Grid:
         )
 
 
+BUILD_TIME_LIMIT = 60.0
+"""Default wall time the rasters of a grid reference may take [s] (the searches have
+their own ``time_limit``)."""
 GRID_MEMORY_BUDGET = 1.0e9
 """Most memory a grid reference may take for its graph [bytes]; the search's labels have
 their own budget (:data:`cdviz.grid.search.LABEL_MEMORY_BUDGET`). Together with the rest

@@ -27,7 +27,7 @@ from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import footprint
 from cdviz.grid.cspace import Item
 from cdviz.grid.graph import build_graph
-from cdviz.grid.lattice import default_headings, make_grid
+from cdviz.grid.lattice import BUILD_TIME_LIMIT, default_headings, make_grid
 from cdviz.grid.outcome import Decode, finish
 from cdviz.grid.result import Method, ReferenceResult
 from cdviz.grid.search import bits
@@ -122,6 +122,7 @@ def solve_mcd(
     directions: int = 8,
     distances: Sequence[float] | None = None,
     time_limit: float = 60.0,
+    build_time_limit: float = BUILD_TIME_LIMIT,
     cancel: Callable[[], bool] | None = None,
 ) -> ReferenceResult:
     """Least summed displacement over grid paths and candidate poses (resolution-optimal MCD).
@@ -142,6 +143,8 @@ def solve_mcd(
         directions: push directions per obstacle.
         distances: push distances [m]; default :func:`default_distances`.
         time_limit: wall-time budget for the searches [s].
+        build_time_limit: wall time the rasters may take [s]; past it a CdvizError says
+            what to change (many obstacles or candidates on a fine grid).
         cancel: a callable returning True to stop early.
     """
     t0 = time.perf_counter()
@@ -162,7 +165,7 @@ def solve_mcd(
     for o, group in zip(movable, groups, strict=True):
         base.append(len(items))
         items.extend(Item(o, c.pose) for c in group)
-    graph = build_graph(world, grid, items, cancel)
+    graph = build_graph(world, grid, items, cancel, t0 + build_time_limit)
     cost_of, decode = _candidate_costs(movable, groups, base)
     result = finish(
         graph,

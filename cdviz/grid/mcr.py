@@ -8,7 +8,7 @@ from collections.abc import Callable
 from cdviz.errors import CdvizError
 from cdviz.grid.cspace import Item
 from cdviz.grid.graph import build_graph
-from cdviz.grid.lattice import default_headings, make_grid
+from cdviz.grid.lattice import BUILD_TIME_LIMIT, default_headings, make_grid
 from cdviz.grid.outcome import finish
 from cdviz.grid.result import CostKind, Method, ReferenceResult
 from cdviz.grid.search import bits
@@ -28,6 +28,7 @@ def solve_mcr(
     method: Method = "exact",
     cost: CostKind = "weight",
     time_limit: float = 60.0,
+    build_time_limit: float = BUILD_TIME_LIMIT,
     cancel: Callable[[], bool] | None = None,
 ) -> ReferenceResult:
     """Fewest (``cost="count"``) or lightest (``cost="weight"``) obstacles to remove.
@@ -40,6 +41,8 @@ def solve_mcr(
         cost: ``weight`` sums obstacle weights; ``count`` counts obstacles.
         time_limit: wall-time budget for the searches [s]; the best cover found and a
             lower bound are returned when it runs out.
+        build_time_limit: wall time the rasters may take [s]; past it a CdvizError says
+            what to change (many obstacles or candidates on a fine grid).
         cancel: a callable returning True to stop early (treated as the time limit).
 
     Returns:
@@ -53,7 +56,7 @@ def solve_mcr(
     k = default_headings(world) if headings is None else headings
     movable = world.movable
     grid = make_grid(world, resolution, k, len(movable))
-    graph = build_graph(world, grid, movable_items(world), cancel)
+    graph = build_graph(world, grid, movable_items(world), cancel, t0 + build_time_limit)
     weights = [1.0 if cost == "count" else float(o.weight) for o in movable]
 
     if cost == "count":

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from cdviz.errors import CancelledError
+from cdviz.errors import CancelledError, CdvizError
 from cdviz.grid.cspace import Item, RobotCSpace
 from cdviz.grid.lattice import Grid, check_grid_size
 from cdviz.grid.raster import rasterise
@@ -50,8 +51,15 @@ def occupancy(
     robot: RobotCSpace,
     items: Sequence[Item],
     cancel: Callable[[], bool] | None = None,
+    deadline: float = math.inf,
 ) -> Occupancy:
-    """Rasterise the bounds, the fixed obstacles and the items at every heading."""
+    """Rasterise the bounds, the fixed obstacles and the items at every heading.
+
+    Raises:
+        CancelledError: ``cancel()`` said stop.
+        CdvizError: the rasters were not done by ``deadline`` (``time.perf_counter()``
+            [s]): a world of many obstacles or candidates on a fine grid.
+    """
     K, NX, NY = grid.shape
     W = words(len(items))
     # Refused before anything is allocated (make_grid checks too, when it knows the items).
@@ -67,9 +75,33 @@ def occupancy(
     )
     fixed_items = [Item(o, o.pose) for o in world.fixed]
     for k in range(K):
-        _add_fixed(occ, grid, robot, fixed_items, k, cancel)
-        _add_items(occ, grid, robot, items, k, cancel)
+        guard = _Guard(cancel, deadline, len(items), grid)
+        _add_fixed(occ, grid, robot, fixed_items, k, guard)
+        _add_items(occ, grid, robot, items, k, guard)
     return occ
+
+
+class _Guard:
+    """Raises when the rasters should stop: a cancel, or the build's deadline passed."""
+
+    def __init__(
+        self, cancel: Callable[[], bool] | None, deadline: float, n_items: int, grid: Grid
+    ) -> None:
+        self.cancel = cancel
+        self.deadline = deadline
+        self.n_items = n_items
+        self.grid = grid
+
+    def __call__(self) -> None:
+        if self.cancel is not None and self.cancel():
+            raise CancelledError("reference cancelled while rasterising")
+        if time.perf_counter() > self.deadline:
+            K, NX, NY = self.grid.shape
+            raise CdvizError(
+                f"the grid reference's rasters ({NX} x {NY} x {K} nodes, {self.n_items} "
+                "items) did not finish within its time limit; use a coarser resolution, "
+                "fewer headings, fewer MCD candidates or a longer time limit"
+            )
 
 
 def _inside_bounds(world: World, grid: Grid, robot: RobotCSpace) -> tuple[np.ndarray, np.ndarray]:
@@ -117,21 +149,20 @@ def _add_fixed(
     robot: RobotCSpace,
     fixed_items: Sequence[Item],
     k: int,
-    cancel: Callable[[], bool] | None,
+    guard: _Guard,
 ) -> None:
     """Block the nodes, straight edges and turns at heading k that meet a fixed obstacle."""
     K = len(grid.thetas)
     for item in fixed_items:
-        if cancel is not None and cancel():
-            raise CancelledError("reference cancelled while rasterising")
-        box, inside, crossing = rasterise(grid, robot.cspace(item, k), True, cancel)
+        guard()
+        box, inside, crossing = rasterise(grid, robot.cspace(item, k), True, guard.cancel)
         part = _clip(grid, box, inside)
         if part is not None:
             occ.free[k][part[0]] &= ~part[1]
         for d, i, j in _on_grid(grid, crossing):
             occ.blocked_edges.add((d, grid.node(k, i, j)))
         if K > 1:
-            box, inside, _ = rasterise(grid, robot.cspace(item, k, True), False, cancel)
+            box, inside, _ = rasterise(grid, robot.cspace(item, k, True), False, guard.cancel)
             part = _clip(grid, box, inside)
             if part is not None:
                 occ.turn_free[k][part[0]] &= ~part[1]
@@ -143,15 +174,14 @@ def _add_items(
     robot: RobotCSpace,
     items: Sequence[Item],
     k: int,
-    cancel: Callable[[], bool] | None,
+    guard: _Guard,
 ) -> None:
     """Set each item's bit on the nodes, straight edges and turns at heading k it overlaps."""
     K = len(grid.thetas)
     # Items that are one obstacle shifted by whole grid steps share one raster.
     cache: dict[tuple, tuple[tuple[int, int], Raster, Raster | None]] = {}
     for b, item in enumerate(items):
-        if cancel is not None and cancel():
-            raise CancelledError("reference cancelled while rasterising")
+        guard()
         word, bit = divmod(b, 64)
         # Whole grid steps and the fraction left over: equal fractions, equal rasters.
         fx = (item.pose[0] - grid.xs[0]) / grid.h
@@ -162,8 +192,10 @@ def _add_items(
             (bi, bj), node_r, turn_r = cache[key]
             di, dj = mi - bi, mj - bj
         else:
-            node_r = rasterise(grid, robot.cspace(item, k), True, cancel)
-            turn_r = rasterise(grid, robot.cspace(item, k, True), False, cancel) if K > 1 else None
+            node_r = rasterise(grid, robot.cspace(item, k), True, guard.cancel)
+            turn_r = (
+                rasterise(grid, robot.cspace(item, k, True), False, guard.cancel) if K > 1 else None
+            )
             cache[key] = ((mi, mj), node_r, turn_r)
             di, dj = 0, 0
         (i0, i1, j0, j1), inside, crossing = node_r
