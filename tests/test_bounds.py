@@ -344,7 +344,7 @@ def test_cancel_during_a_grid_reference_with_many_fixed_obstacles():
 
 
 def test_grid_rasters_past_their_time_limit_refuse_clearly():
-    """The rasters of a reference over 500 obstacles' MCD candidates stop at the build time
+    """Building a reference over 500 obstacles' MCD candidates stops at the build time
     limit with a CdvizError saying what to change, not after minutes of work."""
     from cdviz.grid import solve_mcd
 

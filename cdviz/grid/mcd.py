@@ -45,6 +45,21 @@ class Candidate:
     """Its displacement: |dxy| [m], or extent * |dtheta| [m] for rotations."""
 
 
+@dataclass(frozen=True)
+class Footprints:
+    """Every obstacle's footprint at its own pose, and their tree (shared by candidates)."""
+
+    geoms: list[BaseGeometry]
+    tree: shapely.STRtree
+    index: dict[str, int]
+    """Obstacle id -> position in ``geoms``."""
+
+    @classmethod
+    def of(cls, world: World) -> Footprints:
+        geoms = [footprint(o.shape, o.pose) for o in world.obstacles]
+        return cls(geoms, shapely.STRtree(geoms), {o.id: k for k, o in enumerate(world.obstacles)})
+
+
 def default_distances(world: World) -> tuple[float, ...]:
     """Push distances [m]: fractions and multiples of the robot's diameter."""
     d = 2 * world.robot.shape.extent
@@ -59,6 +74,7 @@ def candidates(
     directions: int = 8,
     distances: Sequence[float] | None = None,
     angles: Sequence[float] = (math.pi / 8, math.pi / 4, math.pi / 2),
+    footprints: Footprints | None = None,
 ) -> list[Candidate]:
     """The candidate poses of one movable obstacle, cheapest first; the first is its own.
 
@@ -66,7 +82,8 @@ def candidates(
     times ``distances``, snapped to whole grid steps (so the grid raster is shared).
     Rotations (``rotate``, not circles): +-``angles``. Kept only if the obstacle there
     stays in bounds, respects ``max_displacement`` and adds no overlap with fixed
-    obstacles or other obstacles at their original poses.
+    obstacles or other obstacles at their original poses. ``footprints``: the world's
+    obstacle footprints and their tree, built once for all obstacles (else here).
     """
     dists = default_distances(world) if distances is None else tuple(distances)
     x, y, th = obstacle.pose
@@ -87,13 +104,15 @@ def candidates(
                 raw.setdefault((x, y, th + sgn * a), obstacle.shape.extent * a)
     limit = obstacle.max_displacement
     box = shapely.box(*world.bounds).buffer(1e-9)
-    here = footprint(obstacle.shape, obstacle.pose)
-    others = [o for o in world.obstacles if o.id != obstacle.id]
-    geoms = [footprint(o.shape, o.pose) for o in others]
-    tree = shapely.STRtree(geoms) if geoms else None
+    if footprints is None:
+        footprints = Footprints.of(world)
+    geoms, tree = footprints.geoms, footprints.tree
+    me = footprints.index[obstacle.id]
+    here = geoms[me]
     before = {
         int(q): here.intersection(geoms[int(q)]).area
-        for q in (tree.query(here, predicate="intersects") if tree is not None else [])
+        for q in tree.query(here, predicate="intersects")
+        if int(q) != me
     }
     out = [Candidate(pose=(x, y, th), cost=0.0)]
     for pose, cost in sorted(raw.items(), key=lambda kv: (kv[1], kv[0])):
@@ -103,11 +122,12 @@ def candidates(
         if not box.contains(there):
             continue
         ok = True
-        if tree is not None:
-            for q in tree.query(there, predicate="intersects"):
-                if there.intersection(geoms[int(q)]).area > before.get(int(q), 0.0) + OVERLAP_AREA:
-                    ok = False
-                    break
+        for q in tree.query(there, predicate="intersects"):
+            if int(q) == me:
+                continue
+            if there.intersection(geoms[int(q)]).area > before.get(int(q), 0.0) + OVERLAP_AREA:
+                ok = False
+                break
         if ok:
             out.append(Candidate(pose=pose, cost=cost))
     return out
@@ -153,11 +173,25 @@ def solve_mcd(
     k = default_headings(world) if headings is None else headings
     movable = world.movable
     groups: list[list[Candidate]] = []
+    shared = Footprints.of(world)
     for o in movable:
         if cancel is not None and cancel():
             raise CancelledError("reference cancelled while choosing candidates")
+        if time.perf_counter() > t0 + build_time_limit:
+            raise CdvizError(
+                f"choosing the MCD candidates of {len(movable)} movable obstacles did not "
+                "finish within its time limit; use a coarser resolution, fewer candidate "
+                "directions or distances, or a longer build_time_limit"
+            )
         groups.append(
-            candidates(world, o, resolution=resolution, directions=directions, distances=distances)
+            candidates(
+                world,
+                o,
+                resolution=resolution,
+                directions=directions,
+                distances=distances,
+                footprints=shared,
+            )
         )
     grid = make_grid(world, resolution, k, sum(len(g) for g in groups))
     items: list[Item] = []
