@@ -178,12 +178,12 @@ def check_sweep(
                     worst[int(j)] = (float(area), int(k))
                 elif area > seen[0]:
                     worst[int(j)] = (float(area), seen[1])
-        for j, (area, k) in sorted(worst.items(), key=lambda item: item[1][1]):
+        for j, (largest, k) in sorted(worst.items(), key=lambda item: item[1][1]):
             o = final.obstacles[j]
             kind = "fixed obstacle" if not o.movable else "obstacle"
             where = " at its displaced pose" if o.id in moved else ""
             problems.append(
-                f"robot overlaps {kind} {o.id!r}{where} (up to {area:.3g} m^2), first between "
+                f"robot overlaps {kind} {o.id!r}{where} (up to {largest:.3g} m^2), first between "
                 f"dense poses {k} and {k + 1} (state {k // per_state})"
             )
     box = shapely.box(*world.bounds)

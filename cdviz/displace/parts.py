@@ -68,6 +68,16 @@ def merged_parts(shape: Shape) -> tuple[np.ndarray, ...]:
     return tuple(out)
 
 
+Edge = tuple[tuple[float, float], tuple[float, float]]
+"""A polygon edge as its two end points, the smaller first (shared edges compare equal)."""
+
+
+def edges_of(ring: np.ndarray) -> list[Edge]:
+    """The edges of a ring of vertices (V, 2)."""
+    pts = [(float(q[0]), float(q[1])) for q in ring]
+    return [(a, b) if a <= b else (b, a) for a, b in zip(pts, pts[1:] + pts[:1], strict=True)]
+
+
 def _merge_exact(
     parts: tuple[np.ndarray, ...],
 ) -> tuple[list[ShapelyPolygon], dict[int, set[int]]]:
@@ -83,11 +93,9 @@ def _merge_exact(
     """
     polys: dict[int, ShapelyPolygon] = {k: ShapelyPolygon(p) for k, p in enumerate(parts)}
     neighbours: dict[int, set[int]] = {k: set() for k in polys}
-    edge_owner: dict[tuple[tuple[float, float], tuple[float, float]], int] = {}
+    edge_owner: dict[Edge, int] = {}
     for k, p in enumerate(parts):
-        pts = [tuple(map(float, q)) for q in p]
-        for a, b in zip(pts, pts[1:] + pts[:1], strict=True):
-            key = (a, b) if a <= b else (b, a)
+        for key in edges_of(p):
             other = edge_owner.setdefault(key, k)
             if other != k:
                 neighbours[k].add(other)
@@ -179,15 +187,14 @@ def _chunk_cover(parts: tuple[np.ndarray, ...], count: int) -> list[ShapelyPolyg
     The parts are ordered by a depth-first walk from part to edge-sharing part, so each
     run of the walk is a connected patch of the shape; its hull contains it.
     """
-    edge_owner: dict[tuple[tuple[float, float], tuple[float, float]], list[int]] = {}
+    edge_owner: dict[Edge, list[int]] = {}
     for k, p in enumerate(parts):
-        pts = [tuple(map(float, q)) for q in p]
-        for a, b in zip(pts, pts[1:] + pts[:1], strict=True):
-            edge_owner.setdefault((a, b) if a <= b else (b, a), []).append(k)
+        for key in edges_of(p):
+            edge_owner.setdefault(key, []).append(k)
     near: list[list[int]] = [[] for _ in parts]
     for owners in edge_owner.values():
-        for a in owners:
-            near[a].extend(b for b in owners if b != a)
+        for i in owners:
+            near[i].extend(j for j in owners if j != i)
     order: list[int] = []
     seen = [False] * len(parts)
     for root in range(len(parts)):
