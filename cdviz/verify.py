@@ -126,8 +126,8 @@ def check_dynamics(world: World, plan: Plan, model: RobotModel) -> list[str]:
     return problems
 
 
-AREA_BATCH = 256
-"""Intersections computed between two looks at the cancel token (about 10 ms with
+AREA_BATCH = 32
+"""Intersections computed between two looks at the cancel token (a few ms with
 256-vertex obstacles)."""
 
 

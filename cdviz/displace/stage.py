@@ -102,9 +102,9 @@ def run_displacement_stage(
     )
 
 
-TOUCH_BATCH = 256
+TOUCH_BATCH = 32
 """Exact intersections computed between two looks at the cancel token (256-vertex
-obstacles against swept pieces: about 10 ms a batch)."""
+obstacles against swept pieces: a few ms a batch on an idle machine)."""
 
 
 def _first_touch_steps(
