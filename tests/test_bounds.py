@@ -352,3 +352,19 @@ def test_grid_rasters_past_their_time_limit_refuse_clearly():
     with pytest.raises(CdvizError, match="did not finish within its time limit; use a coarser"):
         solve_mcd(crowd_world(500), 0.1, build_time_limit=0.5)
     assert time.perf_counter() - t0 < 60.0
+
+
+def test_grid_parts_of_a_large_robot_are_few_and_contain_it():
+    """The c-space parts of a 256-vertex star robot are stage 2's covering parts (at most
+    MAX_PARTS, their union contains the robot), so the grid stays conservative without
+    254 triangles times every obstacle part per item and heading."""
+    import shapely
+
+    from cdviz.displace.parts import MAX_PARTS
+    from cdviz.grid.cspace import grid_parts
+
+    robot = star(256, 0.3, 0.15)
+    parts = grid_parts(robot, merge=True)
+    assert len(parts) <= MAX_PARTS
+    union = shapely.union_all([shapely.Polygon(p) for p in parts])
+    assert union.buffer(1e-9).contains(robot.body_polygon())

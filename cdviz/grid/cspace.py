@@ -176,6 +176,10 @@ def _merge_convex(parts: Sequence[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
+SMALL_MERGE_PARTS = 8
+"""Robots of at most this many triangles keep this module's own exact merge."""
+
+
 def grid_parts(shape: Shape, merge: bool = False) -> list[np.ndarray]:
     """Convex parts of a shape for the c-space: exact, or for a shape of more triangles
     than :data:`cdviz.displace.parts.EXACT_MERGE_PARTS`, stage 2's covering parts.
@@ -183,9 +187,14 @@ def grid_parts(shape: Shape, merge: bool = False) -> list[np.ndarray]:
     Covering parts contain the shape, so every overlap set is a superset of the exact one
     (conservative, like the rest of the grid); a 256-vertex star would otherwise give 254
     triangles, times the robot's parts, c-space pieces per item and heading. ``merge``
-    merges the exact parts whose union is convex (the robot's).
+    merges the exact parts whose union is convex (the robot's; past
+    :data:`SMALL_MERGE_PARTS` triangles with stage 2's merge, same union).
     """
     parts = convex_parts(shape)
+    if merge and len(parts) > SMALL_MERGE_PARTS:
+        # _merge_convex is cubic in the parts (a 64-vertex robot: 30 s); stage 2's merge
+        # is near-linear and exact up to its caps, covering past them.
+        return [np.asarray(p) for p in merged_parts(shape)]
     if len(parts) > EXACT_MERGE_PARTS:
         return [np.asarray(p) for p in merged_parts(shape)]
     return _merge_convex(parts) if merge else list(parts)
