@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -10,7 +11,7 @@ import numpy as np
 
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.grid.cspace import Item, RobotCSpace
-from cdviz.grid.lattice import Grid
+from cdviz.grid.lattice import Grid, check_grid_size
 from cdviz.grid.raster import rasterise
 from cdviz.world import World
 
@@ -50,16 +51,19 @@ def occupancy(
     robot: RobotCSpace,
     items: Sequence[Item],
     cancel: Callable[[], bool] | None = None,
+    deadline: float = math.inf,
 ) -> Occupancy:
-    """Rasterise the bounds, the fixed obstacles and the items at every heading."""
+    """Rasterise the bounds, the fixed obstacles and the items at every heading.
+
+    Raises:
+        CancelledError: ``cancel()`` said stop.
+        CdvizError: the rasters were not done by ``deadline`` (``time.perf_counter()``
+            [s]): a world of many obstacles or candidates on a fine grid.
+    """
     K, NX, NY = grid.shape
     W = words(len(items))
-    if 2 * grid.size * W * 8 > 4_000_000_000:
-        raise CdvizError(
-            f"{grid.size} grid nodes x {len(items)} items need "
-            f"{2 * grid.size * W * 8 / 1e9:.1f} GB of bitsets; "
-            "use a coarser resolution, fewer headings or fewer MCD candidates"
-        )
+    # Refused before anything is allocated (make_grid checks too, when it knows the items).
+    check_grid_size(world, grid.h, K, len(items))
     free, turn_free = _inside_bounds(world, grid, robot)
     occ = Occupancy(
         free=free,
@@ -71,9 +75,33 @@ def occupancy(
     )
     fixed_items = [Item(o, o.pose) for o in world.fixed]
     for k in range(K):
-        _add_fixed(occ, grid, robot, fixed_items, k)
-        _add_items(occ, grid, robot, items, k, cancel)
+        guard = _Guard(cancel, deadline, len(items), grid)
+        _add_fixed(occ, grid, robot, fixed_items, k, guard)
+        _add_items(occ, grid, robot, items, k, guard)
     return occ
+
+
+class _Guard:
+    """Raises when the rasters should stop: a cancel, or the build's deadline passed."""
+
+    def __init__(
+        self, cancel: Callable[[], bool] | None, deadline: float, n_items: int, grid: Grid
+    ) -> None:
+        self.cancel = cancel
+        self.deadline = deadline
+        self.n_items = n_items
+        self.grid = grid
+
+    def __call__(self) -> None:
+        if self.cancel is not None and self.cancel():
+            raise CancelledError("reference cancelled while rasterising")
+        if time.perf_counter() > self.deadline:
+            K, NX, NY = self.grid.shape
+            raise CdvizError(
+                f"the grid reference's rasters ({NX} x {NY} x {K} nodes, {self.n_items} "
+                "items) did not finish within its time limit; use a coarser resolution, "
+                "fewer headings, fewer MCD candidates or a longer time limit"
+            )
 
 
 def _inside_bounds(world: World, grid: Grid, robot: RobotCSpace) -> tuple[np.ndarray, np.ndarray]:
@@ -116,19 +144,25 @@ def _on_grid(
 
 
 def _add_fixed(
-    occ: Occupancy, grid: Grid, robot: RobotCSpace, fixed_items: Sequence[Item], k: int
+    occ: Occupancy,
+    grid: Grid,
+    robot: RobotCSpace,
+    fixed_items: Sequence[Item],
+    k: int,
+    guard: _Guard,
 ) -> None:
     """Block the nodes, straight edges and turns at heading k that meet a fixed obstacle."""
     K = len(grid.thetas)
     for item in fixed_items:
-        box, inside, crossing = rasterise(grid, robot.cspace(item, k), True)
+        guard()
+        box, inside, crossing = rasterise(grid, robot.cspace(item, k), True, guard.cancel)
         part = _clip(grid, box, inside)
         if part is not None:
             occ.free[k][part[0]] &= ~part[1]
         for d, i, j in _on_grid(grid, crossing):
             occ.blocked_edges.add((d, grid.node(k, i, j)))
         if K > 1:
-            box, inside, _ = rasterise(grid, robot.cspace(item, k, True), False)
+            box, inside, _ = rasterise(grid, robot.cspace(item, k, True), False, guard.cancel)
             part = _clip(grid, box, inside)
             if part is not None:
                 occ.turn_free[k][part[0]] &= ~part[1]
@@ -140,15 +174,14 @@ def _add_items(
     robot: RobotCSpace,
     items: Sequence[Item],
     k: int,
-    cancel: Callable[[], bool] | None,
+    guard: _Guard,
 ) -> None:
     """Set each item's bit on the nodes, straight edges and turns at heading k it overlaps."""
     K = len(grid.thetas)
     # Items that are one obstacle shifted by whole grid steps share one raster.
     cache: dict[tuple, tuple[tuple[int, int], Raster, Raster | None]] = {}
     for b, item in enumerate(items):
-        if cancel is not None and cancel():
-            raise CancelledError("reference cancelled while rasterising")
+        guard()
         word, bit = divmod(b, 64)
         # Whole grid steps and the fraction left over: equal fractions, equal rasters.
         fx = (item.pose[0] - grid.xs[0]) / grid.h
@@ -159,8 +192,10 @@ def _add_items(
             (bi, bj), node_r, turn_r = cache[key]
             di, dj = mi - bi, mj - bj
         else:
-            node_r = rasterise(grid, robot.cspace(item, k), True)
-            turn_r = rasterise(grid, robot.cspace(item, k, True), False) if K > 1 else None
+            node_r = rasterise(grid, robot.cspace(item, k), True, guard.cancel)
+            turn_r = (
+                rasterise(grid, robot.cspace(item, k, True), False, guard.cancel) if K > 1 else None
+            )
             cache[key] = ((mi, mj), node_r, turn_r)
             di, dj = 0, 0
         (i0, i1, j0, j1), inside, crossing = node_r
