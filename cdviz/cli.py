@@ -510,7 +510,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_render(subparsers)
     _add_experiments(subparsers)
     _add_gap(subparsers)
+    _add_study_commands(subparsers)
     return parser
+
+
+def _add_study_commands(subparsers: argparse._SubParsersAction) -> None:
+    """`generate` and `batch` keep their parsers in their own modules (issue 13)."""
+    from cdviz import generate
+
+    generate.add_parser(subparsers)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
