@@ -437,8 +437,11 @@ def _rooms(scene: Scene) -> None:
 def _doors_rotate(scene: Scene) -> None:
     thickness = 0.12
     for x, low, high in _walls(scene):
-        # A panel hinged at the lower jamb (its body origin), closing the doorway.
-        length = _r(high - low - 3 * GAP)
+        # A panel hinged near the lower jamb (its body origin), closing the doorway.
+        # The hinge sits half a thickness plus GAP above the jamb, so the panel
+        # turned a quarter either way lies clear of the wall.
+        hinge_y = low + thickness / 2 + GAP
+        length = _r(high - GAP - hinge_y)
         panel = Polygon(
             vertices=(
                 (0.0, -thickness / 2),
@@ -447,7 +450,7 @@ def _doors_rotate(scene: Scene) -> None:
                 (0.0, thickness / 2),
             )
         )
-        hinge = (x, low + GAP, math.pi / 2)
+        hinge = (x, hinge_y, math.pi / 2)
         scene.add("door", panel, hinge, check=False, motion="rotate")
     scene.scatter(scene.budget, lambda g: random_circle(g, 0.25, 0.5))
 
@@ -462,21 +465,25 @@ def _sliders(scene: Scene) -> None:
 
 
 def _bounded(scene: Scene) -> None:
-    def bound() -> float:
-        return _r(scene.rng.uniform(0.4, 1.5))
+    def bound(shape: Shape) -> float:
+        # 0.8 to 2 times the obstacle's reach: some bounds bind, most leave a way out.
+        return _r(scene.rng.uniform(0.8, 2.0) * shape.extent)
 
     xmin, _, xmax, _ = scene.bounds
     for k, x in enumerate((xmin + (xmax - xmin) / 3, xmin + 2 * (xmax - xmin) / 3)):
         before = len(scene.obstacles)
         scene.curtain(x, random_mixed, f"c{k + 1}-")
         for i in range(before, len(scene.obstacles)):
-            scene.obstacles[i] = dataclasses.replace(scene.obstacles[i], max_displacement=bound())
+            scene.obstacles[i] = dataclasses.replace(
+                scene.obstacles[i], max_displacement=bound(scene.obstacles[i].shape)
+            )
     while not scene.full:
         before = len(scene.obstacles)
         scene.scatter(1, random_mixed)
         if len(scene.obstacles) == before:
             break
-        scene.obstacles[-1] = dataclasses.replace(scene.obstacles[-1], max_displacement=bound())
+        last = scene.obstacles[-1]
+        scene.obstacles[-1] = dataclasses.replace(last, max_displacement=bound(last.shape))
 
 
 def _robots(scene: Scene) -> None:
@@ -543,7 +550,7 @@ FAMILIES: dict[str, Family] = {
         ),
         Family(
             "bounded",
-            "curtains and a field in which every obstacle has a max_displacement of 0.4-1.5 m; blocked",
+            "curtains and a field in which every obstacle has a max_displacement of 0.8-2 times its reach; blocked",
             True,
             _bounded,
             24,

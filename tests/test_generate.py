@@ -14,6 +14,7 @@ generator's own checks (same soundness argument as tests/test_worlds.py):
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from pathlib import Path
 
@@ -110,6 +111,20 @@ def test_families_use_what_they_promise(generated: dict[str, list[Path]]) -> Non
         assert all(not w.fixed for w in worlds[family])
     kinds = {o.shape.type for w in worlds["polygons"] for o in w.obstacles}
     assert kinds == {"circle", "box", "polygon"}
+
+
+def test_rotate_only_doors_open_with_a_quarter_turn(generated: dict[str, list[Path]]) -> None:
+    """Turning each hinged door a quarter turn about its hinge (its only motion) opens a
+    route among the walls, without the panel touching a wall."""
+    for path in generated["doors-rotate"]:
+        w = load_world(path)
+        doors = [o for o in w.obstacles if o.id.startswith("door")]
+        assert len(doors) == 2 and all(o.motion == "rotate" for o in doors)
+        opened = [dataclasses.replace(o, pose=(o.pose[0], o.pose[1], 0.0)) for o in doors]
+        walls = [footprint(o.shape, o.pose) for o in w.fixed]
+        for door in opened:
+            assert not any(footprint(door.shape, door.pose).intersects(wall) for wall in walls)
+        assert open_route(w, [*w.fixed, *opened]), path.name
 
 
 def test_same_seed_same_bytes_other_seed_other_worlds(tmp_path: Path) -> None:
