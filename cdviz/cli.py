@@ -517,8 +517,10 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_study_commands(subparsers: argparse._SubParsersAction) -> None:
     """`generate` and `batch` keep their parsers in their own modules (issue 13)."""
     from cdviz import generate
+    from cdviz.batch import cli as batch_cli
 
     generate.add_parser(subparsers)
+    batch_cli.add_parser(subparsers)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,339 @@
+"""Run a study's tasks on Dask distributed and store each row as it finishes.
+
+The engine is a client-side loop over Dask futures:
+
+- **Cluster.** A :class:`distributed.LocalCluster` of single-threaded worker
+  processes (one per core by default), started and stopped here; or an existing
+  cluster at ``study.scheduler``. The dashboard link is printed.
+- **Warm-up.** A worker plugin builds or loads the study's compiled overlap
+  solvers when a worker starts (also a worker that was restarted), so tasks
+  find them in the process cache.
+- **Flow.** At most as many tasks are in flight as the cluster has threads, so a
+  submitted task starts at once and its deadline can be measured from submission.
+- **Faults.** A failed row (the task's own time limit, a solver exception), a
+  worker that dies (``KilledWorker``: the scheduler is told to allow no silent
+  re-runs, so the engine sees every death), or a task past its deadline (the
+  worker is restarted) is logged in the ``failures`` table and retried up to
+  ``study.retries`` times; the last failure becomes the task's row. A world
+  error is not retried: it would fail the same way.
+- **Ctrl-C** cancels what is in flight and closes the cluster; every finished
+  row is already committed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+from distributed.diagnostics.plugin import WorkerPlugin
+
+from cdviz.batch.progress import StudyProgress
+from cdviz.batch.spec import Study, Task, planner_settings
+from cdviz.batch.store import Store
+from cdviz.batch.task import REASON_WORLD, run_task, warm_up
+from cdviz.errors import CdvizError, WorldError
+from cdviz.world import loads_world
+
+if TYPE_CHECKING:
+    from distributed import Client, Future
+
+GRACE_S = 15.0
+"""How long past its own time limit a task may run before the engine gives up on its worker [s]."""
+POLL_S = 0.2
+"""How often the loop looks at the futures when none finished [s]."""
+
+RowHook = Callable[[dict[str, Any], "Engine"], None]
+
+
+@dataclass
+class Outcome:
+    """What a run did."""
+
+    total: int
+    """Tasks in the study."""
+    skipped: int
+    """Already in the store."""
+    done: int = 0
+    failed: int = 0
+    retried: int = 0
+    """Failed attempts that were tried again."""
+    interrupted: bool = False
+    elapsed_s: float = 0.0
+    warm_up: list[dict[str, Any]] = field(default_factory=list)
+    workers: int = 0
+    dashboard: str | None = None
+
+
+@dataclass
+class _Attempt:
+    task: Task
+    number: int
+    submitted: float
+
+
+def default_workers() -> int:
+    """Worker processes for a local cluster: the cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - macOS, Windows
+        return max(1, os.cpu_count() or 1)
+
+
+def warm_up_examples(tasks: Iterable[Task]) -> list[tuple[str, dict[str, float], str]]:
+    """One (world text, settings, objective) per distinct overlap solver the tasks need."""
+    seen: set[tuple[Any, ...]] = set()
+    parsed: dict[str, Any] = {}
+    examples = []
+    for task in tasks:
+        if task.strategy == "reference":
+            continue
+        if task.world_hash not in parsed:
+            try:
+                parsed[task.world_hash] = loads_world(task.world_text, task.source)
+            except WorldError:
+                parsed[task.world_hash] = None
+        world = parsed[task.world_hash]
+        if world is None:
+            continue
+        s = planner_settings(world.planner, task)
+        robot = world.robot
+        signature = (
+            robot.shape,
+            robot.model,
+            tuple(sorted(robot.limits.items())),
+            s.dt,
+            s.horizon,
+            s.objective,
+            bool(world.movable),
+            bool(world.fixed),
+        )
+        if signature not in seen:
+            seen.add(signature)
+            examples.append((task.world_text, dict(task.settings), task.objective))
+    return examples
+
+
+class WarmUp(WorkerPlugin):
+    """A Dask worker plugin: build or load the study's solvers when a worker starts."""
+
+    name = "cdviz-warm-up"
+
+    def __init__(self, examples: list[tuple[str, dict[str, float], str]]) -> None:
+        self.examples = examples
+
+    async def setup(self, worker: Any) -> None:
+        # In a thread: compiling can take seconds and the event loop must keep
+        # answering the scheduler's heartbeats meanwhile.
+        loop = asyncio.get_running_loop()
+        worker.cdviz_warm_up = await loop.run_in_executor(None, warm_up, self.examples)
+
+
+def _warm_up_report(dask_worker: Any) -> dict[str, Any]:
+    return dict(getattr(dask_worker, "cdviz_warm_up", {}))
+
+
+class Engine:
+    """One run: the client, the store, the queue; :meth:`run` does the work."""
+
+    def __init__(
+        self,
+        study: Study,
+        tasks: Sequence[Task],
+        *,
+        retry_failed: bool = False,
+        show_progress: bool = True,
+        on_row: RowHook | None = None,
+        echo: Callable[[str], None] = print,
+    ) -> None:
+        self.study = study
+        self.store = Store(study.out)
+        unique = {t.key: t for t in tasks}
+        finished = self.store.finished(include_failed=not retry_failed)
+        self.todo = [t for t in unique.values() if t.key not in finished]
+        self.outcome = Outcome(total=len(unique), skipped=len(unique) - len(self.todo))
+        self.on_row = on_row
+        self.echo = echo
+        self.show_progress = show_progress
+        self.client: Client | None = None
+        self.cluster: Any = None
+
+    # ----------------------------------------------------------------- cluster
+
+    def _start(self) -> None:
+        import dask
+        from distributed import Client, LocalCluster
+
+        # Every worker death must reach the engine as KilledWorker (which it
+        # records and retries) instead of a silent re-run by the scheduler.
+        dask.config.set({"distributed.scheduler.allowed-failures": 0})
+        if self.study.scheduler:
+            self.client = Client(self.study.scheduler, timeout=30)
+        else:
+            workers = self.study.workers or default_workers()
+            self.cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=":0",
+                silence_logs=logging.ERROR,
+            )
+            self.client = Client(self.cluster)
+        self.outcome.dashboard = self.client.dashboard_link
+        self.client.register_plugin(WarmUp(warm_up_examples(self.todo)), name=WarmUp.name)
+        self.outcome.warm_up = list(self.client.run(_warm_up_report).values())
+        self.outcome.workers = len(self.client.nthreads())
+
+    def _stop(self) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+    def _slots(self) -> int:
+        assert self.client is not None
+        return max(1, sum(self.client.nthreads().values()))
+
+    # ----------------------------------------------------------------- run
+
+    def run(self) -> Outcome:
+        """Run every task not yet in the store; returns what happened."""
+        t0 = time.perf_counter()
+        if not self.todo:
+            self.echo(f"nothing to do: all {self.outcome.total} tasks are in {self.study.out}")
+            self.store.close()
+            return self.outcome
+        try:
+            self._start()
+            where = self.study.scheduler or f"a local cluster of {self.outcome.workers} workers"
+            self.echo(
+                f"{len(self.todo)} tasks to run ({self.outcome.skipped} already done) on {where}"
+            )
+            self.echo(f"dashboard: {self.outcome.dashboard}")
+            self._loop()
+        except KeyboardInterrupt:
+            self.outcome.interrupted = True
+        finally:
+            self.outcome.elapsed_s = time.perf_counter() - t0
+            self._stop()
+            self.store.close()
+        return self.outcome
+
+    def _loop(self) -> None:
+        from distributed import wait
+
+        assert self.client is not None
+        queue: deque[_Attempt] = deque(_Attempt(t, 1, 0.0) for t in self.todo)
+        inflight: dict[Future, _Attempt] = {}
+        slots, slots_at = self._slots(), time.monotonic()
+        with StudyProgress(len(self.todo), self.show_progress, self.echo) as bar:
+            try:
+                while queue or inflight:
+                    if time.monotonic() - slots_at > 1.0:
+                        slots, slots_at = self._slots(), time.monotonic()
+                    while queue and len(inflight) < slots:
+                        attempt = queue.popleft()
+                        attempt.submitted = time.monotonic()
+                        future = self.client.submit(
+                            run_task,
+                            attempt.task,
+                            key=f"cdviz-{attempt.task.key[:16]}-{attempt.number}",
+                            pure=False,
+                        )
+                        inflight[future] = attempt
+                    try:
+                        finished, _ = wait(
+                            list(inflight), timeout=POLL_S, return_when="FIRST_COMPLETED"
+                        )
+                    except (TimeoutError, asyncio.TimeoutError):  # nothing finished yet
+                        finished = set()
+                    for future in finished:
+                        self._settle(future, inflight.pop(future), queue)
+                    self._expire(inflight, queue)
+                    bar.update(self.outcome.done, self.outcome.failed, len(inflight))
+            except KeyboardInterrupt:
+                for future in inflight:
+                    future.cancel()
+                self.echo(
+                    f"interrupted: {len(inflight)} running tasks cancelled; finished rows are saved"
+                )
+                raise
+
+    def _settle(self, future: Future, attempt: _Attempt, queue: deque[_Attempt]) -> None:
+        """Store a finished future's row, or log its failure and retry it."""
+        from distributed.scheduler import KilledWorker
+
+        if future.status == "finished":
+            row = future.result()
+        else:
+            error = future.exception() if future.status == "error" else None
+            if isinstance(error, KilledWorker):
+                reason = f"worker died while running it ({error})"
+            else:
+                reason = f"lost by the cluster ({future.status}: {error!r})"
+            row = {"status": "failed", "reason": reason, "retry": True}
+        future.release()
+        self._record(attempt, row, queue)
+
+    def _record(self, attempt: _Attempt, row: dict[str, Any], queue: deque[_Attempt]) -> None:
+        if row.get("status") == "failed":
+            self.store.log_failure(
+                attempt.task.key, attempt.number, row["reason"], row.get("worker")
+            )
+            retry = row.get("retry", True) and not str(row["reason"]).startswith(REASON_WORLD)
+            if retry and attempt.number <= self.study.retries:
+                self.outcome.retried += 1
+                queue.appendleft(_Attempt(attempt.task, attempt.number + 1, 0.0))
+                return
+            self.outcome.failed += 1
+        else:
+            self.outcome.done += 1
+        self.store.write(attempt.task, row, attempt.number, self.study.name)
+        if self.on_row is not None:
+            self.on_row(row, self)
+
+    def _expire(self, inflight: dict[Future, _Attempt], queue: deque[_Attempt]) -> None:
+        """Give up on tasks far past their limit: restart their worker, record, retry."""
+        now = time.monotonic()
+        late = [f for f, a in inflight.items() if now - a.submitted > a.task.time_limit + GRACE_S]
+        if not late:
+            return
+        assert self.client is not None
+        processing = self.client.processing()
+        where = {key: worker for worker, keys in processing.items() for key in keys}
+        for future in late:
+            attempt = inflight[future]
+            worker = where.get(future.key)
+            if worker is None:  # still queued (a worker was lost): its clock starts now
+                attempt.submitted = now
+                continue
+            del inflight[future]
+            future.cancel()
+            try:
+                self.client.restart_workers([worker], timeout=60)
+            except Exception as error:  # an unrestartable worker is the cluster's problem
+                self.echo(f"could not restart {worker}: {error}")
+            reason = (
+                f"timeout: no answer {now - attempt.submitted:.0f} s after submission "
+                f"(limit {attempt.task.time_limit:g} s); worker {worker} restarted"
+            )
+            self._record(
+                attempt,
+                {"status": "failed", "reason": reason, "retry": True, "worker": worker},
+                queue,
+            )
+
+
+def run_study(study: Study, tasks: Sequence[Task], **options: Any) -> Outcome:
+    """Run a study (see :class:`Engine` for the options)."""
+    if not tasks:
+        raise CdvizError("the study has no tasks (no worlds?)")
+    return Engine(study, tasks, **options).run()
+
+
+__all__ = ["Engine", "Outcome", "WarmUp", "default_workers", "run_study", "warm_up_examples"]
