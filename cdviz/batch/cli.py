@@ -122,7 +122,7 @@ def run_cli(args: argparse.Namespace) -> int:
         study = _study(args)
         from cdviz.batch.spec import expand, summarise
 
-        tasks = expand(study, args.study or "command line")
+        tasks = expand(study)
     except StudyError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

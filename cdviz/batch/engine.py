@@ -246,6 +246,7 @@ class Engine:
                             pure=False,
                         )
                         inflight[future] = attempt
+                    bar.update(self.outcome.done, self.outcome.failed, len(inflight))
                     try:
                         finished, _ = wait(
                             list(inflight), timeout=POLL_S, return_when="FIRST_COMPLETED"
@@ -255,7 +256,7 @@ class Engine:
                     for future in finished:
                         self._settle(future, inflight.pop(future), queue)
                     self._expire(inflight, queue)
-                    bar.update(self.outcome.done, self.outcome.failed, len(inflight))
+                bar.update(self.outcome.done, self.outcome.failed, 0)
             except KeyboardInterrupt:
                 for future in inflight:
                     future.cancel()

@@ -98,6 +98,8 @@ class Study:
     scheduler: str | None = None
     """Address of an existing Dask scheduler; None: start a local cluster."""
     name: str = "study"
+    source: str = "command line"
+    """Where the study came from (a file, or the command line), for error messages."""
 
 
 @dataclass(frozen=True)
@@ -213,7 +215,7 @@ def load_study(path: str | Path) -> Study:
         ) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise StudyError(source, "<file>", str(error), "expected valid TOML") from None
-    known = {f.name for f in dataclasses.fields(Study)}
+    known = {f.name for f in dataclasses.fields(Study)} - {"source"}
     for key in data:
         if key not in known:
             raise StudyError(
@@ -262,7 +264,7 @@ def load_study(path: str | Path) -> Study:
         w if _is_shipped(w) or Path(w).is_absolute() else str(base / w) for w in study.worlds
     )
     out = study.out if Path(study.out).is_absolute() or "out" not in data else str(base / study.out)
-    study = dataclasses.replace(study, worlds=worlds, out=out)
+    study = dataclasses.replace(study, worlds=worlds, out=out, source=source)
     check_study(study, source)
     return study
 
@@ -347,12 +349,13 @@ def task_key(
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def expand(study: Study, source: str = "<study>") -> list[Task]:
+def expand(study: Study) -> list[Task]:
     """Every task of the study, in a stable order (worlds, objectives, strategies, settings, repeats).
 
     The reference does not depend on the MPC settings, so a ``reference`` task is
     made once per world and objective (repeats included), not once per setting.
     """
+    source = study.source
     check_study(study, source)
     names = list(study.settings)
     grid = [
