@@ -128,7 +128,7 @@ def run_cli(args: argparse.Namespace) -> int:
         return 2
     from cdviz.batch.engine import run_study
 
-    print(f"study {study.name!r}: {summarise(tasks)} -> {study.out}")
+    print(f"study {study.name!r}: {summarise(tasks)} -> {study.out}", flush=True)
     outcome = run_study(
         study, tasks, retry_failed=args.retry_failed, show_progress=not args.no_progress
     )

@@ -8,8 +8,9 @@ The engine is a client-side loop over Dask futures:
 - **Warm-up.** A worker plugin builds or loads the study's compiled overlap
   solvers when a worker starts (also a worker that was restarted), so tasks
   find them in the process cache.
-- **Flow.** At most as many tasks are in flight as the cluster has threads, so a
-  submitted task starts at once and its deadline can be measured from submission.
+- **Flow.** Two tasks per worker thread are in flight (one running, one in the
+  scheduler's queue). A task's deadline runs from its submission and restarts
+  while the scheduler still holds it queued (it is in no worker's list).
 - **Faults.** A failed row (the task's own time limit, a solver exception), a
   worker that dies (``KilledWorker``: the scheduler is told to allow no silent
   re-runs, so the engine sees every death), or a task past its deadline (the
@@ -44,7 +45,11 @@ if TYPE_CHECKING:
     from distributed import Client, Future
 
 GRACE_S = 15.0
-"""How long past its own time limit a task may run before the engine gives up on its worker [s]."""
+"""Slack past twice a task's limit before the engine gives up on its worker [s] (twice:
+on a cluster that is not ours, a task may sit behind another on its worker)."""
+AHEAD = 2
+"""Tasks in flight per worker thread: one running, one queued in the scheduler, so a
+worker that finishes starts the next task without waiting for this client."""
 POLL_S = 0.2
 """How often the loop looks at the futures when none finished [s]."""
 
@@ -65,6 +70,11 @@ class Outcome:
     """Failed attempts that were tried again."""
     interrupted: bool = False
     elapsed_s: float = 0.0
+    """Whole run, cluster start and stop included [s]."""
+    startup_s: float = 0.0
+    """Cluster start and warm-up [s]."""
+    run_s: float = 0.0
+    """From the first submission to the last row [s]."""
     warm_up: list[dict[str, Any]] = field(default_factory=list)
     workers: int = 0
     dashboard: str | None = None
@@ -75,6 +85,11 @@ class _Attempt:
     task: Task
     number: int
     submitted: float
+
+
+def _say(line: str) -> None:
+    # Flushed: a study's log is often a file, read while the study runs.
+    print(line, flush=True)
 
 
 def default_workers() -> int:
@@ -149,7 +164,7 @@ class Engine:
         retry_failed: bool = False,
         show_progress: bool = True,
         on_row: RowHook | None = None,
-        echo: Callable[[str], None] = print,
+        echo: Callable[[str], None] | None = None,
     ) -> None:
         self.study = study
         self.store = Store(study.out)
@@ -158,7 +173,7 @@ class Engine:
         self.todo = [t for t in unique.values() if t.key not in finished]
         self.outcome = Outcome(total=len(unique), skipped=len(unique) - len(self.todo))
         self.on_row = on_row
-        self.echo = echo
+        self.echo = echo or _say
         self.show_progress = show_progress
         self.client: Client | None = None
         self.cluster: Any = None
@@ -171,7 +186,14 @@ class Engine:
 
         # Every worker death must reach the engine as KilledWorker (which it
         # records and retries) instead of a silent re-run by the scheduler.
-        dask.config.set({"distributed.scheduler.allowed-failures": 0})
+        # worker-saturation 1.0: a worker holds only the task it runs; the rest wait
+        # in the scheduler's queue, where a finished worker gets the next one at once.
+        dask.config.set(
+            {
+                "distributed.scheduler.allowed-failures": 0,
+                "distributed.scheduler.worker-saturation": 1.0,
+            }
+        )
         if self.study.scheduler:
             self.client = Client(self.study.scheduler, timeout=30)
         else:
@@ -210,12 +232,17 @@ class Engine:
             return self.outcome
         try:
             self._start()
+            self.outcome.startup_s = time.perf_counter() - t0
             where = self.study.scheduler or f"a local cluster of {self.outcome.workers} workers"
             self.echo(
                 f"{len(self.todo)} tasks to run ({self.outcome.skipped} already done) on {where}"
             )
             self.echo(f"dashboard: {self.outcome.dashboard}")
-            self._loop()
+            t1 = time.perf_counter()
+            try:
+                self._loop()
+            finally:
+                self.outcome.run_s = time.perf_counter() - t1
         except KeyboardInterrupt:
             self.outcome.interrupted = True
         finally:
@@ -236,7 +263,7 @@ class Engine:
                 while queue or inflight:
                     if time.monotonic() - slots_at > 1.0:
                         slots, slots_at = self._slots(), time.monotonic()
-                    while queue and len(inflight) < slots:
+                    while queue and len(inflight) < AHEAD * slots:
                         attempt = queue.popleft()
                         attempt.submitted = time.monotonic()
                         future = self.client.submit(
@@ -246,7 +273,7 @@ class Engine:
                             pure=False,
                         )
                         inflight[future] = attempt
-                    bar.update(self.outcome.done, self.outcome.failed, len(inflight))
+                    bar.update(self.outcome.done, self.outcome.failed, min(len(inflight), slots))
                     try:
                         finished, _ = wait(
                             list(inflight), timeout=POLL_S, return_when="FIRST_COMPLETED"
@@ -301,7 +328,9 @@ class Engine:
     def _expire(self, inflight: dict[Future, _Attempt], queue: deque[_Attempt]) -> None:
         """Give up on tasks far past their limit: restart their worker, record, retry."""
         now = time.monotonic()
-        late = [f for f, a in inflight.items() if now - a.submitted > a.task.time_limit + GRACE_S]
+        late = [
+            f for f, a in inflight.items() if now - a.submitted > 2 * a.task.time_limit + GRACE_S
+        ]
         if not late:
             return
         assert self.client is not None

@@ -62,6 +62,7 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("total_rotation", "REAL"),
     ("path_length", "REAL"),
     ("time_s", "REAL"),
+    ("cpu_s", "REAL"),
     ("search_s", "REAL"),
     ("displacement_s", "REAL"),
     ("verify_s", "REAL"),

@@ -47,7 +47,7 @@ REASON_WORLD = "world error"
 
 def run_task(task: Task) -> dict[str, Any]:
     """Run one task on this process and return its result row (never raises for task errors)."""
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     row: dict[str, Any] = {
         "key": task.key,
         "worker": f"{socket.gethostname()}:{os.getpid()}",
@@ -87,6 +87,7 @@ def run_task(task: Task) -> dict[str, Any]:
     finally:
         timer.cancel()
     row.update(
+        cpu_s=time.process_time() - cpu,
         status=status,
         reason=reason,
         retry=retry,
