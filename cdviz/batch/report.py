@@ -216,10 +216,11 @@ def write_plots(
                 by_group[_label(r, groups)].append(r["gap"])
             else:
                 infinite[_label(r, groups)] += 1
-    if by_group:
-        labels = sorted(by_group)
+    if by_group or infinite:
+        # A group whose every gap is infinite still gets its row, empty but labelled.
+        labels = sorted(set(by_group) | set(infinite))
         fig, ax = plt.subplots(figsize=(8, 0.5 * len(labels) + 1.5))
-        ax.boxplot([by_group[k] for k in labels], vert=False, showmeans=True)
+        ax.boxplot([by_group.get(k) or [math.nan] for k in labels], vert=False, showmeans=True)
         ticks = [f"{k} ({infinite[k]} inf)" if infinite[k] else k for k in labels]
         ax.set_yticks(range(1, len(labels) + 1), ticks, fontsize=8)
         ax.axvline(0.0, color="grey", lw=0.8)
