@@ -20,6 +20,7 @@ from cdviz.batch.engine import Engine, run_study
 from cdviz.batch.report import report, with_gaps
 from cdviz.batch.spec import Study, StudyError, expand, load_study
 from cdviz.batch.store import Store
+from cdviz.cli import main
 from cdviz.generate import generate
 from cdviz.plan import Plan, verify_plan
 from cdviz.world import load_world
@@ -257,3 +258,16 @@ def test_store_survives_reopening(tmp_path: Path) -> None:
     again = sqlite3.connect(s.out).execute("SELECT key, status FROM results").fetchall()
     assert again == [(task.key, "done")]
     store.close()
+
+
+def test_cli_report_and_bad_flags(
+    finished_study: tuple[Study, list[Path]], capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """`cdviz batch report RESULTS` prints the group table; a bad objective exits 2 naming it."""
+    s, _ = finished_study
+    assert main(["batch", "report", s.out, "--plots", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "verified" in out and "circles-sparse" in out
+    assert main(["batch", "tutorial", "--objectives", "fastest", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "objectives" in err and "fastest" in err and "mcd" in err
