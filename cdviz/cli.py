@@ -16,15 +16,18 @@ import math
 import sys
 from collections import Counter
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TextIO
 
 from cdviz import __version__
 from cdviz.errors import CdvizError, WorldError
 from cdviz.world import (
     MAX_COORDINATE,
     MAX_FILE_BYTES,
+    MAX_JSON_DEPTH,
     MAX_OBSTACLES,
     MAX_POLYGON_VERTICES,
+    MIN_LIMIT,
+    MIN_SHAPE_SIZE,
     Box,
     Circle,
     PlannerSettings,
@@ -54,9 +57,30 @@ def _world_help() -> str:
     return WORLD_HELP.format(names=names)
 
 
+def _printable(text: str, stream: TextIO) -> str:
+    """The text with what the stream cannot encode backslash-escaped.
+
+    A file name from the command line may hold undecodable bytes (as lone
+    surrogates) and a terminal may not be UTF-8; printing must not raise.
+    """
+    encoding = getattr(stream, "encoding", None) or "utf-8"
+    return text.encode(encoding, "backslashreplace").decode(encoding, "replace")
+
+
+def _say(line: str) -> None:
+    """Print one line to stdout, escaping control characters and what it cannot encode.
+
+    World names and descriptions are the file's text: an escape sequence in
+    them must not reach the terminal as one.
+    """
+    if not line.isprintable():
+        line = "".join(c if c.isprintable() else repr(c)[1:-1] for c in line)
+    print(_printable(line, sys.stdout))
+
+
 def _error(message: object) -> None:
-    """Print one error line to stderr."""
-    print(f"error: {message}", file=sys.stderr)
+    """Print one error line to stderr (escaping what it cannot show)."""
+    print(_printable(f"error: {message}", sys.stderr), file=sys.stderr)
 
 
 # --------------------------------------------------------------------------- validate
@@ -69,7 +93,9 @@ def _add_validate(subparsers: argparse._SubParsersAction) -> None:
         description="Check world files against world format v1. Prints one OK line per valid "
         "world and one error line (stderr) per invalid one; exits 2 if any is invalid.",
         epilog=f"Caps: files up to {MAX_FILE_BYTES} bytes, {MAX_OBSTACLES} obstacles, "
-        f"{MAX_POLYGON_VERTICES} vertices per polygon, |coordinates| <= {MAX_COORDINATE:g} m. "
+        f"{MAX_POLYGON_VERTICES} vertices per polygon, |coordinates| <= {MAX_COORDINATE:g} m, "
+        f"nesting <= {MAX_JSON_DEPTH}. Floors: shapes >= {MIN_SHAPE_SIZE:g} m across, robot "
+        f"limits >= {MIN_LIMIT:g}. Files are UTF-8 without a byte-order mark. "
         "The JSON Schema ships as cdviz/schema/world.schema.json.",
     )
     parser.add_argument("worlds", nargs="+", metavar="WORLD", help=_world_help())
@@ -85,7 +111,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             _error(error)
             status = EXIT_BAD_INPUT
             continue
-        print(
+        _say(
             f"OK {argument}: {world.name!r}, {len(world.obstacles)} obstacles "
             f"({len(world.movable)} movable, {len(world.fixed)} fixed)"
         )
@@ -182,7 +208,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     rows = info_rows(world)
     width = max(len(label) for label, _ in rows)
     for label, value in rows:
-        print(f"{label:<{width}}  {value}")
+        _say(f"{label:<{width}}  {value}")
     return EXIT_OK
 
 
@@ -246,17 +272,13 @@ def planner_settings(world: World, args: argparse.Namespace) -> PlannerSettings:
         "M_g": args.mg,
         "dt": args.dt,
     }
-    settings = dataclasses.replace(
-        world.planner, **{k: v for k, v in overrides.items() if v is not None}
-    )
-    if not 2 <= settings.horizon <= 200:
-        raise WorldError("--horizon", "", settings.horizon, "expected an integer in [2, 200]")
-    for name in ("M_i", "M_x", "M_u", "M_g"):
-        value = getattr(settings, name)
-        if not math.isfinite(value) or value < 0:
-            raise WorldError(f"--{name.lower().replace('_', '')}", "", value, "expected >= 0")
-    if not (math.isfinite(settings.dt) and 0 < settings.dt <= 10):
-        raise WorldError("--dt", "", settings.dt, "expected a step in (0, 10] s")
+    try:  # PlannerSettings checks itself; name the flag, not the field, in the error
+        settings = dataclasses.replace(
+            world.planner, **{k: v for k, v in overrides.items() if v is not None}
+        )
+    except WorldError as error:
+        flag = f"--{error.field.lower().replace('_', '')}"
+        raise WorldError(flag, "", error.value, error.allowed) from None
     return settings
 
 
@@ -282,24 +304,21 @@ def plan_rows(plan: Plan) -> list[tuple[str, str]]:
     rows = [
         ("world", plan.world),
         ("objective", plan.objective),
-        (
-            "reached goal",
-            f"{'yes' if m.get('reached_goal') else 'no'} "
-            f"(error {m.get('goal_error', float('nan')):.3f} m)",
-        ),
-        ("displaced obstacles", str(m.get("displaced_count", 0))),
-        ("total displacement", f"{m.get('total_displacement', 0.0):.3f} m"),
-        ("total rotation", f"{m.get('total_rotation', 0.0):.3f} rad"),
-        ("path length", f"{m.get('path_length', 0.0):.3f} m"),
-        ("overlap stage", f"{m.get('overlap_stage_s', 0.0):.3f} s ({plan.overlap_status})"),
-        ("displacement stage", f"{m.get('displacement_stage_s', 0.0):.3f} s"),
+        ("reached goal", f"{'yes' if m.reached_goal else 'no'} (error {m.goal_error:.3f} m)"),
+        ("displaced obstacles", str(m.displaced_count)),
+        ("total displacement", f"{m.total_displacement:.3f} m"),
+        ("total rotation", f"{m.total_rotation:.3f} rad"),
+        ("path length", f"{m.path_length:.3f} m"),
+        ("overlap stage", f"{m.overlap_stage_s:.3f} s ({plan.overlap.status})"),
+        ("displacement stage", f"{m.displacement_stage_s:.3f} s"),
         ("verified", "yes" if plan.verified else "NO"),
     ]
-    if "reference_s" in m:  # a grid reference: its search replaces the overlap stage
+    ref = m.extras
+    if "reference_s" in ref:  # a grid reference: its search replaces the overlap stage
         rows[7] = (
             "reference search",
-            f"{m['reference_s']:.3f} s ({m.get('reference_status', 'done')}, "
-            f"cost {m.get('reference_cost')}, lower bound {m.get('reference_lower_bound')})",
+            f"{ref['reference_s']:.3f} s ({ref.get('reference_status', 'done')}, "
+            f"cost {ref.get('reference_cost')}, lower bound {ref.get('reference_lower_bound')})",
         )
     if plan.displaced:
         rows.insert(4, ("moved", ", ".join(d.id for d in plan.displaced)))
@@ -319,14 +338,13 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         return _solve_overlap_only(world, settings, args)
     progress = _progress_printer(sys.stderr.isatty())
     if args.objective in REFERENCE_OBJECTIVES:
-        from cdviz.reference import reference_plan
+        from cdviz.compare import reference_plan
 
         plan = reference_plan(world, args.objective, args.resolution)
     else:
         from cdviz.plan import solve
 
-        seed = None if args.seed == "default" else args.seed
-        plan = solve(world, settings, progress=progress, verbose=args.verbose, seed=seed)
+        plan = solve(world, settings, progress=progress, verbose=args.verbose, seed=args.seed)
     _print_rows(plan_rows(plan))
     if args.output:
         from cdviz.plan import save_plan
@@ -479,7 +497,7 @@ def _cmd_gap(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from cdviz.reference import gap_report, gap_table
+    from cdviz.compare import gap_report, gap_table
 
     reports = []
     for argument in args.worlds:

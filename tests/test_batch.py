@@ -22,7 +22,8 @@ from cdviz.batch.spec import Study, StudyError, expand, load_study
 from cdviz.batch.store import Store
 from cdviz.cli import main
 from cdviz.generate import generate
-from cdviz.plan import Plan, verify_plan
+from cdviz.result import Plan
+from cdviz.verify import verify_plan
 from cdviz.world import load_world
 
 

@@ -11,8 +11,8 @@ every stage polls the token and the solve raises
 :class:`cdviz.errors.CancelledError`. The engine's own deadline (a grace period
 later) catches a worker that stopped polling.
 
-:func:`plan_fields` is the one place that reads a plan's results, so the move
-to the typed ``PlanMetrics`` (attributes instead of a mapping) touches only it.
+:func:`plan_fields` is the one place that reads a plan's results (the typed
+:class:`cdviz.result.PlanMetrics`).
 """
 
 from __future__ import annotations
@@ -35,10 +35,13 @@ from cdviz.errors import CancelledError, WorldError
 from cdviz.world import World, loads_world
 
 if TYPE_CHECKING:
-    from cdviz.plan import Plan
+    from cdviz.plan import Seed
+    from cdviz.result import Plan
 
 REFERENCE_OF: dict[str, str] = {"mcr": "mcr-exact", "mcd": "mcd-reference"}
 """The grid reference that answers each objective."""
+SEED_OF: dict[str, Seed] = {"default": "default", "plain": "off", "mcr-seed": "mcr-exact"}
+"""How each two-stage strategy steers stage 1 (:data:`cdviz.plan.SEEDS`)."""
 REFERENCE_BUDGET = 0.75
 """Share of the task's time limit the reference search may use."""
 REASON_TIMEOUT = "timeout"
@@ -95,7 +98,7 @@ def run_task(task: Task) -> dict[str, Any]:
         finished_at=_now(),
     )
     if plan is not None:
-        row.update(plan_fields(world, plan))
+        row.update(plan_fields(plan))
     return row
 
 
@@ -104,7 +107,7 @@ def run_strategy(world: World, task: Task, cancel: CancelToken) -> Plan:
     from cdviz.plan import solve
 
     if task.strategy == "reference":
-        from cdviz.reference import reference_plan
+        from cdviz.compare import reference_plan
 
         return reference_plan(
             world,
@@ -116,7 +119,7 @@ def run_strategy(world: World, task: Task, cancel: CancelToken) -> Plan:
             cancel=cancel,
         )
     settings = planner_settings(world.planner, task)
-    seed = {"default": None, "plain": "off", "mcr-seed": "mcr-exact"}[task.strategy]
+    seed = SEED_OF[task.strategy]
     return solve(world, settings, cancel=cancel, seed=seed)
 
 
@@ -131,42 +134,29 @@ def world_fields(world: World) -> dict[str, Any]:
     }
 
 
-def _metric(plan: Plan, name: str, default: Any = None) -> Any:
-    """A plan metric by name: an attribute of a typed PlanMetrics, else a mapping entry."""
-    metrics = plan.metrics
-    if hasattr(metrics, name):
-        return getattr(metrics, name)
-    if isinstance(metrics, Mapping):
-        return metrics.get(name, default)
-    extras = getattr(metrics, "extras", {})
-    return extras.get(name, default)
-
-
-def plan_fields(world: World, plan: Plan) -> dict[str, Any]:
+def plan_fields(plan: Plan) -> dict[str, Any]:
     """A plan's results as row fields; the one function that reads a plan."""
-    weights = {o.id: o.weight for o in world.obstacles}
-    displaced = [d.id for d in plan.displaced]
-    reference_s = _metric(plan, "reference_s")
-    search_s = reference_s if reference_s is not None else _metric(plan, "overlap_stage_s", 0.0)
-    plan_json = json.dumps(plan.to_dict(), sort_keys=True)
+    m = plan.metrics
+    reference_s = m.extras.get("reference_s")
     return {
         "verified": bool(plan.verified),
-        "reached_goal": bool(_metric(plan, "reached_goal", False)),
-        "goal_error": _float(_metric(plan, "goal_error")),
-        "displaced_count": len(displaced),
-        "displaced_weight": float(sum(weights.get(i, 1.0) for i in displaced)),
-        "total_displacement": float(sum(d.distance for d in plan.displaced)),
-        "total_rotation": float(sum(d.rotation for d in plan.displaced)),
-        "path_length": _float(_metric(plan, "path_length")),
-        "search_s": _float(search_s),
-        "displacement_s": _float(_metric(plan, "displacement_stage_s")),
-        "verify_s": _float(_metric(plan, "verify_s")),
+        "reached_goal": bool(m.reached_goal),
+        "goal_error": float(m.goal_error),
+        "displaced_count": int(m.displaced_count),
+        "displaced_weight": float(m.displaced_weight),
+        "total_displacement": float(m.total_displacement),
+        "total_rotation": float(m.total_rotation),
+        "path_length": float(m.path_length),
+        # A reference's search time, else stage 1's (the seed search included).
+        "search_s": float(reference_s if reference_s is not None else m.overlap_stage_s),
+        "displacement_s": float(m.displacement_stage_s),
+        "verify_s": float(m.verify_s),
         "problems": json.dumps(list(plan.problems)),
-        "displaced": json.dumps(displaced),
+        "displaced": json.dumps([d.id for d in plan.displaced]),
         "plan_digest": result_digest(
             plan.states, plan.controls, ((d.id, d.to_pose) for d in plan.displaced)
         ),
-        "plan": plan_json,
+        "plan": json.dumps(plan.to_dict(), sort_keys=True),
     }
 
 
@@ -209,10 +199,6 @@ def warm_up(examples: Iterable[tuple[str, Mapping[str, float], str]]) -> dict[st
         "seconds": time.perf_counter() - t0,
         "worker": f"{socket.gethostname()}:{os.getpid()}",
     }
-
-
-def _float(value: Any) -> float | None:
-    return None if value is None else float(value)
 
 
 def _where(error: BaseException) -> str:
