@@ -135,8 +135,9 @@ def run_cli(args: argparse.Namespace) -> int:
     rate = outcome.done + outcome.failed
     print(
         f"{outcome.done} done, {outcome.failed} failed ({outcome.retried} retried attempts), "
-        f"{outcome.skipped} skipped, in {outcome.elapsed_s:.1f} s"
-        + (f" ({rate / outcome.elapsed_s:.2f} tasks/s)" if rate and outcome.elapsed_s else "")
+        f"{outcome.skipped} skipped, in {outcome.elapsed_s:.1f} s "
+        f"(cluster start and warm-up {outcome.startup_s:.1f} s)"
+        + (f", {rate / outcome.run_s:.2f} tasks/s" if rate and outcome.run_s else "")
     )
     if outcome.interrupted:
         return 130

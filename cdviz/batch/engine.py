@@ -12,8 +12,9 @@ The engine is a client-side loop over Dask futures:
   scheduler's queue). A task's deadline runs from its submission and restarts
   while the scheduler still holds it queued (it is in no worker's list).
 - **Faults.** A failed row (the task's own time limit, a solver exception), a
-  worker that dies (``KilledWorker``: the scheduler is told to allow no silent
-  re-runs, so the engine sees every death), or a task past its deadline (the
+  worker that dies (``KilledWorker``: a local cluster's scheduler is told to
+  allow no silent re-runs, so the engine sees every death; an existing cluster
+  keeps its own ``allowed-failures``, by default 3 re-runs before it reports), or a task past its deadline (the
   worker is restarted) is logged in the ``failures`` table and retried up to
   ``study.retries`` times; the last failure becomes the task's row. A world
   error is not retried: it would fail the same way.
