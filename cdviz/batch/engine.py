@@ -83,7 +83,8 @@ class Outcome:
 
 @dataclass
 class _Attempt:
-    task: Task
+    task: Any
+    """A :class:`Task`, or another job with ``key`` and ``time_limit``."""
     number: int
     submitted: float
 
@@ -160,15 +161,35 @@ class Engine:
     def __init__(
         self,
         study: Study,
-        tasks: Sequence[Task],
+        tasks: Sequence[Any],
         *,
         retry_failed: bool = False,
         show_progress: bool = True,
         on_row: RowHook | None = None,
         echo: Callable[[str], None] | None = None,
+        runner: Callable[[Any], dict[str, Any]] = run_task,
+        store: Any = None,
+        warm: list[tuple[str, dict[str, float], str]] | None = None,
     ) -> None:
+        """Prepare a run; nothing starts until :meth:`run`.
+
+        Args:
+            study: where to run (workers, scheduler), retries, the study name.
+            tasks: anything with ``key`` and ``time_limit`` that ``runner`` accepts;
+                :class:`Task` by default.
+            retry_failed: also re-run keys whose stored row failed.
+            show_progress: draw the progress bar.
+            on_row: called with each stored row and the engine.
+            echo: prints a line (default: print, flushed).
+            runner: the function a worker calls with one task; returns its row.
+            store: where rows go (``finished``, ``write``, ``log_failure``, ``close``);
+                default a :class:`Store` at ``study.out``.
+            warm: the warm-up examples; default from the tasks (:func:`warm_up_examples`).
+        """
         self.study = study
-        self.store = Store(study.out)
+        self.store = Store(study.out) if store is None else store
+        self.runner = runner
+        self.warm = warm
         unique = {t.key: t for t in tasks}
         finished = self.store.finished(include_failed=not retry_failed)
         self.todo = [t for t in unique.values() if t.key not in finished]
@@ -208,7 +229,8 @@ class Engine:
             )
             self.client = Client(self.cluster)
         self.outcome.dashboard = self.client.dashboard_link
-        self.client.register_plugin(WarmUp(warm_up_examples(self.todo)), name=WarmUp.name)
+        examples = warm_up_examples(self.todo) if self.warm is None else self.warm
+        self.client.register_plugin(WarmUp(examples), name=WarmUp.name)
         self.outcome.warm_up = list(self.client.run(_warm_up_report).values())
         self.outcome.workers = len(self.client.nthreads())
 
@@ -268,7 +290,7 @@ class Engine:
                         attempt = queue.popleft()
                         attempt.submitted = time.monotonic()
                         future = self.client.submit(
-                            run_task,
+                            self.runner,
                             attempt.task,
                             key=f"cdviz-{attempt.task.key[:16]}-{attempt.number}",
                             pure=False,
