@@ -230,6 +230,10 @@ class Engine:
             self.client = Client(self.cluster)
         self.outcome.dashboard = self.client.dashboard_link
         examples = warm_up_examples(self.todo) if self.warm is None else self.warm
+        # One worker first: a solver missing from the disk cache is compiled once,
+        # then every worker's plugin loads the library in milliseconds. (Each
+        # machine of a multi-machine cluster has its own cache and compiles once.)
+        self.client.submit(warm_up, examples, pure=False).result()
         self.client.register_plugin(WarmUp(examples), name=WarmUp.name)
         self.outcome.warm_up = list(self.client.run(_warm_up_report).values())
         self.outcome.workers = len(self.client.nthreads())

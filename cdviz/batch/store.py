@@ -63,6 +63,7 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("path_length", "REAL"),
     ("time_s", "REAL"),
     ("cpu_s", "REAL"),
+    ("solver_builds", "INTEGER"),
     ("search_s", "REAL"),
     ("displacement_s", "REAL"),
     ("verify_s", "REAL"),

@@ -68,6 +68,9 @@ def run_task(task: Task) -> dict[str, Any]:
             "finished_at": _now(),
         }
     row.update(world_fields(world))
+    from cdviz.overlap import DEFAULT_CACHE
+
+    builds = DEFAULT_CACHE.builds
     token = CancelToken()
     timer = threading.Timer(task.time_limit, token.cancel)
     timer.daemon = True
@@ -91,6 +94,8 @@ def run_task(task: Task) -> dict[str, Any]:
         timer.cancel()
     row.update(
         cpu_s=time.process_time() - cpu,
+        # Solvers this task had to build or load: 0 when the warm-up covered it.
+        solver_builds=DEFAULT_CACHE.builds - builds,
         status=status,
         reason=reason,
         retry=retry,
@@ -183,7 +188,7 @@ def warm_up(examples: Iterable[tuple[str, Mapping[str, float], str]]) -> dict[st
     Returns:
         ``{"solvers": n, "seconds": s, "worker": host:pid}``.
     """
-    from cdviz.overlap import prepare_overlap_solver
+    from cdviz.overlap import DEFAULT_CACHE
 
     t0 = time.perf_counter()
     count = 0
@@ -192,7 +197,7 @@ def warm_up(examples: Iterable[tuple[str, Mapping[str, float], str]]) -> dict[st
             world = loads_world(text, "<warm-up>")
         except WorldError:
             continue  # its tasks will report the error
-        prepare_overlap_solver(world, apply_settings(world.planner, objective, settings))
+        DEFAULT_CACHE.prepare(world, apply_settings(world.planner, objective, settings))
         count += 1
     return {
         "solvers": count,
