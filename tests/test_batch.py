@@ -272,3 +272,51 @@ def test_cli_report_and_bad_flags(
     assert main(["batch", "tutorial", "--objectives", "fastest", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert "objectives" in err and "fastest" in err and "mcd" in err
+
+
+# --------------------------------------------------------------------------- experiments
+
+
+def _without_timings(value: Any) -> Any:
+    """A record with every time and time ratio left out (they differ run to run) and numbers
+    to 9 significant digits (worker processes run BLAS single-threaded: the last bits of a
+    sum may differ from the serial run's)."""
+    if isinstance(value, float):
+        return float(f"{value:.9g}")
+    if isinstance(value, dict):
+        return {
+            k: _without_timings(v)
+            for k, v in value.items()
+            if not (k.endswith("_s") or k.endswith("_runs") or k in ("ratio", "wall_s"))
+        }
+    if isinstance(value, list):
+        return [_without_timings(v) for v in value]
+    return value
+
+
+def test_experiments_on_the_cluster_match_the_serial_run(tmp_path: Path) -> None:
+    """The quick experiments solved on a 2-worker cluster give the serial run's records
+    (all but timings) and a report naming every row; a second run solves nothing."""
+    from cdviz.batch.experiments import run_experiments_on_cluster
+    from cdviz.experiments import run_experiments
+
+    serial = run_experiments(tmp_path / "serial", quick=True, figures=False)
+    cluster = Study(workers=2, retries=0)
+    parallel = run_experiments_on_cluster(
+        tmp_path / "parallel", cluster, quick=True, figures=False, show_progress=False
+    )
+    assert parallel is not None
+    assert _without_timings(parallel["experiments"]) == _without_timings(serial["experiments"])
+    report_text = (tmp_path / "parallel" / "report.md").read_text()
+    for record in parallel["experiments"]:
+        assert record["label"] in report_text
+        assert (tmp_path / "parallel" / record["plan"]).is_file()
+    db = tmp_path / "parallel" / "experiments.sqlite"
+    before = sqlite3.connect(db).execute("SELECT key, finished_at FROM rows").fetchall()
+    assert len(before) == len(parallel["experiments"])
+    again = run_experiments_on_cluster(
+        tmp_path / "parallel", cluster, quick=True, figures=False, show_progress=False
+    )
+    assert again is not None
+    assert sqlite3.connect(db).execute("SELECT key, finished_at FROM rows").fetchall() == before
+    assert _without_timings(again["experiments"]) == _without_timings(parallel["experiments"])

@@ -6,9 +6,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from cdviz.errors import CdvizError
-from cdviz.experiments.rows import FULL, QUICK
+from cdviz.experiments.rows import FULL, QUICK, Experiment
 from cdviz.experiments.runner import rewrite_report, run_experiments
 
 
@@ -32,6 +33,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="solves per experiment for the timings (default 3, or 1 with --quick)",
     )
     parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="solve the rows in parallel on a local Dask cluster of N workers (cdviz.batch); "
+        "finished rows are kept in DIR/experiments.sqlite and a re-run skips them",
+    )
+    parser.add_argument(
+        "--scheduler", default=None, metavar="ADDR", help="or on an existing Dask cluster"
+    )
+    parser.add_argument(
+        "--retries", type=int, default=1, help="with --workers: extra attempts after a failure"
+    )
+    parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=1800.0,
+        metavar="S",
+        help="with --workers: limit per row, its repeats included [s]",
+    )
+    parser.add_argument(
         "--report-only",
         action="store_true",
         help="rewrite report.md from the results.json in --out, without solving",
@@ -52,6 +74,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if missing:
             parser.error(f"unknown experiment keys {missing}; known: {', '.join(known)}")
         chosen = [known[k] for k in args.only]
+    if args.workers is not None or args.scheduler is not None:
+        return _on_cluster(args, chosen)
     try:
         results = run_experiments(
             args.out,
@@ -64,9 +88,41 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CdvizError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    return _summary(args.out, results)
+
+
+def _summary(out: Path, results: dict[str, Any]) -> int:
     bad = [r["key"] for r in results["experiments"] if r["status"] != "ok"]
-    print(f"wrote {args.out / 'report.md'} and {args.out / 'results.json'}")
+    print(f"wrote {out / 'report.md'} and {out / 'results.json'}")
     if bad:
         print(f"not ok: {', '.join(bad)}", file=sys.stderr)
         return 1
     return 0
+
+
+def _on_cluster(args: argparse.Namespace, chosen: list[Experiment] | None) -> int:
+    """The rows solved on Dask by :mod:`cdviz.batch.experiments` (same outputs)."""
+    from cdviz.batch.experiments import run_experiments_on_cluster
+    from cdviz.batch.spec import Study
+
+    if args.workers is not None and args.workers < 1:
+        print(f"error: --workers: found {args.workers}; expected an integer >= 1", file=sys.stderr)
+        return 2
+    cluster = Study(workers=args.workers, scheduler=args.scheduler, retries=max(0, args.retries))
+    try:
+        results = run_experiments_on_cluster(
+            args.out,
+            cluster,
+            quick=args.quick,
+            worlds_dir=args.worlds,
+            experiments=chosen,
+            repeats=args.repeats,
+            time_limit=args.time_limit,
+        )
+    except CdvizError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    if results is None:
+        print("interrupted: finished rows are kept; run again to finish", file=sys.stderr)
+        return 130
+    return _summary(args.out, results)

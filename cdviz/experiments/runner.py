@@ -260,13 +260,7 @@ def run_experiments(
     """
     out = Path(out_dir)
     (out / "plans").mkdir(parents=True, exist_ok=True)
-    chosen = tuple(experiments) if experiments is not None else QUICK if quick else FULL
-    repeats = (1 if quick else 3) if repeats is None else repeats
-    if repeats < 1:
-        raise CdvizError(f"repeats: found {repeats}; expected an integer >= 1")
-    keys = [e.key for e in chosen]
-    if len(set(keys)) != len(keys):
-        raise CdvizError(f"experiment keys must be unique, got {keys}")
+    chosen, repeats = choose_rows(quick, experiments, repeats)
     started = time.perf_counter()
     records: list[dict[str, Any]] = []
     for experiment in chosen:
@@ -276,28 +270,80 @@ def run_experiments(
             solve=solve,
             repeats=repeats,
         )
-        if plan is not None:
-            data = read_plan(plan).data
-            (out / "plans" / f"{experiment.key}.json").write_text(json.dumps(data, indent=1))
-            record["plan"] = f"plans/{experiment.key}.json"
-        if figures and world is not None and plan is not None:
-            from cdviz.render import render
-
-            drawn = dataclasses.replace(world, name=f"{world.name} [{experiment.label}]")
-            path = render(
-                drawn, plan, out / "figures" / f"{experiment.key}.png", size=_figure_size(world)
-            )
-            record["figure"] = str(path.relative_to(out))
+        write_row(out, experiment, record, plan, world=world, figures=figures)
         records.append(record)
         if log is not None:
             log(_log_line(record))
+    return write_outputs(
+        out, records, quick=quick, repeats=repeats, elapsed_s=time.perf_counter() - started
+    )
+
+
+def choose_rows(
+    quick: bool, experiments: Sequence[Experiment] | None, repeats: int | None
+) -> tuple[tuple[Experiment, ...], int]:
+    """The rows to run (``experiments``, else ``QUICK`` or ``FULL``) and the repeats to use.
+
+    Raises:
+        CdvizError: repeats below 1, or two rows with one key.
+    """
+    chosen = tuple(experiments) if experiments is not None else QUICK if quick else FULL
+    repeats = (1 if quick else 3) if repeats is None else repeats
+    if repeats < 1:
+        raise CdvizError(f"repeats: found {repeats}; expected an integer >= 1")
+    keys = [e.key for e in chosen]
+    if len(set(keys)) != len(keys):
+        raise CdvizError(f"experiment keys must be unique, got {keys}")
+    return chosen, repeats
+
+
+def write_row(
+    out: Path,
+    experiment: Experiment,
+    record: dict[str, Any],
+    plan: Any,
+    *,
+    world: World | None = None,
+    worlds_dir: Path | None = None,
+    figures: bool = True,
+) -> None:
+    """Write a solved row's plan and figure, and note their paths in its record.
+
+    Args:
+        world: the world as drawn (original weights); loaded from ``worlds_dir`` or the
+            shipped worlds when not given (a row solved elsewhere, by ``cdviz.batch``).
+    """
+    if plan is None:
+        return
+    (out / "plans").mkdir(parents=True, exist_ok=True)
+    data = read_plan(plan).data
+    (out / "plans" / f"{experiment.key}.json").write_text(json.dumps(data, indent=1))
+    record["plan"] = f"plans/{experiment.key}.json"
+    if not figures:
+        return
+    if world is None:
+        try:
+            world = _load(experiment.world, worlds_dir)
+        except CdvizError:
+            return
+    from cdviz.render import render
+
+    drawn = dataclasses.replace(world, name=f"{world.name} [{experiment.label}]")
+    path = render(drawn, plan, out / "figures" / f"{experiment.key}.png", size=_figure_size(world))
+    record["figure"] = str(path.relative_to(out))
+
+
+def write_outputs(
+    out: Path, records: list[dict[str, Any]], *, quick: bool, repeats: int, elapsed_s: float
+) -> dict[str, Any]:
+    """Judge the trends and write ``results.json`` and ``report.md``; returns the results."""
     results = {
         "format": FORMAT,
         "version": VERSION,
         "quick": quick,
         "repeats": repeats,
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "elapsed_s": time.perf_counter() - started,
+        "elapsed_s": elapsed_s,
         "machine": machine_info(),
         "code": code_version(),
         "paper_machine": PAPER_MACHINE,
@@ -305,6 +351,7 @@ def run_experiments(
         "checks": trend_checks(records),
         "headline": headline(records),
     }
+    out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
     (out / "report.md").write_text(report_markdown(results))
     return results
