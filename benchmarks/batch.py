@@ -16,6 +16,9 @@ Prints a table and writes JSON to ``benchmarks/results/batch.json``.
   Per task: ``run_s * workers / tasks - mean task time`` on 2 workers. Also for the
   solve study: worker time not spent in tasks, per task (this includes the tail
   where one worker waits for the other's last task). The aim is <= 50 ms.
+- **The machine's share.** The same solve in 1 and then 2 plain processes (no Dask)
+  says what speed-up the shared machine allows at that moment; the engine's is
+  set against it.
 - **Same results.** Per task key, the 1- and 2-worker rows agree on status,
   verified, displaced count and the plan digest (a hash of states, controls and
   final obstacle poses).
@@ -26,10 +29,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import multiprocessing
 import os
 import platform
 import statistics
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +68,30 @@ def _run(study: Study) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         "idle_per_task_ms": 1000 * (outcome.run_s * outcome.workers - busy) / n,
         "warm_up": outcome.warm_up,
     }, rows
+
+
+def _solve_loop(count: int) -> float:
+    """Solves per second of one process on one generated world (no Dask)."""
+    from cdviz.generate import generate_world
+    from cdviz.plan import solve
+
+    world = generate_world("doorways", 11, 0, obstacles=8)
+    settings = dataclasses.replace(world.planner, horizon=11)
+    solve(world, settings)  # build or load the solver
+    t0 = time.perf_counter()
+    for _ in range(count):
+        solve(world, settings)
+    return count / (time.perf_counter() - t0)
+
+
+def machine_speedup(count: int = 8) -> tuple[float, float]:
+    """Solves per second with 1 and 2 plain processes: what the machine allows right now."""
+    context = multiprocessing.get_context("spawn")
+    rates = []
+    for procs in (1, 2):
+        with context.Pool(procs) as pool:
+            rates.append(sum(pool.map(_solve_loop, [count] * procs)))
+    return rates[0], rates[1]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -106,6 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         overhead, _ = _run(empty)
 
+    raw1, raw2 = machine_speedup()
     by_key = {w: {r["key"]: tuple(r[c] for c in COMPARED) for r in rows[w]} for w in (1, 2)}
     differ = [k for k in by_key[1] if by_key[1][k] != by_key[2].get(k)]
     best = {w: max(runs[w], key=lambda r: r["tasks_per_s"]) for w in runs}
@@ -131,6 +161,11 @@ def main(argv: list[str] | None = None) -> int:
             )
     print(f"speed-up 2 vs 1 workers (best round of each): {speedup:.2f}x (aim >= 1.7)")
     print(
+        f"the machine without Dask: 2 processes solve {raw2 / raw1:.2f}x as fast as 1 "
+        f"({raw1:.2f} vs {raw2:.2f} solves/s), so the engine keeps "
+        f"{speedup / (raw2 / raw1):.0%} of what 2 cores give now"
+    )
+    print(
         f"scheduling overhead: {per_task_ms:.1f} ms per task over {overhead['tasks']} ~1 ms tasks on 2 workers "
         f"(aim <= 50 ms); {overhead['tasks_per_s']:.0f} tasks/s"
     )
@@ -152,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
                 "runs": {str(w): runs[w] for w in runs},
                 "best": {str(w): best[w] for w in best},
                 "speedup": speedup,
+                "machine_speedup": raw2 / raw1,
+                "machine_solves_per_s": [raw1, raw2],
                 "overhead": {**overhead, "per_task_ms": per_task_ms},
                 "same_results": not differ,
                 "differing_keys": differ,

@@ -214,6 +214,9 @@ class Engine:
             {
                 "distributed.scheduler.allowed-failures": 0,
                 "distributed.scheduler.worker-saturation": 1.0,
+                # The sampling profiler wakes every 10 ms in each worker; solves are
+                # CPU-bound, so it only takes CPU from them.
+                "distributed.worker.profile.enabled": False,
             }
         )
         if self.study.scheduler:
