@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import textwrap
 import zlib
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -682,10 +683,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "generate",
         help="write seeded families of world files for studies",
-        description="Write COUNT seeded worlds of a family to DIR (same seed, same bytes). "
-        "Every world is validated, its obstacles are apart and clear of start and goal, and "
-        "its route claim is checked with shapely: 'blocked' families have no collision-free "
-        "route but one among their fixed obstacles; open ones have a collision-free route.",
+        description=textwrap.fill(
+            "Write COUNT seeded worlds of a family to DIR (same seed, same bytes). "
+            "Every world is validated, its obstacles are apart and clear of start and goal, and "
+            "its route claim is checked with shapely: 'blocked' families have no collision-free "
+            "route but one among their fixed obstacles; open ones have a collision-free route.",
+            88,
+        ),
         epilog=families_help()
         + f"\n\nRobots: shapes {', '.join(ROBOT_SHAPES)}; models {', '.join(MODELS)}.",
         formatter_class=argparse.RawDescriptionHelpFormatter,

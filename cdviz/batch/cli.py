@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+import textwrap
 from typing import Any
 
 from cdviz.batch.spec import SETTING_NAMES, STRATEGIES, Study, StudyError, check_study, parse_values
@@ -34,9 +35,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "batch",
         help="run a study (worlds x objectives x strategies x settings x repeats) on Dask",
-        description="Run the cross product of worlds, objectives, strategies, planner settings "
-        "and repeats on a Dask cluster (a local one by default), one row per task in a SQLite "
-        "file, written as each task finishes; a re-run skips rows already there.",
+        description=textwrap.fill(
+            "Run the cross product of worlds, objectives, strategies, planner settings "
+            "and repeats on a Dask cluster (a local one by default), one row per task in a SQLite "
+            "file, written as each task finishes; a re-run skips rows already there.",
+            88,
+        ),
         epilog=EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
