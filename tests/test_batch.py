@@ -320,3 +320,55 @@ def test_experiments_on_the_cluster_match_the_serial_run(tmp_path: Path) -> None
     assert again is not None
     assert sqlite3.connect(db).execute("SELECT key, finished_at FROM rows").fetchall() == before
     assert _without_timings(again["experiments"]) == _without_timings(parallel["experiments"])
+
+
+def test_ctrl_c_stops_cleanly_and_keeps_finished_rows(tmp_path: Path) -> None:
+    """SIGINT to a running `cdviz batch` exits 130 soon, says so, and every row stored
+    before the signal is still in the file; the rest run on the next invocation."""
+    import subprocess
+    import sys
+    import time
+
+    worlds = small_worlds(tmp_path / "worlds", count=6, seed=9)
+    out = tmp_path / "r.sqlite"
+    command = [
+        sys.executable,
+        "-m",
+        "cdviz",
+        "batch",
+        str(tmp_path / "worlds"),
+        "--objectives",
+        "mcd,mcr",
+        "--horizon",
+        "11,15",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        stored: list[tuple[str, str]] = []
+        while time.monotonic() < deadline and not stored and process.poll() is None:
+            time.sleep(0.3)
+            if out.exists():
+                try:
+                    stored = (
+                        sqlite3.connect(out)
+                        .execute("SELECT key, finished_at FROM results")
+                        .fetchall()
+                    )
+                except sqlite3.OperationalError:  # the table is being created
+                    stored = []
+        assert stored, "no row was stored before the deadline"
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=120)
+    finally:
+        process.kill()
+    assert process.returncode == 130, output
+    assert "interrupted" in output
+    after = dict(sqlite3.connect(out).execute("SELECT key, finished_at FROM results").fetchall())
+    assert all(after.get(key) == at for key, at in stored)
+    assert len(after) < 2 * 2 * len(worlds)
