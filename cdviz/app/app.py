@@ -7,26 +7,47 @@ start one on port 0); :func:`serve` is what ``cdviz serve`` calls.
 from __future__ import annotations
 
 import json
-import math
 import socket
 import threading
 import time
 import webbrowser
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import viser
 
-from cdviz.app.animation import Animator
+from cdviz.app.animation import PHASES, Animator
+from cdviz.app.client_patch import install as install_client_patch
+from cdviz.app.compare import ComparisonView, KeptPlan, PlanStore, comparison_markdown
+from cdviz.app.edit_panel import EditPanel
 from cdviz.app.editing import Editor
+from cdviz.app.framing import TILT_3D, TILT_TOP, camera_pose
+from cdviz.app.guard import (
+    allowed_origins,
+    guard_gui_updates,
+    guard_uploads,
+    restrict_origins,
+)
 from cdviz.app.meshes import scene_glb
-from cdviz.app.panels import EditPanel, FilesPanel, PlaybackPanel, ResultsPanel, SolvePanel
+from cdviz.app.panels import (
+    FilesPanel,
+    PlaybackPanel,
+    ResultsPanel,
+    SolvePanel,
+    ViewPanel,
+    plan_label,
+)
 from cdviz.app.planview import PlanView, plan_view, results_markdown
+from cdviz.app.problems import read_world
 from cdviz.app.scene import SceneView
 from cdviz.app.solver_worker import SolveFn, SolveJob, SolveOutcome, SolverWorker
 from cdviz.app.state import EditorState, Snapshot
 from cdviz.errors import CdvizError, WorldError
-from cdviz.world import World, dumps_world, load_world, loads_world
+from cdviz.world import World, dumps_world, load_world
+
+if TYPE_CHECKING:
+    from cdviz.overlap import SolverCache
 
 MAX_UPLOAD_BYTES = 2_000_000
 """Largest world upload accepted [bytes]."""
@@ -50,8 +71,22 @@ class EditorApp:
     """
 
     def __init__(
-        self, server: viser.ViserServer, world: World, *, solve_fn: SolveFn | None = None
+        self,
+        server: viser.ViserServer,
+        world: World,
+        *,
+        solve_fn: SolveFn | None = None,
+        allow_origins: Iterable[str] = (),
+        warm_solver: bool = False,
+        solver_cache: SolverCache | None = None,
     ) -> None:
+        # Guards first: no client message may reach a widget before its check is in place.
+        restrict_origins(
+            server, allowed_origins(server.get_host(), server.get_port(), allow_origins)
+        )
+        guard_gui_updates(server, self._refused_value)
+        guard_uploads(server, MAX_UPLOAD_BYTES, self._refused_value)
+        install_client_patch(server)
         self.server = server
         self.state = EditorState(world)
         self._plan_lock = threading.RLock()
@@ -60,15 +95,30 @@ class EditorApp:
         self.plan_view: PlanView | None = None
         self.plan_revision: int | None = None
         """The revision the shown plan was solved for."""
+        self.shown_label: str | None = None
+        """The kept-plan label of the shown plan (see :func:`cdviz.app.panels.plan_label`)."""
         self.last_outcome: SolveOutcome | None = None
         """The last solve outcome that belonged to the current revision."""
         self.last_error: str = ""
         """The last import / edit error shown to a user."""
+        self.solver_ready = threading.Event()
+        """Set once the start-up warm-up has built (or loaded) the overlap-stage solvers."""
+        self.warm_error: str | None = None
+        """Why the warm-up failed, None when it succeeded (or has not run)."""
+        self._solver_cache = solver_cache
+        self._canvas_px: dict[int, tuple[int, int]] = {}
+        """Largest canvas size [px] each client reported (see _frame_client)."""
 
         server.gui.configure_theme(control_width="medium", dark_mode=False)
-        self.view = SceneView(server, on_click=self._clicked)
+        self.view = SceneView(server, on_click=self._clicked, on_robot_click=self._robot_clicked)
         self.solve_panel = SolvePanel(server, world.planner, self._set_settings, self.request_solve)
-        self.results = ResultsPanel(server)
+        self.files = FilesPanel(
+            server, self._export_world, self._export_plan, self._export_glb, self.import_bytes
+        )
+        self.results = ResultsPanel(server, self._compare)
+        self.kept = PlanStore()
+        """The last plan of each objective and steering, for comparison."""
+        self.comparison = ComparisonView(server)
         self.playback = PlaybackPanel(server, self._play, self._pause, self._set_speed, self._seek)
         self.edit_panel = EditPanel(
             server,
@@ -77,17 +127,24 @@ class EditorApp:
             on_add=self._add,
             on_delete=self._delete,
             on_undo=self.undo,
+            on_vertex=self._vertex,
+            on_robot=self._edit_robot,
         )
-        self.files = FilesPanel(
-            server, self._export_world, self._export_plan, self._export_glb, self.import_bytes
-        )
+        self.view_panel = ViewPanel(server, self._reframe)
         self.editor = Editor(server, self.state, self.view, self.notify, self._refresh_edit_panel)
-        self.animator = Animator(self.view, on_time=self.playback.show_time)
-        self.worker = SolverWorker(self._solved, self._progress, solve_fn)
+        self.animator = Animator(
+            self.view,
+            on_time=self.playback.show_time,
+            on_phase=lambda k: self.playback.show_phase(PHASES[k]),
+        )
+        self.worker = SolverWorker(self._solved, self._progress, solve_fn or self._solve)
         self.state.on_change(self._changed)
         self.view.sync(world, None)
         self._refresh_edit_panel()
         self._frame_camera(world)
+        self._bounds = world.bounds
+        if warm_solver:
+            self.warm_solver(world)
 
         @server.on_client_connect
         def _(client: viser.ClientHandle) -> None:
@@ -102,6 +159,59 @@ class EditorApp:
     def close(self) -> None:
         self.worker.close()
         self.animator.close()
+
+    def warm_solver(self, world: World) -> threading.Thread:
+        """Build or load the overlap-stage solvers for ``world`` in a background thread.
+
+        The first Solve in the browser then does not pay the build (seconds with gcc).
+        :attr:`solver_ready` is set when it is done (also when it failed: the solve
+        then builds what it needs and reports any error itself).
+        """
+
+        def warm() -> None:
+            try:
+                from cdviz.world import OBJECTIVES
+
+                self.solver_cache.prepare(world, objectives=OBJECTIVES)
+            except Exception as error:  # never fatal: the solve reports real errors
+                self.warm_error = f"{type(error).__name__}: {error}"
+                print(f"cdviz: solver warm-up failed ({error}); the first solve builds it")
+            finally:
+                self.solver_ready.set()
+
+        thread = threading.Thread(target=warm, name="cdviz-warm-solver", daemon=True)
+        thread.start()
+        return thread
+
+    def _solve(
+        self, world: World, settings: Any, *, progress: Any, cancel: Any, seed: Any = "default"
+    ) -> Any:
+        """:func:`cdviz.plan.solve` with the editor's (warmed) solver cache."""
+        from cdviz.plan import solve
+
+        return solve(
+            world, settings, progress=progress, cancel=cancel, seed=seed, cache=self.solver_cache
+        )
+
+    @property
+    def solver_cache(self) -> SolverCache:
+        """The overlap-stage solver cache the editor warms and solves with
+        (``cdviz.overlap.DEFAULT_CACHE`` unless another was given).
+
+        Imported on first use: CasADi is heavy, and the editor starts without it.
+        """
+        if self._solver_cache is None:
+            from cdviz.overlap import DEFAULT_CACHE
+
+            self._solver_cache = DEFAULT_CACHE
+        return self._solver_cache
+
+    def _reframe(self) -> None:
+        self._frame_camera(self.state.world)
+
+    def _refused_value(self, client_id: int, label: str, reason: str) -> None:
+        client = self.server.get_clients().get(client_id)
+        self.notify(client, "Value refused", f"{label}: {reason}")
 
     PANEL_PX = 340
     """Width of viser's GUI panel at control_width="medium" [px], kept clear of the world."""
@@ -118,37 +228,35 @@ class EditorApp:
         if client.client_id not in self.server.get_clients():
             return
         cam = client.camera
-        width = cam.image_width or 800
-        height = cam.image_height or 600
-        look_at, position = self._camera_pose(world, width, height, cam.fov)
+        # viser lowers its render resolution when frames are slow and reports that size,
+        # while the GUI panel keeps its CSS width: frame for the largest size seen.
+        seen = self._canvas_px.get(client.client_id, (0, 0))
+        reported = (cam.image_width or 800, cam.image_height or 600)
+        if reported[0] * reported[1] > seen[0] * seen[1]:
+            self._canvas_px[client.client_id] = seen = reported
+        look_at, position = self._camera_pose(world, seen[0], seen[1], cam.fov)
         cam.position = position  # moves look_at along with it, so set look_at after
         cam.look_at = look_at
 
     def _camera_pose(
         self, world: World, width_px: int, height_px: int, fov: float
     ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        xmin, ymin, xmax, ymax = world.bounds
-        w, h = xmax - xmin, ymax - ymin
-        cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
-        aspect = width_px / max(height_px, 1)
-        free = max(0.35, 1.0 - self.PANEL_PX / max(width_px, 1))  # canvas share left of panel
-        tan = math.tan(fov / 2)
-        tilt = math.radians(35.0)
-        # Distance so the world spans ~70 % of the free width and ~60 % of the height
-        # (perspective widens the near edge).
-        d = max(w / (0.7 * free * 2 * tan * aspect), h / (0.6 * 2 * tan * math.cos(tilt)))
-        shift = (0.5 - free / 2) * 2 * d * tan * aspect  # world units from screen centre
-        aim = (cx + shift, cy, 0.0)
-        return aim, (aim[0], aim[1] - d * math.sin(tilt), d * math.cos(tilt))
+        tilt = TILT_TOP if self.view_panel.top_down.value else TILT_3D
+        return camera_pose(world.bounds, width_px, height_px, fov, self.PANEL_PX, tilt)
 
     # ------------------------------------------------------------------ notifications
 
-    def notify(self, client: viser.ClientHandle | None, title: str, body: str) -> None:
-        """Show a red notification to one client (all when None)."""
-        self.last_error = body
+    def notify(
+        self, client: viser.ClientHandle | None, title: str, body: str, *, error: bool = True
+    ) -> None:
+        """Show a notification to one client (all when None); red for errors, else blue."""
+        if error:
+            self.last_error = body
         clients = [client] if client is not None else list(self.server.get_clients().values())
         for c in clients:
-            c.add_notification(title, body, color="red", auto_close_seconds=10.0)
+            c.add_notification(
+                title, body, color="red" if error else "blue", auto_close_seconds=10.0
+            )
 
     # ------------------------------------------------------------------ state changes
 
@@ -159,17 +267,35 @@ class EditorApp:
                 return
             self.animator.clear()
             self.view.clear_plan()
+            self.playback.show_phases(None)
             self.plan = self.plan_view = self.plan_revision = None
             self.files.export_plan.disabled = True
             self.results.show(reason or "No plan shown.")
 
-    def _changed(self, snap: Snapshot, label: str) -> None:
+    def _changed(self, snap: Snapshot, label: str, origin: int | None) -> None:
         self.clear_plan(f"World changed ({label}); the last plan no longer applies.")
         # Listeners of concurrent edits may run out of order: always draw the latest world.
         latest = self.state.snapshot()
         self.editor.refresh(latest.world)
         self.solve_panel.show_settings(latest.settings)
         self._refresh_edit_panel()
+        self.playback.show_time(0.0)
+        self.solve_panel.show_progress(
+            0.0, f"Revision {latest.revision}: world changed ({label}). Press **Solve**."
+        )
+        if latest.world.bounds != self._bounds:  # an import, or an undo past one
+            self._bounds = latest.world.bounds
+            self._frame_camera(latest.world)
+        self._refresh_comparison()  # the compared plan may have gone stale
+        if origin is not None:
+            for client_id, client in self.server.get_clients().items():
+                if client_id != origin:
+                    client.add_notification(
+                        "World changed in another tab",
+                        f"{label} (revision {latest.revision})",
+                        color="blue",
+                        auto_close_seconds=6.0,
+                    )
         if self.solve_panel.solve_on_edit.value:
             self.request_solve()  # cancels the stale solve in flight
         elif self.worker.busy:
@@ -188,32 +314,58 @@ class EditorApp:
                 obstacle = world.obstacle(selected)
             except KeyError:
                 obstacle = None
-        self.edit_panel.show([o.id for o in world.obstacles], obstacle, self.state.can_undo)
+        robot = None
+        if hasattr(self, "editor") and self.editor.robot_selected is not None:
+            robot = world.robot.shape
+        self.edit_panel.show([o.id for o in world.obstacles], obstacle, self.state.can_undo, robot)
 
     def _clicked(self, oid: str) -> None:
         self.editor.select(oid)
+
+    def _robot_clicked(self, which: str) -> None:
+        self.editor.select_robot(which)
 
     def _select(self, oid: str | None) -> None:
         self.editor.select(oid)
 
     # The editor is built after the panels (it needs the scene): delegate late.
-    def _set_selected(self, name: str, value: Any, client: viser.ClientHandle | None) -> None:
-        self.editor.set_selected(name, value, client)
+    def _set_selected(
+        self,
+        edit: Callable[[str], Callable[[World], World]],
+        label: str,
+        client: viser.ClientHandle | None,
+    ) -> None:
+        self.editor.change_selected(edit, label, client)
 
     def _add(self, kind: str, client: viser.ClientHandle | None) -> None:
-        self.editor.add(kind, client)
+        near = None
+        if client is not None:  # the centre of that user's view
+            look_at = client.camera.look_at
+            near = (float(look_at[0]), float(look_at[1]))
+        self.editor.add(kind, client, near)
 
     def _delete(self, client: viser.ClientHandle | None) -> None:
         self.editor.delete(client)
 
-    def _set_settings(self, changes: dict[str, Any]) -> None:
-        outcome = self.state.set_settings(**changes)
+    def _edit_robot(
+        self, edit: Callable[[World], World], label: str, client: viser.ClientHandle | None
+    ) -> None:
+        self.editor.commit(edit, label, client)
+
+    def _vertex(self, action: str, client: viser.ClientHandle | None) -> None:
+        if action == "Add vertex":
+            self.editor.vertices.add_vertex(client)
+        elif action == "Delete vertex":
+            self.editor.vertices.delete_vertex(client)
+
+    def _set_settings(self, changes: dict[str, Any], origin: int | None = None) -> None:
+        outcome = self.state.set_settings(origin, **changes)
         if not outcome.accepted:
             self.notify(None, "Setting refused", outcome.message)
             self.solve_panel.show_settings(self.state.world.planner)
 
-    def undo(self) -> None:
-        self.state.undo()
+    def undo(self, client: viser.ClientHandle | None = None) -> None:
+        self.state.undo(client.client_id if client is not None else None)
 
     # ------------------------------------------------------------------ solving
 
@@ -249,20 +401,50 @@ class EditorApp:
                 )
                 self.last_outcome = outcome
                 return
-            data = outcome.plan.to_dict()
-            view = plan_view(job.world, data)
+            view = plan_view(job.world, outcome.plan)
             # last_outcome is published with the plan, never before it: readers that see
             # a successful outcome can rely on plan_view being the plan it produced.
             self.plan, self.plan_view, self.plan_revision = outcome.plan, view, job.revision
             self.last_outcome = outcome
             self.view.show_plan(job.world, view)
+            self.playback.show_phases(Animator.phase_starts(view))
             self.animator.load(view, play=True)
             self.files.export_plan.disabled = False
             verdict = "verified" if view.verified else "UNVERIFIED"
             self.solve_panel.show_progress(
                 100.0, f"Solved revision {job.revision} in {outcome.elapsed_s:.2f} s ({verdict})."
             )
-            self.results.show(results_markdown(view, {"solve (app)": outcome.elapsed_s}))
+            self.results.show(
+                results_markdown(view, {"wall time (solve + editor)": outcome.elapsed_s})
+            )
+            label = plan_label(job.settings.objective, job.seed)
+            self.kept.keep(KeptPlan(label, view, job.world, outcome.elapsed_s))
+            self.shown_label = label
+            self._refresh_comparison()
+
+    # ------------------------------------------------------------------ comparing
+
+    def _compare(self, label: str | None) -> None:
+        """Draw the kept plan ``label`` beside the shown one (None: stop comparing)."""
+        kept = self.kept.get(label) if label is not None else None
+        if kept is None:
+            self.comparison.clear()
+        else:
+            self.comparison.show(kept)
+        self._refresh_comparison()
+
+    def _refresh_comparison(self) -> None:
+        chosen = self.comparison.shown
+        self.results.show_kept(self.kept.labels(), chosen)
+        other = self.kept.get(chosen) if chosen is not None else None
+        if other is None:
+            self.results.show_comparison("")
+            return
+        with self._plan_lock:
+            shown_label = self.shown_label if self.plan_view is not None else None
+        shown = self.kept.get(shown_label) if shown_label not in (None, chosen) else None
+        stale = self.kept.is_stale(other.label, self.state.world)
+        self.results.show_comparison(comparison_markdown(shown, other, stale))
 
     # ------------------------------------------------------------------ playback
 
@@ -310,24 +492,30 @@ class EditorApp:
 
     def import_bytes(self, client: viser.ClientHandle | None, name: str, content: bytes) -> bool:
         """Replace the world with an uploaded one; on any problem, say so and keep the world."""
-        try:
-            if len(content) > MAX_UPLOAD_BYTES:
-                raise WorldError(
-                    name,
-                    "",
-                    f"{len(content)} bytes",
-                    f"uploads are capped at {MAX_UPLOAD_BYTES} bytes",
+        if len(content) > MAX_UPLOAD_BYTES:
+            problems: World | list[str] = [
+                str(
+                    WorldError(
+                        name,
+                        "",
+                        f"{len(content)} bytes",
+                        f"uploads are capped at {MAX_UPLOAD_BYTES} bytes",
+                    )
                 )
-            world = loads_world(content, name or "upload")
-        except WorldError as error:
-            self.notify(client, "Import refused", str(error))
+            ]
+        else:
+            problems = read_world(content, name or "upload")
+        if isinstance(problems, list):
+            self.notify(client, "Import refused", "\n\n".join(problems))
             return False
-        outcome = self.state.replace(world, f"import {name}")
+        world = problems
+        origin = client.client_id if client is not None else None
+        outcome = self.state.replace(world, f"import {name}", origin)
         if not outcome.accepted:
             self.notify(client, "Import refused", outcome.message)
             return False
         self.editor.select(None)
-        self._frame_camera(world)
+        self.notify(client, "Imported", f"{name}: world {world.name!r}", error=False)
         return True
 
 
@@ -335,6 +523,9 @@ def _check_port_free(host: str, port: int) -> None:
     if port == 0:
         return
     with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+        # As a listening server binds (asyncio sets SO_REUSEADDR): sockets of the last
+        # run lingering in TIME_WAIT must not make the port look taken for a minute.
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             probe.bind((host, port))
         except OSError as error:
@@ -350,6 +541,7 @@ def serve(
     port: int = 8080,
     *,
     open_browser: bool = False,
+    allow_origins: Iterable[str] = (),
 ) -> None:
     """Run the editor until interrupted (Ctrl-C).
 
@@ -358,6 +550,8 @@ def serve(
         host: interface to bind; 127.0.0.1 keeps it local.
         port: TCP port; a clear :class:`CdvizError` if it is taken.
         open_browser: open the URL in the default browser.
+        allow_origins: origins besides the editor's own whose pages may connect
+            (``"http://lab-pc:8080"`` when served to other machines; ``"*"`` any).
 
     Raises:
         WorldError: the world cannot be loaded.
@@ -369,7 +563,7 @@ def serve(
     if port != 0 and server.get_port() != port:  # viser moves to the next free port
         server.stop()
         raise CdvizError(f"port {port} on {host} is taken; pick another with --port")
-    app = EditorApp(server, loaded)
+    app = EditorApp(server, loaded, allow_origins=allow_origins, warm_solver=True)
     url = f"http://{host}:{server.get_port()}"
     print(f"cdviz editor on {url}  (world {loaded.name!r}; Ctrl-C stops it)", flush=True)
     if open_browser:
