@@ -48,7 +48,9 @@ def bent_polygons(draw: st.DrawFn) -> Polygon:
     """L and U shapes with random arms, shifted off the origin (not star-shaped about it)."""
     w, h, t = draw(lengths), draw(lengths), draw(st.floats(0.01, 0.9))
     arm = t * min(w, h)
-    dx, dy = draw(st.floats(-2, 2)), draw(st.floats(-2, 2))
+    # no subnormals: world files read them as 0 (cdviz.world.rules.TINY)
+    dx = draw(st.floats(-2, 2, allow_subnormal=False))
+    dy = draw(st.floats(-2, 2, allow_subnormal=False))
     if draw(st.booleans()):  # L
         outline = [(0, 0), (w, 0), (w, arm), (arm, arm), (arm, h), (0, h)]
     else:  # U

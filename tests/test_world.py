@@ -914,3 +914,18 @@ def test_schema_states_the_floors(world_data: dict[str, Any], mutate: Mutation) 
     assert list(_validator().iter_errors(world_data)) != []
     with pytest.raises(WorldError):
         W.parse_world(world_data, SOURCE)
+
+
+def test_subnormal_coordinates_read_as_zero():
+    """A coordinate of 2.2e-313 (subnormal noise that makes GEOS raise topology errors in a
+    solve) is read as 0; ordinary small numbers are kept."""
+    import json as _json
+
+    from cdviz.world import load_world as _load
+    from cdviz.world import parse_world as _parse
+    from cdviz.world import world_to_dict as _to_dict
+
+    data = _to_dict(_load("tutorial"))
+    data["obstacles"][0]["pose"] = [2.2e-313 + 4.0, 2.2e-313, 1e-9]
+    world = _parse(_json.loads(_json.dumps(data)), "noise.json")
+    assert world.obstacles[0].pose == (4.0, 0.0, 1e-9)

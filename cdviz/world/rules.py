@@ -27,6 +27,8 @@ MAX_OBSTACLES = 500
 """Most obstacles a world may hold."""
 MAX_POLYGON_VERTICES = 256
 """Most vertices a polygon shape may hold."""
+TINY = 1e-15
+"""Numbers of smaller magnitude are read as 0 (subnormal noise breaks polygon operations)."""
 MAX_COORDINATE = 1.0e4
 """Largest absolute coordinate accepted [m]."""
 MIN_POLYGON_AREA = 1.0e-9
@@ -124,6 +126,10 @@ class Reader:
             raise self.fail(path, value, "expected a finite number (no NaN or infinity)")
         if abs(number) > limit:
             raise self.fail(path, value, f"expected |value| <= {limit:g}")
+        if abs(number) < TINY:
+            # Subnormal noise (a CAD export's 2e-313) makes GEOS raise topology errors
+            # deep in a solve; below a femtometre it is zero.
+            number = 0.0
         if positive and number <= 0:
             raise self.fail(path, value, "expected a number > 0")
         if non_negative and number < 0:
