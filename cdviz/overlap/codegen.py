@@ -121,7 +121,9 @@ class OverlapSolver:
 
 
 def solver_options(problem: NlpProblem, verbose: bool) -> dict[str, Any]:
-    """nlpsol options: quiet, or the solver's own iteration log when ``verbose``."""
+    """nlpsol options: quiet, or the solver's own iteration log when ``verbose``; every
+    call capped by ``max_iter`` iterations and, for IPOPT, ``max_wall_time`` [s] of
+    wall and of CPU time (fatrop 1.1.8 has no time option: its cap is ``max_iter``)."""
     s = problem.structure
     if s.solver == "fatrop":
         return {
@@ -143,6 +145,8 @@ def solver_options(problem: NlpProblem, verbose: bool) -> dict[str, Any]:
                 "sb": "yes",
                 "max_iter": s.max_iter,
                 "tol": s.tol,
+                "max_wall_time": s.max_wall_time,
+                "max_cpu_time": s.max_wall_time,
                 "mu_init": 1e-3,
                 "warm_start_init_point": "yes",
                 "linear_solver": "mumps",

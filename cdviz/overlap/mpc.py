@@ -16,6 +16,7 @@ the executed trajectory and checks it against the fixed obstacles with shapely.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
@@ -34,7 +35,7 @@ from cdviz.overlap.circles import (
     relaxed_bounds,
     subset,
 )
-from cdviz.overlap.codegen import DEFAULT_CACHE, SolverCache
+from cdviz.overlap.codegen import DEFAULT_CACHE, OverlapSolver, SolverCache
 from cdviz.overlap.nlp import MOVABLE_FIELDS, pack, shift_multipliers, structure_for, unpack
 from cdviz.overlap.options import OverlapOptions, OverlapResult
 from cdviz.overlap.run_state import LoopState, Run, Solve, set_up
@@ -82,7 +83,7 @@ def run_overlap_stage(
     solver, _built = cache.get(structure, options, verbose)
     build_s = time.perf_counter() - t_build
     with solver.lock:
-        run, state = set_up(world, settings, options, solver, verbose, max_steps)
+        run, state = set_up(world, settings, options, solver, verbose, max_steps, cache)
         t_loop = time.perf_counter()
         for step in range(run.max_steps):
             if cancel is not None and cancel.cancelled:
@@ -207,6 +208,8 @@ def _solve_culled(run: Run, state: LoopState, predicted: np.ndarray, step: int) 
             state.p[lay.i_fix : lay.i_fix + fslots.size] = fslots.ravel()
         solve = _solve_once(run, state, step)
         state.iterations += int(solve.stats.get("iter_count", 0))
+        if not solve.usable and run.cache is not None:
+            solve = _solve_fallback(run, state, step, solve)
         if not run.fixed or not np.all(np.isfinite(solve.w)):
             break
         new_x, _ = unpack(solve.w, s.horizon, s.nu)
@@ -222,22 +225,59 @@ def _solve_culled(run: Run, state: LoopState, predicted: np.ndarray, step: int) 
     return solve
 
 
-def _solve_once(run: Run, state: LoopState, step: int) -> Solve:
-    """One call of the NLP solver with the current parameters and warm start."""
-    problem = run.solver.problem
+def _solve_fallback(run: Run, state: LoopState, step: int, failed: Solve) -> Solve:
+    """Retry a failed fatrop solve with IPOPT on the same NLP and parameters.
+
+    fatrop's interior point can stall from the standing start when a small fixed
+    obstacle lies ahead (issue 14.7: a ``dct`` robot failed at step 0) where IPOPT,
+    with its restoration phase, converges. The IPOPT solver is built on first use
+    (from the run's cache) and capped in iterations and wall time like any call.
+    The retry's result is kept only if it is usable; else the fatrop one is.
+    (A shorter horizon also avoids the stall: the long ``dct`` horizon reaches
+    far past the goal, and its 21 stacked states start as one point.)
+    """
+    assert run.cache is not None
+    # IPOPT needs more iterations than fatrop from a cold start (measured: 68-150 at
+    # step 0 of such worlds); its wall-time cap still bounds the call.
+    primary = run.solver.structure
+    structure = dataclasses.replace(primary, solver="ipopt", max_iter=3 * primary.max_iter)
+    fallback, _ = run.cache.get(structure, run.options)
+    if not fallback.lock.acquire(blocking=False):
+        return failed  # another run holds it; the usual failure handling applies
+    try:
+        solve = _solve_once(run, state, step, fallback, warm_multipliers=False)
+    finally:
+        fallback.lock.release()
+    state.iterations += int(solve.stats.get("iter_count", 0))
+    if run.verbose:
+        print(f"step {step}: fatrop failed, IPOPT retry {solve.stats.get('return_status', '')}")
+    return solve if solve.usable else failed
+
+
+def _solve_once(
+    run: Run,
+    state: LoopState,
+    step: int,
+    solver: OverlapSolver | None = None,
+    warm_multipliers: bool | None = None,
+) -> Solve:
+    """One call of the NLP solver (default the run's) with the current parameters
+    and warm start."""
+    solver = run.solver if solver is None else solver
+    problem = solver.problem
     lbx, ubx, lbg, ubg = run.bounds
     arguments: dict[str, Any] = {"x0": state.w0, "p": state.p, "lbx": lbx, "ubx": ubx}
-    if run.warm_multipliers:
+    if run.warm_multipliers if warm_multipliers is None else warm_multipliers:
         arguments.update(lam_g0=state.lam_g0, lam_x0=state.lam_x0)
     try:
-        result = run.solver.solver(**arguments, lbg=lbg, ubg=ubg)
+        result = solver.solver(**arguments, lbg=lbg, ubg=ubg)
     except RuntimeError as error:  # e.g. a NaN in an evaluation: a failed step
         if run.verbose:
             print(f"step {step}: solver error {error}")
         result = {"x": cs.DM(state.w0), "g": cs.DM.nan(problem.n_g)}
         stats: dict[str, Any] = {"success": False, "iter_count": 0, "return_status": "solver error"}
     else:
-        stats = run.solver.solver.stats()
+        stats = solver.solver.stats()
     w = np.asarray(result["x"]).ravel()
     violation = 0.0
     if not stats.get("success", False):
@@ -254,11 +294,11 @@ def _accept(run: Run, state: LoopState, solve: Solve) -> None:
     problem = run.solver.problem
     if not solve.ok:
         state.failures += 1
-    if solve.ok or solve.violation < 1e-3 and np.all(np.isfinite(solve.w)):
+    if solve.usable:
         # A feasible iterate that did not converge is still a usable plan.
         state.consecutive_failures = 0
         state.plan_x, state.plan_u = unpack(solve.w, s.horizon, s.nu)
-        if run.warm_multipliers:
+        if run.warm_multipliers and "lam_g" in solve.result:
             state.lam_g = np.asarray(solve.result["lam_g"]).ravel()
             state.lam_x = np.asarray(solve.result["lam_x"]).ravel()
         return

@@ -50,6 +50,8 @@ class SolverStructure:
     solver: str
     max_iter: int
     tol: float
+    max_wall_time: float
+    """Wall-time cap of one solver call [s] (IPOPT only; see ``NlpSolver``)."""
 
     @property
     def nu(self) -> int:
@@ -112,6 +114,7 @@ def structure_for(
         solver=options.nlp.name,
         max_iter=int(options.nlp.max_iter),
         tol=float(options.nlp.tol),
+        max_wall_time=float(options.nlp.max_wall_time),
     )
 
 

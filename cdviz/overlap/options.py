@@ -48,7 +48,15 @@ class NlpSolver:
     cache_dir: str | None = None
     """Where compiled solvers live; None: ``$XDG_CACHE_HOME/cdviz`` or ``~/.cache/cdviz``."""
     max_iter: int = 100
-    """Solver iterations per MPC step."""
+    """Solver iterations per MPC step (a cap: a step that reaches it counts as failed)."""
+    max_wall_time: float = 5.0
+    """Wall-time cap of one solver call [s] (IPOPT's ``max_wall_time`` and
+    ``max_cpu_time``; a normal step takes milliseconds). The bundled fatrop (1.1.8)
+    has no time option and ignores iteration callbacks, so for fatrop ``max_iter``
+    is the cap; a fatrop step that fails is retried once with IPOPT, which has both."""
+    fallback: bool = True
+    """Retry a failed fatrop step with IPOPT (same NLP, same parameters): fatrop's
+    interior point sometimes stalls from a standing start that IPOPT solves."""
     tol: float = 1e-4
     """Solver tolerance."""
 
@@ -124,6 +132,8 @@ FLAT_NAMES: dict[str, tuple[str, str]] = {
     "compile": ("nlp", "compile"),
     "cache_dir": ("nlp", "cache_dir"),
     "max_iter": ("nlp", "max_iter"),
+    "max_wall_time": ("nlp", "max_wall_time"),
+    "fallback": ("nlp", "fallback"),
     "tol": ("nlp", "tol"),
     "goal_tolerance": ("stall", "goal_tolerance"),
     "stall_steps": ("stall", "steps"),

@@ -14,7 +14,7 @@ import numpy as np
 from cdviz.dynamics import RobotModel
 from cdviz.geometry import CircleCover, tight_cover
 from cdviz.overlap.circles import Circles, clearance
-from cdviz.overlap.codegen import OverlapSolver
+from cdviz.overlap.codegen import OverlapSolver, SolverCache
 from cdviz.overlap.nlp import (
     W_NAMES,
     SolverStructure,
@@ -55,6 +55,9 @@ class Run:
     """fatrop (through casadi) ignores initial multipliers (measured: identical
     iterates), so only IPOPT gets them; converting them costs time every step."""
     verbose: bool
+    cache: SolverCache | None = None
+    """Where the IPOPT fallback solver comes from (``NlpSolver.fallback``); None: no
+    fallback."""
 
     @property
     def objective(self) -> str:
@@ -112,6 +115,11 @@ class Solve:
     def ok(self) -> bool:
         return bool(self.stats.get("success", False))
 
+    @property
+    def usable(self) -> bool:
+        """Converged, or a finite iterate that (nearly) satisfies the constraints."""
+        return self.ok or (self.violation < 1e-3 and bool(np.all(np.isfinite(self.w))))
+
 
 def set_up(
     world: World,
@@ -120,8 +128,12 @@ def set_up(
     solver: OverlapSolver,
     verbose: bool,
     max_steps: int | None,
+    cache: SolverCache | None = None,
 ) -> tuple[Run, LoopState]:
-    """Everything fixed for the run, and the loop state before the first step."""
+    """Everything fixed for the run, and the loop state before the first step.
+
+    ``cache`` supplies the IPOPT solver that retries failed fatrop steps.
+    """
     s = solver.structure
     model = robot_model_for(world, settings)
     cover = robot_cover(world, options)
@@ -175,6 +187,7 @@ def set_up(
         max_steps=0,  # set below, once the route's length is known
         warm_multipliers=s.solver == "ipopt",
         verbose=verbose,
+        cache=cache if options.nlp.fallback and s.solver == "fatrop" else None,
     )
     return _initial_state(run, start, max_steps)
 

@@ -21,17 +21,38 @@ names the obstacles it removes.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
 
 from cdviz.geometry import CircleCover, footprint
 from cdviz.overlap.circles import Circles
 from cdviz.overlap.options import Steering
 from cdviz.world import World
+
+
+GUIDE_CELLS = 1_000_000
+"""Most cells of a steering grid (the guide and MCR's route grid). Its arrays and
+graph take about 120 bytes per cell, so this caps them near 120 MB; a larger world
+gets a coarser grid (a 1 km square: 1 m cells) instead of exhausting memory."""
+
+
+def guide_resolution(bounds: tuple[float, float, float, float], clearance: float) -> float:
+    """The steering grid's cell size [m]: a third of the clearance (4-20 cm), coarser
+    where the world would need more than :data:`GUIDE_CELLS` cells."""
+    xmin, ymin, xmax, ymax = bounds
+    res = float(np.clip(clearance / 3, 0.04, 0.2))
+    # (w / res + 1) (h / res + 1) <= GUIDE_CELLS, solved for res with a little slack.
+    w, h = xmax - xmin, ymax - ymin
+    a = GUIDE_CELLS - 1.0
+    b = w + h
+    needed = (b + math.sqrt(b * b + 4 * a * w * h)) / (2 * a)
+    return max(res, needed * 1.001)
 
 
 class Route:
@@ -99,18 +120,20 @@ class Guide:
 
     def __init__(self, world: World, circles: Circles, clearance: float, goal: np.ndarray):
         xmin, ymin, xmax, ymax = world.bounds
-        self.res = res = float(np.clip(clearance / 3, 0.04, 0.2))
+        self.res = res = guide_resolution(world.bounds, clearance)
         self.circles = circles
         self.clearance = clearance
         self.goal = goal
-        nx = int(math.ceil((xmax - xmin) / res)) + 1
-        ny = int(math.ceil((ymax - ymin) / res)) + 1
+        self.origin = (xmin, ymin)
+        self.nx = nx = int(math.ceil((xmax - xmin) / res)) + 1
+        self.ny = ny = int(math.ceil((ymax - ymin) / res)) + 1
         gx, gy = np.meshgrid(xmin + res * np.arange(nx), ymin + res * np.arange(ny))
         points = np.column_stack([gx.ravel(), gy.ravel()])  # (ny * nx, 2), row-major
-        free = self._clear(points)
+        del gx, gy
+        free = ~self._cells_near(circles.centers, circles.radii + clearance, strict=False)
         free &= (points[:, 0] >= xmin + clearance) & (points[:, 0] <= xmax - clearance)
         free &= (points[:, 1] >= ymin + clearance) & (points[:, 1] <= ymax - clearance)
-        index = np.arange(nx * ny).reshape(ny, nx)
+        index = np.arange(nx * ny, dtype=np.int32).reshape(ny, nx)
         rows, cols, weights = [], [], []
         for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
             a = index[0 : ny - di, max(0, -dj) : nx - max(0, dj)].ravel()
@@ -170,8 +193,7 @@ class Guide:
         masks: dict[int, np.ndarray] = {}
         for j in np.unique(movable.owner):
             own = movable.owner == j
-            d = np.linalg.norm(self.points[:, None, :] - movable.centers[own][None, :, :], axis=2)
-            inside = np.any(d < movable.radii[own][None, :] + radius, axis=1)
+            inside = self._cells_near(movable.centers[own], movable.radii[own] + radius)
             masks[int(j)] = inside
             enter_rc += weights[j] * (inside[c] & ~inside[r])
             enter_cr += weights[j] * (inside[r] & ~inside[c])
@@ -200,11 +222,46 @@ class Guide:
         entered = np.array([j for j, inside in masks.items() if np.any(inside[cells])], dtype=int)
         return np.vstack([start[:2], self.points[cells], self.goal[:2]]), entered
 
+    def _cells_near(self, centers: np.ndarray, reach: np.ndarray, strict: bool = True) -> np.ndarray:
+        """Which grid cells (ny * nx,) lie within ``reach`` (M,) [m] of a centre (M, 2)
+        (``d < reach``; ``d <= reach`` unless ``strict``).
+
+        Each disk marks only the window of cells around it, so memory is one mask
+        of the grid whatever the number of circles (not cells x circles).
+        """
+        mask = np.zeros((self.ny, self.nx), dtype=bool)
+        x0, y0 = self.origin
+        res = self.res
+        for (cx, cy), r in zip(np.asarray(centers).reshape(-1, 2), np.asarray(reach), strict=True):
+            i0 = max(0, int(math.floor((cx - r - x0) / res)))
+            i1 = min(self.nx - 1, int(math.ceil((cx + r - x0) / res)))
+            j0 = max(0, int(math.floor((cy - r - y0) / res)))
+            j1 = min(self.ny - 1, int(math.ceil((cy + r - y0) / res)))
+            if i0 > i1 or j0 > j1:
+                continue
+            dx = x0 + res * np.arange(i0, i1 + 1) - cx
+            dy = y0 + res * np.arange(j0, j1 + 1) - cy
+            d2 = dy[:, None] ** 2 + dx[None, :] ** 2
+            mask[j0 : j1 + 1, i0 : i1 + 1] |= d2 < r * r if strict else d2 <= r * r
+        return mask.ravel()
+
     def _clear(self, points: np.ndarray) -> np.ndarray:
+        """Whether points (N, 2) keep the clearance from every fixed circle; circles
+        are looked up in a k-d tree, so memory grows with N, not N x circles."""
         if len(self.circles.radii) == 0:
             return np.ones(len(points), dtype=bool)
-        d = np.linalg.norm(points[:, None, :] - self.circles.centers[None, :, :], axis=2)
-        return np.all(d > self.circles.radii[None, :] + self.clearance, axis=1)
+        reach = self.circles.radii + self.clearance
+        near = self._tree.query_ball_point(points, r=float(np.max(reach)))
+        clear = np.ones(len(points), dtype=bool)
+        for k, idx in enumerate(near):
+            if idx:
+                d = np.linalg.norm(self.circles.centers[idx] - points[k], axis=1)
+                clear[k] = bool(np.all(d > reach[idx]))
+        return clear
+
+    @functools.cached_property
+    def _tree(self) -> cKDTree:
+        return cKDTree(self.circles.centers)
 
     def _visible(self, a: np.ndarray, b: np.ndarray) -> bool:
         n = max(2, int(np.linalg.norm(b - a) / (self.res / 2)) + 1)
