@@ -36,10 +36,13 @@ from cdviz.overlap.options import Steering
 from cdviz.world import World
 
 
-GUIDE_CELLS = 1_000_000
+GUIDE_CELLS = 250_000
 """Most cells of a steering grid (the guide and MCR's route grid). Its arrays and
-graph take about 120 bytes per cell, so this caps them near 120 MB; a larger world
-gets a coarser grid (a 1 km square: 1 m cells) instead of exhausting memory."""
+graph take about 150 bytes per cell (under 40 MB here) and Dijkstra over it about
+0.3 s; a larger world gets a coarser grid (a 1 km square: 2 m cells, the 20 km
+maximum: 40 m) instead of exhausting memory. The shipped worlds need < 30,000.
+A coarse grid is only guidance: it may miss a gap or an obstacle smaller than its
+cells, which the NLP's hard constraints still see."""
 
 
 def guide_resolution(bounds: tuple[float, float, float, float], clearance: float) -> float:
@@ -222,7 +225,9 @@ class Guide:
         entered = np.array([j for j, inside in masks.items() if np.any(inside[cells])], dtype=int)
         return np.vstack([start[:2], self.points[cells], self.goal[:2]]), entered
 
-    def _cells_near(self, centers: np.ndarray, reach: np.ndarray, strict: bool = True) -> np.ndarray:
+    def _cells_near(
+        self, centers: np.ndarray, reach: np.ndarray, strict: bool = True
+    ) -> np.ndarray:
         """Which grid cells (ny * nx,) lie within ``reach`` (M,) [m] of a centre (M, 2)
         (``d < reach``; ``d <= reach`` unless ``strict``).
 
