@@ -74,7 +74,7 @@ def test_largest_world_runs_under_a_two_gigabyte_address_space():
         """
     )
     done = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300
+        [sys.executable, "-c", script], check=False, capture_output=True, text=True, timeout=300
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert "STATUS step_limit 2" in done.stdout

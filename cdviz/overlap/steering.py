@@ -35,7 +35,6 @@ from cdviz.overlap.circles import Circles
 from cdviz.overlap.options import Steering
 from cdviz.world import World
 
-
 GUIDE_CELLS = 250_000
 """Most cells of a steering grid (the guide and MCR's route grid). Its arrays and
 graph take about 150 bytes per cell (under 40 MB here) and Dijkstra over it about
