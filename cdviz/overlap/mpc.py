@@ -7,6 +7,7 @@ from step to step is a :class:`~cdviz.overlap.run_state.LoopState`. One MPC step
 
 1. :func:`_set_parameters`: start, steered goal, the K nearest movable circles, bounds;
 2. :func:`_solve_culled`: solve, adding fixed circles the plan runs into (up to 3 tries);
+   a fatrop solve that fails is retried with IPOPT (:func:`_solve_fallback`);
 3. :func:`_accept`: keep the new plan, or the shifted old one if the solve failed;
 4. :func:`_execute`: apply u_0, update MCR's eta and relaxation, shift the warm start;
 
@@ -64,7 +65,9 @@ def run_overlap_stage(
         progress: called after every MPC step with (step, max_steps).
         cancel: a :class:`cdviz.cancel.CancelToken` (or anything with a ``cancelled``
             flag), checked before every MPC step; a cancelled run returns
-            status ``"cancelled"`` with the trajectory so far.
+            status ``"cancelled"`` with the trajectory so far. A step is bounded by
+            the solver caps (``NlpSolver.max_iter``, ``max_wall_time``), so a cancel
+            takes effect at the next step boundary.
         verbose: print the solver's iteration log and a line per step.
         max_steps: MPC step limit (overrides ``options.budgets.max_steps``).
         options: solver knobs.
