@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import math
 import socket
 import threading
 import time
@@ -18,7 +19,7 @@ import trimesh
 import viser
 
 from cdviz.app import MAX_UPLOAD_BYTES, EditorApp, EditorState, serve
-from cdviz.app.editing import move_obstacle, move_robot, new_obstacle
+from cdviz.app.editing import move_obstacle, move_robot, new_obstacle, set_movable, set_weight
 from cdviz.app.meshes import scene_glb, wxyz_yaw, yaw_wxyz
 from cdviz.app.planview import overlaps_per_state
 from cdviz.app.solver_worker import SolveJob, SolverWorker
@@ -170,9 +171,9 @@ def test_select_add_delete_and_edit_panel(server, tutorial):
         assert new_id is not None and new_id in {o.id for o in app.state.world.obstacles}
         assert app.edit_panel.selected.value == new_id
         assert new_id in app.edit_panel.selected.options
-        app.editor.set_selected("movable", False, None)
+        app.editor.change_selected(lambda oid: set_movable(oid, False), "set movable", None)
         assert not app.state.world.obstacle(new_id).movable
-        app.editor.set_selected("weight", 3.0, None)
+        app.editor.change_selected(lambda oid: set_weight(oid, 3.0), "set weight", None)
         assert app.state.world.obstacle(new_id).weight == 3.0
         app.editor.delete(None)
         assert new_id not in {o.id for o in app.state.world.obstacles}
@@ -197,7 +198,7 @@ def test_malformed_import_changes_nothing(server, tutorial):
         data = world_to_dict(tutorial)
         data["obstacles"][0]["shape"]["radius"] = -1
         assert not app.import_bytes(None, "bad.json", json.dumps(data).encode())
-        assert "obstacles[0].shape.radius" in app.last_error
+        assert "c1.shape.radius" in app.last_error  # named by id, not list position
         assert not app.import_bytes(None, "junk.json", b"{not json")
         assert "expected valid JSON" in app.last_error
         assert not app.import_bytes(None, "huge.json", b" " * (MAX_UPLOAD_BYTES + 1))
@@ -258,6 +259,8 @@ def test_newer_job_cancels_the_running_one(tutorial):
         return ("cancelled" if cancel.cancelled else "finished", settings.M_i)
 
     worker = SolverWorker(outcomes.append, solve_fn=slow_solve)
+    started_revisions = []
+    worker.on_start = lambda job: started_revisions.append(job.revision)
     try:
         worker.submit(SolveJob(tutorial, tutorial.planner, 1))
         assert started.wait(5)
@@ -273,7 +276,7 @@ def test_newer_job_cancels_the_running_one(tutorial):
     first = outcomes[0]
     assert first.job.revision == 1 and first.cancelled and first.plan[0] == "cancelled"
     # Jobs 2 and 3 were replaced while pending; the solver never saw them.
-    assert [r for r, _ in worker.received] == [1, 4]
+    assert started_revisions == [1, 4]
 
 
 def test_solver_exception_becomes_a_failure_outcome(tutorial):
@@ -364,6 +367,8 @@ def test_solve_shows_a_verified_plan_and_exports_it(server, tutorial):
 def test_solve_on_edit_shows_the_plan_of_the_latest_world(server, tutorial):
     app = make_app(server, tutorial)
     try:
+        started = []
+        app.worker.on_start = lambda job: started.append(job.revision)
         app.solve_panel.solve_on_edit.value = True
         oid = tutorial.movable[0].id
         x, y, _ = tutorial.obstacle(oid).pose
@@ -372,23 +377,26 @@ def test_solve_on_edit_shows_the_plan_of_the_latest_world(server, tutorial):
         assert app.worker.wait_idle(180)
         assert app.plan_revision == app.state.revision == 3
         # Every solve the worker started was for a revision that existed; the last is current.
-        assert app.worker.received[-1][0] == 3
+        assert started[-1] == 3 and set(started) <= {1, 2, 3}
     finally:
         app.close()
 
 
 def test_unverified_plan_is_labelled_with_its_problems(tutorial):
     from cdviz.app.planview import plan_view, results_markdown
+    from cdviz.result import Plan
 
-    data = {
-        "states": [list(tutorial.robot.start), list(tutorial.robot.goal)],
-        "dt": 0.1,
-        "displaced": [],
-        "metrics": {"reached_goal": False},
-        "verified": False,
-        "problems": ["robot overlaps c1 at step 3"],
-    }
-    text = results_markdown(plan_view(tutorial, data))
+    plan = Plan(
+        world=tutorial.name,
+        objective="mcd",
+        settings={},
+        dt=0.1,
+        states=(tutorial.robot.start, tutorial.robot.goal),
+        controls=((0.0, 0.0, 0.0),),
+        verified=False,
+        problems=("robot overlaps c1 at step 3",),
+    )
+    text = results_markdown(plan_view(tutorial, plan))
     assert "Unverified plan" in text and "robot overlaps c1 at step 3" in text
     assert "| reached goal | no |" in text
 
@@ -436,10 +444,10 @@ def test_live_updates_after_a_drag_ended_are_dropped(server, tutorial):
 
 def test_edits_that_would_not_load_from_a_file_are_refused(tutorial):
     """A zero weight or a duplicate id passes check_world but not the v1 format: refused."""
-    from cdviz.app.editing import add_obstacle, set_obstacle
+    from cdviz.app.editing import add_obstacle, set_weight
 
     state = EditorState(tutorial)
-    outcome = state.apply(set_obstacle("c1", weight=0.0), "set weight")
+    outcome = state.apply(set_weight("c1", 0.0), "set weight")
     assert not outcome.accepted and "weight" in outcome.message
     outcome = state.apply(add_obstacle(tutorial.obstacle("b1")), "add duplicate")
     assert not outcome.accepted and "unique" in outcome.message
@@ -477,5 +485,324 @@ def test_steering_dropdown_reaches_the_solver(server, tutorial):
         assert app.request_solve().seed == "default"
         assert app.worker.wait_idle(180)
         assert app.plan is not None and "seed" not in app.plan.metrics.extras
+    finally:
+        app.close()
+
+
+# ---------------------------------------------------------------------- issue 12 bugs
+
+
+def test_added_obstacles_land_in_free_space_near_the_view_centre(server, tutorial):
+    """Circle, Box and Polygon added in a row do not stack, overlap nothing, sit near the
+    requested centre, and each is selected."""
+    from cdviz.geometry import footprint
+
+    app = make_app(server, tutorial)
+    try:
+        near = (7.5, -1.0)
+        for kind in ("circle", "box", "polygon"):
+            outcome = app.editor.add(kind, None, near)
+            assert outcome.accepted
+            assert app.editor.selected == app.state.world.obstacles[-1].id
+        world = app.state.world
+        added = world.obstacles[-3:]
+        others = [footprint(o.shape, o.pose) for o in world.obstacles if o not in added]
+        robot = [footprint(world.robot.shape, p) for p in (world.robot.start, world.robot.goal)]
+        for k, o in enumerate(added):
+            area = footprint(o.shape, o.pose)
+            assert not any(area.intersects(g) for g in others + robot), o.id
+            assert not any(area.intersects(footprint(p.shape, p.pose)) for p in added[k + 1 :]), (
+                o.id
+            )
+            assert math.dist(o.pose[:2], near) < 2.5, o.pose
+    finally:
+        app.close()
+
+
+def test_undo_past_an_import_reframes_the_camera(server, tutorial):
+    """The initial camera frames the small imported world, and the original one after undo."""
+    app = make_app(server, tutorial)
+    try:
+        first = tuple(server.initial_camera.position)
+        small = dataclasses.replace(
+            tutorial,
+            name="small",
+            bounds=(0.0, -1.5, 4.0, 1.5),
+            robot=dataclasses.replace(tutorial.robot, start=(0.5, 0, 0), goal=(3.5, 0, 0)),
+            obstacles=(),
+        )
+        assert app.import_bytes(None, "small.json", dumps_world(small).encode())
+        framed_small = tuple(server.initial_camera.position)
+        assert framed_small != pytest.approx(first)
+        app.undo()
+        assert app.state.world.name == "tutorial"
+        assert tuple(server.initial_camera.position) == pytest.approx(first)
+    finally:
+        app.close()
+
+
+def test_panel_text_is_not_stale_after_import_undo_or_delete(server, tutorial):
+    """After a plan, an edit leaves no "Solved revision" status, a timeline at 0, and no
+    obstacle fields showing while nothing is selected."""
+    app = make_app(server, tutorial)
+    try:
+        app.request_solve()
+        assert app.worker.wait_idle(180) and app.plan is not None
+        assert "Solved revision" in app.solve_panel.status.content
+        app.playback.show_time(1.0)
+        app.editor.select("c1")
+        assert app.edit_panel.weight.visible
+        app.editor.delete(None)
+        assert "Solved revision" not in app.solve_panel.status.content
+        assert "delete c1" in app.solve_panel.status.content
+        assert app.playback.timeline.value == 0.0
+        assert not app.edit_panel.weight.visible and not app.edit_panel.movable.visible
+        app.undo()
+        assert "undo delete c1" in app.solve_panel.status.content
+    finally:
+        app.close()
+
+
+def test_port_check_ignores_time_wait_sockets():
+    """A port whose last server closed connections actively (TIME_WAIT) is free to reuse."""
+    from cdviz.app.app import _check_port_free
+
+    listener = socket.socket()
+    listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+    port = listener.getsockname()[1]
+    client = socket.create_connection(("127.0.0.1", port))
+    accepted, _ = listener.accept()
+    accepted.close()  # the server side closes first: its port enters TIME_WAIT
+    time.sleep(0.1)
+    client.close()
+    listener.close()
+    _check_port_free("127.0.0.1", port)  # raised "port ... is taken" for about a minute
+
+
+def test_refusals_name_obstacles_by_id(tutorial):
+    """A refused weight names "c1.weight", not "obstacles[0].weight"."""
+    state = EditorState(tutorial)
+    outcome = state.apply(set_weight("c1", 0.0), "set weight")
+    assert not outcome.accepted
+    assert "c1.weight" in outcome.message and "obstacles[" not in outcome.message
+
+
+def test_a_refused_upload_names_several_problems(server, tutorial):
+    """Three broken obstacles in one upload: the one refusal names each of them by id."""
+    app = make_app(server, tutorial)
+    try:
+        data = world_to_dict(tutorial)
+        data["obstacles"][0]["shape"]["radius"] = -1
+        data["obstacles"][1]["pose"] = [1.0]
+        data["obstacles"][2]["weight"] = 0
+        assert not app.import_bytes(None, "bad.json", json.dumps(data).encode())
+        for field in ("c1.shape.radius", "b1.pose", "p1.weight"):
+            assert field in app.last_error, app.last_error
+        assert app.state.world == tutorial
+    finally:
+        app.close()
+
+
+def test_solver_warm_up_runs_at_start(server, tutorial):
+    """warm_solver=True (what serve uses) fills the editor's solver cache for every objective
+    in the background, and the editor's solves read that cache (no build at the first)."""
+    import dataclasses as dc
+
+    from cdviz.overlap import DEFAULT_CACHE, SolverCache, structure_for
+    from cdviz.world import OBJECTIVES
+
+    cache = SolverCache()
+    app = EditorApp(server, tutorial, warm_solver=True, solver_cache=cache)
+    try:
+        assert app.solver_ready.wait(300)
+        assert app.warm_error is None
+        assert cache.builds == len(OBJECTIVES)
+        for objective in OBJECTIVES:
+            settings = dc.replace(tutorial.planner, objective=objective)
+            _solver, built = cache.get(structure_for(tutorial, settings))
+            assert not built, f"{objective} was not warmed"
+        app.request_solve()  # the editor's solves use the cache it warmed: no new build
+        assert app.worker.wait_idle(180) and app.plan is not None
+        assert cache.builds == len(OBJECTIVES)
+    finally:
+        app.close()
+    # Without one given, the editor warms the cache plan.solve reads.
+    other = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        default = make_app(other, tutorial)
+        assert default.solver_cache is DEFAULT_CACHE
+        default.close()
+    finally:
+        other.stop()
+
+
+def test_a_run_of_settings_changes_makes_one_revision():
+    """Four slider steps 50 ms apart reach the state as one merged change, once."""
+    from cdviz.app.panels import Debouncer
+
+    calls = []
+    debounce = Debouncer(0.2, lambda changes, origin: calls.append((changes, origin)))
+    for k in range(4):
+        debounce.add({"M_i": 0.5 + 0.05 * k}, 7)
+        time.sleep(0.05)
+    assert calls == []
+    time.sleep(0.4)
+    assert calls == [({"M_i": pytest.approx(0.65)}, 7)]
+    debounce.add({"horizon": 30}, None)
+    debounce.flush_now()  # Solve applies what is pending first
+    assert calls[-1] == ({"horizon": 30}, None)
+
+
+def test_a_change_from_one_tab_is_announced_in_the_others(server, tutorial):
+    """Listeners hear who changed what; the app tells the other tabs (not the author)."""
+    state = EditorState(tutorial)
+    heard = []
+    state.on_change(lambda snap, label, origin: heard.append((label, origin)))
+    state.apply(move_obstacle("c1", (5.0, 0.5, 0.0)), "move c1", origin=3)
+    state.undo(origin=4)
+    assert heard == [("move c1", 3), ("undo move c1", 4)]
+
+
+def test_shape_fields_edit_the_selected_obstacle(server, tutorial):
+    """Circle radius and box size fields show for their shapes; a zero size is refused."""
+    from cdviz.app.editing import set_shape
+    from cdviz.world import Box, Circle
+
+    app = make_app(server, tutorial)
+    try:
+        app.editor.select("c1")
+        assert app.edit_panel.radius.visible and not app.edit_panel.size.visible
+        app.editor.change_selected(lambda oid: set_shape(oid, Circle(radius=0.4)), "r", None)
+        assert app.state.world.obstacle("c1").shape == Circle(radius=0.4)
+        assert app.edit_panel.radius.value == pytest.approx(0.4)
+        app.editor.select("b1")
+        assert app.edit_panel.size.visible and not app.edit_panel.radius.visible
+        revision = app.state.revision
+        outcome = app.editor.change_selected(
+            lambda oid: set_shape(oid, Box(size=(0.0, 1.0))), "set size", None
+        )
+        assert outcome is not None and not outcome.accepted
+        assert "b1.shape" in outcome.message, outcome.message
+        assert app.state.revision == revision
+    finally:
+        app.close()
+
+
+def test_only_the_selected_thing_has_a_gizmo(server, tutorial):
+    """At start no gizmo covers the start or goal; selecting one shows only its gizmo."""
+    app = make_app(server, tutorial)
+    try:
+        editor = app.editor
+        assert not editor.start_gizmo.visible and not editor.goal_gizmo.visible
+        editor.select_robot("start")
+        assert editor.start_gizmo.visible and not editor.goal_gizmo.visible
+        assert editor.obstacle_gizmo is None
+        editor.select("c1")
+        assert editor.obstacle_gizmo is not None
+        assert not editor.start_gizmo.visible and editor.robot_selected is None
+        editor.select_robot("goal")
+        assert editor.goal_gizmo.visible and editor.obstacle_gizmo is None
+        assert editor.selected is None
+    finally:
+        app.close()
+
+
+def test_mcd_and_mcr_plans_can_be_compared_on_one_scene(server, tutorial):
+    """A settings change keeps the last MCD plan; after an MCR solve both are kept, MCD is
+    drawn beside MCR with a two-column table, and an edit marks the compared plan stale."""
+    app = make_app(server, tutorial)
+    try:
+        app.request_solve()
+        assert app.worker.wait_idle(180) and app.plan is not None
+        app.state.set_settings(objective="mcr")
+        assert app.plan is None  # the shown plan is for other settings
+        app.request_solve()
+        assert app.worker.wait_idle(180) and app.plan is not None
+        assert app.kept.labels() == ["MCD", "MCR"]
+        assert "MCD" in app.results.compare.options
+        app._compare("MCD")
+        assert app.comparison.shown == "MCD"
+        assert app.comparison._nodes, "nothing drawn for the compared plan"
+        table = app.results.comparison.content
+        assert "| | MCR | MCD |" in table and "stale" not in table
+        mcd = app.kept.get("MCD")
+        assert mcd is not None and mcd.view.moves  # the tutorial world needs displacements
+        app.state.apply(move_obstacle("c1", (5.0, 0.5, 0.0)), "move c1")
+        assert "stale" in app.results.comparison.content
+        app._compare(None)
+        assert app.comparison.shown is None and app.results.comparison.content == ""
+    finally:
+        app.close()
+
+
+def test_polygon_vertices_can_be_moved_added_and_deleted(server, tutorial):
+    """Selecting polygon p1 puts a handle on each vertex; a vertex drag, an added vertex and a
+    deleted one change its shape; a self-intersecting drag and a 2-vertex polygon are
+    refused with the world's message and the handles stay on the world's vertices."""
+    from cdviz.app.vertices import to_world
+
+    app = make_app(server, tutorial)
+    try:
+        vertices = app.editor.vertices
+        app.editor.select("p1")
+        p1 = app.state.world.obstacle("p1")
+        assert vertices.oid == "p1" and len(vertices._handles) == len(p1.shape.vertices) == 3
+        assert app.edit_panel.vertex.visible
+        x, y = to_world(p1.pose, 0.8, -0.5)
+        assert vertices.drag_end("p1", 1, (x, y), None).accepted
+        moved = app.state.world.obstacle("p1").shape.vertices[1]
+        assert moved == pytest.approx((0.8, -0.5))
+        assert vertices.add_vertex(None).accepted
+        assert len(app.state.world.obstacle("p1").shape.vertices) == 4
+        assert len(vertices._handles) == 4
+        assert vertices.delete_vertex(None).accepted
+        revision = app.state.revision
+        refused = vertices.delete_vertex(None)  # 2 vertices left: not a polygon
+        assert not refused.accepted and "p1.shape" in refused.message, refused.message
+        assert app.state.revision == revision
+        # A unit square whose vertex 1 is dragged across the top edge crosses itself.
+        from cdviz.app.editing import set_shape
+        from cdviz.world import Polygon
+
+        square = Polygon(vertices=((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)))
+        assert app.state.apply(set_shape("p1", square), "square").accepted
+        pose = app.state.world.obstacle("p1").pose
+        revision = app.state.revision
+        crossed = vertices.drag_end("p1", 1, to_world(pose, 0.5, 1.5), None)
+        assert not crossed.accepted, "a self-intersecting polygon was accepted"
+        assert app.state.revision == revision
+        assert app.state.world.obstacle("p1").shape == square
+        # The handles stand on the world's vertices (rebuilt after the refusal).
+        corners = [tuple(h.position[:2]) for h in vertices._handles]
+        expected = [to_world(pose, u, v) for u, v in square.vertices]
+        assert corners == pytest.approx(expected)
+    finally:
+        app.close()
+
+
+def test_robot_footprint_fields_edit_the_robot(server, tutorial):
+    """Selecting the start shows the robot's size; a new size reshapes the robot (and its
+    meshes); a footprint that would cover the fixed wall at the goal is refused."""
+    from cdviz.app.editing import set_robot_shape
+    from cdviz.world import Box
+
+    app = make_app(server, tutorial)
+    try:
+        app.editor.select_robot("start")
+        panel = app.edit_panel
+        assert panel.robot_size.visible and not panel.robot_radius.visible
+        assert tuple(panel.robot_size.value) == pytest.approx((0.6, 0.4))
+        assert app.editor.commit(set_robot_shape(Box(size=(0.8, 0.5))), "size", None).accepted
+        assert app.state.world.robot.shape == Box(size=(0.8, 0.5))
+        assert tuple(panel.robot_size.value) == pytest.approx((0.8, 0.5))
+        assert app.view._robot_shape == Box(size=(0.8, 0.5))  # the meshes were redrawn
+        revision = app.state.revision
+        refused = app.editor.commit(set_robot_shape(Box(size=(9.0, 5.0))), "size", None)
+        assert not refused.accepted and "robot" in refused.message
+        assert app.state.revision == revision
+        app.editor.select("c1")
+        assert not panel.robot_size.visible
     finally:
         app.close()
