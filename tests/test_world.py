@@ -6,6 +6,7 @@ import dataclasses
 import json
 import math
 import pickle
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -477,9 +478,17 @@ def test_worlds_are_hashable() -> None:
 
 # --------------------------------------------------------------------------- round trip
 
-finite = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False, allow_infinity=False)
-angle = st.floats(min_value=-math.pi, max_value=math.pi, allow_nan=False)
+# no subnormals: the reader takes them as 0 (test_subnormal_coordinates_read_as_zero)
+finite = st.floats(
+    min_value=-1e3, max_value=1e3, allow_nan=False, allow_infinity=False, allow_subnormal=False
+)
+angle = st.floats(min_value=-math.pi, max_value=math.pi, allow_nan=False, allow_subnormal=False)
 size = st.floats(min_value=0.05, max_value=1.0)
+
+
+def _normal(x: float) -> float:
+    """x, or 0 where it is subnormal (as the reader takes it)."""
+    return 0.0 if abs(x) < sys.float_info.min else x
 
 
 @st.composite
@@ -490,7 +499,7 @@ def convex_polygons(draw: st.DrawFn) -> Polygon:
         draw(st.lists(st.floats(0, 2 * math.pi - 1e-3), min_size=n, max_size=n, unique=True))
     )
     radius = draw(size)
-    vertices = tuple((radius * math.cos(a), radius * math.sin(a)) for a in angles)
+    vertices = tuple((_normal(radius * math.cos(a)), _normal(radius * math.sin(a))) for a in angles)
     shapely_polygon = Polygon(vertices=vertices).body_polygon()
     assume(shapely_polygon.is_valid and shapely_polygon.convex_hull.area > 1e-3)
     return Polygon(vertices=vertices)
@@ -526,11 +535,15 @@ def worlds(draw: st.DrawFn) -> World:
         Obstacle(
             id=f"o{k}-{draw(st.text('abc', max_size=3))}",
             shape=draw(shapes),
-            pose=(draw(st.floats(5.0, 15.0)), draw(st.floats(0.0, 10.0)), draw(angle)),
+            pose=(
+                draw(st.floats(5.0, 15.0)),
+                draw(st.floats(0.0, 10.0, allow_subnormal=False)),
+                draw(angle),
+            ),
             movable=draw(st.booleans()),
             motion=draw(st.sampled_from(W.MOTIONS)),
             weight=draw(st.floats(0.01, 100.0)),
-            max_displacement=draw(st.none() | st.floats(0.0, 50.0)),
+            max_displacement=draw(st.none() | st.floats(0.0, 50.0, allow_subnormal=False)),
         )
         for k in range(n)
     )
@@ -538,10 +551,10 @@ def worlds(draw: st.DrawFn) -> World:
         objective=draw(st.sampled_from(W.OBJECTIVES)),
         horizon=draw(st.integers(2, 200)),
         dt=draw(st.floats(1e-3, 10.0)),
-        M_x=draw(st.floats(0.0, 100.0)),
-        M_i=draw(st.floats(0.0, 100.0)),
-        M_u=draw(st.floats(0.0, 100.0)),
-        M_g=draw(st.floats(0.0, 100.0)),
+        M_x=draw(st.floats(0.0, 100.0, allow_subnormal=False)),
+        M_i=draw(st.floats(0.0, 100.0, allow_subnormal=False)),
+        M_u=draw(st.floats(0.0, 100.0, allow_subnormal=False)),
+        M_g=draw(st.floats(0.0, 100.0, allow_subnormal=False)),
     )
     return World(
         name=draw(st.text(max_size=10)),

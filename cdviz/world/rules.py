@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import sys
 from collections.abc import Mapping, Sequence
 from typing import Any, TypeVar
 
@@ -27,8 +28,9 @@ MAX_OBSTACLES = 500
 """Most obstacles a world may hold."""
 MAX_POLYGON_VERTICES = 256
 """Most vertices a polygon shape may hold."""
-TINY = 1e-15
-"""Numbers of smaller magnitude are read as 0 (subnormal noise breaks polygon operations)."""
+TINY = sys.float_info.min
+"""Subnormal numbers (smaller magnitude than the smallest normal float, 2.2e-308) are read
+as 0: such noise makes GEOS raise topology errors in polygon operations."""
 MAX_COORDINATE = 1.0e4
 """Largest absolute coordinate accepted [m]."""
 MIN_POLYGON_AREA = 1.0e-9
@@ -128,7 +130,7 @@ class Reader:
             raise self.fail(path, value, f"expected |value| <= {limit:g}")
         if abs(number) < TINY:
             # Subnormal noise (a CAD export's 2e-313) makes GEOS raise topology errors
-            # deep in a solve; below a femtometre it is zero.
+            # deep in a solve; it is zero for every purpose here.
             number = 0.0
         if positive and number <= 0:
             raise self.fail(path, value, "expected a number > 0")
