@@ -1,0 +1,84 @@
+"""The default planner: global candidate routes, local refinement, repair; the best
+verified plan wins.
+
+:func:`solve` is what the CLI, the editor, batch runs and :func:`cdviz.solve`
+call. ``strategy="best"`` (the default) proposes several routes from grid
+searches over the whole world (:mod:`cdviz.planner.routes`), refines each into
+a verified plan (:mod:`cdviz.planner.refine`), re-plans around obstacles the
+displacement stage could not clear, and returns the best verified plan by the
+objective (:mod:`cdviz.planner.search`). ``strategy="paper"`` is the paper's
+two-stage method unchanged (:func:`cdviz.plan.solve` with ``seed="off"``).
+"""
+
+from __future__ import annotations
+
+from cdviz.cancel import Cancel
+from cdviz.errors import CdvizError
+from cdviz.plan import Plan
+from cdviz.plan import solve as two_stage
+from cdviz.planner.search import OnImproved, Progress, run_best
+from cdviz.world import PlannerSettings, World
+
+STRATEGIES: tuple[str, ...] = ("best", "paper")
+"""Values of :func:`solve`'s ``strategy``."""
+DEFAULT_TIME_BUDGET = 5.0
+"""Seconds the ``best`` strategy may spend starting new candidates [s]."""
+
+
+def solve(
+    world: World,
+    settings: PlannerSettings | None = None,
+    *,
+    strategy: str = "best",
+    time_budget: float = DEFAULT_TIME_BUDGET,
+    progress: Progress | None = None,
+    on_improved: OnImproved | None = None,
+    cancel: Cancel | None = None,
+) -> Plan:
+    """Plan a path and the displacements that clear it, near the optimum.
+
+    Args:
+        world: the problem.
+        settings: objective, horizon and weights; default ``world.planner``.
+        strategy: ``best`` (candidates, refinement, repair) or ``paper`` (the
+            paper's two-stage method, :func:`cdviz.plan.solve` with ``seed="off"``).
+        time_budget: ``best``: no new candidate starts after this many seconds,
+            and a running one is cut once a verified plan exists [s]. Until a
+            first plan is verified the current candidate may run past it.
+        progress: called as ``progress(stage, fraction)``; ``best`` reports stage
+            ``"candidates"`` with the share of the time budget used (0..1);
+            ``paper`` reports the two stages' own progress.
+        on_improved: ``best``: called with each verified plan that beats the
+            previous one (improving order; the last call is the returned plan
+            unless none verified).
+        cancel: a :class:`cdviz.cancel.CancelToken`; cancelling raises.
+
+    Returns:
+        The best plan found; ``plan.verified`` says whether it passed the exact
+        check. Unverified, its first problem says in one line why no plan was
+        found (which obstacle, which limit). ``metrics`` (extras) name the
+        winning ``candidate`` and list every candidate tried.
+
+    Raises:
+        CancelledError: the token was cancelled.
+        CdvizError: an unknown strategy.
+    """
+    settings = settings or world.planner
+    if strategy not in STRATEGIES:
+        raise CdvizError(f"unknown strategy {strategy!r}; allowed: {', '.join(STRATEGIES)}")
+    if not time_budget > 0:
+        raise CdvizError(f"time_budget must be > 0 [s], got {time_budget!r}")
+    if strategy == "paper" or settings.objective == "shortest":
+        # The shortest path ignores movable obstacles: nothing to trade off.
+        return two_stage(world, settings, progress=progress, cancel=cancel, seed="off")
+    return run_best(
+        world,
+        settings,
+        time_budget=time_budget,
+        progress=progress,
+        on_improved=on_improved,
+        cancel=cancel,
+    )
+
+
+__all__ = ["DEFAULT_TIME_BUDGET", "STRATEGIES", "solve"]

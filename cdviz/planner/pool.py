@@ -1,0 +1,246 @@
+"""Grid searches in a second process, so they run while the MPC runs here.
+
+The searches are Python and numpy over bitsets and the MPC is CasADi; both hold
+the GIL, so threads would take turns. A worker process uses the second core.
+It is a plain ``python -m cdviz.planner.worker`` child speaking pickled frames
+over its stdin and stdout (not :mod:`multiprocessing`, whose spawned workers
+re-import the caller's ``__main__`` script), started on first use and kept
+for later calls. A search of a cancelled or finished run is told to stop and
+polls that flag every few hundred node expansions. When no worker can be
+started, or ``CDVIZ_PLANNER_WORKERS=1``, the searches run inline.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import queue
+import struct
+import subprocess
+import sys
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future
+from typing import IO, Any
+
+from cdviz.errors import CdvizError
+from cdviz.planner.routes import Route, mcd_route, mcr_route
+from cdviz.world import World
+
+_HEADER = struct.Struct("<Q")
+
+
+def _send(stream: IO[bytes], message: Any) -> None:
+    data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+    stream.write(_HEADER.pack(len(data)) + data)
+    stream.flush()
+
+
+def _receive(stream: IO[bytes]) -> Any:
+    head = stream.read(_HEADER.size)
+    if len(head) < _HEADER.size:
+        raise EOFError
+    (size,) = _HEADER.unpack(head)
+    data = stream.read(size)
+    if len(data) < size:
+        raise EOFError
+    return pickle.loads(data)
+
+
+def _run_search(
+    kind: str, world: World, kwargs: dict[str, Any], stop: Callable[[], bool]
+) -> Route | None:
+    if kind == "mcd":
+        return mcd_route(world, cancel=stop, **kwargs)
+    return mcr_route(world, cancel=stop, **kwargs)
+
+
+# --------------------------------------------------------------------------- parent side
+
+
+class _Worker:
+    """The child process and the futures of the searches sent to it."""
+
+    def __init__(self) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "cdviz.planner.worker"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            env=os.environ.copy(),
+        )
+        self.lock = threading.Lock()
+        self.futures: dict[int, Future] = {}
+        self.next_id = 0
+        self.alive = True
+        self.reader = threading.Thread(target=self._read, name="cdviz-planner-pool", daemon=True)
+        self.reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        try:
+            while True:
+                _, job, route, error = _receive(self.proc.stdout)
+                with self.lock:
+                    fut = self.futures.pop(job, None)
+                if fut is not None:
+                    if error is not None:
+                        fut.set_exception(CdvizError(error))
+                    else:
+                        fut.set_result(route)
+        except (EOFError, OSError, pickle.UnpicklingError):
+            pass
+        with self.lock:
+            self.alive = False
+            pending, self.futures = self.futures, {}
+        for fut in pending.values():
+            fut.set_exception(RuntimeError("the planner's search process ended"))
+
+    def submit(self, kind: str, world: World, kwargs: dict[str, Any]) -> tuple[int, Future]:
+        fut: Future = Future()
+        with self.lock:
+            if not self.alive:
+                raise RuntimeError("the planner's search process ended")
+            job = self.next_id
+            self.next_id += 1
+            self.futures[job] = fut
+            assert self.proc.stdin is not None
+            _send(self.proc.stdin, ("search", job, kind, world, kwargs))
+        return job, fut
+
+    def cancel(self, job: int) -> None:
+        with self.lock:
+            if not self.alive:
+                return
+            try:
+                assert self.proc.stdin is not None
+                _send(self.proc.stdin, ("cancel", job))
+            except OSError:
+                self.alive = False
+
+
+class _Shared:
+    """The one worker of this process, started on first use."""
+
+    lock = threading.Lock()
+    worker: _Worker | None = None
+
+
+def _get_worker() -> _Worker | None:
+    if os.environ.get("CDVIZ_PLANNER_WORKERS", "2") == "1":
+        return None
+    with _Shared.lock:
+        if _Shared.worker is not None and not _Shared.worker.alive:
+            _Shared.worker = None
+        if _Shared.worker is None:
+            try:
+                _Shared.worker = _Worker()
+            except OSError:
+                _Shared.worker = None
+        return _Shared.worker
+
+
+class _Inline:
+    """A search run on demand in this process (no worker available)."""
+
+    def __init__(self, fn: Callable[[], Route | None]):
+        self.fn = fn
+        self.value: Route | None = None
+        self.done = False
+
+    def result(self) -> Route | None:
+        if not self.done:
+            self.value = self.fn()
+            self.done = True
+        return self.value
+
+
+class Searches:
+    """The grid searches of one planner run, in the worker process or inline."""
+
+    def __init__(self, stop: Callable[[], bool]):
+        self.stop = stop
+        self.worker = _get_worker()
+        self.jobs: list[int] = []
+
+    def submit(self, kind: str, world: World, **kwargs: Any) -> Any:
+        """Start a search (``mcr`` or ``mcd``); returns a handle for :meth:`wait`."""
+        if self.worker is not None:
+            try:
+                job, fut = self.worker.submit(kind, world, kwargs)
+                self.jobs.append(job)
+                return fut
+            except (RuntimeError, OSError):
+                self.worker = None
+        return _Inline(lambda: _run_search(kind, world, kwargs, self.stop))
+
+    def wait(self, handle: Any, give_up: Callable[[], bool]) -> Route | None:
+        """The search's route; None when ``give_up()`` turns true first.
+
+        Raises:
+            CdvizError: the search refused the world (its message).
+        """
+        if isinstance(handle, _Inline):
+            return handle.result()
+        fut: Future = handle
+        while True:
+            if give_up():
+                return None
+            try:
+                return fut.result(timeout=0.02)
+            except TimeoutError:
+                continue
+            except CdvizError:
+                raise
+            except RuntimeError:  # the worker died (memory, signal): no route from it
+                return None
+
+    def close(self) -> None:
+        """Stop this run's searches that are still queued or running."""
+        if self.worker is not None:
+            for job in self.jobs:
+                self.worker.cancel(job)
+
+
+# --------------------------------------------------------------------------- child side
+
+
+def serve() -> None:
+    """The worker's loop: searches in order; cancel messages arrive on a thread."""
+    stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
+    sys.stdout = sys.stderr  # nothing else may write into the frame stream
+    jobs: queue.Queue = queue.Queue()
+    cancelled: set[int] = set()
+
+    def read() -> None:
+        try:
+            while True:
+                message = _receive(stdin)
+                if message[0] == "cancel":
+                    cancelled.add(message[1])
+                else:
+                    jobs.put(message)
+        except (EOFError, OSError):
+            jobs.put(None)
+
+    threading.Thread(target=read, daemon=True).start()
+    while True:
+        message = jobs.get()
+        if message is None:
+            return
+        _, job, kind, world, kwargs = message
+        route, error = None, None
+
+        def stop(job: int = job) -> bool:
+            return job in cancelled
+
+        if job not in cancelled:
+            try:
+                route = _run_search(kind, world, kwargs, stop)
+            except CdvizError as exc:
+                error = str(exc)
+            except MemoryError:
+                error = "the grid search ran out of memory"
+        _send(stdout, ("done", job, route, error))
+
+
+__all__ = ["Searches", "serve"]

@@ -1,0 +1,196 @@
+"""Turn a candidate route into a verified plan, and rank plans by the objective.
+
+Two refinements per route, both ending in the real displacement stage and the
+exact check (:func:`cdviz.plan.verify_plan`):
+
+- :func:`follow_route`: the overlap-stage MPC follows the route
+  (``OverlapOptions(guide_route=...)``), a smooth trajectory that still avoids
+  what it can on the way;
+- :func:`drive_route`: the route itself (shortcut by :func:`routes.smooth`)
+  driven by the robot's model (:func:`cdviz.reference.path_motion`): it
+  overlaps exactly what the grid route overlaps, so a free route stays free.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from cdviz.cancel import Cancel
+from cdviz.displace import run_displacement_stage
+from cdviz.plan import Plan, outcome_metrics, solve, verify_plan
+from cdviz.planner.routes import Route, smooth
+from cdviz.reference import path_motion, route_waypoints
+from cdviz.world import PlannerSettings, World
+
+ROUTE_SPACING = 0.25
+"""Waypoint spacing of a route the MPC follows [m]."""
+
+
+def metric(plan: Plan, name: str, default: Any = None) -> Any:
+    """A plan metric by name, whether metrics is a mapping or a typed object."""
+    m = plan.metrics
+    if isinstance(m, Mapping):
+        return m.get(name, default)
+    value = getattr(m, name, None)
+    if value is not None:
+        return value
+    extras = getattr(m, "extras", {})
+    return extras.get(name, default)
+
+
+def with_extras(plan: Plan, **extras: Any) -> Plan:
+    """The plan with more metrics (planner bookkeeping)."""
+    m = plan.metrics
+    if isinstance(m, Mapping):
+        return dataclasses.replace(plan, metrics={**m, **extras})
+    return dataclasses.replace(
+        plan, metrics=dataclasses.replace(m, extras={**getattr(m, "extras", {}), **extras})
+    )
+
+
+def weighted_count(world: World, plan: Plan) -> float:
+    """Summed weight of the obstacles the plan displaces."""
+    weights = {o.id: o.weight for o in world.obstacles}
+    return float(sum(weights.get(d.id, 1.0) for d in plan.displaced))
+
+
+def total_displacement(plan: Plan) -> float:
+    """Summed displacement distance [m]."""
+    return float(sum(d.distance for d in plan.displaced))
+
+
+def score(world: World, plan: Plan, objective: str) -> tuple[float, ...]:
+    """Sort key, smaller is better: verified plans first, then by the objective.
+
+    MCD: total displacement, then path length. MCR: weighted count, then
+    displacement, then path length. Unverified plans rank by how many problems
+    they have (a plan that reached the goal with one unresolved obstacle beats
+    one that stalled).
+    """
+    length = float(metric(plan, "path_length", math.inf) or math.inf)
+    if not plan.verified:
+        return (1.0, float(len(plan.problems)), total_displacement(plan), length)
+    if objective == "mcr":
+        return (0.0, weighted_count(world, plan), total_displacement(plan), length)
+    if objective == "shortest":
+        return (0.0, length, total_displacement(plan), 0.0)
+    return (0.0, total_displacement(plan), length, 0.0)
+
+
+def better(world: World, a: Plan, b: Plan | None, objective: str) -> bool:
+    """Whether ``a`` beats ``b`` by more than float noise (1e-6 relative)."""
+    if b is None:
+        return True
+    ka, kb = score(world, a, objective), score(world, b, objective)
+    for x, y in zip(ka, kb, strict=True):
+        if abs(x - y) > 1e-6 * max(1.0, abs(y)):
+            return x < y
+    return False
+
+
+def follow_route(
+    world: World,
+    settings: PlannerSettings,
+    route: Route,
+    *,
+    cancel: Cancel | None = None,
+) -> Plan:
+    """The overlap-stage MPC following the route, displaced and verified.
+
+    MCR releases the route's obstacles (they cost nothing once the route removes
+    them); MCD keeps its overlap cost, so the MPC still shaves depth off them.
+    """
+    from cdviz.overlap import OverlapOptions
+
+    waypoints = route_waypoints(route.path, ROUTE_SPACING)
+    release = route.obstacle_ids if settings.objective == "mcr" else ()
+    options = OverlapOptions(
+        guide_route=tuple((float(p[0]), float(p[1]), float(p[2])) for p in waypoints),
+        route_release=tuple(release),
+    )
+    return solve(world, settings, cancel=cancel, options=options)
+
+
+def drive_route(
+    world: World,
+    settings: PlannerSettings,
+    route: Route,
+    *,
+    cancel: Cancel | None = None,
+) -> Plan:
+    """The (shortcut) route driven by the robot's model, displaced and verified.
+
+    Raises:
+        CdvizError: when the model cannot follow grid moves (a non-circular unicycle).
+        CancelledError: when cancelled during the displacement stage.
+    """
+    t0 = time.perf_counter()
+    path = smooth(world, route.path, route.obstacle_ids)
+    states, controls = path_motion(world, path, settings.dt)
+    smooth_s = time.perf_counter() - t0
+    probe = Plan(
+        world=world.name,
+        objective=settings.objective,
+        settings={
+            "horizon": settings.horizon,
+            "dt": settings.dt,
+            "M_x": settings.M_x,
+            "M_i": settings.M_i,
+            "M_u": settings.M_u,
+            "M_g": settings.M_g,
+        },
+        dt=settings.dt,
+        states=tuple((float(s[0]), float(s[1]), float(s[2])) for s in states),
+        controls=tuple(tuple(float(v) for v in u) for u in controls),
+        model=world.robot.model,
+        limits=dict(world.robot.limits),
+        overlap_status="reached_goal",
+        overlap_message=f"grid route ({route.name}, {route.status}) driven by the robot's model",
+        overlap_ids=tuple(o.id for o in world.movable),
+        overlap_touched=route.obstacle_ids,
+    )
+    dense = probe.dense_poses()
+    stage2 = run_displacement_stage(world, dense, cancel=cancel)
+    metrics: dict[str, Any] = {
+        **outcome_metrics(world, np.asarray(states, dtype=float), dense, stage2),
+        "overlap_stage_s": route.elapsed_s + smooth_s,
+        "displacement_stage_s": stage2.elapsed_s,
+        "overlap_status": "reached_goal",
+        "overlap_steps": len(controls),
+    }
+    plan = dataclasses.replace(
+        probe, displaced=stage2.displacements, metrics=metrics, unresolved=stage2.unresolved
+    )
+    t1 = time.perf_counter()
+    problems = [f"obstacle {oid!r} not displaced: {why}" for oid, why in stage2.unresolved]
+    problems += list(verify_plan(world, plan))
+    metrics["verify_s"] = time.perf_counter() - t1
+    return dataclasses.replace(
+        plan, verified=not problems, problems=tuple(problems), metrics=metrics
+    )
+
+
+def can_drive(world: World) -> bool:
+    """Whether :func:`drive_route` can follow grid moves with this robot."""
+    from cdviz.world import Circle
+
+    return world.robot.model != "unicycle" or isinstance(world.robot.shape, Circle)
+
+
+__all__ = [
+    "better",
+    "can_drive",
+    "drive_route",
+    "follow_route",
+    "metric",
+    "score",
+    "total_displacement",
+    "weighted_count",
+    "with_extras",
+]

@@ -1,0 +1,239 @@
+"""Candidate routes from global grid searches, sized from the problem.
+
+A route is a grid path start -> goal (poses (N, 3)) with the movable obstacles
+its conservative footprint overlaps. Three searches propose them, each over the
+whole world (:mod:`cdviz.reference`'s graph):
+
+- ``mcr``: the exact minimum-constraint-removal search (obstacle weights count).
+  Its cost is 0 exactly when a collision-free route exists (every movable
+  obstacle avoided), so the same search gives the free route.
+- ``mcr-count``: the same search counting obstacles, when weights differ (a
+  second homotopy class: through more, lighter obstacles or fewer heavy ones).
+- ``mcd``: the resolution-optimal displacement search: each obstacle's candidate
+  poses know its ``motion``, ``max_displacement`` and whether there is room to
+  push it, so the route prefers what is cheap to clear.
+
+Grids are sized from the world (:func:`grid_size`): the resolution grows until the
+node count and the bitset memory fit their budgets, so a huge world gets a coarse
+grid instead of exhausting memory (issue 14, item 2).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from cdviz.geometry import footprint, swept_footprint
+from cdviz.reference import (
+    ReferenceResult,
+    default_distances,
+    seed_resolution,
+    solve_mcd,
+    solve_mcr,
+)
+from cdviz.tolerances import OVERLAP_AREA
+from cdviz.world import World
+
+NODE_BUDGET = 120_000
+"""Grid nodes (x, y, heading) a search may use; the resolution grows to fit."""
+MCD_NODE_BUDGET = 40_000
+"""Grid nodes for the displacement search (each node carries many more items)."""
+MEMORY_BUDGET = 400e6
+"""Bytes the item bitsets of one graph may take (nodes x words x 8 x 3 arrays)."""
+ITEM_BUDGET = 3000
+"""Candidate poses the displacement search may carry over all obstacles."""
+PLANNER_HEADINGS = 8
+"""Headings per grid point for a non-circular robot (the reference uses 16)."""
+SMOOTH_MARGIN = 0.01
+"""Clearance a shortcut keeps from what it must not touch [m] (the check is exact
+geometry, the later verification samples: keep a little room)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Route:
+    """A candidate route from a grid search."""
+
+    name: str
+    """Which search proposed it: ``free``, ``mcr``, ``mcr-count`` or ``mcd``."""
+    path: np.ndarray
+    """Grid poses start .. goal (N, 3); consecutive poses are grid edges."""
+    obstacle_ids: tuple[str, ...]
+    """Movable obstacles the route overlaps (MCR: to remove; MCD: to displace)."""
+    cost: float
+    """The search's cost: summed weight, count, or candidate displacement [m]."""
+    status: str
+    """The search's status (``optimal``, ``time_limit``, ``greedy``)."""
+    resolution: float
+    """Grid spacing [m]."""
+    elapsed_s: float
+    """Search time, grid build included [s]."""
+
+
+def grid_size(world: World, *, node_budget: int = NODE_BUDGET, items: int = 0) -> tuple[float, int]:
+    """Resolution [m] and headings for a search on this world within the budgets.
+
+    Starts from :func:`cdviz.reference.seed_resolution` (fine enough for the
+    robot; at most :data:`PLANNER_HEADINGS` headings) and coarsens until ``width * height / res^2 * headings`` fits
+    ``node_budget`` and the bitsets of ``items`` items fit :data:`MEMORY_BUDGET`.
+    """
+    res, headings = seed_resolution(world)
+    # Half the reference's headings: the routes only steer the refinement, which
+    # is checked exactly; the grid build is linear in the headings.
+    headings = max(1, min(headings, PLANNER_HEADINGS))
+    xmin, ymin, xmax, ymax = world.bounds
+    area = (xmax - xmin) * (ymax - ymin)
+    words = max(1, math.ceil(max(items, 1) / 64))
+    nodes_by_memory = MEMORY_BUDGET / (words * 8 * 3)
+    nodes = max(1.0, min(float(node_budget), nodes_by_memory))
+    res = max(res, math.sqrt(area * headings / nodes))
+    return res, headings
+
+
+def _route(name: str, result: ReferenceResult, started: float) -> Route | None:
+    if not result.feasible:
+        return None
+    return Route(
+        name=name,
+        path=np.asarray(result.path, dtype=float),
+        obstacle_ids=tuple(result.obstacle_ids),
+        cost=float(result.cost),
+        status=result.status,
+        resolution=result.resolution,
+        elapsed_s=time.perf_counter() - started,
+    )
+
+
+def mcr_route(
+    world: World,
+    *,
+    count: bool = False,
+    time_limit: float = 1.0,
+    cancel: Callable[[], bool] | None = None,
+) -> Route | None:
+    """The exact (or, when time runs out, greedy) MCR route; None when there is none.
+
+    Named ``free`` when it overlaps nothing (a collision-free route), else ``mcr``
+    (``mcr-count`` with ``count``).
+    """
+    started = time.perf_counter()
+    res, headings = grid_size(world, items=len(world.movable))
+    result = solve_mcr(
+        world,
+        res,
+        headings=headings,
+        cost="count" if count else "weight",
+        time_limit=time_limit,
+        cancel=cancel,
+    )
+    name = "mcr-count" if count else "mcr"
+    if result.feasible and not result.obstacle_ids:
+        name = "free"
+    return _route(name, result, started)
+
+
+def _mcd_distances(world: World) -> tuple[float, ...]:
+    """Push distances for the displacement search, fewer when there are many obstacles."""
+    full = default_distances(world)
+    pushes = 8 * len(full)
+    if len(world.movable) * (1 + pushes) <= ITEM_BUDGET:
+        return full
+    d = 2 * world.robot.shape.extent
+    return tuple(d * f for f in (0.5, 1.0, 2.0))
+
+
+def mcd_route(
+    world: World,
+    *,
+    time_limit: float = 1.0,
+    cancel: Callable[[], bool] | None = None,
+) -> Route | None:
+    """The displacement-cost route (:func:`cdviz.reference.solve_mcd`); None when none."""
+    started = time.perf_counter()
+    if not world.movable:
+        return None
+    distances = _mcd_distances(world)
+    items = len(world.movable) * (1 + 8 * len(distances))
+    res, headings = grid_size(world, node_budget=MCD_NODE_BUDGET, items=items)
+    result = solve_mcd(
+        world,
+        res,
+        headings=headings,
+        distances=distances,
+        time_limit=time_limit,
+        cancel=cancel,
+    )
+    return _route("mcd", result, started)
+
+
+# --------------------------------------------------------------------------- smoothing
+
+
+class _Clearance:
+    """What a shortcut must not overlap: fixed obstacles, movable ones outside the
+    allowed set (both grown by :data:`SMOOTH_MARGIN`) and the outside of the bounds."""
+
+    def __init__(self, world: World, allowed: Sequence[str]):
+        keep = set(allowed)
+        self.shape = world.robot.shape
+        blocked = [
+            footprint(o.shape, o.pose).buffer(SMOOTH_MARGIN, quad_segs=4)
+            for o in world.obstacles
+            if not o.movable or o.id not in keep
+        ]
+        self.blocked = blocked
+        self.tree = shapely.STRtree(blocked) if blocked else None
+        self.box = shapely.box(*world.bounds).buffer(-SMOOTH_MARGIN, join_style="mitre")
+
+    def clear(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether moving a -> (b's x, y at a's heading) -> b touches nothing blocked."""
+        mid = (float(b[0]), float(b[1]), float(a[2]))
+        swept = swept_footprint(self.shape, tuple(a), mid)
+        if abs(float(b[2]) - float(a[2])) > 1e-12:
+            swept = swept.union(swept_footprint(self.shape, mid, tuple(b)))
+        if not self.box.contains(swept):
+            return False
+        if self.tree is None:
+            return True
+        for q in self.tree.query(swept, predicate="intersects"):
+            if swept.intersection(self.blocked[int(q)]).area > OVERLAP_AREA:
+                return False
+        return True
+
+
+def smooth(world: World, path: np.ndarray, allowed: Sequence[str] = ()) -> np.ndarray:
+    """The grid path with shortcuts: from each kept pose, a far later pose reachable
+    by one straight move then a turn in place (what
+    :func:`cdviz.reference.path_motion` does between two poses) that overlaps no
+    fixed obstacle, no movable obstacle outside ``allowed`` and stays in the bounds.
+
+    The route's obstacle set can only shrink; MCD depths may change (the
+    displacement stage measures them, the best verified plan wins).
+    """
+    path = np.asarray(path, dtype=float).reshape(-1, 3)
+    if len(path) <= 2:
+        return path.copy()
+    check = _Clearance(world, allowed)
+    out = [path[0]]
+    i, n = 0, len(path)
+    while i < n - 1:
+        # Doubling then bisection for a far clear pose: clearance is not monotone
+        # along the path, so this is a heuristic, but every kept jump is checked.
+        best, step = i + 1, 1
+        while i + step < n and check.clear(path[i], path[i + step]):
+            best = i + step
+            step *= 2
+        lo, hi = best, min(n, i + step)
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if check.clear(path[i], path[mid]):
+                lo = mid
+            else:
+                hi = mid
+        out.append(path[lo])
+        i = lo
+    return np.asarray(out)

@@ -1,0 +1,345 @@
+"""The anytime loop: propose candidates, refine each, keep the best verified plan.
+
+Per round, the grid searches (:mod:`routes`) start in a second process
+(:mod:`pool`) while this process runs the MPC candidates, so both cores work:
+
+1. the paper's unguided two-stage MPC (and, for MCR, the default weighted-grid
+   steering of :func:`cdviz.plan.solve`): a first verified plan, early;
+2. the exact MCR grid route (its cost is 0 when a collision-free route exists:
+   the ``free`` route), driven by the robot's model and followed by the MPC;
+3. MCD: the displacement-cost route (:func:`routes.mcd_route`), driven and
+   followed (skipped once a plan displaces nothing: it cannot do better);
+   MCR with unequal weights: the route counting obstacles;
+4. repair rounds: obstacles stage 2 could not clear are made fixed, and the
+   round runs again on that world (a few rounds).
+
+Every plan is checked against the original world by :func:`cdviz.plan.verify_plan`
+before it can win; the best by :func:`refine.score` is returned.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+from cdviz.cancel import Cancel
+from cdviz.errors import CancelledError, CdvizError
+from cdviz.plan import Plan, verify_plan
+from cdviz.plan import solve as two_stage
+from cdviz.planner.pool import Searches
+from cdviz.planner.refine import (
+    better,
+    can_drive,
+    drive_route,
+    follow_route,
+    score,
+    total_displacement,
+    weighted_count,
+    with_extras,
+)
+from cdviz.planner.routes import Route
+from cdviz.world import PlannerSettings, World
+
+Progress = Callable[[str, float], None]
+OnImproved = Callable[[Plan], None]
+
+REPAIR_ROUNDS = 3
+"""Rounds of re-planning with unclearable obstacles made fixed."""
+SEARCH_SHARE = 0.25
+"""Share of the time budget one grid search may use (at least MIN_SEARCH_S)."""
+MIN_SEARCH_S = 0.5
+"""A grid search gets at least this long [s] (its greedy pass always finishes)."""
+
+
+class _Budget:
+    """A cancel flag for the inner stages: the caller's token, or the deadline once a
+    verified plan exists (before that, a candidate may finish past the budget)."""
+
+    def __init__(self, outer: Cancel | None, deadline: float):
+        self.outer = outer
+        self.deadline = deadline
+        self.have_plan = False
+
+    @property
+    def user(self) -> bool:
+        return self.outer is not None and bool(self.outer.cancelled)
+
+    @property
+    def expired(self) -> bool:
+        return self.have_plan and time.perf_counter() > self.deadline
+
+    @property
+    def cancelled(self) -> bool:
+        return self.user or self.expired
+
+
+@dataclasses.dataclass
+class _Tried:
+    name: str
+    verified: bool
+    displacement: float
+    weight: float
+    seconds: float
+    note: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+class _Run:
+    """One call of :func:`cdviz.planner.solve` with strategy ``best``."""
+
+    def __init__(
+        self,
+        world: World,
+        settings: PlannerSettings,
+        time_budget: float,
+        progress: Progress | None,
+        on_improved: OnImproved | None,
+        cancel: Cancel | None,
+    ):
+        self.world = world
+        self.settings = settings
+        self.objective = settings.objective
+        self.t0 = time.perf_counter()
+        self.budget_s = time_budget
+        self.budget = _Budget(cancel, self.t0 + time_budget)
+        self.progress = progress
+        self.on_improved = on_improved
+        self.best: Plan | None = None
+        self.best_name = ""
+        self.first_verified_s: float | None = None
+        self.tried: list[_Tried] = []
+        self.unclearable: Counter[str] = Counter()
+        self.reasons: dict[str, str] = {}
+        self.grid_notes: list[str] = []
+
+    # ------------------------------------------------------------ bookkeeping
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def report(self) -> None:
+        if self.progress is not None:
+            self.progress("candidates", min(1.0, self.elapsed() / max(self.budget_s, 1e-9)))
+
+    def check_cancel(self) -> None:
+        if self.budget.user:
+            raise CancelledError("planner cancelled")
+
+    def out_of_time(self) -> bool:
+        return self.best is not None and self.best.verified and self.elapsed() > self.budget_s
+
+    def search_limit(self) -> float:
+        return max(MIN_SEARCH_S, SEARCH_SHARE * (self.budget_s - self.elapsed()))
+
+    def stop(self) -> bool:
+        return bool(self.budget.cancelled)
+
+    def displaces_nothing(self) -> bool:
+        return self.best is not None and self.best.verified and not self.best.displaced
+
+    # ------------------------------------------------------------ candidates
+
+    def attempt(self, name: str, make: Callable[[], Plan], world: World | None = None) -> None:
+        """Run one refinement; keep its plan if it verifies on the original world and wins."""
+        self.check_cancel()
+        if self.out_of_time():
+            return
+        started = time.perf_counter()
+        try:
+            plan = make()
+        except CancelledError:
+            self.check_cancel()  # the caller's cancel propagates; the deadline does not
+            self.tried.append(_Tried(name, False, math.nan, math.nan, 0.0, "cut by the budget"))
+            return
+        except CdvizError as error:
+            self.tried.append(_Tried(name, False, math.nan, math.nan, 0.0, str(error)))
+            return
+        seconds = time.perf_counter() - started
+        if world is not None and plan.verified:
+            # Planned on a repaired world: it must hold on the real one.
+            problems = verify_plan(self.world, plan)
+            if problems:
+                plan = dataclasses.replace(plan, verified=False, problems=tuple(problems))
+        for oid, why in plan.unresolved:
+            o = next((o for o in self.world.obstacles if o.id == oid), None)
+            if o is not None and o.movable:
+                self.unclearable[oid] += 1
+                self.reasons.setdefault(oid, why)
+        self.tried.append(
+            _Tried(
+                name,
+                plan.verified,
+                total_displacement(plan),
+                weighted_count(self.world, plan),
+                seconds,
+                "" if plan.verified else (plan.problems[0] if plan.problems else ""),
+            )
+        )
+        if better(self.world, plan, self.best, self.objective):
+            self.best, self.best_name = plan, name
+            if plan.verified:
+                self.budget.have_plan = True
+                if self.first_verified_s is None:
+                    self.first_verified_s = self.elapsed()
+                if self.on_improved is not None:
+                    self.on_improved(self.finished(plan, name))
+        self.report()
+
+    def refine(self, route: Route | None, world: World, tag: str = "") -> None:
+        """Drive and follow one route (on ``world``, a repaired copy or the original)."""
+        if route is None:
+            return
+        repaired = world if world is not self.world else None
+        label = route.name + tag
+        if can_drive(world):
+            self.attempt(
+                f"{label}/drive",
+                lambda: drive_route(world, self.settings, route, cancel=self.budget),
+                repaired,
+            )
+        self.attempt(
+            f"{label}/follow",
+            lambda: follow_route(world, self.settings, route, cancel=self.budget),
+            repaired,
+        )
+
+    def route(self, searches: Searches, handle: Any, name: str) -> Route | None:
+        """Wait for a grid search (cancellable; given up once the budget is spent)."""
+        self.check_cancel()
+        try:
+            route = searches.wait(handle, lambda: self.budget.user or self.out_of_time())
+        except CdvizError as error:
+            self.grid_notes.append(f"{name} grid search: {error}")
+            return None
+        self.check_cancel()
+        if route is None and not self.out_of_time():
+            self.grid_notes.append(f"{name} grid search found no route")
+        return route
+
+    def candidates(self, world: World, tag: str = "") -> None:
+        """Every candidate of one round on ``world``: the grid searches run in the
+        worker process while the MPC candidates run here."""
+        searches = Searches(self.stop)
+        try:
+            self._round(world, tag, searches)
+        finally:
+            searches.close()
+
+    def _round(self, world: World, tag: str, searches: Searches) -> None:
+        limit = max(MIN_SEARCH_S, SEARCH_SHARE * self.budget_s)
+        weights = {o.weight for o in world.movable}
+        h_mcr = searches.submit("mcr", world, time_limit=limit)
+        h_mcd = h_count = None
+        if self.objective == "mcd":
+            h_mcd = searches.submit("mcd", world, time_limit=limit)
+        elif len(weights) > 1:
+            h_count = searches.submit("mcr", world, count=True, time_limit=limit)
+        repaired = world if world is not self.world else None
+        self.attempt(
+            "paper" + tag,
+            lambda: two_stage(world, self.settings, cancel=self.budget, seed="off"),
+            repaired,
+        )
+        if self.objective == "mcr":
+            self.attempt(
+                "default" + tag,
+                lambda: two_stage(world, self.settings, cancel=self.budget),
+                repaired,
+            )
+        mcr = self.route(searches, h_mcr, "MCR")
+        self.refine(mcr, world, tag)
+        if h_mcd is not None and not self.displaces_nothing():
+            self.refine(self.route(searches, h_mcd, "MCD"), world, tag)
+        if h_count is not None:
+            count = self.route(searches, h_count, "MCR count")
+            if count is not None and (mcr is None or count.obstacle_ids != mcr.obstacle_ids):
+                self.refine(count, world, tag)
+
+    def repair(self) -> int:
+        """Re-plan with unclearable obstacles fixed; returns the rounds run."""
+        rounds = 0
+        fixed: set[str] = set()
+        while rounds < REPAIR_ROUNDS and not self.out_of_time():
+            new = set(self.unclearable) - fixed
+            if not new:
+                break
+            if (
+                self.best is not None
+                and self.best.verified
+                and self.elapsed() > 0.5 * self.budget_s
+            ):
+                break
+            fixed |= new
+            rounds += 1
+            world = self.world
+            for oid in sorted(fixed):
+                world = world.replace_obstacle(
+                    dataclasses.replace(world.obstacle(oid), movable=False)
+                )
+            self.candidates(world, f"+repair{rounds}")
+        return rounds
+
+    # ------------------------------------------------------------ result
+
+    def finished(self, plan: Plan, name: str, rounds: int = 0) -> Plan:
+        return with_extras(
+            plan,
+            strategy="best",
+            candidate=name,
+            planner_s=self.elapsed(),
+            first_verified_s=self.first_verified_s,
+            repair_rounds=rounds,
+            candidates=[t.to_dict() for t in self.tried],
+        )
+
+    def why_not(self) -> str:
+        """One line: why no verified plan was found."""
+        if self.unclearable:
+            oid, _ = self.unclearable.most_common(1)[0]
+            o = self.world.obstacle(oid)
+            limit = f"motion {o.motion}"
+            if o.max_displacement is not None:
+                limit += f", max_displacement {o.max_displacement:g} m"
+            return (
+                f"no verified plan: obstacle {oid!r} cannot be cleared ({limit}): "
+                f"{self.reasons.get(oid, '')}; with it fixed no route was found"
+            )
+        if self.grid_notes:
+            return "no verified plan: " + "; ".join(self.grid_notes)
+        first = self.best.problems[0] if self.best is not None and self.best.problems else ""
+        return f"no verified plan among {len(self.tried)} candidates: {first}"
+
+    def execute(self) -> Plan:
+        self.report()
+        self.candidates(self.world)
+        rounds = self.repair()
+        if self.best is None:
+            raise CdvizError(self.why_not())
+        plan = self.finished(self.best, self.best_name, rounds)
+        if not plan.verified:
+            plan = dataclasses.replace(plan, problems=(self.why_not(), *plan.problems))
+        if self.progress is not None:
+            self.progress("candidates", 1.0)
+        return plan
+
+
+def run_best(
+    world: World,
+    settings: PlannerSettings,
+    *,
+    time_budget: float,
+    progress: Progress | None,
+    on_improved: OnImproved | None,
+    cancel: Cancel | None,
+) -> Plan:
+    """Strategy ``best``: see the module docstring."""
+    return _Run(world, settings, time_budget, progress, on_improved, cancel).execute()
+
+
+__all__ = ["run_best", "score"]
