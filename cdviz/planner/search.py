@@ -28,6 +28,7 @@ from typing import Any
 
 from cdviz.cancel import Cancel
 from cdviz.errors import CancelledError, CdvizError
+from cdviz.geometry import footprint
 from cdviz.plan import Plan, verify_plan
 from cdviz.plan import solve as two_stage
 from cdviz.planner.pool import Searches
@@ -42,6 +43,7 @@ from cdviz.planner.refine import (
     with_extras,
 )
 from cdviz.planner.routes import Route
+from cdviz.tolerances import OVERLAP_AREA
 from cdviz.world import PlannerSettings, World
 
 Progress = Callable[[str, float], None]
@@ -90,6 +92,17 @@ class _Tried:
         return dataclasses.asdict(self)
 
 
+def must_move(world: World) -> tuple[str, ...]:
+    """Movable obstacles the robot overlaps at its start or goal: every plan moves them."""
+    robot = world.robot
+    here = [footprint(robot.shape, robot.start), footprint(robot.shape, robot.goal)]
+    return tuple(
+        o.id
+        for o in world.movable
+        if any(footprint(o.shape, o.pose).intersection(p).area > OVERLAP_AREA for p in here)
+    )
+
+
 class _Run:
     """One call of :func:`cdviz.planner.solve` with strategy ``best``."""
 
@@ -117,6 +130,7 @@ class _Run:
         self.unclearable: Counter[str] = Counter()
         self.reasons: dict[str, str] = {}
         self.grid_notes: list[str] = []
+        self.must_move = must_move(world)
 
     # ------------------------------------------------------------ bookkeeping
 
@@ -291,6 +305,7 @@ class _Run:
         return with_extras(
             plan,
             strategy="best",
+            must_move=list(self.must_move),
             candidate=name,
             planner_s=self.elapsed(),
             first_verified_s=self.first_verified_s,

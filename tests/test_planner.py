@@ -1,0 +1,209 @@
+"""The default planner (cdviz.planner): candidates, refinement, repair, anytime, cancel.
+
+Real solver, real grid searches, real worker process; small worlds so each test
+takes a few seconds. Budgets are generous so no result depends on machine load.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import pytest
+
+from cdviz.cancel import CancelToken
+from cdviz.errors import CancelledError, CdvizError
+from cdviz.plan import solve as two_stage
+from cdviz.plan import verify_plan
+from cdviz.planner import solve
+from cdviz.planner.refine import metric, score
+from cdviz.planner.routes import NODE_BUDGET, grid_size, mcr_route
+from cdviz.world import Box, Circle, Obstacle, PlannerSettings, Robot, World, load_world
+
+BUDGET = 60.0  # [s] large: every candidate runs, so results do not depend on load
+
+
+def disk_world(name: str, obstacles: list[Obstacle], objective: str, **robot) -> World:
+    robot = {"start": (1.0, 0.0, 0.0), "goal": (9.0, 0.0, 0.0), **robot}
+    return World(
+        name=name,
+        bounds=(0.0, -3.0, 10.0, 3.0),
+        robot=Robot(shape=Circle(0.3), **robot),
+        obstacles=tuple(obstacles),
+        planner=PlannerSettings(objective=objective),  # type: ignore[arg-type]
+    )
+
+
+def two_gaps(objective: str = "mcr", stuck: Obstacle | None = None) -> World:
+    """Fixed walls at x = 5 with two gaps: the straight one (y -0.2..1) holds ``stuck``,
+    the far one (y -3..-2.2) two pushable boxes."""
+    stuck = stuck or Obstacle("stuck", Box((0.4, 1.2)), pose=(5.0, 0.4, 0.0), max_displacement=0.05)
+    return disk_world(
+        "two-gaps",
+        [
+            Obstacle("wall-a", Box((0.4, 2.0)), pose=(5.0, 2.0, 0.0), movable=False),
+            Obstacle("wall-b", Box((0.4, 2.0)), pose=(5.0, -1.2, 0.0), movable=False),
+            stuck,
+            Obstacle("p1", Box((0.4, 0.4)), pose=(5.0, -2.45, 0.0)),
+            Obstacle("p2", Box((0.4, 0.4)), pose=(5.0, -2.8, 0.0)),
+        ],
+        objective,
+        start=(1.0, 0.4, 0.0),
+        goal=(9.0, 0.4, 0.0),
+    )
+
+
+def test_free_path_world_displaces_nothing_for_mcd():
+    """Where a collision-free path exists, MCD moves nothing (the paper's MPC grazes)."""
+    world = disk_world(
+        "free",
+        [
+            Obstacle(f"c{i}", Circle(0.5), pose=(3.0 + 2 * i, 0.3 * (-1) ** i, 0.0))
+            for i in range(3)
+        ],
+        "mcd",
+    )
+    plan = solve(world, time_budget=BUDGET)
+    assert plan.verified, plan.problems
+    assert plan.displaced == ()
+    assert verify_plan(world, plan) == ()
+    paper = two_stage(world, seed="off")
+    assert paper.displaced, "the world no longer shows the paper's MPC grazing"
+
+
+def test_only_a_repair_round_finds_the_plan():
+    """An obstacle stage 2 cannot clear (max_displacement 0.05 m) blocks every first-round
+    candidate; made fixed, the next round goes through the other gap and verifies."""
+    world = two_gaps("mcr")
+    plan = solve(world, time_budget=BUDGET)
+    assert plan.verified, plan.problems
+    assert "+repair" in metric(plan, "candidate")
+    assert {d.id for d in plan.displaced} == {"p1", "p2"}
+    first_round = [c for c in metric(plan, "candidates") if "+repair" not in c["name"]]
+    assert first_round and not any(c["verified"] for c in first_round)
+    assert not two_stage(world, seed="off").verified
+
+
+def test_no_plan_says_which_obstacle_and_which_limit():
+    """When nothing verifies, the first problem is one line naming the obstacle and limit."""
+    door = Obstacle("door", Circle(0.6), pose=(5.0, 0.4, 0.0), motion="rotate")
+    world = disk_world(
+        "shut",
+        [
+            Obstacle("wall-a", Box((0.4, 2.0)), pose=(5.0, 2.0, 0.0), movable=False),
+            Obstacle("wall-b", Box((0.4, 2.8)), pose=(5.0, -1.6, 0.0), movable=False),
+            door,
+        ],
+        "mcr",
+        start=(1.0, 0.4, 0.0),
+        goal=(9.0, 0.4, 0.0),
+    )
+    plan = solve(world, time_budget=BUDGET)
+    assert not plan.verified
+    line = plan.problems[0]
+    assert line.startswith("no verified plan") and "\n" not in line
+    assert "'door'" in line and "motion rotate" in line
+
+
+def test_best_of_candidates_beats_the_two_stage_plan_on_tutorial():
+    """On tutorial (MCD) the best candidate displaces far less than the paper's method."""
+    world = load_world("tutorial")
+    ours = solve(world, time_budget=BUDGET)
+    paper = solve(world, strategy="paper")
+    assert ours.verified and paper.verified
+    ours_m = sum(d.distance for d in ours.displaced)
+    paper_m = sum(d.distance for d in paper.displaced)
+    assert ours_m < 0.7 * paper_m, (ours_m, paper_m)
+
+
+def test_paper_strategy_is_the_plain_two_stage_method():
+    """strategy='paper' gives the same trajectory as plan.solve(seed='off')."""
+    world = load_world("tutorial")
+    a = solve(world, strategy="paper")
+    b = two_stage(world, seed="off")
+    assert a.states == b.states and a.displaced == b.displaced
+
+
+def test_anytime_callbacks_arrive_in_improving_order():
+    """Every on_improved plan is verified and strictly better than the one before; the
+    returned plan is the last of them."""
+    world = load_world("tutorial")
+    seen = []
+    plan = solve(world, time_budget=BUDGET, on_improved=seen.append)
+    assert len(seen) >= 2
+    keys = [score(world, p, "mcd") for p in seen]
+    assert all(p.verified for p in seen)
+    assert all(a > b for a, b in zip(keys, keys[1:], strict=False))
+    assert score(world, plan, "mcd") == keys[-1]
+
+
+def test_progress_is_monotone_and_ends_at_one():
+    """progress('candidates', f) reports a non-decreasing share ending at 1."""
+    calls = []
+    solve(load_world("tutorial"), time_budget=BUDGET, progress=lambda s, f: calls.append((s, f)))
+    fractions = [f for s, f in calls if s == "candidates"]
+    assert fractions[-1] == 1.0
+    assert all(a <= b for a, b in zip(fractions, fractions[1:], strict=False))
+
+
+def test_cancel_stops_promptly():
+    """A cancel 0.3 s into a long search raises CancelledError well before the budget."""
+    world = load_world("abcd")
+    token = CancelToken()
+    threading.Timer(0.3, token.cancel).start()
+    t0 = time.perf_counter()
+    with pytest.raises(CancelledError):
+        solve(world, time_budget=BUDGET, cancel=token)
+    assert time.perf_counter() - t0 < 10.0
+
+
+def test_cancelled_before_start_raises():
+    """A token cancelled beforehand raises without planning."""
+    token = CancelToken()
+    token.cancel()
+    with pytest.raises(CancelledError):
+        solve(load_world("tutorial"), cancel=token)
+
+
+def test_start_inside_a_movable_obstacle_moves_it():
+    """The robot starts inside a movable box: the plan displaces that box and verifies."""
+    world = disk_world(
+        "inside",
+        [
+            Obstacle("lid", Box((1.0, 1.0)), pose=(1.2, 0.0, 0.0)),
+            Obstacle("c", Circle(0.5), pose=(5.0, 0.0, 0.0)),
+        ],
+        "mcd",
+    )
+    for objective in ("mcd", "mcr"):
+        settings = PlannerSettings(objective=objective)  # type: ignore[arg-type]
+        plan = solve(world, settings, time_budget=BUDGET)
+        assert plan.verified, plan.problems
+        assert "lid" in {d.id for d in plan.displaced}
+        assert metric(plan, "must_move") == ["lid"]
+
+
+def test_bad_arguments_raise():
+    """Unknown strategies and non-positive budgets are refused by name."""
+    world = load_world("tutorial")
+    with pytest.raises(CdvizError, match="strategy"):
+        solve(world, strategy="fastest")
+    with pytest.raises(CdvizError, match="time_budget"):
+        solve(world, time_budget=0)
+
+
+def test_grids_are_sized_from_the_world():
+    """A 20 km world gets a grid within the node budget, and its route search runs."""
+    world = World(
+        name="huge",
+        bounds=(0.0, 0.0, 20_000.0, 20_000.0),
+        robot=Robot(shape=Circle(0.3), start=(10.0, 10.0, 0.0), goal=(19_990.0, 10.0, 0.0)),
+        obstacles=(Obstacle("rock", Circle(5.0), pose=(10_000.0, 10.0, 0.0)),),
+    )
+    res, headings = grid_size(world)
+    nodes = (20_000.0 / res) ** 2 * headings
+    assert nodes <= NODE_BUDGET * 1.01
+    route = mcr_route(world, time_limit=5.0)
+    assert route is not None and route.name in ("free", "mcr")
+    assert math.isfinite(route.cost)
