@@ -173,6 +173,10 @@ class Searches:
                 self.worker = None
         return _Inline(lambda: _run_search(kind, world, kwargs, self.stop))
 
+    def ready(self, handle: Any) -> bool:
+        """Whether :meth:`wait` would return at once (an inline search always is)."""
+        return isinstance(handle, _Inline) or handle.done()
+
     def wait(self, handle: Any, give_up: Callable[[], bool]) -> Route | None:
         """The search's route; None when ``give_up()`` turns true first.
 

@@ -117,6 +117,24 @@ def follow_route(
     return solve(world, settings, cancel=cancel, options=options)
 
 
+def _smoothing(
+    world: World, settings: PlannerSettings, route: Route
+) -> tuple[World, np.ndarray, tuple[str, ...]]:
+    """Where shortcuts may go: for an MCD route, clear of every obstacle at the pose
+    the search moves it to (so the displacement it priced still clears the path);
+    for MCD otherwise, clear of every obstacle (overlaps stay where the grid route
+    has them: cutting deeper would cost displacement); for MCR, anywhere in the
+    obstacles the route removes anyway."""
+    if route.targets:
+        moved = world
+        for oid, pose in route.targets:
+            moved = moved.replace_obstacle(dataclasses.replace(moved.obstacle(oid), pose=pose))
+        return moved, route.path, ()
+    if settings.objective == "mcd":
+        return world, route.path, ()
+    return world, route.path, route.obstacle_ids
+
+
 def drive_route(
     world: World,
     settings: PlannerSettings,
@@ -131,7 +149,7 @@ def drive_route(
         CancelledError: when cancelled during the displacement stage.
     """
     t0 = time.perf_counter()
-    path = smooth(world, route.path, route.obstacle_ids)
+    path = smooth(*_smoothing(world, settings, route))
     states, controls = path_motion(world, path, settings.dt)
     smooth_s = time.perf_counter() - t0
     probe = Plan(

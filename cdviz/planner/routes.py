@@ -40,7 +40,9 @@ from cdviz.tolerances import OVERLAP_AREA
 from cdviz.world import World
 
 NODE_BUDGET = 120_000
-"""Grid nodes (x, y, heading) a search may use; the resolution grows to fit."""
+"""Grid nodes (x, y, heading) an MCR search may use; the resolution grows to fit."""
+TURNING_NODE_BUDGET = 60_000
+"""The same for a non-circular robot (each node's rasters cost more: headings, turns)."""
 MCD_NODE_BUDGET = 40_000
 """Grid nodes for the displacement search (each node carries many more items)."""
 MEMORY_BUDGET = 400e6
@@ -72,19 +74,28 @@ class Route:
     """Grid spacing [m]."""
     elapsed_s: float
     """Search time, grid build included [s]."""
+    targets: tuple[tuple[str, tuple[float, float, float]], ...] = ()
+    """MCD: (obstacle id, pose) the search displaces each obstacle to; the route is
+    clear of them there."""
 
 
-def grid_size(world: World, *, node_budget: int = NODE_BUDGET, items: int = 0) -> tuple[float, int]:
+def grid_size(world: World, *, node_budget: int | None = None, items: int = 0) -> tuple[float, int]:
     """Resolution [m] and headings for a search on this world within the budgets.
 
-    Starts from :func:`cdviz.reference.seed_resolution` (fine enough for the
-    robot; at most :data:`PLANNER_HEADINGS` headings) and coarsens until ``width * height / res^2 * headings`` fits
-    ``node_budget`` and the bitsets of ``items`` items fit :data:`MEMORY_BUDGET`.
+    Starts from the references' resolution (0.05 m for a robot smaller than
+    0.25 m, else 0.1 m; headings as :func:`cdviz.reference.seed_resolution`, at
+    most :data:`PLANNER_HEADINGS`) and coarsens until
+    ``width * height / res^2 * headings`` fits ``node_budget`` (default
+    :data:`NODE_BUDGET`, :data:`TURNING_NODE_BUDGET` for a non-circular robot)
+    and the bitsets of ``items`` items fit :data:`MEMORY_BUDGET`.
     """
-    res, headings = seed_resolution(world)
+    _, headings = seed_resolution(world)
     # Half the reference's headings: the routes only steer the refinement, which
     # is checked exactly; the grid build is linear in the headings.
     headings = max(1, min(headings, PLANNER_HEADINGS))
+    if node_budget is None:
+        node_budget = NODE_BUDGET if headings == 1 else TURNING_NODE_BUDGET
+    res = 0.05 if world.robot.shape.extent < 0.25 else 0.1
     xmin, ymin, xmax, ymax = world.bounds
     area = (xmax - xmin) * (ymax - ymin)
     words = max(1, math.ceil(max(items, 1) / 64))
@@ -105,6 +116,7 @@ def _route(name: str, result: ReferenceResult, started: float) -> Route | None:
         status=result.status,
         resolution=result.resolution,
         elapsed_s=time.perf_counter() - started,
+        targets=tuple(result.targets),
     )
 
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from typing import Any
 
@@ -47,6 +47,7 @@ from cdviz.tolerances import OVERLAP_AREA
 from cdviz.world import PlannerSettings, World
 
 Progress = Callable[[str, float], None]
+Thunk = Callable[[], Plan]
 OnImproved = Callable[[Plan], None]
 
 REPAIR_ROUNDS = 3
@@ -205,23 +206,24 @@ class _Run:
                     self.on_improved(self.finished(plan, name))
         self.report()
 
-    def refine(self, route: Route | None, world: World, tag: str = "") -> None:
+    def refinements(self, route: Route, world: World, tag: str) -> list[tuple[str, Thunk]]:
         """Drive and follow one route (on ``world``, a repaired copy or the original)."""
-        if route is None:
-            return
-        repaired = world if world is not self.world else None
         label = route.name + tag
+        out: list[tuple[str, Thunk]] = []
         if can_drive(world):
-            self.attempt(
-                f"{label}/drive",
-                lambda: drive_route(world, self.settings, route, cancel=self.budget),
-                repaired,
+            out.append(
+                (
+                    f"{label}/drive",
+                    lambda: drive_route(world, self.settings, route, cancel=self.budget),
+                )
             )
-        self.attempt(
-            f"{label}/follow",
-            lambda: follow_route(world, self.settings, route, cancel=self.budget),
-            repaired,
+        out.append(
+            (
+                f"{label}/follow",
+                lambda: follow_route(world, self.settings, route, cancel=self.budget),
+            )
         )
+        return out
 
     def route(self, searches: Searches, handle: Any, name: str) -> Route | None:
         """Wait for a grid search (cancellable; given up once the budget is spent)."""
@@ -246,34 +248,52 @@ class _Run:
             searches.close()
 
     def _round(self, world: World, tag: str, searches: Searches) -> None:
+        """Refinements of routes as soon as their search is done, the MPC candidates
+        while the searches still run; the cheap route drives first."""
         limit = max(MIN_SEARCH_S, SEARCH_SHARE * self.budget_s)
-        weights = {o.weight for o in world.movable}
-        h_mcr = searches.submit("mcr", world, time_limit=limit)
-        h_mcd = h_count = None
+        pending: list[tuple[str, Any]] = [("MCR", searches.submit("mcr", world, time_limit=limit))]
         if self.objective == "mcd":
-            h_mcd = searches.submit("mcd", world, time_limit=limit)
-        elif len(weights) > 1:
-            h_count = searches.submit("mcr", world, count=True, time_limit=limit)
-        repaired = world if world is not self.world else None
-        self.attempt(
-            "paper" + tag,
-            lambda: two_stage(world, self.settings, cancel=self.budget, seed="off"),
-            repaired,
-        )
-        if self.objective == "mcr":
-            self.attempt(
-                "default" + tag,
-                lambda: two_stage(world, self.settings, cancel=self.budget),
-                repaired,
+            pending.append(("MCD", searches.submit("mcd", world, time_limit=limit)))
+        elif len({o.weight for o in world.movable}) > 1:
+            pending.append(
+                ("MCR count", searches.submit("mcr", world, count=True, time_limit=limit))
             )
-        mcr = self.route(searches, h_mcr, "MCR")
-        self.refine(mcr, world, tag)
-        if h_mcd is not None and not self.displaces_nothing():
-            self.refine(self.route(searches, h_mcd, "MCD"), world, tag)
-        if h_count is not None:
-            count = self.route(searches, h_count, "MCR count")
-            if count is not None and (mcr is None or count.obstacle_ids != mcr.obstacle_ids):
-                self.refine(count, world, tag)
+        mpc: list[tuple[str, Thunk]] = [
+            ("paper", lambda: two_stage(world, self.settings, cancel=self.budget, seed="off"))
+        ]
+        if self.objective == "mcr":
+            mpc.append(("default", lambda: two_stage(world, self.settings, cancel=self.budget)))
+        work: deque[tuple[str, Thunk]] = deque()
+        seen: list[Route] = []
+        repaired = world if world is not self.world else None
+
+        def take(name: str, handle: Any) -> None:
+            route = self.route(searches, handle, name)
+            if route is None or any(
+                r.obstacle_ids == route.obstacle_ids and (r.name == "mcd") == (route.name == "mcd")
+                for r in seen
+            ):
+                return  # the same obstacles as an MCR route already refined
+            if self.objective == "mcd" and name == "MCD" and self.displaces_nothing():
+                return  # a plan already displaces nothing: no displacement route beats it
+            seen.append(route)
+            work.extend(self.refinements(route, world, tag))
+
+        while not self.out_of_time():
+            self.check_cancel()
+            for item in [p for p in pending if searches.ready(p[1])]:
+                pending.remove(item)
+                take(*item)
+            if work:
+                label, make = work.popleft()
+                self.attempt(label, make, repaired)
+            elif mpc:
+                label, make = mpc.pop(0)
+                self.attempt(label + tag, make, repaired)
+            elif pending:
+                take(*pending.pop(0))
+            else:
+                break
 
     def repair(self) -> int:
         """Re-plan with unclearable obstacles fixed; returns the rounds run."""
