@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from cdviz.cancel import Cancel
 from cdviz.errors import CdvizError
-from cdviz.plan import Plan
 from cdviz.plan import solve as two_stage
 from cdviz.planner.search import OnImproved, Progress, run_best
+from cdviz.result import Plan
 from cdviz.world import PlannerSettings, World
 
 STRATEGIES: tuple[str, ...] = ("best", "paper")

@@ -19,13 +19,17 @@ import struct
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future
+from dataclasses import dataclass
 from typing import IO, Any
 
-from cdviz.errors import CdvizError
+from cdviz.errors import CancelledError, CdvizError
+from cdviz.planner.refine import can_drive, drive_route
 from cdviz.planner.routes import Route, mcd_route, mcr_route
-from cdviz.world import World
+from cdviz.result import Plan
+from cdviz.world import PlannerSettings, World
 
 _HEADER = struct.Struct("<Q")
 
@@ -47,12 +51,48 @@ def _receive(stream: IO[bytes]) -> Any:
     return pickle.loads(data)
 
 
-def _run_search(
-    kind: str, world: World, kwargs: dict[str, Any], stop: Callable[[], bool]
-) -> Route | None:
-    if kind == "mcd":
-        return mcd_route(world, cancel=stop, **kwargs)
-    return mcr_route(world, cancel=stop, **kwargs)
+@dataclass(frozen=True)
+class Found:
+    """What one worker job returns: the route, and the route driven into a plan."""
+
+    route: Route | None
+    """The grid route; None when the search found none (or was stopped)."""
+    drive: Plan | None = None
+    """:func:`refine.drive_route` of it, verified or not; None when not driven."""
+    drive_s: float = 0.0
+    """Time driving, displacing and verifying [s]."""
+    note: str = ""
+    """Why there is no drive plan, when it was tried."""
+
+
+class _Flag:
+    """A :class:`cdviz.cancel.Cancel` over a stop callable."""
+
+    def __init__(self, stop: Callable[[], bool]):
+        self.stop = stop
+
+    @property
+    def cancelled(self) -> bool:
+        return bool(self.stop())
+
+
+def _run_search(kind: str, world: World, kwargs: dict[str, Any], stop: Callable[[], bool]) -> Found:
+    """One grid search, and (with ``kwargs["drive"]``: the planner settings) the route
+    driven by the robot's model into a verified plan, all without CasADi."""
+    kwargs = dict(kwargs)
+    settings: PlannerSettings | None = kwargs.pop("drive", None)
+    search = mcd_route if kind == "mcd" else mcr_route
+    route = search(world, cancel=stop, **kwargs)
+    if route is None or settings is None or not can_drive(world):
+        return Found(route)
+    t0 = time.perf_counter()
+    try:
+        plan = drive_route(world, settings, route, cancel=_Flag(stop))
+    except CancelledError:
+        return Found(route, note="cut by the budget")
+    except CdvizError as error:
+        return Found(route, note=str(error))
+    return Found(route, plan, time.perf_counter() - t0)
 
 
 # --------------------------------------------------------------------------- parent side
@@ -79,14 +119,14 @@ class _Worker:
         assert self.proc.stdout is not None
         try:
             while True:
-                _, job, route, error = _receive(self.proc.stdout)
+                _, job, found, error = _receive(self.proc.stdout)
                 with self.lock:
                     fut = self.futures.pop(job, None)
                 if fut is not None:
                     if error is not None:
                         fut.set_exception(CdvizError(error))
                     else:
-                        fut.set_result(route)
+                        fut.set_result(found)
         except (EOFError, OSError, pickle.UnpicklingError):
             pass
         with self.lock:
@@ -142,12 +182,12 @@ def _get_worker() -> _Worker | None:
 class _Inline:
     """A search run on demand in this process (no worker available)."""
 
-    def __init__(self, fn: Callable[[], Route | None]):
+    def __init__(self, fn: Callable[[], Found]):
         self.fn = fn
-        self.value: Route | None = None
+        self.value: Found | None = None
         self.done = False
 
-    def result(self) -> Route | None:
+    def result(self) -> Found | None:
         if not self.done:
             self.value = self.fn()
             self.done = True
@@ -163,7 +203,8 @@ class Searches:
         self.jobs: list[int] = []
 
     def submit(self, kind: str, world: World, **kwargs: Any) -> Any:
-        """Start a search (``mcr`` or ``mcd``); returns a handle for :meth:`wait`."""
+        """Start a search (``mcr`` or ``mcd``; ``drive=settings`` to drive the route
+        too); returns a handle for :meth:`wait`."""
         if self.worker is not None:
             try:
                 job, fut = self.worker.submit(kind, world, kwargs)
@@ -177,8 +218,8 @@ class Searches:
         """Whether :meth:`wait` would return at once (an inline search always is)."""
         return isinstance(handle, _Inline) or handle.done()
 
-    def wait(self, handle: Any, give_up: Callable[[], bool]) -> Route | None:
-        """The search's route; None when ``give_up()`` turns true first.
+    def wait(self, handle: Any, give_up: Callable[[], bool]) -> Found | None:
+        """The search's result; None when ``give_up()`` turns true first.
 
         Raises:
             CdvizError: the search refused the world (its message).
@@ -187,16 +228,16 @@ class Searches:
             return handle.result()
         fut: Future = handle
         while True:
-            if give_up():
-                return None
+            stop = give_up()
             try:
-                return fut.result(timeout=0.02)
+                return fut.result(timeout=0 if stop else 0.02)
             except TimeoutError:
-                continue
+                if stop:
+                    return None
             except CdvizError:
                 raise
             except RuntimeError:  # the worker died (memory, signal): no route from it
-                return None
+                return Found(None, note="the search process ended")
 
     def close(self) -> None:
         """Stop this run's searches that are still queued or running."""
@@ -232,19 +273,19 @@ def serve() -> None:
         if message is None:
             return
         _, job, kind, world, kwargs = message
-        route, error = None, None
+        found, error = None, None
 
         def stop(job: int = job) -> bool:
             return job in cancelled
 
         if job not in cancelled:
             try:
-                route = _run_search(kind, world, kwargs, stop)
+                found = _run_search(kind, world, kwargs, stop)
             except CdvizError as exc:
                 error = str(exc)
             except MemoryError:
                 error = "the grid search ran out of memory"
-        _send(stdout, ("done", job, route, error))
+        _send(stdout, ("done", job, found, error))
 
 
-__all__ = ["Searches", "serve"]
+__all__ = ["Found", "Searches", "serve"]

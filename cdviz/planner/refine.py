@@ -16,16 +16,16 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from cdviz.cancel import Cancel
 from cdviz.displace import run_displacement_stage
-from cdviz.plan import Plan, outcome_metrics, solve, verify_plan
+from cdviz.plan import checked_plan, outcome_metrics, settings_record, solve
 from cdviz.planner.routes import Route, smooth
 from cdviz.reference import path_motion, route_waypoints
+from cdviz.result import OverlapSummary, Plan
 from cdviz.world import PlannerSettings, World
 
 ROUTE_SPACING = 0.25
@@ -33,25 +33,15 @@ ROUTE_SPACING = 0.25
 
 
 def metric(plan: Plan, name: str, default: Any = None) -> Any:
-    """A plan metric by name, whether metrics is a mapping or a typed object."""
-    m = plan.metrics
-    if isinstance(m, Mapping):
-        return m.get(name, default)
-    value = getattr(m, name, None)
-    if value is not None:
-        return value
-    extras = getattr(m, "extras", {})
-    return extras.get(name, default)
+    """A plan metric by name: a typed field of ``plan.metrics`` or one of its extras."""
+    if hasattr(plan.metrics, name) and name != "extras":
+        return getattr(plan.metrics, name)
+    return plan.metrics.extras.get(name, default)
 
 
 def with_extras(plan: Plan, **extras: Any) -> Plan:
-    """The plan with more metrics (planner bookkeeping)."""
-    m = plan.metrics
-    if isinstance(m, Mapping):
-        return dataclasses.replace(plan, metrics={**m, **extras})
-    return dataclasses.replace(
-        plan, metrics=dataclasses.replace(m, extras={**getattr(m, "extras", {}), **extras})
-    )
+    """The plan with more metrics extras (planner bookkeeping)."""
+    return dataclasses.replace(plan, metrics=plan.metrics.with_extras(**extras))
 
 
 def weighted_count(world: World, plan: Plan) -> float:
@@ -155,43 +145,28 @@ def drive_route(
     probe = Plan(
         world=world.name,
         objective=settings.objective,
-        settings={
-            "horizon": settings.horizon,
-            "dt": settings.dt,
-            "M_x": settings.M_x,
-            "M_i": settings.M_i,
-            "M_u": settings.M_u,
-            "M_g": settings.M_g,
-        },
+        settings=settings_record(settings),
         dt=settings.dt,
         states=tuple((float(s[0]), float(s[1]), float(s[2])) for s in states),
         controls=tuple(tuple(float(v) for v in u) for u in controls),
+        overlap=OverlapSummary(
+            status="reached_goal",
+            message=f"grid route ({route.name}, {route.status}) driven by the robot's model",
+            obstacle_ids=tuple(o.id for o in world.movable),
+            touched=route.obstacle_ids,
+        ),
         model=world.robot.model,
         limits=dict(world.robot.limits),
-        overlap_status="reached_goal",
-        overlap_message=f"grid route ({route.name}, {route.status}) driven by the robot's model",
-        overlap_ids=tuple(o.id for o in world.movable),
-        overlap_touched=route.obstacle_ids,
     )
     dense = probe.dense_poses()
     stage2 = run_displacement_stage(world, dense, cancel=cancel)
-    metrics: dict[str, Any] = {
-        **outcome_metrics(world, np.asarray(states, dtype=float), dense, stage2),
-        "overlap_stage_s": route.elapsed_s + smooth_s,
-        "displacement_stage_s": stage2.elapsed_s,
-        "overlap_status": "reached_goal",
-        "overlap_steps": len(controls),
-    }
-    plan = dataclasses.replace(
-        probe, displaced=stage2.displacements, metrics=metrics, unresolved=stage2.unresolved
+    metrics = dataclasses.replace(
+        outcome_metrics(world, np.asarray(states, dtype=float), dense, stage2),
+        overlap_stage_s=route.elapsed_s + smooth_s,
+        displacement_stage_s=stage2.elapsed_s,
+        extras={"overlap_status": "reached_goal", "overlap_steps": len(controls)},
     )
-    t1 = time.perf_counter()
-    problems = [f"obstacle {oid!r} not displaced: {why}" for oid, why in stage2.unresolved]
-    problems += list(verify_plan(world, plan))
-    metrics["verify_s"] = time.perf_counter() - t1
-    return dataclasses.replace(
-        plan, verified=not problems, problems=tuple(problems), metrics=metrics
-    )
+    return checked_plan(world, dataclasses.replace(probe, displacement=stage2, metrics=metrics))
 
 
 def can_drive(world: World) -> bool:

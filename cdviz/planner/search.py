@@ -29,13 +29,11 @@ from typing import Any
 from cdviz.cancel import Cancel
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import footprint
-from cdviz.plan import Plan, verify_plan
 from cdviz.plan import solve as two_stage
-from cdviz.planner.pool import Searches
+from cdviz.planner.pool import Found, Searches
 from cdviz.planner.refine import (
     better,
     can_drive,
-    drive_route,
     follow_route,
     score,
     total_displacement,
@@ -43,7 +41,9 @@ from cdviz.planner.refine import (
     with_extras,
 )
 from cdviz.planner.routes import Route
+from cdviz.result import Plan
 from cdviz.tolerances import OVERLAP_AREA
+from cdviz.verify import verify_plan
 from cdviz.world import PlannerSettings, World
 
 Progress = Callable[[str, float], None]
@@ -160,10 +160,20 @@ class _Run:
 
     # ------------------------------------------------------------ candidates
 
-    def attempt(self, name: str, make: Callable[[], Plan], world: World | None = None) -> None:
-        """Run one refinement; keep its plan if it verifies on the original world and wins."""
+    def attempt(
+        self,
+        name: str,
+        make: Callable[[], Plan],
+        world: World | None = None,
+        done_s: float | None = None,
+    ) -> None:
+        """Run one refinement; keep its plan if it verifies on the original world and wins.
+
+        ``done_s``: the plan was already made elsewhere (in the worker, taking that
+        long), so it is considered even when the budget is spent.
+        """
         self.check_cancel()
-        if self.out_of_time():
+        if self.out_of_time() and done_s is None:
             return
         started = time.perf_counter()
         try:
@@ -175,7 +185,7 @@ class _Run:
         except CdvizError as error:
             self.tried.append(_Tried(name, False, math.nan, math.nan, 0.0, str(error)))
             return
-        seconds = time.perf_counter() - started
+        seconds = time.perf_counter() - started if done_s is None else done_s
         if world is not None and plan.verified:
             # Planned on a repaired world: it must hold on the real one.
             problems = verify_plan(self.world, plan)
@@ -206,37 +216,25 @@ class _Run:
                     self.on_improved(self.finished(plan, name))
         self.report()
 
-    def refinements(self, route: Route, world: World, tag: str) -> list[tuple[str, Thunk]]:
-        """Drive and follow one route (on ``world``, a repaired copy or the original)."""
-        label = route.name + tag
-        out: list[tuple[str, Thunk]] = []
-        if can_drive(world):
-            out.append(
-                (
-                    f"{label}/drive",
-                    lambda: drive_route(world, self.settings, route, cancel=self.budget),
-                )
-            )
-        out.append(
-            (
-                f"{label}/follow",
-                lambda: follow_route(world, self.settings, route, cancel=self.budget),
-            )
+    def follow(self, route: Route, world: World, tag: str) -> tuple[str, Thunk]:
+        """The MPC following one route (on ``world``, a repaired copy or the original)."""
+        return (
+            f"{route.name}{tag}/follow",
+            lambda: follow_route(world, self.settings, route, cancel=self.budget),
         )
-        return out
 
-    def route(self, searches: Searches, handle: Any, name: str) -> Route | None:
+    def found(self, searches: Searches, handle: Any, name: str) -> Found | None:
         """Wait for a grid search (cancellable; given up once the budget is spent)."""
         self.check_cancel()
         try:
-            route = searches.wait(handle, lambda: self.budget.user or self.out_of_time())
+            found = searches.wait(handle, lambda: self.budget.user or self.out_of_time())
         except CdvizError as error:
             self.grid_notes.append(f"{name} grid search: {error}")
             return None
         self.check_cancel()
-        if route is None and not self.out_of_time():
+        if found is not None and found.route is None and not self.out_of_time():
             self.grid_notes.append(f"{name} grid search found no route")
-        return route
+        return found
 
     def candidates(self, world: World, tag: str = "") -> None:
         """Every candidate of one round on ``world``: the grid searches run in the
@@ -251,12 +249,19 @@ class _Run:
         """Refinements of routes as soon as their search is done, the MPC candidates
         while the searches still run; the cheap route drives first."""
         limit = max(MIN_SEARCH_S, SEARCH_SHARE * self.budget_s)
-        pending: list[tuple[str, Any]] = [("MCR", searches.submit("mcr", world, time_limit=limit))]
+        # Inline (no worker), the parent drives routes itself, after the MPC runs.
+        drive = self.settings if can_drive(world) else None
+        pending: list[tuple[str, Any]] = [
+            ("MCR", searches.submit("mcr", world, time_limit=limit, drive=drive))
+        ]
         if self.objective == "mcd":
-            pending.append(("MCD", searches.submit("mcd", world, time_limit=limit)))
+            pending.append(("MCD", searches.submit("mcd", world, time_limit=limit, drive=drive)))
         elif len({o.weight for o in world.movable}) > 1:
             pending.append(
-                ("MCR count", searches.submit("mcr", world, count=True, time_limit=limit))
+                (
+                    "MCR count",
+                    searches.submit("mcr", world, count=True, time_limit=limit, drive=drive),
+                )
             )
         mpc: list[tuple[str, Thunk]] = [
             ("paper", lambda: two_stage(world, self.settings, cancel=self.budget, seed="off"))
@@ -268,16 +273,26 @@ class _Run:
         repaired = world if world is not self.world else None
 
         def take(name: str, handle: Any) -> None:
-            route = self.route(searches, handle, name)
-            if route is None or any(
+            found = self.found(searches, handle, name)
+            if found is None or found.route is None:
+                return
+            route = found.route
+            if any(
                 r.obstacle_ids == route.obstacle_ids and (r.name == "mcd") == (route.name == "mcd")
                 for r in seen
             ):
                 return  # the same obstacles as an MCR route already refined
-            if self.objective == "mcd" and name == "MCD" and self.displaces_nothing():
-                return  # a plan already displaces nothing: no displacement route beats it
             seen.append(route)
-            work.extend(self.refinements(route, world, tag))
+            if found.drive is not None:
+                plan = found.drive
+                self.attempt(f"{route.name}{tag}/drive", lambda: plan, repaired, found.drive_s)
+            elif found.note:
+                self.tried.append(
+                    _Tried(f"{route.name}{tag}/drive", False, math.nan, math.nan, 0.0, found.note)
+                )
+            if self.objective == "mcd" and name == "MCD" and self.displaces_nothing():
+                return  # a plan already displaces nothing: following cannot beat it
+            work.append(self.follow(route, world, tag))
 
         while not self.out_of_time():
             self.check_cancel()
@@ -294,6 +309,9 @@ class _Run:
                 take(*pending.pop(0))
             else:
                 break
+        # Out of time: plans the worker already made still count.
+        for item in [p for p in pending if searches.ready(p[1])]:
+            take(*item)
 
     def repair(self) -> int:
         """Re-plan with unclearable obstacles fixed; returns the rounds run."""
