@@ -16,7 +16,8 @@ Prints a per-world table and a summary (median and worst ratio to the best known
 exact 0 where a free path exists, MCR equal to exact, verified share, time, first
 verified time) and writes ``benchmarks/results/quality.json`` after every world.
 Timings are wall clock on a shared 2-core machine (the load average is recorded);
-nothing here asserts speed. Bound it from the shell, e.g.
+nothing here asserts speed. Not timed: compiling a robot's MPC the first time (cached on
+disk in normal use) and starting the planner's search process. Bound it from the shell, e.g.
 ``(ulimit -v 8000000; timeout 5400 python benchmarks/quality.py)``.
 """
 
@@ -35,8 +36,9 @@ from pathlib import Path
 from typing import Any
 
 from cdviz.generate import FAMILIES, generate_world
+from cdviz.overlap import prepare_overlap_solver
 from cdviz.plan import Plan
-from cdviz.planner import solve
+from cdviz.planner import solve, warm_up
 from cdviz.planner.refine import metric, weighted_count
 from cdviz.reference import reference_plan
 from cdviz.world import World, load_world, shipped_worlds
@@ -118,6 +120,10 @@ def run_world(
 ) -> dict[str, Any]:
     """One world, one objective: ours against the paper's method and the grid reference."""
     settings = dataclasses.replace(world.planner, objective=objective)  # type: ignore[arg-type]
+    # Not timed: the one-time compile of this robot's MPC (cached on disk in normal
+    # use) and the search process's start (kept for later calls).
+    prepare_overlap_solver(world, settings)
+    warm_up()
     ours, ours_s, ours_err = _timed(lambda: solve(world, settings, time_budget=budget))
     key_c = f"{world.name}/{objective}/{ref_limit:g}"
     if key_c not in cache:

@@ -15,6 +15,7 @@ from __future__ import annotations
 from cdviz.cancel import Cancel
 from cdviz.errors import CdvizError
 from cdviz.plan import solve as two_stage
+from cdviz.planner.pool import warm_up
 from cdviz.planner.search import OnImproved, Progress, run_best
 from cdviz.result import Plan
 from cdviz.world import PlannerSettings, World
@@ -81,4 +82,4 @@ def solve(
     )
 
 
-__all__ = ["DEFAULT_TIME_BUDGET", "STRATEGIES", "solve"]
+__all__ = ["DEFAULT_TIME_BUDGET", "STRATEGIES", "solve", "warm_up"]

@@ -179,6 +179,16 @@ def _get_worker() -> _Worker | None:
         return _Shared.worker
 
 
+def warm_up() -> bool:
+    """Start the search process now (it takes about a second to import the grid code),
+    e.g. when the editor opens, so the first solve does not wait for it.
+
+    Returns:
+        Whether a worker is running (False: searches will run inline).
+    """
+    return _get_worker() is not None
+
+
 class _Inline:
     """A search run on demand in this process (no worker available)."""
 
@@ -288,4 +298,4 @@ def serve() -> None:
         _send(stdout, ("done", job, found, error))
 
 
-__all__ = ["Found", "Searches", "serve"]
+__all__ = ["Found", "Searches", "serve", "warm_up"]
