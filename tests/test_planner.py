@@ -35,20 +35,22 @@ def disk_world(name: str, obstacles: list[Obstacle], objective: str, **robot) ->
     )
 
 
-def two_gaps(objective: str = "mcr", stuck: Obstacle | None = None) -> World:
-    """Fixed walls at x = 5 with two gaps: the straight one (y -0.2..1) holds ``stuck``,
-    the far one (y -3..-2.2) two pushable boxes."""
-    stuck = stuck or Obstacle("stuck", Box((0.4, 1.2)), pose=(5.0, 0.4, 0.0), max_displacement=0.05)
+def channel_world() -> World:
+    """Fixed blocks at x 3..7 leave two ways: a gap in the middle shut by a rotate-only
+    circle (no motion clears it), and a channel below holding two translate-only bars,
+    each of which must slide about 2.8 m, farther than any push the grid's
+    displacement search tries (3 robot diameters), so only the MCR route (which
+    ignores motions) goes that way, and only once the circle counts as fixed."""
     return disk_world(
-        "two-gaps",
+        "channel",
         [
-            Obstacle("wall-a", Box((0.4, 2.0)), pose=(5.0, 2.0, 0.0), movable=False),
-            Obstacle("wall-b", Box((0.4, 2.0)), pose=(5.0, -1.2, 0.0), movable=False),
-            stuck,
-            Obstacle("p1", Box((0.4, 0.4)), pose=(5.0, -2.45, 0.0)),
-            Obstacle("p2", Box((0.4, 0.4)), pose=(5.0, -2.8, 0.0)),
+            Obstacle("wall-a", Box((4.0, 2.0)), pose=(5.0, 2.0, 0.0), movable=False),
+            Obstacle("wall-b", Box((4.0, 2.0)), pose=(5.0, -1.2, 0.0), movable=False),
+            Obstacle("stuck", Circle(0.55), pose=(5.0, 0.4, 0.0), motion="rotate"),
+            Obstacle("bar-1", Box((2.0, 0.7)), pose=(4.0, -2.6, 0.0), motion="translate"),
+            Obstacle("bar-2", Box((2.0, 0.7)), pose=(6.0, -2.6, 0.0), motion="translate"),
         ],
-        objective,
+        "mcr",
         start=(1.0, 0.4, 0.0),
         goal=(9.0, 0.4, 0.0),
     )
@@ -73,13 +75,13 @@ def test_free_path_world_displaces_nothing_for_mcd():
 
 
 def test_only_a_repair_round_finds_the_plan():
-    """An obstacle stage 2 cannot clear (max_displacement 0.05 m) blocks every first-round
-    candidate; made fixed, the next round goes through the other gap and verifies."""
-    world = two_gaps("mcr")
-    plan = solve(world, time_budget=BUDGET)
+    """Every first-round candidate runs into the rotate-only circle, which stage 2 cannot
+    clear; made fixed, the next round slides the two bars out of the channel."""
+    world = channel_world()
+    plan = solve(world, time_budget=5.0)  # no verified plan in round 1: nothing is cut
     assert plan.verified, plan.problems
     assert "+repair" in metric(plan, "candidate")
-    assert {d.id for d in plan.displaced} == {"p1", "p2"}
+    assert {d.id for d in plan.displaced} == {"bar-1", "bar-2"}
     first_round = [c for c in metric(plan, "candidates") if "+repair" not in c["name"]]
     assert first_round and not any(c["verified"] for c in first_round)
     assert not two_stage(world, seed="off").verified

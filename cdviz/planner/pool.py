@@ -63,6 +63,8 @@ class Found:
     """Time driving, displacing and verifying [s]."""
     note: str = ""
     """Why there is no drive plan, when it was tried."""
+    error: str = ""
+    """Why the search gave nothing (it refused the world, or the worker died)."""
 
 
 class _Flag:
@@ -189,68 +191,57 @@ def warm_up() -> bool:
     return _get_worker() is not None
 
 
-class _Inline:
-    """A search run on demand in this process (no worker available)."""
-
-    def __init__(self, fn: Callable[[], Found]):
-        self.fn = fn
-        self.value: Found | None = None
-        self.done = False
-
-    def result(self) -> Found | None:
-        if not self.done:
-            self.value = self.fn()
-            self.done = True
-        return self.value
+def _outcome(fut: Future) -> Found:
+    """A finished job's result; a refused world or a dead worker as a Found with no route."""
+    try:
+        found = fut.result()
+    except CdvizError as error:
+        return Found(None, error=str(error))
+    except Exception:  # the worker died (memory, signal)
+        return Found(None, error="the search process ended")
+    return found if isinstance(found, Found) else Found(None, error="no result")
 
 
 class Searches:
-    """The grid searches of one planner run, in the worker process or inline."""
+    """The grid searches of one planner round, in the worker process or inline."""
 
     def __init__(self, stop: Callable[[], bool]):
         self.stop = stop
         self.worker = _get_worker()
         self.jobs: list[int] = []
+        self.inline: list[tuple[str, World, dict[str, Any], Callable[[Found], None]]] = []
 
-    def submit(self, kind: str, world: World, **kwargs: Any) -> Any:
-        """Start a search (``mcr`` or ``mcd``; ``drive=settings`` to drive the route
-        too); returns a handle for :meth:`wait`."""
+    def submit(
+        self, kind: str, world: World, on_done: Callable[[Found], None], **kwargs: Any
+    ) -> None:
+        """Start a search (``mcr`` or ``mcd``; ``drive=settings`` to drive the route too).
+
+        ``on_done(found)`` is called when it ends: from the worker's reader thread,
+        or, inline, from :meth:`run_inline`.
+        """
         if self.worker is not None:
             try:
                 job, fut = self.worker.submit(kind, world, kwargs)
                 self.jobs.append(job)
-                return fut
+                fut.add_done_callback(lambda f: on_done(_outcome(f)))
+                return
             except (RuntimeError, OSError):
                 self.worker = None
-        return _Inline(lambda: _run_search(kind, world, kwargs, self.stop))
+        self.inline.append((kind, world, kwargs, on_done))
 
-    def ready(self, handle: Any) -> bool:
-        """Whether :meth:`wait` would return at once (an inline search always is)."""
-        return isinstance(handle, _Inline) or handle.done()
-
-    def wait(self, handle: Any, give_up: Callable[[], bool]) -> Found | None:
-        """The search's result; None when ``give_up()`` turns true first.
-
-        Raises:
-            CdvizError: the search refused the world (its message).
-        """
-        if isinstance(handle, _Inline):
-            return handle.result()
-        fut: Future = handle
-        while True:
-            stop = give_up()
+    def run_inline(self) -> None:
+        """Run the searches no worker took, here and now, in submission order."""
+        while self.inline:
+            kind, world, kwargs, on_done = self.inline.pop(0)
             try:
-                return fut.result(timeout=0 if stop else 0.02)
-            except TimeoutError:
-                if stop:
-                    return None
-            except CdvizError:
-                raise
-            except RuntimeError:  # the worker died (memory, signal): no route from it
-                return Found(None, note="the search process ended")
+                found = _run_search(kind, world, kwargs, self.stop)
+            except CdvizError as error:
+                found = Found(None, error=str(error))
+            on_done(found)
 
     def close(self) -> None:
-        """Stop this run's searches that are still queued or running."""
+        """Stop this round's searches that are still queued or running."""
+        self.inline.clear()
         if self.worker is not None:
             for job in self.jobs:
                 self.worker.cancel(job)

@@ -58,8 +58,9 @@ def total_displacement(plan: Plan) -> float:
 def score(world: World, plan: Plan, objective: str) -> tuple[float, ...]:
     """Sort key, smaller is better: verified plans first, then by the objective.
 
-    MCD: total displacement, then path length. MCR: weighted count, then
-    displacement, then path length. Unverified plans rank by how many problems
+    MCD: total displacement, then total rotation (what rotate-only obstacles
+    move), then path length. MCR: weighted count, then displacement, then path
+    length. Unverified plans rank by how many problems
     they have (a plan that reached the goal with one unresolved obstacle beats
     one that stalled).
     """
@@ -70,7 +71,8 @@ def score(world: World, plan: Plan, objective: str) -> tuple[float, ...]:
         return (0.0, weighted_count(world, plan), total_displacement(plan), length)
     if objective == "shortest":
         return (0.0, length, total_displacement(plan), 0.0)
-    return (0.0, total_displacement(plan), length, 0.0)
+    rotation = float(sum(d.rotation for d in plan.displaced))
+    return (0.0, total_displacement(plan), rotation, length)
 
 
 def better(world: World, a: Plan, b: Plan | None, objective: str) -> bool:

@@ -20,6 +20,7 @@ grid instead of exhausting memory (issue 14, item 2).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -37,7 +38,7 @@ from cdviz.reference import (
     solve_mcr,
 )
 from cdviz.tolerances import OVERLAP_AREA
-from cdviz.world import World
+from cdviz.world import Circle, World
 
 NODE_BUDGET = 120_000
 """Grid nodes (x, y, heading) an MCR search may use; the resolution grows to fit."""
@@ -120,19 +121,35 @@ def _route(name: str, result: ReferenceResult, started: float) -> Route | None:
     )
 
 
+def as_disk(world: World) -> World:
+    """The world with the robot replaced by the disk around it (radius: its extent).
+
+    A search for that disk needs one heading instead of several and no turn
+    rasters, so it is many times faster; its routes are valid for the real robot
+    at any heading (the disk holds every footprint), but miss passages only a
+    turned robot fits through (the full search finds those, later).
+    """
+    disk = Circle(radius=float(world.robot.shape.extent))
+    return dataclasses.replace(world, robot=dataclasses.replace(world.robot, shape=disk))
+
+
 def mcr_route(
     world: World,
     *,
     count: bool = False,
+    disk: bool = False,
     time_limit: float = 1.0,
     cancel: Callable[[], bool] | None = None,
 ) -> Route | None:
     """The exact (or, when time runs out, greedy) MCR route; None when there is none.
 
     Named ``free`` when it overlaps nothing (a collision-free route), else ``mcr``
-    (``mcr-count`` with ``count``).
+    (``mcr-count`` with ``count``); ``disk`` searches for the disk around the
+    robot (:func:`as_disk`) and appends ``-disk`` to the name.
     """
     started = time.perf_counter()
+    if disk:
+        world = as_disk(world)
     res, headings = grid_size(world, items=len(world.movable))
     result = solve_mcr(
         world,
@@ -145,7 +162,7 @@ def mcr_route(
     name = "mcr-count" if count else "mcr"
     if result.feasible and not result.obstacle_ids:
         name = "free"
-    return _route(name, result, started)
+    return _route(name + ("-disk" if disk else ""), result, started)
 
 
 def _mcd_distances(world: World) -> tuple[float, ...]:
@@ -161,11 +178,17 @@ def _mcd_distances(world: World) -> tuple[float, ...]:
 def mcd_route(
     world: World,
     *,
+    disk: bool = False,
     time_limit: float = 1.0,
     cancel: Callable[[], bool] | None = None,
 ) -> Route | None:
-    """The displacement-cost route (:func:`cdviz.reference.solve_mcd`); None when none."""
+    """The displacement-cost route (:func:`cdviz.reference.solve_mcd`); None when none.
+
+    ``disk``: for the disk around the robot (:func:`as_disk`), named ``mcd-disk``.
+    """
     started = time.perf_counter()
+    if disk:
+        world = as_disk(world)
     if not world.movable:
         return None
     distances = _mcd_distances(world)
@@ -179,7 +202,7 @@ def mcd_route(
         time_limit=time_limit,
         cancel=cancel,
     )
-    return _route("mcd", result, started)
+    return _route("mcd-disk" if disk else "mcd", result, started)
 
 
 # --------------------------------------------------------------------------- smoothing

@@ -1,0 +1,149 @@
+"""One round of candidates: grid searches in the worker, MPC candidates here.
+
+The worker runs the searches in order and drives each route into a verified plan
+itself; each such plan is offered to the run the moment it arrives (from the
+worker's reader thread), so a plan can win while this process is still inside an
+MPC solve. Meanwhile this process runs the paper's MPC (and, for MCR, the
+default weighted-grid steering), then the MPC following each route that arrived.
+A non-circular robot gets quick searches for the disk around it first
+(:func:`routes.as_disk`), then the full searches.
+"""
+
+from __future__ import annotations
+
+import queue
+from collections import deque
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from cdviz.plan import solve as two_stage
+from cdviz.planner.pool import Found, Searches
+from cdviz.planner.refine import can_drive, follow_route
+from cdviz.planner.routes import Route
+from cdviz.result import Plan
+from cdviz.world import Circle, World
+
+if TYPE_CHECKING:
+    from cdviz.planner.search import _Run
+
+Thunk = Callable[[], Plan]
+
+SEARCH_SHARE = 0.25
+"""Share of the time budget one grid search may use (at least MIN_SEARCH_S)."""
+MIN_SEARCH_S = 0.5
+"""A grid search gets at least this long [s] (its greedy pass always finishes)."""
+
+
+def _kind(route: Route) -> str:
+    """Routes of one kind and one obstacle set are near-copies (``mcr-count`` of ``mcr``)."""
+    return route.name.replace("free", "mcr").replace("-count", "")
+
+
+def _searches(run: _Run, world: World) -> list[tuple[str, str, dict]]:
+    """(label, kind, options) of the round's searches, in the order the worker runs them."""
+    limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
+    drive = run.settings if can_drive(world) else None
+    disks = (True, False) if not isinstance(world.robot.shape, Circle) else (False,)
+    out: list[tuple[str, str, dict]] = []
+    for disk in disks:
+        common = {"disk": disk, "time_limit": limit, "drive": drive}
+        out.append(("MCR", "mcr", common))
+        if run.objective == "mcr" and len({o.weight for o in world.movable}) > 1:
+            out.append(("MCR count", "mcr", {**common, "count": True}))
+        # MCR too: only the displacement search knows each obstacle's motion and
+        # limits (an exact MCR route through a rotate-only door may be unclearable).
+        out.append(("MCD", "mcd", common))
+    return out
+
+
+def run_round(run: _Run, world: World, tag: str = "") -> None:
+    """Every candidate of one round on ``world`` (the original or a repaired copy)."""
+    searches = Searches(run.stop)
+    try:
+        _run(run, world, tag, searches)
+    finally:
+        searches.close()
+
+
+def _run(run: _Run, world: World, tag: str, searches: Searches) -> None:
+    repaired = world if world is not run.world else None
+    arrived: queue.Queue[tuple[str, Found, BaseException | None]] = queue.Queue()
+
+    def on_done(label: str) -> Callable[[Found], None]:
+        def done(found: Found) -> None:
+            error: BaseException | None = None
+            try:
+                if found.route is not None:
+                    name = f"{found.route.name}{tag}/drive"
+                    if found.drive is not None:
+                        run.consider(name, found.drive, found.drive_s, repaired)
+                    elif found.note:
+                        run.note(name, found.note)
+            except BaseException as exc:  # e.g. the caller's on_improved: raise it there
+                error = exc
+            arrived.put((label, found, error))
+
+        return done
+
+    planned = _searches(run, world)
+    for label, kind, options in planned:
+        searches.submit(kind, world, on_done(label), **options)
+    searches.run_inline()  # no worker: the searches run here first
+
+    mpc: list[tuple[str, Thunk]] = [
+        ("paper", lambda: two_stage(world, run.settings, cancel=run.budget, seed="off"))
+    ]
+    if run.objective == "mcr":
+        mpc.append(("default", lambda: two_stage(world, run.settings, cancel=run.budget)))
+    work: deque[tuple[str, Thunk]] = deque()
+    seen: list[Route] = []
+    received = 0
+
+    def take(item: tuple[str, Found, BaseException | None]) -> None:
+        nonlocal received
+        received += 1
+        label, found, error = item
+        if error is not None:
+            raise error
+        if found.error:
+            run.grid_notes.append(f"{label} grid search: {found.error}")
+        route = found.route
+        if route is None:
+            if not found.error and not run.out_of_time():
+                run.grid_notes.append(f"{label} grid search found no route")
+            return
+        if any(r.obstacle_ids == route.obstacle_ids and _kind(r) == _kind(route) for r in seen):
+            return  # the same obstacles as a route of its kind already followed
+        seen.append(route)
+        if run.objective == "mcd" and run.displaces_nothing():
+            return  # a plan already displaces nothing: following cannot beat it
+        work.append(
+            (
+                f"{route.name}{tag}/follow",
+                lambda: follow_route(world, run.settings, route, cancel=run.budget),
+            )
+        )
+
+    while not run.out_of_time():
+        run.check_cancel()
+        while True:
+            try:
+                take(arrived.get_nowait())
+            except queue.Empty:
+                break
+        if work:
+            label, make = work.popleft()
+            run.attempt(label, make, repaired)
+        elif mpc:
+            label, make = mpc.pop(0)
+            run.attempt(label + tag, make, repaired)
+        elif received < len(planned):
+            try:
+                take(arrived.get(timeout=0.05))
+            except queue.Empty:
+                pass
+        else:
+            break
+
+
+__all__ = ["run_round"]
