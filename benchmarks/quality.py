@@ -141,20 +141,36 @@ def run_world(
     # Candidates ours tried are plans the benchmark found too.
     cands = metric(ours, "candidates", []) if ours is not None else []
     row["ours"]["candidates"] = cands
-    key = "displacement" if objective == "mcd" else "weight"
-    found = [row[k][key] for k in ("ours", "paper", "reference") if row[k].get("verified")] + [
-        c[key] for c in cands if c.get("verified")
-    ]
-    row["best_known"] = min(found) if found else None
+    # Every verified plan found for this world, as (weight, displacement): a plan for
+    # one objective is a valid plan for the other too (see finalize).
+    row["found"] = [
+        [row[k]["weight"], row[k]["displacement"]]
+        for k in ("ours", "paper", "reference")
+        if row[k].get("verified")
+    ] + [[c["weight"], c["displacement"]] for c in cands if c.get("verified")]
     row["free_path"] = bool(objective == "mcd" and row["reference"].get("cost") == 0.0) or any(
         c.get("verified") and c["name"].startswith("free") for c in cands
     )
     if objective == "mcr" and row["reference"].get("optimal"):
         row["exact"] = row["reference"].get("cost")
-    a, b = row["ours"].get(key), row["best_known"]
-    if row["ours"]["verified"] and b is not None:
-        row["ratio"] = 1.0 if a <= b + 1e-9 else (math.inf if b == 0 else a / b)
     return row
+
+
+def finalize(rows: list[dict[str, Any]]) -> None:
+    """Best known per world and objective over every verified plan of that world (both
+    objectives' runs), and ours' ratio to it (1 when ours is the best known)."""
+    by_world: dict[str, list[list[float]]] = {}
+    for r in rows:
+        by_world.setdefault(r["world"], []).extend(r["found"])
+    for r in rows:
+        col = 1 if r["objective"] == "mcd" else 0
+        key = "displacement" if r["objective"] == "mcd" else "weight"
+        found = [f[col] for f in by_world[r["world"]]]
+        r["best_known"] = min(found) if found else None
+        a, b = r["ours"].get(key), r["best_known"]
+        r.pop("ratio", None)
+        if r["ours"]["verified"] and b is not None:
+            r["ratio"] = 1.0 if a <= b + 1e-9 else (math.inf if b == 0 else a / b)
 
 
 def _fmt(v: Any, d: int = 3) -> str:
@@ -287,6 +303,7 @@ def main(argv: list[str] | None = None) -> int:
             row = run_world(world, objective, args.budget, args.ref_limit, cache)
             args.cache.write_text(json.dumps(cache))
             rows.append(row)
+            finalize(rows)
             o = row["ours"]
             print(
                 f"[{n + 1}/{len(worlds)}] {world.name} {objective}: ours "

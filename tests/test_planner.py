@@ -78,7 +78,7 @@ def test_only_a_repair_round_finds_the_plan():
     """Every first-round candidate runs into the rotate-only circle, which stage 2 cannot
     clear; made fixed, the next round slides the two bars out of the channel."""
     world = channel_world()
-    plan = solve(world, time_budget=5.0)  # no verified plan in round 1: nothing is cut
+    plan = solve(world, time_budget=20.0)  # no verified plan in round 1: nothing is cut
     assert plan.verified, plan.problems
     assert "+repair" in metric(plan, "candidate")
     assert {d.id for d in plan.displaced} == {"bar-1", "bar-2"}

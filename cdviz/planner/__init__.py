@@ -45,7 +45,7 @@ def solve(
             paper's two-stage method, :func:`cdviz.plan.solve` with ``seed="off"``).
         time_budget: ``best``: no new candidate starts after this many seconds,
             and a running one is cut once a verified plan exists [s]. Until a
-            first plan is verified the current candidate may run past it.
+            first plan is verified the search goes on, up to 3 times the budget.
         progress: called as ``progress(stage, fraction)``; ``best`` reports stage
             ``"candidates"`` with the share of the time budget used (0..1);
             ``paper`` reports the two stages' own progress.

@@ -47,17 +47,21 @@ from cdviz.world import PlannerSettings, World
 Progress = Callable[[str, float], None]
 OnImproved = Callable[[Plan], None]
 
+NO_PLAN_FACTOR = 3.0
+"""Without any verified plan the search still stops at this many times the budget."""
 REPAIR_ROUNDS = 3
 """Rounds of re-planning with unclearable obstacles made fixed."""
 
 
 class _Budget:
-    """A cancel flag for the inner stages: the caller's token, or the deadline once a
-    verified plan exists (before that, a candidate may finish past the budget)."""
+    """A cancel flag for the inner stages: the caller's token, the deadline once a
+    verified plan exists (before that, a candidate may finish past the budget), or
+    :data:`NO_PLAN_FACTOR` times the budget in any case."""
 
-    def __init__(self, outer: Cancel | None, deadline: float):
+    def __init__(self, outer: Cancel | None, deadline: float, hard_deadline: float):
         self.outer = outer
         self.deadline = deadline
+        self.hard_deadline = hard_deadline
         self.have_plan = False
 
     @property
@@ -66,7 +70,8 @@ class _Budget:
 
     @property
     def expired(self) -> bool:
-        return self.have_plan and time.perf_counter() > self.deadline
+        now = time.perf_counter()
+        return now > self.hard_deadline or (self.have_plan and now > self.deadline)
 
     @property
     def cancelled(self) -> bool:
@@ -114,7 +119,7 @@ class _Run:
         self.objective = settings.objective
         self.t0 = time.perf_counter()
         self.budget_s = time_budget
-        self.budget = _Budget(cancel, self.t0 + time_budget)
+        self.budget = _Budget(cancel, self.t0 + time_budget, self.t0 + NO_PLAN_FACTOR * time_budget)
         self.progress = progress
         self.on_improved = on_improved
         self.best: Plan | None = None
@@ -142,6 +147,8 @@ class _Run:
             raise CancelledError("planner cancelled")
 
     def out_of_time(self) -> bool:
+        if self.elapsed() > NO_PLAN_FACTOR * self.budget_s:
+            return True
         return self.best is not None and self.best.verified and self.elapsed() > self.budget_s
 
     def stop(self) -> bool:
