@@ -35,12 +35,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+from cdviz.compare import reference_plan
 from cdviz.generate import FAMILIES, generate_world
 from cdviz.overlap import prepare_overlap_solver
 from cdviz.plan import Plan
 from cdviz.planner import solve, warm_up
 from cdviz.planner.refine import metric, weighted_count
-from cdviz.reference import reference_plan
 from cdviz.world import World, load_world, shipped_worlds
 
 RESULTS = Path(__file__).resolve().parent / "results" / "quality.json"

@@ -23,8 +23,11 @@ from cdviz.errors import CdvizError, WorldError
 from cdviz.world import (
     MAX_COORDINATE,
     MAX_FILE_BYTES,
+    MAX_JSON_DEPTH,
     MAX_OBSTACLES,
     MAX_POLYGON_VERTICES,
+    MIN_LIMIT,
+    MIN_SHAPE_SIZE,
     Box,
     Circle,
     PlannerSettings,
@@ -65,7 +68,13 @@ def _printable(text: str, stream: TextIO) -> str:
 
 
 def _say(line: str) -> None:
-    """Print one line to stdout (escaping what it cannot show)."""
+    """Print one line to stdout, escaping control characters and what it cannot encode.
+
+    World names and descriptions are the file's text: an escape sequence in
+    them must not reach the terminal as one.
+    """
+    if not line.isprintable():
+        line = "".join(c if c.isprintable() else repr(c)[1:-1] for c in line)
     print(_printable(line, sys.stdout))
 
 
@@ -84,7 +93,9 @@ def _add_validate(subparsers: argparse._SubParsersAction) -> None:
         description="Check world files against world format v1. Prints one OK line per valid "
         "world and one error line (stderr) per invalid one; exits 2 if any is invalid.",
         epilog=f"Caps: files up to {MAX_FILE_BYTES} bytes, {MAX_OBSTACLES} obstacles, "
-        f"{MAX_POLYGON_VERTICES} vertices per polygon, |coordinates| <= {MAX_COORDINATE:g} m. "
+        f"{MAX_POLYGON_VERTICES} vertices per polygon, |coordinates| <= {MAX_COORDINATE:g} m, "
+        f"nesting <= {MAX_JSON_DEPTH}. Floors: shapes >= {MIN_SHAPE_SIZE:g} m across, robot "
+        f"limits >= {MIN_LIMIT:g}. Files are UTF-8 without a byte-order mark. "
         "The JSON Schema ships as cdviz/schema/world.schema.json.",
     )
     parser.add_argument("worlds", nargs="+", metavar="WORLD", help=_world_help())
@@ -327,7 +338,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         return _solve_overlap_only(world, settings, args)
     progress = _progress_printer(sys.stderr.isatty())
     if args.objective in REFERENCE_OBJECTIVES:
-        from cdviz.reference import reference_plan
+        from cdviz.compare import reference_plan
 
         plan = reference_plan(world, args.objective, args.resolution)
     else:
@@ -486,7 +497,7 @@ def _cmd_gap(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from cdviz.reference import gap_report, gap_table
+    from cdviz.compare import gap_report, gap_table
 
     reports = []
     for argument in args.worlds:

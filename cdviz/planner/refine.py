@@ -7,7 +7,7 @@ exact check (:func:`cdviz.plan.verify_plan`):
   (``OverlapOptions(guide_route=...)``), a smooth trajectory that still avoids
   what it can on the way;
 - :func:`drive_route`: the route itself (shortcut by :func:`routes.smooth`)
-  driven by the robot's model (:func:`cdviz.reference.path_motion`): it
+  driven by the robot's model (:func:`cdviz.grid.path_motion`): it
   overlaps exactly what the grid route overlaps, so a free route stays free.
 """
 
@@ -22,9 +22,9 @@ import numpy as np
 
 from cdviz.cancel import Cancel
 from cdviz.displace import run_displacement_stage
+from cdviz.grid import path_motion, route_waypoints
 from cdviz.plan import checked_plan, outcome_metrics, settings_record, solve
 from cdviz.planner.routes import Route, smooth
-from cdviz.reference import path_motion, route_waypoints
 from cdviz.result import OverlapSummary, Plan
 from cdviz.world import PlannerSettings, World
 

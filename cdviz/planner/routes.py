@@ -2,7 +2,7 @@
 
 A route is a grid path start -> goal (poses (N, 3)) with the movable obstacles
 its conservative footprint overlaps. Three searches propose them, each over the
-whole world (:mod:`cdviz.reference`'s graph):
+whole world (:mod:`cdviz.grid`):
 
 - ``mcr``: the exact minimum-constraint-removal search (obstacle weights count).
   Its cost is 0 exactly when a collision-free route exists (every movable
@@ -30,7 +30,7 @@ import numpy as np
 import shapely
 
 from cdviz.geometry import footprint, swept_footprint
-from cdviz.reference import (
+from cdviz.grid import (
     ReferenceResult,
     default_distances,
     seed_resolution,
@@ -84,7 +84,7 @@ def grid_size(world: World, *, node_budget: int | None = None, items: int = 0) -
     """Resolution [m] and headings for a search on this world within the budgets.
 
     Starts from the references' resolution (0.05 m for a robot smaller than
-    0.25 m, else 0.1 m; headings as :func:`cdviz.reference.seed_resolution`, at
+    0.25 m, else 0.1 m; headings as :func:`cdviz.grid.seed_resolution`, at
     most :data:`PLANNER_HEADINGS`) and coarsens until
     ``width * height / res^2 * headings`` fits ``node_budget`` (default
     :data:`NODE_BUDGET`, :data:`TURNING_NODE_BUDGET` for a non-circular robot)
@@ -182,7 +182,7 @@ def mcd_route(
     time_limit: float = 1.0,
     cancel: Callable[[], bool] | None = None,
 ) -> Route | None:
-    """The displacement-cost route (:func:`cdviz.reference.solve_mcd`); None when none.
+    """The displacement-cost route (:func:`cdviz.grid.solve_mcd`); None when none.
 
     ``disk``: for the disk around the robot (:func:`as_disk`), named ``mcd-disk``.
     """
@@ -243,7 +243,7 @@ class _Clearance:
 def smooth(world: World, path: np.ndarray, allowed: Sequence[str] = ()) -> np.ndarray:
     """The grid path with shortcuts: from each kept pose, a far later pose reachable
     by one straight move then a turn in place (what
-    :func:`cdviz.reference.path_motion` does between two poses) that overlaps no
+    :func:`cdviz.grid.path_motion` does between two poses) that overlaps no
     fixed obstacle, no movable obstacle outside ``allowed`` and stays in the bounds.
 
     The route's obstacle set can only shrink; MCD depths may change (the
