@@ -37,7 +37,7 @@ from typing import Any
 
 from cdviz.compare import reference_plan
 from cdviz.generate import FAMILIES, generate_world
-from cdviz.overlap import prepare_overlap_solver
+from cdviz.overlap import DEFAULT_CACHE
 from cdviz.plan import Plan
 from cdviz.planner import solve, warm_up
 from cdviz.planner.refine import metric, weighted_count
@@ -122,7 +122,7 @@ def run_world(
     settings = dataclasses.replace(world.planner, objective=objective)  # type: ignore[arg-type]
     # Not timed: the one-time compile of this robot's MPC (cached on disk in normal
     # use) and the search process's start (kept for later calls).
-    prepare_overlap_solver(world, settings)
+    DEFAULT_CACHE.prepare(world, settings)
     warm_up()
     ours, ours_s, ours_err = _timed(lambda: solve(world, settings, time_budget=budget))
     key_c = f"{world.name}/{objective}/{ref_limit:g}"

@@ -14,9 +14,10 @@ import pytest
 
 from cdviz.cancel import CancelToken
 from cdviz.errors import CancelledError, CdvizError
+from cdviz.overlap import DEFAULT_CACHE
 from cdviz.plan import solve as two_stage
 from cdviz.plan import verify_plan
-from cdviz.planner import solve
+from cdviz.planner import solve, warm_up
 from cdviz.planner.refine import metric, score
 from cdviz.planner.routes import NODE_BUDGET, grid_size, mcr_route
 from cdviz.world import Box, Circle, Obstacle, PlannerSettings, Robot, World, load_world
@@ -150,8 +151,11 @@ def test_progress_is_monotone_and_ends_at_one():
 
 
 def test_cancel_stops_promptly():
-    """A cancel 0.3 s into a long search raises CancelledError well before the budget."""
+    """A cancel 0.3 s into a long search raises CancelledError well before the budget
+    (the solver is compiled first: a cold gcc build is not part of the search)."""
     world = load_world("abcd")
+    DEFAULT_CACHE.prepare(world)
+    warm_up()
     token = CancelToken()
     threading.Timer(0.3, token.cancel).start()
     t0 = time.perf_counter()

@@ -14,19 +14,43 @@ from __future__ import annotations
 import queue
 from collections import deque
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import Protocol
 
+from cdviz.cancel import Cancel
 from cdviz.plan import solve as two_stage
 from cdviz.planner.pool import Found, Searches
 from cdviz.planner.refine import can_drive, follow_route
 from cdviz.planner.routes import Route
 from cdviz.result import Plan
-from cdviz.world import Circle, World
-
-if TYPE_CHECKING:
-    from cdviz.planner.search import _Run
+from cdviz.world import Circle, PlannerSettings, World
 
 Thunk = Callable[[], Plan]
+
+
+class Run(Protocol):
+    """What a round needs of the planner run (:class:`cdviz.planner.search._Run`)."""
+
+    @property
+    def world(self) -> World: ...
+    @property
+    def settings(self) -> PlannerSettings: ...
+    @property
+    def objective(self) -> str: ...
+    @property
+    def budget_s(self) -> float: ...
+    @property
+    def budget(self) -> Cancel: ...
+    @property
+    def grid_notes(self) -> list[str]: ...
+
+    def stop(self) -> bool: ...
+    def check_cancel(self) -> None: ...
+    def out_of_time(self) -> bool: ...
+    def displaces_nothing(self) -> bool: ...
+    def note(self, name: str, why: str) -> None: ...
+    def attempt(self, name: str, make: Thunk, world: World | None = None) -> None: ...
+    def consider(self, name: str, plan: Plan, seconds: float, world: World | None) -> None: ...
+
 
 SEARCH_SHARE = 0.25
 """Share of the time budget one grid search may use (at least MIN_SEARCH_S)."""
@@ -39,7 +63,7 @@ def _kind(route: Route) -> str:
     return route.name.replace("free", "mcr").replace("-count", "")
 
 
-def _searches(run: _Run, world: World) -> list[tuple[str, str, dict]]:
+def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
     """(label, kind, options) of the round's searches, in the order the worker runs them."""
     limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
     drive = run.settings if can_drive(world) else None
@@ -56,7 +80,7 @@ def _searches(run: _Run, world: World) -> list[tuple[str, str, dict]]:
     return out
 
 
-def run_round(run: _Run, world: World, tag: str = "") -> None:
+def run_round(run: Run, world: World, tag: str = "") -> None:
     """Every candidate of one round on ``world`` (the original or a repaired copy)."""
     searches = Searches(run.stop)
     try:
@@ -65,7 +89,7 @@ def run_round(run: _Run, world: World, tag: str = "") -> None:
         searches.close()
 
 
-def _run(run: _Run, world: World, tag: str, searches: Searches) -> None:
+def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     repaired = world if world is not run.world else None
     arrived: queue.Queue[tuple[str, Found, BaseException | None]] = queue.Queue()
 
