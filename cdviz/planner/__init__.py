@@ -51,7 +51,9 @@ def solve(
             ``paper`` reports the two stages' own progress.
         on_improved: ``best``: called with each verified plan that beats the
             previous one (improving order; the last call is the returned plan
-            unless none verified).
+            unless none verified). It may be called from the planner's reader
+            thread (plans the search process made arrive there), never after
+            :func:`solve` returned.
         cancel: a :class:`cdviz.cancel.CancelToken`; cancelling raises.
 
     Returns:
