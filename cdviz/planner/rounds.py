@@ -71,12 +71,16 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
     out: list[tuple[str, str, dict]] = []
     for disk in disks:
         common = {"disk": disk, "time_limit": limit, "drive": drive}
-        out.append(("MCR", "mcr", common))
+        mcr = [("MCR", "mcr", common)]
         if run.objective == "mcr" and len({o.weight for o in world.movable}) > 1:
-            out.append(("MCR count", "mcr", {**common, "count": True}))
+            mcr.append(("MCR count", "mcr", {**common, "count": True}))
         # MCR too: only the displacement search knows each obstacle's motion and
         # limits (an exact MCR route through a rotate-only door may be unclearable).
-        out.append(("MCD", "mcd", common))
+        mcd = [("MCD", "mcd", common)]
+        # A non-circular robot's full-shape searches are slow, and the disk's MCR
+        # search already looked for a free route: for MCD, its own search goes first.
+        full_mcd_first = not disk and len(disks) == 2 and run.objective == "mcd"
+        out.extend(mcd + mcr if full_mcd_first else mcr + mcd)
     return out
 
 
