@@ -129,16 +129,22 @@ def test_paper_strategy_is_the_plain_two_stage_method():
 
 
 def test_anytime_callbacks_arrive_in_improving_order():
-    """Every on_improved plan is verified and strictly better than the one before; the
-    returned plan is the last of them."""
+    """on_improved gets a verified plan each time one beats every plan before it, in the
+    order the candidates were found: each strictly better than the last, every record
+    of the candidates' running best among them, and the returned plan last."""
     world = load_world("tutorial")
     seen = []
     plan = solve(world, time_budget=BUDGET, on_improved=seen.append)
-    assert len(seen) >= 2
+    assert seen and all(p.verified for p in seen)
     keys = [score(world, p, "mcd") for p in seen]
-    assert all(p.verified for p in seen)
     assert all(a > b for a, b in zip(keys, keys[1:], strict=False))
     assert score(world, plan, "mcd") == keys[-1]
+    reported = [sum(d.distance for d in p.displaced) for p in seen]
+    best = math.inf
+    for c in metric(plan, "candidates"):
+        if c["verified"] and c["displacement"] < best - 1e-6:
+            best = c["displacement"]
+            assert any(abs(best - r) < 1e-9 for r in reported), (best, reported)
 
 
 def test_progress_is_monotone_and_ends_at_one():

@@ -5,8 +5,8 @@ itself; each such plan is offered to the run the moment it arrives (from the
 worker's reader thread), so a plan can win while this process is still inside an
 MPC solve. Meanwhile this process runs the paper's MPC (and, for MCR, the
 default weighted-grid steering), then the MPC following each route that arrived.
-A non-circular robot gets quick searches for the disk around it first
-(:func:`routes.as_disk`), then the full searches.
+A non-circular robot gets quick searches at its start heading first (it only
+translates; :func:`routes.grid_size`), then the searches over headings.
 """
 
 from __future__ import annotations
@@ -67,19 +67,19 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
     """(label, kind, options) of the round's searches, in the order the worker runs them."""
     limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
     drive = run.settings if can_drive(world) else None
-    disks = (True, False) if not isinstance(world.robot.shape, Circle) else (False,)
+    quick = (True, False) if not isinstance(world.robot.shape, Circle) else (False,)
     out: list[tuple[str, str, dict]] = []
-    for disk in disks:
-        common = {"disk": disk, "time_limit": limit, "drive": drive}
+    for one_heading in quick:
+        common = {"one_heading": one_heading, "time_limit": limit, "drive": drive}
         mcr = [("MCR", "mcr", common)]
         if run.objective == "mcr" and len({o.weight for o in world.movable}) > 1:
             mcr.append(("MCR count", "mcr", {**common, "count": True}))
         # MCR too: only the displacement search knows each obstacle's motion and
         # limits (an exact MCR route through a rotate-only door may be unclearable).
         mcd = [("MCD", "mcd", common)]
-        # A non-circular robot's full-shape searches are slow, and the disk's MCR
+        # A non-circular robot's searches over headings are slow, and the quick MCR
         # search already looked for a free route: for MCD, its own search goes first.
-        full_mcd_first = not disk and len(disks) == 2 and run.objective == "mcd"
+        full_mcd_first = not one_heading and len(quick) == 2 and run.objective == "mcd"
         out.extend(mcd + mcr if full_mcd_first else mcr + mcd)
     return out
 

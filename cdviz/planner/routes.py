@@ -20,7 +20,6 @@ grid instead of exhausting memory (issue 14, item 2).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -38,7 +37,7 @@ from cdviz.grid import (
     solve_mcr,
 )
 from cdviz.tolerances import OVERLAP_AREA
-from cdviz.world import Circle, World
+from cdviz.world import World
 
 NODE_BUDGET = 120_000
 """Grid nodes (x, y, heading) an MCR search may use; the resolution grows to fit."""
@@ -80,20 +79,24 @@ class Route:
     clear of them there."""
 
 
-def grid_size(world: World, *, node_budget: int | None = None, items: int = 0) -> tuple[float, int]:
+def grid_size(
+    world: World, *, node_budget: int | None = None, items: int = 0, one_heading: bool = False
+) -> tuple[float, int]:
     """Resolution [m] and headings for a search on this world within the budgets.
 
     Starts from the references' resolution (0.05 m for a robot smaller than
     0.25 m, else 0.1 m; headings as :func:`cdviz.grid.seed_resolution`, at
-    most :data:`PLANNER_HEADINGS`) and coarsens until
+    most :data:`PLANNER_HEADINGS`, or 1 with ``one_heading``: the robot keeps its
+    start heading and only translates, exact for that motion, many times faster
+    to build and blind only to passages that need a turn) and coarsens until
     ``width * height / res^2 * headings`` fits ``node_budget`` (default
-    :data:`NODE_BUDGET`, :data:`TURNING_NODE_BUDGET` for a non-circular robot)
+    :data:`NODE_BUDGET`, :data:`TURNING_NODE_BUDGET` with several headings)
     and the bitsets of ``items`` items fit :data:`MEMORY_BUDGET`.
     """
     _, headings = seed_resolution(world)
     # Half the reference's headings: the routes only steer the refinement, which
     # is checked exactly; the grid build is linear in the headings.
-    headings = max(1, min(headings, PLANNER_HEADINGS))
+    headings = 1 if one_heading else max(1, min(headings, PLANNER_HEADINGS))
     if node_budget is None:
         node_budget = NODE_BUDGET if headings == 1 else TURNING_NODE_BUDGET
     res = 0.05 if world.robot.shape.extent < 0.25 else 0.1
@@ -121,36 +124,22 @@ def _route(name: str, result: ReferenceResult, started: float) -> Route | None:
     )
 
 
-def as_disk(world: World) -> World:
-    """The world with the robot replaced by the disk around it (radius: its extent).
-
-    A search for that disk needs one heading instead of several and no turn
-    rasters, so it is many times faster; its routes are valid for the real robot
-    at any heading (the disk holds every footprint), but miss passages only a
-    turned robot fits through (the full search finds those, later).
-    """
-    disk = Circle(radius=float(world.robot.shape.extent))
-    return dataclasses.replace(world, robot=dataclasses.replace(world.robot, shape=disk))
-
-
 def mcr_route(
     world: World,
     *,
     count: bool = False,
-    disk: bool = False,
+    one_heading: bool = False,
     time_limit: float = 1.0,
     cancel: Callable[[], bool] | None = None,
 ) -> Route | None:
     """The exact (or, when time runs out, greedy) MCR route; None when there is none.
 
     Named ``free`` when it overlaps nothing (a collision-free route), else ``mcr``
-    (``mcr-count`` with ``count``); ``disk`` searches for the disk around the
-    robot (:func:`as_disk`) and appends ``-disk`` to the name.
+    (``mcr-count`` with ``count``); ``one_heading`` searches at the start heading
+    only (see :func:`grid_size`) and appends ``-1h`` to the name.
     """
     started = time.perf_counter()
-    if disk:
-        world = as_disk(world)
-    res, headings = grid_size(world, items=len(world.movable))
+    res, headings = grid_size(world, items=len(world.movable), one_heading=one_heading)
     result = solve_mcr(
         world,
         res,
@@ -162,7 +151,7 @@ def mcr_route(
     name = "mcr-count" if count else "mcr"
     if result.feasible and not result.obstacle_ids:
         name = "free"
-    return _route(name + ("-disk" if disk else ""), result, started)
+    return _route(name + ("-1h" if one_heading else ""), result, started)
 
 
 def _mcd_distances(world: World) -> tuple[float, ...]:
@@ -178,22 +167,22 @@ def _mcd_distances(world: World) -> tuple[float, ...]:
 def mcd_route(
     world: World,
     *,
-    disk: bool = False,
+    one_heading: bool = False,
     time_limit: float = 1.0,
     cancel: Callable[[], bool] | None = None,
 ) -> Route | None:
     """The displacement-cost route (:func:`cdviz.grid.solve_mcd`); None when none.
 
-    ``disk``: for the disk around the robot (:func:`as_disk`), named ``mcd-disk``.
+    ``one_heading``: at the start heading only (:func:`grid_size`), named ``mcd-1h``.
     """
     started = time.perf_counter()
-    if disk:
-        world = as_disk(world)
     if not world.movable:
         return None
     distances = _mcd_distances(world)
     items = len(world.movable) * (1 + 8 * len(distances))
-    res, headings = grid_size(world, node_budget=MCD_NODE_BUDGET, items=items)
+    res, headings = grid_size(
+        world, node_budget=MCD_NODE_BUDGET, items=items, one_heading=one_heading
+    )
     result = solve_mcd(
         world,
         res,
@@ -202,7 +191,7 @@ def mcd_route(
         time_limit=time_limit,
         cancel=cancel,
     )
-    return _route("mcd-disk" if disk else "mcd", result, started)
+    return _route("mcd-1h" if one_heading else "mcd", result, started)
 
 
 # --------------------------------------------------------------------------- smoothing

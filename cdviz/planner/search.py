@@ -9,7 +9,7 @@ this process runs the MPC candidates, so both cores work:
 2. the exact MCR grid route (cost 0 when a collision-free route exists: the
    ``free`` route) and, for MCD, the displacement-cost route; for MCR with
    unequal weights, the route counting obstacles; a non-circular robot first gets
-   these for the disk around it (fast), then for its real shape. Each is driven
+   these at its start heading only (fast), then over several headings. Each is driven
    by the robot's model (in the worker) and followed by the MPC (here);
 3. repair rounds: obstacles stage 2 could not clear are made fixed, and the
    round runs again on that world (a few rounds).
