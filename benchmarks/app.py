@@ -9,6 +9,8 @@ writes benchmarks/results/app.json.
 
     python benchmarks/app.py [--world abcd] [--repeats 5] [--no-browser]
     python benchmarks/app.py --screenshot assets/app-abcd.png   # the README's picture
+    python benchmarks/app.py --phases assets/app-phases.png     # the playback phases
+    python benchmarks/app.py --compare assets/app-compare.png   # MCR beside MCD
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import dataclasses
 import json
 import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -25,8 +28,16 @@ import viser
 
 from cdviz.app import EditorApp
 from cdviz.app.editing import move_obstacle
-from cdviz.app.headless import close_webgl_notice, find_chromium, launch_chromium
 from cdviz.world import Box, Circle, Obstacle, World, load_world
+
+# The headless-Chromium helper is test code (tests/browser/chromium.py), not part of cdviz.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from browser.chromium import (  # noqa: E402
+    close_webgl_notice,
+    find_chromium,
+    launch_chromium,
+    project,
+)
 
 RESULTS = Path(__file__).resolve().parent / "results" / "app.json"
 
@@ -80,6 +91,118 @@ def edit_to_frame(app: EditorApp, oid: str, dy: float) -> float:
     return app.animator.first_frame_at - t0
 
 
+def _message_bytes(frame: bytes) -> bytes:
+    """The msgpack messages of one viser websocket frame (16-byte header, zstd payload)."""
+    import zstandard
+
+    if len(frame) < 16:
+        return frame
+    size = int.from_bytes(frame[0:8], "little")
+    compressed = int.from_bytes(frame[8:16], "little")
+    try:
+        return zstandard.ZstdDecompressor().decompress(
+            frame[16 : 16 + compressed], max_output_size=size
+        )
+    except zstandard.ZstdError:
+        return frame
+
+
+class FrameLog:
+    """Websocket frames the page received, with ``time.perf_counter()`` on arrival."""
+
+    def __init__(self, page) -> None:
+        self.frames: list[tuple[float, bytes]] = []
+        page.on("websocket", lambda ws: ws.on("framereceived", self._received))
+
+    def _received(self, payload) -> None:
+        now = time.perf_counter()
+        data = payload if isinstance(payload, bytes) else str(payload).encode()
+        self.frames.append((now, _message_bytes(data)))
+
+    def first_after(self, t0: float, *markers: bytes) -> float | None:
+        """When the first frame after ``t0`` holding every marker arrived."""
+        for t, data in list(self.frames):
+            if t >= t0 and all(m in data for m in markers):
+                return t
+        return None
+
+
+NEW_PATH = (b"/plan/path", b"LineSegmentsMessage")
+"""A frame that adds the plan's path (its removal, on the edit, says RemoveSceneNode)."""
+
+
+def browser_drag(
+    app: EditorApp, page, log: FrameLog, oid: str, dy_m: float
+) -> tuple[float, float, float]:
+    """Drag ``oid``'s gizmo in the browser with Solve on edit; seconds from mouse-up to
+    (the page receiving the new plan's path, the server showing the verified plan, the
+    server committing the drag's edit).
+
+    The page's receive time is Playwright's websocket event, seen when the benchmark
+    polls Playwright (every 5 ms), so it is an upper bound by about that much.
+    """
+    client = list(app.server.get_clients().values())[-1]
+    app.editor.select(oid)
+    o = app.state.world.obstacle(oid)
+    assert app.editor.obstacle_gizmo is not None
+    distance = 4.5 * max(1.0, app.editor.obstacle_gizmo.scale)  # the whole gizmo in view
+    camera = client.camera
+    before = camera.update_timestamp
+    camera.position = (o.pose[0], o.pose[1] - 0.35 * distance, distance)
+    camera.look_at = (o.pose[0], o.pose[1], 0.0)
+    wait(lambda: client.camera.update_timestamp > before, 20)
+    page.wait_for_timeout(1200)
+    assert app.editor.obstacle_gizmo is not None
+    scale = app.editor.obstacle_gizmo.scale
+    z = 0.32
+    start = project(page, client.camera, (o.pose[0], o.pose[1] + 0.8 * scale, z))
+    end = project(page, client.camera, (o.pose[0], o.pose[1] + 0.8 * scale + dy_m, z))
+    revision = app.state.revision
+    token = app.animator.plan_token
+    committed: list[float] = []
+    app.state.on_change(lambda snap, label, origin: committed.append(time.perf_counter()))
+    page.mouse.move(*start)
+    page.mouse.down()
+    for k in range(1, 5):
+        f = k / 4
+        page.mouse.move(start[0] + f * (end[0] - start[0]), start[1] + f * (end[1] - start[1]))
+    t_up = time.perf_counter()
+    page.mouse.up()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        page.wait_for_timeout(5)  # lets Playwright deliver the frame events
+        done = (
+            app.state.revision > revision
+            and app.animator.plan_token > token
+            and app.plan_revision == app.state.revision
+            and app.animator.first_frame_at is not None
+        )
+        if done and log.first_after(t_up, *NEW_PATH) is not None:
+            break
+    else:
+        raise TimeoutError("the drag produced no new plan")
+    received = log.first_after(t_up, *NEW_PATH)
+    assert received is not None and app.animator.first_frame_at is not None and committed
+    app.state._listeners.pop()  # the listener added above
+    return received - t_up, app.animator.first_frame_at - t_up, committed[0] - t_up
+
+
+def cancel_to_idle(app: EditorApp, running_s: float = 0.6) -> float:
+    """Start a solve, let it run ``running_s``, cancel it: seconds until the worker is idle."""
+    started: list[float] = []
+    app.worker.on_start = lambda job: started.append(time.perf_counter())
+    try:
+        app.request_solve()
+        wait(lambda: bool(started), 60)
+        time.sleep(running_s)
+        t0 = time.perf_counter()
+        app.worker.cancel()
+        wait(lambda: not app.worker.busy, 120)
+        return time.perf_counter() - t0
+    finally:
+        app.worker.on_start = None
+
+
 def with_obstacles(world: World, count: int) -> World:
     """The world padded with small obstacles along its long edges up to ``count``."""
     extra: list[Obstacle] = []
@@ -105,8 +228,11 @@ def stats(values: list[float]) -> dict[str, float]:
     }
 
 
-def screenshot(world_name: str, path: Path) -> None:
-    """Solve ``world_name`` in the editor, show the plan's last frame, save a 1280x720 PNG."""
+def screenshot(world_name: str, path: Path, compare: bool = False) -> None:
+    """Solve ``world_name`` in the editor, show the plan's last frame, save a 1280x800 PNG.
+
+    With ``compare``: solve MCD, then MCR, and draw the MCD plan beside the MCR one.
+    """
     from playwright.sync_api import sync_playwright
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
@@ -115,7 +241,7 @@ def screenshot(world_name: str, path: Path) -> None:
     app.worker.wait_idle(600)
     try:
         with sync_playwright() as p:
-            context = launch_chromium(p, {"width": 1280, "height": 720})
+            context = launch_chromium(p, {"width": 1280, "height": 800})
             page = context.new_page()
             page.goto(f"http://127.0.0.1:{server.get_port()}")
             page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
@@ -124,6 +250,12 @@ def screenshot(world_name: str, path: Path) -> None:
             token = app.animator.plan_token
             page.get_by_role("button", name="Solve").click()
             wait_for_plan(app, token)
+            if compare:
+                app.state.set_settings(objective="mcr")
+                token = app.animator.plan_token
+                app.request_solve()
+                wait_for_plan(app, token)
+                app._compare("MCD")
             app.animator.seek(1.0)  # displaced obstacles in cyan, ghosts at the old poses
             time.sleep(3.0)
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -135,15 +267,73 @@ def screenshot(world_name: str, path: Path) -> None:
     print(f"wrote {path}")
 
 
+def phase_strip(world_name: str, path: Path) -> None:
+    """Solve ``world_name``, take the middle of each playback phase, save them side by side."""
+    import io
+
+    from PIL import Image, ImageDraw
+    from playwright.sync_api import sync_playwright
+
+    from cdviz.app.animation import PHASES, Animator
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = EditorApp(server, load_world(world_name))
+    shots: list[Image.Image] = []
+    try:
+        with sync_playwright() as p:
+            context = launch_chromium(p, {"width": 1280, "height": 800})
+            page = context.new_page()
+            page.goto(f"http://127.0.0.1:{server.get_port()}")
+            page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
+            wait(lambda: len(server.get_clients()) == 1, 60)
+            close_webgl_notice(page)
+            token = app.animator.plan_token
+            app.request_solve()
+            wait_for_plan(app, token)
+            assert app.plan_view is not None
+            starts = (*Animator.phase_starts(app.plan_view), 1.0)
+            for k in range(3):
+                app.animator.seek(0.5 * (starts[k] + starts[k + 1]))
+                time.sleep(2.5)
+                png = page.screenshot(clip={"x": 0, "y": 250, "width": 900, "height": 300})
+                shot = Image.open(io.BytesIO(png)).convert("RGB")
+                ImageDraw.Draw(shot).text((12, 10), f"Phase {PHASES[k]}", fill=(20, 20, 20))
+                shots.append(shot)
+            context.close()
+    finally:
+        app.close()
+        server.stop()
+    strip = Image.new("RGB", (shots[0].width, sum(s.height for s in shots)), "white")
+    y = 0
+    for shot in shots:
+        strip.paste(shot, (0, y))
+        y += shot.height
+    path.parent.mkdir(parents=True, exist_ok=True)
+    strip.save(path)
+    print(f"wrote {path}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--world", default="abcd")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-browser", action="store_true")
     parser.add_argument("--screenshot", type=Path, help="only save a PNG of the solved world")
+    parser.add_argument(
+        "--phases", type=Path, help="only save a strip of the three playback phases (PNG)"
+    )
+    parser.add_argument(
+        "--compare", type=Path, help="only save a PNG of MCR with the MCD plan beside it"
+    )
     args = parser.parse_args()
     if args.screenshot is not None:
         screenshot(args.world, args.screenshot)
+        return
+    if args.compare is not None:
+        screenshot(args.world, args.compare, compare=True)
+        return
+    if args.phases is not None:
+        phase_strip(args.world, args.phases)
         return
 
     world = load_world(args.world)
@@ -158,9 +348,11 @@ def main() -> None:
         playwright = sync_playwright().start()
         context = launch_chromium(playwright, {"width": 800, "height": 600}, executable=executable)
         page = context.new_page()
+        frame_log = FrameLog(page)
         page.goto(f"http://127.0.0.1:{server.get_port()}")
         page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
         wait(lambda: len(server.get_clients()) == 1, 60)
+        close_webgl_notice(page)
         browser = "chromium (headless, software WebGL)"
     try:
         cold = solve_to_frame(app)  # builds or loads the solver: the warm-up
@@ -189,8 +381,24 @@ def main() -> None:
             edit_to_frame(app, oid, 0.05 if k % 2 == 0 else -0.05) for k in range(args.repeats)
         ]
         edit_solver = list(SOLVER_S)
+        drag_page: list[float] = []  # mouse-up -> the page receives the new path
+        drag_server: list[float] = []  # mouse-up -> the verified plan's first frame
+        drag_commit: list[float] = []  # mouse-up -> the edit committed on the server
+        if page is not None:
+            for k in range(args.repeats):
+                try:
+                    received, shown, commit = browser_drag(
+                        app, page, frame_log, oid, 0.4 if k % 2 == 0 else -0.4
+                    )
+                except (TimeoutError, AssertionError) as error:
+                    print(f"browser drag {k}: no sample ({error})")
+                    continue
+                drag_page.append(received)
+                drag_server.append(shown)
+                drag_commit.append(commit)
         app.solve_panel.solve_on_edit.value = False
-        stage = app.plan.metrics if app.plan is not None else {}
+        metrics = app.plan.metrics if app.plan is not None else None
+        cancel_times = [cancel_to_idle(app) for _ in range(args.repeats)]
 
         # Playback with 60 obstacles: frame cost and achieved frame rate.
         padded = with_obstacles(app.state.world, 60)
@@ -222,6 +430,10 @@ def main() -> None:
         "browser_click_to_job_s": stats(click_latency) if click_latency else None,
         "browser_click_solver_s": stats(click_solver) if click_solver else None,
         "edit_to_new_trajectory_s": stats(edit_times),
+        "cancel_to_worker_idle_s": stats(cancel_times),
+        "browser_mouse_up_to_new_path_received_s": stats(drag_page) if drag_page else None,
+        "browser_mouse_up_to_verified_plan_s": stats(drag_server) if drag_server else None,
+        "browser_mouse_up_to_edit_committed_s": stats(drag_commit) if drag_commit else None,
         "solver_share_s": {"solve": stats(solve_solver), "edit": stats(edit_solver)},
         "app_overhead_s": stats(
             [
@@ -230,9 +442,9 @@ def main() -> None:
             ]
         ),
         "last_plan_stage_s": {
-            k: stage[k]
+            k: getattr(metrics, k)
             for k in ("overlap_stage_s", "displacement_stage_s", "verify_s")
-            if k in stage
+            if metrics is not None
         },
         "playback_60_obstacles": {
             "fps": fps,
@@ -254,7 +466,19 @@ def main() -> None:
     row("click Solve (browser) -> first frame [s]", results["browser_click_to_first_frame_s"])
     row("  of which click -> job queued [s]", results["browser_click_to_job_s"])
     row("  of which solve_fn [s]", results["browser_click_solver_s"])
-    row("edit end -> new trajectory shown [s]", results["edit_to_new_trajectory_s"])
+    row("edit end -> verified plan shown [s]", results["edit_to_new_trajectory_s"])
+    row("cancel (solve running 0.6 s) -> worker idle [s]", results["cancel_to_worker_idle_s"])
+    row(
+        "mouse-up (browser drag) -> path in page [s]",
+        results["browser_mouse_up_to_new_path_received_s"],
+    )
+    row(
+        "mouse-up (browser drag) -> verified plan [s]",
+        results["browser_mouse_up_to_verified_plan_s"],
+    )
+    row(
+        "  of which mouse-up -> edit committed [s]", results["browser_mouse_up_to_edit_committed_s"]
+    )
     row("  of which solve_fn, Solve runs [s]", results["solver_share_s"]["solve"])
     row("  of which solve_fn, edit runs [s]", results["solver_share_s"]["edit"])
     row("  app overhead (queue, plan view, draw) [s]", results["app_overhead_s"])

@@ -8,12 +8,17 @@ None`` and are ignored, so refreshing a panel never loops back into an edit.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import viser
+from viser._messages import GuiSliderMark
 
-from cdviz.world import MOTIONS, PlannerSettings
+from cdviz.app.meshes import COLORS, HEAVY_WEIGHT
+from cdviz.world import (
+    PlannerSettings,
+)
 
 if TYPE_CHECKING:
     from cdviz.plan import Seed
@@ -29,6 +34,16 @@ STEERING_SEEDS = {label: seed for seed, label in STEERING_LABELS.items()}
 """Dropdown label of each objective."""
 LABEL_OBJECTIVES = {label: key for key, label in OBJECTIVE_LABELS.items()}
 NO_SELECTION = "(none)"
+HINTS: dict[str, str] = {
+    "M_i": "Overlap weight M_i (the paper's M_i): the cost of driving through movable "
+    "obstacles in stage 1, times each obstacle's weight. Larger: fewer overlaps, "
+    "longer detours.",
+    "horizon": "MPC horizon N: how many steps of dt each stage-1 solve looks ahead.",
+    "M_x": "State weight M_x: the cost of distance to the goal along the horizon.",
+    "M_u": "Control weight M_u: the cost of control effort (speed and turn rate).",
+    "M_g": "Terminal weight M_g: the cost of distance to the goal at the horizon's end.",
+}
+"""Panel hints for the paper's weights (Section III: M_i, M_x, M_u, M_g, horizon N)."""
 
 
 def _assign(handle: Any, value: Any) -> None:
@@ -40,6 +55,47 @@ def _from_user(event: viser.GuiEvent) -> bool:
     return event.client is not None
 
 
+SETTINGS_DEBOUNCE_S = 0.3
+"""Settings changes closer together than this become one revision [s]."""
+
+
+class Debouncer:
+    """Merges changes that arrive within ``delay_s`` of each other into one call.
+
+    Each slider key press used to make a revision (and, with Solve on edit, a solve);
+    now a run of presses makes one, :attr:`delay_s` after the last.
+    """
+
+    def __init__(self, delay_s: float, flush: Callable[[dict[str, Any], int | None], None]) -> None:
+        self.delay_s = delay_s
+        self._flush = flush
+        self._lock = threading.Lock()
+        self._pending: dict[str, Any] = {}
+        self._origin: int | None = None
+        self._timer: threading.Timer | None = None
+
+    def add(self, changes: dict[str, Any], origin: int | None) -> None:
+        with self._lock:
+            self._pending.update(changes)
+            self._origin = origin
+            if self._timer is not None:
+                self._timer.cancel()
+            self._timer = threading.Timer(self.delay_s, self.flush_now)
+            self._timer.daemon = True
+            self._timer.start()
+
+    def flush_now(self) -> None:
+        """Apply what is pending at once (before a Solve, so it solves what is shown)."""
+        with self._lock:
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
+            changes, self._pending = self._pending, {}
+            origin = self._origin
+        if changes:
+            self._flush(changes, origin)
+
+
 class SolvePanel:
     """Objective, M_i, horizon, advanced weights, Solve, solve on edit, progress."""
 
@@ -47,11 +103,11 @@ class SolvePanel:
         self,
         server: viser.ViserServer,
         settings: PlannerSettings,
-        on_settings: Callable[[dict[str, Any]], None],
+        on_settings: Callable[[dict[str, Any], int | None], None],
         on_solve: Callable[[], object],
     ) -> None:
         gui = server.gui
-        self._on_settings = on_settings
+        self._debounce = Debouncer(SETTINGS_DEBOUNCE_S, on_settings)
         with gui.add_folder("Solve"):
             self.objective = gui.add_dropdown(
                 "Objective",
@@ -59,15 +115,46 @@ class SolvePanel:
                 initial_value=OBJECTIVE_LABELS[settings.objective],
             )
             self.m_i = gui.add_slider(
-                "M_i", min=0.0, max=5.0, step=0.05, initial_value=settings.M_i
+                "M_i",
+                min=0.0,
+                max=5.0,
+                step=0.05,
+                initial_value=settings.M_i,
+                hint=HINTS["M_i"],
             )
             self.horizon = gui.add_slider(
-                "Horizon", min=2, max=100, step=1, initial_value=min(settings.horizon, 100)
+                "Horizon",
+                min=2,
+                max=100,
+                step=1,
+                initial_value=min(settings.horizon, 100),
+                hint=HINTS["horizon"],
             )
             with gui.add_folder("Advanced", expand_by_default=False):
-                self.m_x = gui.add_number("M_x", initial_value=settings.M_x, min=0.0, step=0.05)
-                self.m_u = gui.add_number("M_u", initial_value=settings.M_u, min=0.0, step=0.01)
-                self.m_g = gui.add_number("M_g", initial_value=settings.M_g, min=0.0, step=0.5)
+                self.m_x = gui.add_number(
+                    "M_x",
+                    initial_value=settings.M_x,
+                    min=0.0,
+                    max=1000.0,
+                    step=0.05,
+                    hint=HINTS["M_x"],
+                )
+                self.m_u = gui.add_number(
+                    "M_u",
+                    initial_value=settings.M_u,
+                    min=0.0,
+                    max=1000.0,
+                    step=0.01,
+                    hint=HINTS["M_u"],
+                )
+                self.m_g = gui.add_number(
+                    "M_g",
+                    initial_value=settings.M_g,
+                    min=0.0,
+                    max=1.0e6,
+                    step=0.5,
+                    hint=HINTS["M_g"],
+                )
                 self.dt = gui.add_number(
                     "dt", initial_value=settings.dt, min=0.01, max=1.0, step=0.01
                 )
@@ -93,6 +180,7 @@ class SolvePanel:
 
         @self.solve.on_click
         def _(_event: viser.GuiEvent) -> None:
+            self._debounce.flush_now()
             on_solve()
 
     def _changed(self, name: str) -> Callable[[viser.GuiEvent], None]:
@@ -106,7 +194,7 @@ class SolvePanel:
                 value = int(value)
             else:
                 value = float(value)
-            self._on_settings({name: value})
+            self._debounce.add({name: value}, event.client_id)
 
         return callback
 
@@ -119,7 +207,7 @@ class SolvePanel:
         """Make the widgets show ``settings`` (after an import, undo or another tab)."""
         _assign(self.objective, OBJECTIVE_LABELS[settings.objective])
         _assign(self.m_i, settings.M_i)
-        _assign(self.horizon, settings.horizon)
+        _assign(self.horizon, min(settings.horizon, 100))
         _assign(self.m_x, settings.M_x)
         _assign(self.m_u, settings.M_u)
         _assign(self.m_g, settings.M_g)
@@ -131,15 +219,48 @@ class SolvePanel:
             self.status.content = text
 
 
-class ResultsPanel:
-    """The last plan's metrics, or why there is none."""
+def plan_label(objective: str, seed: Seed) -> str:
+    """How a kept plan is named: its objective, and its steering when not the default."""
+    label = OBJECTIVE_LABELS.get(objective, objective)
+    return label if seed == "default" else f"{label}, {STEERING_LABELS[seed]}"
 
-    def __init__(self, server: viser.ViserServer) -> None:
-        with server.gui.add_folder("Results"):
-            self.text = server.gui.add_markdown("No plan yet: press **Solve**.")
+
+class ResultsPanel:
+    """The last plan's metrics (or why there is none), and a second plan to compare with."""
+
+    def __init__(
+        self, server: viser.ViserServer, on_compare: Callable[[str | None], None] | None = None
+    ) -> None:
+        gui = server.gui
+        with gui.add_folder("Results"):
+            self.text = gui.add_markdown("No plan yet: press **Solve**.")
+            self.compare = gui.add_dropdown(
+                "Compare with",
+                (NO_SELECTION,),
+                initial_value=NO_SELECTION,
+                hint="Draw another kept plan (the last one of each objective and steering) "
+                "beside the shown one, with both plans' numbers in one table.",
+            )
+            self.comparison = gui.add_markdown("")
+
+        @self.compare.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if _from_user(event) and on_compare is not None:
+                value = str(event.target.value)
+                on_compare(None if value == NO_SELECTION else value)
 
     def show(self, markdown: str) -> None:
         self.text.content = markdown
+
+    def show_kept(self, labels: list[str], chosen: str | None) -> None:
+        """Offer the kept plans' labels; ``chosen`` is the one drawn (or None)."""
+        options = (NO_SELECTION, *labels)
+        if tuple(self.compare.options) != options:
+            self.compare.options = options
+        _assign(self.compare, chosen if chosen in labels else NO_SELECTION)
+
+    def show_comparison(self, markdown: str) -> None:
+        self.comparison.content = markdown
 
 
 class PlaybackPanel:
@@ -155,7 +276,8 @@ class PlaybackPanel:
     ) -> None:
         gui = server.gui
         with gui.add_folder("Playback"):
-            self.buttons = gui.add_button_group("Play", ("Play", "Pause"))
+            self.buttons = gui.add_button_group("Animation", ("Play", "Pause"))
+            self.phase = gui.add_markdown("No plan to play.")
             self.speed = gui.add_slider("Speed", min=0.25, max=4.0, step=0.25, initial_value=1.0)
             self.timeline = gui.add_slider(
                 "Timeline", min=0.0, max=100.0, step=0.1, initial_value=0.0
@@ -178,80 +300,72 @@ class PlaybackPanel:
     def show_time(self, fraction: float) -> None:
         _assign(self.timeline, round(fraction * 100.0, 1))
 
+    def show_phases(self, starts: tuple[float, ...] | None) -> None:
+        """Mark where each playback phase starts on the timeline (None: no plan)."""
+        # viser 1.1 sets marks only at creation; its (private) prop updates them live.
+        timeline: Any = self.timeline
+        if starts is None:
+            timeline._marks = None
+            self.phase.content = "No plan to play."
+            return
+        names = ("1", "2", "3")  # short: the slide phase is a narrow part of the timeline
+        timeline._marks = tuple(
+            GuiSliderMark(value=round(100.0 * f, 1), label=name)
+            for f, name in zip(starts, names, strict=True)
+        )
 
-class EditPanel:
-    """The selected obstacle (movable, weight, motion, delete), adding obstacles, undo."""
+    def show_phase(self, label: str) -> None:
+        self.phase.content = f"**Phase {label}**"
 
-    def __init__(
-        self,
-        server: viser.ViserServer,
-        on_select: Callable[[str | None], None],
-        on_set: Callable[[str, Any, viser.ClientHandle | None], None],
-        on_add: Callable[[str, viser.ClientHandle | None], object],
-        on_delete: Callable[[viser.ClientHandle | None], object],
-        on_undo: Callable[[], None],
-    ) -> None:
+
+class ViewPanel:
+    """Frame the world, the top-down view, and the colour legend."""
+
+    def __init__(self, server: viser.ViserServer, on_frame: Callable[[], None]) -> None:
         gui = server.gui
-        with gui.add_folder("Edit"):
-            self.selected = gui.add_dropdown(
-                "Obstacle", (NO_SELECTION,), initial_value=NO_SELECTION
+        with gui.add_folder("View"):
+            self.frame = gui.add_button("Frame world", hint="Fit the whole world in the view.")
+            self.top_down = gui.add_checkbox(
+                "Top-down view",
+                initial_value=False,
+                hint="Look straight down (the problem is planar; 3D is for looks).",
             )
-            self.movable = gui.add_checkbox("Movable", initial_value=True, disabled=True)
-            self.weight = gui.add_number(
-                "Weight", initial_value=1.0, min=0.01, max=1000.0, step=0.1, disabled=True
-            )
-            self.motion = gui.add_dropdown("Motion", MOTIONS, initial_value="rigid", disabled=True)
-            self.delete = gui.add_button("Delete obstacle", color="red", disabled=True)
-            self.add = gui.add_button_group("Add", ("Circle", "Box", "Polygon"))
-            self.undo = gui.add_button("Undo", disabled=True)
+            self.legend = gui.add_html(legend_html())
 
-        @self.selected.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event):
-                value = event.target.value
-                on_select(None if value == NO_SELECTION else value)
-
-        @self.movable.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event):
-                on_set("movable", bool(event.target.value), event.client)
-
-        @self.weight.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event):
-                on_set("weight", float(event.target.value), event.client)
-
-        @self.motion.on_update
-        def _(event: viser.GuiEvent) -> None:
-            if _from_user(event):
-                on_set("motion", str(event.target.value), event.client)
-
-        @self.delete.on_click
-        def _(event: viser.GuiEvent) -> None:
-            on_delete(event.client)
-
-        @self.add.on_click
-        def _(event: viser.GuiEvent) -> None:
-            on_add(str(event.target.value).lower(), event.client)
-
-        @self.undo.on_click
+        @self.frame.on_click
         def _(_event: viser.GuiEvent) -> None:
-            on_undo()
+            on_frame()
 
-    def show(self, ids: list[str], obstacle: Any | None, can_undo: bool) -> None:
-        """Refresh the widgets for the obstacle ids and the selected obstacle (or None)."""
-        options = (NO_SELECTION, *ids)
-        if tuple(self.selected.options) != options:
-            self.selected.options = options
-        _assign(self.selected, NO_SELECTION if obstacle is None else obstacle.id)
-        disabled = obstacle is None
-        for widget in (self.movable, self.weight, self.motion, self.delete):
-            widget.disabled = disabled
-        if obstacle is not None:
-            _assign(self.movable, obstacle.movable)
-            _assign(self.weight, obstacle.weight)
-            _assign(self.motion, obstacle.motion)
-        self.undo.disabled = not can_undo
+        @self.top_down.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if _from_user(event):
+                on_frame()
+
+
+LEGEND: tuple[tuple[str, str], ...] = (
+    ("movable", "movable"),
+    ("heavy", f"heavy (weight >= {HEAVY_WEIGHT:g})"),
+    ("fixed", "fixed"),
+    ("selected", "selected"),
+    ("overlapped", "overlapped by the robot"),
+    ("displaced", "displaced"),
+    ("ghost", "where a displaced one stood"),
+)
+"""Legend rows: (colour role in :data:`cdviz.app.meshes.COLORS`, text)."""
+
+
+def legend_html() -> str:
+    """Small coloured squares with the meaning of each obstacle colour."""
+    rows = []
+    for key, text in LEGEND:
+        r, g, b = COLORS["movable"] if key == "ghost" else COLORS[key]
+        opacity = 0.3 if key == "ghost" else 1.0
+        rows.append(
+            f'<div style="display:flex;align-items:center;gap:6px;font-size:12px">'
+            f'<span style="width:12px;height:12px;background:rgba({r},{g},{b},{opacity});'
+            f'border:1px solid #888;display:inline-block"></span>{text}</div>'
+        )
+    return '<div style="padding:2px 8px">' + "".join(rows) + "</div>"
 
 
 class FilesPanel:
@@ -266,7 +380,8 @@ class FilesPanel:
         on_import: Callable[[viser.ClientHandle, str, bytes], object],
     ) -> None:
         gui = server.gui
-        with gui.add_folder("Files"):
+        # Second in the panel and closed: its header stays above the fold at 1280x800.
+        with gui.add_folder("Files", expand_by_default=False):
             self.export_world = gui.add_button("Export world JSON")
             self.export_plan = gui.add_button("Export plan JSON", disabled=True)
             self.export_glb = gui.add_button("Export scene GLB")
@@ -295,4 +410,12 @@ def _wire_download(
             handler(event.client)
 
 
-__all__ = ["EditPanel", "FilesPanel", "PlaybackPanel", "ResultsPanel", "SolvePanel"]
+__all__ = [
+    "FilesPanel",
+    "PlaybackPanel",
+    "ResultsPanel",
+    "SolvePanel",
+    "ViewPanel",
+    "legend_html",
+    "plan_label",
+]
