@@ -4,7 +4,7 @@ The surface to reach for first::
 
     import cdviz
     world = cdviz.load_world("abcd")
-    plan = cdviz.solve(world)          # a verified-or-explained cdviz.Plan
+    plan = cdviz.solve(world)          # the default planner: a verified-or-explained Plan
     print(plan.verified, plan.metrics.total_displacement)
 
 ``solve`` and the plan names load the solver stack (CasADi) on first use, so that
@@ -31,7 +31,7 @@ from cdviz.world import load_world as load_world
 from cdviz.world import save_world as save_world
 
 if TYPE_CHECKING:
-    from cdviz.plan import solve as solve
+    from cdviz.planner import solve as solve
     from cdviz.result import Plan as Plan
     from cdviz.result import PlanMetrics as PlanMetrics
     from cdviz.result import load_plan as load_plan
@@ -42,7 +42,7 @@ __version__ = "0.1.0"
 
 # Names that need the solver stack, and the module each comes from (loaded on first use).
 _LAZY = {
-    "solve": "cdviz.plan",
+    "solve": "cdviz.planner",
     "Plan": "cdviz.result",
     "PlanMetrics": "cdviz.result",
     "load_plan": "cdviz.result",

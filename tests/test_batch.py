@@ -181,7 +181,7 @@ def test_study_file_expands_to_the_cross_product(tmp_path: Path) -> None:
     worlds = small_worlds(tmp_path / "gen", count=2)
     (tmp_path / "s.toml").write_text(
         'worlds = ["gen/*.json", "tutorial"]\nobjectives = ["mcd", "mcr"]\n'
-        'strategies = ["default", "reference"]\nrepeats = 2\n'
+        'strategies = ["two-stage", "reference"]\nrepeats = 2\n'
         "[settings]\nhorizon = [11, 21]\nM_i = { start = 0.3, stop = 0.9, step = 0.3 }\n"
     )
     s = load_study(tmp_path / "s.toml")
@@ -226,7 +226,7 @@ def test_gap_pairs_each_row_with_its_reference() -> None:
     }
     table = with_gaps(
         [
-            {**base, "key": "a", "strategy": "default", "objective": "mcr"},
+            {**base, "key": "a", "strategy": "two-stage", "objective": "mcr"},
             {
                 **base,
                 "key": "b",
@@ -234,7 +234,7 @@ def test_gap_pairs_each_row_with_its_reference() -> None:
                 "objective": "mcr",
                 "displaced_weight": 1.0,
             },
-            {**base, "key": "c", "strategy": "default", "objective": "mcd"},
+            {**base, "key": "c", "strategy": "two-stage", "objective": "mcd"},
             {
                 **base,
                 "key": "d",
@@ -242,8 +242,8 @@ def test_gap_pairs_each_row_with_its_reference() -> None:
                 "objective": "mcd",
                 "total_displacement": 0.0,
             },
-            {**base, "key": "e", "strategy": "default", "objective": "mcr", "world_hash": "x"},
-            {**base, "key": "f", "strategy": "default", "objective": "mcr", "verified": 0},
+            {**base, "key": "e", "strategy": "two-stage", "objective": "mcr", "world_hash": "x"},
+            {**base, "key": "f", "strategy": "two-stage", "objective": "mcr", "verified": 0},
         ]
     )
     gaps = {r["key"]: r["gap"] for r in table}

@@ -12,7 +12,7 @@ The TOML file (every field optional; flags override it)::
     name = "doorways-vs-circles"
     worlds = ["gen/*.json", "tutorial"]   # files, globs, directories (their *.json), shipped names
     objectives = ["mcd", "mcr"]
-    strategies = ["default", "reference"]
+    strategies = ["two-stage", "reference"]
     repeats = 1
     time_limit = 60.0                     # per task [s]
     retries = 1                           # extra attempts after a failure
@@ -50,9 +50,10 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 STRATEGIES: dict[str, str] = {
-    "default": "cdviz.plan.solve with the default steering",
-    "plain": "cdviz.plan.solve with seed='off' (the paper's plain MPC)",
-    "mcr-seed": "cdviz.plan.solve with seed='mcr-exact' (follow the exact grid MCR route)",
+    "best": "cdviz.planner.solve: candidate routes, refinement, repair (the default planner)",
+    "paper": "the paper's two-stage method unchanged (plain MPC, then stage 2)",
+    "two-stage": "one two-stage run, MCR stage 1 following a weighted grid path",
+    "mcr-route": "one two-stage run following the exact grid MCR route",
     "reference": "the grid reference: exact MCR (mcr) or resolution-optimal MCD (mcd)",
 }
 """Strategies by name; :mod:`cdviz.batch.task` runs them. The report pairs each row with
@@ -82,7 +83,7 @@ class Study:
     worlds: tuple[str, ...] = ()
     """Files, globs, directories (their ``*.json``) or shipped world names."""
     objectives: tuple[str, ...] = ("mcd",)
-    strategies: tuple[str, ...] = ("default",)
+    strategies: tuple[str, ...] = ("best",)
     settings: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
     """Swept planner settings: name -> values; unnamed ones come from each world."""
     repeats: int = 1

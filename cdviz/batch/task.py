@@ -35,13 +35,10 @@ from cdviz.errors import CancelledError, WorldError
 from cdviz.world import World, loads_world
 
 if TYPE_CHECKING:
-    from cdviz.plan import Seed
     from cdviz.result import Plan
 
 REFERENCE_OF: dict[str, str] = {"mcr": "mcr-exact", "mcd": "mcd-reference"}
 """The grid reference that answers each objective."""
-SEED_OF: dict[str, Seed] = {"default": "default", "plain": "off", "mcr-seed": "mcr-exact"}
-"""How each two-stage strategy steers stage 1 (:data:`cdviz.plan.SEEDS`)."""
 REFERENCE_BUDGET = 0.75
 """Share of the task's time limit the reference search may use."""
 REASON_TIMEOUT = "timeout"
@@ -109,7 +106,7 @@ def run_task(task: Task) -> dict[str, Any]:
 
 def run_strategy(world: World, task: Task, cancel: CancelToken) -> Plan:
     """The plan a strategy makes for the task's world and settings."""
-    from cdviz.plan import solve
+    from cdviz.planner import STRATEGIES, solve
 
     if task.strategy == "reference":
         from cdviz.compare import reference_plan
@@ -124,8 +121,8 @@ def run_strategy(world: World, task: Task, cancel: CancelToken) -> Plan:
             cancel=cancel,
         )
     settings = planner_settings(world.planner, task)
-    seed = SEED_OF[task.strategy]
-    return solve(world, settings, cancel=cancel, seed=seed)
+    strategy = next(s for s in STRATEGIES if s == task.strategy)  # checked by the study
+    return solve(world, settings, strategy=strategy, cancel=cancel)
 
 
 def world_fields(world: World) -> dict[str, Any]:

@@ -12,16 +12,26 @@ two-stage method unchanged (:func:`cdviz.plan.solve` with ``seed="off"``).
 
 from __future__ import annotations
 
+from typing import Literal, TypeAlias
+
 from cdviz.cancel import Cancel
 from cdviz.errors import CdvizError
+from cdviz.plan import Seed
 from cdviz.plan import solve as two_stage
 from cdviz.planner.pool import warm_up
 from cdviz.planner.search import OnImproved, Progress, run_best
 from cdviz.result import Plan
 from cdviz.world import PlannerSettings, World
 
-STRATEGIES: tuple[str, ...] = ("best", "paper")
-"""Values of :func:`solve`'s ``strategy``."""
+Strategy: TypeAlias = Literal["best", "paper", "two-stage", "mcr-route"]
+"""How a plan is made: ``best`` (candidate routes, refinement, repair; the default),
+``paper`` (the paper's two-stage method unchanged: plain MPC, then stage 2),
+``two-stage`` (one two-stage run whose MCR stage 1 follows a weighted grid path),
+``mcr-route`` (one two-stage run following the exact grid MCR route)."""
+STRATEGIES: tuple[Strategy, ...] = ("best", "paper", "two-stage", "mcr-route")
+"""Values of :func:`solve`'s ``strategy``: one spelling in the library, CLI, batch and editor."""
+SEED_OF: dict[str, Seed] = {"paper": "off", "two-stage": "default", "mcr-route": "mcr-exact"}
+"""The steering of stage 1 (:data:`cdviz.plan.SEEDS`) of each single-run strategy."""
 DEFAULT_TIME_BUDGET = 5.0
 """Seconds the ``best`` strategy may spend starting new candidates [s]."""
 
@@ -30,7 +40,7 @@ def solve(
     world: World,
     settings: PlannerSettings | None = None,
     *,
-    strategy: str = "best",
+    strategy: Strategy = "best",
     time_budget: float = DEFAULT_TIME_BUDGET,
     progress: Progress | None = None,
     on_improved: OnImproved | None = None,
@@ -41,8 +51,9 @@ def solve(
     Args:
         world: the problem.
         settings: objective, horizon and weights; default ``world.planner``.
-        strategy: ``best`` (candidates, refinement, repair) or ``paper`` (the
-            paper's two-stage method, :func:`cdviz.plan.solve` with ``seed="off"``).
+        strategy: one of :data:`STRATEGIES`: ``best`` (candidates, refinement,
+            repair), or a single two-stage run (:func:`cdviz.plan.solve` with the
+            steering :data:`SEED_OF` names; ``paper`` is the paper's method unchanged).
         time_budget: ``best``: no new candidate starts after this many seconds,
             and a running one is cut once a verified plan exists [s]. Until a
             first plan is verified the search goes on, up to 3 times the budget.
@@ -71,7 +82,9 @@ def solve(
         raise CdvizError(f"unknown strategy {strategy!r}; allowed: {', '.join(STRATEGIES)}")
     if not time_budget > 0:
         raise CdvizError(f"time_budget must be > 0 [s], got {time_budget!r}")
-    if strategy == "paper" or settings.objective == "shortest":
+    if strategy in SEED_OF:
+        return two_stage(world, settings, progress=progress, cancel=cancel, seed=SEED_OF[strategy])
+    if settings.objective == "shortest":
         # The shortest path ignores movable obstacles: nothing to trade off.
         return two_stage(world, settings, progress=progress, cancel=cancel, seed="off")
     return run_best(
@@ -84,4 +97,4 @@ def solve(
     )
 
 
-__all__ = ["DEFAULT_TIME_BUDGET", "STRATEGIES", "solve", "warm_up"]
+__all__ = ["DEFAULT_TIME_BUDGET", "SEED_OF", "STRATEGIES", "Strategy", "solve", "warm_up"]
