@@ -39,7 +39,7 @@ from cdviz.compare import reference_plan
 from cdviz.generate import FAMILIES, generate_world
 from cdviz.overlap import DEFAULT_CACHE
 from cdviz.plan import Plan
-from cdviz.planner import solve, warm_up
+from cdviz.planner import DEFAULT_TIME_BUDGET, solve, warm_up
 from cdviz.planner.refine import metric, weighted_count
 from cdviz.world import World, load_world, shipped_worlds
 
@@ -271,7 +271,9 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-family", type=int, default=6, help="generated worlds per family")
-    parser.add_argument("--budget", type=float, default=5.0, help="ours: time budget [s]")
+    parser.add_argument(
+        "--budget", type=float, default=DEFAULT_TIME_BUDGET, help="ours: time budget [s]"
+    )
     parser.add_argument("--ref-limit", type=float, default=10.0, help="references: limit [s]")
     parser.add_argument("--quick", action="store_true", help="2 worlds per family")
     parser.add_argument("--only", nargs="*", help="world names to run")

@@ -32,8 +32,9 @@ STRATEGIES: tuple[Strategy, ...] = ("best", "paper", "two-stage", "mcr-route")
 """Values of :func:`solve`'s ``strategy``: one spelling in the library, CLI, batch and editor."""
 SEED_OF: dict[str, Seed] = {"paper": "off", "two-stage": "default", "mcr-route": "mcr-exact"}
 """The steering of stage 1 (:data:`cdviz.plan.SEEDS`) of each single-run strategy."""
-DEFAULT_TIME_BUDGET = 5.0
-"""Seconds the ``best`` strategy may spend starting new candidates [s]."""
+DEFAULT_TIME_BUDGET = 1.8
+"""Seconds the ``best`` strategy may spend starting new candidates [s]; with it the median
+solve stays under 2 s (benchmarks/quality.py: 2.0 s gave a 2.02 s median on a loaded machine)."""
 
 
 def solve(
