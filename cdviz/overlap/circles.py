@@ -16,6 +16,7 @@ import shapely
 from cdviz.geometry import CircleCover, default_cover, footprint, pair_depths
 from cdviz.overlap.nlp import FIXED_FIELDS
 from cdviz.tolerances import TOUCH_DEPTH
+from cdviz.world import Circle as ShapeCircle
 from cdviz.world import Obstacle, Shape, World
 
 FAR = 1.0e3  # [m] where unused obstacle slots sit (relative to nothing; r = 0)
@@ -80,6 +81,71 @@ def clearance(cover: CircleCover, poses: np.ndarray, circles: Circles) -> np.nda
     return np.min(d - rr[:, None] - circles.radii[None, :], axis=0)
 
 
+@dataclass
+class Segments:
+    """Fixed obstacles exactly, as segments with a radius (capsules) in the world frame.
+
+    A polygon is its boundary edges (radius 0); a circle one segment of zero length
+    with the circle's radius. A robot circle is clear of a fixed obstacle it does not
+    contain when it keeps its radius from every one of these segments.
+    """
+
+    starts: np.ndarray  # (M, 2)
+    ends: np.ndarray  # (M, 2)
+    radii: np.ndarray  # (M,)
+    owner: np.ndarray  # (M,) index into the obstacle list
+
+    @staticmethod
+    def of(obstacles: Iterable[Obstacle]) -> Segments:
+        starts, ends, radii, owner = [], [], [], []
+        for k, obstacle in enumerate(obstacles):
+            if isinstance(obstacle.shape, ShapeCircle):
+                centre = np.asarray(obstacle.pose[:2], dtype=float).reshape(1, 2)
+                starts.append(centre)
+                ends.append(centre)
+                radii.append(np.array([float(obstacle.shape.radius)]))
+            else:
+                ring = np.asarray(footprint(obstacle.shape, obstacle.pose).exterior.coords)
+                starts.append(ring[:-1])
+                ends.append(ring[1:])
+                radii.append(np.zeros(len(ring) - 1))
+            owner.append(np.full(len(radii[-1]), k))
+        if not starts:
+            empty = np.zeros((0, 2))
+            return Segments(empty, empty, np.zeros(0), np.zeros(0, dtype=int))
+        return Segments(
+            np.vstack(starts), np.vstack(ends), np.concatenate(radii), np.concatenate(owner)
+        )
+
+    def take(self, idx: np.ndarray) -> Segments:
+        return Segments(self.starts[idx], self.ends[idx], self.radii[idx], self.owner[idx])
+
+
+def point_segment_distance(
+    points: np.ndarray, starts: np.ndarray, ends: np.ndarray
+) -> np.ndarray:
+    """Distance from each point (N, 2) to each segment (M, 2)-(M, 2): (N, M) [m]."""
+    delta = ends - starts  # (M, 2)
+    length2 = np.einsum("ij,ij->i", delta, delta)
+    rel = points[:, None, :] - starts[None, :, :]  # (N, M, 2)
+    t = np.einsum("nmj,mj->nm", rel, delta) / np.where(length2 > 0, length2, 1.0)
+    t = np.clip(np.where(length2 > 0, t, 0.0), 0.0, 1.0)
+    nearest = starts[None, :, :] + t[:, :, None] * delta[None, :, :]
+    return np.linalg.norm(points[:, None, :] - nearest, axis=2)
+
+
+def segment_clearance(cover: CircleCover, poses: np.ndarray, segments: Segments) -> np.ndarray:
+    """Smallest gap between any robot circle and each fixed segment over poses: (M,) [m].
+
+    Negative where a robot circle reaches across a segment (or an obstacle's boundary).
+    """
+    centres, radii = robot_circles(cover, np.asarray(poses).reshape(-1, 3))
+    pts = centres.reshape(-1, 2)
+    rr = np.tile(radii, len(centres))
+    d = point_segment_distance(pts, segments.starts, segments.ends)
+    return np.min(d - rr[:, None] - segments.radii[None, :], axis=0)
+
+
 def interpolate(states: np.ndarray, count: int) -> np.ndarray:
     """States with ``count`` linear points between consecutive ones: (T * (count+1) + 1, 3)."""
     if count <= 0 or len(states) < 2:
@@ -94,28 +160,30 @@ def fixed_slots(
     cover: CircleCover,
     x: np.ndarray,
     predicted: np.ndarray,
-    circles: Circles,
+    segments: Segments,
     goal_gap: np.ndarray,
     must: np.ndarray,
     budget: int,
     margin: float,
 ) -> np.ndarray:
-    """Fixed-circle parameters (budget, 3): the ``must`` circles, then the nearest to
-    the prediction, each grown by ``margin`` [m] unless the state or goal is closer."""
+    """Fixed-segment parameters (budget, 5: ax, ay, bx, by, r): the ``must`` segments,
+    then the nearest to the prediction, each grown by ``margin`` [m] unless the state
+    or goal is closer."""
     slots = np.zeros((budget, FIXED_FIELDS))
-    slots[:, 0:2] = FAR
-    gap = clearance(cover, predicted, circles)
+    slots[:, 0:4] = FAR
+    gap = segment_clearance(cover, predicted, segments)
     order = np.argsort(gap, kind="stable")
     rest = order[~np.isin(order, must)]
     chosen = np.concatenate([must, rest])[:budget].astype(int)
     n = len(chosen)
-    # "No deeper than now": shrink a circle the current state already overlaps.
-    now = clearance(cover, x[None, :], subset(circles, chosen))
-    slots[:n, 0:2] = circles.centers[chosen]
-    # Nor closer than the goal needs: covers are conservative, and a goal (checked
-    # free with its footprint) may lie nearer to one than the margin.
+    # "No deeper than now": shrink a segment the current state already comes near.
+    now = segment_clearance(cover, x[None, :], segments.take(chosen))
+    slots[:n, 0:2] = segments.starts[chosen]
+    slots[:n, 2:4] = segments.ends[chosen]
+    # Nor closer than the goal needs: the goal (checked free with its footprint) may
+    # lie nearer to an obstacle than the margin.
     allowed = np.minimum(np.minimum(margin, now - 1e-6), goal_gap[chosen] - 1e-6)
-    slots[:n, 2] = circles.radii[chosen] + allowed
+    slots[:n, 4] = segments.radii[chosen] + allowed
     return slots
 
 

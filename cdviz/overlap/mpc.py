@@ -34,6 +34,7 @@ from cdviz.overlap.circles import (
     fixed_violations,
     interpolate,
     relaxed_bounds,
+    segment_clearance,
     subset,
 )
 from cdviz.overlap.codegen import DEFAULT_CACHE, OverlapSolver, SolverCache
@@ -202,11 +203,11 @@ def _solve_culled(run: Run, state: LoopState, predicted: np.ndarray, step: int) 
                 run.cover,
                 x,
                 predicted,
-                run.fixed_circles,
+                run.fixed_segments,
                 run.goal_gap,
                 must,
                 s.fixed_budget,
-                run.options.fixed_margin,
+                run.slot_margin,
             )
             state.p[lay.i_fix : lay.i_fix + fslots.size] = fslots.ravel()
         solve = _solve_once(run, state, step)
@@ -217,8 +218,8 @@ def _solve_culled(run: Run, state: LoopState, predicted: np.ndarray, step: int) 
             break
         new_x, _ = unpack(solve.w, s.horizon, s.nu)
         planned = interpolate(np.vstack([x[None, :], new_x[1:]]), s.interpolation)
-        gap = clearance(run.cover, planned, run.fixed_circles)
-        now = clearance(run.cover, x[None, :], run.fixed_circles)
+        gap = segment_clearance(run.cover, planned, run.fixed_segments)
+        now = segment_clearance(run.cover, x[None, :], run.fixed_segments)
         hit = np.flatnonzero(gap < np.minimum(0.0, now) - 1e-4)
         missing = np.setdiff1d(hit, must)
         if len(missing) == 0 or len(must) >= s.fixed_budget:

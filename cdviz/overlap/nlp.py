@@ -134,7 +134,11 @@ def robot_model_for(world: World, settings: PlannerSettings) -> RobotModel:
 W_NAMES = ("M_x", "M_g", "delta_t", "M_u", "mcr_eps", "u_scale0", "u_scale1", "u_scale2", "smooth")
 MOVABLE_FIELDS = 4  # cx, cy, r, weight
 OVERLAP_KIND = {"mcd": "depth", "mcr": "saturating", "shortest": "none"}
-FIXED_FIELDS = 3  # cx, cy, r
+FIXED_FIELDS = 5  # ax, ay, bx, by, r: a segment with a radius (a fixed obstacle's edge)
+CHORD_EPS = 1e-6
+"""[m^2] Keeps the projection onto a robot circle's chord defined when it has no
+length; it can overstate a vertex's distance to the chord by at most
+sqrt(CHORD_EPS) / 2 = 0.5 mm, well inside the fixed margin."""
 
 
 @dataclass(frozen=True)
@@ -205,17 +209,22 @@ def stage_functions(s: SolverStructure) -> tuple[cs.Function, cs.Function]:
         s.fixed_budget,
     )
     bounds = p[lay.i_bounds : lay.i_bounds + 4]
-    centres = np.asarray(s.robot_centers, dtype=float)
+    centres = [(float(bx), float(by)) for bx, by in s.robot_centers]
     radii = np.asarray(s.robot_radii, dtype=float)
 
     n_samples = s.interpolation + 1
     fractions = [(j + 1) / n_samples for j in range(n_samples)]
     overlap = 0
     constraints = []
+    deviation = _path_deviation(s, u, n_samples)
+    # Each robot circle's centre at the previous sample (the stage's start first):
+    # the fixed rows keep the whole chord between samples clear, not just its ends.
+    c0, s0 = cs.cos(x[2]), cs.sin(x[2])
+    previous = [(x[0] + c0 * bx - s0 * by, x[1] + s0 * bx + c0 * by) for bx, by in centres]
     for fraction in fractions:
         pose = x + fraction * (x_next - x) if fraction < 1 else x_next
         c, sn = cs.cos(pose[2]), cs.sin(pose[2])
-        for (bx, by), ra in zip(centres, radii, strict=True):
+        for a, ((bx, by), ra) in enumerate(zip(centres, radii, strict=True)):
             cx = pose[0] + c * bx - sn * by
             cy = pose[1] + sn * bx + c * by
             if s.obstacle_budget:
@@ -230,8 +239,10 @@ def stage_functions(s: SolverStructure) -> tuple[cs.Function, cs.Function]:
                     h = depth / (depth + eps)
                 overlap += cs.sum2(mov[3, :] * h**2)
             if s.fixed_budget:
-                d = cs.sqrt((cx - fix[0, :]) ** 2 + (cy - fix[1, :]) ** 2 + SQRT_EPS)
-                constraints.append((d - ra - fix[2, :]).T)
+                constraints += _fixed_rows(
+                    (cx, cy), previous[a], fix, ra + deviation(math.hypot(bx, by))
+                )
+                previous[a] = (cx, cy)
             constraints.append(
                 cs.vertcat(cx - ra - bounds[0], cy - ra - bounds[1]),
             )
@@ -256,6 +267,61 @@ def stage_functions(s: SolverStructure) -> tuple[cs.Function, cs.Function]:
     terminal_cost = w[1] * (huber + ROTATION_SHARE * 2 * (1 - cs.cos(xt[2] - goal_t[2])))
     terminal = cs.Function("cdviz_overlap_terminal", [xt, p], [terminal_cost], ["x", "p"], ["cost"])
     return stage, terminal
+
+
+def _segment_distance(px: cs.SX, py: cs.SX, ax, ay, bx, by, eps: float = 0.0) -> cs.SX:
+    """Distance from the point (px, py) to the segment a-b (elementwise) [m]."""
+    ex, ey = bx - ax, by - ay
+    t = ((px - ax) * ex + (py - ay) * ey) / (ex**2 + ey**2 + eps + SQRT_EPS)
+    t = cs.fmin(1, cs.fmax(0, t))
+    return cs.sqrt((px - ax - t * ex) ** 2 + (py - ay - t * ey) ** 2 + SQRT_EPS)
+
+
+def _fixed_rows(
+    centre: tuple[cs.SX, cs.SX], before: tuple[cs.SX, cs.SX], fix: cs.SX, reach: cs.SX
+) -> list[cs.SX]:
+    """Rows >= 0 that keep a robot circle's chord (before -> centre) ``reach`` [m] plus
+    each slot's radius away from each fixed slot's segment.
+
+    Two segments that do not cross are as far apart as the nearest of their four
+    endpoints is from the other segment: the centre (the previous sample's rows
+    cover ``before``) against the slot's segment, and the slot's two ends against
+    the chord. They cannot cross while both chord ends keep ``reach`` from the
+    segment and the chord is shorter than 2 ``reach`` (the sample spacing).
+    """
+    cx, cy = centre
+    px, py = before
+    at_sample = _segment_distance(cx, cy, fix[0, :], fix[1, :], fix[2, :], fix[3, :])
+    start_to_chord = _segment_distance(fix[0, :], fix[1, :], px, py, cx, cy, CHORD_EPS)
+    end_to_chord = _segment_distance(fix[2, :], fix[3, :], px, py, cx, cy, CHORD_EPS)
+    return [(d - reach - fix[4, :]).T for d in (at_sample, start_to_chord, end_to_chord)]
+
+
+def _path_deviation(s: SolverStructure, u: cs.SX, n_samples: int):
+    """How far a robot circle at offset b [m] from the origin can stray from the chord
+    between two samples, as a function of b, under the control u [m].
+
+    The samples interpolate the pose linearly, so an offset circle runs on an arc of
+    radius b turning by w dt / n between samples (sagitta <= b (w dt / n)^2 / 8), and
+    the real origin leaves the straight line between the step's ends by at most the
+    sagitta of its own arc (``RobotModel.chord_deviation``: speed |w| dt^2 / 8).
+    """
+    if s.model == "dct":
+        turn_per_sample = cs.sqrt(u[2] ** 2 + SQRT_EPS) / n_samples
+        origin = 0.0
+    else:
+        turn = cs.sqrt(u[-1] ** 2 + SQRT_EPS)
+        moving = u[0] ** 2 + u[1] ** 2 if s.model == "omni" else u[0] ** 2
+        speed = cs.sqrt(moving + SQRT_EPS)
+        turn_per_sample = turn * s.dt / n_samples
+        origin = speed * turn * s.dt**2 / 8
+
+    def deviation(offset: float):
+        if offset == 0.0:
+            return origin
+        return origin + offset * turn_per_sample**2 / 8
+
+    return deviation
 
 
 def build_problem(s: SolverStructure) -> NlpProblem:

@@ -13,7 +13,7 @@ import numpy as np
 
 from cdviz.dynamics import RobotModel
 from cdviz.geometry import CircleCover, tight_cover
-from cdviz.overlap.circles import Circles, clearance
+from cdviz.overlap.circles import Circles, Segments, segment_clearance
 from cdviz.overlap.codegen import OverlapSolver, SolverCache
 from cdviz.overlap.nlp import (
     W_NAMES,
@@ -41,8 +41,15 @@ class Run:
     goal: np.ndarray  # (3,)
     movable_circles: Circles
     fixed_circles: Circles
+    """Tight circle covers of the fixed obstacles: the guide grid and the violation
+    check's broad phase."""
+    fixed_segments: Segments
+    """The fixed obstacles exactly (edges): what the NLP's fixed slots hold."""
+    slot_margin: float
+    """Clearance the fixed slots keep [m]: the caller's ``fixed_margin``. The NLP keeps
+    each chord between samples clear and adds the arc's deviation from it itself."""
     weights: np.ndarray  # (n_movable,) obstacle weights
-    goal_gap: np.ndarray  # (n_fixed circles,) clearance of the robot at the goal
+    goal_gap: np.ndarray  # (n_fixed segments,) clearance of the robot at the goal
     u_max: np.ndarray  # (nu,)
     bounds: tuple[cs.DM, cs.DM, cs.DM, cs.DM]  # lbx, ubx, lbg, ubg (converted once)
     steering: SteeringPlan
@@ -66,7 +73,7 @@ class Run:
     @property
     def fixed(self) -> bool:
         """Whether fixed-obstacle slots are in play."""
-        return bool(self.solver.structure.fixed_budget and len(self.fixed_circles.radii))
+        return bool(self.solver.structure.fixed_budget and len(self.fixed_segments.radii))
 
 
 @dataclass
@@ -143,6 +150,8 @@ def set_up(
     # Fixed obstacles are hard constraints: a loose cover (a thin wall inside a few
     # big circles) would close off free space beside them, so they get a tight one.
     fix_circles = Circles.of(world.fixed, tight_cover)
+    fix_segments = Segments.of(world.fixed)
+    slot_margin = float(options.fixed_margin)
     options = dataclasses.replace(
         options, fixed_margin=_chord_margin(options.fixed_margin, model, cover, fix_circles, s)
     )
@@ -171,9 +180,11 @@ def set_up(
         goal=goal,
         movable_circles=mov_circles,
         fixed_circles=fix_circles,
+        fixed_segments=fix_segments,
+        slot_margin=slot_margin,
         weights=np.array([o.weight for o in world.movable]),
-        goal_gap=clearance(cover, goal[None, :], fix_circles)
-        if len(fix_circles.radii)
+        goal_gap=segment_clearance(cover, goal[None, :], fix_segments)
+        if len(fix_segments.radii)
         else np.zeros(0),
         u_max=u_max,
         bounds=(
