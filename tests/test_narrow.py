@@ -96,3 +96,48 @@ def test_segment_clearance_is_the_exact_distance(shape: Shape, pose: tuple) -> N
         else:
             expected = exact.exterior.distance(shapely.Point(x, y)) - 0.3
         assert np.min(gap) == pytest.approx(expected, abs=1e-9)
+
+
+def _fixed_rows_for_vertex(vertex: tuple[float, float], u: tuple[float, float, float]):
+    """The stage's fixed-slot rows for a disk robot (r = 0.3, omni, dt = 0.1, one sample
+    per step) leaving the origin under control u, with one fixed slot: a point."""
+    import dataclasses
+
+    from cdviz.overlap.nlp import FIXED_FIELDS, layout, stage_functions, structure_for
+
+    world = _wall_with_gap(Circle(0.3), 1.0)
+    s = dataclasses.replace(
+        structure_for(world), interpolation=0, fixed_budget=1, obstacle_budget=0
+    )
+    lay = layout(s)
+    p = np.zeros(lay.n_p)
+    p[lay.i_fix : lay.i_fix + FIXED_FIELDS] = [*vertex, *vertex, 0.0]
+    p[lay.i_bounds : lay.i_bounds + 4] = [-100.0, -100.0, 100.0, 100.0]
+    stage, _ = stage_functions(s)
+    _, x_next, h = stage(np.zeros(3), np.asarray(u), p)
+    rows = np.asarray(h).ravel()[:3]  # the fixed rows come first (one slot, one circle)
+    return np.asarray(x_next).ravel(), rows
+
+
+def test_fixed_rows_keep_the_chord_between_samples_clear():
+    """A fixed corner the robot would clip between two samples (both sample poses clear
+    of it by 2 cm) violates the NLP's fixed rows; one 5 cm off the chord's reach does
+    not. Moving at 5 m/s straight ahead for 0.1 s without turning."""
+    x_next, rows = _fixed_rows_for_vertex((0.25, 0.2), (5.0, 0.0, 0.0))
+    assert x_next[0] == pytest.approx(0.5)
+    assert np.hypot(0.25, 0.2) - 0.3 > 0.02  # both samples keep clear of the corner
+    assert np.min(rows) < -0.09  # the chord passes 0.2 m from it: 0.1 m too close
+    _, rows = _fixed_rows_for_vertex((0.25, 0.35), (5.0, 0.0, 0.0))
+    assert np.min(rows) == pytest.approx(0.05, abs=1e-3)
+
+
+def test_fixed_rows_add_the_arc_deviation_when_turning():
+    """Turning while moving, the real path bows off the chord by up to speed |w| dt^2 / 8
+    (RobotModel.chord_deviation): the fixed row at the sample demands that much more
+    clearance than the plain distance; standing still it demands none."""
+    bow = 2.0 * 2.5 * 0.1**2 / 8
+    x_next, rows = _fixed_rows_for_vertex((10.0, 10.0), (2.0, 0.0, 2.5))
+    d_next = np.hypot(10.0 - x_next[0], 10.0 - x_next[1])
+    assert rows[0] == pytest.approx(d_next - 0.3 - bow, abs=1e-6)
+    _, still = _fixed_rows_for_vertex((10.0, 10.0), (0.0, 0.0, 0.0))
+    assert still[0] == pytest.approx(np.hypot(10.0, 10.0) - 0.3, abs=1e-6)

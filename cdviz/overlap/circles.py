@@ -121,9 +121,7 @@ class Segments:
         return Segments(self.starts[idx], self.ends[idx], self.radii[idx], self.owner[idx])
 
 
-def point_segment_distance(
-    points: np.ndarray, starts: np.ndarray, ends: np.ndarray
-) -> np.ndarray:
+def point_segment_distance(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """Distance from each point (N, 2) to each segment (M, 2)-(M, 2): (N, M) [m]."""
     delta = ends - starts  # (M, 2)
     length2 = np.einsum("ij,ij->i", delta, delta)

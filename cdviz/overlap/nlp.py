@@ -16,8 +16,10 @@ import functools
 import hashlib
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import casadi as cs
 import numpy as np
@@ -269,7 +271,9 @@ def stage_functions(s: SolverStructure) -> tuple[cs.Function, cs.Function]:
     return stage, terminal
 
 
-def _segment_distance(px: cs.SX, py: cs.SX, ax, ay, bx, by, eps: float = 0.0) -> cs.SX:
+def _segment_distance(
+    px: Any, py: Any, ax: Any, ay: Any, bx: Any, by: Any, eps: float = 0.0
+) -> cs.SX:
     """Distance from the point (px, py) to the segment a-b (elementwise) [m]."""
     ex, ey = bx - ax, by - ay
     t = ((px - ax) * ex + (py - ay) * ey) / (ex**2 + ey**2 + eps + SQRT_EPS)
@@ -297,7 +301,7 @@ def _fixed_rows(
     return [(d - reach - fix[4, :]).T for d in (at_sample, start_to_chord, end_to_chord)]
 
 
-def _path_deviation(s: SolverStructure, u: cs.SX, n_samples: int):
+def _path_deviation(s: SolverStructure, u: cs.SX, n_samples: int) -> Callable[[float], Any]:
     """How far a robot circle at offset b [m] from the origin can stray from the chord
     between two samples, as a function of b, under the control u [m].
 
@@ -308,7 +312,7 @@ def _path_deviation(s: SolverStructure, u: cs.SX, n_samples: int):
     """
     if s.model == "dct":
         turn_per_sample = cs.sqrt(u[2] ** 2 + SQRT_EPS) / n_samples
-        origin = 0.0
+        origin: Any = 0.0
     else:
         turn = cs.sqrt(u[-1] ** 2 + SQRT_EPS)
         moving = u[0] ** 2 + u[1] ** 2 if s.model == "omni" else u[0] ** 2
@@ -316,7 +320,7 @@ def _path_deviation(s: SolverStructure, u: cs.SX, n_samples: int):
         turn_per_sample = turn * s.dt / n_samples
         origin = speed * turn * s.dt**2 / 8
 
-    def deviation(offset: float):
+    def deviation(offset: float) -> Any:
         if offset == 0.0:
             return origin
         return origin + offset * turn_per_sample**2 / 8
