@@ -115,7 +115,7 @@ def _fixed_rows_for_vertex(vertex: tuple[float, float], u: tuple[float, float, f
     p[lay.i_bounds : lay.i_bounds + 4] = [-100.0, -100.0, 100.0, 100.0]
     stage, _ = stage_functions(s)
     _, x_next, h = stage(np.zeros(3), np.asarray(u), p)
-    rows = np.asarray(h).ravel()[:3]  # the fixed rows come first (one slot, one circle)
+    rows = np.asarray(h).ravel()[:2]  # the fixed rows come first (one slot, one circle)
     return np.asarray(x_next).ravel(), rows
 
 

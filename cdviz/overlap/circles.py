@@ -166,7 +166,11 @@ def fixed_slots(
 ) -> np.ndarray:
     """Fixed-segment parameters (budget, 5: ax, ay, bx, by, r): the ``must`` segments,
     then the nearest to the prediction, each grown by ``margin`` [m] unless the state
-    or goal is closer."""
+    or goal is closer.
+
+    The NLP checks a slot's start vertex against the chords between samples, not its
+    end (``nlp._fixed_rows``); the end is the next edge's start, and that edge is at
+    least as near to the prediction as the vertex, so it ranks no later."""
     slots = np.zeros((budget, FIXED_FIELDS))
     slots[:, 0:4] = FAR
     gap = segment_clearance(cover, predicted, segments)

@@ -289,16 +289,20 @@ def _fixed_rows(
 
     Two segments that do not cross are as far apart as the nearest of their four
     endpoints is from the other segment: the centre (the previous sample's rows
-    cover ``before``) against the slot's segment, and the slot's two ends against
-    the chord. They cannot cross while both chord ends keep ``reach`` from the
-    segment and the chord is shorter than 2 ``reach`` (the sample spacing).
+    cover ``before``) against the slot's segment, and the slot's ends against the
+    chord. Only the slot's start gets a row: a polygon's edges run round its ring, so
+    an edge's end is the next edge's start, and culling (``fixed_slots``) takes that
+    edge too whenever the vertex is near (it is at least as near as the vertex); a
+    circle's segment has one point. Dropping the end's row saves a third of the
+    fixed rows (measured: about 20 % of stage-1 CPU time on worlds with walls). The
+    segments cannot cross while both chord ends keep ``reach`` from the segment and
+    the chord is shorter than 2 ``reach`` (the sample spacing).
     """
     cx, cy = centre
     px, py = before
     at_sample = _segment_distance(cx, cy, fix[0, :], fix[1, :], fix[2, :], fix[3, :])
     start_to_chord = _segment_distance(fix[0, :], fix[1, :], px, py, cx, cy, CHORD_EPS)
-    end_to_chord = _segment_distance(fix[2, :], fix[3, :], px, py, cx, cy, CHORD_EPS)
-    return [(d - reach - fix[4, :]).T for d in (at_sample, start_to_chord, end_to_chord)]
+    return [(d - reach - fix[4, :]).T for d in (at_sample, start_to_chord)]
 
 
 def _path_deviation(s: SolverStructure, u: cs.SX, n_samples: int) -> Callable[[float], Any]:
