@@ -109,6 +109,10 @@ def main(argv: list[str] | None = None) -> int:
         base = Study(
             worlds=(str(tmp / "worlds"),),
             objectives=("mcd", "mcr"),
+            # A deterministic strategy: the default planner (best) is anytime and its
+            # answer depends on the wall time its budget allows, so 1 and 2 workers on a
+            # loaded machine may rightly differ; the identity check needs the same work.
+            strategies=("two-stage",),
             settings={"horizon": (11.0,)},
             time_limit=120.0,
             retries=0,
