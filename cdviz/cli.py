@@ -215,6 +215,10 @@ def _cmd_info(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- solve
 
 TWO_STAGE_OBJECTIVES = ("mcd", "mcr", "shortest")
+STRATEGIES = ("best", "paper")
+"""``--strategy`` values (:data:`cdviz.planner.STRATEGIES`; not imported: it loads CasADi)."""
+DEFAULT_TIME_BUDGET_S = 5.0
+"""``--time-budget`` default shown in the help (:data:`cdviz.planner.DEFAULT_TIME_BUDGET`)."""
 REFERENCE_OBJECTIVES = ("mcr-exact", "mcd-reference")
 
 
@@ -222,8 +226,11 @@ def _add_solve(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "solve",
         help="plan a path through movable obstacles and displace them; print a summary",
-        description="Run the two-stage planner (overlap stage, displacement stage, exact "
-        "verification) on a world. Options override the world's planner block. Exits 0 for "
+        description="Plan on a world: by default the near-optimal planner (global candidate "
+        "routes, each refined by the MPC, displaced and exactly verified; the best verified "
+        "plan wins, each improvement is printed on stderr as it is found); --strategy paper "
+        "runs the paper's two-stage method once. Options override the world's planner block. "
+        "Exits 0 for "
         "a verified plan, 1 when the solve fails or the plan does not verify (the plan is "
         "still written, marked unverified), 2 for an invalid world.",
     )
@@ -250,11 +257,25 @@ def _add_solve(subparsers: argparse._SubParsersAction) -> None:
         "--resolution", type=float, default=0.1, help="grid resolution of the references [m]"
     )
     parser.add_argument(
+        "--strategy",
+        choices=STRATEGIES,
+        default="best",
+        help="'best' (default: candidates, refinement, repair; the best verified plan wins) "
+        "or 'paper' (the paper's two-stage method, one run)",
+    )
+    parser.add_argument(
+        "--time-budget",
+        type=float,
+        metavar="S",
+        help="--strategy best: no new candidate starts after S seconds (default "
+        f"{DEFAULT_TIME_BUDGET_S:g}) [s]",
+    )
+    parser.add_argument(
         "--seed",
-        choices=("default", "off", "mcr-exact"),
-        default="default",
-        help="how stage 1 is steered: 'default' (MCR follows a weighted grid path), 'off' (the "
-        "paper's plain MPC), 'mcr-exact' (follow the exact grid MCR route)",
+        choices=("off", "default", "mcr-exact"),
+        help="--strategy paper only: how stage 1 is steered: 'off' (default: the paper's plain "
+        "MPC), 'default' (MCR follows a weighted grid path), 'mcr-exact' (follow the exact "
+        "grid MCR route)",
     )
     parser.add_argument("-o", "--output", metavar="PLAN.json", help="write the plan as JSON")
     parser.add_argument("-v", "--verbose", action="store_true", help="show the solver log")
@@ -331,20 +352,87 @@ def _print_rows(rows: Sequence[tuple[str, str]]) -> None:
         print(f"{label:<{width}}  {value}")
 
 
-def _cmd_solve(args: argparse.Namespace) -> int:
-    world = load_world(args.world)
-    settings = planner_settings(world, args)
-    if args.stage == "overlap":
-        return _solve_overlap_only(world, settings, args)
+def _check_strategy_flags(args: argparse.Namespace) -> None:
+    """Refuse flags that mean nothing for the chosen strategy (one spelling per option)."""
+    if args.seed is not None and args.strategy != "paper":
+        raise WorldError(
+            "--seed",
+            "",
+            args.seed,
+            "--seed steers the paper's method only: add --strategy paper, or drop --seed",
+        )
+    if args.time_budget is not None:
+        if args.strategy != "best":
+            raise WorldError(
+                "--time-budget",
+                "",
+                args.time_budget,
+                "--time-budget bounds --strategy best only: drop it with --strategy paper",
+            )
+        if not (math.isfinite(args.time_budget) and args.time_budget > 0):
+            raise WorldError("--time-budget", "", args.time_budget, "a number of seconds > 0")
+
+
+def _improvement_printer():
+    """An ``on_improved`` callback that prints each better verified plan on stderr."""
+    last: list[Plan] = []
+
+    def report(plan: Plan) -> None:
+        m = plan.metrics
+        figure = (
+            f"weighted count {m.displaced_weight:g}, {m.total_displacement:.3f} m"
+            if plan.objective == "mcr"
+            else f"{m.total_displacement:.3f} m"
+        )
+        if last:
+            b = last[-1].metrics
+            was = (
+                f"weighted count {b.displaced_weight:g}, {b.total_displacement:.3f} m"
+                if plan.objective == "mcr"
+                else f"{b.total_displacement:.3f} m"
+            )
+            line = f"improved: {was} -> {figure}"
+        else:
+            line = f"improved: first verified plan, {figure}"
+        candidate = m.extras.get("candidate")
+        print(line + (f" ({candidate})" if candidate else ""), file=sys.stderr, flush=True)
+        last.append(plan)
+
+    return report
+
+
+def _run_planner(world: World, settings: PlannerSettings, args: argparse.Namespace) -> Plan:
     progress = _progress_printer(sys.stderr.isatty())
     if args.objective in REFERENCE_OBJECTIVES:
         from cdviz.compare import reference_plan
 
-        plan = reference_plan(world, args.objective, args.resolution)
-    else:
-        from cdviz.plan import solve
+        return reference_plan(world, args.objective, args.resolution)
+    if args.strategy == "paper":
+        # planner.solve(strategy="paper") is this call with seed="off"; calling it here
+        # keeps -v (the solver log) and the other steerings.
+        from cdviz.plan import solve as two_stage
 
-        plan = solve(world, settings, progress=progress, verbose=args.verbose, seed=args.seed)
+        seed = args.seed or "off"
+        return two_stage(world, settings, progress=progress, verbose=args.verbose, seed=seed)
+    from cdviz.planner import DEFAULT_TIME_BUDGET, solve
+
+    budget = args.time_budget if args.time_budget is not None else DEFAULT_TIME_BUDGET
+    plan = solve(
+        world, settings, time_budget=budget, progress=progress, on_improved=_improvement_printer()
+    )
+    if args.verbose:
+        for candidate in plan.metrics.extras.get("candidates", ()) or ():
+            print(f"candidate: {candidate}", file=sys.stderr)
+    return plan
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    _check_strategy_flags(args)
+    world = load_world(args.world)
+    settings = planner_settings(world, args)
+    if args.stage == "overlap":
+        return _solve_overlap_only(world, settings, args)
+    plan = _run_planner(world, settings, args)
     _print_rows(plan_rows(plan))
     if args.output:
         from cdviz.plan import save_plan

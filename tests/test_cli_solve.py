@@ -104,9 +104,71 @@ def test_serve_reports_a_taken_port_clearly() -> None:
     assert str(port) in result.stderr and "in use" in result.stderr.lower()
 
 
-def test_seed_option_reaches_the_planner(tmp_path: Path) -> None:
-    """`--seed off` runs the paper's plain MPC; the plan records which seed steered stage 1."""
+def test_seed_option_reaches_the_paper_method(tmp_path: Path) -> None:
+    """`--strategy paper --seed mcr-exact` steers the paper's method by the exact MCR route;
+    the plan records which seed steered stage 1."""
     out = tmp_path / "plan.json"
-    result = run_cdviz("solve", "tutorial", "--objective", "mcr", "--seed", "off", "-o", str(out))
+    result = run_cdviz(
+        "solve",
+        "tutorial",
+        "--objective",
+        "mcr",
+        "--strategy",
+        "paper",
+        "--seed",
+        "mcr-exact",
+        "-o",
+        str(out),
+    )
     assert result.returncode == 0, result.stderr
-    assert json.loads(out.read_text())["metrics"]["seed"] == "off"
+    assert json.loads(out.read_text())["metrics"]["seed"] == "mcr-exact"
+
+
+def test_strategy_paper_is_plan_solve_with_seed_off(tmp_path: Path) -> None:
+    """`cdviz solve --strategy paper` prints and writes the figures of
+    `cdviz.plan.solve(world, seed="off")`, the paper's method, run in this process."""
+    from cdviz.plan import solve
+
+    out = tmp_path / "plan.json"
+    result = run_cdviz("solve", "tutorial", "--strategy", "paper", "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    assert "improved:" not in result.stderr  # one run: nothing to improve on
+    cli = load_plan(out)
+    here = solve(load_world("tutorial"), seed="off")
+    assert cli.metrics.extras["seed"] == "off"
+    assert [d.id for d in cli.displaced] == [d.id for d in here.displaced]
+    assert abs(cli.metrics.total_displacement - here.metrics.total_displacement) < 1e-6
+    assert abs(cli.metrics.path_length - here.metrics.path_length) < 1e-6
+    assert f"total displacement   {here.metrics.total_displacement:.3f} m" in result.stdout
+
+
+def test_best_strategy_prints_each_improvement_then_the_rows(tmp_path: Path) -> None:
+    """The default strategy prints "improved: ..." on stderr for each better verified plan,
+    in improving order, and the last one is the plan it prints and writes."""
+    out = tmp_path / "plan.json"
+    result = run_cdviz("solve", "tutorial", "--time-budget", "1.5", "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.startswith("improved:")]
+    assert lines, result.stderr
+    figures = [float(line.split("->")[-1].split(",")[-1].split("m")[0]) for line in lines]
+    assert figures == sorted(figures, reverse=True)
+    plan = load_plan(out)
+    assert plan.verified and verify_plan(load_world("tutorial"), plan) == ()
+    assert abs(figures[-1] - plan.metrics.total_displacement) < 5e-4
+    assert f"total displacement   {figures[-1]:.3f} m" in result.stdout
+
+
+def test_seed_without_paper_strategy_is_refused() -> None:
+    """`--seed` steers the paper's method only: with the default strategy it exits 2 and
+    says what to do; a --time-budget that is not > 0 s, or one given with --strategy
+    paper, is refused the same way. Nothing is solved."""
+    for args, says in (
+        (("--seed", "off"), "--seed steers the paper's method only"),
+        (("--time-budget", "0"), "a number of seconds > 0"),
+        (("--time-budget", "nan"), "a number of seconds > 0"),
+        (("--strategy", "paper", "--time-budget", "2"), "--time-budget bounds --strategy best"),
+    ):
+        result = run_cdviz("solve", "tutorial", *args, timeout=60)
+        assert result.returncode == 2, (args, result.stderr)
+        assert says in result.stderr, (args, result.stderr)
+        assert "total displacement" not in result.stdout

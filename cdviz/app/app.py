@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import viser
 
 from cdviz.app.animation import PHASES, Animator
@@ -137,7 +138,11 @@ class EditorApp:
             on_time=self.playback.show_time,
             on_phase=lambda k: self.playback.show_phase(PHASES[k]),
         )
-        self.worker = SolverWorker(self._solved, self._progress, solve_fn or self._solve)
+        self.worker = SolverWorker(
+            self._solved, self._progress, solve_fn or self._solve, on_interim=self._interim
+        )
+        self.improvements: list[str] = []
+        """The "improved: ..." notices of the current solve, in order."""
         self.state.on_change(self._changed)
         self.view.sync(world, None)
         self._refresh_edit_panel()
@@ -183,15 +188,11 @@ class EditorApp:
         thread.start()
         return thread
 
-    def _solve(
-        self, world: World, settings: Any, *, progress: Any, cancel: Any, seed: Any = "default"
-    ) -> Any:
-        """:func:`cdviz.plan.solve` with the editor's (warmed) solver cache."""
-        from cdviz.plan import solve
+    def _solve(self, world: World, settings: Any, **kwargs: Any) -> Any:
+        """:func:`cdviz.app.solver_worker.default_solve` with the editor's (warmed) cache."""
+        from cdviz.app.solver_worker import default_solve
 
-        return solve(
-            world, settings, progress=progress, cancel=cancel, seed=seed, cache=self.solver_cache
-        )
+        return default_solve(world, settings, cache=self.solver_cache, **kwargs)
 
     @property
     def solver_cache(self) -> SolverCache:
@@ -372,7 +373,17 @@ class EditorApp:
     def request_solve(self) -> SolveJob:
         """Queue a solve of the world as it is now (cancels a stale one)."""
         snap = self.state.snapshot()
-        job = SolveJob(snap.world, snap.settings, snap.revision, seed=self.solve_panel.seed)
+        panel = self.solve_panel
+        job = SolveJob(
+            snap.world,
+            snap.settings,
+            snap.revision,
+            strategy=panel.strategy_key,
+            seed=panel.seed,
+            time_budget=panel.time_budget_s,
+        )
+        with self._plan_lock:
+            self.improvements = []
         # Pause the old plan's playback: its frames cost browser CPU the solver can use.
         self.animator.pause()
         self.solve_panel.show_progress(0.0, f"Solving revision {snap.revision} ...")
@@ -401,26 +412,96 @@ class EditorApp:
                 )
                 self.last_outcome = outcome
                 return
-            view = plan_view(job.world, outcome.plan)
+            if self._is_shown(outcome.plan):
+                view = self.plan_view  # the last improvement: keep its playback going
+            else:
+                view = plan_view(job.world, outcome.plan)
+                self.view.show_plan(job.world, view)
+                self.playback.show_phases(Animator.phase_starts(view))
+                self.animator.load(view, play=True)
+            assert view is not None
             # last_outcome is published with the plan, never before it: readers that see
             # a successful outcome can rely on plan_view being the plan it produced.
             self.plan, self.plan_view, self.plan_revision = outcome.plan, view, job.revision
             self.last_outcome = outcome
-            self.view.show_plan(job.world, view)
-            self.playback.show_phases(Animator.phase_starts(view))
-            self.animator.load(view, play=True)
             self.files.export_plan.disabled = False
             verdict = "verified" if view.verified else "UNVERIFIED"
+            improved = f" {'; '.join(self.improvements)}." if len(self.improvements) > 1 else ""
             self.solve_panel.show_progress(
-                100.0, f"Solved revision {job.revision} in {outcome.elapsed_s:.2f} s ({verdict})."
+                100.0,
+                f"Solved revision {job.revision} in {outcome.elapsed_s:.2f} s ({verdict})."
+                + improved,
             )
             self.results.show(
                 results_markdown(view, {"wall time (solve + editor)": outcome.elapsed_s})
             )
-            label = plan_label(job.settings.objective, job.seed)
+            label = plan_label(job.settings.objective, job.strategy, job.seed)
             self.kept.keep(KeptPlan(label, view, job.world, outcome.elapsed_s))
             self.shown_label = label
             self._refresh_comparison()
+
+    def _is_shown(self, plan: Any) -> bool:
+        """Whether ``plan`` is the verified plan already on screen (the planner returns its
+        last improvement; plans made in its search process arrive as equal copies)."""
+        shown = self.plan
+        if shown is None or self.plan_view is None or not self.plan_view.verified:
+            return False
+        return shown is plan or (
+            shown.metrics == plan.metrics
+            and np.array_equal(np.asarray(shown.states), np.asarray(plan.states))
+        )
+
+    def _interim(self, job: SolveJob, plan: Any, kind: str) -> None:
+        """Show a plan that exists before the solve returns (any thread; see the worker).
+
+        ``improved``: a verified plan better than the last; it replaces the shown one with
+        a notice "improved: 0.96 m -> 0.10 m" (MCD: total displacement; MCR: weighted
+        count). ``motion``: the paper's stage-1 trajectory, shown marked unverified while
+        stage 2 runs (it is not kept, compared or exported).
+        """
+        with self._plan_lock:
+            if job.revision != self.state.revision:
+                return  # an edit made it stale; the cancelled solve reports nothing
+            view = plan_view(job.world, plan)
+            if kind == "motion":
+                self.plan, self.plan_view, self.plan_revision = None, view, job.revision
+                self.files.export_plan.disabled = True
+                self.view.show_plan(job.world, view)
+                self.playback.show_phases(Animator.phase_starts(view))
+                self.animator.load(view, play=True)
+                self.solve_panel.show_progress(
+                    STAGE_SPANS["displacement"][0],
+                    f"Revision {job.revision}: stage-1 trajectory shown (unverified, stage 1); "
+                    "displacing ...",
+                )
+                self.results.show(
+                    "**Unverified, stage 1**: the overlap-stage trajectory; the displacement "
+                    "stage and the exact check are running."
+                )
+                return
+            if not view.verified:
+                return  # the planner hands out verified plans only; never show others as such
+            before = self.plan_view if self.plan_revision == job.revision else None
+            notice = improvement_notice(
+                job.settings.objective,
+                before.metrics if before is not None else None,
+                view.metrics,
+            )
+            self.improvements.append(notice)
+            self.plan, self.plan_view, self.plan_revision = plan, view, job.revision
+            self.files.export_plan.disabled = False
+            self.view.show_plan(job.world, view)
+            self.playback.show_phases(Animator.phase_starts(view))
+            self.animator.load(view, play=True)
+            self.solve_panel.show_progress(
+                self.solve_panel.progress.value,
+                f"Revision {job.revision}: {notice}; still searching ...",
+            )
+            self.results.show(
+                results_markdown(view, {"found after": time.perf_counter() - job.submitted_at})
+            )
+            if before is not None and before.verified:
+                self.notify(None, "Better plan", notice, error=False)
 
     # ------------------------------------------------------------------ comparing
 
@@ -519,6 +600,20 @@ class EditorApp:
         return True
 
 
+def improvement_notice(objective: str, before: Any | None, after: Any) -> str:
+    """ "improved: 0.96 m -> 0.10 m" (MCD: total displacement; MCR: weighted count), or
+    "first plan: 0.96 m" when nothing was shown before."""
+
+    def figure(metrics: Any) -> str:
+        if objective == "mcr":
+            return f"weighted count {metrics.displaced_weight:g}"
+        return f"{metrics.total_displacement:.2f} m"
+
+    if before is None:
+        return f"first plan: {figure(after)}"
+    return f"improved: {figure(before)} -> {figure(after)}"
+
+
 def _check_port_free(host: str, port: int) -> None:
     if port == 0:
         return
@@ -578,4 +673,4 @@ def serve(
         server.stop()
 
 
-__all__ = ["MAX_UPLOAD_BYTES", "EditorApp", "serve"]
+__all__ = ["MAX_UPLOAD_BYTES", "EditorApp", "improvement_notice", "serve"]

@@ -24,14 +24,23 @@ if TYPE_CHECKING:
     from cdviz.plan import Seed
 
 OBJECTIVE_LABELS: dict[str, str] = {"mcd": "MCD", "mcr": "MCR", "shortest": "Shortest path"}
+STRATEGY_LABELS: dict[str, str] = {"best": "Best (default)", "paper": "Paper's method"}
+"""Strategy dropdown labels by :func:`cdviz.planner.solve` ``strategy``."""
+LABEL_STRATEGIES = {label: key for key, label in STRATEGY_LABELS.items()}
 STEERING_LABELS: dict[Seed, str] = {
-    "default": "Default",
     "off": "Paper's plain MPC",
+    "default": "MCR grid path",
     "mcr-exact": "Exact MCR route",
 }
-"""Steering dropdown labels by :func:`cdviz.plan.solve` ``seed``."""
+"""Steering dropdown labels by :func:`cdviz.plan.solve` ``seed`` (the paper's method only;
+``off`` is the method as published)."""
 STEERING_SEEDS = {label: seed for seed, label in STEERING_LABELS.items()}
-"""Dropdown label of each objective."""
+DEFAULT_TIME_BUDGET_S = 5.0
+"""The Time budget field's initial value [s]: :data:`cdviz.planner.DEFAULT_TIME_BUDGET`,
+repeated because importing the planner loads CasADi, and the editor starts without it
+(tests/test_app.py checks the two agree)."""
+TIME_BUDGET_RANGE_S = (0.1, 120.0)
+"""Allowed values of the Time budget field [s] (viser and the GUI guard enforce them)."""
 LABEL_OBJECTIVES = {label: key for key, label in OBJECTIVE_LABELS.items()}
 NO_SELECTION = "(none)"
 HINTS: dict[str, str] = {
@@ -158,12 +167,29 @@ class SolvePanel:
                 self.dt = gui.add_number(
                     "dt", initial_value=settings.dt, min=0.01, max=1.0, step=0.01
                 )
+                self.strategy = gui.add_dropdown(
+                    "Strategy",
+                    tuple(STRATEGY_LABELS.values()),
+                    initial_value=STRATEGY_LABELS["best"],
+                    hint="Best: several global candidate routes, each refined and checked; "
+                    "the best verified plan wins and improvements appear as found. "
+                    "Paper's method: one two-stage run.",
+                )
+                self.time_budget = gui.add_number(
+                    "Time budget [s]",
+                    initial_value=DEFAULT_TIME_BUDGET_S,
+                    min=TIME_BUDGET_RANGE_S[0],
+                    max=TIME_BUDGET_RANGE_S[1],
+                    step=0.1,
+                    hint="Best: no new candidate starts after this many seconds.",
+                )
                 self.steering = gui.add_dropdown(
                     "Steering",
                     tuple(STEERING_LABELS.values()),
-                    initial_value=STEERING_LABELS["default"],
-                    hint="How stage 1 is steered: MCR's weighted grid path (default), the "
-                    "paper's plain MPC, or the exact grid MCR route.",
+                    initial_value=STEERING_LABELS["off"],
+                    disabled=True,
+                    hint="Paper's method only: how stage 1 is steered: the paper's plain "
+                    "MPC, MCR's weighted grid path, or the exact grid MCR route.",
                 )
             self.solve = gui.add_button("Solve", color="blue")
             self.solve_on_edit = gui.add_checkbox("Solve on edit", initial_value=False)
@@ -177,6 +203,12 @@ class SolvePanel:
         self.m_u.on_update(self._changed("M_u"))
         self.m_g.on_update(self._changed("M_g"))
         self.dt.on_update(self._changed("dt"))
+
+        @self.strategy.on_update
+        def _(_event: viser.GuiEvent) -> None:
+            # One spelling per option: Steering means something for the paper's method only.
+            self.steering.disabled = self.strategy_key != "paper"
+            self.time_budget.disabled = self.strategy_key != "best"
 
         @self.solve.on_click
         def _(_event: viser.GuiEvent) -> None:
@@ -203,6 +235,17 @@ class SolvePanel:
         """The chosen steering as :func:`cdviz.plan.solve`'s ``seed``."""
         return STEERING_SEEDS[self.steering.value]
 
+    @property
+    def strategy_key(self) -> str:
+        """The chosen strategy as :func:`cdviz.planner.solve`'s ``strategy``."""
+        return LABEL_STRATEGIES[self.strategy.value]
+
+    @property
+    def time_budget_s(self) -> float:
+        """The Time budget field [s], clamped to :data:`TIME_BUDGET_RANGE_S`."""
+        low, high = TIME_BUDGET_RANGE_S
+        return min(max(float(self.time_budget.value), low), high)
+
     def show_settings(self, settings: PlannerSettings) -> None:
         """Make the widgets show ``settings`` (after an import, undo or another tab)."""
         _assign(self.objective, OBJECTIVE_LABELS[settings.objective])
@@ -219,10 +262,15 @@ class SolvePanel:
             self.status.content = text
 
 
-def plan_label(objective: str, seed: Seed) -> str:
-    """How a kept plan is named: its objective, and its steering when not the default."""
+def plan_label(objective: str, strategy: str = "best", seed: Seed = "off") -> str:
+    """How a kept plan is named: its objective, then the paper's method and its steering
+    when that strategy ran (the default strategy adds nothing)."""
     label = OBJECTIVE_LABELS.get(objective, objective)
-    return label if seed == "default" else f"{label}, {STEERING_LABELS[seed]}"
+    if strategy != "paper":
+        return label
+    if seed == "off":
+        return f"{label}, {STRATEGY_LABELS['paper']}"
+    return f"{label}, {STRATEGY_LABELS['paper']} + {STEERING_LABELS[seed]}"
 
 
 class ResultsPanel:

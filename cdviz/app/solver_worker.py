@@ -1,9 +1,14 @@
-"""The solve worker: one thread that runs the two-stage solver off the GUI threads.
+"""The solve worker: one thread that runs the planner off the GUI threads.
 
 It is generic: it calls ``solve_fn(world, settings, progress=..., cancel=...)``
-(by default :func:`cdviz.plan.solve`). Submitting a job cancels the one in
+(by default :func:`default_solve`). Submitting a job cancels the one in
 flight, and only the newest pending job is kept, so a burst of edits ends in
 one solve of the latest world.
+
+Plans that exist before the solve returns (the anytime planner's improvements,
+the paper's stage-1 trajectory) reach ``on_interim`` through the ``interim``
+keyword the worker passes to ``solve_fn`` when it was given one; they may
+arrive in any thread (the planner's reader thread, too).
 """
 
 from __future__ import annotations
@@ -22,16 +27,65 @@ if TYPE_CHECKING:
     from cdviz.plan import Seed
 
 SolveFn = Callable[..., Any]
-"""``solve_fn(world, settings, *, progress, cancel) -> Plan`` (see :func:`cdviz.plan.solve`)."""
+"""``solve_fn(world, settings, *, progress, cancel) -> Plan`` (see :func:`default_solve`)."""
+
+Interim = Callable[[Any, str], None]
+"""``interim(plan, kind)``: a plan shown before the final one; ``kind`` is
+``"improved"`` (a verified plan better than the last) or ``"motion"`` (the
+unverified stage-1 trajectory of the paper's method)."""
+
+STRATEGY_BEST = "best"
+STRATEGY_PAPER = "paper"
+PAPER_SEED: Seed = "off"
+"""The paper's method is :func:`cdviz.plan.solve` with this seed."""
 
 
 def default_solve(
-    world: World, settings: PlannerSettings, *, progress, cancel, seed: Seed = "default"
+    world: World,
+    settings: PlannerSettings,
+    *,
+    progress,
+    cancel,
+    strategy: str = STRATEGY_BEST,
+    seed: Seed = PAPER_SEED,
+    time_budget: float | None = None,
+    interim: Interim | None = None,
+    cache: Any = None,
 ) -> Any:
-    """:func:`cdviz.plan.solve`, imported when the first solve runs."""
-    from cdviz.plan import solve
+    """Solve one job; the planner is imported when the first solve runs.
 
-    return solve(world, settings, progress=progress, cancel=cancel, seed=seed)
+    ``best`` runs :func:`cdviz.planner.solve` (its improvements go to ``interim``);
+    ``paper`` runs :func:`cdviz.plan.solve` with ``seed`` (``"off"`` is the paper's
+    method, what ``cdviz.planner.solve(strategy="paper")`` runs) so that its stage-1
+    trajectory reaches ``interim`` before stage 2 (``planner.solve`` offers no
+    ``on_motion``) and the editor's warmed ``cache`` is used.
+    """
+    if strategy == STRATEGY_PAPER:
+        from cdviz.plan import solve as two_stage
+
+        on_motion = (lambda plan: interim(plan, "motion")) if interim is not None else None
+        extra = {"cache": cache} if cache is not None else {}
+        return two_stage(
+            world,
+            settings,
+            progress=progress,
+            cancel=cancel,
+            seed=seed,
+            on_motion=on_motion,
+            **extra,
+        )
+    from cdviz.planner import DEFAULT_TIME_BUDGET, solve
+
+    on_improved = (lambda plan: interim(plan, "improved")) if interim is not None else None
+    return solve(
+        world,
+        settings,
+        strategy=strategy,
+        time_budget=time_budget if time_budget is not None else DEFAULT_TIME_BUDGET,
+        progress=progress,
+        on_improved=on_improved,
+        cancel=cancel,
+    )
 
 
 @dataclass(frozen=True)
@@ -43,8 +97,24 @@ class SolveJob:
     revision: int
     submitted_at: float = field(default_factory=time.perf_counter)
     """``time.perf_counter()`` when it was submitted."""
-    seed: Seed = "default"
-    """How stage 1 is steered (:func:`cdviz.plan.solve`'s ``seed``)."""
+    strategy: str = STRATEGY_BEST
+    """``best`` (:func:`cdviz.planner.solve`) or ``paper`` (the two-stage method)."""
+    seed: Seed = PAPER_SEED
+    """How stage 1 is steered (:func:`cdviz.plan.solve`'s ``seed``); ``paper`` only."""
+    time_budget: float | None = None
+    """Seconds the ``best`` search may spend [s]; None: the planner's default."""
+
+    @property
+    def solver_kwargs(self) -> dict[str, Any]:
+        """The keywords beyond the defaults, so simple ``solve_fn``\ s need not know them."""
+        extra: dict[str, Any] = {}
+        if self.strategy != STRATEGY_BEST:
+            extra["strategy"] = self.strategy
+            if self.seed != PAPER_SEED:
+                extra["seed"] = self.seed
+        if self.time_budget is not None and self.strategy == STRATEGY_BEST:
+            extra["time_budget"] = self.time_budget
+        return extra
 
 
 @dataclass(frozen=True)
@@ -66,6 +136,10 @@ class SolverWorker:
         on_done: called in the worker thread with each finished (or failed) job.
         on_progress: called with (job, stage, fraction 0..1) while a job runs.
         solve_fn: the solver; :func:`default_solve` when None.
+        on_interim: called with (job, plan, kind) for each plan the solver hands out
+            before it returns (see :data:`Interim`), in whatever thread the solver
+            calls from, and never once the job was cancelled; when None, ``solve_fn``
+            gets no ``interim`` keyword.
 
     :attr:`on_start` (None by default) is called in the worker thread with each job
     just before the solver runs; tests and benchmarks use it to see what the solver
@@ -77,8 +151,10 @@ class SolverWorker:
         on_done: Callable[[SolveOutcome], None],
         on_progress: Callable[[SolveJob, str, float], None] | None = None,
         solve_fn: SolveFn | None = None,
+        on_interim: Callable[[SolveJob, Any, str], None] | None = None,
     ) -> None:
         self.solve_fn = solve_fn or default_solve
+        self.on_interim = on_interim
         self.on_done = on_done
         self.on_progress = on_progress
         self._cond = threading.Condition()
@@ -130,6 +206,14 @@ class SolverWorker:
                 self._cond.wait(min(left, 0.1))
         return True
 
+    def _interim_for(self, job: SolveJob, token: CancelToken) -> Interim:
+        def interim(plan: Any, kind: str) -> None:
+            # An edit cancels the job; a plan the planner hands out after that is stale.
+            if self.on_interim is not None and not token.cancelled:
+                self.on_interim(job, plan, kind)
+
+        return interim
+
     def _run(self) -> None:
         while True:
             with self._cond:
@@ -150,9 +234,10 @@ class SolverWorker:
                 if self.on_progress is not None:
                     self.on_progress(job, stage, fraction)
 
+            extra = job.solver_kwargs
+            if self.on_interim is not None:
+                extra["interim"] = self._interim_for(job, token)
             try:
-                # Only a non-default seed is passed, so simple solve_fns need not know it.
-                extra = {} if job.seed == "default" else {"seed": job.seed}
                 plan = self.solve_fn(
                     job.world, job.settings, progress=progress, cancel=token, **extra
                 )
@@ -176,4 +261,14 @@ class SolverWorker:
                     self._cond.notify_all()
 
 
-__all__ = ["CancelToken", "SolveJob", "SolveOutcome", "SolverWorker", "default_solve"]
+__all__ = [
+    "PAPER_SEED",
+    "STRATEGY_BEST",
+    "STRATEGY_PAPER",
+    "CancelToken",
+    "Interim",
+    "SolveJob",
+    "SolveOutcome",
+    "SolverWorker",
+    "default_solve",
+]
