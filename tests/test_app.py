@@ -55,8 +55,14 @@ def server():
     server.stop()
 
 
+FAST_BUDGET_S = 1.0
+"""Time budget of the default strategy in these tests [s]: keeps them fast."""
+
+
 def make_app(server, world, solve_fn=None) -> EditorApp:
-    return EditorApp(server, world, solve_fn=solve_fn)
+    app = EditorApp(server, world, solve_fn=solve_fn)
+    app.solve_panel.time_budget.value = FAST_BUDGET_S
+    return app
 
 
 # ---------------------------------------------------------------------- state
@@ -468,28 +474,32 @@ def test_a_second_solve_replaces_the_first_without_a_failure(server, tutorial):
         app.close()
 
 
-def test_steering_dropdown_reaches_the_solver(server, tutorial):
-    """Choosing "Paper's plain MPC" in Advanced makes the next solve run with seed='off'."""
-    from cdviz.app.panels import STEERING_LABELS
+def test_steering_dropdown_reaches_the_paper_method(server, tutorial):
+    """Steering is greyed out for the default strategy; with "Paper's method" chosen it is
+    live, and "Exact MCR route" makes the next solve run plan.solve with seed='mcr-exact'
+    (the paper's plain MPC, seed 'off', is its default)."""
+    from cdviz.app.panels import STEERING_LABELS, STRATEGY_LABELS
 
     app = make_app(server, tutorial)
+    panel = app.solve_panel
     try:
-        app.solve_panel.steering.value = STEERING_LABELS["off"]
+        assert panel.steering.disabled and not panel.time_budget.disabled
+        panel.strategy.value = STRATEGY_LABELS["paper"]
+        assert not panel.steering.disabled and panel.time_budget.disabled
+        panel.steering.value = STEERING_LABELS["mcr-exact"]
         job = app.request_solve()
-        assert job.seed == "off"
+        assert (job.strategy, job.seed) == ("paper", "mcr-exact")
         assert app.worker.wait_idle(180)
         assert app.plan is not None, app.last_outcome
-        assert app.plan.metrics.extras["seed"] == "off"
-        # Back to the default: no seed is passed and the plan records none.
-        app.solve_panel.steering.value = STEERING_LABELS["default"]
-        assert app.request_solve().seed == "default"
+        assert app.plan.metrics.extras["seed"] == "mcr-exact"
+        assert app.shown_label == "MCD, Paper's method + Exact MCR route"
+        panel.steering.value = STEERING_LABELS["off"]
+        assert app.request_solve().seed == "off"
         assert app.worker.wait_idle(180)
-        assert app.plan is not None and "seed" not in app.plan.metrics.extras
+        assert app.plan is not None and app.plan.metrics.extras["seed"] == "off"
+        assert app.shown_label == "MCD, Paper's method"
     finally:
         app.close()
-
-
-# ---------------------------------------------------------------------- issue 12 bugs
 
 
 def test_added_obstacles_land_in_free_space_near_the_view_centre(server, tutorial):
@@ -728,7 +738,8 @@ def test_mcd_and_mcr_plans_can_be_compared_on_one_scene(server, tutorial):
         table = app.results.comparison.content
         assert "| | MCR | MCD |" in table and "stale" not in table
         mcd = app.kept.get("MCD")
-        assert mcd is not None and mcd.view.moves  # the tutorial world needs displacements
+        # The default planner finds a free route in this world: the kept plan is verified.
+        assert mcd is not None and mcd.view.verified
         app.state.apply(move_obstacle("c1", (5.0, 0.5, 0.0)), "move c1")
         assert "stale" in app.results.comparison.content
         app._compare(None)

@@ -74,7 +74,7 @@ def _wait(predicate, timeout: float = 10.0) -> bool:
 
 
 def test_forged_gui_values_are_refused_and_valid_ones_pass(editor):
-    """A Steering value that is no option, a Horizon of -2**63, NaN or a string for M_i, a value
+    """A Steering or Strategy value that is no option, a Time budget out of range, a Horizon of -2**63, NaN or a string for M_i, a value
     for a hidden-field property: none changes the server, Solve still starts; a valid
     Horizon from the same client does reach the settings (so the check is not a wall)."""
     app = editor
@@ -88,6 +88,9 @@ def test_forged_gui_values_are_refused_and_valid_ones_pass(editor):
         _update(ws, panel.m_i, float("nan"))
         _update(ws, panel.m_i, "0.7")
         _update(ws, panel.dt, 50.0)  # above its max of 1.0
+        _update(ws, panel.time_budget, 1.0e9)  # above its max of 120 s
+        _update(ws, panel.time_budget, -1.0)
+        _update(ws, panel.strategy, "evil")
         _update(ws, app.edit_panel.motion, "teleport")
         _send(
             ws,
@@ -100,11 +103,12 @@ def test_forged_gui_values_are_refused_and_valid_ones_pass(editor):
         _update(ws, panel.horizon, 30)  # valid: must arrive
         assert _wait(lambda: app.state.world.planner.horizon == 30), "a valid value was lost"
     assert (panel.steering.value, panel.m_i.value) == (before[0], before[2])
+    assert panel.time_budget.value == 5.0 and panel.strategy.value == "Best (default)"
     assert panel.horizon.max == 100
     assert app.state.world.planner.dt == load_world("tutorial").planner.dt
     assert "Horizon: only a value may be set" in app.last_error
     job = app.request_solve()  # raised KeyError with a forged Steering value
-    assert job.seed == "default" and job.settings.horizon == 30
+    assert job.strategy == "best" and job.seed == "off" and job.settings.horizon == 30
     app.worker.cancel()
 
 

@@ -13,6 +13,7 @@ arrive in any thread (the planner's reader thread, too).
 
 from __future__ import annotations
 
+import inspect
 import threading
 import time
 import traceback
@@ -106,7 +107,7 @@ class SolveJob:
 
     @property
     def solver_kwargs(self) -> dict[str, Any]:
-        """The keywords beyond the defaults, so simple ``solve_fn``\ s need not know them."""
+        """The keywords beyond the defaults, so simple solve functions need not know them."""
         extra: dict[str, Any] = {}
         if self.strategy != STRATEGY_BEST:
             extra["strategy"] = self.strategy
@@ -206,6 +207,17 @@ class SolverWorker:
                 self._cond.wait(min(left, 0.1))
         return True
 
+    def _accepts(self, keyword: str) -> bool:
+        """Whether ``solve_fn`` takes ``keyword`` (a test's two-line solver takes none of
+        the optional ones; :func:`default_solve` and ``**kwargs`` solvers take all)."""
+        try:
+            parameters = inspect.signature(self.solve_fn).parameters
+        except (TypeError, ValueError):  # a builtin without a signature: pass everything
+            return True
+        return keyword in parameters or any(
+            p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()
+        )
+
     def _interim_for(self, job: SolveJob, token: CancelToken) -> Interim:
         def interim(plan: Any, kind: str) -> None:
             # An edit cancels the job; a plan the planner hands out after that is stale.
@@ -237,6 +249,7 @@ class SolverWorker:
             extra = job.solver_kwargs
             if self.on_interim is not None:
                 extra["interim"] = self._interim_for(job, token)
+            extra = {k: v for k, v in extra.items() if self._accepts(k)}
             try:
                 plan = self.solve_fn(
                     job.world, job.settings, progress=progress, cancel=token, **extra
