@@ -19,6 +19,8 @@ from cdviz.world import World, load_world
 from .chromium import close_webgl_notice, find_chromium, launch_chromium, project
 
 VIEWPORT = {"width": 800, "height": 600}
+FAST_BUDGET_S = 2.0
+"""The default strategy's time budget in the browser tests [s]: keeps them fast."""
 
 
 def wait_for(predicate: Callable[[], object], timeout: float = 20.0, what: str = "") -> object:
@@ -111,6 +113,8 @@ def fresh(editor: Editor) -> Editor:
     """The editor with the tutorial world as loaded, nothing selected, solve-on-edit off."""
     app = editor.app
     app.solve_panel.solve_on_edit.value = False
+    app.solve_panel.strategy.value = "Best (default)"
+    app.solve_panel.time_budget.value = FAST_BUDGET_S
     app.worker.cancel()
     app.worker.wait_idle(60)
     app.clear_plan()
