@@ -28,6 +28,7 @@ import viser
 
 from cdviz.app import EditorApp
 from cdviz.app.editing import move_obstacle
+from cdviz.app.panels import STRATEGY_LABELS
 from cdviz.world import Box, Circle, Obstacle, World, load_world
 
 # The headless-Chromium helper is test code (tests/browser/chromium.py), not part of cdviz.
@@ -50,31 +51,51 @@ def wait(predicate, timeout: float = 300.0) -> None:
         time.sleep(0.002)
 
 
-def wait_for_plan(app: EditorApp, token: int) -> None:
-    wait(
-        lambda: (
+def wait_for_plan(app: EditorApp, token: int) -> tuple[float, float]:
+    """Wait until the solve queued after ``token`` has ended and its plan is on screen.
+
+    Returns ``time.perf_counter()`` of the first animation frame of (the first new
+    trajectory: the paper's unverified stage-1 path or the default strategy's first
+    verified plan; the final plan). They are equal when the solve showed one plan only.
+    """
+    first: list[float] = []
+
+    def new_plan_drawn() -> bool:
+        if app.last_outcome is not None and app.last_outcome.error != "":
+            return True
+        drawn = (
             app.animator.plan_token > token
             and app.animator.first_frame_at is not None
             and app.plan_revision == app.state.revision
-            or (app.last_outcome is not None and app.last_outcome.error != "")
         )
-    )
+        if drawn and not first:
+            first.append(app.animator.first_frame_at)
+        return drawn and not app.worker.busy and app.last_outcome is not None
+
+    wait(new_plan_drawn)
     if app.last_outcome is not None and app.last_outcome.error:
         raise RuntimeError(app.last_outcome.error)
+    assert app.animator.first_frame_at is not None
+    return first[0], app.animator.first_frame_at
 
 
 SOLVER_S: list[float] = []
 """Time inside solve_fn of each measured run [s]; the rest is the app's share."""
+FIRST_S: list[float] = []
+"""Request (or edit end) -> first new trajectory on screen of each measured run [s]."""
 
 
 def solve_to_frame(app: EditorApp) -> float:
+    """Seconds from the Solve request to the final plan's first frame (the first new
+    trajectory's time goes to :data:`FIRST_S`)."""
     token = app.animator.plan_token
     t0 = time.perf_counter()
     app.request_solve()
-    wait_for_plan(app, token)
-    assert app.animator.first_frame_at is not None and app.last_outcome is not None
+    first, final = wait_for_plan(app, token)
+    assert app.last_outcome is not None
     SOLVER_S.append(app.last_outcome.elapsed_s)
-    return app.animator.first_frame_at - t0
+    FIRST_S.append(first - t0)
+    return final - t0
 
 
 def edit_to_frame(app: EditorApp, oid: str, dy: float) -> float:
@@ -85,10 +106,11 @@ def edit_to_frame(app: EditorApp, oid: str, dy: float) -> float:
         move_obstacle(oid, (o.pose[0], o.pose[1] + dy, o.pose[2])), "bench", None
     )
     assert outcome.accepted, outcome.message
-    wait_for_plan(app, token)
-    assert app.animator.first_frame_at is not None and app.last_outcome is not None
+    first, final = wait_for_plan(app, token)
+    assert app.last_outcome is not None
     SOLVER_S.append(app.last_outcome.elapsed_s)
-    return app.animator.first_frame_at - t0
+    FIRST_S.append(first - t0)
+    return final - t0
 
 
 def _message_bytes(frame: bytes) -> bytes:
@@ -135,8 +157,8 @@ def browser_drag(
     app: EditorApp, page, log: FrameLog, oid: str, dy_m: float
 ) -> tuple[float, float, float]:
     """Drag ``oid``'s gizmo in the browser with Solve on edit; seconds from mouse-up to
-    (the page receiving the new plan's path, the server showing the verified plan, the
-    server committing the drag's edit).
+    (the page receiving the first new path: stage 1's or the first verified plan's, the
+    server showing the final plan, the server committing the drag's edit).
 
     The page's receive time is Playwright's websocket event, seen when the benchmark
     polls Playwright (every 5 ms), so it is an upper bound by about that much.
@@ -176,6 +198,9 @@ def browser_drag(
             and app.animator.plan_token > token
             and app.plan_revision == app.state.revision
             and app.animator.first_frame_at is not None
+            and not app.worker.busy  # the final plan, not an early one
+            and app.last_outcome is not None
+            and app.last_outcome.job.revision == app.state.revision
         )
         if done and log.first_after(t_up, *NEW_PATH) is not None:
             break
@@ -318,6 +343,12 @@ def main() -> None:
     parser.add_argument("--world", default="abcd")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-browser", action="store_true")
+    parser.add_argument(
+        "--strategy", choices=("best", "paper"), default="best", help="the editor's Strategy"
+    )
+    parser.add_argument(
+        "--time-budget", type=float, default=2.0, help="the default strategy's budget [s]"
+    )
     parser.add_argument("--screenshot", type=Path, help="only save a PNG of the solved world")
     parser.add_argument(
         "--phases", type=Path, help="only save a strip of the three playback phases (PNG)"
@@ -339,6 +370,8 @@ def main() -> None:
     world = load_world(args.world)
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = EditorApp(server, world)
+    app.solve_panel.strategy.value = STRATEGY_LABELS[args.strategy]
+    app.solve_panel.time_budget.value = args.time_budget
     playwright = context = page = None
     browser = "none"
     executable = find_chromium()
@@ -357,9 +390,12 @@ def main() -> None:
     try:
         cold = solve_to_frame(app)  # builds or loads the solver: the warm-up
         SOLVER_S.clear()
+        FIRST_S.clear()
         solve_times = [solve_to_frame(app) for _ in range(args.repeats)]
         solve_solver = list(SOLVER_S)
+        solve_first = list(FIRST_S)
         SOLVER_S.clear()
+        FIRST_S.clear()
         click_times: list[float] = []
         click_latency: list[float] = []  # click to the job reaching the worker
         click_solver: list[float] = []
@@ -370,9 +406,9 @@ def main() -> None:
                 # dispatch_event skips Playwright's actionability waits (which wait for
                 # stable animation frames, slow under software WebGL): closer to a user's click.
                 page.get_by_role("button", name="Solve").dispatch_event("click")
-                wait_for_plan(app, token)
-                assert app.animator.first_frame_at is not None and app.last_outcome is not None
-                click_times.append(app.animator.first_frame_at - t0)
+                _, final = wait_for_plan(app, token)
+                assert app.last_outcome is not None
+                click_times.append(final - t0)
                 click_latency.append(app.last_outcome.job.submitted_at - t0)
                 click_solver.append(app.last_outcome.elapsed_s)
         app.solve_panel.solve_on_edit.value = True
@@ -381,6 +417,7 @@ def main() -> None:
             edit_to_frame(app, oid, 0.05 if k % 2 == 0 else -0.05) for k in range(args.repeats)
         ]
         edit_solver = list(SOLVER_S)
+        edit_first = list(FIRST_S)
         drag_page: list[float] = []  # mouse-up -> the page receives the new path
         drag_server: list[float] = []  # mouse-up -> the verified plan's first frame
         drag_commit: list[float] = []  # mouse-up -> the edit committed on the server
@@ -422,10 +459,14 @@ def main() -> None:
 
     results = {
         "world": args.world,
+        "strategy": args.strategy,
+        "time_budget_s": args.time_budget,
         "browser": browser,
         "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}",
         "first_solve_to_frame_s": cold,
         "solve_to_first_frame_s": stats(solve_times),
+        "solve_to_first_trajectory_s": stats(solve_first),
+        "edit_to_first_trajectory_s": stats(edit_first),
         "browser_click_to_first_frame_s": stats(click_times) if click_times else None,
         "browser_click_to_job_s": stats(click_latency) if click_latency else None,
         "browser_click_solver_s": stats(click_solver) if click_solver else None,
@@ -459,21 +500,26 @@ def main() -> None:
         if st:
             print(f"{label:<44} {st['median']:8.2f} {st['min']:8.2f} {st['max']:8.2f}")
 
-    print(f"cdviz editor on {args.world} ({browser}); {args.repeats} repeats, warm solver cache")
+    print(
+        f"cdviz editor on {args.world} ({browser}); strategy {args.strategy}"
+        f" (budget {args.time_budget:g} s); {args.repeats} repeats, warm solver cache"
+    )
     print(f"{'measure':<44} {'median':>8} {'min':>8} {'max':>8}")
     print(f"{'first solve (warm-up) -> first frame [s]':<44} {cold:8.2f}")
-    row("Solve -> first animation frame [s]", results["solve_to_first_frame_s"])
+    row("Solve -> first new trajectory shown [s]", results["solve_to_first_trajectory_s"])
+    row("Solve -> final plan's first frame [s]", results["solve_to_first_frame_s"])
     row("click Solve (browser) -> first frame [s]", results["browser_click_to_first_frame_s"])
     row("  of which click -> job queued [s]", results["browser_click_to_job_s"])
     row("  of which solve_fn [s]", results["browser_click_solver_s"])
-    row("edit end -> verified plan shown [s]", results["edit_to_new_trajectory_s"])
+    row("edit end -> first new trajectory shown [s]", results["edit_to_first_trajectory_s"])
+    row("edit end -> final plan shown [s]", results["edit_to_new_trajectory_s"])
     row("cancel (solve running 0.6 s) -> worker idle [s]", results["cancel_to_worker_idle_s"])
     row(
-        "mouse-up (browser drag) -> path in page [s]",
+        "mouse-up (browser drag) -> first path in page [s]",
         results["browser_mouse_up_to_new_path_received_s"],
     )
     row(
-        "mouse-up (browser drag) -> verified plan [s]",
+        "mouse-up (browser drag) -> final plan [s]",
         results["browser_mouse_up_to_verified_plan_s"],
     )
     row(

@@ -38,7 +38,7 @@ from cdviz.world import (
 )
 
 if TYPE_CHECKING:
-    from cdviz.plan import Plan
+    from cdviz.plan import Plan, Seed
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -412,7 +412,7 @@ def _run_planner(world: World, settings: PlannerSettings, args: argparse.Namespa
         # keeps -v (the solver log) and the other steerings.
         from cdviz.plan import solve as two_stage
 
-        seed = args.seed or "off"
+        seed: Seed = args.seed or "off"  # argparse's choices are exactly SEEDS
         return two_stage(world, settings, progress=progress, verbose=args.verbose, seed=seed)
     from cdviz.planner import DEFAULT_TIME_BUDGET, solve
 

@@ -78,16 +78,21 @@ def test_time_budget_default_matches_the_planner():
 def test_best_strategy_shows_each_improvement_and_ends_on_the_planners_plan(server, tutorial):
     """With the default strategy the first verified plan is on screen before the solve
     returns, each later one replaces it with an "improved: a m -> b m" notice, and the plan
-    shown at the end has the total displacement of the planner's final plan (verified)."""
+    shown at the end has the total displacement of the planner's final plan (verified),
+    without being drawn a second time."""
     app = EditorApp(server, tutorial)
     app.solve_panel.time_budget.value = 2.0
     record = Recorder(app)
+    tokens: list[int] = []
+    app.worker.on_start = lambda job: tokens.append(app.animator.plan_token)
     try:
         job = app.request_solve()
         assert (job.strategy, job.time_budget) == ("best", 2.0)
         assert app.worker.wait_idle(180)
     finally:
         app.close()
+    # One drawing per improvement: the returned plan (the last improvement) is not redrawn.
+    assert app.animator.plan_token - tokens[0] == len(record.events)
     outcome = app.last_outcome
     assert outcome is not None and outcome.plan is not None, outcome
     final = outcome.plan

@@ -441,13 +441,15 @@ class EditorApp:
             self._refresh_comparison()
 
     def _is_shown(self, plan: Any) -> bool:
-        """Whether ``plan`` is the verified plan already on screen (the planner returns its
-        last improvement; plans made in its search process arrive as equal copies)."""
+        """Whether ``plan`` is the verified plan already on screen: the planner returns its
+        last improvement again, with more extras (the candidates tried), and plans made in
+        its search process arrive as copies; path and displacements decide."""
         shown = self.plan
         if shown is None or self.plan_view is None or not self.plan_view.verified:
             return False
         return shown is plan or (
-            shown.metrics == plan.metrics
+            bool(plan.verified)
+            and tuple(shown.displacement.displacements) == tuple(plan.displacement.displacements)
             and np.array_equal(np.asarray(shown.states), np.asarray(plan.states))
         )
 
