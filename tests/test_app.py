@@ -575,7 +575,7 @@ def test_panel_text_is_not_stale_after_import_undo_or_delete(server, tutorial):
 
 def test_port_check_ignores_time_wait_sockets():
     """A port whose last server closed connections actively (TIME_WAIT) is free to reuse."""
-    from cdviz.app.app import _check_port_free
+    from cdviz.app.serving import _check_port_free
 
     listener = socket.socket()
     listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from cdviz.app.app import MAX_UPLOAD_BYTES as MAX_UPLOAD_BYTES
 from cdviz.app.app import EditorApp as EditorApp
-from cdviz.app.app import serve as serve
+from cdviz.app.serving import serve as serve
 from cdviz.app.state import EditorState as EditorState
 
 __all__ = ["MAX_UPLOAD_BYTES", "EditorApp", "EditorState", "serve"]

@@ -1,18 +1,15 @@
 """The editor app: wires state, scene, editing, panels, the solve worker and playback.
 
 ``EditorApp(server, world)`` builds everything on a running viser server (tests
-start one on port 0); :func:`serve` is what ``cdviz serve`` calls.
+start one on port 0); :func:`cdviz.app.serving.serve` is what ``cdviz serve`` calls.
 """
 
 from __future__ import annotations
 
 import json
-import socket
 import threading
 import time
-import webbrowser
 from collections.abc import Callable, Iterable
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -39,13 +36,13 @@ from cdviz.app.panels import (
     ViewPanel,
     plan_label,
 )
-from cdviz.app.planview import PlanView, plan_view, results_markdown
+from cdviz.app.planview import PlanView, improvement_notice, plan_view, results_markdown
 from cdviz.app.problems import read_world
 from cdviz.app.scene import SceneView
 from cdviz.app.solver_worker import SolveFn, SolveJob, SolveOutcome, SolverWorker
 from cdviz.app.state import EditorState, Snapshot
-from cdviz.errors import CdvizError, WorldError
-from cdviz.world import World, dumps_world, load_world
+from cdviz.errors import WorldError
+from cdviz.world import World, dumps_world
 
 if TYPE_CHECKING:
     from cdviz.overlap import SolverCache
@@ -67,8 +64,12 @@ class EditorApp:
     Args:
         server: a running viser server; the scene and GUI are shared by all its clients.
         world: the world to start with.
-        solve_fn: the solver, ``solve_fn(world, settings, *, progress, cancel) -> Plan``;
-            :func:`cdviz.plan.solve` when None.
+        solve_fn: the solver, ``solve_fn(world, settings, *, progress, cancel) -> Plan``
+            (it may also take ``strategy``, ``seed``, ``time_budget`` and ``interim``; see
+            :class:`cdviz.app.solver_worker.SolverWorker`); when None,
+            :func:`cdviz.app.solver_worker.default_solve` with the editor's solver cache:
+            :func:`cdviz.planner.solve` for the default strategy, the paper's two-stage
+            :func:`cdviz.plan.solve` for "Paper's method".
     """
 
     def __init__(
@@ -602,77 +603,4 @@ class EditorApp:
         return True
 
 
-def improvement_notice(objective: str, before: Any | None, after: Any) -> str:
-    """ "improved: 0.96 m -> 0.10 m" (MCD: total displacement; MCR: weighted count), or
-    "first plan: 0.96 m" when nothing was shown before."""
-
-    def figure(metrics: Any) -> str:
-        if objective == "mcr":
-            return f"weighted count {metrics.displaced_weight:g}"
-        return f"{metrics.total_displacement:.2f} m"
-
-    if before is None:
-        return f"first plan: {figure(after)}"
-    return f"improved: {figure(before)} -> {figure(after)}"
-
-
-def _check_port_free(host: str, port: int) -> None:
-    if port == 0:
-        return
-    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
-        # As a listening server binds (asyncio sets SO_REUSEADDR): sockets of the last
-        # run lingering in TIME_WAIT must not make the port look taken for a minute.
-        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            probe.bind((host, port))
-        except OSError as error:
-            raise CdvizError(
-                f"port {port} on {host} is taken ({error.strerror}); "
-                f"pick another with --port, e.g. --port {port + 1}"
-            ) from error
-
-
-def serve(
-    world: str | Path = "abcd",
-    host: str = "127.0.0.1",
-    port: int = 8080,
-    *,
-    open_browser: bool = False,
-    allow_origins: Iterable[str] = (),
-) -> None:
-    """Run the editor until interrupted (Ctrl-C).
-
-    Args:
-        world: a shipped world's name or a path to a world JSON file.
-        host: interface to bind; 127.0.0.1 keeps it local.
-        port: TCP port; a clear :class:`CdvizError` if it is taken.
-        open_browser: open the URL in the default browser.
-        allow_origins: origins besides the editor's own whose pages may connect
-            (``"http://lab-pc:8080"`` when served to other machines; ``"*"`` any).
-
-    Raises:
-        WorldError: the world cannot be loaded.
-        CdvizError: the port is taken.
-    """
-    loaded = load_world(world)
-    _check_port_free(host, port)
-    server = viser.ViserServer(host=host, port=port, verbose=False)
-    if port != 0 and server.get_port() != port:  # viser moves to the next free port
-        server.stop()
-        raise CdvizError(f"port {port} on {host} is taken; pick another with --port")
-    app = EditorApp(server, loaded, allow_origins=allow_origins, warm_solver=True)
-    url = f"http://{host}:{server.get_port()}"
-    print(f"cdviz editor on {url}  (world {loaded.name!r}; Ctrl-C stops it)", flush=True)
-    if open_browser:
-        webbrowser.open(url)
-    try:
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        app.close()
-        server.stop()
-
-
-__all__ = ["MAX_UPLOAD_BYTES", "EditorApp", "improvement_notice", "serve"]
+__all__ = ["MAX_UPLOAD_BYTES", "EditorApp"]

@@ -116,4 +116,25 @@ def results_markdown(view: PlanView, stage_times: dict[str, float] | None = None
     return head + "\n\n" + "\n".join(lines)
 
 
-__all__ = ["Move", "PlanView", "overlaps_per_state", "plan_view", "results_markdown"]
+def improvement_notice(objective: str, before: PlanMetrics | None, after: PlanMetrics) -> str:
+    """ "improved: 0.96 m -> 0.10 m" (MCD: total displacement; MCR: weighted count), or
+    "first plan: 0.96 m" when nothing was shown before."""
+
+    def figure(metrics: PlanMetrics) -> str:
+        if objective == "mcr":
+            return f"weighted count {metrics.displaced_weight:g}"
+        return f"{metrics.total_displacement:.2f} m"
+
+    if before is None:
+        return f"first plan: {figure(after)}"
+    return f"improved: {figure(before)} -> {figure(after)}"
+
+
+__all__ = [
+    "Move",
+    "PlanView",
+    "improvement_notice",
+    "overlaps_per_state",
+    "plan_view",
+    "results_markdown",
+]
