@@ -502,7 +502,8 @@ def main() -> None:
 
     print(
         f"cdviz editor on {args.world} ({browser}); strategy {args.strategy}"
-        f" (budget {args.time_budget:g} s); {args.repeats} repeats, warm solver cache"
+        + (f" (budget {args.time_budget:g} s)" if args.strategy == "best" else "")
+        + f"; {args.repeats} repeats, warm solver cache"
     )
     print(f"{'measure':<44} {'median':>8} {'min':>8} {'max':>8}")
     print(f"{'first solve (warm-up) -> first frame [s]':<44} {cold:8.2f}")
@@ -527,7 +528,7 @@ def main() -> None:
     )
     row("  of which solve_fn, Solve runs [s]", results["solver_share_s"]["solve"])
     row("  of which solve_fn, edit runs [s]", results["solver_share_s"]["edit"])
-    row("  app overhead (queue, plan view, draw) [s]", results["app_overhead_s"])
+    row("  final frame - solve_fn time [s] (< 0: shown early)", results["app_overhead_s"])
     for key, value in results["last_plan_stage_s"].items():
         print(f"{'  last plan: ' + key + ' [s]':<44} {value:8.2f}")
     row("playback, 60 obstacles: frame cost [ms]", results["playback_60_obstacles"]["frame_ms"])
