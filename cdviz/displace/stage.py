@@ -57,9 +57,13 @@ def run_displacement_stage(
     """
     started = time.perf_counter()
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    if cancel is not None and cancel.cancelled:
+        raise CancelledError("displacement stage cancelled")
     pieces, steps = sweep(world.robot.shape, poses, chord_slack=chord_slack)
     tree = shapely.STRtree(pieces)
-    first_touch = _first_touch_steps(world, pieces, steps, tree)
+    if cancel is not None and cancel.cancelled:
+        raise CancelledError("displacement stage cancelled")
+    first_touch = _first_touch_steps(world, pieces, steps, tree, cancel)
     overlapped = tuple(o.id for o in world.obstacles if o.id in first_touch)
     fixed_hit = [
         (oid, "fixed obstacle overlapped by the trajectory")
@@ -70,6 +74,7 @@ def run_displacement_stage(
     order = sorted(movable, key=lambda oid: first_touch[oid])
 
     runs = _Sequencer(world, poses, pieces, steps, tree, len(order), cancel, progress)
+    runs.tick()
     # What the obstacles share, built up front so per-obstacle times are their own.
     runs.build_shared([world.obstacle(oid) for oid in order])
     setup_s = time.perf_counter() - started
@@ -97,8 +102,17 @@ def run_displacement_stage(
     )
 
 
+TOUCH_BATCH = 32
+"""Exact intersections computed between two looks at the cancel token (256-vertex
+obstacles against swept pieces: a few ms a batch on an idle machine)."""
+
+
 def _first_touch_steps(
-    world: World, pieces: list[BaseGeometry], steps: np.ndarray, tree: shapely.STRtree
+    world: World,
+    pieces: list[BaseGeometry],
+    steps: np.ndarray,
+    tree: shapely.STRtree,
+    cancel: Cancel | None = None,
 ) -> dict[str, int]:
     """Obstacle id -> first dense step whose swept piece overlaps it (by > OVERLAP_AREA)."""
     first_touch: dict[str, int] = {}
@@ -106,9 +120,13 @@ def _first_touch_steps(
     if not polys:
         return first_touch
     which, hit = tree.query(polys, predicate="intersects")  # (2, hits)
-    areas = shapely.area(
-        shapely.intersection(np.asarray(polys, dtype=object)[which], np.asarray(pieces)[hit])
-    )
+    poly_arr, piece_arr = np.asarray(polys, dtype=object), np.asarray(pieces)
+    areas = np.zeros(len(which))
+    for a in range(0, len(which), TOUCH_BATCH):
+        if cancel is not None and cancel.cancelled:
+            raise CancelledError("displacement stage cancelled")
+        b = slice(a, a + TOUCH_BATCH)
+        areas[b] = shapely.area(shapely.intersection(poly_arr[which[b]], piece_arr[hit[b]]))
     for k, j, area in zip(which, hit, areas, strict=True):
         oid = world.obstacles[int(k)].id
         if area > OVERLAP_AREA:
@@ -159,6 +177,7 @@ class _Sequencer:
             bounds_box=shapely.box(*self.world.bounds),
             steps=self.steps,
             shared=self.shared,
+            cancel=self.cancel,
         )
 
     def build_shared(self, obstacles: list[Obstacle]) -> None:
@@ -166,8 +185,10 @@ class _Sequencer:
         scene = self.new_scene([])
         if any(isinstance(o.shape, Circle) for o in obstacles):
             scene.sweep_union()
+            self.tick()
         if any(not isinstance(o.shape, Circle) for o in obstacles):
             scene.coarse()
+            self.tick()
 
     def attempt(self, sequence: list[str]) -> tuple[list[Displacement], list[tuple[str, str]]]:
         """Place each obstacle in ``sequence`` order; (placed, (id, reason) of the failed)."""
