@@ -352,8 +352,10 @@ def test_solve_shows_a_verified_plan_and_exports_it(server, tutorial):
         assert ("Verified plan" if view.verified else "Unverified plan") in app.results.text.content
         assert "reached goal" in app.results.text.content
         assert not app.files.export_plan.disabled
-        # The plan JSON the export sends reads back as the same plan.
-        assert Plan.from_dict(json.loads(json.dumps(app.plan.to_dict()))) == app.plan
+        # The plan JSON the export sends reads back as the same plan. Compared as JSON
+        # text: the planner lists a failed candidate's figures as NaN, and NaN != NaN.
+        text = json.dumps(app.plan.to_dict(), sort_keys=True)
+        assert json.dumps(Plan.from_dict(json.loads(text)).to_dict(), sort_keys=True) == text
         # Playback: the middle of the slide phase shows ghosts and cyan copies.
         if view.moves:
             drive = max(1.0, view.steps * view.dt)
