@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from cdviz.cancel import CancelToken
+from cdviz.errors import CdvizError
 from cdviz.world import PlannerSettings, World
 
 if TYPE_CHECKING:
@@ -75,13 +76,15 @@ def default_solve(
             on_motion=on_motion,
             **extra,
         )
+    if strategy != STRATEGY_BEST:
+        raise CdvizError(f"unknown strategy {strategy!r}; the editor offers best and paper")
     from cdviz.planner import DEFAULT_TIME_BUDGET, solve
 
     on_improved = (lambda plan: interim(plan, "improved")) if interim is not None else None
     return solve(
         world,
         settings,
-        strategy=strategy,
+        strategy="best",
         time_budget=time_budget if time_budget is not None else DEFAULT_TIME_BUDGET,
         progress=progress,
         on_improved=on_improved,
