@@ -217,7 +217,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 TWO_STAGE_OBJECTIVES = ("mcd", "mcr", "shortest")
 STRATEGIES = ("best", "paper")
 """``--strategy`` values (:data:`cdviz.planner.STRATEGIES`; not imported: it loads CasADi)."""
-DEFAULT_TIME_BUDGET_S = 5.0
+DEFAULT_TIME_BUDGET_S = 1.8
 """``--time-budget`` default shown in the help (:data:`cdviz.planner.DEFAULT_TIME_BUDGET`)."""
 REFERENCE_OBJECTIVES = ("mcr-exact", "mcd-reference")
 

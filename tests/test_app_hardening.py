@@ -16,6 +16,7 @@ from websockets.sync.client import connect
 
 from cdviz.app import EditorApp
 from cdviz.app.guard import allowed_origins, origin_refusal, value_refusal
+from cdviz.app.panels import DEFAULT_TIME_BUDGET_S
 from cdviz.world import dumps_world, load_world
 
 
@@ -103,7 +104,8 @@ def test_forged_gui_values_are_refused_and_valid_ones_pass(editor):
         _update(ws, panel.horizon, 30)  # valid: must arrive
         assert _wait(lambda: app.state.world.planner.horizon == 30), "a valid value was lost"
     assert (panel.steering.value, panel.m_i.value) == (before[0], before[2])
-    assert panel.time_budget.value == 5.0 and panel.strategy.value == "Best (default)"
+    assert panel.time_budget.value == DEFAULT_TIME_BUDGET_S
+    assert panel.strategy.value == "Best (default)"
     assert panel.horizon.max == 100
     assert app.state.world.planner.dt == load_world("tutorial").planner.dt
     assert "Horizon: only a value may be set" in app.last_error

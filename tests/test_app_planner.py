@@ -68,11 +68,12 @@ class Recorder:
 
 
 def test_time_budget_default_matches_the_planner():
-    """The Time budget field starts at the planner's own default (repeated in the panel so
-    the editor starts without loading CasADi)."""
+    """The Time budget field and `cdviz solve --help` start at the planner's own default
+    (repeated there so the editor and the parser start without loading CasADi)."""
+    from cdviz import cli
     from cdviz.planner import DEFAULT_TIME_BUDGET
 
-    assert DEFAULT_TIME_BUDGET_S == DEFAULT_TIME_BUDGET
+    assert DEFAULT_TIME_BUDGET_S == DEFAULT_TIME_BUDGET == cli.DEFAULT_TIME_BUDGET_S
 
 
 def test_best_strategy_shows_each_improvement_and_ends_on_the_planners_plan(server, tutorial):

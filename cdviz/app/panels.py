@@ -35,7 +35,7 @@ STEERING_LABELS: dict[Seed, str] = {
 """Steering dropdown labels by :func:`cdviz.plan.solve` ``seed`` (the paper's method only;
 ``off`` is the method as published)."""
 STEERING_SEEDS = {label: seed for seed, label in STEERING_LABELS.items()}
-DEFAULT_TIME_BUDGET_S = 5.0
+DEFAULT_TIME_BUDGET_S = 1.8
 """The Time budget field's initial value [s]: :data:`cdviz.planner.DEFAULT_TIME_BUDGET`,
 repeated because importing the planner loads CasADi, and the editor starts without it
 (tests/test_app.py checks the two agree)."""
