@@ -1,20 +1,18 @@
 """The editor app: wires state, scene, editing, panels, the solve worker and playback.
 
 ``EditorApp(server, world)`` builds everything on a running viser server (tests
-start one on port 0); :func:`serve` is what ``cdviz serve`` calls.
+start one on port 0); :func:`cdviz.app.serving.serve` is what ``cdviz serve`` calls.
 """
 
 from __future__ import annotations
 
 import json
-import socket
 import threading
 import time
-import webbrowser
 from collections.abc import Callable, Iterable
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import viser
 
 from cdviz.app.animation import PHASES, Animator
@@ -38,13 +36,13 @@ from cdviz.app.panels import (
     ViewPanel,
     plan_label,
 )
-from cdviz.app.planview import PlanView, plan_view, results_markdown
+from cdviz.app.planview import PlanView, improvement_notice, plan_view, results_markdown
 from cdviz.app.problems import read_world
 from cdviz.app.scene import SceneView
 from cdviz.app.solver_worker import SolveFn, SolveJob, SolveOutcome, SolverWorker
 from cdviz.app.state import EditorState, Snapshot
-from cdviz.errors import CdvizError, WorldError
-from cdviz.world import World, dumps_world, load_world
+from cdviz.errors import WorldError
+from cdviz.world import World, dumps_world
 
 if TYPE_CHECKING:
     from cdviz.overlap import SolverCache
@@ -66,8 +64,12 @@ class EditorApp:
     Args:
         server: a running viser server; the scene and GUI are shared by all its clients.
         world: the world to start with.
-        solve_fn: the solver, ``solve_fn(world, settings, *, progress, cancel) -> Plan``;
-            :func:`cdviz.plan.solve` when None.
+        solve_fn: the solver, ``solve_fn(world, settings, *, progress, cancel) -> Plan``
+            (it may also take ``strategy``, ``seed``, ``time_budget`` and ``interim``; see
+            :class:`cdviz.app.solver_worker.SolverWorker`); when None,
+            :func:`cdviz.app.solver_worker.default_solve` with the editor's solver cache:
+            :func:`cdviz.planner.solve` for the default strategy, the paper's two-stage
+            :func:`cdviz.plan.solve` for "Paper's method".
     """
 
     def __init__(
@@ -137,7 +139,11 @@ class EditorApp:
             on_time=self.playback.show_time,
             on_phase=lambda k: self.playback.show_phase(PHASES[k]),
         )
-        self.worker = SolverWorker(self._solved, self._progress, solve_fn or self._solve)
+        self.worker = SolverWorker(
+            self._solved, self._progress, solve_fn or self._solve, on_interim=self._interim
+        )
+        self.improvements: list[str] = []
+        """The "improved: ..." notices of the current solve, in order."""
         self.state.on_change(self._changed)
         self.view.sync(world, None)
         self._refresh_edit_panel()
@@ -183,15 +189,11 @@ class EditorApp:
         thread.start()
         return thread
 
-    def _solve(
-        self, world: World, settings: Any, *, progress: Any, cancel: Any, seed: Any = "default"
-    ) -> Any:
-        """:func:`cdviz.plan.solve` with the editor's (warmed) solver cache."""
-        from cdviz.plan import solve
+    def _solve(self, world: World, settings: Any, **kwargs: Any) -> Any:
+        """:func:`cdviz.app.solver_worker.default_solve` with the editor's (warmed) cache."""
+        from cdviz.app.solver_worker import default_solve
 
-        return solve(
-            world, settings, progress=progress, cancel=cancel, seed=seed, cache=self.solver_cache
-        )
+        return default_solve(world, settings, cache=self.solver_cache, **kwargs)
 
     @property
     def solver_cache(self) -> SolverCache:
@@ -372,7 +374,17 @@ class EditorApp:
     def request_solve(self) -> SolveJob:
         """Queue a solve of the world as it is now (cancels a stale one)."""
         snap = self.state.snapshot()
-        job = SolveJob(snap.world, snap.settings, snap.revision, seed=self.solve_panel.seed)
+        panel = self.solve_panel
+        job = SolveJob(
+            snap.world,
+            snap.settings,
+            snap.revision,
+            strategy=panel.strategy_key,
+            seed=panel.seed,
+            time_budget=panel.time_budget_s,
+        )
+        with self._plan_lock:
+            self.improvements = []
         # Pause the old plan's playback: its frames cost browser CPU the solver can use.
         self.animator.pause()
         self.solve_panel.show_progress(0.0, f"Solving revision {snap.revision} ...")
@@ -401,26 +413,98 @@ class EditorApp:
                 )
                 self.last_outcome = outcome
                 return
-            view = plan_view(job.world, outcome.plan)
+            if self._is_shown(outcome.plan):
+                view = self.plan_view  # the last improvement: keep its playback going
+            else:
+                view = plan_view(job.world, outcome.plan)
+                self.view.show_plan(job.world, view)
+                self.playback.show_phases(Animator.phase_starts(view))
+                self.animator.load(view, play=True)
+            assert view is not None
             # last_outcome is published with the plan, never before it: readers that see
             # a successful outcome can rely on plan_view being the plan it produced.
             self.plan, self.plan_view, self.plan_revision = outcome.plan, view, job.revision
             self.last_outcome = outcome
-            self.view.show_plan(job.world, view)
-            self.playback.show_phases(Animator.phase_starts(view))
-            self.animator.load(view, play=True)
             self.files.export_plan.disabled = False
             verdict = "verified" if view.verified else "UNVERIFIED"
+            improved = f" {'; '.join(self.improvements)}." if len(self.improvements) > 1 else ""
             self.solve_panel.show_progress(
-                100.0, f"Solved revision {job.revision} in {outcome.elapsed_s:.2f} s ({verdict})."
+                100.0,
+                f"Solved revision {job.revision} in {outcome.elapsed_s:.2f} s ({verdict})."
+                + improved,
             )
             self.results.show(
                 results_markdown(view, {"wall time (solve + editor)": outcome.elapsed_s})
             )
-            label = plan_label(job.settings.objective, job.seed)
+            label = plan_label(job.settings.objective, job.strategy, job.seed)
             self.kept.keep(KeptPlan(label, view, job.world, outcome.elapsed_s))
             self.shown_label = label
             self._refresh_comparison()
+
+    def _is_shown(self, plan: Any) -> bool:
+        """Whether ``plan`` is the verified plan already on screen: the planner returns its
+        last improvement again, with more extras (the candidates tried), and plans made in
+        its search process arrive as copies; path and displacements decide."""
+        shown = self.plan
+        if shown is None or self.plan_view is None or not self.plan_view.verified:
+            return False
+        return shown is plan or (
+            bool(plan.verified)
+            and tuple(shown.displacement.displacements) == tuple(plan.displacement.displacements)
+            and np.array_equal(np.asarray(shown.states), np.asarray(plan.states))
+        )
+
+    def _interim(self, job: SolveJob, plan: Any, kind: str) -> None:
+        """Show a plan that exists before the solve returns (any thread; see the worker).
+
+        ``improved``: a verified plan better than the last; it replaces the shown one with
+        a notice "improved: 0.96 m -> 0.10 m" (MCD: total displacement; MCR: weighted
+        count). ``motion``: the paper's stage-1 trajectory, shown marked unverified while
+        stage 2 runs (it is not kept, compared or exported).
+        """
+        with self._plan_lock:
+            if job.revision != self.state.revision:
+                return  # an edit made it stale; the cancelled solve reports nothing
+            view = plan_view(job.world, plan)
+            if kind == "motion":
+                self.plan, self.plan_view, self.plan_revision = None, view, job.revision
+                self.files.export_plan.disabled = True
+                self.view.show_plan(job.world, view)
+                self.playback.show_phases(Animator.phase_starts(view))
+                self.animator.load(view, play=True)
+                self.solve_panel.show_progress(
+                    STAGE_SPANS["displacement"][0],
+                    f"Revision {job.revision}: stage-1 trajectory shown (unverified, stage 1); "
+                    "displacing ...",
+                )
+                self.results.show(
+                    "**Unverified, stage 1**: the overlap-stage trajectory; the displacement "
+                    "stage and the exact check are running."
+                )
+                return
+            if not view.verified:
+                return  # the planner hands out verified plans only; never show others as such
+            before = self.plan_view if self.plan_revision == job.revision else None
+            notice = improvement_notice(
+                job.settings.objective,
+                before.metrics if before is not None else None,
+                view.metrics,
+            )
+            self.improvements.append(notice)
+            self.plan, self.plan_view, self.plan_revision = plan, view, job.revision
+            self.files.export_plan.disabled = False
+            self.view.show_plan(job.world, view)
+            self.playback.show_phases(Animator.phase_starts(view))
+            self.animator.load(view, play=True)
+            self.solve_panel.show_progress(
+                self.solve_panel.progress.value,
+                f"Revision {job.revision}: {notice}; still searching ...",
+            )
+            self.results.show(
+                results_markdown(view, {"found after": time.perf_counter() - job.submitted_at})
+            )
+            if before is not None and before.verified:
+                self.notify(None, "Better plan", notice, error=False)
 
     # ------------------------------------------------------------------ comparing
 
@@ -519,63 +603,4 @@ class EditorApp:
         return True
 
 
-def _check_port_free(host: str, port: int) -> None:
-    if port == 0:
-        return
-    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
-        # As a listening server binds (asyncio sets SO_REUSEADDR): sockets of the last
-        # run lingering in TIME_WAIT must not make the port look taken for a minute.
-        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            probe.bind((host, port))
-        except OSError as error:
-            raise CdvizError(
-                f"port {port} on {host} is taken ({error.strerror}); "
-                f"pick another with --port, e.g. --port {port + 1}"
-            ) from error
-
-
-def serve(
-    world: str | Path = "abcd",
-    host: str = "127.0.0.1",
-    port: int = 8080,
-    *,
-    open_browser: bool = False,
-    allow_origins: Iterable[str] = (),
-) -> None:
-    """Run the editor until interrupted (Ctrl-C).
-
-    Args:
-        world: a shipped world's name or a path to a world JSON file.
-        host: interface to bind; 127.0.0.1 keeps it local.
-        port: TCP port; a clear :class:`CdvizError` if it is taken.
-        open_browser: open the URL in the default browser.
-        allow_origins: origins besides the editor's own whose pages may connect
-            (``"http://lab-pc:8080"`` when served to other machines; ``"*"`` any).
-
-    Raises:
-        WorldError: the world cannot be loaded.
-        CdvizError: the port is taken.
-    """
-    loaded = load_world(world)
-    _check_port_free(host, port)
-    server = viser.ViserServer(host=host, port=port, verbose=False)
-    if port != 0 and server.get_port() != port:  # viser moves to the next free port
-        server.stop()
-        raise CdvizError(f"port {port} on {host} is taken; pick another with --port")
-    app = EditorApp(server, loaded, allow_origins=allow_origins, warm_solver=True)
-    url = f"http://{host}:{server.get_port()}"
-    print(f"cdviz editor on {url}  (world {loaded.name!r}; Ctrl-C stops it)", flush=True)
-    if open_browser:
-        webbrowser.open(url)
-    try:
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        app.close()
-        server.stop()
-
-
-__all__ = ["MAX_UPLOAD_BYTES", "EditorApp", "serve"]
+__all__ = ["MAX_UPLOAD_BYTES", "EditorApp"]
