@@ -280,5 +280,6 @@ def test_solve_on_mutated_valid_worlds_never_shows_a_traceback(
     code, out, err = _run(["solve", str(path), "--horizon", "5", "-o", str(tmp_path / "p.json")])
     assert code in (0, 1), err
     assert "Traceback" not in out + err
-    assert all(line.startswith("error: ") for line in err.splitlines()), err
+    # stderr holds one-line errors, and the planner's improvements as they arrive
+    assert all(line.startswith(("error: ", "improved: ")) for line in err.splitlines()), err
     assert "verified" in out

@@ -286,7 +286,10 @@ def serve() -> None:
                 error = str(exc)
             except MemoryError:
                 error = "the grid search ran out of memory"
-        _send(stdout, ("done", job, found, error))
+        try:
+            _send(stdout, ("done", job, found, error))
+        except (BrokenPipeError, OSError):
+            return  # the planner exited (a CLI run ends): nobody is listening
 
 
 __all__ = ["Found", "Searches", "serve", "warm_up"]

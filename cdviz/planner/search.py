@@ -21,7 +21,6 @@ before it can win; the best by :func:`refine.score` is returned.
 from __future__ import annotations
 
 import dataclasses
-import math
 import threading
 import time
 from collections import Counter
@@ -82,8 +81,9 @@ class _Budget:
 class _Tried:
     name: str
     verified: bool
-    displacement: float
-    weight: float
+    displacement: float | None
+    """None for a candidate that gave no plan (JSON has no NaN)."""
+    weight: float | None
     seconds: float
     note: str
 
@@ -180,7 +180,7 @@ class _Run:
     def note(self, name: str, why: str) -> None:
         """A candidate that gave no plan."""
         with self.lock:
-            self.tried.append(_Tried(name, False, math.nan, math.nan, 0.0, why))
+            self.tried.append(_Tried(name, False, None, None, 0.0, why))
 
     def consider(self, name: str, plan: Plan, seconds: float, world: World | None) -> None:
         """Keep the plan if it verifies on the original world and beats the best.
