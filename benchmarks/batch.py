@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
             # answer depends on the wall time its budget allows, so 1 and 2 workers on a
             # loaded machine may rightly differ; the identity check needs the same work.
             strategies=("two-stage",),
-            settings={"horizon": (11.0,)},
+            settings={"horizon": (21.0,)},
             time_limit=120.0,
             retries=0,
             name="benchmark",
