@@ -38,7 +38,7 @@ from cdviz.world import (
 )
 
 if TYPE_CHECKING:
-    from cdviz.plan import Plan, Seed
+    from cdviz.plan import Plan
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -215,7 +215,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- solve
 
 TWO_STAGE_OBJECTIVES = ("mcd", "mcr", "shortest")
-STRATEGIES = ("best", "paper")
+STRATEGIES = ("best", "paper", "two-stage", "mcr-route")
 """``--strategy`` values (:data:`cdviz.planner.STRATEGIES`; not imported: it loads CasADi)."""
 DEFAULT_TIME_BUDGET_S = 1.8
 """``--time-budget`` default shown in the help (:data:`cdviz.planner.DEFAULT_TIME_BUDGET`)."""
@@ -260,8 +260,10 @@ def _add_solve(subparsers: argparse._SubParsersAction) -> None:
         "--strategy",
         choices=STRATEGIES,
         default="best",
-        help="'best' (default: candidates, refinement, repair; the best verified plan wins) "
-        "or 'paper' (the paper's two-stage method, one run)",
+        help="'best' (default: candidates, refinement, repair; the best verified plan wins), "
+        "'paper' (the paper's two-stage method unchanged), 'two-stage' (one run, MCR stage 1 "
+        "following a weighted grid path), 'mcr-route' (one run following the exact grid MCR "
+        "route)",
     )
     parser.add_argument(
         "--time-budget",
@@ -269,13 +271,6 @@ def _add_solve(subparsers: argparse._SubParsersAction) -> None:
         metavar="S",
         help="--strategy best: no new candidate starts after S seconds (default "
         f"{DEFAULT_TIME_BUDGET_S:g}) [s]",
-    )
-    parser.add_argument(
-        "--seed",
-        choices=("off", "default", "mcr-exact"),
-        help="--strategy paper only: how stage 1 is steered: 'off' (default: the paper's plain "
-        "MPC), 'default' (MCR follows a weighted grid path), 'mcr-exact' (follow the exact "
-        "grid MCR route)",
     )
     parser.add_argument("-o", "--output", metavar="PLAN.json", help="write the plan as JSON")
     parser.add_argument("-v", "--verbose", action="store_true", help="show the solver log")
@@ -354,20 +349,14 @@ def _print_rows(rows: Sequence[tuple[str, str]]) -> None:
 
 def _check_strategy_flags(args: argparse.Namespace) -> None:
     """Refuse flags that mean nothing for the chosen strategy (one spelling per option)."""
-    if args.seed is not None and args.strategy != "paper":
-        raise WorldError(
-            "--seed",
-            "",
-            args.seed,
-            "--seed steers the paper's method only: add --strategy paper, or drop --seed",
-        )
     if args.time_budget is not None:
         if args.strategy != "best":
             raise WorldError(
                 "--time-budget",
                 "",
                 args.time_budget,
-                "--time-budget bounds --strategy best only: drop it with --strategy paper",
+                f"--time-budget bounds --strategy best only: drop it with --strategy "
+                f"{args.strategy}",
             )
         if not (math.isfinite(args.time_budget) and args.time_budget > 0):
             raise WorldError("--time-budget", "", args.time_budget, "a number of seconds > 0")
@@ -407,12 +396,13 @@ def _run_planner(world: World, settings: PlannerSettings, args: argparse.Namespa
         from cdviz.compare import reference_plan
 
         return reference_plan(world, args.objective, args.resolution)
-    if args.strategy == "paper":
-        # planner.solve(strategy="paper") is this call with seed="off"; calling it here
-        # keeps -v (the solver log) and the other steerings.
+    if args.strategy != "best":
+        # planner.solve(strategy=...) is this call with the strategy's steering; calling it
+        # here keeps -v (the solver log).
         from cdviz.plan import solve as two_stage
+        from cdviz.planner import SEED_OF
 
-        seed: Seed = args.seed or "off"  # argparse's choices are exactly SEEDS
+        seed = SEED_OF[args.strategy]
         return two_stage(world, settings, progress=progress, verbose=args.verbose, seed=seed)
     from cdviz.planner import DEFAULT_TIME_BUDGET, solve
 

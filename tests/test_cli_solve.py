@@ -104,9 +104,9 @@ def test_serve_reports_a_taken_port_clearly() -> None:
     assert str(port) in result.stderr and "in use" in result.stderr.lower()
 
 
-def test_seed_option_reaches_the_paper_method(tmp_path: Path) -> None:
-    """`--strategy paper --seed mcr-exact` steers the paper's method by the exact MCR route;
-    the plan records which seed steered stage 1."""
+def test_strategy_mcr_route_follows_the_exact_route(tmp_path: Path) -> None:
+    """`--strategy mcr-route` runs one two-stage solve steered by the exact MCR route (the
+    library's spelling, cdviz.planner.STRATEGIES); the plan records that steering."""
     out = tmp_path / "plan.json"
     result = run_cdviz(
         "solve",
@@ -114,9 +114,7 @@ def test_seed_option_reaches_the_paper_method(tmp_path: Path) -> None:
         "--objective",
         "mcr",
         "--strategy",
-        "paper",
-        "--seed",
-        "mcr-exact",
+        "mcr-route",
         "-o",
         str(out),
     )
@@ -158,12 +156,19 @@ def test_best_strategy_prints_each_improvement_then_the_rows(tmp_path: Path) -> 
     assert f"total displacement   {figures[-1]:.3f} m" in result.stdout
 
 
-def test_seed_without_paper_strategy_is_refused() -> None:
-    """`--seed` steers the paper's method only: with the default strategy it exits 2 and
-    says what to do; a --time-budget that is not > 0 s, or one given with --strategy
-    paper, is refused the same way. Nothing is solved."""
+def test_cli_strategies_are_the_libraries() -> None:
+    """The CLI offers exactly cdviz.planner.STRATEGIES (kept as a copy so that `cdviz
+    validate` does not load CasADi)."""
+    from cdviz import cli
+    from cdviz.planner import STRATEGIES
+
+    assert tuple(cli.STRATEGIES) == tuple(STRATEGIES)
+
+
+def test_time_budget_outside_best_is_refused() -> None:
+    """A --time-budget that is not > 0 s, or one given with a single-run strategy, exits 2
+    and says what to do. Nothing is solved."""
     for args, says in (
-        (("--seed", "off"), "--seed steers the paper's method only"),
         (("--time-budget", "0"), "a number of seconds > 0"),
         (("--time-budget", "nan"), "a number of seconds > 0"),
         (("--strategy", "paper", "--time-budget", "2"), "--time-budget bounds --strategy best"),
