@@ -253,6 +253,17 @@ def stats(values: list[float]) -> dict[str, float]:
     }
 
 
+def open_editor_page(p, server: viser.ViserServer):
+    """A 1280x800 Chromium page on the editor, connected, the WebGL notice closed."""
+    context = launch_chromium(p, {"width": 1280, "height": 800})
+    page = context.new_page()
+    page.goto(f"http://127.0.0.1:{server.get_port()}")
+    page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
+    wait(lambda: len(server.get_clients()) == 1, 60)
+    close_webgl_notice(page)
+    return context, page
+
+
 def screenshot(world_name: str, path: Path, compare: bool = False) -> None:
     """Solve ``world_name`` in the editor, show the plan's last frame, save a 1280x800 PNG.
 
@@ -266,12 +277,7 @@ def screenshot(world_name: str, path: Path, compare: bool = False) -> None:
     app.worker.wait_idle(600)
     try:
         with sync_playwright() as p:
-            context = launch_chromium(p, {"width": 1280, "height": 800})
-            page = context.new_page()
-            page.goto(f"http://127.0.0.1:{server.get_port()}")
-            page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
-            wait(lambda: len(server.get_clients()) == 1, 60)
-            close_webgl_notice(page)
+            context, page = open_editor_page(p, server)
             token = app.animator.plan_token
             page.get_by_role("button", name="Solve").click()
             wait_for_plan(app, token)
@@ -306,12 +312,7 @@ def phase_strip(world_name: str, path: Path) -> None:
     shots: list[Image.Image] = []
     try:
         with sync_playwright() as p:
-            context = launch_chromium(p, {"width": 1280, "height": 800})
-            page = context.new_page()
-            page.goto(f"http://127.0.0.1:{server.get_port()}")
-            page.get_by_role("button", name="Solve").wait_for(timeout=60_000)
-            wait(lambda: len(server.get_clients()) == 1, 60)
-            close_webgl_notice(page)
+            context, page = open_editor_page(p, server)
             token = app.animator.plan_token
             app.request_solve()
             wait_for_plan(app, token)
