@@ -147,6 +147,30 @@ def test_anytime_callbacks_arrive_in_improving_order():
             assert any(abs(best - r) < 1e-9 for r in reported), (best, reported)
 
 
+def test_first_trajectory_arrives_before_any_verified_plan():
+    """on_motion gets one trajectory, unverified and with nothing displaced yet, before
+    solve returns and before (or instead of) any on_improved plan, so an editor can
+    draw a path early; it runs the caller's solver cache."""
+    world = load_world("tutorial")
+    order = []
+    plan = solve(
+        world,
+        time_budget=BUDGET,
+        on_motion=lambda p: order.append(("motion", p)),
+        on_improved=lambda p: order.append(("improved", p)),
+        cache=DEFAULT_CACHE,
+    )
+    motions = [p for kind, p in order if kind == "motion"]
+    assert len(motions) <= 1
+    if motions:
+        first = motions[0]
+        assert order[0][0] == "motion"
+        assert not first.verified and not first.displaced and len(first.states) > 1
+    else:  # a verified plan came first: the early path would only have been older
+        assert order[0][0] == "improved"
+    assert plan.verified
+
+
 def test_progress_is_monotone_and_ends_at_one():
     """progress('candidates', f) reports a non-decreasing share ending at 1."""
     calls = []

@@ -12,7 +12,8 @@ two-stage method unchanged (:func:`cdviz.plan.solve` with ``seed="off"``).
 
 from __future__ import annotations
 
-from typing import Literal, TypeAlias
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Literal, TypeAlias
 
 from cdviz.cancel import Cancel
 from cdviz.errors import CdvizError
@@ -22,6 +23,9 @@ from cdviz.planner.pool import warm_up
 from cdviz.planner.search import OnImproved, Progress, run_best
 from cdviz.result import Plan
 from cdviz.world import PlannerSettings, World
+
+if TYPE_CHECKING:  # CasADi loads with the first solve, not with this module
+    from cdviz.overlap import SolverCache
 
 Strategy: TypeAlias = Literal["best", "paper", "two-stage", "mcr-route"]
 """How a plan is made: ``best`` (candidate routes, refinement, repair; the default),
@@ -46,6 +50,8 @@ def solve(
     progress: Progress | None = None,
     on_improved: OnImproved | None = None,
     cancel: Cancel | None = None,
+    on_motion: Callable[[Plan], None] | None = None,
+    cache: SolverCache | None = None,
 ) -> Plan:
     """Plan a path and the displacements that clear it, near the optimum.
 
@@ -67,6 +73,11 @@ def solve(
             thread (plans the search process made arrive there), never after
             :func:`solve` returned.
         cancel: a :class:`cdviz.cancel.CancelToken`; cancelling raises.
+        on_motion: called once with the first trajectory the run has (an unverified
+            plan: stage 1's motion, nothing displaced), as soon as it exists, so an
+            editor can draw a path before any plan is verified; from this thread.
+        cache: the compiled-solver cache the MPC runs use (the editor holds one, warmed
+            at start-up); default ``cdviz.overlap.DEFAULT_CACHE``.
 
     Returns:
         The best plan found; ``plan.verified`` says whether it passed the exact
@@ -83,11 +94,18 @@ def solve(
         raise CdvizError(f"unknown strategy {strategy!r}; allowed: {', '.join(STRATEGIES)}")
     if not time_budget > 0:
         raise CdvizError(f"time_budget must be > 0 [s], got {time_budget!r}")
-    if strategy in SEED_OF:
-        return two_stage(world, settings, progress=progress, cancel=cancel, seed=SEED_OF[strategy])
-    if settings.objective == "shortest":
-        # The shortest path ignores movable obstacles: nothing to trade off.
-        return two_stage(world, settings, progress=progress, cancel=cancel, seed="off")
+    # The shortest path ignores movable obstacles: nothing to trade off.
+    single = SEED_OF.get(strategy) or ("off" if settings.objective == "shortest" else None)
+    if single is not None:
+        return two_stage(
+            world,
+            settings,
+            seed=single,
+            progress=progress,
+            cancel=cancel,
+            on_motion=on_motion,
+            cache=cache,
+        )
     return run_best(
         world,
         settings,
@@ -95,6 +113,8 @@ def solve(
         progress=progress,
         on_improved=on_improved,
         cancel=cancel,
+        on_motion=on_motion,
+        cache=cache,
     )
 
 

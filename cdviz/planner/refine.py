@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +27,9 @@ from cdviz.plan import checked_plan, outcome_metrics, settings_record, solve
 from cdviz.planner.routes import Route, smooth
 from cdviz.result import OverlapSummary, Plan
 from cdviz.world import PlannerSettings, World
+
+if TYPE_CHECKING:
+    from cdviz.overlap import SolverCache
 
 ROUTE_SPACING = 0.25
 """Waypoint spacing of a route the MPC follows [m]."""
@@ -92,6 +95,7 @@ def follow_route(
     route: Route,
     *,
     cancel: Cancel | None = None,
+    cache: SolverCache | None = None,
 ) -> Plan:
     """The overlap-stage MPC following the route, displaced and verified.
 
@@ -106,7 +110,7 @@ def follow_route(
         guide_route=tuple((float(p[0]), float(p[1]), float(p[2])) for p in waypoints),
         route_release=tuple(release),
     )
-    return solve(world, settings, cancel=cancel, options=options)
+    return solve(world, settings, cancel=cancel, options=options, cache=cache)
 
 
 def _smoothing(

@@ -14,7 +14,7 @@ from __future__ import annotations
 import queue
 from collections import deque
 from collections.abc import Callable
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from cdviz.cancel import Cancel
 from cdviz.plan import solve as two_stage
@@ -23,6 +23,9 @@ from cdviz.planner.refine import can_drive, follow_route
 from cdviz.planner.routes import Route
 from cdviz.result import Plan
 from cdviz.world import Circle, PlannerSettings, World
+
+if TYPE_CHECKING:
+    from cdviz.overlap import SolverCache
 
 Thunk = Callable[[], Plan]
 
@@ -42,6 +45,10 @@ class Run(Protocol):
     def budget(self) -> Cancel: ...
     @property
     def grid_notes(self) -> list[str]: ...
+    @property
+    def cache(self) -> SolverCache | None: ...
+
+    def first_motion(self, plan: Plan) -> None: ...
 
     def stop(self) -> bool: ...
     def check_cancel(self) -> None: ...
@@ -119,10 +126,22 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     searches.run_inline()  # no worker: the searches run here first
 
     mpc: list[tuple[str, Thunk]] = [
-        ("paper", lambda: two_stage(world, run.settings, cancel=run.budget, seed="off"))
+        (
+            "paper",
+            lambda: two_stage(
+                world,
+                run.settings,
+                cancel=run.budget,
+                seed="off",
+                cache=run.cache,
+                on_motion=run.first_motion,
+            ),
+        )
     ]
     if run.objective == "mcr":
-        mpc.append(("default", lambda: two_stage(world, run.settings, cancel=run.budget)))
+        mpc.append(
+            ("default", lambda: two_stage(world, run.settings, cancel=run.budget, cache=run.cache))
+        )
     work: deque[tuple[str, Thunk]] = deque()
     seen: list[Route] = []
     received = 0
@@ -148,7 +167,9 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         work.append(
             (
                 f"{route.name}{tag}/follow",
-                lambda: follow_route(world, run.settings, route, cancel=run.budget),
+                lambda: follow_route(
+                    world, run.settings, route, cancel=run.budget, cache=run.cache
+                ),
             )
         )
 

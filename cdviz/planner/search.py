@@ -25,7 +25,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cdviz.cancel import Cancel
 from cdviz.errors import CancelledError, CdvizError
@@ -42,6 +42,9 @@ from cdviz.result import Plan
 from cdviz.tolerances import OVERLAP_AREA
 from cdviz.verify import verify_plan
 from cdviz.world import PlannerSettings, World
+
+if TYPE_CHECKING:
+    from cdviz.overlap import SolverCache
 
 Progress = Callable[[str, float], None]
 OnImproved = Callable[[Plan], None]
@@ -113,8 +116,12 @@ class _Run:
         progress: Progress | None,
         on_improved: OnImproved | None,
         cancel: Cancel | None,
+        on_motion: OnImproved | None = None,
+        cache: SolverCache | None = None,
     ):
         self.world = world
+        self.cache = cache
+        self._on_motion = on_motion
         self.settings = settings
         self.objective = settings.objective
         self.t0 = time.perf_counter()
@@ -153,6 +160,16 @@ class _Run:
 
     def stop(self) -> bool:
         return bool(self.budget.cancelled)
+
+    def first_motion(self, plan: Plan) -> None:
+        """Pass the run's first trajectory to the caller's ``on_motion`` (once, and
+        not after a verified plan went to ``on_improved``: that would draw an older,
+        unverified path over it)."""
+        with self.lock:
+            call, self._on_motion = self._on_motion, None
+            late = self.best is not None and self.best.verified
+        if call is not None and self.accepting and not late:
+            call(plan)
 
     def displaces_nothing(self) -> bool:
         return self.best is not None and self.best.verified and not self.best.displaced
@@ -305,9 +322,12 @@ def run_best(
     progress: Progress | None,
     on_improved: OnImproved | None,
     cancel: Cancel | None,
+    on_motion: OnImproved | None = None,
+    cache: SolverCache | None = None,
 ) -> Plan:
     """Strategy ``best``: see the module docstring."""
-    return _Run(world, settings, time_budget, progress, on_improved, cancel).execute()
+    run = _Run(world, settings, time_budget, progress, on_improved, cancel, on_motion, cache)
+    return run.execute()
 
 
 __all__ = ["run_best", "score"]
