@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Protocol
 
 from cdviz.cancel import Cancel
 from cdviz.plan import solve as two_stage
+from cdviz.planner.feedback import FeedbackSearch
 from cdviz.planner.pool import Found, Searches
 from cdviz.planner.refine import can_drive, follow_route
 from cdviz.planner.routes import Route
@@ -65,6 +66,18 @@ MIN_SEARCH_S = 0.5
 """A grid search gets at least this long [s] (its greedy pass always finishes)."""
 
 
+DEPTH_FIRST_STEPS = 2
+"""MCD: feedback depth steps run before the paper's MPC and the route followers (a
+driven depth route is verified in a few tenths of a second and usually the best
+candidate; the MPC runs are kept for what the grids miss)."""
+
+
+def _quick(world: World) -> tuple[bool, ...]:
+    """A non-circular robot is searched at its start heading first (fast), then over
+    headings; a disk has one heading."""
+    return (True, False) if not isinstance(world.robot.shape, Circle) else (False,)
+
+
 def _kind(route: Route) -> str:
     """Routes of one kind and one obstacle set are near-copies (``mcr-count`` of ``mcr``)."""
     return route.name.replace("free", "mcr").replace("-count", "")
@@ -74,21 +87,23 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
     """(label, kind, options) of the round's searches, in the order the worker runs them."""
     limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
     drive = run.settings if can_drive(world) else None
-    quick = (True, False) if not isinstance(world.robot.shape, Circle) else (False,)
-    out: list[tuple[str, str, dict]] = []
+    quick = _quick(world)
+    mcr: list[tuple[str, str, dict]] = []
+    mcd: list[tuple[str, str, dict]] = []
     for one_heading in quick:
         common = {"one_heading": one_heading, "time_limit": limit, "drive": drive}
-        mcr = [("MCR", "mcr", common)]
+        mcr.append(("MCR", "mcr", common))
         if run.objective == "mcr" and len({o.weight for o in world.movable}) > 1:
             mcr.append(("MCR count", "mcr", {**common, "count": True}))
         # MCR too: only the displacement search knows each obstacle's motion and
         # limits (an exact MCR route through a rotate-only door may be unclearable).
-        mcd = [("MCD", "mcd", common)]
-        # A non-circular robot's searches over headings are slow, and the quick MCR
-        # search already looked for a free route: for MCD, its own search goes first.
-        full_mcd_first = not one_heading and len(quick) == 2 and run.objective == "mcd"
-        out.extend(mcd + mcr if full_mcd_first else mcr + mcd)
-    return out
+        mcd.append(("MCD", "mcd", common))
+    if run.objective == "mcd":
+        # The quick MCR search looks for a free route first (it is fast); then the
+        # displacement searches, then MCR over headings.
+        return mcr[:1] + mcd + mcr[1:]
+    # MCR: every MCR search (quick, then over headings) before the displacement ones.
+    return mcr + mcd
 
 
 def run_round(run: Run, world: World, tag: str = "") -> None:
@@ -145,6 +160,22 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     work: deque[tuple[str, Thunk]] = deque()
     seen: list[Route] = []
     received = 0
+    depth: deque[FeedbackSearch] = deque()
+    if run.objective == "mcd" and world.movable:
+        depth.extend(
+            FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache)
+            for oh in _quick(world)
+        )
+    depth_steps = 0
+
+    def depth_step() -> None:
+        nonlocal depth_steps
+        search = depth.popleft()
+        depth_steps += 1
+        label = f"{search.name}#{search.steps + 1}{tag}"
+        run.attempt(label, lambda: search.next(run.budget), repaired)
+        if not search.exhausted:
+            depth.append(search)  # take turns: start heading, then all headings
 
     def take(item: tuple[str, Found, BaseException | None]) -> None:
         nonlocal received
@@ -180,12 +211,16 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
                 take(arrived.get_nowait())
             except queue.Empty:
                 break
-        if work:
-            label, make = work.popleft()
-            run.attempt(label, make, repaired)
+        if depth and run.displaces_nothing():
+            depth.clear()  # a free route won: nothing can beat displacing nothing
+        if depth and (depth_steps < DEPTH_FIRST_STEPS or not mpc):
+            depth_step()
         elif mpc:
             label, make = mpc.pop(0)
             run.attempt(label + tag, make, repaired)
+        elif work:
+            label, make = work.popleft()
+            run.attempt(label, make, repaired)
         elif received < len(planned):
             try:
                 take(arrived.get(timeout=0.05))

@@ -1,0 +1,126 @@
+"""Depth routes that learn from the displacement stage.
+
+A depth route (:class:`cdviz.planner.depth.DepthMap`) predicts each obstacle's cost
+from how deep the robot sinks into it. The displacement stage then says what clearing
+it really took: an obstacle boxed in by its neighbours needs a long push, one that
+could not be cleared at all is reported unresolved. :class:`FeedbackSearch` feeds that
+back (the obstacle's cost factor grows by how much the prediction missed, an
+unclearable one is avoided) and asks for the next route, so each round's route steers
+around what the last one found expensive. Each route is driven by the robot's model
+(or, for a robot that cannot drive grid moves, followed by the MPC), displaced and
+verified like every other candidate; the best verified plan wins in
+:mod:`cdviz.planner.search`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from cdviz.cancel import Cancel
+from cdviz.errors import CdvizError
+from cdviz.planner.depth import KAPPAS, DepthMap, DepthRoute
+from cdviz.planner.refine import can_drive, drive_route, follow_route
+from cdviz.result import Plan
+from cdviz.world import PlannerSettings, World
+
+if TYPE_CHECKING:
+    from cdviz.overlap import SolverCache
+
+MAX_STEPS = 6
+"""Routes one feedback search proposes at most."""
+MISS_RATIO = 1.25
+"""A real displacement this many times the predicted depth (or more) raises the
+obstacle's cost factor by the ratio (at most :data:`MAX_RAISE`)."""
+MAX_RAISE = 4.0
+UNCLEARABLE_RAISE = 8.0
+"""An obstacle stage 2 could not clear: its factor grows this much; the second time it
+is avoided altogether."""
+MIN_DEPTH = 0.05
+"""Predicted depths below this count as this much [m] (a graze can still need a push)."""
+
+
+class FeedbackSearch:
+    """Successive depth routes on one world, each steered by what the last cost."""
+
+    def __init__(
+        self,
+        world: World,
+        settings: PlannerSettings,
+        *,
+        one_heading: bool = False,
+        cache: SolverCache | None = None,
+    ):
+        self.world = world
+        self.settings = settings
+        self.one_heading = one_heading
+        self.cache = cache
+        self.map: DepthMap | None = None
+        self.factors: dict[str, float] = {}
+        self.unclearable: dict[str, int] = {}
+        self.seen: set[tuple[str, ...]] = set()
+        self.steps = 0
+        self.kappa_index = 0
+        self.exhausted = False
+
+    @property
+    def name(self) -> str:
+        return "depth-1h" if self.one_heading else "depth"
+
+    def _next_route(self, cancel: Cancel | None) -> DepthRoute:
+        if self.map is None:
+            stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
+            self.map = DepthMap(self.world, one_heading=self.one_heading, cancel=stop)
+        avoid = frozenset(oid for oid, n in self.unclearable.items() if n >= 2)
+        for _ in range(len(KAPPAS)):
+            found = self.map.route(
+                kappa=KAPPAS[self.kappa_index % len(KAPPAS)], factors=self.factors, avoid=avoid
+            )
+            if found is None:
+                break
+            key = tuple(sorted(found.route.obstacle_ids))
+            if key not in self.seen:
+                self.seen.add(key)
+                return found
+            # The same obstacles again: another trade of length against depth may differ.
+            self.kappa_index += 1
+        self.exhausted = True
+        raise CdvizError(f"{self.name}: no new route")
+
+    def next(self, cancel: Cancel | None = None) -> Plan:
+        """The next route, refined into a plan (verified or not), and learnt from.
+
+        Raises:
+            CdvizError: no new route (``exhausted`` is then set).
+            CancelledError: cancelled while building the map or refining.
+        """
+        if self.steps >= MAX_STEPS:
+            self.exhausted = True
+            raise CdvizError(f"{self.name}: {MAX_STEPS} routes tried")
+        self.steps += 1
+        found = self._next_route(cancel)
+        if can_drive(self.world):
+            plan = drive_route(self.world, self.settings, found.route, cancel=cancel)
+        else:
+            plan = follow_route(
+                self.world, self.settings, found.route, cancel=cancel, cache=self.cache
+            )
+        self.learn(found, plan)
+        return plan
+
+    def learn(self, found: DepthRoute, plan: Plan) -> None:
+        """Raise the cost factor of obstacles that cost more than the map predicted."""
+        extents = {o.id: o.shape.extent for o in self.world.obstacles}
+        actual = {d.id: d.distance + extents.get(d.id, 0.0) * d.rotation for d in plan.displaced}
+        for oid, predicted in found.depths.items():
+            real = actual.get(oid)
+            if real is None:
+                continue
+            ratio = real / max(predicted, MIN_DEPTH)
+            if ratio >= MISS_RATIO:
+                self.factors[oid] = self.factors.get(oid, 1.0) * min(ratio, MAX_RAISE)
+        for oid, _why in plan.unresolved:
+            self.unclearable[oid] = self.unclearable.get(oid, 0) + 1
+            self.factors[oid] = self.factors.get(oid, 1.0) * UNCLEARABLE_RAISE
+
+
+__all__ = ["FeedbackSearch"]

@@ -1,0 +1,86 @@
+"""Depth routes and the feedback search (cdviz.planner.depth, cdviz.planner.feedback).
+
+A wall of fixed blocks at x = 5 leaves two 1 m gaps for a disk robot of 0.3 m radius;
+a movable obstacle narrows each, so every route overlaps one of them. Real grid, real
+displacement stage, real verification.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from cdviz.errors import CdvizError
+from cdviz.plan import verify_plan
+from cdviz.planner.depth import DepthMap
+from cdviz.planner.feedback import FeedbackSearch
+from cdviz.planner.refine import drive_route
+from cdviz.world import Box, Circle, Obstacle, PlannerSettings, Robot, World
+
+
+def two_gaps(upper: Obstacle, lower: Obstacle) -> World:
+    walls = [
+        Obstacle("wall-top", Box((0.4, 1.0)), pose=(5.0, 2.5, 0.0), movable=False),
+        Obstacle("wall-mid", Box((0.4, 2.0)), pose=(5.0, 0.0, 0.0), movable=False),
+        Obstacle("wall-low", Box((0.4, 1.0)), pose=(5.0, -2.5, 0.0), movable=False),
+    ]
+    return World(
+        name="two-gaps",
+        bounds=(0.0, -3.0, 10.0, 3.0),
+        robot=Robot(shape=Circle(0.3), start=(1.0, 0.0, 0.0), goal=(9.0, 0.0, 0.0)),
+        obstacles=(*walls, upper, lower),
+        planner=PlannerSettings(objective="mcd"),
+    )
+
+
+def test_depth_route_grazes_the_shallow_gap_not_the_deep_one():
+    """The upper gap is shut by a big disk (the robot would sink ~0.75 m into it), the
+    lower one narrowed by 0.05 m: the route takes the lower gap, predicts a graze of
+    about 0.05 m, and driven it gives a verified plan moving only the small one."""
+    world = two_gaps(
+        Obstacle("plug", Circle(0.5), pose=(5.0, 1.5, 0.0)),
+        Obstacle("graze", Circle(0.225), pose=(5.0, -1.225, 0.0)),
+    )
+    found = DepthMap(world).route()
+    assert found is not None
+    assert found.route.obstacle_ids == ("graze",)
+    assert 0.0 < found.depths["graze"] < 0.15
+    plan = drive_route(world, world.planner, found.route)
+    assert plan.verified, plan.problems
+    assert verify_plan(world, plan) == ()
+    assert [d.id for d in plan.displaced] == ["graze"]
+    assert sum(d.distance for d in plan.displaced) < 0.8
+
+
+def test_feedback_avoids_what_stage_two_could_not_clear():
+    """The upper gap's obstacle is a rotate-only disk (turning a disk clears nothing)
+    grazed by 0.05 m; the lower gap's is a free disk grazed by 0.2 m. The first route
+    takes the shallow graze and stage 2 reports the disk unclearable; fed back, the
+    next route takes the other gap and verifies."""
+    world = two_gaps(
+        Obstacle("door", Circle(0.225), pose=(5.0, 1.775, 0.0), motion="rotate"),
+        Obstacle("push", Circle(0.3), pose=(5.0, -1.3, 0.0)),
+    )
+    search = FeedbackSearch(world, world.planner)
+    first = search.next()
+    assert not first.verified
+    assert [oid for oid, _ in first.unresolved] == ["door"]
+    assert search.factors["door"] >= 8.0
+    second = search.next()
+    assert second.verified, second.problems
+    assert [d.id for d in second.displaced] == ["push"]
+    assert verify_plan(world, second) == ()
+
+
+def test_feedback_search_ends_when_no_new_route_exists():
+    """With one way through, the search proposes it once and then says it has no new
+    route (it never repeats an obstacle set)."""
+    world = two_gaps(
+        Obstacle("plug", Box((0.4, 1.0)), pose=(5.0, 1.5, 0.0), movable=False),
+        Obstacle("graze", Circle(0.225), pose=(5.0, -1.225, 0.0)),
+    )
+    search = FeedbackSearch(world, world.planner)
+    assert search.next().verified
+    with pytest.raises(CdvizError, match="no new route"):
+        for _ in range(10):
+            search.next()
+    assert search.exhausted
