@@ -183,7 +183,14 @@ CASES: list[tuple[str, Mutation, str, str, str]] = [
         _set(["obstacles", 0, "motion"], "fly"),
         "obstacles[0].motion",
         "'fly'",
-        "allowed values are rigid, translate, rotate",
+        "allowed values are rigid, translate, rotate, remove",
+    ),
+    (
+        "remove with a max_displacement",
+        lambda data: data["obstacles"][0].update(motion="remove", max_displacement=0.5),
+        "obstacles[0].max_displacement",
+        "0.5",
+        'null or absent: an obstacle with motion "remove" is lifted away',
     ),
     (
         "unknown limit for the model",
@@ -541,11 +548,14 @@ def worlds(draw: st.DrawFn) -> World:
                 draw(angle),
             ),
             movable=draw(st.booleans()),
-            motion=draw(st.sampled_from(W.MOTIONS)),
+            motion=motion,
             weight=draw(st.floats(0.01, 100.0)),
-            max_displacement=draw(st.none() | st.floats(0.0, 50.0, allow_subnormal=False)),
+            # a removal is not a distance: a bound with motion "remove" is refused
+            max_displacement=None
+            if motion == "remove"
+            else draw(st.none() | st.floats(0.0, 50.0, allow_subnormal=False)),
         )
-        for k in range(n)
+        for k, motion in enumerate(draw(st.lists(st.sampled_from(W.MOTIONS), min_size=n, max_size=n)))
     )
     planner = PlannerSettings(
         objective=draw(st.sampled_from(W.OBJECTIVES)),
@@ -638,6 +648,7 @@ SCHEMA_CASES = {
     "unknown shape type",
     "unknown model",
     "unknown motion",
+    "remove with a max_displacement",
     "unknown limit for the model",
     "unknown objective",
     "weight zero",

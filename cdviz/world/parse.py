@@ -228,13 +228,23 @@ def _read_obstacles(r: Reader, value: object) -> tuple[Obstacle, ...]:
             )
         seen[oid] = k
         max_disp = o.get("max_displacement")
+        motion = r.choice(o.get("motion", "rigid"), f"{path}.motion", MOTIONS)
+        if motion == "remove" and max_disp is not None:
+            # A removal lifts the obstacle away: no distance to bound, so a bound
+            # here is a mistake in the file (which of the two was meant?), not noise.
+            raise r.fail(
+                f"{path}.max_displacement",
+                max_disp,
+                'null or absent: an obstacle with motion "remove" is lifted away, not moved '
+                "a distance (drop max_displacement, or choose motion rigid, translate or rotate)",
+            )
         obstacles.append(
             Obstacle(
                 id=oid,
                 shape=read_shape(r, o["shape"], f"{path}.shape"),
                 pose=r.pose(o["pose"], f"{path}.pose"),
                 movable=r.boolean(o.get("movable", True), f"{path}.movable"),
-                motion=r.choice(o.get("motion", "rigid"), f"{path}.motion", MOTIONS),
+                motion=motion,
                 weight=r.number(
                     o.get("weight", 1.0), f"{path}.weight", positive=True, limit=MAX_WEIGHT
                 ),

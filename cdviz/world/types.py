@@ -25,11 +25,12 @@ Objective: TypeAlias = Literal["mcd", "mcr", "shortest"]
 """What the overlap stage minimises: displacement, obstacle count, or nothing (shortest path)."""
 Model: TypeAlias = Literal["omni", "dct", "unicycle"]
 """Robot motion models (:mod:`cdviz.dynamics`)."""
-Motion: TypeAlias = Literal["rigid", "translate", "rotate"]
-"""How a movable obstacle may be displaced."""
+Motion: TypeAlias = Literal["rigid", "translate", "rotate", "remove"]
+"""How a movable obstacle may be displaced: pushed (``rigid``, ``translate``, ``rotate``) or
+lifted away entirely (``remove``, the classic minimum constraint removal)."""
 OBJECTIVES: tuple[Objective, ...] = ("mcd", "mcr", "shortest")
 MODELS: tuple[Model, ...] = ("omni", "dct", "unicycle")
-MOTIONS: tuple[Motion, ...] = ("rigid", "translate", "rotate")
+MOTIONS: tuple[Motion, ...] = ("rigid", "translate", "rotate", "remove")
 LIMIT_NAMES: dict[str, tuple[str, ...]] = {
     "omni": ("u", "v", "w"),
     "dct": ("down", "cross", "turn"),
@@ -171,11 +172,20 @@ class Obstacle:
     movable: bool = True
     """Whether the planner may displace it; fixed obstacles are never overlapped."""
     motion: Motion = "rigid"
-    """How it may move: ``rigid`` (translate and rotate), ``translate``, ``rotate``."""
+    """How it may move: ``rigid`` (translate and rotate), ``translate``, ``rotate``, or
+    ``remove`` (lifted away entirely if the path needs it: no room needed, never pushed or
+    turned; it costs its ``weight``). Ignored for fixed obstacles."""
     weight: float = 1.0
-    """Difficulty of moving it; multiplies M_i in the overlap stage (> 0)."""
+    """Difficulty of moving it; multiplies M_i in the overlap stage (> 0). For MCD a
+    removal costs as much as a push of ``weight`` metres (:func:`cdviz.result.mcd_cost`)."""
     max_displacement: float | None = None
-    """Largest distance its pose origin may move [m]; None for no bound."""
+    """Largest distance its pose origin may move [m]; None for no bound. Must be None
+    for ``motion="remove"`` (a removal is not a distance)."""
+
+    @property
+    def removable(self) -> bool:
+        """Whether the planner may lift it away (movable, ``motion="remove"``)."""
+        return self.movable and self.motion == "remove"
 
 
 SETTINGS_SOURCE = "<settings>"
