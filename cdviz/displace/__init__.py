@@ -1,8 +1,10 @@
 """Stage 2: the least displacement of each obstacle the trajectory overlaps.
 
 The robot's dense poses (N, 3) are swept between consecutive poses into convex
-pieces (:mod:`~cdviz.displace.swept`). Every movable obstacle whose exact
-footprint overlaps a piece is moved, one at a time in the order the path meets
+pieces (:mod:`~cdviz.displace.swept`). An overlapped obstacle whose ``motion``
+is ``remove`` is lifted away (a :class:`Displacement` with ``removed=True``, no
+NLP, no room needed; it is in nobody's way after). Every other movable obstacle
+whose exact footprint overlaps a piece is moved, one at a time in the order the path meets
 them (:mod:`~cdviz.displace.stage`), to the nearest pose (in its allowed
 ``motion``, within its ``max_displacement``) that clears every piece by
 ``MARGIN``, stays in the world bounds and overlaps no other obstacle at its

@@ -24,26 +24,49 @@ class Displacement:
     """|to.xy - from.xy| [m]."""
     rotation: float
     """|wrapped to.theta - from.theta| [rad]."""
+    removed: bool = False
+    """Lifted away entirely (``motion="remove"``): gone from the world, not moved; then
+    ``to_pose == from_pose`` and distance and rotation are 0. JSON ``"removed": true``,
+    written only when true."""
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "id": self.id,
             "from": list(self.from_pose),
             "to": list(self.to_pose),
             "distance": self.distance,
             "rotation": self.rotation,
         }
+        if self.removed:  # older readers never see the key on a plain move
+            out["removed"] = True
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Displacement:
         f, t = data["from"], data["to"]
+        removed = data.get("removed", False)
+        if not isinstance(removed, bool):  # "false" would read as true through bool()
+            raise ValueError(f"removed: expected true or false, got {removed!r}")
         return cls(
             id=str(data["id"]),
             from_pose=(float(f[0]), float(f[1]), float(f[2])),
             to_pose=(float(t[0]), float(t[1]), float(t[2])),
             distance=float(data["distance"]),
             rotation=float(data["rotation"]),
+            removed=removed,
         )
+
+
+def removal_of(obstacle: Obstacle) -> Displacement:
+    """The removal of ``obstacle``: it stays where it was and is gone (no distance)."""
+    return Displacement(
+        id=obstacle.id,
+        from_pose=obstacle.pose,
+        to_pose=obstacle.pose,
+        distance=0.0,
+        rotation=0.0,
+        removed=True,
+    )
 
 
 def displacement_of(obstacle: Obstacle, pose: Pose) -> Displacement:
@@ -63,7 +86,8 @@ class DisplacementResult:
     """What stage 2 did."""
 
     displacements: tuple[Displacement, ...]
-    """Obstacles that moved, in the order they were placed."""
+    """Obstacles that moved or were removed, in the order they were placed (the removed
+    ones first: they are gone before anything is pushed)."""
     unresolved: tuple[tuple[str, str], ...]
     """(obstacle id, reason) for each obstacle the path overlaps that could not be cleared."""
     # Timings and diagnostics do not take part in equality: two results are the same
@@ -85,6 +109,11 @@ class DisplacementResult:
     @property
     def resolved(self) -> bool:
         return not self.unresolved
+
+    @property
+    def removed(self) -> tuple[str, ...]:
+        """Ids of the obstacles lifted away (``motion="remove"``), in placing order."""
+        return tuple(d.id for d in self.displacements if d.removed)
 
     @property
     def total_displacement(self) -> float:

@@ -1,8 +1,9 @@
 """What one displaced obstacle must avoid, and the exact shapely check of a pose.
 
 The scene holds the robot's swept pieces (fine, and lazily merged into coarse
-ones), every obstacle at its current pose, and which obstacles still wait their
-turn (those are not in the way: they move later and then avoid this one).
+ones), every obstacle at its current pose, which obstacles still wait their
+turn (those are not in the way: they move later and then avoid this one), and
+which were removed (gone, so never in the way).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ class Scene:
     steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     shared: dict[str, Any] = field(default_factory=dict)  # lazy results kept across attempts
     cancel: Cancel | None = None
+    gone: frozenset[str] = frozenset()  # removed obstacles: never in the way
 
     def check_cancel(self) -> None:
         """Raise :class:`cdviz.errors.CancelledError` if the stage was cancelled.
@@ -89,7 +91,7 @@ class Scene:
     def blockers_near(self, geometry: BaseGeometry, distance: float, exclude: str) -> list[int]:
         """Indexes (into world.obstacles) of obstacles in the way, within ``distance``.
 
-        In the way: every obstacle but ``exclude`` and the pending ones.
+        In the way: every obstacle but ``exclude``, the pending ones and the removed ones.
         """
         if not self.footprints:
             return []
@@ -100,7 +102,9 @@ class Scene:
         return sorted(
             int(k)
             for k in hits
-            if obstacles[k].id != exclude and obstacles[k].id not in self.pending
+            if obstacles[k].id != exclude
+            and obstacles[k].id not in self.pending
+            and obstacles[k].id not in self.gone
         )
 
 

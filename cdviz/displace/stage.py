@@ -1,7 +1,8 @@
 """The stage runner: which obstacles the path overlaps, in which order they move.
 
-Every movable obstacle whose exact footprint overlaps a swept piece is moved,
-one at a time in the order the path meets them, to its least displacement
+Every movable obstacle whose exact footprint overlaps a swept piece is removed
+(``motion="remove"``: no NLP, no room needed, and it is in nobody's way after) or
+moved, one at a time in the order the path meets them, to its least displacement
 (:mod:`cdviz.displace.circle`, :mod:`cdviz.displace.polygon`). If some obstacle
 fails, the whole sequence is tried once more with the failed ones first, and the
 better outcome kept. What cannot be cleared is returned in ``unresolved`` with a
@@ -22,7 +23,12 @@ from shapely.geometry.base import BaseGeometry
 from cdviz.cancel import Cancel
 from cdviz.displace.circle import place_circle
 from cdviz.displace.polygon import place_polygon
-from cdviz.displace.results import Displacement, DisplacementResult, displacement_of
+from cdviz.displace.results import (
+    Displacement,
+    DisplacementResult,
+    displacement_of,
+    removal_of,
+)
 from cdviz.displace.scene import Scene
 from cdviz.displace.separation import Convex
 from cdviz.displace.swept import footprint_at, sweep
@@ -71,9 +77,17 @@ def run_displacement_stage(
         if not world.obstacle(oid).movable
     ]
     movable = [oid for oid in overlapped if world.obstacle(oid).movable]
-    order = sorted(movable, key=lambda oid: first_touch[oid])
+    # Removable obstacles need no NLP and no room: they are lifted away, and from
+    # then on are in nobody's way (the others may be pushed into where they stood).
+    removals = [
+        removal_of(world.obstacle(oid))
+        for oid in sorted(movable, key=lambda oid: first_touch[oid])
+        if world.obstacle(oid).removable
+    ]
+    gone = frozenset(d.id for d in removals)
+    order = sorted((oid for oid in movable if oid not in gone), key=lambda oid: first_touch[oid])
 
-    runs = _Sequencer(world, poses, pieces, steps, tree, len(order), cancel, progress)
+    runs = _Sequencer(world, poses, pieces, steps, tree, len(order), cancel, progress, gone)
     runs.tick()
     # What the obstacles share, built up front so per-obstacle times are their own.
     runs.build_shared([world.obstacle(oid) for oid in order])
@@ -91,7 +105,7 @@ def run_displacement_stage(
             placed, failed = placed2, failed2
     runs.tick()
     return DisplacementResult(
-        displacements=tuple(placed),
+        displacements=(*removals, *placed),
         unresolved=tuple(fixed_hit + failed),
         elapsed_s=time.perf_counter() - started,
         per_obstacle_ms=tuple(runs.wall_ms[oid] for oid in order),
@@ -153,6 +167,7 @@ class _Sequencer:
     total: int
     cancel: Cancel | None
     progress: Callable[[int, int], None] | None
+    gone: frozenset[str] = frozenset()  # removed obstacles: in nobody's way
     wall_ms: dict[str, float] = field(default_factory=dict)
     cpu_ms: dict[str, float] = field(default_factory=dict)
     done: int = 0
@@ -178,6 +193,7 @@ class _Sequencer:
             steps=self.steps,
             shared=self.shared,
             cancel=self.cancel,
+            gone=self.gone,
         )
 
     def build_shared(self, obstacles: list[Obstacle]) -> None:
