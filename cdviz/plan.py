@@ -350,6 +350,8 @@ def outcome_metrics(
         path_length=float(np.sum(np.hypot(*np.diff(dense[:, :2], axis=0).T))),
         overlapped_count=len(stage2.overlapped),
         unresolved_count=len(stage2.unresolved),
+        removed_count=len(stage2.removed),
+        removed_weight=float(sum(weights.get(oid, 1.0) for oid in stage2.removed)),
     )
 
 

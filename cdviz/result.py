@@ -4,8 +4,10 @@ A plan nests what each stage produced: an :class:`OverlapSummary` of stage 1,
 the :class:`cdviz.displace.DisplacementResult` of stage 2, and typed
 :class:`PlanMetrics`. On disk it is Plan JSON v1, unchanged since issue 4: the
 metrics are one flat object, stage 1 sits under ``"overlap"``, stage 2's
-moves under ``"displaced"`` and ``"unresolved"``. Older plan files still load:
-every field they lack takes its default.
+moves under ``"displaced"`` and ``"unresolved"`` (a removed obstacle's entry says
+``"removed": true``). Older plan files still load: every field they lack takes its
+default. :func:`mcd_cost` and :func:`removed_weight` are the objectives' one
+definition of what removals cost.
 """
 
 from __future__ import annotations
@@ -89,11 +91,11 @@ class PlanMetrics:
     goal_heading_error: float = 0.0
     """|wrapped heading difference| at the end [rad] (reported, not required)."""
     displaced_count: int = 0
-    """Obstacles that moved."""
+    """Obstacles that moved or were removed."""
     displaced_weight: float = 0.0
-    """Summed weight of the obstacles that moved (the weighted MCR count)."""
+    """Summed weight of the obstacles that moved or were removed (the weighted MCR count)."""
     total_displacement: float = 0.0
-    """Summed translation of the obstacles that moved [m]."""
+    """Summed translation of the obstacles that moved [m] (a removal adds nothing)."""
     total_rotation: float = 0.0
     """Summed |rotation| of the obstacles that moved [rad]."""
     path_length: float = 0.0
@@ -102,6 +104,11 @@ class PlanMetrics:
     """Obstacles the swept path overlapped at their original poses (fixed ones included)."""
     unresolved_count: int = 0
     """Overlapped obstacles stage 2 could not clear."""
+    removed_count: int = 0
+    """Obstacles lifted away (``motion="remove"``), counted in ``displaced_count`` too."""
+    removed_weight: float = 0.0
+    """Summed weight of the removed obstacles (:func:`removed_weight`); the MCD cost of
+    the plan is ``total_displacement + removed_weight`` (:func:`mcd_cost`)."""
     overlap_stage_s: float = 0.0
     """Wall time of stage 1, seed search included [s]."""
     displacement_stage_s: float = 0.0
@@ -188,6 +195,11 @@ class Plan:
         return self.displacement.displacements
 
     @property
+    def removed(self) -> tuple[str, ...]:
+        """Ids of the obstacles lifted away (their ``displaced`` entries say ``removed``)."""
+        return self.displacement.removed
+
+    @property
     def unresolved(self) -> tuple[tuple[str, str], ...]:
         """(obstacle id, reason) stage 2 could not clear (JSON ``"unresolved"``)."""
         return self.displacement.unresolved
@@ -218,6 +230,10 @@ class Plan:
     def displaced_world(self, world: World) -> World:
         """The world with each displaced obstacle at its new pose.
 
+        Removed obstacles stay at their pose (their move is to where they were), so
+        a drawing can show them faded there; :attr:`removed` names them. The world
+        the robot really drives through, without them, is :meth:`cleared_world`.
+
         Raises:
             CdvizError: when the plan names an obstacle the world does not have.
         """
@@ -232,6 +248,18 @@ class Plan:
                 dataclasses.replace(world.obstacle(d.id), pose=d.to_pose)
             )
         return world
+
+    def cleared_world(self, world: World) -> World:
+        """The world after the plan: moved obstacles at their new poses, removed ones gone.
+
+        Raises:
+            CdvizError: when the plan names an obstacle the world does not have.
+        """
+        gone = set(self.removed)
+        moved = self.displaced_world(world)
+        return dataclasses.replace(
+            moved, obstacles=tuple(o for o in moved.obstacles if o.id not in gone)
+        )
 
     # ----------------------------------------------------------------- JSON
 
@@ -311,6 +339,25 @@ class Plan:
             raise fail("<plan>", f"malformed value ({error})") from error
 
 
+# --------------------------------------------------------------------------- objectives
+
+
+def removed_weight(world: World, plan: Plan) -> float:
+    """Summed weight of the obstacles the plan removes (an id the world lacks weighs 1)."""
+    weights = {o.id: o.weight for o in world.obstacles}
+    return float(sum(weights.get(oid, 1.0) for oid in plan.removed))
+
+
+def mcd_cost(world: World, plan: Plan) -> float:
+    """The MCD cost of a plan: total displacement [m] + summed weight of removed obstacles.
+
+    The one definition the planner, the grid references and the comparisons share: a
+    removal of an obstacle of weight w costs as much as pushing obstacles w metres.
+    """
+    pushed = float(sum(d.distance for d in plan.displaced if not d.removed))
+    return pushed + removed_weight(world, plan)
+
+
 def _pose(values: Sequence[float] | np.ndarray) -> Pose:
     if len(values) != 3:
         raise ValueError(f"expected [x, y, theta], got {list(values)!r}")
@@ -347,5 +394,7 @@ __all__ = [
     "Plan",
     "PlanMetrics",
     "load_plan",
+    "mcd_cost",
+    "removed_weight",
     "save_plan",
 ]

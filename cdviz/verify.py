@@ -6,16 +6,18 @@ problems as lines that name the obstacle and the step:
 - :func:`check_model`: the plan is for this robot's model;
 - :func:`check_displacements`: moves name obstacles of this world, start from
   their poses, respect ``movable``, ``motion`` and ``max_displacement``, and
-  list their real distance and rotation;
+  list their real distance and rotation; removals (``"removed": true``) are of
+  ``motion="remove"`` obstacles only and move nothing;
 - :func:`check_dynamics`: states start at the world's start, controls keep the
   limits, and re-simulating the controls gives the states;
 - :func:`check_sweep`: the robot, swept between consecutive dense poses
   (:func:`cdviz.geometry.swept_path`) and grown by the bound on how far the real
   arc strays from each chord (:meth:`cdviz.dynamics.RobotModel.chord_deviation`),
   overlaps no obstacle at its final pose by more than ``AREA_TOLERANCE`` and stays
-  inside the bounds. So the check covers the real motion, at any limits and dt;
+  inside the bounds (removed obstacles are gone: :func:`final_world` leaves them
+  out). So the check covers the real motion, at any limits and dt;
 - :func:`check_displaced_obstacles`: moved obstacles overlap no other obstacle
-  and stay inside the bounds;
+  still there (removed ones are gone) and stay inside the bounds;
 - :func:`check_goal`: the robot ends within the plan's goal tolerance.
 """
 
@@ -34,7 +36,7 @@ from cdviz.errors import CancelledError
 from cdviz.geometry import footprint, swept_footprint, swept_path, wrap_angle
 from cdviz.result import Plan
 from cdviz.tolerances import AREA_TOLERANCE, DYNAMICS_TOLERANCE
-from cdviz.world import World
+from cdviz.world import Obstacle, World
 
 
 def check_model(world: World, plan: Plan) -> list[str]:
@@ -71,6 +73,13 @@ def check_displacements(world: World, plan: Plan) -> list[str]:
             )
         if not o.movable:
             problems.append(f"obstacle {d.id!r} is fixed but was displaced")
+        if d.removed:
+            problems += _check_removal(d.id, o, distance, turn)
+            continue
+        if o.motion == "remove":
+            problems.append(
+                f"obstacle {d.id!r} may only be removed (motion 'remove') but was moved"
+            )
         if o.motion == "translate" and turn > 1e-9:
             problems.append(f"obstacle {d.id!r} may only translate but turned {turn:.3g} rad")
         if o.motion == "rotate" and distance > 1e-9:
@@ -83,15 +92,41 @@ def check_displacements(world: World, plan: Plan) -> list[str]:
     return problems
 
 
+def _check_removal(oid: str, o: Obstacle, distance: float, turn: float) -> list[str]:
+    """A removal is of a removable obstacle, and lists no move."""
+    problems: list[str] = []
+    if o.movable and o.motion != "remove":
+        problems.append(
+            f"obstacle {oid!r} is listed as removed, but its motion is {o.motion!r}; "
+            "only obstacles with motion 'remove' may be removed"
+        )
+    if distance > 1e-9 or turn > 1e-9:
+        problems.append(
+            f"obstacle {oid!r} is listed as removed but also moves "
+            f"({distance:.3g} m, {turn:.3g} rad); a removal stays at its pose"
+        )
+    return problems
+
+
 def final_world(world: World, plan: Plan) -> World:
-    """The world with every move of the plan that names one of its obstacles applied."""
+    """The world after the plan: every move that names one of its obstacles applied, and
+    every rightful removal (of a movable ``motion="remove"`` obstacle) taken out.
+
+    A removal of any other obstacle is a problem :func:`check_displacements` reports;
+    that obstacle stays (at its listed pose), so the sweep also checks the robot
+    against it.
+    """
     ids = {o.id for o in world.obstacles}
+    gone: set[str] = set()
     for d in plan.displaced:
-        if d.id in ids:
-            world = world.replace_obstacle(
-                dataclasses.replace(world.obstacle(d.id), pose=d.to_pose)
-            )
-    return world
+        if d.id not in ids:
+            continue
+        world = world.replace_obstacle(dataclasses.replace(world.obstacle(d.id), pose=d.to_pose))
+        if d.removed and world.obstacle(d.id).removable:
+            gone.add(d.id)
+    return dataclasses.replace(
+        world, obstacles=tuple(o for o in world.obstacles if o.id not in gone)
+    )
 
 
 def check_dynamics(world: World, plan: Plan, model: RobotModel) -> list[str]:
@@ -156,7 +191,7 @@ def check_sweep(
 ) -> list[str]:
     """The swept robot overlaps no obstacle at its final pose and stays in the bounds."""
     problems: list[str] = []
-    moved = {d.id for d in plan.displaced}
+    moved = {d.id for d in plan.displaced if not d.removed}
     per_state = max(plan.substeps, 1)
     sweeps = _swept(world, plan, dense, cancel)  # one per interval
     polys = [footprint(o.shape, o.pose) for o in final.obstacles]
@@ -212,7 +247,7 @@ def check_displaced_obstacles(
     for d in plan.displaced:
         _stop_if_cancelled(cancel)
         k = index.get(d.id)
-        if k is None:
+        if k is None or d.removed:  # not in this world, or removed: did not move
             continue
         poly = polys[k]
         for j in map(int, tree.query(poly, predicate="intersects")):
