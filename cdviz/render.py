@@ -3,7 +3,8 @@
 The overlap panel shows the trajectory of the overlap stage through the
 obstacles at their original poses, with the obstacles it overlaps highlighted;
 the displaced panel shows the same trajectory with those obstacles moved (cyan)
-and their old poses faint. matplotlib is the optional extra ``cdviz[plot]``;
+and their old poses faint; removed obstacles (``motion="remove"``) are faded and
+dashed where they stood, with a legend. matplotlib is the optional extra ``cdviz[plot]``;
 it is imported only when a figure is drawn, and only its Agg/SVG canvases are
 used (no pyplot, no global backend state), so rendering works headless and
 from worker threads.
@@ -42,6 +43,16 @@ DISPLACED = "#27c4d9"
 START = "#2a9d3f"
 GOAL = "#d62828"
 ROBOT = "#1f4e9c"
+REMOVED_ALPHA = 0.15
+"""Opacity of a removed obstacle's fill."""
+REMOVED_STYLE: dict[str, Any] = {
+    # The fill fades; the dashed outline stays visible so the ghost reads as an obstacle.
+    "facecolor": (*(int(MOVABLE[k : k + 2], 16) / 255 for k in (1, 3, 5)), REMOVED_ALPHA),
+    "edgecolor": "#555555",
+    "ls": "--",
+    "lw": 0.8,
+}
+"""How a removed obstacle is drawn on the displaced panel: faded, dashed, where it stood."""
 STACK_ASPECT = 2.0
 """Worlds wider than this (width / height) draw their two panels one above the other."""
 FOOTPRINTS = 18
@@ -62,6 +73,9 @@ class PlanDrawing:
     overlap stage's conservative circle covers touched are not highlighted."""
     unresolved: tuple[str, ...] = ()
     """Overlapped obstacles the displacement stage could not clear."""
+    removed: tuple[str, ...] = ()
+    """Obstacles lifted away (``displaced`` entries with ``"removed": true``); they are
+    also in ``displaced``, moving nowhere."""
     objective: str = ""
     """``mcd``, ``mcr`` or ``shortest``; empty when unknown."""
     metrics: Mapping[str, Any] = field(default_factory=dict)
@@ -88,12 +102,15 @@ class PlanDrawing:
                 f"plan.states: expected a list of [x, y, theta] poses, got shape {states.shape}"
             )
         displaced: list[tuple[str, Pose, Pose]] = []
+        removed: list[str] = []
         for k, item in enumerate(data.get("displaced", [])):
             try:
                 a = tuple(float(v) for v in item["from"])
                 b = tuple(float(v) for v in item["to"])
                 displaced.append((str(item["id"]), (a[0], a[1], a[2]), (b[0], b[1], b[2])))
-            except (KeyError, TypeError, ValueError, IndexError) as error:
+                if item.get("removed", False) is True:
+                    removed.append(str(item["id"]))
+            except (KeyError, TypeError, ValueError, IndexError, AttributeError) as error:
                 raise CdvizError(
                     f"plan.displaced[{k}]: expected {{id, from: [x, y, theta], to: [x, y, theta]}}"
                     f", got {item!r}"
@@ -111,6 +128,7 @@ class PlanDrawing:
             displaced=tuple(displaced),
             touched=touched,
             unresolved=unresolved,
+            removed=tuple(removed),
             objective=str(data.get("objective", "")),
             metrics=dict(data.get("metrics", {})),
             verified=None if verified is None else bool(verified),
@@ -238,7 +256,12 @@ def _title(world: World, view: PlanDrawing | None) -> str:
     m = view.metrics
     parts = [f"{world.name}: {view.objective or 'plan'}"]
     if "displaced_count" in m:
-        parts.append(f"{m['displaced_count']} displaced")
+        count = m["displaced_count"]
+        if isinstance(count, (int, float)) and not isinstance(count, bool):
+            count = int(count) - len(view.removed)  # the count includes removals
+        parts.append(f"{count} displaced")
+    if view.removed:
+        parts.append(f"{len(view.removed)} removed (faded)")
     if "total_displacement" in m:
         parts.append(f"{float(m['total_displacement']):.2f} m total displacement")
     if "path_length" in m:
@@ -279,10 +302,17 @@ def _draw_panel(ax: Axes, world: World, view: PlanDrawing | None, panel: str) ->
         _patch_rect(xmin, ymin, xmax - xmin, ymax - ymin, fill=False, edgecolor="black", lw=1.2)
     )
     touched = set(view.touched) if view is not None else set()
-    moved = {d[0]: d for d in view.displaced} if view is not None else {}
+    removed = set(view.removed) if view is not None else set()
+    moved = {d[0]: d for d in view.displaced if d[0] not in removed} if view is not None else {}
     unresolved = set(view.unresolved) if view is not None else set()
     for obstacle in world.obstacles:
         colour = _obstacle_colour(obstacle)
+        if panel == "displaced" and obstacle.id in removed:
+            # Gone: a faint ghost with a dashed outline where it stood.
+            ax.add_patch(
+                _patch(obstacle.shape, obstacle.pose, gid=f"removed:{obstacle.id}", **REMOVED_STYLE)
+            )
+            continue
         if panel == "displaced" and obstacle.id in moved:
             _, old, new = moved[obstacle.id]
             ax.add_patch(
@@ -307,6 +337,7 @@ def _draw_panel(ax: Axes, world: World, view: PlanDrawing | None, panel: str) ->
                 facecolor=OVERLAPPED if highlight else colour,
                 edgecolor=OVERLAPPED if stuck else "black",
                 hatch="xx" if stuck else None,
+                ls=":" if obstacle.removable else "-",  # may be lifted away
                 lw=1.5 if stuck else 0.8 if highlight else 0.5,
                 alpha=0.9,
             )
@@ -335,6 +366,8 @@ def _draw_panel(ax: Axes, world: World, view: PlanDrawing | None, panel: str) ->
             arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.0},
             zorder=6,
         )
+    if panel == "displaced" and view is not None and view.removed:
+        _removal_legend(ax, bool(moved))
     margin = 0.03 * span
     ax.set_xlim(xmin - margin, xmax + margin)
     ax.set_ylim(ymin - margin, ymax + margin)
@@ -345,10 +378,21 @@ def _draw_panel(ax: Axes, world: World, view: PlanDrawing | None, panel: str) ->
         {
             "world": "world",
             "overlap": "overlap stage: trajectory and overlapped obstacles",
-            "displaced": "displacement stage: displaced obstacles (cyan)",
+            "displaced": "displacement stage: displaced obstacles (cyan)"
+            + (", removed ones faded" if view is not None and view.removed else ""),
         }[panel],
         fontsize="small",
     )
+
+
+def _removal_legend(ax: Axes, any_moved: bool) -> None:
+    """A legend telling removed obstacles (faded, dashed) from displaced ones (cyan)."""
+    from matplotlib.patches import Patch
+
+    handles = [Patch(label="removed", **REMOVED_STYLE)]
+    if any_moved:
+        handles.insert(0, Patch(facecolor=DISPLACED, edgecolor="black", lw=0.8, label="displaced"))
+    ax.legend(handles=handles, loc="upper right", fontsize="x-small", framealpha=0.8)
 
 
 def _patch_rect(x: float, y: float, w: float, h: float, **style: Any) -> Any:
