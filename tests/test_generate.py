@@ -66,7 +66,11 @@ def open_route(w: World, obstacles: list[Obstacle]) -> bool:
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[Path]]:
     out = tmp_path_factory.mktemp("generated")
-    return {family: generate(family, 3, 7, out / family) for family in FAMILIES}
+    # four of remove, so that its first world with an open passage (index 3) is among them
+    return {
+        family: generate(family, 4 if family == "remove" else 3, 7, out / family)
+        for family in FAMILIES
+    }
 
 
 @pytest.mark.parametrize("family", sorted(FAMILIES))
@@ -74,8 +78,9 @@ def test_every_world_loads_and_keeps_its_route_claim(
     family: str, generated: dict[str, list[Path]]
 ) -> None:
     """Each file validates, obstacles are apart, in bounds, off start and goal, and the
-    family's claim holds: blocked ones have no free route but one among fixed obstacles."""
-    for path in generated[family]:
+    family's claim for that world holds: blocked ones have no free route but one among
+    fixed obstacles, open ones a free route."""
+    for index, path in enumerate(generated[family]):
         w = load_world(path)  # validation: start/goal in bounds and free of fixed obstacles
         assert 0 < len(w.obstacles) <= 60
         box = shapely.box(*w.bounds)
@@ -86,10 +91,12 @@ def test_every_world_loads_and_keeps_its_route_claim(
             assert not any(poly.intersects(r) for r in robot)
         for a, b in itertools.combinations(placed, 2):
             assert not a.intersects(b)
-        if FAMILIES[family].blocked:
+        if FAMILIES[family].blocked_at(index):
+            assert "no collision-free route" in w.description
             assert blocked(w), path.name
             assert open_route(w, list(w.fixed)), path.name
         else:
+            assert "a collision-free route exists" in w.description
             assert open_route(w, list(w.obstacles)), path.name
 
 
@@ -111,6 +118,45 @@ def test_families_use_what_they_promise(generated: dict[str, list[Path]]) -> Non
         assert all(not w.fixed for w in worlds[family])
     kinds = {o.shape.type for w in worlds["polygons"] for o in w.obstacles}
     assert kinds == {"circle", "box", "polygon"}
+    # remove: every movable obstacle is a removable box with no bound; only it uses remove
+    assert all(
+        o.motion == "remove" and o.max_displacement is None and o.shape.type == "box"
+        for w in worlds["remove"]
+        for o in w.movable
+    )
+    assert all(o.weight in (1.0, 2.0, 3.0) for w in worlds["remove"] for o in w.movable)
+    assert not any(
+        o.motion == "remove"
+        for f, ws in worlds.items()
+        if f != "remove"
+        for w in ws
+        for o in w.obstacles
+    )
+
+
+def test_remove_family_is_a_grid_of_removable_boxes_mostly_blocked() -> None:
+    """`remove` worlds are grids of equal boxes on one pitch, 5-7 rows wall to wall; worlds
+    3, 7, 11 have a free route and the others none; both weight modes (all 1, mixed) occur;
+    and the same (seed, index) gives the same world, another seed another one."""
+    family = FAMILIES["remove"]
+    assert [family.blocked_at(k) for k in range(8)] == [True] * 3 + [False] + [True] * 3 + [False]
+    worlds = [generate_world("remove", 5, k) for k in range(12)]
+    modes = set()
+    for k, w in enumerate(worlds):
+        sides = {o.shape.size for o in w.obstacles}
+        assert len(sides) == 1, w.name  # one cell size
+        ys = sorted({o.pose[1] for o in w.obstacles})
+        pitch = min(b - a for a, b in itertools.pairwise(ys))
+        rows = round((w.bounds[3] - w.bounds[1]) / pitch)
+        assert 5 <= rows <= 7, w.name
+        if family.blocked_at(k):
+            assert blocked(w) and open_route(w, list(w.fixed)), w.name
+        else:
+            assert open_route(w, list(w.obstacles)), w.name
+        modes.add(all(o.weight == 1.0 for o in w.movable))
+    assert modes == {True, False}
+    assert worlds[2] == generate_world("remove", 5, 2)
+    assert worlds[2] != generate_world("remove", 6, 2)
 
 
 def test_rotate_only_doors_open_with_a_quarter_turn(generated: dict[str, list[Path]]) -> None:

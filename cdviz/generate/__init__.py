@@ -2,8 +2,8 @@
 
 Each family builds worlds of one kind (fields of circles, boxes, polygons,
 walls with doorways, rooms with heavy furniture, rotate-only doors,
-translate-only sliders, displacement bounds, every robot shape and model) in a
-corridor, from a :class:`numpy.random.Generator` seeded by (family, seed,
+translate-only sliders, displacement bounds, every robot shape and model, grids
+of removable boxes) in a corridor, from a :class:`numpy.random.Generator` seeded by (family, seed,
 index), so the same seed writes byte-identical files.
 
 Every world is checked before it is written:
@@ -22,8 +22,10 @@ result stays a function of the seed. The route checks are sound, not exact: a
 world that passes ``surely_blocked`` has no route, one that passes
 ``surely_open`` has one.
 
-A ``remove`` family (obstacles the planner may take away) will come with the
-removal motion of issue 10: add its builder to :data:`FAMILIES`.
+The ``remove`` family is the classic grid minimum constraint removal: cells of
+removable boxes (``motion="remove"``) wall to wall, a few fixed pillars, dead-end
+passages; its worlds are blocked except every fourth (index 3, 7, ...), which
+has one open passage (:meth:`Family.blocked_at`).
 """
 
 from __future__ import annotations

@@ -42,6 +42,15 @@ class Family:
     """Default obstacle count (capped by ``--obstacles``)."""
     size: tuple[float, float] = (14.0, 6.0)
     """Corridor length and width [m]."""
+    open_every: int = 0
+    """When > 0, world ``k`` with ``k % open_every == open_every - 1`` claims the
+    opposite of ``blocked`` (a blocked family then has a free route there)."""
+
+    def blocked_at(self, index: int) -> bool:
+        """The route claim of world ``index``: True for blocked, False for a free route."""
+        if self.open_every > 0 and index % self.open_every == self.open_every - 1:
+            return not self.blocked
+        return self.blocked
 
 
 def _door_width(scene: Scene) -> float:
@@ -175,6 +184,78 @@ def _bounded(scene: Scene) -> None:
         scene.obstacles[-1] = dataclasses.replace(last, max_displacement=bound(last.shape))
 
 
+REMOVE_ROWS = (5, 6, 7)
+"""Rows of cells across the corridor in the ``remove`` family (one drawn per world)."""
+REMOVE_WEIGHTS = (1.0, 1.0, 2.0, 3.0)
+"""Weights a box of a mixed-weight ``remove`` world is drawn from."""
+PILLAR_CHANCE = 0.06
+"""Chance that a cell of a ``remove`` world holds a fixed pillar instead of a box."""
+
+
+def _removal_grid(scene: Scene) -> None:
+    """The classic grid MCR: square cells wall to wall, each a removable box, a few empty.
+
+    Cells are ``pitch`` apart with ``GAP`` plus a few mm between boxes, far narrower
+    than any robot, so only empty cells let it through. Two dead-end passages of empty
+    cells run in from the start and goal sides; a world that claims a free route
+    (``scene.blocked`` False) also gets one passage carved from the first column to the
+    last. Weights are all 1 or drawn from ``REMOVE_WEIGHTS``; a few cells hold fixed
+    pillars. The generator's route checks keep the claim (a dead end that happens to
+    meet the other is redrawn).
+    """
+    rng = scene.rng
+    xmin, ymin, xmax, ymax = scene.bounds
+    rows = int(rng.choice(REMOVE_ROWS))
+    pitch = (ymax - ymin - GAP) / rows
+    side = to_mm(pitch - GAP - 0.004)  # the extra 4 mm survive rounding to mm
+    _, reach = enclosing_disk(scene.robot.shape)
+    keep = reach + 0.35 + GAP  # Scene.keep_clear's radius, and a gap
+    x_lo, x_hi = scene.robot.start[0] + keep, scene.robot.goal[0] - keep
+    cols = min(int((x_hi - x_lo) // pitch), scene.budget // rows)
+    if cols < 1:
+        return  # no room (or budget) for one column: the route check refuses the world
+    x0 = x_lo + (x_hi - x_lo - cols * pitch) / 2
+    empty: set[tuple[int, int]] = set()
+    if not scene.blocked:
+        empty |= _passage(rng, rows, cols, 0, cols - 1)
+    # Dead ends from either side, a third of the way in at most.
+    empty |= _passage(rng, rows, cols, 0, int(rng.integers(0, max(1, cols // 3))))
+    empty |= _passage(rng, rows, cols, cols - 1, cols - 1 - int(rng.integers(0, max(1, cols // 3))))
+    mixed = bool(rng.uniform() < 0.5)
+    for j in range(cols):
+        for i in range(rows):
+            if (i, j) in empty:
+                continue
+            centre = (x0 + (j + 0.5) * pitch, ymin + GAP / 2 + (i + 0.5) * pitch, 0.0)
+            if rng.uniform() < PILLAR_CHANCE:
+                scene.add("pillar", Box(size=(side, side)), centre, movable=False)
+                continue
+            weight = float(rng.choice(REMOVE_WEIGHTS)) if mixed else 1.0
+            scene.add("box", Box(size=(side, side)), centre, motion="remove", weight=weight)
+
+
+def _passage(
+    rng: np.random.Generator, rows: int, cols: int, first: int, last: int
+) -> set[tuple[int, int]]:
+    """Cells (row, column) of a 4-connected walk from column ``first`` to column ``last``.
+
+    The walk starts in a random row and steps one column towards ``last`` at a time;
+    before a step it climbs or descends one row, each with chance 1/4.
+    """
+    i = int(rng.integers(rows))
+    cells = {(i, first)}
+    step = 1 if last >= first else -1
+    for j in range(first, last + step, step):
+        target = int(np.clip(i + rng.choice((-1, 0, 0, 1)), 0, rows - 1))
+        while i != target:
+            i += 1 if target > i else -1
+            cells.add((i, j))
+        cells.add((i, j))
+        if j != last:
+            cells.add((i, j + step))
+    return cells
+
+
 def _robots(scene: Scene) -> None:
     xmin, _, xmax, _ = scene.bounds
     scene.curtain((xmin + xmax) / 2, lambda g: random_circle(g, 0.35, 0.7), "c1-")
@@ -251,7 +332,17 @@ FAMILIES: dict[str, Family] = {
             _robots,
             12,
         ),
-        # "remove": obstacles the planner may take away; comes with issue 10's removal motion.
+        Family(
+            "remove",
+            "classic grid MCR: wall-to-wall cells of removable boxes (motion remove, weights "
+            "1, or 1-3 mixed), fixed pillars, dead-end passages; blocked, except worlds "
+            "3, 7, 11, ... which have one open passage",
+            True,
+            _removal_grid,
+            60,
+            (12.0, 6.0),
+            open_every=4,
+        ),
     )
 }
 """Every family by name."""

@@ -88,6 +88,9 @@ class Scene:
     robot: Robot
     budget: int
     """Most obstacles this world may hold."""
+    blocked: bool = True
+    """The route claim this world must keep (:meth:`cdviz.generate.Family.blocked_at`);
+    a builder whose layout depends on it (``remove``) reads it."""
     obstacles: list[Obstacle] = dataclasses.field(default_factory=list)
     placed: list[ShapelyPolygon] = dataclasses.field(default_factory=list)
 

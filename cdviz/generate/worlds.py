@@ -99,10 +99,11 @@ def generate_world(
     # One stream per (family, seed, index): crc32 is stable across runs, unlike hash().
     rng = np.random.default_rng([zlib.crc32(family.encode()), seed, index])
     name = f"{family}-s{seed}-{index:03d}"
-    claim = "no collision-free route" if spec.blocked else "a collision-free route exists"
+    blocked = spec.blocked_at(index)
+    claim = "no collision-free route" if blocked else "a collision-free route exists"
     why = ""
     for _attempt in range(ATTEMPTS):
-        scene = Scene(rng, bounds, _robot(shape_name, model_name, length), budget)
+        scene = Scene(rng, bounds, _robot(shape_name, model_name, length), budget, blocked)
         spec.build(scene)
         world = World(
             name=name,
@@ -113,7 +114,7 @@ def generate_world(
             f"{spec.summary}. Robot {shape_name}, model {model_name}; {claim} "
             f"(checked with shapely).",
         )
-        problem = check_generated(world, spec.blocked)
+        problem = check_generated(world, blocked)
         if problem is None:
             return validate_world(world, name)
         why = problem
