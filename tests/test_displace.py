@@ -60,13 +60,27 @@ def displaced(w: World, result) -> World:
 
 
 def assert_clear(w: World, poses: np.ndarray, result) -> None:
-    """Exact check of the stage's result: path clear, no overlaps, in bounds, limits kept."""
-    final = displaced(w, result)
+    """Exact check of the stage's result: path clear, no overlaps, in bounds, limits kept;
+    removed obstacles are removable, stay where they were, and are gone for the rest."""
     sweep = shapely.union_all(swept_path(w.robot.shape, poses))
+    removed = set(result.removed)
+    for d in result.displacements:
+        if d.removed:
+            assert w.obstacle(d.id).motion == "remove", d.id
+            assert (d.to_pose, d.distance, d.rotation) == (d.from_pose, 0.0, 0.0), d.id
+        else:
+            assert w.obstacle(d.id).motion != "remove", d.id  # never pushed
+    moved_world = displaced(w, result)  # removed ones "move" to where they were, then go
+    final = dataclasses.replace(
+        moved_world, obstacles=tuple(o for o in moved_world.obstacles if o.id not in removed)
+    )
     unresolved = {oid for oid, _ in result.unresolved}
+    assert not any(w.obstacle(oid).motion == "remove" for oid in unresolved)
     box = shapely.box(*w.bounds)
     polys = {o.id: footprint(o.shape, o.pose) for o in final.obstacles}
     for d in result.displacements:
+        if d.removed:
+            continue
         o = final.obstacle(d.id)
         poly = polys[d.id]
         assert sweep.intersection(poly).area <= 1e-9, d.id
@@ -84,7 +98,7 @@ def assert_clear(w: World, poses: np.ndarray, result) -> None:
             math.hypot(d.to_pose[0] - d.from_pose[0], d.to_pose[1] - d.from_pose[1])
         )
         assert d.rotation == pytest.approx(abs(wrap_angle(d.to_pose[2] - d.from_pose[2])))
-    # Whatever is neither displaced nor reported must not be in the way.
+    # Whatever is neither displaced, removed nor reported must not be in the way.
     moved = {d.id for d in result.displacements}
     for o in final.obstacles:
         if o.id not in moved and o.id not in unresolved:
@@ -331,8 +345,9 @@ def test_separating_axis_distance_bounds_the_true_distance_and_its_gradient(dx, 
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10_000))
 def test_random_fields_on_random_arcs_are_cleared_or_reported(seed):
-    """Random circles, boxes and polygons on a random arc: each overlapped one is either
-    displaced to an exactly clear pose or reported; nothing is silently left in the way."""
+    """Random circles, boxes and polygons of every motion (removal too) on a random arc:
+    each overlapped one is removed (if removable), displaced to an exactly clear pose, or
+    reported; nothing is silently left in the way."""
     rng = np.random.default_rng(seed)
     obstacles = []
     for k in range(10):
@@ -347,7 +362,9 @@ def test_random_fields_on_random_arcs_are_cleared_or_reported(seed):
         poly = footprint(shape, pose)
         if any(poly.intersects(footprint(o.shape, o.pose)) for o in obstacles):
             continue
-        motion = ("rigid", "translate", "rotate")[int(rng.integers(0, 3))] if kind else "rigid"
+        motion = ("rigid", "translate", "rotate", "remove")[int(rng.integers(0, 4))]
+        if not kind and motion == "rotate":  # a circle turning about its centre is no move
+            motion = "rigid"
         obstacles.append(Obstacle(f"o{k}", shape, pose, motion=motion))
     w = world(*obstacles)
     radius = float(rng.uniform(4, 8))
@@ -496,3 +513,25 @@ def test_circumscribe_contains_the_polygon_with_fewer_vertices(n, count, seed):
     assert len(out) <= max(count, len(ring)) and (
         len(out) <= max(count, 3) or len(out) == len(ring)
     )
+
+
+def test_removable_obstacles_are_removed_not_pushed_and_json_marks_only_them():
+    """A removable circle and a rigid one on a straight path: the first is removed (pose kept,
+    no distance), the second pushed; the result's ``removed`` view names the first; the JSON
+    of a removal says ``"removed": true``, that of a push has no such key, and both read back."""
+    gone = Obstacle("gone", Circle(0.5), (4.0, 0.0, 0.0), motion="remove")
+    pushed = Obstacle("pushed", Circle(0.5), (6.5, 0.1, 0.0))
+    w = world(gone, pushed)
+    poses = straight()
+    result = run_displacement_stage(w, poses)
+    assert_clear(w, poses, result)
+    assert result.removed == ("gone",)
+    assert [d.id for d in result.displacements] == ["gone", "pushed"]
+    removal, push = result.displacements
+    assert removal.removed and removal.to_pose == gone.pose and removal.distance == 0.0
+    assert not push.removed and push.distance > 0.5
+    assert removal.to_dict()["removed"] is True and "removed" not in push.to_dict()
+    assert [type(d).from_dict(d.to_dict()) for d in result.displacements] == list(
+        result.displacements
+    )
+    assert result.total_displacement == pytest.approx(push.distance)

@@ -221,3 +221,45 @@ def test_wide_worlds_stack_their_panels_and_others_sit_side_by_side(world, plan_
     left, right = figure(world, plan_dict).axes
     assert top.get_position().y0 > bottom.get_position().y1
     assert left.get_position().x1 < right.get_position().x0
+
+
+def test_removals_are_ghosts_with_a_legend_and_plain_plans_have_neither(world, plan_dict):
+    """A displaced entry marked ``removed`` is drawn faded and dashed at its pose (not moved,
+    no arrow) with a legend, and the title counts it apart from the pushes; a plan without
+    removals draws no ghost and no legend, as before; a removable obstacle has a dotted edge."""
+    import copy
+    import dataclasses
+
+    from cdviz.geometry import footprint
+    from cdviz.render import REMOVED_ALPHA
+
+    fig = figure(world, plan_dict, stage="displaced")
+    ax = fig.axes[0]
+    assert ax.get_legend() is None
+    assert not any(str(p.get_gid()).startswith("removed:") for p in ax.patches)
+    data = copy.deepcopy(plan_dict)
+    b1 = world.obstacle("b1")
+    data["displaced"].append(
+        {
+            "id": "b1",
+            "from": list(b1.pose),
+            "to": list(b1.pose),
+            "distance": 0.0,
+            "rotation": 0.0,
+            "removed": True,
+        }
+    )
+    data["metrics"]["displaced_count"] = 2
+    fig = figure(world, data, stage="displaced")
+    ax = fig.axes[0]
+    (ghost,) = [p for p in ax.patches if p.get_gid() == "removed:b1"]
+    assert ghost.get_facecolor()[3] == pytest.approx(REMOVED_ALPHA)
+    assert REMOVED_ALPHA < 0.3
+    assert ghost.get_linestyle() == "--"
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["displaced", "removed"]
+    assert "1 displaced, 1 removed" in fig._suptitle.get_text()
+    p1 = world.obstacle("p1")
+    removable = world.replace_obstacle(dataclasses.replace(p1, motion="remove"))
+    dotted = [p for p in figure(removable).axes[0].patches if p.get_linestyle() == ":"]
+    outline = np.asarray(footprint(p1.shape, p1.pose).exterior.coords)
+    assert len(dotted) == 1 and np.allclose(dotted[0].get_xy(), outline)
