@@ -555,7 +555,9 @@ def worlds(draw: st.DrawFn) -> World:
             if motion == "remove"
             else draw(st.none() | st.floats(0.0, 50.0, allow_subnormal=False)),
         )
-        for k, motion in enumerate(draw(st.lists(st.sampled_from(W.MOTIONS), min_size=n, max_size=n)))
+        for k, motion in enumerate(
+            draw(st.lists(st.sampled_from(W.MOTIONS), min_size=n, max_size=n))
+        )
     )
     planner = PlannerSettings(
         objective=draw(st.sampled_from(W.OBJECTIVES)),
