@@ -341,6 +341,21 @@ def test_two_stage_solve_removes_the_overlapped_removable_obstacles(objective: s
     assert swept_overlaps(plan.cleared_world(world), plan) == {}
 
 
+def test_two_stage_solve_on_a_generated_grid_mcr_world() -> None:
+    """On a world of the ``remove`` family (a blocked grid of removable boxes and fixed
+    pillars), the two-stage MCR solve reaches the goal with a verified plan that only
+    removes (pushes nothing, names no pillar), and what it removes is exactly what its
+    swept path overlaps."""
+    from cdviz.generate import generate_world
+
+    world = generate_world("remove", 0, 1)
+    plan = solve(world, PlannerSettings(objective="mcr"))
+    assert plan.verified, plan.problems
+    assert plan.removed and len(plan.removed) == len(plan.displaced)
+    assert set(plan.removed) == set(swept_overlaps(world, plan))
+    assert all(world.obstacle(oid).removable for oid in plan.removed)
+
+
 # --------------------------------------------------------------------------- render
 
 
