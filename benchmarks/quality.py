@@ -41,6 +41,7 @@ from cdviz.overlap import DEFAULT_CACHE
 from cdviz.plan import Plan
 from cdviz.planner import DEFAULT_TIME_BUDGET, solve, warm_up
 from cdviz.planner.refine import metric, weighted_count
+from cdviz.result import mcd_cost
 from cdviz.world import World, load_world, shipped_worlds
 
 RESULTS = Path(__file__).resolve().parent / "results" / "quality.json"
@@ -73,7 +74,8 @@ def _summary(world: World, plan: Plan | None, seconds: float) -> dict[str, Any]:
         return {"verified": False, "time_s": seconds, "error": "no plan"}
     return {
         "verified": plan.verified,
-        "displacement": float(sum(d.distance for d in plan.displaced)),
+        # MCD's cost: total displacement [m] plus the weight of removed obstacles.
+        "displacement": mcd_cost(world, plan),
         "weight": weighted_count(world, plan),
         "count": len(plan.displaced),
         "path_length": float(metric(plan, "path_length", math.nan) or math.nan),

@@ -243,3 +243,34 @@ def test_grids_are_sized_from_the_world():
     route = mcr_route(world, time_limit=5.0)
     assert route is not None and route.name in ("free", "mcr")
     assert math.isfinite(route.cost)
+
+
+def curtain_world(objective: str) -> World:
+    """A wall-to-wall curtain of removable boxes across x = 5 (no gaps: nothing can be
+    pushed aside, and the robot fits nowhere between them); the middle box weighs 3."""
+    boxes = [
+        Obstacle(
+            f"crate-{k}",
+            Box((0.5, 1.0)),
+            pose=(5.0, -2.5 + k, 0.0),
+            motion="remove",
+            weight=3.0 if k == 2 else 1.0,
+        )
+        for k in range(6)
+    ]
+    return disk_world("curtain", boxes, objective)
+
+
+@pytest.mark.parametrize("objective", ["mcr", "mcd"])
+def test_removal_lifts_away_the_fewest_lightest_crates(objective):
+    """Every route crosses the curtain: the best plan removes boxes (never pushes them),
+    the check passes on the world with them gone, and it pays for one light crate,
+    never the heavy middle one, the costs counting removed weight."""
+    world = curtain_world(objective)
+    plan = solve(world, time_budget=BUDGET)
+    assert plan.verified, plan.problems
+    assert plan.displaced and all(d.removed for d in plan.displaced)
+    assert "crate-2" not in plan.removed
+    assert verify_plan(world, plan) == ()
+    weight = sum(world.obstacle(oid).weight for oid in plan.removed)
+    assert weight == 1.0, plan.removed

@@ -135,6 +135,11 @@ def _field(geom, grid: _Grid, iy: slice, ix: slice, pad: int) -> np.ndarray:
     return _signed_distance(geom, big, slice(None), slice(None))
 
 
+REMOVAL_DEPTH = 0.5
+"""The depth [m] every pose overlapping a removable obstacle counts as: a removal costs
+its weight however little the path overlaps it (:func:`cdviz.result.mcd_cost`)."""
+
+
 def _cost_of(o: Obstacle) -> float:
     return o.weight * (ROTATE_ONLY_FACTOR if o.motion == "rotate" else 1.0)
 
@@ -247,11 +252,14 @@ class DepthMap:
             sd = _field(geom, grid, iy, ix, pad)
             shape = (iy.stop - iy.start, ix.stop - ix.start)
             depth = [np.maximum(d, 0.0) for d in _depth_layers(sd, body, pad, shape)]
+            if o.removable:
+                depth = [np.where(d > 0.0, REMOVAL_DEPTH, 0.0) for d in depth]
             if o.max_displacement is not None:
                 # Deeper than it may move: that pose cannot be cleared by this obstacle.
                 for h, d in enumerate(depth):
                     blocked[h, iy, ix] |= d > o.max_displacement
-            self.layers.append(_Layer(o.id, iy, ix, depth, gaps[o.id]))
+            gap = math.inf if o.removable else gaps[o.id]  # a removal needs no room
+            self.layers.append(_Layer(o.id, iy, ix, depth, gap))
         self.blocked = blocked
         self.build_s = time.perf_counter() - t0
 

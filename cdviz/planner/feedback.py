@@ -110,7 +110,12 @@ class FeedbackSearch:
     def learn(self, found: DepthRoute, plan: Plan) -> None:
         """Raise the cost factor of obstacles that cost more than the map predicted."""
         extents = {o.id: o.shape.extent for o in self.world.obstacles}
-        actual = {d.id: d.distance + extents.get(d.id, 0.0) * d.rotation for d in plan.displaced}
+        # A removal costs its weight as predicted: nothing to learn from it.
+        actual = {
+            d.id: d.distance + extents.get(d.id, 0.0) * d.rotation
+            for d in plan.displaced
+            if not d.removed
+        }
         for oid, predicted in found.depths.items():
             real = actual.get(oid)
             if real is None:

@@ -25,7 +25,7 @@ from cdviz.displace import run_displacement_stage
 from cdviz.grid import path_motion, route_waypoints
 from cdviz.plan import checked_plan, outcome_metrics, settings_record, solve
 from cdviz.planner.routes import Route, smooth
-from cdviz.result import OverlapSummary, Plan
+from cdviz.result import OverlapSummary, Plan, mcd_cost
 from cdviz.world import PlannerSettings, World
 
 if TYPE_CHECKING:
@@ -61,8 +61,9 @@ def total_displacement(plan: Plan) -> float:
 def score(world: World, plan: Plan, objective: str) -> tuple[float, ...]:
     """Sort key, smaller is better: verified plans first, then by the objective.
 
-    MCD: total displacement, then total rotation (what rotate-only obstacles
-    move), then path length. MCR: weighted count, then displacement, then path
+    MCD: :func:`cdviz.result.mcd_cost` (total displacement plus the weight of
+    removed obstacles), then total rotation (what rotate-only obstacles move), then
+    path length. MCR: weighted count, then displacement, then path
     length. Unverified plans rank by how many problems
     they have (a plan that reached the goal with one unresolved obstacle beats
     one that stalled).
@@ -75,7 +76,7 @@ def score(world: World, plan: Plan, objective: str) -> tuple[float, ...]:
     if objective == "shortest":
         return (0.0, length, total_displacement(plan), 0.0)
     rotation = float(sum(d.rotation for d in plan.displaced))
-    return (0.0, total_displacement(plan), rotation, length)
+    return (0.0, mcd_cost(world, plan), rotation, length)
 
 
 def better(world: World, a: Plan, b: Plan | None, objective: str) -> bool:

@@ -33,12 +33,11 @@ from cdviz.geometry import footprint
 from cdviz.planner.refine import (
     better,
     score,
-    total_displacement,
     weighted_count,
     with_extras,
 )
 from cdviz.planner.rounds import run_round
-from cdviz.result import Plan
+from cdviz.result import Plan, mcd_cost
 from cdviz.tolerances import OVERLAP_AREA
 from cdviz.verify import verify_plan
 from cdviz.world import PlannerSettings, World
@@ -85,7 +84,8 @@ class _Tried:
     name: str
     verified: bool
     displacement: float | None
-    """None for a candidate that gave no plan (JSON has no NaN)."""
+    """MCD cost (:func:`cdviz.result.mcd_cost`: displacement [m] plus removed weight);
+    None for a candidate that gave no plan (JSON has no NaN)."""
     weight: float | None
     seconds: float
     note: str
@@ -221,7 +221,7 @@ class _Run:
                 _Tried(
                     name,
                     plan.verified,
-                    total_displacement(plan),
+                    mcd_cost(self.world, plan),
                     weighted_count(self.world, plan),
                     seconds,
                     "" if plan.verified else (plan.problems[0] if plan.problems else ""),
