@@ -535,3 +535,23 @@ def test_removable_obstacles_are_removed_not_pushed_and_json_marks_only_them():
         result.displacements
     )
     assert result.total_displacement == pytest.approx(push.distance)
+
+
+def test_cost_bound_stops_once_the_plan_costs_more():
+    """Three circles astride a straight path each need a 0.6 m push: with no bound all
+    three move; with a bound of 1.0 m the stage places two (1.2 m > 1.0), tries no
+    more, reports the third with BOUND_REASON and says it was cut; what it did place is
+    still clear of the path."""
+    from cdviz.displace import BOUND_REASON
+
+    w = world(*(Obstacle(f"c{k}", Circle(0.5), (3.0 + 2 * k, 0.1, 0.0)) for k in range(3)))
+    poses = straight()
+    full = run_displacement_stage(w, poses)
+    assert len(full.displacements) == 3 and not full.unresolved and not full.cut_by_bound
+    cut = run_displacement_stage(w, poses, cost_bound=1.0)
+    assert cut.cut_by_bound
+    assert [d.id for d in cut.displacements] == ["c0", "c1"]
+    assert cut.unresolved == (("c2", BOUND_REASON),)
+    assert sum(d.distance for d in cut.displacements) > 1.0
+    loose = run_displacement_stage(w, poses, cost_bound=10.0)
+    assert not loose.cut_by_bound and loose.displacements == full.displacements

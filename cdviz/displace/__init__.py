@@ -29,6 +29,7 @@ last word on every result. What cannot be cleared is returned in
 from __future__ import annotations
 
 from cdviz.displace.parts import CIRCLE_PIECE_SEGMENTS as CIRCLE_PIECE_SEGMENTS
+from cdviz.displace.results import BOUND_REASON as BOUND_REASON
 from cdviz.displace.results import Displacement as Displacement
 from cdviz.displace.results import DisplacementResult as DisplacementResult
 from cdviz.displace.scene import MARGIN as MARGIN
@@ -36,6 +37,7 @@ from cdviz.displace.stage import run_displacement_stage as run_displacement_stag
 from cdviz.displace.swept import swept_pieces as swept_pieces
 
 __all__ = [
+    "BOUND_REASON",
     "CIRCLE_PIECE_SEGMENTS",
     "MARGIN",
     "Displacement",

@@ -81,6 +81,10 @@ def displacement_of(obstacle: Obstacle, pose: Pose) -> Displacement:
     )
 
 
+BOUND_REASON = "not tried: the plan already costs more than the bound it was given"
+"""Why an obstacle is unresolved when the stage stopped at its ``cost_bound``."""
+
+
 @dataclass(frozen=True)
 class DisplacementResult:
     """What stage 2 did."""
@@ -105,6 +109,9 @@ class DisplacementResult:
     """Process CPU time per obstacle [ms] (steadier than wall time on a shared machine)."""
     setup_s: float = field(default=0.0, compare=False)
     """Time building what all obstacles share (swept pieces, their union, merged pieces) [s]."""
+    cut_by_bound: bool = field(default=False, compare=False)
+    """The stage stopped once its cost passed the caller's ``cost_bound``: the obstacles
+    in ``unresolved`` with :data:`BOUND_REASON` were not tried (not: could not be cleared)."""
 
     @property
     def resolved(self) -> bool:

@@ -24,6 +24,7 @@ from cdviz.cancel import Cancel
 from cdviz.displace.circle import place_circle
 from cdviz.displace.polygon import place_polygon
 from cdviz.displace.results import (
+    BOUND_REASON,
     Displacement,
     DisplacementResult,
     displacement_of,
@@ -44,6 +45,7 @@ def run_displacement_stage(
     cancel: Cancel | None = None,
     progress: Callable[[int, int], None] | None = None,
     chord_slack: np.ndarray | float = 0.0,
+    cost_bound: float | None = None,
 ) -> DisplacementResult:
     """Displace every movable obstacle the swept trajectory overlaps, as little as possible.
 
@@ -55,6 +57,10 @@ def run_displacement_stage(
         chord_slack: how far the real path strays from the chord of each dense
             interval (N - 1,) or of all [m]; the swept robot grows by it (the exact
             check grows by the same bound, ``RobotModel.chord_deviation``).
+        cost_bound: stop once the removed weight plus the summed displacement passes
+            this (a planner that holds a cheaper plan needs no more of this one); the
+            obstacles not tried are unresolved with :data:`BOUND_REASON` and the result
+            says ``cut_by_bound``.
 
     Returns:
         The displacements, and (id, reason) for every overlapped obstacle that
@@ -93,26 +99,31 @@ def run_displacement_stage(
     runs.build_shared([world.obstacle(oid) for oid in order])
     setup_s = time.perf_counter() - started
 
-    placed, failed = runs.attempt(order)
-    if failed and len(order) > 1:
+    removed_cost = sum(world.obstacle(d.id).weight for d in removals)
+    room = None if cost_bound is None else cost_bound - removed_cost
+    placed, failed = runs.attempt(order, room)
+    cut = any(why == BOUND_REASON for _, why in failed)
+    if failed and len(order) > 1 and not cut:
         # Another order: the obstacles that failed go first, before others take their room.
         failed_ids = [oid for oid, _ in failed]
         retry_order = failed_ids + [oid for oid in order if oid not in failed_ids]
-        placed2, failed2 = runs.attempt(retry_order)
+        placed2, failed2 = runs.attempt(retry_order, room)
         total = sum(d.distance for d in placed)
         total2 = sum(d.distance for d in placed2)
         if (len(failed2), total2) < (len(failed), total):
             placed, failed = placed2, failed2
+            cut = any(why == BOUND_REASON for _, why in failed)
     runs.tick()
     return DisplacementResult(
         displacements=(*removals, *placed),
         unresolved=tuple(fixed_hit + failed),
         elapsed_s=time.perf_counter() - started,
-        per_obstacle_ms=tuple(runs.wall_ms[oid] for oid in order),
+        per_obstacle_ms=tuple(runs.wall_ms.get(oid, 0.0) for oid in order),
         timed_ids=tuple(order),
         overlapped=overlapped,
         setup_s=setup_s,
-        per_obstacle_cpu_ms=tuple(runs.cpu_ms[oid] for oid in order),
+        per_obstacle_cpu_ms=tuple(runs.cpu_ms.get(oid, 0.0) for oid in order),
+        cut_by_bound=cut,
     )
 
 
@@ -206,12 +217,20 @@ class _Sequencer:
             scene.coarse()
             self.tick()
 
-    def attempt(self, sequence: list[str]) -> tuple[list[Displacement], list[tuple[str, str]]]:
-        """Place each obstacle in ``sequence`` order; (placed, (id, reason) of the failed)."""
+    def attempt(
+        self, sequence: list[str], room: float | None = None
+    ) -> tuple[list[Displacement], list[tuple[str, str]]]:
+        """Place each obstacle in ``sequence`` order; (placed, (id, reason) of the failed).
+
+        ``room``: once the summed displacement passes it, the rest are not tried (each
+        gets :data:`BOUND_REASON`)."""
         scene = self.new_scene(sequence)
         placed: list[Displacement] = []
         failed: list[tuple[str, str]] = []
-        for oid in sequence:
+        for k, oid in enumerate(sequence):
+            if room is not None and sum(d.distance for d in placed) > room:
+                failed.extend((rest, BOUND_REASON) for rest in sequence[k:])
+                break
             self.tick()
             t0, c0 = time.perf_counter(), time.process_time()
             obstacle = self.world.obstacle(oid)

@@ -17,6 +17,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from cdviz.cancel import Cancel
+from cdviz.displace import BOUND_REASON
 from cdviz.errors import CdvizError
 from cdviz.planner.depth import KAPPAS, DepthMap, DepthRoute
 from cdviz.planner.refine import can_drive, drive_route, follow_route
@@ -86,8 +87,12 @@ class FeedbackSearch:
         self.exhausted = True
         raise CdvizError(f"{self.name}: no new route")
 
-    def next(self, cancel: Cancel | None = None) -> Plan:
+    def next(self, cancel: Cancel | None = None, cost_bound: float | None = None) -> Plan:
         """The next route, refined into a plan (verified or not), and learnt from.
+
+        ``cost_bound``: the MCD cost of the best plan so far; a driven route that
+        passes it stops early (:func:`refine.drive_route`) and is learnt from as far
+        as stage 2 got.
 
         Raises:
             CdvizError: no new route (``exhausted`` is then set).
@@ -99,7 +104,9 @@ class FeedbackSearch:
         self.steps += 1
         found = self._next_route(cancel)
         if can_drive(self.world):
-            plan = drive_route(self.world, self.settings, found.route, cancel=cancel)
+            plan = drive_route(
+                self.world, self.settings, found.route, cancel=cancel, cost_bound=cost_bound
+            )
         else:
             plan = follow_route(
                 self.world, self.settings, found.route, cancel=cancel, cache=self.cache
@@ -123,7 +130,9 @@ class FeedbackSearch:
             ratio = real / max(predicted, MIN_DEPTH)
             if ratio >= MISS_RATIO:
                 self.factors[oid] = self.factors.get(oid, 1.0) * min(ratio, MAX_RAISE)
-        for oid, _why in plan.unresolved:
+        for oid, why in plan.unresolved:
+            if why == BOUND_REASON:
+                continue  # not tried: says nothing about the obstacle
             self.unclearable[oid] = self.unclearable.get(oid, 0) + 1
             self.factors[oid] = self.factors.get(oid, 1.0) * UNCLEARABLE_RAISE
 

@@ -138,8 +138,13 @@ def drive_route(
     route: Route,
     *,
     cancel: Cancel | None = None,
+    cost_bound: float | None = None,
 ) -> Plan:
     """The (shortcut) route driven by the robot's model, displaced and verified.
+
+    ``cost_bound``: the MCD cost (:func:`cdviz.result.mcd_cost`) of the best plan the
+    caller holds; once stage 2 passes it the plan cannot win, so stage 2 stops and the
+    plan is returned unverified, unchecked (``displacement.cut_by_bound``).
 
     Raises:
         CdvizError: when the model cannot follow grid moves (a non-circular unicycle).
@@ -166,14 +171,18 @@ def drive_route(
         limits=dict(world.robot.limits),
     )
     dense = probe.dense_poses()
-    stage2 = run_displacement_stage(world, dense, cancel=cancel)
+    stage2 = run_displacement_stage(world, dense, cancel=cancel, cost_bound=cost_bound)
     metrics = dataclasses.replace(
         outcome_metrics(world, np.asarray(states, dtype=float), dense, stage2),
         overlap_stage_s=route.elapsed_s + smooth_s,
         displacement_stage_s=stage2.elapsed_s,
         extras={"overlap_status": "reached_goal", "overlap_steps": len(controls)},
     )
-    return checked_plan(world, dataclasses.replace(probe, displacement=stage2, metrics=metrics))
+    plan = dataclasses.replace(probe, displacement=stage2, metrics=metrics)
+    if cost_bound is not None and (stage2.cut_by_bound or mcd_cost(world, plan) > cost_bound):
+        why = f"costs more than the best plan so far ({cost_bound:.3f}): not checked"
+        return dataclasses.replace(plan, verified=False, problems=(why,))
+    return checked_plan(world, plan)
 
 
 def can_drive(world: World) -> bool:

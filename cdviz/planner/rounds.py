@@ -50,6 +50,7 @@ class Run(Protocol):
     def cache(self) -> SolverCache | None: ...
 
     def first_motion(self, plan: Plan) -> None: ...
+    def cost_bound(self) -> float | None: ...
 
     def stop(self) -> bool: ...
     def check_cancel(self) -> None: ...
@@ -173,7 +174,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         search = depth.popleft()
         depth_steps += 1
         label = f"{search.name}#{search.steps + 1}{tag}"
-        run.attempt(label, lambda: search.next(run.budget), repaired)
+        run.attempt(label, lambda: search.next(run.budget, run.cost_bound()), repaired)
         if not search.exhausted:
             depth.append(search)  # take turns: start heading, then all headings
 

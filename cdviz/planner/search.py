@@ -28,6 +28,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from cdviz.cancel import Cancel
+from cdviz.displace import BOUND_REASON
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import footprint
 from cdviz.planner.refine import (
@@ -171,6 +172,14 @@ class _Run:
         if call is not None and self.accepting and not late:
             call(plan)
 
+    def cost_bound(self) -> float | None:
+        """MCD: the cost of the best verified plan (a candidate past it cannot win)."""
+        with self.lock:
+            best = self.best
+        if self.objective != "mcd" or best is None or not best.verified:
+            return None
+        return mcd_cost(self.world, best)
+
     def displaces_nothing(self) -> bool:
         return self.best is not None and self.best.verified and not self.best.displaced
 
@@ -213,6 +222,8 @@ class _Run:
             if not self.accepting:
                 return
             for oid, why in plan.unresolved:
+                if why == BOUND_REASON:
+                    continue  # stage 2 stopped before trying it: no news about it
                 o = next((o for o in self.world.obstacles if o.id == oid), None)
                 if o is not None and o.movable:
                     self.unclearable[oid] += 1
