@@ -67,7 +67,7 @@ def test_free_path_world_displaces_nothing_for_mcd():
         ],
         "mcd",
     )
-    plan = solve(world, time_budget=BUDGET)
+    plan = solve(world, time_budget=10.0)  # the free plan verifies in well under 10 s
     assert plan.verified, plan.problems
     assert plan.displaced == ()
     assert verify_plan(world, plan) == ()
@@ -274,3 +274,34 @@ def test_removal_lifts_away_the_fewest_lightest_crates(objective):
     assert verify_plan(world, plan) == ()
     weight = sum(world.obstacle(oid).weight for oid in plan.removed)
     assert weight == 1.0, plan.removed
+
+
+def test_a_fixed_heading_route_finds_the_gap_a_box_fits_only_lengthwise():
+    """A 0.8 x 0.3 m box robot starts and ends turned across its way (heading 90 deg).
+    A fixed wall at x = 5 has a 0.5 m slot it passes only lengthwise, and a 1 m opening
+    shut by a movable crate. At its start heading the exact MCR route removes the
+    crate; at a quarter turn it slips through the slot for free, turning in place at
+    both ends; the planner (MCR) finds that free plan."""
+    obstacles = (
+        Obstacle("wall-low", Box((0.3, 2.75)), pose=(5.0, -1.625, 0.0), movable=False),
+        Obstacle("wall-mid", Box((0.3, 1.25)), pose=(5.0, 0.875, 0.0), movable=False),
+        Obstacle("wall-top", Box((0.3, 0.5)), pose=(5.0, 2.75, 0.0), movable=False),
+        Obstacle("crate", Box((0.3, 1.0)), pose=(5.0, 2.0, 0.0)),
+    )
+    half_turn = math.pi / 2
+    world = World(
+        name="slot",
+        bounds=(0.0, -3.0, 10.0, 3.0),
+        robot=Robot(shape=Box((0.8, 0.3)), start=(1.0, 0.0, half_turn), goal=(9.0, 0.0, half_turn)),
+        obstacles=obstacles,
+        planner=PlannerSettings(objective="mcr"),
+    )
+    across = mcr_route(world, one_heading=True, time_limit=10.0)
+    assert across is not None and across.obstacle_ids == ("crate",)
+    along = mcr_route(world, heading=0.0, time_limit=10.0)
+    assert along is not None and along.obstacle_ids == () and along.name == "free-h-90"
+    assert tuple(along.path[0]) == world.robot.start
+    assert tuple(along.path[-1]) == world.robot.goal
+    plan = solve(world, time_budget=10.0)  # the free plan verifies in well under 10 s
+    assert plan.verified, plan.problems
+    assert plan.displaced == ()

@@ -11,17 +11,19 @@ translates; :func:`routes.grid_size`), then the searches over headings.
 
 from __future__ import annotations
 
+import math
 import queue
 from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Protocol
 
 from cdviz.cancel import Cancel
+from cdviz.errors import CdvizError
 from cdviz.plan import solve as two_stage
 from cdviz.planner.feedback import FeedbackSearch
 from cdviz.planner.pool import Found, Searches
-from cdviz.planner.refine import can_drive, follow_route
-from cdviz.planner.routes import Route
+from cdviz.planner.refine import can_drive, drive_route, follow_route
+from cdviz.planner.routes import Route, mcr_route
 from cdviz.result import Plan
 from cdviz.world import Circle, PlannerSettings, World
 
@@ -71,6 +73,23 @@ DEPTH_FIRST_STEPS = 2
 """MCD: feedback depth steps run before the paper's MPC and the route followers (a
 driven depth route is verified in a few tenths of a second and usually the best
 candidate; the MPC runs are kept for what the grids miss)."""
+
+
+HEADING_TURNS = (math.pi / 2, math.pi / 4, -math.pi / 4)
+"""MCR, non-circular robot: extra exact searches at these turns from the start heading."""
+
+
+def _heading_thunk(run: Run, world: World, heading: float) -> Thunk:
+    def make() -> Plan:
+        limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
+        route = mcr_route(world, heading=heading, time_limit=limit, cancel=run.stop)
+        if route is None:
+            raise CdvizError("no grid route at this heading")
+        if can_drive(world):
+            return drive_route(world, run.settings, route, cancel=run.budget)
+        return follow_route(world, run.settings, route, cancel=run.budget, cache=run.cache)
+
+    return make
 
 
 def _quick(world: World) -> tuple[bool, ...]:
@@ -155,9 +174,19 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         )
     ]
     if run.objective == "mcr":
-        mpc.append(
-            ("default", lambda: two_stage(world, run.settings, cancel=run.budget, cache=run.cache))
+        mpc.insert(
+            0,
+            ("default", lambda: two_stage(world, run.settings, cancel=run.budget, cache=run.cache)),
         )
+        if not isinstance(world.robot.shape, Circle):
+            # Exact MCR at other fixed headings, here (each a few tenths of a second):
+            # a box that fits a gap only sideways, while the worker searches all headings.
+            for turn in HEADING_TURNS:
+                heading = world.robot.start[2] + turn
+                mpc.insert(
+                    1 + HEADING_TURNS.index(turn),
+                    (f"mcr-h{round(math.degrees(turn))}", _heading_thunk(run, world, heading)),
+                )
     work: deque[tuple[str, Thunk]] = deque()
     seen: list[Route] = []
     received = 0

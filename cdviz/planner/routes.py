@@ -20,6 +20,7 @@ grid instead of exhausting memory (issue 14, item 2).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -28,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from cdviz.geometry import footprint, swept_footprint
+from cdviz.geometry import footprint, swept_footprint, wrap_angle
 from cdviz.grid import (
     ReferenceResult,
     default_distances,
@@ -129,6 +130,7 @@ def mcr_route(
     *,
     count: bool = False,
     one_heading: bool = False,
+    heading: float | None = None,
     time_limit: float = 1.0,
     cancel: Callable[[], bool] | None = None,
 ) -> Route | None:
@@ -136,9 +138,13 @@ def mcr_route(
 
     Named ``free`` when it overlaps nothing (a collision-free route), else ``mcr``
     (``mcr-count`` with ``count``); ``one_heading`` searches at the start heading
-    only (see :func:`grid_size`) and appends ``-1h`` to the name.
+    only (see :func:`grid_size`) and appends ``-1h`` to the name. ``heading`` [rad]:
+    at that one heading instead (a box that fits a gap only sideways), the route
+    turning in place at the start and the goal; the name ends ``-h<degrees>``.
     """
     started = time.perf_counter()
+    if heading is not None:
+        return _at_heading(world, heading, count=count, time_limit=time_limit, cancel=cancel)
     res, headings = grid_size(world, items=len(world.movable), one_heading=one_heading)
     result = solve_mcr(
         world,
@@ -152,6 +158,33 @@ def mcr_route(
     if result.feasible and not result.obstacle_ids:
         name = "free"
     return _route(name + ("-1h" if one_heading else ""), result, started)
+
+
+def _at_heading(
+    world: World,
+    heading: float,
+    *,
+    count: bool,
+    time_limit: float,
+    cancel: Callable[[], bool] | None,
+) -> Route | None:
+    """:func:`mcr_route` at one fixed heading, turning in place at both ends."""
+    robot = world.robot
+    turned = dataclasses.replace(
+        world,
+        robot=dataclasses.replace(
+            robot, start=(*robot.start[:2], heading), goal=(*robot.goal[:2], heading)
+        ),
+    )
+    route = mcr_route(turned, count=count, one_heading=True, time_limit=time_limit, cancel=cancel)
+    if route is None:
+        return None
+    degrees = round(math.degrees(wrap_angle(heading - robot.start[2])))
+    return dataclasses.replace(
+        route,
+        name=route.name.replace("-1h", f"-h{degrees}"),
+        path=np.vstack([np.asarray(robot.start), route.path, np.asarray(robot.goal)]),
+    )
 
 
 def _mcd_distances(world: World) -> tuple[float, ...]:
