@@ -270,11 +270,15 @@ class DepthMap:
         crowding: float = CROWDING,
         factors: dict[str, float] | None = None,
         avoid: frozenset[str] = frozenset(),
+        flat: bool = False,
     ) -> DepthRoute | None:
         """The cheapest route under ``length + kappa * integral of sum_i c_i * d_i``, with
         ``d_i`` the depth into obstacle i plus ``crowding`` times what exceeds its gap,
         and ``c_i`` its weight (twice for rotate-only) times ``factors[i]`` (default 1).
-        Poses overlapping an obstacle in ``avoid`` are blocked. None: no route."""
+        Poses overlapping an obstacle in ``avoid`` are blocked. ``flat`` (MCR): every
+        overlap counts :data:`REMOVAL_DEPTH` however deep, so the route pays per obstacle
+        (and still never goes deeper than an obstacle's ``max_displacement``).
+        None: no route."""
         t0 = time.perf_counter()
         world, grid = self.world, self.grid
         factors = factors or {}
@@ -286,6 +290,9 @@ class DepthMap:
             for h, d in enumerate(layer.depth):
                 if layer.id in avoid:
                     blocked[h, layer.iy, layer.ix] |= d > 1e-9
+                    continue
+                if flat:
+                    cost[h, layer.iy, layer.ix] += c * np.where(d > 0.0, REMOVAL_DEPTH, 0.0)
                     continue
                 cost[h, layer.iy, layer.ix] += c * (d + crowding * np.maximum(d - layer.gap, 0.0))
         cells = _dijkstra(grid, blocked, 1.0 + kappa * cost, world)

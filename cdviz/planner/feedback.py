@@ -74,7 +74,12 @@ class FeedbackSearch:
         avoid = frozenset(oid for oid, n in self.unclearable.items() if n >= 2)
         for _ in range(len(KAPPAS)):
             found = self.map.route(
-                kappa=KAPPAS[self.kappa_index % len(KAPPAS)], factors=self.factors, avoid=avoid
+                kappa=KAPPAS[self.kappa_index % len(KAPPAS)],
+                factors=self.factors,
+                avoid=avoid,
+                # MCR: every other route pays per obstacle instead of per metre of depth
+                # (fewer obstacles), the first one by depth (the likeliest to clear).
+                flat=self.settings.objective == "mcr" and self.steps % 2 == 0,
             )
             if found is None:
                 break

@@ -119,15 +119,16 @@ def _smoothing(
 ) -> tuple[World, np.ndarray, tuple[str, ...]]:
     """Where shortcuts may go: for an MCD route, clear of every obstacle at the pose
     the search moves it to (so the displacement it priced still clears the path);
-    for MCD otherwise, clear of every obstacle (overlaps stay where the grid route
-    has them: cutting deeper would cost displacement); for MCR, anywhere in the
-    obstacles the route removes anyway."""
+    for MCD otherwise, and for a depth route, clear of every obstacle (overlaps stay
+    where the grid route has them: cutting deeper would cost displacement, or pass a
+    ``max_displacement``); for MCR, anywhere in the obstacles the route removes anyway."""
     if route.targets:
         moved = world
         for oid, pose in route.targets:
             moved = moved.replace_obstacle(dataclasses.replace(moved.obstacle(oid), pose=pose))
         return moved, route.path, ()
-    if settings.objective == "mcd":
+    if settings.objective == "mcd" or route.name.startswith("depth"):
+        # A depth route chose how deep it goes into each obstacle: keep that.
         return world, route.path, ()
     return world, route.path, route.obstacle_ids
 

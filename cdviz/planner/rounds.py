@@ -191,7 +191,13 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     seen: list[Route] = []
     received = 0
     depth: deque[FeedbackSearch] = deque()
-    if run.objective == "mcd" and world.movable:
+    # MCR too when some obstacle's motion is limited: the MCR routes ignore limits, the
+    # depth map blocks what no allowed motion clears (and learns what stage 2 could not).
+    limited = any(
+        o.max_displacement is not None or o.motion in ("translate", "rotate") for o in world.movable
+    )
+    first_depth = DEPTH_FIRST_STEPS if run.objective == "mcd" else (1 if limited else 0)
+    if world.movable and (run.objective == "mcd" or limited):
         depth.extend(
             FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache)
             for oh in _quick(world)
@@ -243,7 +249,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
                 break
         if depth and run.displaces_nothing():
             depth.clear()  # a free route won: nothing can beat displacing nothing
-        if depth and (depth_steps < DEPTH_FIRST_STEPS or not mpc):
+        if depth and (depth_steps < first_depth or not mpc):
             depth_step()
         elif mpc:
             label, make = mpc.pop(0)
