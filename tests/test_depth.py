@@ -84,3 +84,18 @@ def test_feedback_search_ends_when_no_new_route_exists():
         for _ in range(10):
             search.next()
     assert search.exhausted
+
+
+def test_first_route_is_free_when_the_map_has_a_free_way():
+    """A movable disk narrows the lower gap but the upper one is open: the first route
+    the feedback search proposes overlaps nothing movable, and driven it displaces
+    nothing; on_motion sees the driven trajectory before stage 2."""
+    world = two_gaps(
+        Obstacle("plug", Circle(0.5), pose=(5.0, -1.5, 0.0)),
+        Obstacle("far", Circle(0.3), pose=(8.0, 2.5, 0.0)),
+    )
+    seen = []
+    plan = FeedbackSearch(world, world.planner).next(on_motion=seen.append)
+    assert plan.verified, plan.problems
+    assert plan.displaced == ()
+    assert len(seen) == 1 and not seen[0].displaced and seen[0].states == plan.states

@@ -14,6 +14,7 @@ verified like every other candidate; the best verified plan wins in
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from cdviz.cancel import Cancel
@@ -71,6 +72,13 @@ class FeedbackSearch:
         if self.map is None:
             stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
             self.map = DepthMap(self.world, one_heading=self.one_heading, cancel=stop)
+        if self.steps == 1:
+            # First a route that overlaps nothing movable, if the map has one: a free
+            # plan costs nothing, and it is found in one Dijkstra.
+            free = self.map.route(avoid=frozenset(o.id for o in self.world.movable))
+            if free is not None:
+                self.seen.add(())
+                return free
         avoid = frozenset(oid for oid, n in self.unclearable.items() if n >= 2)
         for _ in range(len(KAPPAS)):
             found = self.map.route(
@@ -92,12 +100,17 @@ class FeedbackSearch:
         self.exhausted = True
         raise CdvizError(f"{self.name}: no new route")
 
-    def next(self, cancel: Cancel | None = None, cost_bound: float | None = None) -> Plan:
+    def next(
+        self,
+        cancel: Cancel | None = None,
+        cost_bound: float | None = None,
+        on_motion: Callable[[Plan], None] | None = None,
+    ) -> Plan:
         """The next route, refined into a plan (verified or not), and learnt from.
 
         ``cost_bound``: the MCD cost of the best plan so far; a driven route that
         passes it stops early (:func:`refine.drive_route`) and is learnt from as far
-        as stage 2 got.
+        as stage 2 got. ``on_motion``: gets the driven route before stage 2 runs.
 
         Raises:
             CdvizError: no new route (``exhausted`` is then set).
@@ -110,7 +123,12 @@ class FeedbackSearch:
         found = self._next_route(cancel)
         if can_drive(self.world):
             plan = drive_route(
-                self.world, self.settings, found.route, cancel=cancel, cost_bound=cost_bound
+                self.world,
+                self.settings,
+                found.route,
+                cancel=cancel,
+                cost_bound=cost_bound,
+                on_motion=on_motion,
             )
         else:
             plan = follow_route(

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -140,8 +141,12 @@ def drive_route(
     *,
     cancel: Cancel | None = None,
     cost_bound: float | None = None,
+    on_motion: Callable[[Plan], None] | None = None,
 ) -> Plan:
     """The (shortcut) route driven by the robot's model, displaced and verified.
+
+    ``on_motion``: called with the driven trajectory (nothing displaced yet) before
+    stage 2 runs, as :func:`cdviz.plan.solve` does with stage 1's.
 
     ``cost_bound``: the MCD cost (:func:`cdviz.result.mcd_cost`) of the best plan the
     caller holds; once stage 2 passes it the plan cannot win, so stage 2 stops and the
@@ -171,6 +176,8 @@ def drive_route(
         model=world.robot.model,
         limits=dict(world.robot.limits),
     )
+    if on_motion is not None:
+        on_motion(probe)
     dense = probe.dense_poses()
     stage2 = run_displacement_stage(world, dense, cancel=cancel, cost_bound=cost_bound)
     metrics = dataclasses.replace(

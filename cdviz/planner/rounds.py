@@ -209,7 +209,11 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         search = depth.popleft()
         depth_steps += 1
         label = f"{search.name}#{search.steps + 1}{tag}"
-        run.attempt(label, lambda: search.next(run.budget, run.cost_bound()), repaired)
+        run.attempt(
+            label,
+            lambda: search.next(run.budget, run.cost_bound(), on_motion=run.first_motion),
+            repaired,
+        )
         if not search.exhausted:
             depth.append(search)  # take turns: start heading, then all headings
 
