@@ -67,15 +67,37 @@ class _Grid:
         return iy, ix
 
 
+SEGMENT_BATCH = 64
+"""Boundary segments measured against all window cells at once (bounds the temporary
+arrays to 64 x cells floats)."""
+
+
 def _signed_distance(geom, grid: _Grid, iy: slice, ix: slice) -> np.ndarray:
     """Signed distance [m] from the cell centres of the window ``iy, ix`` to ``geom``'s
-    boundary (negative inside), exact at the centres."""
+    boundary (negative inside), exact at the centres.
+
+    Point-to-segment distances in numpy over the boundary's segments: building a
+    shapely point per cell cost more than the whole rest of the map.
+    """
     X, Y = grid.centres(iy, ix)
-    points = shapely.points(X, Y)
-    boundary = geom.boundary
-    d = shapely.distance(boundary, points)
-    inside = shapely.contains_xy(geom, X, Y)
-    return np.where(inside, -d, d)
+    px, py = X.ravel(), Y.ravel()
+    rings = [
+        np.asarray(ring.coords)
+        for part in shapely.get_parts(geom)
+        for ring in shapely.get_rings(part)
+    ]
+    a = np.vstack([r[:-1] for r in rings])
+    b = np.vstack([r[1:] for r in rings])
+    best = np.full(px.shape, np.inf)
+    for k in range(0, len(a), SEGMENT_BATCH):
+        ax, ay = a[k : k + SEGMENT_BATCH, :1], a[k : k + SEGMENT_BATCH, 1:]
+        dx, dy = b[k : k + SEGMENT_BATCH, :1] - ax, b[k : k + SEGMENT_BATCH, 1:] - ay
+        length2 = np.maximum(dx * dx + dy * dy, 1e-18)
+        t = np.clip(((px - ax) * dx + (py - ay) * dy) / length2, 0.0, 1.0)
+        ex, ey = px - (ax + t * dx), py - (ay + t * dy)
+        best = np.minimum(best, np.sqrt(ex * ex + ey * ey).min(axis=0))
+    inside = shapely.contains_xy(geom, px, py)
+    return np.where(inside, -best, best).reshape(X.shape)
 
 
 def _window(grid: _Grid, bounds: tuple[float, float, float, float], pad: float):
@@ -100,6 +122,8 @@ class _Robot:
             w = c @ rot.T
             self.offsets.append(np.rint(w[:, ::-1] / grid.res).astype(int))
         self.reach = float(np.max(np.hypot(c[:, 0], c[:, 1]) + self.radii))
+        self.shift = int(max(np.abs(o).max() for o in self.offsets))
+        """The largest whole-cell offset of a circle from the centre."""
 
 
 def _depth_layers(
@@ -122,8 +146,9 @@ def _padded_window(grid: _Grid, iy: slice, ix: slice, pad: int) -> tuple[slice, 
     return slice(iy.start - pad, iy.stop + pad), slice(ix.start - pad, ix.stop + pad)
 
 
-def _field(geom, grid: _Grid, iy: slice, ix: slice, pad: int) -> np.ndarray:
-    """Signed distance on the window grown by ``pad`` cells (cells off the grid too)."""
+def _field(geom, grid: _Grid, iy: slice, ix: slice, pad: int, disk=None) -> np.ndarray:
+    """Signed distance on the window grown by ``pad`` cells (cells off the grid too);
+    ``disk`` = (cx, cy, r) for a circle (exact, not its polygon)."""
     big = _Grid(
         grid.x0 + (ix.start - pad) * grid.res,
         grid.y0 + (iy.start - pad) * grid.res,
@@ -132,7 +157,17 @@ def _field(geom, grid: _Grid, iy: slice, ix: slice, pad: int) -> np.ndarray:
         iy.stop - iy.start + 2 * pad,
         grid.headings,
     )
+    if disk is not None:
+        X, Y = big.centres(slice(None), slice(None))
+        return np.hypot(X - disk[0], Y - disk[1]) - disk[2]
     return _signed_distance(geom, big, slice(None), slice(None))
+
+
+def _disk(o: Obstacle) -> tuple[float, float, float] | None:
+    """(x, y, r) of a circular obstacle, else None."""
+    if isinstance(o.shape, Circle):
+        return (o.pose[0], o.pose[1], o.shape.radius)
+    return None
 
 
 REMOVAL_DEPTH = 0.5
@@ -215,7 +250,7 @@ class DepthMap:
         grid = _Grid(xmin, ymin, res, nx, ny, ths)
         self.grid = grid
         body = _Robot(world, grid)
-        pad = int(math.ceil(body.reach / res)) + 2
+        pad = body.shift + 1  # the fields are sampled at most this many cells off
         stop = cancel or (lambda: False)
 
         # Blocked: a covering circle leaves the bounds or comes near a fixed obstacle.
@@ -234,7 +269,7 @@ class DepthMap:
             iy, ix = _window(grid, geom.bounds, body.reach + 2 * res)
             if iy.stop <= iy.start or ix.stop <= ix.start:
                 continue
-            sd = _field(geom, grid, iy, ix, pad) - FIXED_MARGIN
+            sd = _field(geom, grid, iy, ix, pad, _disk(o)) - FIXED_MARGIN
             shape = (iy.stop - iy.start, ix.stop - ix.start)
             for h, layer in enumerate(_depth_layers(sd, body, pad, shape)):
                 blocked[h, iy, ix] |= layer > 0
@@ -249,7 +284,7 @@ class DepthMap:
             iy, ix = _window(grid, geom.bounds, body.reach + 2 * res)
             if iy.stop <= iy.start or ix.stop <= ix.start:
                 continue
-            sd = _field(geom, grid, iy, ix, pad)
+            sd = _field(geom, grid, iy, ix, pad, _disk(o))
             shape = (iy.stop - iy.start, ix.stop - ix.start)
             depth = [np.maximum(d, 0.0) for d in _depth_layers(sd, body, pad, shape)]
             if o.removable:
