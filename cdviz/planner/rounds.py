@@ -126,6 +126,61 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
     return mcr + mcd
 
 
+def _local_candidates(run: Run, world: World) -> list[tuple[str, Thunk]]:
+    """What this process runs besides depth steps and route followers, in order: the
+    paper's MPC; for MCR first the default weighted-grid steering and, for a
+    non-circular robot, exact searches at other fixed headings."""
+    mpc: list[tuple[str, Thunk]] = [
+        (
+            "paper",
+            lambda: two_stage(
+                world,
+                run.settings,
+                cancel=run.budget,
+                seed="off",
+                cache=run.cache,
+                on_motion=run.first_motion,
+            ),
+        )
+    ]
+    if run.objective != "mcr":
+        return mpc
+    default = (
+        "default",
+        lambda: two_stage(world, run.settings, cancel=run.budget, cache=run.cache),
+    )
+    headings: list[tuple[str, Thunk]] = []
+    if not isinstance(world.robot.shape, Circle):
+        # Exact MCR at other fixed headings, here (each a few tenths of a second): a box
+        # that fits a gap only sideways, while the worker searches all headings.
+        headings = [
+            (
+                f"mcr-h{round(math.degrees(turn))}",
+                _heading_thunk(run, world, world.robot.start[2] + turn),
+            )
+            for turn in HEADING_TURNS
+        ]
+    return [default, *headings, *mpc]
+
+
+def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]:
+    """The round's feedback depth searches (start heading, then all headings) and how
+    many of their steps run before anything else here.
+
+    MCD always; MCR when some obstacle's motion is limited (``max_displacement``,
+    translate- or rotate-only): the MCR routes ignore limits, the depth map blocks what
+    no allowed motion clears (and learns what stage 2 could not)."""
+    limited = any(
+        o.max_displacement is not None or o.motion in ("translate", "rotate") for o in world.movable
+    )
+    if not world.movable or not (run.objective == "mcd" or limited):
+        return deque(), 0
+    searches = deque(
+        FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache) for oh in _quick(world)
+    )
+    return searches, DEPTH_FIRST_STEPS if run.objective == "mcd" else 1
+
+
 def run_round(run: Run, world: World, tag: str = "") -> None:
     """Every candidate of one round on ``world`` (the original or a repaired copy)."""
     searches = Searches(run.stop)
@@ -160,48 +215,11 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         searches.submit(kind, world, on_done(label), **options)
     searches.run_inline()  # no worker: the searches run here first
 
-    mpc: list[tuple[str, Thunk]] = [
-        (
-            "paper",
-            lambda: two_stage(
-                world,
-                run.settings,
-                cancel=run.budget,
-                seed="off",
-                cache=run.cache,
-                on_motion=run.first_motion,
-            ),
-        )
-    ]
-    if run.objective == "mcr":
-        mpc.insert(
-            0,
-            ("default", lambda: two_stage(world, run.settings, cancel=run.budget, cache=run.cache)),
-        )
-        if not isinstance(world.robot.shape, Circle):
-            # Exact MCR at other fixed headings, here (each a few tenths of a second):
-            # a box that fits a gap only sideways, while the worker searches all headings.
-            for turn in HEADING_TURNS:
-                heading = world.robot.start[2] + turn
-                mpc.insert(
-                    1 + HEADING_TURNS.index(turn),
-                    (f"mcr-h{round(math.degrees(turn))}", _heading_thunk(run, world, heading)),
-                )
+    mpc = _local_candidates(run, world)
     work: deque[tuple[str, Thunk]] = deque()
     seen: list[Route] = []
     received = 0
-    depth: deque[FeedbackSearch] = deque()
-    # MCR too when some obstacle's motion is limited: the MCR routes ignore limits, the
-    # depth map blocks what no allowed motion clears (and learns what stage 2 could not).
-    limited = any(
-        o.max_displacement is not None or o.motion in ("translate", "rotate") for o in world.movable
-    )
-    first_depth = DEPTH_FIRST_STEPS if run.objective == "mcd" else (1 if limited else 0)
-    if world.movable and (run.objective == "mcd" or limited):
-        depth.extend(
-            FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache)
-            for oh in _quick(world)
-        )
+    depth, first_depth = _depth_searches(run, world)
     depth_steps = 0
 
     def depth_step() -> None:
