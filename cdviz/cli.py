@@ -1,5 +1,10 @@
 """The ``cdviz`` command: one subcommand per job, each a ``_cmd_<name>(args) -> int``.
 
+This module builds the parser and dispatches. The small commands live here; the
+bigger ones (``info``, ``solve``) have a module each in :mod:`cdviz.commands`, with
+``add_parser(subparsers)`` and ``run(args)``, and ``generate`` and ``batch`` live
+in their own packages.
+
 Exit codes: 0 success, 2 bad input (an invalid world, a usage error), 1 other
 failures. Errors are one line on stderr, ``error: <file>: <field>: found <value>;
 <allowed>``.
@@ -11,14 +16,17 @@ To add a command, write ``_add_<name>(subparsers)`` that registers its parser wi
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import math
 import sys
-from collections import Counter
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, TextIO
 
 from cdviz import __version__
+from cdviz.commands import info, solve
+from cdviz.commands.console import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK
+from cdviz.commands.console import error as _error
+from cdviz.commands.console import say as _say
+from cdviz.commands.console import world_help as _world_help
+from cdviz.commands.info import describe_shape, info_rows
+from cdviz.commands.solve import DEFAULT_TIME_BUDGET_S, STRATEGIES, planner_settings
 from cdviz.errors import CdvizError, WorldError
 from cdviz.world import (
     MAX_COORDINATE,
@@ -28,60 +36,12 @@ from cdviz.world import (
     MAX_POLYGON_VERTICES,
     MIN_LIMIT,
     MIN_SHAPE_SIZE,
-    Box,
-    Circle,
-    PlannerSettings,
-    Shape,
-    World,
     load_world,
-    shipped_worlds,
 )
 
-if TYPE_CHECKING:
-    from cdviz.plan import Plan
-
-EXIT_OK = 0
-EXIT_FAILURE = 1
-EXIT_BAD_INPUT = 2
-
-DESCRIPTION_WIDTH = 100
-"""Longest description `cdviz info` prints [characters]."""
-WORLD_HELP = "a world file, or the name of a shipped world ({names})"
-
-
-def _world_help() -> str:
-    try:
-        names = ", ".join(shipped_worlds())
-    except OSError:  # pragma: no cover - a broken install still gets help
-        names = "none found"
-    return WORLD_HELP.format(names=names)
-
-
-def _printable(text: str, stream: TextIO) -> str:
-    """The text with what the stream cannot encode backslash-escaped.
-
-    A file name from the command line may hold undecodable bytes (as lone
-    surrogates) and a terminal may not be UTF-8; printing must not raise.
-    """
-    encoding = getattr(stream, "encoding", None) or "utf-8"
-    return text.encode(encoding, "backslashreplace").decode(encoding, "replace")
-
-
-def _say(line: str) -> None:
-    """Print one line to stdout, escaping control characters and what it cannot encode.
-
-    World names and descriptions are the file's text: an escape sequence in
-    them must not reach the terminal as one.
-    """
-    if not line.isprintable():
-        line = "".join(c if c.isprintable() else repr(c)[1:-1] for c in line)
-    print(_printable(line, sys.stdout))
-
-
-def _error(message: object) -> None:
-    """Print one error line to stderr (escaping what it cannot show)."""
-    print(_printable(f"error: {message}", sys.stderr), file=sys.stderr)
-
+_cmd_info = info.run
+_cmd_solve = solve.run
+"""The command functions that moved, under this module's ``_cmd_<name>`` names."""
 
 # --------------------------------------------------------------------------- validate
 
@@ -116,356 +76,6 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             f"({len(world.movable)} movable, {len(world.fixed)} fixed)"
         )
     return status
-
-
-# --------------------------------------------------------------------------- info
-
-
-def _add_info(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "info",
-        help="print a short summary of a world",
-        description="Print a summary table of a world: bounds, robot, obstacles, planner.",
-    )
-    parser.add_argument("world", metavar="WORLD", help=_world_help())
-    parser.set_defaults(func=_cmd_info)
-
-
-def _num(value: float) -> str:
-    return f"{value:g}"
-
-
-def _pose(pose: Sequence[float]) -> str:
-    return f"({_num(pose[0])}, {_num(pose[1])}, {_num(pose[2])} rad)"
-
-
-def describe_shape(shape: Shape) -> str:
-    """A short human description of a shape, e.g. ``box 0.6 x 0.4 m``."""
-    if isinstance(shape, Circle):
-        return f"circle r={_num(shape.radius)} m"
-    if isinstance(shape, Box):
-        return f"box {_num(shape.size[0])} x {_num(shape.size[1])} m"
-    return f"polygon, {len(shape.vertices)} vertices, area {_num(round(shape.area, 4))} m^2"
-
-
-def info_rows(world: World) -> list[tuple[str, str]]:
-    """The (label, value) rows that ``cdviz info`` prints for a world."""
-    from cdviz.dynamics import DEFAULT_LIMITS
-
-    xmin, ymin, xmax, ymax = world.bounds
-    limits = {**DEFAULT_LIMITS[world.robot.model], **world.robot.limits}
-    movable = world.movable
-    heavy = [o for o in movable if o.weight > 1.0]
-    kinds = Counter(o.shape.type for o in world.obstacles)
-    motions = Counter(o.motion for o in movable)
-    p = world.planner
-    rows = [
-        ("name", world.name),
-        (
-            "bounds",
-            f"x {_num(xmin)} .. {_num(xmax)}, y {_num(ymin)} .. {_num(ymax)} "
-            f"({_num(xmax - xmin)} x {_num(ymax - ymin)} m)",
-        ),
-        ("robot shape", describe_shape(world.robot.shape)),
-        (
-            "robot model",
-            f"{world.robot.model}, limits "
-            + ", ".join(f"{k}={_num(v)}" for k, v in limits.items()),
-        ),
-        ("start", _pose(world.robot.start)),
-        ("goal", _pose(world.robot.goal)),
-        (
-            "straight line",
-            f"{_num(round(math.dist(world.robot.start[:2], world.robot.goal[:2]), 3))} m",
-        ),
-        (
-            "obstacles",
-            f"{len(world.obstacles)}: {len(movable)} movable, {len(world.fixed)} fixed, "
-            f"{len(heavy)} heavy (movable, weight > 1)",
-        ),
-        ("shape types", ", ".join(f"{k} {kinds[k]}" for k in sorted(kinds)) or "none"),
-        ("motions", ", ".join(f"{k} {motions[k]}" for k in sorted(motions)) or "none"),
-        (
-            "planner",
-            f"objective {p.objective}, horizon {p.horizon}, dt {_num(p.dt)} s, "
-            f"M_x {_num(p.M_x)}, M_i {_num(p.M_i)}, M_u {_num(p.M_u)}, M_g {_num(p.M_g)}",
-        ),
-    ]
-    if world.description:
-        text = " ".join(world.description.split())
-        if len(text) > DESCRIPTION_WIDTH:
-            text = text[: DESCRIPTION_WIDTH - 3].rstrip() + "..."
-        rows.insert(1, ("description", text))
-    return rows
-
-
-def _cmd_info(args: argparse.Namespace) -> int:
-    try:
-        world = load_world(args.world)
-    except WorldError as error:
-        _error(error)
-        return EXIT_BAD_INPUT
-    rows = info_rows(world)
-    width = max(len(label) for label, _ in rows)
-    for label, value in rows:
-        _say(f"{label:<{width}}  {value}")
-    return EXIT_OK
-
-
-# --------------------------------------------------------------------------- solve
-
-TWO_STAGE_OBJECTIVES = ("mcd", "mcr", "shortest")
-STRATEGIES = ("best", "paper", "two-stage", "mcr-route")
-"""``--strategy`` values (:data:`cdviz.planner.STRATEGIES`; not imported: it loads CasADi)."""
-DEFAULT_TIME_BUDGET_S = 1.8
-"""``--time-budget`` default shown in the help (:data:`cdviz.planner.DEFAULT_TIME_BUDGET`)."""
-REFERENCE_OBJECTIVES = ("mcr-exact", "mcd-reference")
-
-
-def _add_solve(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "solve",
-        help="plan a path through movable obstacles and displace them; print a summary",
-        description="Plan on a world: by default the near-optimal planner (global candidate "
-        "routes, each refined by the MPC, displaced and exactly verified; the best verified "
-        "plan wins, each improvement is printed on stderr as it is found); --strategy paper "
-        "runs the paper's two-stage method once. Options override the world's planner block. "
-        "Exits 0 for "
-        "a verified plan, 1 when the solve fails or the plan does not verify (the plan is "
-        "still written, marked unverified), 2 for an invalid world.",
-    )
-    parser.add_argument("world", metavar="WORLD", help=_world_help())
-    parser.add_argument(
-        "--objective",
-        choices=TWO_STAGE_OBJECTIVES + REFERENCE_OBJECTIVES,
-        help="mcd (least displacement), mcr (fewest obstacles), shortest (the baseline), "
-        "or a grid reference: mcr-exact, mcd-reference",
-    )
-    parser.add_argument("--horizon", type=int, metavar="L", help="MPC look-ahead [steps]")
-    parser.add_argument("--mi", type=float, metavar="X", help="overlap weight M_i")
-    parser.add_argument("--mx", type=float, metavar="X", help="state weight M_x")
-    parser.add_argument("--mu", type=float, metavar="X", help="control weight M_u")
-    parser.add_argument("--mg", type=float, metavar="X", help="goal weight M_g")
-    parser.add_argument("--dt", type=float, metavar="S", help="MPC step [s]")
-    parser.add_argument(
-        "--stage",
-        choices=("all", "overlap"),
-        default="all",
-        help="'overlap' runs stage 1 only and prints its summary",
-    )
-    parser.add_argument(
-        "--resolution", type=float, default=0.1, help="grid resolution of the references [m]"
-    )
-    parser.add_argument(
-        "--strategy",
-        choices=STRATEGIES,
-        default="best",
-        help="'best' (default: candidates, refinement, repair; the best verified plan wins), "
-        "'paper' (the paper's two-stage method unchanged), 'two-stage' (one run, MCR stage 1 "
-        "following a weighted grid path), 'mcr-route' (one run following the exact grid MCR "
-        "route)",
-    )
-    parser.add_argument(
-        "--time-budget",
-        type=float,
-        metavar="S",
-        help="--strategy best: no new candidate starts after S seconds (default "
-        f"{DEFAULT_TIME_BUDGET_S:g}) [s]",
-    )
-    parser.add_argument("-o", "--output", metavar="PLAN.json", help="write the plan as JSON")
-    parser.add_argument("-v", "--verbose", action="store_true", help="show the solver log")
-    parser.set_defaults(func=_cmd_solve)
-
-
-def planner_settings(world: World, args: argparse.Namespace) -> PlannerSettings:
-    """The world's planner block with the command-line overrides applied (and checked)."""
-    overrides = {
-        "objective": args.objective if args.objective in TWO_STAGE_OBJECTIVES else None,
-        "horizon": args.horizon,
-        "M_i": args.mi,
-        "M_x": args.mx,
-        "M_u": args.mu,
-        "M_g": args.mg,
-        "dt": args.dt,
-    }
-    try:  # PlannerSettings checks itself; name the flag, not the field, in the error
-        settings = dataclasses.replace(
-            world.planner, **{k: v for k, v in overrides.items() if v is not None}
-        )
-    except WorldError as error:
-        flag = f"--{error.field.lower().replace('_', '')}"
-        raise WorldError(flag, "", error.value, error.allowed) from None
-    return settings
-
-
-def _progress_printer(enabled: bool):
-    """A progress callback that redraws one stderr line per stage (only on a terminal)."""
-    if not enabled:
-        return None
-    last: dict[str, int] = {}
-
-    def report(stage: str, fraction: float) -> None:
-        percent = int(100 * fraction)
-        if last.get(stage) == percent:
-            return
-        last[stage] = percent
-        print(f"\r{stage:<13} {percent:3d} %", end="" if percent < 100 else "\n", file=sys.stderr)
-
-    return report
-
-
-def plan_rows(plan: Plan) -> list[tuple[str, str]]:
-    """The (label, value) rows that ``cdviz solve`` prints for a plan."""
-    m = plan.metrics
-    rows = [
-        ("world", plan.world),
-        ("objective", plan.objective),
-        ("reached goal", f"{'yes' if m.reached_goal else 'no'} (error {m.goal_error:.3f} m)"),
-        ("displaced obstacles", str(m.displaced_count)),
-        ("total displacement", f"{m.total_displacement:.3f} m"),
-        ("total rotation", f"{m.total_rotation:.3f} rad"),
-        ("path length", f"{m.path_length:.3f} m"),
-        ("overlap stage", f"{m.overlap_stage_s:.3f} s ({plan.overlap.status})"),
-        ("displacement stage", f"{m.displacement_stage_s:.3f} s"),
-        ("verified", "yes" if plan.verified else "NO"),
-    ]
-    ref = m.extras
-    if "reference_s" in ref:  # a grid reference: its search replaces the overlap stage
-        rows[7] = (
-            "reference search",
-            f"{ref['reference_s']:.3f} s ({ref.get('reference_status', 'done')}, "
-            f"cost {ref.get('reference_cost')}, lower bound {ref.get('reference_lower_bound')})",
-        )
-    if plan.displaced:
-        rows.insert(4, ("moved", ", ".join(d.id for d in plan.displaced)))
-    return rows
-
-
-def _print_rows(rows: Sequence[tuple[str, str]]) -> None:
-    width = max(len(label) for label, _ in rows)
-    for label, value in rows:
-        print(f"{label:<{width}}  {value}")
-
-
-def _check_strategy_flags(args: argparse.Namespace) -> None:
-    """Refuse flags that mean nothing for the chosen strategy (one spelling per option)."""
-    if args.time_budget is not None:
-        if args.strategy != "best":
-            raise WorldError(
-                "--time-budget",
-                "",
-                args.time_budget,
-                f"--time-budget bounds --strategy best only: drop it with --strategy "
-                f"{args.strategy}",
-            )
-        if not (math.isfinite(args.time_budget) and args.time_budget > 0):
-            raise WorldError("--time-budget", "", args.time_budget, "a number of seconds > 0")
-
-
-def _improvement_printer():
-    """An ``on_improved`` callback that prints each better verified plan on stderr."""
-    last: list[Plan] = []
-
-    def report(plan: Plan) -> None:
-        m = plan.metrics
-        figure = (
-            f"weighted count {m.displaced_weight:g}, {m.total_displacement:.3f} m"
-            if plan.objective == "mcr"
-            else f"{m.total_displacement:.3f} m"
-        )
-        if last:
-            b = last[-1].metrics
-            was = (
-                f"weighted count {b.displaced_weight:g}, {b.total_displacement:.3f} m"
-                if plan.objective == "mcr"
-                else f"{b.total_displacement:.3f} m"
-            )
-            line = f"improved: {was} -> {figure}"
-        else:
-            line = f"improved: first verified plan, {figure}"
-        candidate = m.extras.get("candidate")
-        print(line + (f" ({candidate})" if candidate else ""), file=sys.stderr, flush=True)
-        last.append(plan)
-
-    return report
-
-
-def _run_planner(world: World, settings: PlannerSettings, args: argparse.Namespace) -> Plan:
-    progress = _progress_printer(sys.stderr.isatty())
-    if args.objective in REFERENCE_OBJECTIVES:
-        from cdviz.compare import reference_plan
-
-        return reference_plan(world, args.objective, args.resolution)
-    if args.strategy != "best":
-        # planner.solve(strategy=...) is this call with the strategy's steering; calling it
-        # here keeps -v (the solver log).
-        from cdviz.plan import solve as two_stage
-        from cdviz.planner import SEED_OF
-
-        seed = SEED_OF[args.strategy]
-        return two_stage(world, settings, progress=progress, verbose=args.verbose, seed=seed)
-    from cdviz.planner import DEFAULT_TIME_BUDGET, solve
-
-    budget = args.time_budget if args.time_budget is not None else DEFAULT_TIME_BUDGET
-    plan = solve(
-        world, settings, time_budget=budget, progress=progress, on_improved=_improvement_printer()
-    )
-    if args.verbose:
-        for candidate in plan.metrics.extras.get("candidates", ()) or ():
-            print(f"candidate: {candidate}", file=sys.stderr)
-    return plan
-
-
-def _cmd_solve(args: argparse.Namespace) -> int:
-    _check_strategy_flags(args)
-    world = load_world(args.world)
-    settings = planner_settings(world, args)
-    if args.stage == "overlap":
-        return _solve_overlap_only(world, settings, args)
-    plan = _run_planner(world, settings, args)
-    _print_rows(plan_rows(plan))
-    if args.output:
-        from cdviz.plan import save_plan
-
-        save_plan(plan, args.output)
-        print(f"plan written to {args.output}")
-    if plan.verified:
-        return EXIT_OK
-    for problem in plan.problems:
-        _error(problem)
-    return EXIT_FAILURE
-
-
-def _solve_overlap_only(world: World, settings: PlannerSettings, args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from cdviz.overlap import run_overlap_stage
-
-    result = run_overlap_stage(world, settings, verbose=args.verbose)
-    steps = np.asarray(result.step_ms) if result.step_ms else np.zeros(1)
-    _print_rows(
-        [
-            ("world", world.name),
-            ("objective", settings.objective),
-            ("status", f"{result.status}: {result.message}" if result.message else result.status),
-            ("MPC steps", str(len(result.controls))),
-            ("touched obstacles", f"{len(result.touched)} ({', '.join(result.touched)})"),
-            ("summed overlap", f"{result.summed_overlap:.3f} m"),
-            ("build", f"{result.build_s:.3f} s"),
-            ("MPC loop", f"{result.solve_s:.3f} s"),
-            (
-                "per step",
-                f"median {np.median(steps):.2f} ms, p95 {np.percentile(steps, 95):.2f} ms",
-            ),
-        ]
-    )
-    if args.output:
-        import json
-        from pathlib import Path
-
-        Path(args.output).write_text(json.dumps(result.to_dict(), indent=2) + "\n")
-        print(f"overlap result written to {args.output}")
-    return EXIT_OK if result.reached_goal else EXIT_FAILURE
 
 
 # --------------------------------------------------------------------------- serve
@@ -609,8 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"cdviz {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_validate(subparsers)
-    _add_info(subparsers)
-    _add_solve(subparsers)
+    info.add_parser(subparsers)
+    solve.add_parser(subparsers)
     _add_serve(subparsers)
     _add_render(subparsers)
     _add_experiments(subparsers)
@@ -648,6 +258,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         _error("interrupted")
         return 130
     return status
+
+
+__all__ = [  # with the names cdviz.cli had before info and solve moved to cdviz.commands
+    "DEFAULT_TIME_BUDGET_S",
+    "STRATEGIES",
+    "build_parser",
+    "describe_shape",
+    "info_rows",
+    "main",
+    "planner_settings",
+]
 
 
 if __name__ == "__main__":

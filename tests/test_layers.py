@@ -42,6 +42,7 @@ LAYERS: dict[str, int] = {
     "render": 8,
     # the front ends
     "app": 10,
+    "commands": 11,
     "cli": 11,
     "__main__": 12,
 }
