@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -216,3 +217,40 @@ def test_parser_has_one_function_per_command() -> None:
     parser = cli.build_parser()
     assert parser.parse_args(["validate", "a", "b"]).func is cli._cmd_validate
     assert parser.parse_args(["info", "a"]).func is cli._cmd_info
+
+
+def test_info_lists_each_obstacle_with_its_motion(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`cdviz info` prints one line per obstacle under a header: its motion (remove
+    included; 'fixed' for a fixed one, whose motion the planner ignores), its weight and
+    its largest displacement ('-' where none applies: fixed, or lifted away)."""
+    from cdviz.world import Box, Circle, Obstacle, World, load_world, save_world
+
+    base = load_world("tutorial")
+    world = World(
+        name="motions",
+        bounds=base.bounds,
+        robot=base.robot,
+        obstacles=(
+            Obstacle("crate", Box((0.5, 1.0)), pose=(5.0, 0.5, 0.0), motion="remove", weight=2.0),
+            Obstacle("wall", Box((0.4, 1.3)), pose=(5.0, 1.85, 0.0), movable=False),
+            Obstacle("ball", Circle(0.4), pose=(3.0, -1.0, 0.0), max_displacement=0.5),
+            Obstacle("bar", Box((1.0, 0.3)), pose=(7.0, -1.5, 0.25), motion="translate"),
+        ),
+    )
+    path = tmp_path / "motions.json"
+    save_world(world, path)
+    assert cli.main(["info", str(path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    summary = {line.partition("  ")[0]: line.partition("  ")[2].strip() for line in lines}
+    assert summary["motions"] == "remove 1, rigid 1, translate 1"
+    header = next(k for k, line in enumerate(lines) if line.startswith("obstacle  "))
+    table = [re.split(r"\s{2,}", line) for line in lines[header:]]
+    assert table[0] == ["obstacle", "shape", "pose", "motion", "weight", "max move"]
+    assert table[1:] == [
+        ["crate", "box 0.5 x 1 m", "(5, 0.5, 0 rad)", "remove", "2", "-"],
+        ["wall", "box 0.4 x 1.3 m", "(5, 1.85, 0 rad)", "fixed", "-", "-"],
+        ["ball", "circle r=0.4 m", "(3, -1, 0 rad)", "rigid", "1", "0.5 m"],
+        ["bar", "box 1 x 0.3 m", "(7, -1.5, 0.25 rad)", "translate", "1", "no limit"],
+    ]

@@ -1,4 +1,5 @@
-"""The solve, render and serve commands, run as real subprocesses."""
+"""The solve, render and serve commands, run as real subprocesses (and solve's summary rows
+of a real plan, in this process)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from cdviz.result import load_plan
+from cdviz.result import load_plan, mcd_cost, removed_weight
 from cdviz.verify import verify_plan
-from cdviz.world import load_world
+from cdviz.world import Box, Circle, Obstacle, PlannerSettings, Robot, World, load_world, save_world
 
 
 def run_cdviz(*args: str, timeout: float = 240) -> subprocess.CompletedProcess[str]:
@@ -177,3 +178,119 @@ def test_time_budget_outside_best_is_refused() -> None:
         assert result.returncode == 2, (args, result.stderr)
         assert says in result.stderr, (args, result.stderr)
         assert "total displacement" not in result.stdout
+
+
+# --------------------------------------------------------------------------- removal
+
+
+def crates(x: float) -> list[Obstacle]:
+    """A wall-to-wall curtain of removable 0.5 x 1 m crates across x (bounds y -3 .. 3): the
+    robot fits between none and none can be pushed, so every plan lifts one away; the
+    third from below weighs 3."""
+    return [
+        Obstacle(
+            f"crate-{k}",
+            Box((0.5, 1.0)),
+            pose=(x, -2.5 + k, 0.0),
+            motion="remove",
+            weight=3.0 if k == 2 else 1.0,
+        )
+        for k in range(6)
+    ]
+
+
+def corridor(name: str, obstacles: list[Obstacle], path: Path) -> World:
+    """A 10 x 6 m MCD world for a disk robot driving from x 1 to x 9, saved to path."""
+    world = World(
+        name=name,
+        bounds=(0.0, -3.0, 10.0, 3.0),
+        robot=Robot(shape=Circle(0.3), start=(1.0, 0.0, 0.0), goal=(9.0, 0.0, 0.0)),
+        obstacles=tuple(obstacles),
+        planner=PlannerSettings(objective="mcd"),
+    )
+    save_world(world, path)
+    return world
+
+
+def summary(stdout: str) -> dict[str, str]:
+    """The solve summary table as label -> value."""
+    rows = {}
+    for line in stdout.splitlines():
+        label, _, value = line.partition("  ")
+        rows[label] = value.strip()
+    return rows
+
+
+def test_solve_lists_removed_obstacles_apart_from_moved_ones(tmp_path: Path) -> None:
+    """A fixed wall whose only gap a rigid ball plugs, then a curtain of removable crates:
+    every plan pushes the ball and lifts a crate away. `cdviz solve` lists only the pushed
+    ball under "moved", the removed crates in their own row with their summed weight, and
+    the plan's MCD cost (cdviz.result.mcd_cost: displacement + removed weight); the plan
+    it writes verifies."""
+    world = corridor(
+        "gate-and-curtain",
+        [
+            Obstacle("wall-n", Box((0.4, 2.4)), pose=(3.0, 1.8, 0.0), movable=False),
+            Obstacle("wall-s", Box((0.4, 2.4)), pose=(3.0, -1.8, 0.0), movable=False),
+            Obstacle("ball", Circle(0.5), pose=(3.0, 0.0, 0.0)),
+            *crates(6.5),
+        ],
+        tmp_path / "gate.json",
+    )
+    out = tmp_path / "plan.json"
+    result = run_cdviz("solve", str(tmp_path / "gate.json"), "--strategy", "paper", "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    plan = load_plan(out)
+    assert verify_plan(world, plan) == ()
+    assert [d.id for d in plan.displaced if not d.removed] == ["ball"]
+    assert plan.removed and all(oid.startswith("crate-") for oid in plan.removed)
+    rows = summary(result.stdout)
+    assert rows["moved"] == "ball"
+    weight = sum(world.obstacle(oid).weight for oid in plan.removed)
+    assert removed_weight(world, plan) == weight
+    assert rows["removed"] == f"{', '.join(plan.removed)}, weight {weight:g}"
+    assert rows["displaced obstacles"] == f"{len(plan.displaced)} ({len(plan.removed)} removed)"
+    cost = mcd_cost(world, plan)
+    assert abs(cost - (plan.metrics.total_displacement + weight)) < 1e-9
+    assert rows["MCD cost"] == (
+        f"{cost:.3f} ({plan.metrics.total_displacement:.3f} m displacement "
+        f"+ removed weight {weight:g})"
+    )
+
+
+def test_best_strategy_reports_improvements_by_mcd_cost(tmp_path: Path) -> None:
+    """In a world with removable obstacles the default strategy's "improved:" lines give
+    the MCD cost (displacement + removed weight), never rising, and the last is the cost of
+    the plan it writes; a plan that only removes has a "removed" row and no "moved" row."""
+    world = corridor("curtain", crates(5.0), tmp_path / "curtain.json")
+    out = tmp_path / "plan.json"
+    result = run_cdviz(
+        "solve", str(tmp_path / "curtain.json"), "--time-budget", "1", "-o", str(out)
+    )
+    assert result.returncode == 0, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.startswith("improved:")]
+    assert lines, result.stderr
+    costs = [float(line.split("->")[-1].split("cost ")[1].split(" =")[0]) for line in lines]
+    assert costs == sorted(costs, reverse=True)
+    plan = load_plan(out)
+    assert plan.verified and verify_plan(world, plan) == ()
+    assert abs(costs[-1] - mcd_cost(world, plan)) < 5e-4
+    rows = summary(result.stdout)
+    assert "moved" not in rows and rows["removed"].startswith(plan.removed[0])
+    assert rows["MCD cost"].startswith(f"{mcd_cost(world, plan):.3f} (")
+
+
+def test_plan_without_removals_has_no_removal_rows() -> None:
+    """A plan that removes nothing (the tutorial, no removable obstacle) prints no
+    "removed" or "MCD cost" row, its "moved" row names exactly its displaced obstacles
+    and the "displaced obstacles" row is their count alone."""
+    from cdviz.commands.solve_output import plan_rows
+    from cdviz.plan import solve
+
+    world = load_world("tutorial")
+    plan = solve(world, seed="off")
+    assert plan.displaced and not plan.removed
+    rows = dict(plan_rows(plan, world))
+    assert "removed" not in rows and "MCD cost" not in rows
+    assert rows["moved"] == ", ".join(d.id for d in plan.displaced)
+    assert rows["displaced obstacles"] == str(len(plan.displaced))

@@ -1,4 +1,4 @@
-"""``cdviz info WORLD``: a summary table of a world."""
+"""``cdviz info WORLD``: a summary table of a world, then one line per obstacle."""
 
 from __future__ import annotations
 
@@ -7,12 +7,14 @@ import math
 from collections import Counter
 from collections.abc import Sequence
 
-from cdviz.commands.console import EXIT_BAD_INPUT, EXIT_OK, error, print_rows, world_help
+from cdviz.commands.console import EXIT_BAD_INPUT, EXIT_OK, error, print_rows, say, world_help
 from cdviz.errors import WorldError
-from cdviz.world import Box, Circle, Shape, World, load_world
+from cdviz.world import Box, Circle, Obstacle, Shape, World, load_world
 
 DESCRIPTION_WIDTH = 100
 """Longest description `cdviz info` prints [characters]."""
+OBSTACLE_COLUMNS = ("obstacle", "shape", "pose", "motion", "weight", "max move")
+"""Header of the per-obstacle table."""
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -20,20 +22,26 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "info",
         help="print a short summary of a world",
-        description="Print a summary table of a world: bounds, robot, obstacles, planner.",
+        description="Print a summary table of a world: bounds, robot, obstacles, planner; "
+        "then one line per obstacle: shape, pose, motion (rigid, translate, rotate, remove; "
+        "'fixed' for a fixed one), weight and the largest displacement allowed.",
     )
     parser.add_argument("world", metavar="WORLD", help=world_help())
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """``cdviz info``: print the summary rows."""
+    """``cdviz info``: print the summary rows and the obstacle table."""
     try:
         world = load_world(args.world)
     except WorldError as problem:
         error(problem)
         return EXIT_BAD_INPUT
     print_rows(info_rows(world))
+    if world.obstacles:
+        say("")
+        for line in _columns([OBSTACLE_COLUMNS, *(obstacle_row(o) for o in world.obstacles)]):
+            say(line)
     return EXIT_OK
 
 
@@ -103,3 +111,38 @@ def info_rows(world: World) -> list[tuple[str, str]]:
             text = text[: DESCRIPTION_WIDTH - 3].rstrip() + "..."
         rows.insert(1, ("description", text))
     return rows
+
+
+def obstacle_row(obstacle: Obstacle) -> tuple[str, ...]:
+    """One obstacle's cells under :data:`OBSTACLE_COLUMNS`.
+
+    A fixed obstacle's motion and weight are ignored by the planner, so they show as
+    ``fixed`` and ``-``; a removable one is lifted away, never moved a distance, so it
+    has no largest displacement (``-``).
+    """
+    if not obstacle.movable:
+        motion, weight, reach = "fixed", "-", "-"
+    else:
+        motion, weight = obstacle.motion, _num(obstacle.weight)
+        if obstacle.removable:
+            reach = "-"
+        elif obstacle.max_displacement is None:
+            reach = "no limit"
+        else:
+            reach = f"{_num(obstacle.max_displacement)} m"
+    return (
+        obstacle.id,
+        describe_shape(obstacle.shape),
+        _pose(obstacle.pose),
+        motion,
+        weight,
+        reach,
+    )
+
+
+def _columns(rows: Sequence[Sequence[str]]) -> list[str]:
+    """Rows of cells as lines, each column padded to its widest cell (two spaces apart)."""
+    widths = [max(len(row[k]) for row in rows) for k in range(len(rows[0]))]
+    return [
+        "  ".join(f"{c:<{w}}" for c, w in zip(row, widths, strict=True)).rstrip() for row in rows
+    ]

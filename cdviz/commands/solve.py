@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     if args.stage == "overlap":
         return _solve_overlap_only(world, settings, args)
     plan = _run_planner(world, settings, args)
-    print_rows(plan_rows(plan))
+    print_rows(plan_rows(plan, world))
     if args.output:
         from cdviz.plan import save_plan
 
@@ -173,7 +173,7 @@ def _run_planner(world: World, settings: PlannerSettings, args: argparse.Namespa
         settings,
         time_budget=budget,
         progress=progress,
-        on_improved=improvement_printer(),
+        on_improved=improvement_printer(world),
     )
     if args.verbose:
         for candidate in plan.metrics.extras.get("candidates", ()) or ():
