@@ -124,9 +124,19 @@ def _add_render(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("world", metavar="WORLD", help=_world_help())
     parser.add_argument("plan", nargs="?", metavar="PLAN.json", help="a plan written by solve")
-    parser.add_argument("-o", "--output", required=True, help="out.png, out.svg or out.pdf")
-    parser.add_argument("--size", default="1600x800", help="WIDTHxHEIGHT in pixels")
-    parser.add_argument("--stage", choices=("both", "overlap", "displaced"), default="both")
+    parser.add_argument(
+        "-o", "--output", required=True, metavar="FILE", help="out.png, out.svg or out.pdf"
+    )
+    parser.add_argument(
+        "--size", default="1600x800", help="WIDTHxHEIGHT in pixels (default 1600x800)"
+    )
+    parser.add_argument(
+        "--stage",
+        choices=("both", "overlap", "displaced"),
+        default="both",
+        help="with a plan: draw the overlap stage, the displaced obstacles, or both panels "
+        "(default both)",
+    )
     parser.set_defaults(func=_cmd_render)
 
 
@@ -214,7 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cdviz",
         description="Constraint displacement motion planning (MCD / MCR): plan a path "
-        "through movable obstacles, then displace the fewest / least.",
+        "through movable obstacles, then displace (or remove) the fewest / least.",
+        epilog="Run 'cdviz COMMAND --help' for a command's options. Exit codes: 0 success, "
+        "1 failure (e.g. no verified plan), 2 bad input (an invalid world or option), "
+        "130 interrupted.",
     )
     parser.add_argument("--version", action="version", version=f"cdviz {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)

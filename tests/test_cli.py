@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import re
 import subprocess
@@ -254,3 +255,21 @@ def test_info_lists_each_obstacle_with_its_motion(
         ["ball", "circle r=0.4 m", "(3, -1, 0 rad)", "rigid", "1", "0.5 m"],
         ["bar", "box 1 x 0.3 m", "(7, -1.5, 0.25 rad)", "translate", "1", "no limit"],
     ]
+
+
+def test_every_command_has_help(capsys: pytest.CaptureFixture[str]) -> None:
+    """`cdviz COMMAND --help` exits 0 for every registered command and prints its usage
+    line and its description ('experiments' forwards --help to its own parser, so its
+    usage names that parser)."""
+    parser = cli.build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert {"validate", "info", "solve", "serve", "render", "gap"} <= set(commands.choices)
+    for name, subparser in commands.choices.items():
+        with pytest.raises(SystemExit) as info:
+            cli.main([name, "--help"])
+        assert info.value.code == 0, name
+        out = capsys.readouterr().out
+        usage = "usage: " if name == "experiments" else f"usage: cdviz {name} "
+        assert out.startswith(usage), (name, out[:80])
+        first_words = " ".join((subparser.description or "").split()[:4])
+        assert name == "experiments" or first_words in " ".join(out.split()), name

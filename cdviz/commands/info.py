@@ -21,7 +21,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register ``cdviz info``."""
     parser = subparsers.add_parser(
         "info",
-        help="print a short summary of a world",
+        help="print a short summary of a world and one line per obstacle",
         description="Print a summary table of a world: bounds, robot, obstacles, planner; "
         "then one line per obstacle: shape, pose, motion (rigid, translate, rotate, remove; "
         "'fixed' for a fixed one), weight and the largest displacement allowed.",

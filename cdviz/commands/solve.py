@@ -67,7 +67,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="'overlap' runs stage 1 only and prints its summary",
     )
     parser.add_argument(
-        "--resolution", type=float, default=0.1, help="grid resolution of the references [m]"
+        "--resolution",
+        type=float,
+        default=0.1,
+        metavar="M",
+        help="grid resolution of the references mcr-exact and mcd-reference (default 0.1) [m]",
     )
     parser.add_argument(
         "--strategy",
