@@ -99,3 +99,17 @@ def test_first_route_is_free_when_the_map_has_a_free_way():
     assert plan.verified, plan.problems
     assert plan.displaced == ()
     assert len(seen) == 1 and not seen[0].displaced and seen[0].states == plan.states
+
+
+def test_a_depth_limit_keeps_routes_out_of_what_cannot_be_cleared():
+    """Given a limit on how deep a route may go into the lower gap's disk (as the
+    feedback sets after stage 2 failed on a bounded obstacle), the route no longer
+    grazes it 0.05 m deep but takes the upper gap through the plug."""
+    world = two_gaps(
+        Obstacle("plug", Circle(0.5), pose=(5.0, 1.5, 0.0)),
+        Obstacle("graze", Circle(0.225), pose=(5.0, -1.225, 0.0)),
+    )
+    depth_map = DepthMap(world)
+    assert depth_map.route().route.obstacle_ids == ("graze",)
+    limited = depth_map.route(limits={"graze": 0.01})
+    assert limited is not None and limited.route.obstacle_ids == ("plug",)

@@ -305,20 +305,24 @@ class DepthMap:
         crowding: float = CROWDING,
         factors: dict[str, float] | None = None,
         avoid: frozenset[str] = frozenset(),
+        limits: dict[str, float] | None = None,
         flat: bool = False,
     ) -> DepthRoute | None:
         """The cheapest route under ``length + kappa * integral of sum_i c_i * d_i``, with
         ``d_i`` the depth into obstacle i plus ``crowding`` times what exceeds its gap,
         and ``c_i`` its weight (twice for rotate-only) times ``factors[i]`` (default 1).
-        Poses overlapping an obstacle in ``avoid`` are blocked. ``flat`` (MCR): every
+        Poses overlapping an obstacle in ``avoid`` are blocked, and poses deeper into an
+        obstacle than ``limits[i]`` [m] (where stage 2 found it could not be moved out
+        of the way: the part of it the route may still overlap shrinks). ``flat`` (MCR): every
         overlap counts :data:`REMOVAL_DEPTH` however deep, so the route pays per obstacle
         (and still never goes deeper than an obstacle's ``max_displacement``).
         None: no route."""
         t0 = time.perf_counter()
         world, grid = self.world, self.grid
         factors = factors or {}
+        limits = limits or {}
         cost = np.zeros(self.blocked.shape)
-        blocked = self.blocked.copy() if avoid else self.blocked
+        blocked = self.blocked.copy() if avoid or limits else self.blocked
         for layer in self.layers:
             o = world.obstacle(layer.id)
             c = _cost_of(o) * factors.get(layer.id, 1.0)
@@ -326,6 +330,8 @@ class DepthMap:
                 if layer.id in avoid:
                     blocked[h, layer.iy, layer.ix] |= d > 1e-9
                     continue
+                if layer.id in limits:
+                    blocked[h, layer.iy, layer.ix] |= d > limits[layer.id]
                 if flat:
                     cost[h, layer.iy, layer.ix] += c * np.where(d > 0.0, REMOVAL_DEPTH, 0.0)
                     continue

@@ -36,7 +36,11 @@ obstacle's cost factor by the ratio (at most :data:`MAX_RAISE`)."""
 MAX_RAISE = 4.0
 UNCLEARABLE_RAISE = 8.0
 """An obstacle stage 2 could not clear: its factor grows this much; the second time it
-is avoided altogether."""
+is avoided altogether (one with a ``max_displacement``: first the depth the route may
+go into it halves, see :data:`LIMIT_SHRINK`, and only the third time it is avoided)."""
+LIMIT_SHRINK = 0.5
+"""Each time stage 2 could not clear a bounded obstacle, the depth a route may reach
+into it shrinks by this factor (from its ``max_displacement``)."""
 MIN_DEPTH = 0.05
 """Predicted depths below this count as this much [m] (a graze can still need a push)."""
 
@@ -59,6 +63,7 @@ class FeedbackSearch:
         self.map: DepthMap | None = None
         self.factors: dict[str, float] = {}
         self.unclearable: dict[str, int] = {}
+        self.limits: dict[str, float] = {}
         self.seen: set[tuple[str, ...]] = set()
         self.steps = 0
         self.kappa_index = 0
@@ -79,12 +84,15 @@ class FeedbackSearch:
             if free is not None:
                 self.seen.add(())
                 return free
-        avoid = frozenset(oid for oid, n in self.unclearable.items() if n >= 2)
+        avoid = frozenset(
+            oid for oid, n in self.unclearable.items() if n >= (3 if oid in self.limits else 2)
+        )
         for _ in range(len(KAPPAS)):
             found = self.map.route(
                 kappa=KAPPAS[self.kappa_index % len(KAPPAS)],
                 factors=self.factors,
                 avoid=avoid,
+                limits=self.limits,
                 # MCR: every other route pays per obstacle instead of per metre of depth
                 # (fewer obstacles), the first one by depth (the likeliest to clear).
                 flat=self.settings.objective == "mcr" and self.steps % 2 == 0,
@@ -158,6 +166,10 @@ class FeedbackSearch:
                 continue  # not tried: says nothing about the obstacle
             self.unclearable[oid] = self.unclearable.get(oid, 0) + 1
             self.factors[oid] = self.factors.get(oid, 1.0) * UNCLEARABLE_RAISE
+            bound = self.world.obstacle(oid).max_displacement
+            if bound is not None:
+                # Treat it as the region it can be moved out of: shallower overlaps only.
+                self.limits[oid] = LIMIT_SHRINK * self.limits.get(oid, bound)
 
 
 __all__ = ["FeedbackSearch"]
