@@ -92,6 +92,14 @@ def _heading_thunk(run: Run, world: World, heading: float) -> Thunk:
     return make
 
 
+def _limited(world: World) -> bool:
+    """Whether some movable obstacle's motion is limited (``max_displacement``, or
+    translate- or rotate-only): then a route that ignores motions may be unclearable."""
+    return any(
+        o.max_displacement is not None or o.motion in ("translate", "rotate") for o in world.movable
+    )
+
+
 def _quick(world: World) -> tuple[bool, ...]:
     """A non-circular robot is searched at its start heading first (fast), then over
     headings; a disk has one heading."""
@@ -122,6 +130,10 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         # The quick MCR search looks for a free route first (it is fast); then the
         # displacement searches, then MCR over headings.
         return mcr[:1] + mcd + mcr[1:]
+    if _limited(world):
+        # Only the displacement search knows motions and limits: right after the quick
+        # MCR search (rotate-only doors: the MCR routes go through where no turn clears).
+        return mcr[:1] + mcd[:1] + mcr[1:] + mcd[1:]
     # MCR: every MCR search (quick, then over headings) before the displacement ones.
     return mcr + mcd
 
@@ -170,10 +182,7 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
     MCD always; MCR when some obstacle's motion is limited (``max_displacement``,
     translate- or rotate-only): the MCR routes ignore limits, the depth map blocks what
     no allowed motion clears (and learns what stage 2 could not)."""
-    limited = any(
-        o.max_displacement is not None or o.motion in ("translate", "rotate") for o in world.movable
-    )
-    if not world.movable or not (run.objective == "mcd" or limited):
+    if not world.movable or not (run.objective == "mcd" or _limited(world)):
         return deque(), 0
     searches = deque(
         FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache) for oh in _quick(world)
