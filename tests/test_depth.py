@@ -113,3 +113,20 @@ def test_a_depth_limit_keeps_routes_out_of_what_cannot_be_cleared():
     assert depth_map.route().route.obstacle_ids == ("graze",)
     limited = depth_map.route(limits={"graze": 0.01})
     assert limited is not None and limited.route.obstacle_ids == ("plug",)
+
+
+def test_rotate_only_doors_are_passed_where_a_turn_clears_them():
+    """The issue's corridor with rotate-only doors hinged on its wall (generated family
+    ``doors-rotate``): a route down the middle leaves no turn that clears a door. The
+    map blocks poses no free turn of a door leaves, so the very first depth route keeps
+    to where the doors can swing aside, and it verifies with the doors only turned."""
+    from cdviz.generate import generate_world
+
+    world = generate_world("doors-rotate", 10, 0)
+    doors = {o.id for o in world.movable if o.motion == "rotate"}
+    assert doors
+    plan = FeedbackSearch(world, world.planner, one_heading=True).next()
+    assert plan.verified, plan.problems
+    assert verify_plan(world, plan) == ()
+    turned = [d for d in plan.displaced if d.id in doors]
+    assert turned and all(d.distance < 1e-9 and d.rotation > 0 for d in turned)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from shapely.geometry.base import BaseGeometry
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -163,6 +164,68 @@ def _field(geom, grid: _Grid, iy: slice, ix: slice, pad: int, disk=None) -> np.n
     return _signed_distance(geom, big, slice(None), slice(None))
 
 
+TURNS = tuple(
+    np.deg2rad(a) for a in (15, 30, 45, 60, 90, 120, 150, 180, -15, -30, -45, -60, -90, -120, -150)
+)
+"""Turns [rad] a rotate-only obstacle is tried at, to see which poses it can clear."""
+
+
+@dataclass(frozen=True)
+class _Others:
+    """Every obstacle's footprint and the bounds, to tell which turns are free."""
+
+    geoms: list[BaseGeometry]
+    tree: shapely.STRtree
+    ids: list[str]
+    box: BaseGeometry
+
+    @classmethod
+    def of(cls, world: World) -> _Others:
+        geoms = [footprint(o.shape, o.pose) for o in world.obstacles]
+        box = shapely.box(*world.bounds).buffer(1e-9)
+        return cls(geoms, shapely.STRtree(geoms), [o.id for o in world.obstacles], box)
+
+    def free(self, oid: str, here, there) -> bool:
+        """Whether the obstacle ``oid`` at ``there`` stays in bounds and overlaps nothing
+        more than it did ``here``."""
+        if not self.box.contains(there):
+            return False
+        for q in self.tree.query(there, predicate="intersects"):
+            if self.ids[int(q)] == oid:
+                continue
+            other = self.geoms[int(q)]
+            if there.intersection(other).area > here.intersection(other).area + 1e-9:
+                return False
+        return True
+
+
+def _clearable_by_turning(
+    world: World,
+    o: Obstacle,
+    grid: _Grid,
+    body: _Robot,
+    iy: slice,
+    ix: slice,
+    pad: int,
+    others: _Others,
+) -> list[np.ndarray]:
+    """Per heading, on the window: poses some free turn of ``o`` (:data:`TURNS`) leaves
+    clear. A single pose test: the turn must also clear the rest of the path, which the
+    displacement stage decides (and the feedback learns)."""
+    shape = (iy.stop - iy.start, ix.stop - ix.start)
+    clear = [np.zeros(shape, dtype=bool) for _ in grid.headings]
+    here = footprint(o.shape, o.pose)
+    x, y, th = o.pose
+    for turn in TURNS:
+        there = footprint(o.shape, (x, y, th + float(turn)))
+        if not others.free(o.id, here, there):
+            continue
+        sd = _field(there, grid, iy, ix, pad)
+        for h, d in enumerate(_depth_layers(sd, body, pad, shape)):
+            clear[h] |= d <= 0.0
+    return clear
+
+
 def _disk(o: Obstacle) -> tuple[float, float, float] | None:
     """(x, y, r) of a circular obstacle, else None."""
     if isinstance(o.shape, Circle):
@@ -276,6 +339,7 @@ class DepthMap:
             if stop():
                 raise CancelledError("depth route cancelled")
         gaps = _gaps(world)
+        shared = _Others.of(world)
         self.layers: list[_Layer] = []
         for o in world.movable:
             if stop():
@@ -293,6 +357,12 @@ class DepthMap:
                 # Deeper than it may move: that pose cannot be cleared by this obstacle.
                 for h, d in enumerate(depth):
                     blocked[h, iy, ix] |= d > o.max_displacement
+            if o.motion == "rotate" and not isinstance(o.shape, Circle):
+                # A rotate-only obstacle clears a pose only if some turn it can make
+                # (clear of the rest of the world) leaves that pose: else block it.
+                clear = _clearable_by_turning(world, o, grid, body, iy, ix, pad, shared)
+                for h, d in enumerate(depth):
+                    blocked[h, iy, ix] |= (d > 0.0) & ~clear[h]
             gap = math.inf if o.removable else gaps[o.id]  # a removal needs no room
             self.layers.append(_Layer(o.id, iy, ix, depth, gap))
         self.blocked = blocked
