@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry.base import BaseGeometry
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
+from shapely.geometry.base import BaseGeometry
 
 from cdviz.errors import CancelledError
 from cdviz.geometry import default_cover, footprint
@@ -366,6 +366,7 @@ class DepthMap:
             gap = math.inf if o.removable else gaps[o.id]  # a removal needs no room
             self.layers.append(_Layer(o.id, iy, ix, depth, gap))
         self.blocked = blocked
+        self.lattice = _Lattice(grid, blocked, world)
         self.build_s = time.perf_counter() - t0
 
     def route(
@@ -406,7 +407,7 @@ class DepthMap:
                     cost[h, layer.iy, layer.ix] += c * np.where(d > 0.0, REMOVAL_DEPTH, 0.0)
                     continue
                 cost[h, layer.iy, layer.ix] += c * (d + crowding * np.maximum(d - layer.gap, 0.0))
-        cells = _dijkstra(grid, blocked, 1.0 + kappa * cost, world)
+        cells = self.lattice.path(1.0 + kappa * cost, blocked, blocked is not self.blocked)
         if cells is None:
             return None
         robot = world.robot
@@ -451,69 +452,85 @@ def depth_route(
     return None if found is None else found.route
 
 
-def _dijkstra(
-    grid: _Grid, blocked: np.ndarray, cell_cost: np.ndarray, world: World
-) -> list[tuple[int, int, int]] | None:
-    """Cells (heading, iy, ix) of the cheapest path from the start's cell to the goal's."""
-    H, ny, nx = blocked.shape
-    n = H * ny * nx
-    idx = np.arange(n).reshape(H, ny, nx)
-    free = ~blocked
-    rows, cols, vals = [], [], []
-    res = grid.res
-    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = _offset(ny, nx, 0, 0, dy, dx)
-        b = _offset(ny, nx, dy, dx, dy, dx)
-        ok = free[a] & free[b]
-        if dx and dy:  # a diagonal step also passes the two side cells
-            ok &= free[_offset(ny, nx, dy, 0, dy, dx)] & free[_offset(ny, nx, 0, dx, dy, dx)]
-        step = res * math.hypot(dx, dy)
-        w = step * 0.5 * (cell_cost[a] + cell_cost[b])
-        rows.append(idx[a][ok])
-        cols.append(idx[b][ok])
-        vals.append(w[ok])
-    if H > 1:
-        extent = world.robot.shape.extent
-        turn = extent * 2 * math.pi / H
-        for h in range(H):
-            g = (h + 1) % H
-            ok = free[h] & free[g]
-            w = turn * 0.5 * (cell_cost[h] + cell_cost[g])
-            rows.append(idx[h][ok])
-            cols.append(idx[g][ok])
-            vals.append(w[ok])
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
-    v = np.concatenate(vals)
-    m = coo_matrix(
-        (np.concatenate([v, v]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n)
-    ).tocsr()
-    s_iy, s_ix = grid.cell(*world.robot.start[:2])
-    g_iy, g_ix = grid.cell(*world.robot.goal[:2])
-    s_h = 0
-    g_h = int(
-        np.argmin(
-            [abs(math.remainder(world.robot.goal[2] - t, 2 * math.pi)) for t in grid.headings]
+BLOCKED_STEP = 1e30
+"""The length given to an edge into a pose blocked after the lattice was built."""
+
+
+class _Lattice:
+    """The grid's edges between poses the map leaves free (8 neighbours at one heading,
+    turns to the next heading), built once; each route only sets their lengths."""
+
+    def __init__(self, grid: _Grid, blocked: np.ndarray, world: World):
+        H, ny, nx = blocked.shape
+        self.shape = (H, ny, nx)
+        self.grid, self.world = grid, world
+        n = H * ny * nx
+        idx = np.arange(n).reshape(H, ny, nx)
+        free = ~blocked
+        rows, cols, steps = [], [], []
+        for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            here = _offset(ny, nx, 0, 0, dy, dx)
+            there = _offset(ny, nx, dy, dx, dy, dx)
+            ok = free[here] & free[there]
+            if dx and dy:  # a diagonal step also passes the two side cells
+                ok &= free[_offset(ny, nx, dy, 0, dy, dx)] & free[_offset(ny, nx, 0, dx, dy, dx)]
+            rows.append(idx[here][ok])
+            cols.append(idx[there][ok])
+            steps.append(np.full(int(ok.sum()), grid.res * math.hypot(dx, dy)))
+        if H > 1:
+            turn = world.robot.shape.extent * 2 * math.pi / H
+            for h in range(H):
+                g = (h + 1) % H
+                ok = free[h] & free[g]
+                rows.append(idx[h][ok])
+                cols.append(idx[g][ok])
+                steps.append(np.full(int(ok.sum()), turn))
+        r, c, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(steps)
+        a, b, step = np.concatenate([r, c]), np.concatenate([c, r]), np.concatenate([w, w])
+        order = np.argsort(a, kind="stable")
+        self.a, self.b, self.step = a[order], b[order], step[order]
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(self.a, minlength=n))])
+        self.n = n
+
+    def path(
+        self, cell_cost: np.ndarray, blocked: np.ndarray, extra: bool
+    ) -> list[tuple[int, int, int]] | None:
+        """Cells (heading, iy, ix) of the cheapest path from the start's cell to the
+        goal's; ``blocked``: every blocked pose (``extra``: more than at build time)."""
+        H, ny, nx = self.shape
+        cost = cell_cost.ravel()
+        data = self.step * 0.5 * (cost[self.a] + cost[self.b])
+        if extra:
+            flat = blocked.ravel()
+            data[flat[self.a] | flat[self.b]] = BLOCKED_STEP
+        m = csr_matrix((data, self.b, self.indptr), shape=(self.n, self.n))
+        grid, world = self.grid, self.world
+        free = ~blocked
+        s_iy, s_ix = grid.cell(*world.robot.start[:2])
+        g_iy, g_ix = grid.cell(*world.robot.goal[:2])
+        g_h = int(
+            np.argmin(
+                [abs(math.remainder(world.robot.goal[2] - t, 2 * math.pi)) for t in grid.headings]
+            )
         )
-    )
-    start = _nearest_free(free[s_h], s_iy, s_ix)
-    goal = _nearest_free(free[g_h], g_iy, g_ix)
-    if start is None or goal is None:
-        return None
-    s = int(idx[s_h, start[0], start[1]])
-    t = int(idx[g_h, goal[0], goal[1]])
-    dist, pred = dijkstra(m, indices=s, return_predecessors=True)
-    if not np.isfinite(dist[t]):
-        return None
-    out = []
-    k = t
-    while k != s and k >= 0:
-        out.append(k)
-        k = int(pred[k])
-    out.append(s)
-    out.reverse()
-    hs, ys, xs = np.unravel_index(np.asarray(out), (H, ny, nx))
-    return [(int(h), int(y), int(x)) for h, y, x in zip(hs, ys, xs, strict=True)]
+        start = _nearest_free(free[0], s_iy, s_ix)
+        goal = _nearest_free(free[g_h], g_iy, g_ix)
+        if start is None or goal is None:
+            return None
+        s = int(np.ravel_multi_index((0, *start), self.shape))
+        t = int(np.ravel_multi_index((g_h, *goal), self.shape))
+        dist, pred = dijkstra(m, indices=s, return_predecessors=True)
+        if not dist[t] < BLOCKED_STEP:
+            return None
+        out = []
+        k = t
+        while k != s and k >= 0:
+            out.append(k)
+            k = int(pred[k])
+        out.append(s)
+        out.reverse()
+        hs, ys, xs = np.unravel_index(np.asarray(out), self.shape)
+        return [(int(h), int(y), int(x)) for h, y, x in zip(hs, ys, xs, strict=True)]
 
 
 def _offset(ny: int, nx: int, oy: int, ox: int, dy: int, dx: int) -> tuple[slice, slice, slice]:
