@@ -23,6 +23,7 @@ import numpy as np
 
 from cdviz.cancel import Cancel
 from cdviz.displace import run_displacement_stage
+from cdviz.errors import CdvizError
 from cdviz.grid import path_motion, route_waypoints
 from cdviz.plan import checked_plan, outcome_metrics, settings_record, solve
 from cdviz.planner.routes import Route, smooth
@@ -158,6 +159,7 @@ def drive_route(
     """
     t0 = time.perf_counter()
     path = smooth(*_smoothing(world, settings, route))
+    _check_drive_length(world, settings, path)
     states, controls = path_motion(world, path, settings.dt)
     smooth_s = time.perf_counter() - t0
     probe = Plan(
@@ -191,6 +193,29 @@ def drive_route(
         why = f"costs more than the best plan so far ({cost_bound:.3f}): not checked"
         return dataclasses.replace(plan, verified=False, problems=(why,))
     return checked_plan(world, plan)
+
+
+MAX_DRIVE_STEPS = 4000
+"""Most steps a driven route may take: a robot slowed to its floor limits would need
+hundreds of thousands, and stage 2 sweeps every one of them."""
+
+
+def _check_drive_length(world: World, settings: PlannerSettings, path: np.ndarray) -> None:
+    """Refuse a route whose drive at the robot's speed limit takes too many steps.
+
+    Raises:
+        CdvizError: naming the step count and the limit.
+    """
+    from cdviz.dynamics import robot_model  # CasADi: already loaded by the planner
+
+    model = robot_model(world.robot.model, settings.dt, world.robot.limits)
+    length = float(np.sum(np.hypot(*np.diff(path[:, :2], axis=0).T)))
+    steps = length / max(model.max_step_distance, 1e-12)
+    if steps > MAX_DRIVE_STEPS:
+        raise CdvizError(
+            f"driving this route ({length:.1f} m) takes about {steps:.0f} steps at the "
+            f"robot's speed limit, more than {MAX_DRIVE_STEPS}: not driven"
+        )
 
 
 def can_drive(world: World) -> bool:
