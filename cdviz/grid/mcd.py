@@ -28,6 +28,7 @@ from cdviz.geometry import footprint
 from cdviz.grid.cspace import Item
 from cdviz.grid.graph import build_graph
 from cdviz.grid.lattice import BUILD_TIME_LIMIT, default_headings, make_grid
+from cdviz.grid.lazy import Layout
 from cdviz.grid.outcome import Decode, finish
 from cdviz.grid.result import Method, ReferenceResult
 from cdviz.grid.search import bits
@@ -211,6 +212,9 @@ def solve_mcd(
         cost_kind="distance",
         decode=decode,
         cancel=cancel,
+        layout=Layout(
+            base=base, sizes=[len(g) for g in groups], costs=[[c.cost for c in g] for g in groups]
+        ),
     )
     return _repriced(result, movable, groups)
 

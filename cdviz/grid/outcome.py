@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from cdviz.grid.graph import Graph
+from cdviz.grid.lazy import Layout, lazy_search
 from cdviz.grid.result import ReferenceResult
 from cdviz.grid.search import SearchOut, node_path, search
 
@@ -51,8 +52,10 @@ def _run_searches(
     method: str,
     deadline: float,
     cancel: Callable[[], bool] | None,
+    layout: Layout | None = None,
 ) -> _Searched:
-    """The greedy pass, then (``exact``) best-first with the greedy cost as upper bound."""
+    """The greedy pass, then (``exact``) best-first with the greedy cost as upper bound
+    (with a ``layout``, MCD's candidate groups: rounds of :func:`cdviz.grid.lazy.lazy_search`)."""
     # The greedy pass is one label per region (cheap) and always runs to the end, so
     # a time limit still returns a cover when one exists.
     g = search(graph, cost_of, greedy=True, deadline=math.inf, cancel=cancel)
@@ -61,7 +64,16 @@ def _run_searches(
     status = "greedy"
     lower = 0.0
     optimal = False
-    if method == "exact":
+    if method == "exact" and layout is not None:
+        if not g.found and g.exhausted:
+            best, lower, optimal = g, math.inf, True
+        else:
+            lz = lazy_search(graph, cost_of, layout, g, deadline=deadline, cancel=cancel)
+            expanded += lz.expanded
+            created += lz.created
+            best, lower, optimal = lz.best, lz.lower, lz.optimal
+        status = "optimal" if optimal else "time_limit"
+    elif method == "exact":
         if not g.found and g.exhausted:
             best, lower, optimal = g, math.inf, True
         else:
@@ -97,6 +109,7 @@ def finish(
     cost_kind: str,
     decode: Decode,
     cancel: Callable[[], bool] | None,
+    layout: Layout | None = None,
 ) -> ReferenceResult:
     """Search the graph and package the answer (or why there is none).
 
@@ -110,8 +123,10 @@ def finish(
         cost_kind: ``weight``, ``count`` or ``distance``.
         decode: what an item set means.
         cancel: a callable returning True to stop early.
+        layout: MCD's candidate groups in the item bitset (the exact search then tracks
+            candidate poses lazily, :mod:`cdviz.grid.lazy`).
     """
-    run = _run_searches(graph, cost_of, method, t0 + time_limit, cancel)
+    run = _run_searches(graph, cost_of, method, t0 + time_limit, cancel, layout)
     common: dict[str, Any] = dict(
         objective=objective,
         method=method,

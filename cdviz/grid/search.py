@@ -61,6 +61,7 @@ def search(
     deadline: float,
     upper_bound: float = math.inf,
     cancel: Callable[[], bool] | None = None,
+    relax: Callable[[int], int] | None = None,
 ) -> SearchOut:
     """Best-first search over (region, item set) labels.
 
@@ -72,6 +73,10 @@ def search(
     infeasible set. Exact: a label is dropped when its region holds a label
     with a subset of its items. Greedy: a region keeps one label, the first
     settled. Labels that cannot beat ``upper_bound`` are dropped.
+
+    ``relax`` maps every new item set to a subset of it (monotone: a subset's image is
+    a subset of the superset's), so the search solves a relaxation: its costs and
+    bounds are lower bounds on the unrelaxed problem's (see :mod:`cdviz.grid.lazy`).
     """
     # Labels past the memory budget end the search as the time limit does (its bound
     # and best answer so far stand).
@@ -80,10 +85,12 @@ def search(
     if start_region < 0:
         return SearchOut([], 0, math.inf, math.inf, True, False, 0, 0)
     s0 = graph.comp_mask[start_region]
+    if relax is not None:
+        s0 = relax(s0)
     c0 = cost_of(s0)
     # Exact search: order by max(cost, bottleneck bound), still a lower bound on the
     # final cost and never falling along a path (see _bottleneck).
-    bound = _bottleneck(graph, cost_of, cancel) if not greedy else None
+    bound = _bottleneck(graph, cost_of, cancel, relax) if not greedy else None
     if bound is None and not greedy:  # cancelled while bounding
         return SearchOut([], 0, math.inf, 0.0, False, False, 0, 0)
     if bound is not None:
@@ -134,6 +141,8 @@ def search(
         s = lab_set[lab]
         for nxt, extra, na, nb in adj[region]:
             s2 = s | comp_mask[nxt] | extra
+            if relax is not None:
+                s2 = relax(s2)
             c2 = cost if s2 == s and bound is None else cost_of(s2)
             if bound is not None:
                 c2 = max(c2, bound[nxt])
@@ -194,7 +203,10 @@ def search(
 
 
 def _bottleneck(
-    graph: Graph, cost_of: Callable[[int], float], cancel: Callable[[], bool] | None = None
+    graph: Graph,
+    cost_of: Callable[[int], float],
+    cancel: Callable[[], bool] | None = None,
+    relax: Callable[[int], int] | None = None,
 ) -> list[float] | None:
     """Per region, the least over paths to the goal of the largest single-edge cost.
 
@@ -222,11 +234,24 @@ def _bottleneck(
         if settled % 1024 == 0 and cancel is not None and cancel():
             return None
         for u, extra in reverse[v]:
-            cand = max(hv, cost_of(masks[u] | masks[v] | extra))
+            if relax is None:
+                s = masks[u] | masks[v] | extra
+            else:  # what a relaxed label surely holds after this edge
+                s = relax(masks[u]) | relax(masks[v] | extra)
+            cand = max(hv, cost_of(s))
             if cand < value[u]:
                 value[u] = cand
                 heapq.heappush(heap, (cand, u))
     return value
+
+
+def path_items(graph: Graph, chain: list[tuple[int, int, int]]) -> int:
+    """Every item a label chain's path overlaps: its regions' sets and its edges' extras."""
+    items = graph.comp_mask[chain[0][0]]
+    for (prev, _, _), (region, na, nb) in zip(chain[:-1], chain[1:], strict=True):
+        extra = next(e for nxt, e, a, b in graph.adj[prev] if nxt == region and a == na and b == nb)
+        items |= graph.comp_mask[region] | extra
+    return items
 
 
 def node_path(graph: Graph, chain: list[tuple[int, int, int]]) -> np.ndarray:
