@@ -571,11 +571,23 @@ def _add_gap(subparsers: argparse._SubParsersAction) -> None:
         "gap",
         help="compare the two-stage result with the grid references (exact MCR, MCD)",
         description="For each world: the two-stage result, the reference result, the gap "
-        "(ours - ref) / ref and both times.",
+        "(ours - ref) / ref between verified plans and both times. A world or a side that "
+        "fails gives its row an error; the table is still printed (exit code 1).",
     )
     parser.add_argument("worlds", nargs="+", metavar="WORLD", help=_world_help())
-    parser.add_argument("--resolution", type=float, default=0.1, help="grid resolution [m]")
-    parser.add_argument("--time-limit", type=float, default=60.0, help="per search [s]")
+    parser.add_argument(
+        "--resolution",
+        type=float,
+        default=None,
+        help="grid resolution [m] (default: the finest grid within the references' size "
+        "budget, per world; the table says which)",
+    )
+    parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        help="per reference search, grid build included [s] (default 8)",
+    )
     parser.add_argument("--json", metavar="OUT.json", help="also write the rows as JSON")
     parser.set_defaults(func=_cmd_gap)
 
@@ -584,16 +596,25 @@ def _cmd_gap(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from cdviz.compare import gap_report, gap_table
+    from cdviz.compare import REFERENCE_TIME_LIMIT, gap_report, gap_table
 
-    reports = []
+    limit = REFERENCE_TIME_LIMIT if args.time_limit is None else args.time_limit
+    reports: list[dict] = []
     for argument in args.worlds:
-        world = load_world(argument)
-        reports.append(gap_report(world, resolution=args.resolution, time_limit=args.time_limit))
+        try:
+            world = load_world(argument)
+            reports.append(gap_report(world, resolution=args.resolution, time_limit=limit))
+        except CdvizError as error:  # one bad world is that row's error, not the table's
+            reports.append({"world": argument, "error": str(error)})
     print(gap_table(reports))
     if args.json:
         Path(args.json).write_text(json.dumps(reports, indent=2, default=str) + "\n")
-    return EXIT_OK
+    failed = any(
+        "error" in r
+        or any("error" in r[o][side] for o in ("mcr", "mcd") for side in ("ours", "reference"))
+        for r in reports
+    )
+    return EXIT_FAILURE if failed else EXIT_OK
 
 
 # --------------------------------------------------------------------------- main

@@ -15,7 +15,16 @@ from typing import Any
 
 from cdviz.cancel import Cancel
 from cdviz.errors import CancelledError, CdvizError
-from cdviz.grid import CostKind, Method, ReferenceResult, path_motion, solve_mcd, solve_mcr
+from cdviz.grid import (
+    CostKind,
+    Method,
+    ReferenceResult,
+    check_followable,
+    path_motion,
+    reference_grid,
+    solve_mcd,
+    solve_mcr,
+)
 from cdviz.plan import displace_and_check, solve
 from cdviz.result import OverlapSummary, Plan, PlanMetrics
 from cdviz.world import Objective, World
@@ -27,6 +36,10 @@ REFERENCE_KINDS: dict[str, tuple[Objective, Method]] = {
     "mcd-greedy": ("mcd", "greedy"),
 }
 """Reference objective name -> (objective, search method)."""
+REFERENCE_TIME_LIMIT = 8.0
+"""Default budget of a reference search from its start, grid build included [s]: with the
+default grid (:func:`cdviz.grid.reference_grid`) every shipped world's reference ends
+within 10 s on 2 cores, proven optimal or with a lower bound."""
 
 # --------------------------------------------------------------------------- plans
 
@@ -34,10 +47,10 @@ REFERENCE_KINDS: dict[str, tuple[Objective, Method]] = {
 def reference_plan(
     world: World,
     objective: str = "mcr-exact",
-    resolution: float = 0.1,
+    resolution: float | None = None,
     *,
     headings: int | None = None,
-    time_limit: float = 60.0,
+    time_limit: float = REFERENCE_TIME_LIMIT,
     cost: CostKind = "weight",
     cancel: Cancel | None = None,
     result: ReferenceResult | None = None,
@@ -55,9 +68,13 @@ def reference_plan(
     Args:
         world: the problem.
         objective: ``mcr-exact``, ``mcd-reference``, ``mcr-greedy`` or ``mcd-greedy``.
-        resolution: grid spacing [m].
-        headings: headings per grid point (default 1 for circular robots, else 16).
-        time_limit: search budget [s].
+        resolution: grid spacing [m]; default :func:`cdviz.grid.reference_grid` (the
+            finest grid within the reference's size budget; the plan's settings say which).
+        headings: headings per grid point (default with the resolution; for a given
+            resolution 1 for circular robots, else 16).
+        time_limit: budget of the search, grid build included [s]; when it runs out the
+            best path found so far is used and its status says ``time_limit`` (with a
+            lower bound on the grid cost).
         cost: MCR cost, ``weight`` or ``count``.
         cancel: a ``CancelToken`` (anything with ``cancelled``).
         result: a reference already computed for this world (skips the search).
@@ -66,7 +83,11 @@ def reference_plan(
         raise CdvizError(
             f"unknown reference objective {objective!r}; allowed: {', '.join(REFERENCE_KINDS)}"
         )
+    check_followable(world)  # before the search: its path must become a plan
     if result is None:
+        if resolution is None:
+            resolution, auto_headings = reference_grid(world)
+            headings = auto_headings if headings is None else headings
         result = _search(world, objective, resolution, headings, time_limit, cost, cancel)
     if cancel is not None and cancel.cancelled:
         raise CancelledError("reference cancelled")
@@ -162,7 +183,18 @@ def _gap(ours: float | None, ref: float | None) -> float | None:
     return (ours - ref) / ref
 
 
-def _plan_summary(world: World, plan: Plan, reference: bool) -> dict[str, Any]:
+def _objective_value(world: World, plan: Plan, objective: str) -> float:
+    """What the objective counts: MCR the displaced obstacles' summed weight, MCD the
+    total displacement [m]."""
+    if objective == "mcr":
+        weights = {o.id: o.weight for o in world.obstacles}
+        return float(sum(weights.get(d.id, 1.0) for d in plan.displaced))
+    return float(sum(d.distance for d in plan.displaced))
+
+
+def _plan_summary(world: World, plan: Plan, reference: bool, objective: str) -> dict[str, Any]:
+    """A plan's figures; ``value`` (what the gap compares) is None unless it is verified:
+    a plan that failed is no solution, whatever it displaced."""
     m = plan.metrics
     weights = {o.id: o.weight for o in world.obstacles}
     if reference:
@@ -174,6 +206,7 @@ def _plan_summary(world: World, plan: Plan, reference: bool) -> dict[str, Any]:
         "objective": plan.objective,
         "verified": plan.verified,
         "problems": list(plan.problems),
+        "value": _objective_value(world, plan, objective) if plan.verified else None,
         "displaced": [d.id for d in plan.displaced],
         "count": len(plan.displaced),
         "weight": float(sum(weights.get(d.id, 1.0) for d in plan.displaced)),
@@ -183,12 +216,38 @@ def _plan_summary(world: World, plan: Plan, reference: bool) -> dict[str, Any]:
     }
 
 
+def _grid_figures(plan: Plan) -> dict[str, Any]:
+    """The reference search's own figures: its cost on the grid and a lower bound on that.
+
+    Both are about the grid problem (grid paths, a conservative footprint, MCD pushes to
+    candidate poses snapped to the grid), not about what stage 2 then displaces: the
+    displacement stage may well need less than the grid's candidate cost.
+    """
+    rm = plan.metrics.extras
+    cost, lower = rm.get("reference_cost"), rm.get("reference_lower_bound")
+    if cost is not None and lower is not None and lower > cost + 1e-9:
+        raise CdvizError(f"internal: grid lower bound {lower:g} above its own cost {cost:g}")
+    return {
+        "grid_cost": cost,
+        "grid_lower_bound": lower,
+        "cost_kind": rm.get("reference_cost_kind"),
+        "optimal": rm.get("reference_optimal"),
+        "status": rm.get("reference_status"),
+        "resolution": plan.settings.get("resolution"),
+        "headings": int(plan.settings.get("headings", 1)),
+    }
+
+
+def _failure(error: Exception) -> dict[str, Any]:
+    return {"error": f"{type(error).__name__}: {error}", "verified": False, "value": None}
+
+
 def gap_report(
     world: World,
     *,
-    resolution: float = 0.1,
+    resolution: float | None = None,
     headings: int | None = None,
-    time_limit: float = 60.0,
+    time_limit: float = REFERENCE_TIME_LIMIT,
     two_stage: Mapping[str, Plan] | None = None,
     reference: Mapping[str, Plan] | None = None,
 ) -> dict[str, Any]:
@@ -197,62 +256,73 @@ def gap_report(
     For ``mcr`` the numbers compared are the displaced obstacles' summed weights
     (their count when every weight is 1): the two-stage plan's against the exact
     MCR's. For ``mcd`` they are the summed displacement distances [m] after stage
-    2 of each plan (the reference route is displaced by the same stage). ``gap``
-    is (ours - ref) / ref; a negative MCD gap means the local plan beat the grid
-    reference (which is resolution-optimal, not a bound on the continuous optimum;
-    ``reference.lower_bound`` bounds only the grid problem).
+    2 of each plan (the reference route is displaced by the same stage). Only
+    verified plans are compared: ``gap`` is (ours - ref) / ref when both are
+    verified, else None with ``excluded`` saying which failed. A negative gap means
+    the local plan beat the grid reference (which is resolution-optimal, not a bound
+    on the continuous optimum). The reference's ``grid_cost`` and
+    ``grid_lower_bound`` are the search's own objective on its grid and a proven
+    lower bound on *that*; they bound neither plan's displacement.
+
+    A plan that cannot be made (e.g. a non-circular unicycle robot cannot follow the
+    grid reference's sideways moves) gives that side ``error`` and no gap; the rest of
+    the report stands.
 
     Args:
         world: the problem.
-        resolution: grid spacing of the references [m].
-        headings: headings of the references (default 1 for circles, else 16).
-        time_limit: search budget of each reference [s].
+        resolution: grid spacing of the references [m]; default :func:`cdviz.grid.reference_grid`.
+        headings: headings of the references (default with the resolution, else 1 for
+            circles, 16 otherwise).
+        time_limit: budget of each reference search, grid build included [s].
         two_stage: plans already solved by :func:`cdviz.plan.solve`, keyed ``mcr`` /
             ``mcd``; missing ones are solved here.
         reference: reference plans already made by :func:`reference_plan`, keyed
             ``mcr`` / ``mcd``; missing ones are made here.
 
     Returns:
-        ``{"world", "resolution", "headings", "mcr": {...}, "mcd": {...},
-        "reference_route": [[x, y, theta], ...]}``; each objective holds ``ours``,
-        ``reference`` (plus ``cost``, ``lower_bound``, ``optimal`` of the search)
-        and ``gap``. ``reference_route`` is the exact MCR path, for seeding.
+        ``{"world", "mcr": {...}, "mcd": {...}, "reference_route": [[x, y, theta], ...]}``;
+        each objective holds ``ours``, ``reference`` (plus the grid figures), ``compared``,
+        ``gap`` and ``excluded``. ``reference_route`` is the exact MCR path (empty when
+        there is none), for seeding.
     """
     two_stage = dict(two_stage or {})
     reference = dict(reference or {})
-    out: dict[str, Any] = {"world": world.name, "resolution": resolution}
+    out: dict[str, Any] = {"world": world.name}
     route: list[list[float]] = []
     pairs: tuple[tuple[Objective, str], ...] = (("mcr", "mcr-exact"), ("mcd", "mcd-reference"))
     for objective, ref_name in pairs:
-        ours = two_stage.get(objective)
-        if ours is None:
-            ours = solve(world, dataclasses.replace(world.planner, objective=objective))
-        ref = reference.get(objective)
-        if ref is None:
-            ref = reference_plan(
-                world, ref_name, resolution, headings=headings, time_limit=time_limit
-            )
-        a, b = _plan_summary(world, ours, False), _plan_summary(world, ref, True)
-        rm = ref.metrics.extras
-        b.update(
-            {
-                "cost": rm.get("reference_cost"),
-                "cost_kind": rm.get("reference_cost_kind"),
-                "lower_bound": rm.get("reference_lower_bound"),
-                "optimal": rm.get("reference_optimal"),
-                "status": rm.get("reference_status"),
-            }
-        )
-        key = "weight" if objective == "mcr" else "total_displacement"
+        a: dict[str, Any]
+        b: dict[str, Any]
+        try:
+            ours = two_stage.get(objective)
+            if ours is None:
+                ours = solve(world, dataclasses.replace(world.planner, objective=objective))
+            a = _plan_summary(world, ours, False, objective)
+        except CdvizError as error:
+            a = _failure(error)
+        try:
+            ref = reference.get(objective)
+            if ref is None:
+                ref = reference_plan(
+                    world, ref_name, resolution, headings=headings, time_limit=time_limit
+                )
+            b = {**_plan_summary(world, ref, True, objective), **_grid_figures(ref)}
+            if objective == "mcr" and ref.verified:
+                route = [list(s) for s in ref.states]
+        except CdvizError as error:
+            b = _failure(error)
+        excluded = [
+            f"{side} {'failed: ' + part['error'] if 'error' in part else 'not verified'}"
+            for side, part in (("ours", a), ("reference", b))
+            if part["value"] is None
+        ]
         out[objective] = {
             "ours": a,
             "reference": b,
-            "compared": key,
-            "gap": _gap(a[key], b[key]),
+            "compared": "weight" if objective == "mcr" else "total_displacement",
+            "gap": _gap(a["value"], b["value"]),
+            "excluded": excluded,
         }
-        out["headings"] = int(ref.settings.get("headings", 1))
-        if objective == "mcr":
-            route = [list(s) for s in ref.states]
     out["reference_route"] = route
     return out
 
@@ -265,29 +335,74 @@ def _fmt(v: Any, digits: int = 3) -> str:
     return str(v)
 
 
+def _shown(part: Mapping[str, Any]) -> str:
+    """A plan's compared value, or why there is none."""
+    if "error" in part:
+        return "error"
+    if part["value"] is None:
+        return "unverified"
+    return _fmt(part["value"])
+
+
+def _clean(text: str) -> str:
+    return " ".join(str(text).split()).replace("|", "/")
+
+
+GAP_TABLE_NOTE = (
+    "ours / ref: the objective of each verified plan after stage 2 (MCR: displaced "
+    "weight; MCD: total displacement [m]); unverified plans are not compared. grid "
+    "cost (bound): the reference search's own objective on its grid (conservative "
+    "footprint; MCD pushes to candidate poses snapped to the grid) and a proven lower "
+    "bound on that grid cost, not on any plan's displacement."
+)
+
+
 def gap_table(reports: Sequence[Mapping[str, Any]]) -> str:
-    """Markdown table of :func:`gap_report` results, one row per world and objective."""
+    """Markdown table of :func:`gap_report` results, one row per world and objective.
+
+    A side that failed shows ``error`` and the row says why; an unverified plan shows
+    ``unverified`` and no gap. A note under the table says what the columns bound.
+    """
     lines = [
-        "| world | objective | ours | ref | gap | ref status | ref lower bound | "
-        "ours [s] | ref [s] | verified (ours / ref) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| world | objective | ours | ref | gap | ref status | grid cost (bound) | "
+        "grid [m] | ours [s] | ref [s] | verified (ours / ref) | note |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for report in reports:
+        if "error" in report:
+            lines.append(
+                f"| {report['world']} | - | error | error | - | - | - | - | - | - | - | "
+                f"{_clean(report['error'])} |"
+            )
+            continue
         for objective in ("mcr", "mcd"):
             part = report.get(objective)
             if not part:
                 continue
-            key = part["compared"]
             ours, ref = part["ours"], part["reference"]
             gap = part["gap"]
+            grid = "-"
+            if ref.get("grid_cost") is not None:
+                grid = f"{_fmt(ref['grid_cost'])} ({_fmt(ref.get('grid_lower_bound'))})"
+            spacing = "-"
+            if ref.get("resolution") is not None:
+                spacing = f"{_fmt(ref['resolution'])} x {ref.get('headings', 1)}"
+            note = "; ".join(_clean(e) for e in part.get("excluded", ()))
             lines.append(
-                f"| {report['world']} | {objective} ({key}) | {_fmt(ours[key])} | "
-                f"{_fmt(ref[key])} | {'-' if gap is None else f'{100 * gap:+.0f} %'} | "
-                f"{ref.get('status')} | {_fmt(ref.get('lower_bound'))} | "
-                f"{ours['time_s']:.2f} | {ref['time_s']:.2f} | "
-                f"{ours['verified']} / {ref['verified']} |"
+                f"| {report['world']} | {objective} ({part['compared']}) | {_shown(ours)} | "
+                f"{_shown(ref)} | {'-' if gap is None else f'{100 * gap:+.0f} %'} | "
+                f"{ref.get('status', '-')} | {grid} | {spacing} | "
+                f"{_fmt(ours.get('time_s'), 2)} | {_fmt(ref.get('time_s'), 2)} | "
+                f"{ours['verified']} / {ref['verified']} | {note} |"
             )
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n\n" + GAP_TABLE_NOTE
 
 
-__all__ = ["REFERENCE_KINDS", "gap_report", "gap_table", "reference_plan"]
+__all__ = [
+    "GAP_TABLE_NOTE",
+    "REFERENCE_KINDS",
+    "REFERENCE_TIME_LIMIT",
+    "gap_report",
+    "gap_table",
+    "reference_plan",
+]

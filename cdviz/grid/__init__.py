@@ -63,9 +63,10 @@ path into states and controls of the robot's model.
 
 from __future__ import annotations
 
+from cdviz.grid.lattice import reference_grid
 from cdviz.grid.mcd import Candidate, candidates, default_distances, solve_mcd
 from cdviz.grid.mcr import solve_mcr
-from cdviz.grid.motion import path_motion
+from cdviz.grid.motion import check_followable, path_motion
 from cdviz.grid.result import CostKind, Method, ReferenceResult
 from cdviz.grid.seed import route_waypoints, seed_resolution, seed_route
 
@@ -75,8 +76,10 @@ __all__ = [
     "Method",
     "ReferenceResult",
     "candidates",
+    "check_followable",
     "default_distances",
     "path_motion",
+    "reference_grid",
     "route_waypoints",
     "seed_resolution",
     "seed_route",

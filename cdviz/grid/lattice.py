@@ -155,3 +155,36 @@ def make_grid(world: World, resolution: float, headings: int, n_items: int = 0) 
 def default_headings(world: World) -> int:
     """Headings per grid point: 1 for a circular robot (turning changes nothing), else 16."""
     return 1 if isinstance(world.robot.shape, Circle) else 16
+
+
+REFERENCE_NODES = 100_000
+"""Most grid nodes (x, y, heading) a reference picks for itself (:func:`reference_grid`)."""
+REFERENCE_NODE_OBSTACLES = 3.5e6
+"""Most grid nodes times movable obstacles it picks: the rasters and the MCD candidates
+grow with both (abcd, 53 obstacles and an L robot: 0.2 m and 8 headings, about 3 s of
+grid build on one core)."""
+
+
+def reference_grid(world: World) -> tuple[float, int]:
+    """The finest grid a reference picks when none is given: resolution [m] and headings.
+
+    A circular robot: 0.1 m, then 0.15, 0.2, 0.25, 0.3, 0.4, 0.5 m... A non-circular one:
+    0.1 m with 16 headings, 0.15 and 0.2 m with 16, then 8 headings from 0.2 m on. The
+    first that keeps the node count within :data:`REFERENCE_NODES` and nodes times
+    movable obstacles within :data:`REFERENCE_NODE_OBSTACLES` (so a reference of the
+    shipped worlds takes seconds, not minutes); what it picked is in the result.
+    """
+    circle = isinstance(world.robot.shape, Circle)
+    steps = [0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0]
+    ladder = (
+        [(h, 1) for h in steps]
+        if circle
+        else [(0.1, 16), (0.15, 16), (0.2, 16)] + [(h, 8) for h in steps if h >= 0.2]
+    )
+    movable = max(1, len(world.movable))
+    for res, k in ladder:
+        nodes = node_count(world, res, k)
+        if nodes <= REFERENCE_NODES and nodes * movable <= REFERENCE_NODE_OBSTACLES:
+            return res, k
+    res, k = ladder[-1]
+    return max(res, finest_resolution(world, k, len(world.movable))), k

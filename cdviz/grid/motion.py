@@ -18,6 +18,21 @@ Segment = tuple[str, "np.ndarray | float"]
 """``("move", dxy)`` [m] in the world frame or ``("turn", dtheta)`` [rad]."""
 
 
+def check_followable(world: World) -> None:
+    """Raise a CdvizError when the world's robot cannot follow grid paths as states and
+    controls (a non-circular unicycle: grid moves go sideways).
+
+    Call it before a search whose path will become a plan, so that is known at once.
+    """
+    if world.robot.model == "unicycle" and not isinstance(world.robot.shape, Circle):
+        raise CdvizError(
+            f"world {world.name!r}: the grid reference moves sideways; a unicycle robot must "
+            "be circular to follow it (turning in place does not change a disk's "
+            "footprint), this one is a "
+            f"{type(world.robot.shape).__name__.lower()}"
+        )
+
+
 def path_motion(
     world: World, path: np.ndarray, dt: float | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -36,13 +51,9 @@ def path_motion(
     """
     from cdviz.dynamics import robot_model  # loads CasADi: imported on use
 
+    check_followable(world)
     dt = world.planner.dt if dt is None else dt
     model = robot_model(world.robot.model, dt, world.robot.limits)
-    if model.name == "unicycle" and not isinstance(world.robot.shape, Circle):
-        raise CdvizError(
-            "the grid reference moves sideways; a unicycle robot must be circular to "
-            "follow it (turning in place does not change a disk's footprint)"
-        )
     path = np.asarray(path, dtype=float).reshape(-1, 3)
     u_max = np.asarray(model.u_max, dtype=float)
     controls: list[np.ndarray] = []

@@ -90,8 +90,8 @@ def search(
     c0 = cost_of(s0)
     # Exact search: order by max(cost, bottleneck bound), still a lower bound on the
     # final cost and never falling along a path (see _bottleneck).
-    bound = _bottleneck(graph, cost_of, cancel, relax) if not greedy else None
-    if bound is None and not greedy:  # cancelled while bounding
+    bound = _bottleneck(graph, cost_of, cancel, relax, deadline) if not greedy else None
+    if bound is None and not greedy:  # cancelled or out of time while bounding
         return SearchOut([], 0, math.inf, 0.0, False, False, 0, 0)
     if bound is not None:
         c0 = max(c0, bound[start_region])
@@ -207,6 +207,7 @@ def _bottleneck(
     cost_of: Callable[[int], float],
     cancel: Callable[[], bool] | None = None,
     relax: Callable[[int], int] | None = None,
+    deadline: float = math.inf,
 ) -> list[float] | None:
     """Per region, the least over paths to the goal of the largest single-edge cost.
 
@@ -215,10 +216,13 @@ def _bottleneck(
     monotone). Hence the value bounds any completion from below, and for a label at
     u with cost g, max(g, value(u)) never decreases along an edge.
     """
-    # None when ``cancel`` says stop (looked at every 1024 regions settled).
+    # None when ``cancel`` says stop or ``deadline`` passes (looked at every 1024 regions
+    # settled, and every 4096 regions while listing the reverse edges).
     n = graph.n_regions + 1
     reverse: list[list[tuple[int, int]]] = [[] for _ in range(n)]
     for u, edges in enumerate(graph.adj):
+        if u % 4096 == 4095 and time.perf_counter() > deadline:
+            return None
         for v, extra, _, _ in edges:
             reverse[v].append((u, extra))
     value = [math.inf] * n
@@ -231,7 +235,9 @@ def _bottleneck(
         if hv > value[v]:
             continue
         settled += 1
-        if settled % 1024 == 0 and cancel is not None and cancel():
+        if settled % 1024 == 0 and (
+            (cancel is not None and cancel()) or time.perf_counter() > deadline
+        ):
             return None
         for u, extra in reverse[v]:
             if relax is None:
