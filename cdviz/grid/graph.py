@@ -46,6 +46,11 @@ class Graph:
     n_regions: int
     build_s: float = 0.0
     node_free: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    plain_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+    """(P, 2) region pairs joined by an edge that adds nothing (each pair once, a < b)."""
+    extra_edges: list[tuple[int, int, int]] = field(default_factory=list)
+    """(region a, region b, extra set) of the edges with extras, the goal's edges included
+    (b is the goal region); each once, in one of its directions."""
 
 
 @dataclass
@@ -90,10 +95,10 @@ def build_graph(
     stop_if_cancelled()
     intra_edge, intra, comp, n_regions, comp_mask = _contract(edges, flat_free, words)
     stop_if_cancelled()
-    adj = _region_adjacency(edges, intra_edge, comp, n_regions)
+    adj, plain_pairs, extra_edges = _region_adjacency(edges, intra_edge, comp, n_regions)
     stop_if_cancelled()
     goal = (float(world.robot.goal[0]), float(world.robot.goal[1]), float(world.robot.goal[2]))
-    _join_goal(world, grid, items, flat_free, comp, adj, goal_region=n_regions)
+    extra_edges += _join_goal(world, grid, items, flat_free, comp, adj, goal_region=n_regions)
     start_node = grid.node(
         0,
         int(np.argmin(np.abs(grid.xs - world.robot.start[0]))),
@@ -112,6 +117,8 @@ def build_graph(
         n_regions=n_regions,
         build_s=time.perf_counter() - t0,
         node_free=flat_free,
+        plain_pairs=plain_pairs,
+        extra_edges=extra_edges,
     )
 
 
@@ -215,10 +222,11 @@ def _contract(
 
 def _region_adjacency(
     edges: _Edges, intra: np.ndarray, comp: np.ndarray, n_regions: int
-) -> Adjacency:
+) -> tuple[Adjacency, np.ndarray, list[tuple[int, int, int]]]:
     """Edges between regions: one per ordered pair without extras, each distinct extra.
 
-    ``intra`` (E,) marks the edges the contraction used (inside a region).
+    ``intra`` (E,) marks the edges the contraction used (inside a region). Also returns
+    the plain region pairs (P, 2) and the (a, b, extra) edges, each once (for bounds).
     """
     A, B = edges.a, edges.b
     adj: Adjacency = [[] for _ in range(n_regions + 1)]
@@ -231,21 +239,29 @@ def _region_adjacency(
     pb = np.concatenate([cb[plain], ca[plain]])
     na = np.concatenate([ia_[plain], ib_[plain]])
     nb = np.concatenate([ib_[plain], ia_[plain]])
+    plain_pairs = np.zeros((0, 2), dtype=np.int64)
     if len(pa):
         pair = pa * (n_regions + 1) + pb
         _, first = np.unique(pair, return_index=True)
-        for m in first:
+        for m in first.tolist():
             adj[int(pa[m])].append((int(pb[m]), 0, int(na[m]), int(nb[m])))
+        once = pa[first] < pb[first]
+        plain_pairs = np.stack([pa[first][once], pb[first][once]], axis=1)
     seen: set[tuple[int, int, int]] = set()
+    extra_edges: list[tuple[int, int, int]] = []
     for edge in np.nonzero(edges.has_extra)[0].tolist():
         extra = edges.extra_of[edge]
         u0, v0 = int(A[edge]), int(B[edge])
-        for u, v in ((u0, v0), (v0, u0)):
-            triple = (int(comp[u]), int(comp[v]), extra)
-            if triple not in seen:
-                seen.add(triple)
-                adj[triple[0]].append((triple[1], extra, u, v))
-    return adj
+        cu, cv = int(comp[u0]), int(comp[v0])
+        if (cu, cv, extra) in seen:
+            continue
+        seen.add((cu, cv, extra))
+        seen.add((cv, cu, extra))
+        adj[cu].append((cv, extra, u0, v0))
+        if cv != cu:
+            adj[cv].append((cu, extra, v0, u0))
+        extra_edges.append((cu, cv, extra))
+    return adj, plain_pairs, extra_edges
 
 
 def _join_goal(
@@ -256,8 +272,9 @@ def _join_goal(
     comp: np.ndarray,
     adj: Adjacency,
     goal_region: int,
-) -> None:
-    """Join the free grid nodes within 1.5 steps of the goal to it (checked with shapely).
+) -> list[tuple[int, int, int]]:
+    """Join the free grid nodes within 1.5 steps of the goal to it (checked with shapely);
+    returns those edges as (region, goal region, extra set).
 
     The move is a translation at the node's heading, then a turn in place at the goal;
     only the two headings nearest the goal's are tried.
@@ -275,6 +292,7 @@ def _join_goal(
             goal[1] + 1.5 * grid.h,
         )
     )
+    joined: list[tuple[int, int, int]] = []
     if len(grid.thetas) == 1:
         ks = [0]
     else:
@@ -301,3 +319,5 @@ def _join_goal(
                         if swept.intersection(item_geoms[int(q)]).area > OVERLAP_AREA:
                             mask |= 1 << int(q)
                 adj[int(comp[n])].append((goal_region, mask, n, -1))
+                joined.append((int(comp[n]), goal_region, mask))
+    return joined

@@ -6,10 +6,12 @@ own pose. Those obstacles stay put, so their ghosts never change the cost, yet t
 labels incomparable (no subset relation), and that is what makes the exact search blow up
 (roomba: 180 000 labels in 30 s without an answer).
 
-The relaxation: for an *untracked* obstacle, the ghosts the path crossed before it first
-touches the obstacle's own pose are forgotten (a subset of the true set, so every cost is
-a lower bound, and the map is monotone, so subset dominance stays valid). Its optimum is a
-lower bound on the true optimum. Its path is then priced with the true set (every bit the
+The relaxation: for an *untracked* obstacle only its price level is kept (the longest run
+of cheapest candidates the path rules out; ghosts of an obstacle the path has not touched
+are forgotten altogether). That is a subset of the true set, so every cost is a lower
+bound, and the map is monotone, so subset dominance stays valid; labels of one region
+then differ only in levels, and far fewer are incomparable. Its optimum is a lower bound
+on the true optimum. Its path is then priced with the true set (every bit the
 path crosses): if each obstacle's cheapest free candidate is the same, the relaxed optimum
 is feasible and therefore optimal. Otherwise the obstacles whose choice changed are tracked
 exactly from then on, the true cost of that path is a new upper bound, and the search runs
@@ -52,34 +54,41 @@ class Layout:
         return [of[b] for b in bits(s & sum(1 << b for b in self.base))]
 
 
-def relaxation(layout: Layout, tracked: set[int], upper: float = math.inf) -> Callable[[int], int]:
-    """The relaxed set: without the ghosts of untracked obstacles whose own pose it does
-    not hold, and without the candidates costing at least ``upper``.
+def relaxation(
+    layout: Layout, tracked: set[int], upper: float = math.inf
+) -> Callable[[int, int], int]:
+    """``relax(set, added)``: the set after ``added`` joined it, relaxed.
 
-    Clearing the latter changes no cost below ``upper``: a candidate is chosen only when
-    every cheaper one is ruled out, and choosing one of these costs ``upper`` or more
-    (labels that do are dropped).
+    An untracked obstacle's candidates are cut to the longest prefix the set holds
+    (cheapest first): its price (the first free candidate) is kept, what lies beyond is
+    forgotten. So an obstacle whose own pose the set lacks keeps nothing, and one it
+    holds keeps one number, its price level; labels then compare by level. The map is
+    monotone and keeps a subset. Candidates costing at least ``upper`` are cleared as
+    well: one is chosen only when every cheaper one is ruled out, and then the label costs
+    ``upper`` or more and is dropped. Only obstacles with bits in ``added`` can change.
     """
     untracked = [n for n in range(len(layout.base)) if n not in tracked]
-    stay = sum(1 << layout.base[n] for n in untracked)
-    ghosts = sum(layout.group(n) & ~(1 << layout.base[n]) for n in untracked)
-    group_of_stay = {layout.base[n]: layout.group(n) for n in untracked}
-    dear = sum(
+    loose = sum(layout.group(n) for n in untracked)
+    owner = {layout.base[n] + c: n for n in untracked for c in range(layout.sizes[n])}
+    shape = [(layout.base[n], (1 << layout.sizes[n]) - 1) for n in range(len(layout.base))]
+    dear = ~sum(
         1 << (layout.base[n] + c)
         for n, costs in enumerate(layout.costs)
         for c, v in enumerate(costs)
         if c > 0 and v >= upper
     )
-    cache: dict[int, int] = {}
+    cache: dict[int, tuple[tuple[int, int], ...]] = {}
 
-    def relax(s: int) -> int:
-        t = s & stay
-        m = cache.get(t)
-        if m is None:
-            keep = sum(group_of_stay[b] for b in bits(t))
-            m = ~((ghosts & ~keep) | dear)
-            cache[t] = m
-        return s & m
+    def relax(s: int, added: int) -> int:
+        groups = cache.get(added)
+        if groups is None:
+            groups = tuple(shape[n] for n in sorted({owner[b] for b in bits(added & loose)}))
+            cache[added] = groups
+        for base, full in groups:
+            g = (s >> base) & full
+            prefix = (~g) & (g + 1)  # lowest clear bit; prefix - 1 is the run below it
+            s = (s & ~(full << base)) | ((prefix - 1) << base)
+        return s & dear
 
     return relax
 

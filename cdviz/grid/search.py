@@ -16,7 +16,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse.csgraph import breadth_first_order
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
 
 from cdviz.errors import CdvizError
 from cdviz.geometry import wrap_angle
@@ -61,7 +62,7 @@ def search(
     deadline: float,
     upper_bound: float = math.inf,
     cancel: Callable[[], bool] | None = None,
-    relax: Callable[[int], int] | None = None,
+    relax: Callable[[int, int], int] | None = None,
 ) -> SearchOut:
     """Best-first search over (region, item set) labels.
 
@@ -74,9 +75,10 @@ def search(
     with a subset of its items. Greedy: a region keeps one label, the first
     settled. Labels that cannot beat ``upper_bound`` are dropped.
 
-    ``relax`` maps every new item set to a subset of it (monotone: a subset's image is
-    a subset of the superset's), so the search solves a relaxation: its costs and
-    bounds are lower bounds on the unrelaxed problem's (see :mod:`cdviz.grid.lazy`).
+    ``relax(set, added)`` maps every new item set (``added`` the bits an edge just
+    added) to a subset of it, monotonely (a subset's image is a subset of the superset's),
+    so the search solves a relaxation: its costs and bounds are lower bounds on the
+    unrelaxed problem's (see :mod:`cdviz.grid.lazy`).
     """
     # Labels past the memory budget end the search as the time limit does (its bound
     # and best answer so far stand).
@@ -86,7 +88,7 @@ def search(
         return SearchOut([], 0, math.inf, math.inf, True, False, 0, 0)
     s0 = graph.comp_mask[start_region]
     if relax is not None:
-        s0 = relax(s0)
+        s0 = relax(s0, s0)
     c0 = cost_of(s0)
     # Exact search: order by max(cost, bottleneck bound), still a lower bound on the
     # final cost and never falling along a path (see _bottleneck).
@@ -140,9 +142,11 @@ def search(
         expanded += 1
         s = lab_set[lab]
         for nxt, extra, na, nb in adj[region]:
-            s2 = s | comp_mask[nxt] | extra
-            if relax is not None:
-                s2 = relax(s2)
+            if relax is None:
+                s2 = s | comp_mask[nxt] | extra
+            else:
+                added = comp_mask[nxt] | extra
+                s2 = relax(s | added, added)
             c2 = cost if s2 == s and bound is None else cost_of(s2)
             if bound is not None:
                 c2 = max(c2, bound[nxt])
@@ -206,48 +210,79 @@ def _bottleneck(
     graph: Graph,
     cost_of: Callable[[int], float],
     cancel: Callable[[], bool] | None = None,
-    relax: Callable[[int], int] | None = None,
+    relax: Callable[[int, int], int] | None = None,
     deadline: float = math.inf,
 ) -> list[float] | None:
-    """Per region, the least over paths to the goal of the largest single-edge cost.
+    """Per region, a lower bound on the largest single-edge cost of any path to the goal.
 
-    An edge u -> v costs cost(mask(u) | mask(v) | extra); every path's final set holds
-    each of its edges' sets, so its cost is at least the largest edge cost (cost is
-    monotone). Hence the value bounds any completion from below, and for a label at
-    u with cost g, max(g, value(u)) never decreases along an edge.
+    A path's final set holds each of its edges' sets, so (cost being monotone) its cost
+    is at least that of each edge, and of each region it enters. An edge is valued at
+    what it surely adds in either direction: the larger of one end region's cost and
+    the other end's with the edge's extra, the smaller over the two directions (a plain
+    edge: the larger region cost). The least over paths of the largest such value is
+    read off a minimum spanning tree (the minimax path between two nodes of an
+    undirected graph runs along it). Hence the value bounds any completion from below,
+    and for a label at u with cost g, max(g, value(u)) never decreases along an edge.
+    With ``relax``, costs are of the relaxed sets (a relaxed label holds those).
     """
-    # None when ``cancel`` says stop or ``deadline`` passes (looked at every 1024 regions
-    # settled, and every 4096 regions while listing the reverse edges).
+    # None when ``cancel`` says stop or ``deadline`` passes.
+
+    def price(s: int) -> float:
+        return cost_of(s if relax is None else relax(s, s))
+
     n = graph.n_regions + 1
-    reverse: list[list[tuple[int, int]]] = [[] for _ in range(n)]
-    for u, edges in enumerate(graph.adj):
-        if u % 4096 == 4095 and time.perf_counter() > deadline:
-            return None
-        for v, extra, _, _ in edges:
-            reverse[v].append((u, extra))
-    value = [math.inf] * n
-    value[graph.goal_region] = 0.0
-    heap = [(0.0, graph.goal_region)]
     masks = graph.comp_mask
-    settled = 0
-    while heap:
-        hv, v = heapq.heappop(heap)
-        if hv > value[v]:
-            continue
-        settled += 1
-        if settled % 1024 == 0 and (
+    region_cost = np.zeros(n)
+    for u in range(graph.n_regions):
+        if u % 4096 == 4095 and (
             (cancel is not None and cancel()) or time.perf_counter() > deadline
         ):
             return None
-        for u, extra in reverse[v]:
-            if relax is None:
-                s = masks[u] | masks[v] | extra
-            else:  # what a relaxed label surely holds after this edge
-                s = relax(masks[u]) | relax(masks[v] | extra)
-            cand = max(hv, cost_of(s))
-            if cand < value[u]:
-                value[u] = cand
-                heapq.heappush(heap, (cand, u))
+        region_cost[u] = price(masks[u])
+    pairs = graph.plain_pairs
+    rows = [pairs[:, 0]]
+    cols = [pairs[:, 1]]
+    weights = [np.maximum(region_cost[pairs[:, 0]], region_cost[pairs[:, 1]])]
+    ea, eb, ew = [], [], []
+    for k, (a, b, extra) in enumerate(graph.extra_edges):
+        if k % 4096 == 4095 and (
+            (cancel is not None and cancel()) or time.perf_counter() > deadline
+        ):
+            return None
+        forward = max(region_cost[a], price(masks[b] | extra))
+        backward = (
+            forward if b == graph.goal_region else max(region_cost[b], price(masks[a] | extra))
+        )
+        ea.append(a)
+        eb.append(b)
+        ew.append(min(forward, backward))
+    rows.append(np.asarray(ea, dtype=np.int64))
+    cols.append(np.asarray(eb, dtype=np.int64))
+    weights.append(np.asarray(ew, dtype=float))
+    r, c, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(weights)
+    keep = np.isfinite(w) & (r != c)
+    r, c, w = r[keep], c[keep], w[keep]
+    lo, hi = np.minimum(r, c), np.maximum(r, c)
+    # One edge per pair, the cheapest; +1 because a sparse matrix's zeros are no edge.
+    order = np.lexsort((w, hi, lo))
+    lo, hi, w = lo[order], hi[order], w[order]
+    first = np.ones(len(lo), dtype=bool)
+    first[1:] = (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])
+    lo, hi, w = lo[first], hi[first], w[first]
+    value = [math.inf] * n
+    value[graph.goal_region] = 0.0
+    if len(w) == 0:
+        return value
+    tree = minimum_spanning_tree(coo_matrix((w + 1.0, (lo, hi)), shape=(n, n)).tocsr())
+    reached, parent = breadth_first_order(
+        tree, graph.goal_region, directed=False, return_predecessors=True
+    )
+    # The tree edges' exact weights (not w + 1 - 1, which may round up).
+    child, up = reached[1:], parent[reached[1:]]
+    keys = lo * n + hi
+    step = w[np.searchsorted(keys, np.minimum(child, up) * n + np.maximum(child, up))]
+    for node, above, edge in zip(child.tolist(), up.tolist(), step.tolist(), strict=True):
+        value[node] = max(value[above], edge)
     return value
 
 
