@@ -273,13 +273,25 @@ def test_reference_plan_is_verified_and_displaces_only_what_it_removes():
     assert plan.metrics.extras["reference_optimal"] and plan.metrics.extras["reference_cost"] == 2
 
 
+def stuck_gate_world() -> World:
+    """A 3 m corridor closed at x = 5 by a movable box between fixed walls that may move
+    at most 5 cm: the grid MCR removes it, stage 2 cannot clear the path with it."""
+    return _world(
+        [
+            Obstacle("top", Box((0.4, 1.0)), (5.0, 3.5, 0.0), movable=False),
+            Obstacle("low", Box((0.4, 1.0)), (5.0, 0.5, 0.0), movable=False),
+            Obstacle("gate", Box((0.4, 2.0)), (5.0, 2.0, 0.0), max_displacement=0.05),
+        ]
+    )
+
+
 def test_reference_plan_reports_obstacles_stage_two_cannot_place():
-    """In the maze, b and d reach across a fixed wall, so stage 2 cannot clear (at
-    least one of) them: the plan is not verified and says why."""
-    plan = reference_plan(maze_world(), "mcr-exact", 0.1)
+    """The gate may move 5 cm only, so stage 2 cannot clear it from the reference path:
+    the plan is not verified and says why (the gate is unresolved)."""
+    plan = reference_plan(stuck_gate_world(), "mcr-exact", 0.1)
+    assert plan.metrics.extras["reference_obstacles"] == ["gate"]
     assert not plan.verified
-    assert plan.unresolved
-    assert {oid for oid, _ in plan.unresolved} <= {"b", "d"}
+    assert [oid for oid, _ in plan.unresolved] == ["gate"]
     assert any("not displaced" in p for p in plan.problems)
 
 
@@ -336,8 +348,11 @@ def test_gap_report_agrees_with_the_plans_it_reads():
     d_ref = sum(d.distance for d in refs["mcd"].displaced)
     assert report["mcd"]["gap"] == pytest.approx((d_ours - d_ref) / d_ref)
     assert report["reference_route"][0] == list(world.robot.start)
-    rows = gap_table([report]).splitlines()[2:]
+    rows = [r for r in gap_table([report]).splitlines()[2:] if r.startswith("|")]
     assert len(rows) == 2 and rows[0].startswith("| test | mcr")
+    for objective in ("mcr", "mcd"):  # the grid's bound bounds the grid's own cost
+        ref = report[objective]["reference"]
+        assert ref["grid_lower_bound"] <= ref["grid_cost"] + 1e-9
 
 
 @pytest.mark.parametrize("name", ["tutorial", "world19"])
@@ -484,3 +499,203 @@ def test_grid_package_does_not_import_plan():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+# --------------------------------------------------------------------------- MCD search
+
+
+def _plain_exact_mcd(world: World, resolution: float, **kwargs) -> float:
+    """The MCD optimum by the plain exact search (every candidate bit kept, no rounds)."""
+    from cdviz.grid.mcd import _candidate_costs
+    from cdviz.grid.search import search
+
+    groups = [candidates(world, o, resolution=resolution, **kwargs) for o in world.movable]
+    items, base = [], []
+    for o, g in zip(world.movable, groups, strict=True):
+        base.append(len(items))
+        items.extend(Item(o, c.pose, removed=c.removed) for c in g)
+    graph = build_graph(world, make_grid(world, resolution, 1), items)
+    cost_of, _ = _candidate_costs(world.movable, groups, base)
+    out = search(graph, cost_of, greedy=False, deadline=math.inf)
+    assert out.exhausted
+    return out.cost
+
+
+MCD_SMALL_WORLDS = {
+    "weighted": lambda: weighted_world(heavy=2.0),
+    # 12 disks in 10 x 5 m where the greedy pass pays more than the optimum (2.3 > 2.1,
+    # 3.38 > 2.78, 2.53 > 2.25 at 0.2 m with 8 x 3 pushes): the rounds must do better.
+    "clutter32": lambda: clutter_world(32, n=12, size=(10.0, 5.0), robot=Circle(0.3)),
+    "clutter40": lambda: clutter_world(40, n=12, size=(10.0, 5.0), robot=Circle(0.3)),
+    "clutter45": lambda: clutter_world(45, n=12, size=(10.0, 5.0), robot=Circle(0.3)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(MCD_SMALL_WORLDS))
+def test_lazy_mcd_rounds_find_the_plain_exact_optimum(name):
+    """The MCD search's relaxed rounds (price levels for untracked obstacles) end at the
+    same optimum as the plain exact search that keeps every candidate bit, and say so."""
+    world = MCD_SMALL_WORLDS[name]()
+    kwargs = {"directions": 8, "distances": (0.3, 0.6, 1.2)}
+    result = solve_mcd(world, 0.2, **kwargs)
+    assert result.optimal and result.status == "optimal"
+    assert result.cost == pytest.approx(_plain_exact_mcd(world, 0.2, **kwargs))
+    if name.startswith("clutter"):
+        assert result.cost < result.greedy_cost - 1e-6
+
+
+@pytest.mark.parametrize("name", sorted(MCD_SMALL_WORLDS) + ["tutorial"])
+def test_mcd_lower_bound_never_above_the_proven_optimum(name):
+    """Where the exhaustive search finishes, every lower bound the MCD search states (cut
+    off at once, after a few rounds, or at the end) is at most the proven optimum, and
+    the finished search's bound equals its cost."""
+    from cdviz.world import load_world
+
+    if name == "tutorial":
+        world, kwargs = load_world(name), {}
+    else:
+        world, kwargs = MCD_SMALL_WORLDS[name](), {"distances": (0.3, 0.6, 1.2)}
+    res = 0.2
+    full = solve_mcd(world, res, **kwargs)
+    assert full.optimal and full.lower_bound == pytest.approx(full.cost)
+    for limit in (0.0, 0.05, 0.2):
+        cut = solve_mcd(world, res, time_limit=limit, **kwargs)
+        assert cut.lower_bound <= full.cost + 1e-9, (limit, cut.lower_bound, full.cost)
+        assert cut.cost >= full.cost - 1e-9  # and nothing claims to beat the optimum
+
+
+def test_mcd_default_grids_of_the_shipped_worlds_stay_in_budget():
+    """The references' own grid choice (reference_grid) keeps every shipped world within
+    the node budgets, finer where the world is small."""
+    from cdviz.grid import reference_grid
+    from cdviz.grid.lattice import REFERENCE_NODE_OBSTACLES, REFERENCE_NODES, node_count
+    from cdviz.world import load_world, shipped_worlds
+
+    for name in shipped_worlds():
+        world = load_world(name)
+        res, k = reference_grid(world)
+        nodes = node_count(world, res, k)
+        assert nodes <= REFERENCE_NODES
+        assert nodes * len(world.movable) <= REFERENCE_NODE_OBSTACLES
+    assert reference_grid(load_world("tutorial")) == (0.1, 16)
+    assert reference_grid(load_world("roomba")) == (0.1, 1)
+
+
+# --------------------------------------------------------------------------- gap
+
+
+def test_gap_compares_only_verified_plans():
+    """An unverified plan (the stuck gate's MCR reference: stage 2 cannot clear the gate)
+    is no solution: its side shows 'unverified', the gap is None and the row says why,
+    while its raw figures stay in the report."""
+    world = stuck_gate_world()
+    failed = reference_plan(world, "mcr-exact", 0.1)
+    assert not failed.verified
+    report = gap_report(
+        world, two_stage={"mcr": failed, "mcd": failed}, reference={"mcr": failed, "mcd": failed}
+    )
+    for objective in ("mcr", "mcd"):
+        part = report[objective]
+        assert part["gap"] is None
+        assert part["ours"]["value"] is None and part["reference"]["value"] is None
+        assert part["excluded"] == ["ours not verified", "reference not verified"]
+        # The raw figure is kept, not compared: 0, it moved nothing (as a solution that
+        # would look perfect).
+        assert part["ours"]["weight"] == 0.0 and part["ours"]["verified"] is False
+    rows = [r for r in gap_table([report]).splitlines()[2:] if r.startswith("| test")]
+    assert len(rows) == 2
+    assert all("| unverified | unverified | - |" in r for r in rows)
+
+
+def _save(world: World, path) -> str:
+    from cdviz.world import save_world
+
+    save_world(world, path)
+    return str(path)
+
+
+def test_gap_gives_an_unhandled_world_an_error_row_and_prints_the_table(tmp_path, capsys):
+    """A non-circular unicycle cannot follow the grid reference: `cdviz gap` on it and
+    a good world prints the whole table, the good world's rows with numbers, the
+    unicycle's reference side 'error' with the reason, and exits 1."""
+    from cdviz.cli import main
+
+    good = small_wall_world()
+    good = dataclasses.replace(good, name="good")
+    bad = dataclasses.replace(
+        good,
+        name="box-unicycle",
+        robot=dataclasses.replace(good.robot, shape=Box((0.5, 0.3)), model="unicycle"),
+    )
+    code = main(["gap", _save(good, tmp_path / "good.json"), _save(bad, tmp_path / "bad.json")])
+    out = capsys.readouterr().out
+    assert code == 1
+    rows = [r for r in out.splitlines() if r.startswith("| good") or r.startswith("| box")]
+    assert len(rows) == 4
+    good_rows = [r for r in rows if r.startswith("| good")]
+    assert all("error" not in r for r in good_rows)
+    bad_rows = [r for r in rows if r.startswith("| box-unicycle")]
+    assert all("| error |" in r and "unicycle robot must be circular" in r for r in bad_rows)
+    assert "not on any plan's displacement" in out  # the note says what the bound bounds
+
+
+# --------------------------------------------------------------------------- removal
+
+
+def removal_world(weight: float, push_room: bool = True) -> World:
+    """A 4 m corridor closed at x = 5 by posts: between the top two a removable box
+    (weight `weight`) closes a gap; with `push_room` the gap below the middle post holds
+    a pushable disk that can be pushed along the corridor out of it (else a fixed post)."""
+    obstacles = [
+        Obstacle("post-top", Box((0.4, 1.0)), (5.0, 3.5, 0.0), movable=False),
+        Obstacle("post-mid", Box((0.4, 1.0)), (5.0, 1.5, 0.0), movable=False),
+        Obstacle("gate", Box((0.4, 1.0)), (5.0, 2.5, 0.0), motion="remove", weight=weight),
+    ]
+    if push_room:
+        obstacles.append(Obstacle("disk", Circle(0.5), (5.0, 0.5, 0.0)))
+    else:
+        obstacles.append(Obstacle("post-low", Box((0.4, 1.0)), (5.0, 0.5, 0.0), movable=False))
+    return _world(
+        obstacles, bounds=(0.0, 0.0, 10.0, 4.0), start=(1.0, 2.5, 0.0), goal=(9.0, 2.5, 0.0)
+    )
+
+
+def test_mcr_counts_a_removable_obstacle_like_any_movable_one():
+    """MCR: a removable obstacle is removed at its weight exactly as a movable one is;
+    a heavy gate makes the exact MCR take the pushable disk instead."""
+    light = solve_mcr(removal_world(0.5), 0.1)
+    assert light.optimal and light.obstacle_ids == ("gate",) and light.cost == 0.5
+    heavy = solve_mcr(removal_world(3.0), 0.1)
+    assert heavy.optimal and heavy.obstacle_ids == ("disk",) and heavy.cost == 1.0
+
+
+def test_mcd_removal_has_one_candidate_costing_its_weight_and_needs_no_room():
+    """MCD: a removable obstacle's candidates are its own pose and 'removed' at its
+    weight, with no footprint; wedged between fixed posts (no room for any push) it is
+    still removed, it is listed in `removed` (not in `targets`) and the cost is its
+    weight; a dear gate loses to pushing the disk aside."""
+    world = removal_world(0.4, push_room=False)
+    gate = world.obstacle("gate")
+    group = candidates(world, gate, resolution=0.1)
+    assert [(c.cost, c.removed) for c in group] == [(0.0, False), (0.4, True)]
+    result = solve_mcd(world, 0.1)
+    assert result.optimal
+    assert result.obstacle_ids == ("gate",) and result.removed == ("gate",)
+    assert result.targets == () and result.cost == pytest.approx(0.4)
+    # The path goes through where the gate stood: only a removal opens it.
+    hit, inside = path_overlaps(world, result.path)
+    assert inside and hit == {"gate"}
+    dear = solve_mcd(removal_world(50.0), 0.1)
+    assert dear.optimal and dear.removed == () and dear.obstacle_ids == ("disk",)
+    assert dear.cost < 50.0 and dear.targets[0][0] == "disk"
+
+
+def test_mcd_with_removal_matches_the_plain_exact_search():
+    """With a removable obstacle among pushable ones, the MCD rounds find the plain exact
+    search's optimum (removal candidates included)."""
+    for weight in (0.3, 1.0, 5.0):
+        world = removal_world(weight)
+        kwargs = {"directions": 8, "distances": (0.3, 0.6, 1.2)}
+        result = solve_mcd(world, 0.2, **kwargs)
+        assert result.optimal
+        assert result.cost == pytest.approx(_plain_exact_mcd(world, 0.2, **kwargs))

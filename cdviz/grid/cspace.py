@@ -146,6 +146,9 @@ class Item:
 
     obstacle: Obstacle
     pose: tuple[float, float, float]
+    removed: bool = False
+    """The obstacle lifted away (MCD's removal candidate): no footprint, so no node or
+    edge ever overlaps it and its bit is never set."""
 
     @property
     def geometry(self) -> BaseGeometry:

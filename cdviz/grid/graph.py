@@ -280,7 +280,8 @@ def _join_goal(
     only the two headings nearest the goal's are tried.
     """
     goal = tuple(float(v) for v in world.robot.goal)
-    item_geoms = [item.geometry for item in items]
+    present = [b for b, item in enumerate(items) if not item.removed]  # removed: no footprint
+    item_geoms = [items[b].geometry for b in present]
     tree = shapely.STRtree(item_geoms) if item_geoms else None
     fixed_geoms = [footprint(o.shape, o.pose) for o in world.fixed]
     box = shapely.box(*world.bounds).buffer(1e-9)
@@ -317,7 +318,7 @@ def _join_goal(
                 if tree is not None:
                     for q in tree.query(swept, predicate="intersects"):
                         if swept.intersection(item_geoms[int(q)]).area > OVERLAP_AREA:
-                            mask |= 1 << int(q)
+                            mask |= 1 << present[int(q)]
                 adj[int(comp[n])].append((goal_region, mask, n, -1))
                 joined.append((int(comp[n]), goal_region, mask))
     return joined

@@ -43,7 +43,11 @@ class Candidate:
     pose: tuple[float, float, float]
     """The obstacle's pose there (x [m], y [m], theta [rad])."""
     cost: float
-    """Its displacement: |dxy| [m], or extent * |dtheta| [m] for rotations."""
+    """Its displacement: |dxy| [m], or extent * |dtheta| [m] for rotations; for a
+    removal the obstacle's weight (a removal of weight w costs as much as a w m push)."""
+    removed: bool = False
+    """Lifted away (``motion="remove"``): no footprint, no room needed; ``pose`` is the
+    pose it is lifted from."""
 
 
 @dataclass(frozen=True)
@@ -81,11 +85,19 @@ def candidates(
 
     Translations (``rigid``, ``translate``): ``directions`` evenly spaced directions
     times ``distances``, snapped to whole grid steps (so the grid raster is shared).
-    Rotations (``rotate``, not circles): +-``angles``. Kept only if the obstacle there
+    Rotations (``rotate``, not circles): +-``angles``. A ``remove`` obstacle has one
+    candidate besides its own pose: removed, costing its weight, with no footprint (so no
+    room is needed and nothing is checked). Pushes are kept only if the obstacle there
     stays in bounds, respects ``max_displacement`` and adds no overlap with fixed
     obstacles or other obstacles at their original poses. ``footprints``: the world's
     obstacle footprints and their tree, built once for all obstacles (else here).
     """
+    if obstacle.motion == "remove":
+        # Stays, or is lifted away at the cost of its weight: nothing else to try.
+        return [
+            Candidate(pose=obstacle.pose, cost=0.0),
+            Candidate(pose=obstacle.pose, cost=float(obstacle.weight), removed=True),
+        ]
     dists = default_distances(world) if distances is None else tuple(distances)
     x, y, th = obstacle.pose
     raw: dict[tuple[float, float, float], float] = {}
@@ -199,7 +211,7 @@ def solve_mcd(
     base: list[int] = []
     for o, group in zip(movable, groups, strict=True):
         base.append(len(items))
-        items.extend(Item(o, c.pose) for c in group)
+        items.extend(Item(o, c.pose, removed=c.removed) for c in group)
     graph = build_graph(world, grid, items, cancel, t0 + build_time_limit)
     cost_of, decode = _candidate_costs(movable, groups, base)
     result = finish(
@@ -251,13 +263,18 @@ def _candidate_costs(
             cache[s] = v
         return v
 
-    def decode(s: int) -> tuple[tuple[str, ...], tuple, tuple]:
+    def decode(s: int) -> tuple[tuple[str, ...], tuple, tuple, tuple[str, ...]]:
         blocked = {group_of[b] for b in bits(s & stay_mask)}
         choice = {n: first_free(s, n) for n in blocked}
         conflicts = _resolve_conflicts(movable, groups, base, s, choice)
         ids = tuple(movable[n].id for n in sorted(choice))
-        targets = tuple((movable[n].id, groups[n][choice[n]].pose) for n in sorted(choice))
-        return ids, targets, conflicts
+        targets = tuple(
+            (movable[n].id, groups[n][choice[n]].pose)
+            for n in sorted(choice)
+            if not groups[n][choice[n]].removed
+        )
+        removed = tuple(movable[n].id for n in sorted(choice) if groups[n][choice[n]].removed)
+        return ids, targets, conflicts, removed
 
     return cost_of, decode
 
@@ -265,26 +282,25 @@ def _candidate_costs(
 def _repriced(
     result: ReferenceResult, movable: Sequence[Obstacle], groups: Sequence[Sequence[Candidate]]
 ) -> ReferenceResult:
-    """The result with the cost of the targets it reports (the conflict repair may
-    have picked dearer candidates than the search priced)."""
-    if not result.targets:
+    """The result at the cost of the candidates it reports, pushes and removals (the
+    conflict repair may have picked dearer candidates than the search priced)."""
+    if not result.feasible:
         return result
-    total = sum(
-        cand.cost
-        for n, g in enumerate(groups)
-        for c, cand in enumerate(g)
-        for tid, tpose in result.targets
-        if tid == movable[n].id and cand.pose == tpose
+    index = {o.id: n for n, o in enumerate(movable)}
+    total = 0.0
+    for oid, pose in result.targets:
+        total += next(c.cost for c in groups[index[oid]] if c.pose == pose and not c.removed)
+    for oid in result.removed:
+        total += next(c.cost for c in groups[index[oid]] if c.removed)
+    if abs(total - result.cost) <= 1e-9:
+        return result
+    return dataclasses.replace(
+        result,
+        cost=total,
+        optimal=False,
+        status="time_limit" if result.optimal else result.status,
+        message=result.message + f"; conflict repair raised the cost to {total:g}",
     )
-    if abs(total - result.cost) > 1e-9:
-        result = dataclasses.replace(
-            result,
-            cost=total,
-            optimal=False,
-            status="time_limit" if result.optimal else result.status,
-            message=result.message + f"; conflict repair raised the cost to {total:g}",
-        )
-    return result
 
 
 def _resolve_conflicts(
@@ -300,6 +316,9 @@ def _resolve_conflicts(
     the path left free; a few rounds. Returns the pairs that still overlap.
     """
 
+    def gone(n: int) -> bool:
+        return groups[n][choice[n]].removed
+
     def geom(n: int) -> BaseGeometry:
         return footprint(movable[n].shape, groups[n][choice[n]].pose)
 
@@ -311,7 +330,7 @@ def _resolve_conflicts(
         )
 
     def conflicts() -> list[tuple[int, int]]:
-        moved = sorted(choice)
+        moved = [n for n in sorted(choice) if not gone(n)]  # a removed one is in no one's way
         out = []
         for a, b in itertools.combinations(moved, 2):
             if geom(a).intersection(geom(b)).area > original_overlap(a, b) + OVERLAP_AREA:

@@ -86,6 +86,6 @@ def solve_mcr(
         t0=t0,
         objective="mcr",
         cost_kind=cost,
-        decode=lambda s: (tuple(movable[b].id for b in bits(s)), (), ()),
+        decode=lambda s: (tuple(movable[b].id for b in bits(s)), (), (), ()),
         cancel=cancel,
     )

@@ -182,6 +182,8 @@ def _add_items(
     cache: dict[tuple, tuple[tuple[int, int], Raster, Raster | None]] = {}
     for b, item in enumerate(items):
         guard()
+        if item.removed:  # gone: it overlaps nothing
+            continue
         word, bit = divmod(b, 64)
         # Whole grid steps and the fraction left over: equal fractions, equal rasters.
         fx = (item.pose[0] - grid.xs[0]) / grid.h

@@ -15,8 +15,8 @@ from cdviz.grid.lazy import Layout, lazy_search
 from cdviz.grid.result import ReferenceResult
 from cdviz.grid.search import SearchOut, node_path, search
 
-Decode = Callable[[int], tuple[tuple[str, ...], tuple, tuple]]
-"""Item set -> (obstacle ids, MCD targets, MCD conflicts)."""
+Decode = Callable[[int], tuple[tuple[str, ...], tuple, tuple, tuple[str, ...]]]
+"""Item set -> (obstacle ids, MCD targets, MCD conflicts, MCD removed ids)."""
 
 
 def infeasible_reason(graph: Graph, objective: str) -> str:
@@ -159,7 +159,7 @@ def finish(
             **common,
         )
     path = node_path(graph, best.labels_path)
-    ids, targets, conflicts = decode(best.items)
+    ids, targets, conflicts, removed = decode(best.items)
     if run.status == "optimal":
         message = f"optimal on this grid: cost {best.cost:g}"
     elif run.status == "time_limit":
@@ -177,5 +177,6 @@ def finish(
         elapsed_s=time.perf_counter() - t0,
         targets=targets,
         conflicts=conflicts,
+        removed=removed,
         **common,
     )

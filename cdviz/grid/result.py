@@ -29,7 +29,8 @@ class ReferenceResult:
     obstacle_ids: tuple[str, ...]
     """Movable obstacles the path overlaps (MCR: to remove; MCD: to displace)."""
     cost: float
-    """MCR: summed weight (or count); MCD: summed candidate displacement [m]; inf if none."""
+    """MCR: summed weight (or count); MCD: summed candidate displacement [m] plus the
+    weights of removed obstacles; inf if none."""
     lower_bound: float
     """A proven lower bound on the optimal cost on this discretisation."""
     optimal: bool
@@ -58,6 +59,10 @@ class ReferenceResult:
     """MCD: (obstacle id, new pose) per displaced obstacle; MCR: ()."""
     conflicts: tuple[tuple[str, str], ...] = ()
     """MCD: pairs of displaced obstacles whose chosen candidates still overlap."""
+    removed: tuple[str, ...] = ()
+    """MCD: obstacles (``motion="remove"``) the search lifts away, each costing its weight;
+    they are in ``obstacle_ids`` but not in ``targets``. MCR removes every obstacle in
+    ``obstacle_ids`` and leaves this empty."""
 
     @property
     def feasible(self) -> bool:
@@ -99,4 +104,5 @@ class ReferenceResult:
             "regions": self.regions,
             "targets": [[i, list(p)] for i, p in self.targets],
             "conflicts": [list(c) for c in self.conflicts],
+            "removed": list(self.removed),
         }
