@@ -1,7 +1,13 @@
 """Benchmark: grid references (exact / greedy MCR, MCD) on the shipped worlds.
 
-Run ``python benchmarks/reference.py`` (``--quick`` for fewer repeats and
-resolutions, ``--gap`` to add gap reports against the two-stage planner).
+Run ``python benchmarks/reference.py``: the yardstick table, ``mcd-reference`` and
+``mcr-exact`` as ``cdviz gap`` runs them (each world's default grid,
+:func:`cdviz.grid.reference_grid`, and :data:`cdviz.compare.REFERENCE_TIME_LIMIT`):
+per world the status (``optimal`` or ``time_limit`` with a lower bound), cost, bound,
+wall and CPU time, and the same MCD search as the planner calls it
+(``cdviz.planner.routes.mcd_route``). ``--full`` adds the older sections (resolution
+ladders, greedy against exact; ``--quick`` for fewer repeats and resolutions,
+``--gap`` to add gap reports against the two-stage planner).
 Prints Markdown tables and writes ``benchmarks/results/reference.json``.
 ``--seeded N`` instead compares the paper's MPC, the default two-stage planner and
 the one seeded with the exact MCR route (``plan.solve(..., seed="mcr-exact")``) on
@@ -29,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from cdviz.compare import gap_report
-from cdviz.grid import solve_mcd, solve_mcr
+from cdviz.compare import REFERENCE_TIME_LIMIT, gap_report
+from cdviz.grid import reference_grid, solve_mcd, solve_mcr
 from cdviz.world import Circle, Obstacle, Robot, World, load_world, shipped_worlds
 
 RESULTS = Path(__file__).resolve().parent / "results" / "reference.json"
@@ -195,8 +201,68 @@ def _seeded_table(entries: list[dict[str, Any]]) -> dict[str, Any]:
     return summary
 
 
+def yardstick(names: list[str], time_limit: float) -> list[dict[str, Any]]:
+    """``mcd-reference`` and ``mcr-exact`` per world at its default grid, and the planner's
+    MCD route search; prints a table row each and returns the rows."""
+    from cdviz.planner.routes import mcd_route
+
+    print(
+        "| world | search | grid [m] x headings | status | cost | lower bound | wall [s] | "
+        "CPU [s] | build [s] | expanded | load |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    rows: list[dict[str, Any]] = []
+    for name in names:
+        world = load_world(name)
+        res, k = reference_grid(world)
+        for label, fn in (("mcd-reference", solve_mcd), ("mcr-exact", solve_mcr)):
+            wall, cpu = time.perf_counter(), time.process_time()
+            r = fn(world, res, headings=k, time_limit=time_limit)
+            row = _row(name, r, [time.perf_counter() - wall])
+            row.update(search=label, cpu_s=time.process_time() - cpu)
+            rows.append(row)
+            print(
+                f"| {name} | {label} | {res:g} x {k} | {r.status} | {r.cost:.4g} | "
+                f"{r.lower_bound:.4g} | {row['elapsed_s_median']:.2f} | {row['cpu_s']:.2f} | "
+                f"{r.build_s:.2f} | {r.nodes_expanded} | {row['load_avg_1min']:.1f} |",
+                flush=True,
+            )
+        wall, cpu = time.perf_counter(), time.process_time()
+        route = mcd_route(world, time_limit=0.5)
+        rows.append(
+            {
+                "world": name,
+                "search": "planner mcd_route (0.5 s)",
+                "status": route.status if route else "none",
+                "cost": _num(route.cost) if route else None,
+                "resolution": route.resolution if route else None,
+                "elapsed_s_median": time.perf_counter() - wall,
+                "cpu_s": time.process_time() - cpu,
+                "load_avg_1min": _load(),
+            }
+        )
+        row = rows[-1]
+        print(
+            f"| {name} | planner mcd_route | {row['resolution']} | {row['status']} | "
+            f"{row['cost']} | - | {row['elapsed_s_median']:.2f} | {row['cpu_s']:.2f} | - | - | "
+            f"{row['load_avg_1min']:.1f} |",
+            flush=True,
+        )
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--full", action="store_true", help="also the resolution ladders and greedy vs exact"
+    )
+    parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=REFERENCE_TIME_LIMIT,
+        help="yardstick search budget, grid build included [s]",
+    )
+    parser.add_argument("worlds", nargs="*", help="shipped worlds for the yardstick (default all)")
     parser.add_argument("--quick", action="store_true", help="one repeat, fewer resolutions")
     parser.add_argument("--gap", action="store_true", help="also run gap reports (slow)")
     parser.add_argument("--mcd-limit", type=float, default=20.0, help="MCD time limit [s]")
@@ -242,6 +308,10 @@ def main() -> None:
         return
     repeats = 1 if args.quick else 3
     rows: list[dict[str, Any]] = []
+    yard = yardstick(args.worlds or list(shipped_worlds()), args.time_limit)
+    if not args.full:
+        _write({"yardstick": yard, "time_limit_s": args.time_limit})
+        return
 
     def show(row: dict[str, Any]) -> None:
         print(
@@ -335,26 +405,25 @@ def main() -> None:
 
     gaps: list[dict[str, Any]] = []
     if args.gap:
-        print("\n| world | MCR ours | MCR ref | MCR gap | MCD ours [m] | MCD ref [m] | MCD gap |")
-        print("|---|---|---|---|---|---|---|")
-        for name in shipped_worlds():
-            world = load_world(name)
-            res = 0.05 if world.robot.shape.extent < 0.25 else 0.1
-            try:
-                report = gap_report(world, resolution=res, time_limit=args.mcd_limit)
-            except Exception as error:  # the two-stage solver may fail; record it
-                gaps.append({"world": name, "error": f"{type(error).__name__}: {error}"})
-                print(f"| {name} | error: {type(error).__name__} |  |  |  |  |  |")
-                continue
-            gaps.append(report)
-            m, d = report["mcr"], report["mcd"]
-            print(
-                f"| {name} | {m['ours']['weight']:g} | {m['reference']['weight']:g} | "
-                f"{m['gap']} | {d['ours']['total_displacement']:.3f} | "
-                f"{d['reference']['total_displacement']:.3f} | {d['gap']} |",
-                flush=True,
-            )
+        from cdviz.compare import gap_table
 
+        for name in shipped_worlds():
+            # Each world at its default grid; a side that fails is an error in its row.
+            gaps.append(gap_report(load_world(name), time_limit=args.time_limit))
+        print("\n" + gap_table(gaps), flush=True)
+
+    _write(
+        {
+            "yardstick": yard,
+            "time_limit_s": args.time_limit,
+            "rows": rows,
+            "random_worlds": randoms,
+            "gap_reports": gaps,
+        }
+    )
+
+
+def _write(body: dict[str, Any]) -> None:
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(
         json.dumps(
@@ -365,9 +434,7 @@ def main() -> None:
                     "note": "shared 2-core VM; wall-clock timings are noisy (+-30 % or more)",
                 },
                 "command": "python benchmarks/reference.py " + " ".join(sys.argv[1:]),
-                "rows": rows,
-                "random_worlds": randoms,
-                "gap_reports": gaps,
+                **body,
             },
             indent=1,
         )

@@ -8,6 +8,7 @@ regions, and join the grid nodes near the goal to it with shapely-checked moves.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -175,18 +176,28 @@ def _straight_extras(
     """Record on the straight edges the items they cross beyond their end nodes' sets."""
     if not extras:
         return
-    lookup: dict[int, dict[int, int]] = {}
     starts = np.cumsum([0] + lengths)
-    for d in range(len(DIRECTIONS)):
-        seg = edges.a[starts[d] : starts[d + 1]]
-        lookup[d] = {int(n): int(starts[d]) + m for m, n in enumerate(seg)}
+    # Each direction's first nodes are increasing (raveled in node order, then filtered),
+    # so an edge is found by bisection.
+    by_dir: dict[int, list[tuple[int, int]]] = {}
     for (d, n), m in extras.items():
-        e = lookup[d].get(n)
-        if e is not None:
+        by_dir.setdefault(d, []).append((n, m))
+    for d, found in by_dir.items():
+        seg = edges.a[starts[d] : starts[d + 1]]
+        nodes = np.array([n for n, _ in found], dtype=np.int64)
+        pos = np.searchsorted(seg, nodes)
+        hit = (
+            (pos < len(seg)) & (seg[np.minimum(pos, len(seg) - 1)] == nodes)
+            if len(seg)
+            else pos < 0
+        )
+        for k in np.nonzero(hit)[0].tolist():
+            n, m = found[k]
+            e = int(starts[d]) + int(pos[k])
             extra = m & ~(_to_int(words[n]) | _to_int(words[edges.b[e]]))
             if extra:
                 edges.has_extra[e] = True
-                edges.extra_of[int(e)] = extra
+                edges.extra_of[e] = extra
 
 
 def _contract(
@@ -243,16 +254,29 @@ def _region_adjacency(
     if len(pa):
         pair = pa * (n_regions + 1) + pb
         _, first = np.unique(pair, return_index=True)
-        for m in first.tolist():
-            adj[int(pa[m])].append((int(pb[m]), 0, int(na[m]), int(nb[m])))
+        for a, b, x, y in zip(
+            pa[first].tolist(),
+            pb[first].tolist(),
+            na[first].tolist(),
+            nb[first].tolist(),
+            strict=True,
+        ):
+            adj[a].append((b, 0, x, y))
         once = pa[first] < pb[first]
         plain_pairs = np.stack([pa[first][once], pb[first][once]], axis=1)
     seen: set[tuple[int, int, int]] = set()
     extra_edges: list[tuple[int, int, int]] = []
-    for edge in np.nonzero(edges.has_extra)[0].tolist():
+    with_extra = np.nonzero(edges.has_extra)[0]
+    ends = zip(
+        with_extra.tolist(),
+        A[with_extra].tolist(),
+        B[with_extra].tolist(),
+        comp[A[with_extra]].tolist(),
+        comp[B[with_extra]].tolist(),
+        strict=True,
+    )
+    for edge, u0, v0, cu, cv in ends:
         extra = edges.extra_of[edge]
-        u0, v0 = int(A[edge]), int(B[edge])
-        cu, cv = int(comp[u0]), int(comp[v0])
         if (cu, cv, extra) in seen:
             continue
         seen.add((cu, cv, extra))
@@ -280,7 +304,15 @@ def _join_goal(
     only the two headings nearest the goal's are tried.
     """
     goal = tuple(float(v) for v in world.robot.goal)
-    present = [b for b, item in enumerate(items) if not item.removed]  # removed: no footprint
+    # Only items near the goal can meet a move to it (a removed one has no footprint).
+    reach = 1.01 * world.robot.shape.extent + 2.2 * grid.h
+    present = [
+        b
+        for b, item in enumerate(items)
+        if not item.removed
+        and math.hypot(item.pose[0] - goal[0], item.pose[1] - goal[1])
+        <= 1.01 * item.obstacle.shape.extent + reach
+    ]
     item_geoms = [items[b].geometry for b in present]
     tree = shapely.STRtree(item_geoms) if item_geoms else None
     fixed_geoms = [footprint(o.shape, o.pose) for o in world.fixed]

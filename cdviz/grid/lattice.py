@@ -159,9 +159,9 @@ def default_headings(world: World) -> int:
 
 REFERENCE_NODES = 100_000
 """Most grid nodes (x, y, heading) a reference picks for itself (:func:`reference_grid`)."""
-REFERENCE_NODE_OBSTACLES = 3.5e6
+REFERENCE_NODE_OBSTACLES = 2.5e6
 """Most grid nodes times movable obstacles it picks: the rasters and the MCD candidates
-grow with both (abcd, 53 obstacles and an L robot: 0.2 m and 8 headings, about 3 s of
+grow with both (abcd, 53 obstacles and an L robot: 0.25 m and 8 headings, about 2 s of
 grid build on one core)."""
 
 

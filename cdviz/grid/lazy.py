@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from cdviz.grid.graph import Graph
-from cdviz.grid.search import SearchOut, bits, path_items, search
+from cdviz.grid.search import SearchOut, bits, bottleneck, path_items, search
 
 
 @dataclass(frozen=True)
@@ -130,6 +130,11 @@ def lazy_search(
     # Obstacles the greedy path moves are likely moved by the optimum too: track them.
     tracked: set[int] = set(layout.touched(greedy.items)) if greedy.found else set()
     expanded = created = rounds = 0
+    # The unrelaxed bound, once: it bounds every round's keys (see search).
+    bound = bottleneck(graph, cost_of, cancel)
+    if bound is None:  # cancelled
+        return LazyOut(best, lower, False, expanded, created, rounds, len(tracked))
+    lower = min(bound[int(graph.comp[graph.start_node])], upper)
     while True:
         rounds += 1
         out = search(
@@ -140,6 +145,7 @@ def lazy_search(
             upper_bound=upper,
             cancel=cancel,
             relax=relaxation(layout, tracked, upper),
+            bound=bound,
         )
         expanded += out.expanded
         created += out.created

@@ -63,6 +63,7 @@ def search(
     upper_bound: float = math.inf,
     cancel: Callable[[], bool] | None = None,
     relax: Callable[[int, int], int] | None = None,
+    bound: list[float] | None = None,
 ) -> SearchOut:
     """Best-first search over (region, item set) labels.
 
@@ -78,7 +79,10 @@ def search(
     ``relax(set, added)`` maps every new item set (``added`` the bits an edge just
     added) to a subset of it, monotonely (a subset's image is a subset of the superset's),
     so the search solves a relaxation: its costs and bounds are lower bounds on the
-    unrelaxed problem's (see :mod:`cdviz.grid.lazy`).
+    unrelaxed problem's (see :mod:`cdviz.grid.lazy`). ``bound``: :func:`bottleneck` of
+    the unrelaxed problem, computed once by the caller (else here); it bounds the
+    unrelaxed completions, so the keys max(cost, bound) stay lower bounds on the
+    unrelaxed optimum, the first goal label popped included.
     """
     # Labels past the memory budget end the search as the time limit does (its bound
     # and best answer so far stand).
@@ -91,9 +95,12 @@ def search(
         s0 = relax(s0, s0)
     c0 = cost_of(s0)
     # Exact search: order by max(cost, bottleneck bound), still a lower bound on the
-    # final cost and never falling along a path (see _bottleneck).
-    bound = _bottleneck(graph, cost_of, cancel, relax, deadline) if not greedy else None
-    if bound is None and not greedy:  # cancelled or out of time while bounding
+    # final cost and never falling along a path (see bottleneck).
+    if bound is None and not greedy:
+        bound = bottleneck(graph, cost_of, cancel)
+    if greedy:
+        bound = None
+    if bound is None and not greedy:  # cancelled while bounding
         return SearchOut([], 0, math.inf, 0.0, False, False, 0, 0)
     if bound is not None:
         c0 = max(c0, bound[start_region])
@@ -206,56 +213,42 @@ def search(
     return SearchOut(chain, lab_set[found], best, best, True, True, expanded, len(lab_set))
 
 
-def _bottleneck(
-    graph: Graph,
-    cost_of: Callable[[int], float],
-    cancel: Callable[[], bool] | None = None,
-    relax: Callable[[int, int], int] | None = None,
-    deadline: float = math.inf,
+def bottleneck(
+    graph: Graph, cost_of: Callable[[int], float], cancel: Callable[[], bool] | None = None
 ) -> list[float] | None:
-    """Per region, a lower bound on the largest single-edge cost of any path to the goal.
+    """Per region, the least over paths to the goal of the largest single-edge cost.
 
-    A path's final set holds each of its edges' sets, so (cost being monotone) its cost
-    is at least that of each edge, and of each region it enters. An edge is valued at
-    what it surely adds in either direction: the larger of one end region's cost and
-    the other end's with the edge's extra, the smaller over the two directions (a plain
-    edge: the larger region cost). The least over paths of the largest such value is
-    read off a minimum spanning tree (the minimax path between two nodes of an
-    undirected graph runs along it). Hence the value bounds any completion from below,
-    and for a label at u with cost g, max(g, value(u)) never decreases along an edge.
-    With ``relax``, costs are of the relaxed sets (a relaxed label holds those).
+    An edge u - v costs cost(mask(u) | mask(v) | extra) (the same both ways); every
+    path's final set holds each of its edges' sets, so (cost being monotone) its cost is
+    at least the largest edge cost. The least over paths of the largest edge cost is read
+    off a minimum spanning tree (a minimax path between two nodes of an undirected graph
+    runs along it). Hence the value bounds any completion from below, and for a label at
+    u with cost g, max(g, value(u)) never decreases along an edge. Linear in the graph;
+    None when ``cancel`` says stop (no deadline: the bound is what a search cut short
+    still states).
     """
-    # None when ``cancel`` says stop or ``deadline`` passes.
-
-    def price(s: int) -> float:
-        return cost_of(s if relax is None else relax(s, s))
-
     n = graph.n_regions + 1
     masks = graph.comp_mask
-    region_cost = np.zeros(n)
-    for u in range(graph.n_regions):
-        if u % 4096 == 4095 and (
-            (cancel is not None and cancel()) or time.perf_counter() > deadline
-        ):
+
+    def stopped(k: int) -> bool:
+        return k % 4096 == 4095 and cancel is not None and cancel()
+
+    pairs = graph.plain_pairs.tolist()
+    plain_w = []
+    for k, (a, b) in enumerate(pairs):
+        if stopped(k):
             return None
-        region_cost[u] = price(masks[u])
-    pairs = graph.plain_pairs
-    rows = [pairs[:, 0]]
-    cols = [pairs[:, 1]]
-    weights = [np.maximum(region_cost[pairs[:, 0]], region_cost[pairs[:, 1]])]
+        plain_w.append(cost_of(masks[a] | masks[b]))
+    rows = [graph.plain_pairs[:, 0]]
+    cols = [graph.plain_pairs[:, 1]]
+    weights = [np.asarray(plain_w, dtype=float)]
     ea, eb, ew = [], [], []
     for k, (a, b, extra) in enumerate(graph.extra_edges):
-        if k % 4096 == 4095 and (
-            (cancel is not None and cancel()) or time.perf_counter() > deadline
-        ):
+        if stopped(k):
             return None
-        forward = max(region_cost[a], price(masks[b] | extra))
-        backward = (
-            forward if b == graph.goal_region else max(region_cost[b], price(masks[a] | extra))
-        )
         ea.append(a)
         eb.append(b)
-        ew.append(min(forward, backward))
+        ew.append(cost_of(masks[a] | masks[b] | extra))
     rows.append(np.asarray(ea, dtype=np.int64))
     cols.append(np.asarray(eb, dtype=np.int64))
     weights.append(np.asarray(ew, dtype=float))
