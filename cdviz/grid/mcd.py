@@ -20,6 +20,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import numpy as np
 import shapely
 from shapely.geometry.base import BaseGeometry
 
@@ -128,21 +129,41 @@ def candidates(
         if int(q) != me
     }
     out = [Candidate(pose=(x, y, th), cost=0.0)]
-    for pose, cost in sorted(raw.items(), key=lambda kv: (kv[1], kv[0])):
-        if limit is not None and math.hypot(pose[0] - x, pose[1] - y) > limit + 1e-9:
-            continue
-        there = footprint(obstacle.shape, pose)
-        if not box.contains(there):
-            continue
-        ok = True
-        for q in tree.query(there, predicate="intersects"):
-            if int(q) == me:
-                continue
-            if there.intersection(geoms[int(q)]).area > before.get(int(q), 0.0) + OVERLAP_AREA:
-                ok = False
-                break
-        if ok:
-            out.append(Candidate(pose=pose, cost=cost))
+    ranked = [
+        (pose, cost)
+        for pose, cost in sorted(raw.items(), key=lambda kv: (kv[1], kv[0]))
+        if limit is None or math.hypot(pose[0] - x, pose[1] - y) <= limit + 1e-9
+    ]
+    if not ranked:
+        return out
+    # All footprints at once: a translation shifts the obstacle's own footprint's
+    # coordinates (one vectorised call), a rotation is built on its own.
+    shifted = [k for k, (pose, _) in enumerate(ranked) if pose[2] == th]
+    there = np.empty(len(ranked), dtype=object)
+    if shifted:
+        offsets = np.array([(ranked[k][0][0] - x, ranked[k][0][1] - y) for k in shifted])
+        copies = np.array([here] * len(shifted), dtype=object)
+        per = shapely.get_num_coordinates(here)
+        there[shifted] = shapely.transform(copies, lambda c: c + np.repeat(offsets, per, axis=0))
+    for k, (pose, _) in enumerate(ranked):
+        if pose[2] != th:
+            there[k] = footprint(obstacle.shape, pose)
+    ok = shapely.contains(box, there)
+    # Overlap with the others at their own poses must not grow.
+    cand, other = tree.query(there, predicate="intersects")
+    mine = other != me
+    cand, other = cand[mine], other[mine]
+    if len(cand):
+        grown = shapely.area(
+            shapely.intersection(there[cand], np.asarray(geoms, dtype=object)[other])
+        )
+        allowed = np.array([before.get(int(q), 0.0) for q in other]) + OVERLAP_AREA
+        ok[cand[grown > allowed]] = False
+    out.extend(
+        Candidate(pose=pose, cost=cost)
+        for (pose, cost), good in zip(ranked, ok, strict=True)
+        if good
+    )
     return out
 
 
