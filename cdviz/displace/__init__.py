@@ -1,8 +1,10 @@
 """Stage 2: the least displacement of each obstacle the trajectory overlaps.
 
 The robot's dense poses (N, 3) are swept between consecutive poses into convex
-pieces (:mod:`~cdviz.displace.swept`). Every movable obstacle whose exact
-footprint overlaps a piece is moved, one at a time in the order the path meets
+pieces (:mod:`~cdviz.displace.swept`). An overlapped obstacle whose ``motion``
+is ``remove`` is lifted away (a :class:`Displacement` with ``removed=True``, no
+NLP, no room needed; it is in nobody's way after). Every other movable obstacle
+whose exact footprint overlaps a piece is moved, one at a time in the order the path meets
 them (:mod:`~cdviz.displace.stage`), to the nearest pose (in its allowed
 ``motion``, within its ``max_displacement``) that clears every piece by
 ``MARGIN``, stays in the world bounds and overlaps no other obstacle at its
@@ -27,6 +29,7 @@ last word on every result. What cannot be cleared is returned in
 from __future__ import annotations
 
 from cdviz.displace.parts import CIRCLE_PIECE_SEGMENTS as CIRCLE_PIECE_SEGMENTS
+from cdviz.displace.results import BOUND_REASON as BOUND_REASON
 from cdviz.displace.results import Displacement as Displacement
 from cdviz.displace.results import DisplacementResult as DisplacementResult
 from cdviz.displace.scene import MARGIN as MARGIN
@@ -34,6 +37,7 @@ from cdviz.displace.stage import run_displacement_stage as run_displacement_stag
 from cdviz.displace.swept import swept_pieces as swept_pieces
 
 __all__ = [
+    "BOUND_REASON",
     "CIRCLE_PIECE_SEGMENTS",
     "MARGIN",
     "Displacement",

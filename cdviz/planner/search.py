@@ -28,17 +28,17 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from cdviz.cancel import Cancel
+from cdviz.displace import BOUND_REASON
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import footprint
 from cdviz.planner.refine import (
     better,
     score,
-    total_displacement,
     weighted_count,
     with_extras,
 )
 from cdviz.planner.rounds import run_round
-from cdviz.result import Plan
+from cdviz.result import Plan, mcd_cost
 from cdviz.tolerances import OVERLAP_AREA
 from cdviz.verify import verify_plan
 from cdviz.world import PlannerSettings, World
@@ -85,7 +85,8 @@ class _Tried:
     name: str
     verified: bool
     displacement: float | None
-    """None for a candidate that gave no plan (JSON has no NaN)."""
+    """MCD cost (:func:`cdviz.result.mcd_cost`: displacement [m] plus removed weight);
+    None for a candidate that gave no plan (JSON has no NaN)."""
     weight: float | None
     seconds: float
     note: str
@@ -171,6 +172,14 @@ class _Run:
         if call is not None and self.accepting and not late:
             call(plan)
 
+    def cost_bound(self) -> float | None:
+        """MCD: the cost of the best verified plan (a candidate past it cannot win)."""
+        with self.lock:
+            best = self.best
+        if self.objective != "mcd" or best is None or not best.verified:
+            return None
+        return mcd_cost(self.world, best)
+
     def displaces_nothing(self) -> bool:
         return self.best is not None and self.best.verified and not self.best.displaced
 
@@ -213,6 +222,8 @@ class _Run:
             if not self.accepting:
                 return
             for oid, why in plan.unresolved:
+                if why == BOUND_REASON:
+                    continue  # stage 2 stopped before trying it: no news about it
                 o = next((o for o in self.world.obstacles if o.id == oid), None)
                 if o is not None and o.movable:
                     self.unclearable[oid] += 1
@@ -221,7 +232,7 @@ class _Run:
                 _Tried(
                     name,
                     plan.verified,
-                    total_displacement(plan),
+                    mcd_cost(self.world, plan),
                     weighted_count(self.world, plan),
                     seconds,
                     "" if plan.verified else (plan.problems[0] if plan.problems else ""),
