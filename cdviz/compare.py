@@ -26,7 +26,7 @@ from cdviz.grid import (
     solve_mcr,
 )
 from cdviz.plan import displace_and_check, solve
-from cdviz.result import OverlapSummary, Plan, PlanMetrics
+from cdviz.result import OverlapSummary, Plan, PlanMetrics, mcd_cost
 from cdviz.world import Objective, World
 
 REFERENCE_KINDS: dict[str, tuple[Objective, Method]] = {
@@ -184,12 +184,12 @@ def _gap(ours: float | None, ref: float | None) -> float | None:
 
 
 def _objective_value(world: World, plan: Plan, objective: str) -> float:
-    """What the objective counts: MCR the displaced obstacles' summed weight, MCD the
-    total displacement [m]."""
+    """What the objective counts: MCR the summed weight of the obstacles displaced or
+    removed, MCD :func:`cdviz.result.mcd_cost` (displacement [m] + removed weight)."""
     if objective == "mcr":
         weights = {o.id: o.weight for o in world.obstacles}
         return float(sum(weights.get(d.id, 1.0) for d in plan.displaced))
-    return float(sum(d.distance for d in plan.displaced))
+    return mcd_cost(world, plan)
 
 
 def _plan_summary(world: World, plan: Plan, reference: bool, objective: str) -> dict[str, Any]:
@@ -210,7 +210,9 @@ def _plan_summary(world: World, plan: Plan, reference: bool, objective: str) -> 
         "displaced": [d.id for d in plan.displaced],
         "count": len(plan.displaced),
         "weight": float(sum(weights.get(d.id, 1.0) for d in plan.displaced)),
-        "total_displacement": float(sum(d.distance for d in plan.displaced)),
+        "total_displacement": float(sum(d.distance for d in plan.displaced if not d.removed)),
+        "removed": list(plan.removed),
+        "mcd_cost": mcd_cost(world, plan),
         "search_s": search,
         "time_s": total,
     }
@@ -253,10 +255,11 @@ def gap_report(
 ) -> dict[str, Any]:
     """The two-stage planner against the grid references, per objective.
 
-    For ``mcr`` the numbers compared are the displaced obstacles' summed weights
-    (their count when every weight is 1): the two-stage plan's against the exact
-    MCR's. For ``mcd`` they are the summed displacement distances [m] after stage
-    2 of each plan (the reference route is displaced by the same stage). Only
+    For ``mcr`` the numbers compared are the summed weights of the obstacles displaced
+    or removed (their count when every weight is 1): the two-stage plan's against the
+    exact MCR's. For ``mcd`` they are :func:`cdviz.result.mcd_cost` after stage 2 of
+    each plan, total displacement [m] plus removed weight (the reference route is
+    displaced by the same stage). Only
     verified plans are compared: ``gap`` is (ours - ref) / ref when both are
     verified, else None with ``excluded`` saying which failed. A negative gap means
     the local plan beat the grid reference (which is resolution-optimal, not a bound
@@ -319,7 +322,7 @@ def gap_report(
         out[objective] = {
             "ours": a,
             "reference": b,
-            "compared": "weight" if objective == "mcr" else "total_displacement",
+            "compared": "weight" if objective == "mcr" else "mcd_cost",
             "gap": _gap(a["value"], b["value"]),
             "excluded": excluded,
         }
@@ -349,8 +352,9 @@ def _clean(text: str) -> str:
 
 
 GAP_TABLE_NOTE = (
-    "ours / ref: the objective of each verified plan after stage 2 (MCR: displaced "
-    "weight; MCD: total displacement [m]); unverified plans are not compared. grid "
+    "ours / ref: the objective of each verified plan after stage 2 (MCR: weight displaced "
+    "or removed; MCD: total displacement [m] + removed weight); unverified plans are not "
+    "compared. grid "
     "cost (bound): the reference search's own objective on its grid (conservative "
     "footprint; MCD pushes to candidate poses snapped to the grid) and a proven lower "
     "bound on that grid cost, not on any plan's displacement."

@@ -699,3 +699,27 @@ def test_mcd_with_removal_matches_the_plain_exact_search():
         result = solve_mcd(world, 0.2, **kwargs)
         assert result.optimal
         assert result.cost == pytest.approx(_plain_exact_mcd(world, 0.2, **kwargs))
+
+
+def test_reference_plans_remove_a_wedged_gate_end_to_end():
+    """Both references on the wedged removable gate become verified plans that remove it
+    (stage 2 lifts it, no room needed); the MCD plan's cost (mcd_cost: displacement +
+    removed weight) is the gate's weight, which is also the grid cost, and the gap
+    report compares exactly that."""
+    from cdviz.result import mcd_cost
+
+    world = removal_world(0.4, push_room=False)
+    mcd = reference_plan(world, "mcd-reference", 0.1)
+    mcr = reference_plan(world, "mcr-exact", 0.1)
+    for plan in (mcd, mcr):
+        assert plan.verified, plan.problems
+        assert plan.removed == ("gate",)
+    assert mcd_cost(world, mcd) == pytest.approx(0.4)
+    assert mcd.metrics.extras["reference_cost"] == pytest.approx(0.4)
+    report = gap_report(
+        world, two_stage={"mcr": mcr, "mcd": mcd}, reference={"mcr": mcr, "mcd": mcd}
+    )
+    assert report["mcd"]["compared"] == "mcd_cost"
+    assert report["mcd"]["reference"]["value"] == pytest.approx(0.4)
+    assert report["mcr"]["reference"]["value"] == pytest.approx(0.4)
+    assert report["mcd"]["gap"] == 0.0
