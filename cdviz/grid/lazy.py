@@ -127,14 +127,18 @@ def lazy_search(
     best = greedy
     upper = greedy.cost if greedy.found else math.inf
     lower = 0.0
-    # Obstacles the greedy path moves are likely moved by the optimum too: track them.
-    tracked: set[int] = set(layout.touched(greedy.items)) if greedy.found else set()
+    # Nothing tracked at first: every obstacle tracked exactly makes labels incomparable
+    # again (world19: a bound of 0.8 after 30 s tracking the greedy path's 3 obstacles,
+    # 1.6 tracking none).
+    tracked: set[int] = set()
     expanded = created = rounds = 0
     # The unrelaxed bound, once: it bounds every round's keys (see search).
     bound = bottleneck(graph, cost_of, cancel)
     if bound is None:  # cancelled
         return LazyOut(best, lower, False, expanded, created, rounds, len(tracked))
     lower = min(bound[int(graph.comp[graph.start_node])], upper)
+    if lower >= upper:  # the bound meets the best path: it is optimal
+        return LazyOut(best, upper, True, expanded, created, rounds, len(tracked))
     while True:
         rounds += 1
         out = search(
