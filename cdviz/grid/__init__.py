@@ -35,8 +35,9 @@ contracted into one region first, so the search runs over regions. Best-first
 with dominance pruning (a label is dropped when its region already holds a label
 whose set is a subset), ordered by max(cost, bottleneck bound) where the
 bottleneck bound of a region is the least, over its paths to the goal, of the
-largest single-edge cost: the first label to reach the goal is optimal on this
-discretisation (Hauser's exact MCR, :mod:`~cdviz.grid.mcr`). A greedy pass (one
+largest single-edge cost (read off a minimum spanning tree): the first label to
+reach the goal is optimal on this discretisation (Hauser's exact MCR,
+:mod:`~cdviz.grid.mcr`). A greedy pass (one
 label per region, ordered by cost) runs first and gives an upper bound for
 pruning and the answer if the exact search runs out of time; then the smallest
 key still open is a valid lower bound. The path's length is not optimised (ties
@@ -53,7 +54,20 @@ minimises, over grid paths and one candidate per obstacle, the summed
 displacement distance [m] subject to every obstacle clearing the whole path at
 its candidate. It does not model two displaced obstacles landing on each other
 (checked afterwards; the next cheapest compatible candidates are tried) nor
-displacements off the candidate set.
+displacements off the candidate set. A ``motion="remove"`` obstacle has one
+candidate besides its own pose: removed, costing its weight, with no footprint
+(no room needed). The exact search runs in rounds (:mod:`~cdviz.grid.lazy`):
+a relaxation that keeps only each obstacle's price level, whose optimum is a
+lower bound; the path it finds is priced exactly, and the obstacles priced
+differently are tracked exactly in the next round, until the relaxed optimum is
+feasible (optimal) or time runs out (the best path and a lower bound).
+
+**What the bounds bound.** ``lower_bound`` bounds the grid problem's own optimum
+(grid paths, the conservative footprint, MCD's candidate pushes snapped to the
+grid), not what the displacement stage then needs along a path: stage 2 often
+clears a path with less than the grid's candidate cost. :mod:`cdviz.compare`
+labels it so. :func:`reference_grid` picks the grid a reference uses when none is
+given (fine for small worlds, coarser for large ones; the result says which).
 
 **Seeds and motion** (:mod:`~cdviz.grid.seed`, :mod:`~cdviz.grid.motion`). The
 exact-MCR path resampled as waypoints steers the overlap stage

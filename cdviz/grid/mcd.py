@@ -8,7 +8,9 @@ obstacles at their original poses. A label's set holds every (obstacle,
 candidate) pair the path so far overlaps; its cost is, summed over obstacles, the
 cheapest candidate the path has not ruled out. Two displaced obstacles landing on
 each other are not modelled (checked afterwards; the next cheapest compatible
-candidates are tried), nor displacements off the candidate set.
+candidates are tried), nor displacements off the candidate set. A ``remove``
+obstacle's only other candidate is "removed" at its weight, with no footprint. The
+exact search runs in relaxed rounds (:mod:`cdviz.grid.lazy`).
 """
 
 from __future__ import annotations
