@@ -105,6 +105,7 @@ def search(
     if bound is not None:
         c0 = max(c0, bound[start_region])
     lab_set: list[int] = [s0]
+    lab_raw: list[float] = [cost_of(s0)]  # cost of the set alone (no bound)
     lab_region: list[int] = [start_region]
     lab_parent: list[int] = [-1]
     lab_edge: list[tuple[int, int]] = [(-1, graph.start_node)]
@@ -148,15 +149,16 @@ def search(
                 break
         expanded += 1
         s = lab_set[lab]
+        raw = lab_raw[lab]
         for nxt, extra, na, nb in adj[region]:
             if relax is None:
                 s2 = s | comp_mask[nxt] | extra
             else:
                 added = comp_mask[nxt] | extra
-                s2 = relax(s | added, added)
-            c2 = cost if s2 == s and bound is None else cost_of(s2)
-            if bound is not None:
-                c2 = max(c2, bound[nxt])
+                # Nothing new: a relaxed set stays as it is.
+                s2 = s if added & ~s == 0 else relax(s | added, added)
+            r2 = raw if s2 == s else cost_of(s2)
+            c2 = r2 if bound is None else max(r2, bound[nxt])
             if c2 >= upper_bound or c2 == math.inf:
                 continue
             labs = front.get(nxt)
@@ -166,28 +168,34 @@ def search(
                 if nxt in closed:
                     continue
                 old = labs[0]
-                oc = cost_of(lab_set[old])
+                oc = lab_raw[old]
                 if oc < c2 or (oc == c2 and lab_set[old] & ~s2 == 0):
                     continue
                 alive[old] = False
                 labs.clear()
             else:
-                dominated = False
+                # One pass: is s2 dominated (a subset is here), does it dominate any?
+                dominated = beats = False
                 for other in labs:
-                    if lab_set[other] & ~s2 == 0:
+                    x = lab_set[other]
+                    if x & ~s2 == 0:
                         dominated = True
                         break
+                    if not beats and s2 & ~x == 0:
+                        beats = True
                 if dominated:
                     continue
-                keep = []
-                for other in labs:
-                    if s2 & ~lab_set[other] == 0:
-                        alive[other] = False
-                    else:
-                        keep.append(other)
-                labs[:] = keep
+                if beats:
+                    keep = []
+                    for other in labs:
+                        if s2 & ~lab_set[other] == 0:
+                            alive[other] = False
+                        else:
+                            keep.append(other)
+                    labs[:] = keep
             new = len(lab_set)
             lab_set.append(s2)
+            lab_raw.append(r2)
             lab_region.append(nxt)
             lab_parent.append(lab)
             lab_edge.append((na, nb))
