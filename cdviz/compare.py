@@ -368,8 +368,8 @@ def gap_table(reports: Sequence[Mapping[str, Any]]) -> str:
     ``unverified`` and no gap. A note under the table says what the columns bound.
     """
     lines = [
-        "| world | objective | ours | ref | gap | ref status | grid cost (bound) | "
-        "grid [m] | ours [s] | ref [s] | verified (ours / ref) | note |",
+        "| world | objective | ours | ref | gap | ref status (grid) | grid cost (bound) | "
+        "grid [m] x headings | ours [s] | ref [s] | verified (ours / ref) | note |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for report in reports:
