@@ -84,3 +84,49 @@ def test_feedback_search_ends_when_no_new_route_exists():
         for _ in range(10):
             search.next()
     assert search.exhausted
+
+
+def test_first_route_is_free_when_the_map_has_a_free_way():
+    """A movable disk narrows the lower gap but the upper one is open: the first route
+    the feedback search proposes overlaps nothing movable, and driven it displaces
+    nothing; on_motion sees the driven trajectory before stage 2."""
+    world = two_gaps(
+        Obstacle("plug", Circle(0.5), pose=(5.0, -1.5, 0.0)),
+        Obstacle("far", Circle(0.3), pose=(8.0, 2.5, 0.0)),
+    )
+    seen = []
+    plan = FeedbackSearch(world, world.planner).next(on_motion=seen.append)
+    assert plan.verified, plan.problems
+    assert plan.displaced == ()
+    assert len(seen) == 1 and not seen[0].displaced and seen[0].states == plan.states
+
+
+def test_a_depth_limit_keeps_routes_out_of_what_cannot_be_cleared():
+    """Given a limit on how deep a route may go into the lower gap's disk (as the
+    feedback sets after stage 2 failed on a bounded obstacle), the route no longer
+    grazes it 0.05 m deep but takes the upper gap through the plug."""
+    world = two_gaps(
+        Obstacle("plug", Circle(0.5), pose=(5.0, 1.5, 0.0)),
+        Obstacle("graze", Circle(0.225), pose=(5.0, -1.225, 0.0)),
+    )
+    depth_map = DepthMap(world)
+    assert depth_map.route().route.obstacle_ids == ("graze",)
+    limited = depth_map.route(limits={"graze": 0.01})
+    assert limited is not None and limited.route.obstacle_ids == ("plug",)
+
+
+def test_rotate_only_doors_are_passed_where_a_turn_clears_them():
+    """The issue's corridor with rotate-only doors hinged on its wall (generated family
+    ``doors-rotate``): a route down the middle leaves no turn that clears a door. The
+    map blocks poses no free turn of a door leaves, so the very first depth route keeps
+    to where the doors can swing aside, and it verifies with the doors only turned."""
+    from cdviz.generate import generate_world
+
+    world = generate_world("doors-rotate", 10, 0)
+    doors = {o.id for o in world.movable if o.motion == "rotate"}
+    assert doors
+    plan = FeedbackSearch(world, world.planner, one_heading=True).next()
+    assert plan.verified, plan.problems
+    assert verify_plan(world, plan) == ()
+    turned = [d for d in plan.displaced if d.id in doors]
+    assert turned and all(d.distance < 1e-9 and d.rotation > 0 for d in turned)

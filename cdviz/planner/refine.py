@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -119,15 +120,16 @@ def _smoothing(
 ) -> tuple[World, np.ndarray, tuple[str, ...]]:
     """Where shortcuts may go: for an MCD route, clear of every obstacle at the pose
     the search moves it to (so the displacement it priced still clears the path);
-    for MCD otherwise, clear of every obstacle (overlaps stay where the grid route
-    has them: cutting deeper would cost displacement); for MCR, anywhere in the
-    obstacles the route removes anyway."""
+    for MCD otherwise, and for a depth route, clear of every obstacle (overlaps stay
+    where the grid route has them: cutting deeper would cost displacement, or pass a
+    ``max_displacement``); for MCR, anywhere in the obstacles the route removes anyway."""
     if route.targets:
         moved = world
         for oid, pose in route.targets:
             moved = moved.replace_obstacle(dataclasses.replace(moved.obstacle(oid), pose=pose))
         return moved, route.path, ()
-    if settings.objective == "mcd":
+    if settings.objective == "mcd" or route.name.startswith("depth"):
+        # A depth route chose how deep it goes into each obstacle: keep that.
         return world, route.path, ()
     return world, route.path, route.obstacle_ids
 
@@ -139,8 +141,12 @@ def drive_route(
     *,
     cancel: Cancel | None = None,
     cost_bound: float | None = None,
+    on_motion: Callable[[Plan], None] | None = None,
 ) -> Plan:
     """The (shortcut) route driven by the robot's model, displaced and verified.
+
+    ``on_motion``: called with the driven trajectory (nothing displaced yet) before
+    stage 2 runs, as :func:`cdviz.plan.solve` does with stage 1's.
 
     ``cost_bound``: the MCD cost (:func:`cdviz.result.mcd_cost`) of the best plan the
     caller holds; once stage 2 passes it the plan cannot win, so stage 2 stops and the
@@ -170,6 +176,8 @@ def drive_route(
         model=world.robot.model,
         limits=dict(world.robot.limits),
     )
+    if on_motion is not None:
+        on_motion(probe)
     dense = probe.dense_poses()
     stage2 = run_displacement_stage(world, dense, cancel=cancel, cost_bound=cost_bound)
     metrics = dataclasses.replace(

@@ -11,17 +11,19 @@ translates; :func:`routes.grid_size`), then the searches over headings.
 
 from __future__ import annotations
 
+import math
 import queue
 from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Protocol
 
 from cdviz.cancel import Cancel
+from cdviz.errors import CdvizError
 from cdviz.plan import solve as two_stage
 from cdviz.planner.feedback import FeedbackSearch
 from cdviz.planner.pool import Found, Searches
-from cdviz.planner.refine import can_drive, follow_route
-from cdviz.planner.routes import Route
+from cdviz.planner.refine import can_drive, drive_route, follow_route
+from cdviz.planner.routes import Route, mcr_route
 from cdviz.result import Plan
 from cdviz.world import Circle, PlannerSettings, World
 
@@ -73,6 +75,31 @@ driven depth route is verified in a few tenths of a second and usually the best
 candidate; the MPC runs are kept for what the grids miss)."""
 
 
+HEADING_TURNS = (math.pi / 2, math.pi / 4, -math.pi / 4)
+"""MCR, non-circular robot: extra exact searches at these turns from the start heading."""
+
+
+def _heading_thunk(run: Run, world: World, heading: float) -> Thunk:
+    def make() -> Plan:
+        limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
+        route = mcr_route(world, heading=heading, time_limit=limit, cancel=run.stop)
+        if route is None:
+            raise CdvizError("no grid route at this heading")
+        if can_drive(world):
+            return drive_route(world, run.settings, route, cancel=run.budget)
+        return follow_route(world, run.settings, route, cancel=run.budget, cache=run.cache)
+
+    return make
+
+
+def _limited(world: World) -> bool:
+    """Whether some movable obstacle's motion is limited (``max_displacement``, or
+    translate- or rotate-only): then a route that ignores motions may be unclearable."""
+    return any(
+        o.max_displacement is not None or o.motion in ("translate", "rotate") for o in world.movable
+    )
+
+
 def _quick(world: World) -> tuple[bool, ...]:
     """A non-circular robot is searched at its start heading first (fast), then over
     headings; a disk has one heading."""
@@ -103,8 +130,64 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         # The quick MCR search looks for a free route first (it is fast); then the
         # displacement searches, then MCR over headings.
         return mcr[:1] + mcd + mcr[1:]
+    if _limited(world):
+        # Only the displacement search knows motions and limits: right after the quick
+        # MCR search (rotate-only doors: the MCR routes go through where no turn clears).
+        return mcr[:1] + mcd[:1] + mcr[1:] + mcd[1:]
     # MCR: every MCR search (quick, then over headings) before the displacement ones.
     return mcr + mcd
+
+
+def _local_candidates(run: Run, world: World) -> list[tuple[str, Thunk]]:
+    """What this process runs besides depth steps and route followers, in order: the
+    paper's MPC; for MCR first the default weighted-grid steering and, for a
+    non-circular robot, exact searches at other fixed headings."""
+    mpc: list[tuple[str, Thunk]] = [
+        (
+            "paper",
+            lambda: two_stage(
+                world,
+                run.settings,
+                cancel=run.budget,
+                seed="off",
+                cache=run.cache,
+                on_motion=run.first_motion,
+            ),
+        )
+    ]
+    if run.objective != "mcr":
+        return mpc
+    default = (
+        "default",
+        lambda: two_stage(world, run.settings, cancel=run.budget, cache=run.cache),
+    )
+    headings: list[tuple[str, Thunk]] = []
+    if not isinstance(world.robot.shape, Circle):
+        # Exact MCR at other fixed headings, here (each a few tenths of a second): a box
+        # that fits a gap only sideways, while the worker searches all headings.
+        headings = [
+            (
+                f"mcr-h{round(math.degrees(turn))}",
+                _heading_thunk(run, world, world.robot.start[2] + turn),
+            )
+            for turn in HEADING_TURNS
+        ]
+    return [default, *headings, *mpc]
+
+
+def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]:
+    """The round's feedback depth searches (start heading, then all headings) and how
+    many of their steps run before anything else here.
+
+    MCD always; MCR when some obstacle's motion is limited (``max_displacement``,
+    translate- or rotate-only): the MCR routes ignore limits, the depth map blocks what
+    no allowed motion clears (and learns what stage 2 could not)."""
+    if not world.movable or not (run.objective == "mcd" or _limited(world)):
+        return deque(), 0
+    searches = deque(
+        FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache) for oh in _quick(world)
+    )
+    return searches, DEPTH_FIRST_STEPS if run.objective == "mcd" else 1
 
 
 def run_round(run: Run, world: World, tag: str = "") -> None:
@@ -141,32 +224,11 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         searches.submit(kind, world, on_done(label), **options)
     searches.run_inline()  # no worker: the searches run here first
 
-    mpc: list[tuple[str, Thunk]] = [
-        (
-            "paper",
-            lambda: two_stage(
-                world,
-                run.settings,
-                cancel=run.budget,
-                seed="off",
-                cache=run.cache,
-                on_motion=run.first_motion,
-            ),
-        )
-    ]
-    if run.objective == "mcr":
-        mpc.append(
-            ("default", lambda: two_stage(world, run.settings, cancel=run.budget, cache=run.cache))
-        )
+    mpc = _local_candidates(run, world)
     work: deque[tuple[str, Thunk]] = deque()
     seen: list[Route] = []
     received = 0
-    depth: deque[FeedbackSearch] = deque()
-    if run.objective == "mcd" and world.movable:
-        depth.extend(
-            FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache)
-            for oh in _quick(world)
-        )
+    depth, first_depth = _depth_searches(run, world)
     depth_steps = 0
 
     def depth_step() -> None:
@@ -174,7 +236,11 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         search = depth.popleft()
         depth_steps += 1
         label = f"{search.name}#{search.steps + 1}{tag}"
-        run.attempt(label, lambda: search.next(run.budget, run.cost_bound()), repaired)
+        run.attempt(
+            label,
+            lambda: search.next(run.budget, run.cost_bound(), on_motion=run.first_motion),
+            repaired,
+        )
         if not search.exhausted:
             depth.append(search)  # take turns: start heading, then all headings
 
@@ -214,7 +280,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
                 break
         if depth and run.displaces_nothing():
             depth.clear()  # a free route won: nothing can beat displacing nothing
-        if depth and (depth_steps < DEPTH_FIRST_STEPS or not mpc):
+        if depth and (depth_steps < first_depth or not mpc):
             depth_step()
         elif mpc:
             label, make = mpc.pop(0)
