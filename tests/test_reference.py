@@ -547,8 +547,8 @@ def test_lazy_mcd_rounds_find_the_plain_exact_optimum(name):
 @pytest.mark.parametrize("name", sorted(MCD_SMALL_WORLDS) + ["tutorial"])
 def test_mcd_lower_bound_never_above_the_proven_optimum(name):
     """Where the exhaustive search finishes, every lower bound the MCD search states (cut
-    off at once, after a few rounds, or at the end) is at most the proven optimum, and
-    the finished search's bound equals its cost."""
+    off at once, after a few rounds, or at the end) is positive and at most the proven
+    optimum, and the finished search's bound equals its cost."""
     from cdviz.world import load_world
 
     if name == "tutorial":
@@ -561,6 +561,9 @@ def test_mcd_lower_bound_never_above_the_proven_optimum(name):
     for limit in (0.0, 0.05, 0.2):
         cut = solve_mcd(world, res, time_limit=limit, **kwargs)
         assert cut.lower_bound <= full.cost + 1e-9, (limit, cut.lower_bound, full.cost)
+        # Even with no time at all the bottleneck bound is stated (every path here must
+        # move something).
+        assert cut.lower_bound > 0
         assert cut.cost >= full.cost - 1e-9  # and nothing claims to beat the optimum
 
 
