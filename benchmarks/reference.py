@@ -37,7 +37,7 @@ import numpy as np
 
 from cdviz.compare import REFERENCE_TIME_LIMIT, gap_report
 from cdviz.grid import reference_grid, solve_mcd, solve_mcr
-from cdviz.world import Circle, Obstacle, Robot, World, load_world, shipped_worlds
+from cdviz.world import Circle, Objective, Obstacle, Robot, World, load_world, shipped_worlds
 
 RESULTS = Path(__file__).resolve().parent / "results" / "reference.json"
 
@@ -118,11 +118,15 @@ def seeded_comparison(world: World) -> dict[str, Any]:
     (``plan.solve(world, settings, seed="mcr-exact")``: the exact MCR route; the
     seed's search time is part of the seeded overlap-stage time).
     """
-    from cdviz.plan import solve
+    from cdviz.plan import Seed, solve
 
     entry: dict[str, Any] = {"world": world.name, "load_avg_1min": _load()}
-    names = {"off": "paper", None: "plain", "mcr-exact": "seeded"}
-    for objective, seeds in (("mcr", ("off", None, "mcr-exact")), ("mcd", (None, "mcr-exact"))):
+    names = {"off": "paper", "default": "plain", "mcr-exact": "seeded"}
+    runs: tuple[tuple[Objective, tuple[Seed, ...]], ...] = (
+        ("mcr", ("off", "default", "mcr-exact")),
+        ("mcd", ("default", "mcr-exact")),
+    )
+    for objective, seeds in runs:
         settings = dataclasses.replace(world.planner, objective=objective)
         for seed in seeds:
             t0 = time.perf_counter()
@@ -131,14 +135,14 @@ def seeded_comparison(world: World) -> dict[str, Any]:
             entry[f"{objective}_{names[seed]}"] = {
                 "count": len(plan.displaced),
                 "weight": _weight(world, plan),
-                "total_displacement": float(m["total_displacement"]),
+                "total_displacement": float(m.total_displacement),
                 "verified": plan.verified,
-                "overlap_status": m["overlap_status"],
-                "overlap_stage_s": float(m["overlap_stage_s"]),
-                "seed_s": m.get("seed_s"),
+                "overlap_status": plan.overlap.status,
+                "overlap_stage_s": float(m.overlap_stage_s),
+                "seed_s": m.extras.get("seed_s"),
                 "time_s": time.perf_counter() - t0,
-                "reference_cost": m.get("seed_cost"),
-                "reference_obstacles": m.get("seed_obstacles"),
+                "reference_cost": m.extras.get("seed_cost"),
+                "reference_obstacles": m.extras.get("seed_obstacles"),
             }
     entry["reference_cost"] = entry["mcr_seeded"]["reference_cost"]
     return entry
