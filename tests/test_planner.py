@@ -36,24 +36,36 @@ def disk_world(name: str, obstacles: list[Obstacle], objective: str, **robot) ->
     )
 
 
+CHANNEL = 0.34
+"""Height of the channel under the wall [m]: a 0.2 m thin box robot passes it, the depth
+map's covering circles (0.36 m across, plus its margin to fixed obstacles) do not."""
+
+
 def channel_world() -> World:
-    """Fixed blocks at x 3..7 leave two ways: a gap in the middle shut by a rotate-only
-    circle (no motion clears it), and a channel below holding two translate-only bars,
-    each of which must slide about 2.8 m, farther than any push the grid's
-    displacement search tries (3 robot diameters), so only the MCR route (which
-    ignores motions) goes that way, and only once the circle counts as fixed."""
-    return disk_world(
-        "channel",
-        [
+    """Fixed blocks at x 3..7 leave two ways for a thin box robot: a gap in the middle
+    shut by a rotate-only circle (no turn of a circle clears anything), and a channel
+    below, as tall as the box plus 7 cm on each side, holding two translate-only bars,
+    each of which must slide about 2.8 m, farther than any push the grid's displacement
+    search tries (3 robot diameters). The depth routes cannot use the channel (their
+    covering circles do not fit it), so only the MCR route goes that way, and only once
+    the circle counts as fixed."""
+    top = -3.0 + CHANNEL  # the channel's ceiling, the wall's underside
+    wall_b = -0.2 - top
+    bar = Box((2.0, CHANNEL - 0.04))
+    return World(
+        name="channel",
+        bounds=(0.0, -3.0, 10.0, 3.0),
+        robot=Robot(shape=Box((0.6, 0.2)), start=(1.0, 0.4, 0.0), goal=(9.0, 0.4, 0.0)),
+        obstacles=(
             Obstacle("wall-a", Box((4.0, 2.0)), pose=(5.0, 2.0, 0.0), movable=False),
-            Obstacle("wall-b", Box((4.0, 2.0)), pose=(5.0, -1.2, 0.0), movable=False),
+            Obstacle(
+                "wall-b", Box((4.0, wall_b)), pose=(5.0, top + wall_b / 2, 0.0), movable=False
+            ),
             Obstacle("stuck", Circle(0.55), pose=(5.0, 0.4, 0.0), motion="rotate"),
-            Obstacle("bar-1", Box((2.0, 0.7)), pose=(4.0, -2.6, 0.0), motion="translate"),
-            Obstacle("bar-2", Box((2.0, 0.7)), pose=(6.0, -2.6, 0.0), motion="translate"),
-        ],
-        "mcr",
-        start=(1.0, 0.4, 0.0),
-        goal=(9.0, 0.4, 0.0),
+            Obstacle("bar-1", bar, pose=(4.0, -3.0 + CHANNEL / 2, 0.0), motion="translate"),
+            Obstacle("bar-2", bar, pose=(6.0, -3.0 + CHANNEL / 2, 0.0), motion="translate"),
+        ),
+        planner=PlannerSettings(objective="mcr"),
     )
 
 

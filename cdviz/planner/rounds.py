@@ -53,6 +53,7 @@ class Run(Protocol):
 
     def first_motion(self, plan: Plan) -> None: ...
     def cost_bound(self) -> float | None: ...
+    def wants_repair(self, tag: str) -> bool: ...
 
     def stop(self) -> bool: ...
     def check_cancel(self) -> None: ...
@@ -75,6 +76,8 @@ driven depth route is verified in a few tenths of a second and usually the best
 candidate; the MPC runs are kept for what the grids miss)."""
 
 
+MPC_LABELS = frozenset({"paper", "default"})
+"""Local candidates that are MPC runs (the rest are grid searches at fixed headings)."""
 HEADING_TURNS = (math.pi / 2, math.pi / 4, -math.pi / 4)
 """MCR, non-circular robot: extra exact searches at these turns from the start heading."""
 
@@ -280,6 +283,11 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
                 break
         if depth and run.displaces_nothing():
             depth.clear()  # a free route won: nothing can beat displacing nothing
+        only_mpc_left = all(label in MPC_LABELS for label, _ in mpc)
+        if not depth and received == len(planned) and only_mpc_left and run.wants_repair(tag):
+            # Every grid and depth route ran into an obstacle stage 2 cannot clear; the MPC
+            # runs left seldom do better: re-plan with it fixed now (they run there too).
+            break
         if depth and (depth_steps < first_depth or not mpc):
             depth_step()
         elif mpc:

@@ -180,6 +180,14 @@ class _Run:
             return None
         return mcd_cost(self.world, best)
 
+    def wants_repair(self, tag: str) -> bool:
+        """Whether a repair round should start now: no verified plan yet, stage 2 found
+        obstacles it cannot clear, and this is not the last round."""
+        with self.lock:
+            verified = self.best is not None and self.best.verified
+            stuck = bool(self.unclearable)
+        return stuck and not verified and not tag.endswith(f"+repair{REPAIR_ROUNDS}")
+
     def displaces_nothing(self) -> bool:
         return self.best is not None and self.best.verified and not self.best.displaced
 
