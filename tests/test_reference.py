@@ -18,7 +18,7 @@ from cdviz.grid.graph import build_graph
 from cdviz.grid.lattice import make_grid
 from cdviz.grid.mcr import movable_items
 from cdviz.verify import verify_plan
-from cdviz.world import Box, Circle, Obstacle, Polygon, Robot, World
+from cdviz.world import Box, Circle, Obstacle, Polygon, Robot, World, load_world
 
 L_SHAPE = Polygon(
     ((-0.35, -0.35), (0.65, -0.35), (0.65, -0.05), (-0.05, -0.05), (-0.05, 0.65), (-0.35, 0.65))
@@ -726,3 +726,30 @@ def test_reference_plans_remove_a_wedged_gate_end_to_end():
     assert report["mcd"]["reference"]["value"] == pytest.approx(0.4)
     assert report["mcr"]["reference"]["value"] == pytest.approx(0.4)
     assert report["mcd"]["gap"] == 0.0
+
+
+def test_half_turn_symmetric_robots_copy_half_their_rasters(monkeypatch):
+    """A box looks the same turned half way round, so its rasters at heading k + K/2 are
+    copied from heading k: the occupancy is identical to computing every heading (nodes,
+    turns, item bits, blocked and crossing edges). An L-shaped robot is not symmetric
+    and an odd heading count has no opposite pairs."""
+    import numpy as np
+
+    import cdviz.grid.occupancy as occupancy_module
+    from cdviz.grid.cspace import Item, RobotCSpace
+    from cdviz.grid.lattice import make_grid
+
+    world = load_world("tutorial")  # a box robot among movable boxes and a wedge
+    assert occupancy_module.half_turn_symmetric(world, 8)
+    assert not occupancy_module.half_turn_symmetric(world, 7)
+    assert not occupancy_module.half_turn_symmetric(load_world("abcd"), 8)  # the L robot
+    grid = make_grid(world, 0.12, 8, len(world.movable))
+    items = [Item(o, o.pose) for o in world.movable]
+    robot = RobotCSpace(world, grid)
+    mirrored = occupancy_module.occupancy(world, grid, robot, items)
+    monkeypatch.setattr(occupancy_module, "half_turn_symmetric", lambda world, k: False)
+    full = occupancy_module.occupancy(world, grid, robot, items)
+    for name in ("free", "turn_free", "node_words", "turn_words"):
+        assert np.array_equal(getattr(mirrored, name), getattr(full, name)), name
+    assert mirrored.blocked_edges == full.blocked_edges
+    assert mirrored.extras == full.extras

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cdviz.errors import CancelledError, CdvizError
+from cdviz.geometry import body_vertices
 from cdviz.grid.cspace import Item, RobotCSpace
 from cdviz.grid.lattice import Grid, check_grid_size
 from cdviz.grid.raster import rasterise
@@ -74,11 +75,40 @@ def occupancy(
         blocked_edges=set(),
     )
     fixed_items = [Item(o, o.pose) for o in world.fixed]
-    for k in range(K):
+    # A robot that looks the same turned half way round (a box, a centred symmetric
+    # polygon) has the same rasters at heading k and k + K/2: compute half, copy half.
+    computed = K // 2 if half_turn_symmetric(world, K) else K
+    for k in range(computed):
         guard = _Guard(cancel, deadline, len(items), grid)
         _add_fixed(occ, grid, robot, fixed_items, k, guard)
         _add_items(occ, grid, robot, items, k, guard)
+    if computed < K:
+        _mirror_half(occ, grid)
     return occ
+
+
+def half_turn_symmetric(world: World, headings: int) -> bool:
+    """Whether the grid's headings come in opposite pairs (an even count) and the robot's
+    footprint is the same turned by pi about its pose origin."""
+    if headings < 2 or headings % 2:
+        return False
+    vertices = body_vertices(world.robot.shape)
+    turned = -vertices
+    gaps = np.abs(vertices[:, None, :] - turned[None, :, :]).max(axis=2)  # (V, V)
+    return bool(np.all(gaps.min(axis=1) <= 1e-9))
+
+
+def _mirror_half(occ: Occupancy, grid: Grid) -> None:
+    """Fill headings K/2..K-1 from 0..K/2-1 (nodes, turns, items, straight edges)."""
+    K, NX, NY = grid.shape
+    half = K // 2
+    occ.free[half:] = occ.free[:half]
+    occ.turn_free[half:] = occ.turn_free[:half]
+    occ.node_words[half:] = occ.node_words[:half]
+    occ.turn_words[half:] = occ.turn_words[:half]
+    shift = half * NX * NY  # node index of heading k + K/2 minus that of heading k
+    occ.blocked_edges |= {(d, n + shift) for d, n in occ.blocked_edges}
+    occ.extras.update({(d, n + shift): bits for (d, n), bits in list(occ.extras.items())})
 
 
 class _Guard:
