@@ -69,9 +69,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--resolution",
         type=float,
-        default=0.1,
+        default=None,
         metavar="M",
-        help="grid resolution of the references mcr-exact and mcd-reference (default 0.1) [m]",
+        help="grid resolution of the references mcr-exact and mcd-reference [m] (default: "
+        "the finest grid that keeps the search to seconds on this world, see cdviz gap)",
     )
     parser.add_argument(
         "--strategy",
