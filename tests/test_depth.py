@@ -89,7 +89,8 @@ def test_feedback_search_ends_when_no_new_route_exists():
 def test_first_route_is_free_when_the_map_has_a_free_way():
     """A movable disk narrows the lower gap but the upper one is open: the first route
     the feedback search proposes overlaps nothing movable, and driven it displaces
-    nothing; on_motion sees the driven trajectory before stage 2."""
+    nothing; on_motion sees the route driven as the grid has it (before shortcuts and
+    stage 2), from the same start to the same end."""
     world = two_gaps(
         Obstacle("plug", Circle(0.5), pose=(5.0, -1.5, 0.0)),
         Obstacle("far", Circle(0.3), pose=(8.0, 2.5, 0.0)),
@@ -98,7 +99,9 @@ def test_first_route_is_free_when_the_map_has_a_free_way():
     plan = FeedbackSearch(world, world.planner).next(on_motion=seen.append)
     assert plan.verified, plan.problems
     assert plan.displaced == ()
-    assert len(seen) == 1 and not seen[0].displaced and seen[0].states == plan.states
+    assert len(seen) == 1 and not seen[0].displaced and not seen[0].verified
+    assert seen[0].states[0] == plan.states[0]
+    assert seen[0].states[-1] == pytest.approx(plan.states[-1], abs=1e-6)
 
 
 def test_a_depth_limit_keeps_routes_out_of_what_cannot_be_cleared():

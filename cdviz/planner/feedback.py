@@ -55,11 +55,14 @@ class FeedbackSearch:
         *,
         one_heading: bool = False,
         cache: SolverCache | None = None,
+        flat_first: bool = False,
     ):
         self.world = world
         self.settings = settings
         self.one_heading = one_heading
         self.cache = cache
+        self.flat_first = flat_first
+        self.max_steps = MAX_STEPS
         self.map: DepthMap | None = None
         self.factors: dict[str, float] = {}
         self.unclearable: dict[str, int] = {}
@@ -94,8 +97,10 @@ class FeedbackSearch:
                 avoid=avoid,
                 limits=self.limits,
                 # MCR: every other route pays per obstacle instead of per metre of depth
-                # (fewer obstacles), the first one by depth (the likeliest to clear).
-                flat=self.settings.objective == "mcr" and self.steps % 2 == 0,
+                # (fewer obstacles); the first one by depth (the likeliest to clear where
+                # motions are limited), or per obstacle with ``flat_first``.
+                flat=self.settings.objective == "mcr"
+                and self.steps % 2 == int(not self.flat_first),
             )
             if found is None:
                 break
@@ -124,9 +129,9 @@ class FeedbackSearch:
             CdvizError: no new route (``exhausted`` is then set).
             CancelledError: cancelled while building the map or refining.
         """
-        if self.steps >= MAX_STEPS:
+        if self.steps >= self.max_steps:
             self.exhausted = True
-            raise CdvizError(f"{self.name}: {MAX_STEPS} routes tried")
+            raise CdvizError(f"{self.name}: {self.max_steps} routes tried")
         self.steps += 1
         found = self._next_route(cancel)
         if can_drive(self.world):
@@ -143,6 +148,7 @@ class FeedbackSearch:
                 self.world, self.settings, found.route, cancel=cancel, cache=self.cache
             )
         self.learn(found, plan)
+        self.exhausted = self.steps >= self.max_steps
         return plan
 
     def learn(self, found: DepthRoute, plan: Plan) -> None:

@@ -135,6 +135,27 @@ def _smoothing(
     return world, route.path, route.obstacle_ids
 
 
+def _driven(world: World, settings: PlannerSettings, route: Route, path: np.ndarray) -> Plan:
+    """The path driven by the robot's model, as a plan with nothing displaced yet."""
+    states, controls = path_motion(world, path, settings.dt)
+    return Plan(
+        world=world.name,
+        objective=settings.objective,
+        settings=settings_record(settings),
+        dt=settings.dt,
+        states=tuple((float(s[0]), float(s[1]), float(s[2])) for s in states),
+        controls=tuple(tuple(float(v) for v in u) for u in controls),
+        overlap=OverlapSummary(
+            status="reached_goal",
+            message=f"grid route ({route.name}, {route.status}) driven by the robot's model",
+            obstacle_ids=tuple(o.id for o in world.movable),
+            touched=route.obstacle_ids,
+        ),
+        model=world.robot.model,
+        limits=dict(world.robot.limits),
+    )
+
+
 def drive_route(
     world: World,
     settings: PlannerSettings,
@@ -158,28 +179,17 @@ def drive_route(
         CancelledError: when cancelled during the displacement stage.
     """
     t0 = time.perf_counter()
+    _check_drive_length(world, settings, route.path)
+    if on_motion is not None:
+        # The route as the grid has it, before the shortcuts (which take longer on a
+        # big world): something to draw at once.
+        on_motion(_driven(world, settings, route, route.path))
     path = smooth(*_smoothing(world, settings, route))
     _check_drive_length(world, settings, path)
-    states, controls = path_motion(world, path, settings.dt)
+    probe = _driven(world, settings, route, path)
+    states = np.asarray(probe.states, dtype=float)
+    controls = probe.controls
     smooth_s = time.perf_counter() - t0
-    probe = Plan(
-        world=world.name,
-        objective=settings.objective,
-        settings=settings_record(settings),
-        dt=settings.dt,
-        states=tuple((float(s[0]), float(s[1]), float(s[2])) for s in states),
-        controls=tuple(tuple(float(v) for v in u) for u in controls),
-        overlap=OverlapSummary(
-            status="reached_goal",
-            message=f"grid route ({route.name}, {route.status}) driven by the robot's model",
-            obstacle_ids=tuple(o.id for o in world.movable),
-            touched=route.obstacle_ids,
-        ),
-        model=world.robot.model,
-        limits=dict(world.robot.limits),
-    )
-    if on_motion is not None:
-        on_motion(probe)
     dense = probe.dense_poses()
     stage2 = run_displacement_stage(world, dense, cancel=cancel, cost_bound=cost_bound)
     metrics = dataclasses.replace(

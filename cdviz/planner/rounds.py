@@ -184,9 +184,17 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
 
     MCD always; MCR when some obstacle's motion is limited (``max_displacement``,
     translate- or rotate-only): the MCR routes ignore limits, the depth map blocks what
-    no allowed motion clears (and learns what stage 2 could not)."""
-    if not world.movable or not (run.objective == "mcd" or _limited(world)):
+    no allowed motion clears (and learns what stage 2 could not). Otherwise MCR gets one
+    quick route priced per obstacle: a trajectory to show within a tenth of a second
+    (the MCR searches and the MPC take longer), and a candidate like any."""
+    if not world.movable:
         return deque(), 0
+    if run.objective == "mcr" and not _limited(world):
+        quick = FeedbackSearch(
+            world, run.settings, one_heading=True, cache=run.cache, flat_first=True
+        )
+        quick.max_steps = 1
+        return deque([quick]), 1
     searches = deque(
         FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache) for oh in _quick(world)
     )
