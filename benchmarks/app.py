@@ -28,7 +28,7 @@ import viser
 
 from cdviz.app import EditorApp
 from cdviz.app.editing import move_obstacle
-from cdviz.app.panels import STRATEGY_LABELS
+from cdviz.app.panels import STRATEGIES
 from cdviz.world import Box, Circle, Obstacle, World, load_world
 
 # The headless-Chromium helper is test code (tests/browser/chromium.py), not part of cdviz.
@@ -345,7 +345,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-browser", action="store_true")
     parser.add_argument(
-        "--strategy", choices=("best", "paper"), default="best", help="the editor's Strategy"
+        "--strategy", choices=STRATEGIES, default="best", help="the editor's Strategy"
     )
     parser.add_argument(
         "--time-budget", type=float, default=2.0, help="the default strategy's budget [s]"
@@ -371,7 +371,7 @@ def main() -> None:
     world = load_world(args.world)
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = EditorApp(server, world)
-    app.solve_panel.strategy.value = STRATEGY_LABELS[args.strategy]
+    app.solve_panel.strategy.value = args.strategy
     app.solve_panel.time_budget.value = args.time_budget
     playwright = context = page = None
     browser = "none"

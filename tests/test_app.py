@@ -476,30 +476,35 @@ def test_a_second_solve_replaces_the_first_without_a_failure(server, tutorial):
         app.close()
 
 
-def test_steering_dropdown_reaches_the_paper_method(server, tutorial):
-    """Steering is greyed out for the default strategy; with "Paper's method" chosen it is
-    live, and "Exact MCR route" makes the next solve run plan.solve with seed='mcr-exact'
-    (the paper's plain MPC, seed 'off', is its default)."""
-    from cdviz.app.panels import STEERING_LABELS, STRATEGY_LABELS
+def test_one_strategy_dropdown_runs_each_of_the_planners_strategies(server, tutorial):
+    """The Strategy dropdown offers exactly cdviz.planner.STRATEGIES (no Steering dropdown);
+    Time budget is live for best only; "mcr-route" makes the next solve the single run
+    steered by the exact MCR route (seed 'mcr-exact'), "paper" the paper's plain MPC (seed
+    'off'), and each kept plan is labelled with the strategy as the CLI spells it."""
+    from cdviz.planner import STRATEGIES
 
     app = make_app(server, tutorial)
     panel = app.solve_panel
     try:
-        assert panel.steering.disabled and not panel.time_budget.disabled
-        panel.strategy.value = STRATEGY_LABELS["paper"]
-        assert not panel.steering.disabled and panel.time_budget.disabled
-        panel.steering.value = STEERING_LABELS["mcr-exact"]
+        assert tuple(panel.strategy.options) == STRATEGIES
+        assert panel.strategy.value == "best" and not panel.time_budget.disabled
+        assert not hasattr(panel, "steering")
+        panel.strategy.value = "mcr-route"
+        assert panel.time_budget.disabled
         job = app.request_solve()
-        assert (job.strategy, job.seed) == ("paper", "mcr-exact")
+        assert job.strategy == "mcr-route"
         assert app.worker.wait_idle(180)
         assert app.plan is not None, app.last_outcome
         assert app.plan.metrics.extras["seed"] == "mcr-exact"
-        assert app.shown_label == "MCD, Paper's method + Exact MCR route"
-        panel.steering.value = STEERING_LABELS["off"]
-        assert app.request_solve().seed == "off"
+        assert app.shown_label == "MCD, mcr-route"
+        panel.strategy.value = "paper"
+        assert app.request_solve().strategy == "paper"
         assert app.worker.wait_idle(180)
         assert app.plan is not None and app.plan.metrics.extras["seed"] == "off"
-        assert app.shown_label == "MCD, Paper's method"
+        assert app.shown_label == "MCD, paper"
+        assert app.kept.labels() == ["MCD, mcr-route", "MCD, paper"]
+        panel.strategy.value = "best"
+        assert not panel.time_budget.disabled
     finally:
         app.close()
 

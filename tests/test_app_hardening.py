@@ -75,16 +75,17 @@ def _wait(predicate, timeout: float = 10.0) -> bool:
 
 
 def test_forged_gui_values_are_refused_and_valid_ones_pass(editor):
-    """A Steering or Strategy value that is no option, a Time budget out of range, a Horizon of -2**63, NaN or a string for M_i, a value
-    for a hidden-field property: none changes the server, Solve still starts; a valid
-    Horizon from the same client does reach the settings (so the check is not a wall)."""
+    """A Strategy value that is no option (the old "Best (default)" label too), a Time
+    budget out of range, a Horizon of -2**63, NaN or a string for M_i, a value for a
+    hidden-field property: none changes the server, Solve still starts; a valid Horizon and
+    a valid Strategy from the same client do arrive (so the check is not a wall)."""
     app = editor
     panel = app.solve_panel
     with _ws(app, origin=f"http://127.0.0.1:{app.server.get_port()}") as ws:
         _camera(ws)
         assert _wait(lambda: len(app.server.get_clients()) == 1)
-        before = (panel.steering.value, panel.horizon.value, panel.m_i.value)
-        _update(ws, panel.steering, "evil")
+        before = (panel.strategy.value, panel.horizon.value, panel.m_i.value)
+        _update(ws, panel.strategy, "Best (default)")
         _update(ws, panel.horizon, -9223372036854775808)
         _update(ws, panel.m_i, float("nan"))
         _update(ws, panel.m_i, "0.7")
@@ -103,14 +104,18 @@ def test_forged_gui_values_are_refused_and_valid_ones_pass(editor):
         )
         _update(ws, panel.horizon, 30)  # valid: must arrive
         assert _wait(lambda: app.state.world.planner.horizon == 30), "a valid value was lost"
-    assert (panel.steering.value, panel.m_i.value) == (before[0], before[2])
+        assert panel.strategy.value == "best"  # neither forged strategy got through
+        _update(ws, panel.strategy, "mcr-route")  # one of the planner's: must arrive
+        assert _wait(lambda: panel.strategy.value == "mcr-route"), "a valid strategy was lost"
+        _update(ws, panel.strategy, "best")
+        assert _wait(lambda: panel.strategy.value == "best")
+    assert (panel.strategy.value, panel.m_i.value) == (before[0], before[2]) == ("best", 0.5)
     assert panel.time_budget.value == DEFAULT_TIME_BUDGET_S
-    assert panel.strategy.value == "Best (default)"
     assert panel.horizon.max == 100
     assert app.state.world.planner.dt == load_world("tutorial").planner.dt
     assert "Horizon: only a value may be set" in app.last_error
-    job = app.request_solve()  # raised KeyError with a forged Steering value
-    assert job.strategy == "best" and job.seed == "off" and job.settings.horizon == 30
+    job = app.request_solve()
+    assert job.strategy == "best" and job.settings.horizon == 30
     app.worker.cancel()
 
 

@@ -14,7 +14,7 @@ import viser
 
 from cdviz.app import EditorApp
 from cdviz.app.editing import move_obstacle
-from cdviz.app.panels import DEFAULT_TIME_BUDGET_S, STRATEGY_LABELS
+from cdviz.app.panels import DEFAULT_TIME_BUDGET_S, STRATEGIES
 from cdviz.app.solver_worker import SolveJob
 from cdviz.verify import verify_plan
 from cdviz.world import load_world
@@ -76,6 +76,14 @@ def test_time_budget_default_matches_the_planner():
     assert DEFAULT_TIME_BUDGET_S == DEFAULT_TIME_BUDGET == cli.DEFAULT_TIME_BUDGET_S
 
 
+def test_strategy_options_match_the_planner():
+    """The Strategy dropdown's options are the planner's strategies, in its order (repeated
+    in the panel so the editor starts without loading CasADi)."""
+    from cdviz import planner
+
+    assert STRATEGIES == planner.STRATEGIES
+
+
 def test_best_strategy_shows_each_improvement_and_ends_on_the_planners_plan(server, tutorial):
     """With the default strategy the first verified plan is on screen before the solve
     returns, each later one replaces it with an "improved: a m -> b m" notice, and the plan
@@ -99,20 +107,82 @@ def test_best_strategy_shows_each_improvement_and_ends_on_the_planners_plan(serv
     final = outcome.plan
     assert final.verified and verify_plan(tutorial, final) == ()
     kinds = [event[0] for event in record.events]
-    assert kinds and set(kinds) == {"improved"}, kinds
+    # The run's first trajectory comes first when stage 1 ends before a verified plan.
+    improved = [event for event in record.events if event[0] == "improved"]
+    assert improved and kinds[len(kinds) - len(improved) :] == ["improved"] * len(improved), kinds
+    assert kinds.count("motion") <= 1
     assert record.done_at is not None and record.events[0][1] < record.done_at
-    first = record.events[0]
+    first = improved[0]
     assert first[3].startswith(f"Revision {job.revision}: first plan: {first[2]:.2f} m")
     assert "Verified plan" in first[4]
-    for (_, _, before, _, _), (_, _, after, status, _) in zip(
-        record.events, record.events[1:], strict=False
-    ):
+    for (_, _, before, _, _), (_, _, after, status, _) in zip(improved, improved[1:], strict=False):
         assert after <= before + 1e-9
         assert f"improved: {before:.2f} m -> {after:.2f} m" in status
     assert app.plan_view is not None and app.plan_view.verified
     assert app.plan_view.metrics.total_displacement == pytest.approx(
         final.metrics.total_displacement, abs=1e-9
     )
+
+
+def test_best_strategy_draws_the_first_trajectory_before_any_verified_plan(server):
+    """On abcd (stage 1 of the paper's MPC ends well before any candidate is verified) the
+    default strategy hands the run's first trajectory to the editor, which draws it at once
+    marked "unverified, stage 1" with nothing displaced and no plan to export; the first
+    verified plan then replaces it as "first plan: ..." (not as an improvement over the
+    unverified one), and the solve ends on a verified plan."""
+    world = load_world("abcd")
+    app = EditorApp(server, world)
+    app.solve_panel.time_budget.value = 1.0
+    record = Recorder(app)
+    drawn: list[tuple[str, bool]] = []
+    load = app.animator.load
+
+    def recording_load(view, **kwargs):
+        load(view, **kwargs)
+        drawn.append(("verified" if view.verified else "unverified", bool(view.moves)))
+
+    app.animator.load = recording_load  # type: ignore[method-assign]
+    try:
+        job = app.request_solve()
+        assert job.strategy == "best"
+        assert app.worker.wait_idle(180)
+    finally:
+        app.close()
+    kinds = [event[0] for event in record.events]
+    assert kinds[0] == "motion" and kinds[1:] and set(kinds[1:]) == {"improved"}, kinds
+    _, at, displaced, status, results = record.events[0]
+    assert record.done_at is not None and at < record.events[1][1] < record.done_at
+    assert displaced == 0.0
+    assert "unverified, stage 1" in status and "Unverified, stage 1" in results
+    assert drawn[0] == ("unverified", False) and drawn[1][0] == "verified", drawn
+    assert record.events[1][3].startswith(f"Revision {job.revision}: first plan:")
+    assert app.plan is not None and app.plan.verified
+    assert app.shown_label == "MCD"
+
+
+def test_the_editors_solves_read_its_solver_cache(server, tutorial):
+    """The default strategy's MPC runs take their solvers from the cache the editor holds
+    (and warms), not from another one: the editor's cache is asked for solvers."""
+    from cdviz.overlap import SolverCache
+
+    class CountingCache(SolverCache):
+        def __init__(self) -> None:
+            super().__init__()
+            self.asked = 0
+
+        def get(self, *args, **kwargs):
+            self.asked += 1
+            return super().get(*args, **kwargs)
+
+    cache = CountingCache()
+    app = EditorApp(server, tutorial, solver_cache=cache)
+    app.solve_panel.time_budget.value = 1.0
+    try:
+        app.request_solve()
+        assert app.worker.wait_idle(180) and app.plan is not None
+    finally:
+        app.close()
+    assert cache.asked > 0
 
 
 def test_a_better_plan_replaces_the_shown_one_with_a_notice(server, tutorial):
@@ -153,15 +223,15 @@ def test_a_better_plan_replaces_the_shown_one_with_a_notice(server, tutorial):
 
 
 def test_paper_strategy_shows_the_stage_1_trajectory_first(server, tutorial):
-    """With "Paper's method" the overlap-stage trajectory is drawn as soon as it exists,
+    """With strategy "paper" the overlap-stage trajectory is drawn as soon as it exists,
     marked "unverified, stage 1" (no plan export), and then the verified plan of
     plan.solve(seed='off') replaces it."""
     app = EditorApp(server, tutorial)
-    app.solve_panel.strategy.value = STRATEGY_LABELS["paper"]
+    app.solve_panel.strategy.value = "paper"
     record = Recorder(app)
     try:
         job = app.request_solve()
-        assert (job.strategy, job.seed) == ("paper", "off")
+        assert job.strategy == "paper"
         assert app.worker.wait_idle(180)
     finally:
         app.close()
@@ -171,7 +241,7 @@ def test_paper_strategy_shows_the_stage_1_trajectory_first(server, tutorial):
     assert "unverified, stage 1" in status and "Unverified, stage 1" in results
     assert app.plan is not None and app.plan.verified
     assert app.plan.metrics.extras["seed"] == "off"
-    assert app.shown_label == "MCD, Paper's method"
+    assert app.shown_label == "MCD, paper"
     assert "Verified plan" in app.results.text.content
 
 

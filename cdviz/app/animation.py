@@ -100,9 +100,18 @@ class Animator:
         total = 2 * drive + SLIDE_S
         return (0.0, drive / total, (drive + SLIDE_S) / total)
 
-    def load(self, plan: PlanView, *, play: bool = True) -> None:
-        """Show a plan from its start; renders the first frame before returning."""
+    def load(
+        self, plan: PlanView, *, play: bool = True, draw: Callable[[], None] | None = None
+    ) -> None:
+        """Show a plan from its start; renders the first frame before returning.
+
+        ``draw`` (the scene's :meth:`SceneView.show_plan`) runs first, under the same
+        lock as the frames: the playback thread must not move nodes of the old plan
+        while they are being removed.
+        """
         with self._lock:
+            if draw is not None:
+                draw()
             self._plan = plan
             self._t = 0.0
             self._phase = -1

@@ -65,11 +65,10 @@ class EditorApp:
         server: a running viser server; the scene and GUI are shared by all its clients.
         world: the world to start with.
         solve_fn: the solver, ``solve_fn(world, settings, *, progress, cancel) -> Plan``
-            (it may also take ``strategy``, ``seed``, ``time_budget`` and ``interim``; see
+            (it may also take ``strategy``, ``time_budget`` and ``interim``; see
             :class:`cdviz.app.solver_worker.SolverWorker`); when None,
-            :func:`cdviz.app.solver_worker.default_solve` with the editor's solver cache:
-            :func:`cdviz.planner.solve` for the default strategy, the paper's two-stage
-            :func:`cdviz.plan.solve` for "Paper's method".
+            :func:`cdviz.app.solver_worker.default_solve` with the editor's solver cache
+            (:func:`cdviz.planner.solve` with the Strategy dropdown's strategy).
     """
 
     def __init__(
@@ -119,7 +118,7 @@ class EditorApp:
         )
         self.results = ResultsPanel(server, self._compare)
         self.kept = PlanStore()
-        """The last plan of each objective and steering, for comparison."""
+        """The last plan of each objective and strategy, for comparison."""
         self.comparison = ComparisonView(server)
         self.playback = PlaybackPanel(server, self._play, self._pause, self._set_speed, self._seek)
         self.edit_panel = EditPanel(
@@ -167,7 +166,8 @@ class EditorApp:
         self.animator.close()
 
     def warm_solver(self, world: World) -> threading.Thread:
-        """Build or load the overlap-stage solvers for ``world`` in a background thread.
+        """Build or load the overlap-stage solvers for ``world`` and start the planner's
+        search process, in a background thread.
 
         The first Solve in the browser then does not pay the build (seconds with gcc).
         :attr:`solver_ready` is set when it is done (also when it failed: the solve
@@ -176,8 +176,10 @@ class EditorApp:
 
         def warm() -> None:
             try:
+                from cdviz.planner import warm_up
                 from cdviz.world import OBJECTIVES
 
+                warm_up()  # the planner's search process: about a second of imports
                 self.solver_cache.prepare(world, objectives=OBJECTIVES)
             except Exception as error:  # never fatal: the solve reports real errors
                 self.warm_error = f"{type(error).__name__}: {error}"
@@ -380,7 +382,6 @@ class EditorApp:
             snap.settings,
             snap.revision,
             strategy=panel.strategy_key,
-            seed=panel.seed,
             time_budget=panel.time_budget_s,
         )
         with self._plan_lock:
@@ -417,9 +418,8 @@ class EditorApp:
                 view = self.plan_view  # the last improvement: keep its playback going
             else:
                 view = plan_view(job.world, outcome.plan)
-                self.view.show_plan(job.world, view)
                 self.playback.show_phases(Animator.phase_starts(view))
-                self.animator.load(view, play=True)
+                self._draw_plan(job.world, view)
             assert view is not None
             # last_outcome is published with the plan, never before it: readers that see
             # a successful outcome can rely on plan_view being the plan it produced.
@@ -436,10 +436,14 @@ class EditorApp:
             self.results.show(
                 results_markdown(view, {"wall time (solve + editor)": outcome.elapsed_s})
             )
-            label = plan_label(job.settings.objective, job.strategy, job.seed)
+            label = plan_label(job.settings.objective, job.strategy)
             self.kept.keep(KeptPlan(label, view, job.world, outcome.elapsed_s))
             self.shown_label = label
             self._refresh_comparison()
+
+    def _draw_plan(self, world: World, view: PlanView) -> None:
+        """Draw a plan and play it from the start."""
+        self.animator.load(view, play=True, draw=lambda: self.view.show_plan(world, view))
 
     def _is_shown(self, plan: Any) -> bool:
         """Whether ``plan`` is the verified plan already on screen: the planner returns its
@@ -457,10 +461,11 @@ class EditorApp:
     def _interim(self, job: SolveJob, plan: Any, kind: str) -> None:
         """Show a plan that exists before the solve returns (any thread; see the worker).
 
-        ``improved``: a verified plan better than the last; it replaces the shown one with
-        a notice "improved: 0.96 m -> 0.10 m" (MCD: total displacement; MCR: weighted
-        count). ``motion``: the paper's stage-1 trajectory, shown marked unverified while
-        stage 2 runs (it is not kept, compared or exported).
+        ``motion``: the run's first trajectory (stage 1's, nothing displaced), drawn the
+        moment it exists and marked unverified while the search goes on (it is not kept,
+        compared or exported). ``improved``: a verified plan better than the last; it
+        replaces the shown one with a notice "improved: 0.96 m -> 0.10 m" (MCD: total
+        displacement; MCR: weighted count).
         """
         with self._plan_lock:
             if job.revision != self.state.revision:
@@ -469,13 +474,12 @@ class EditorApp:
             if kind == "motion":
                 self.plan, self.plan_view, self.plan_revision = None, view, job.revision
                 self.files.export_plan.disabled = True
-                self.view.show_plan(job.world, view)
                 self.playback.show_phases(Animator.phase_starts(view))
-                self.animator.load(view, play=True)
+                self._draw_plan(job.world, view)
                 self.solve_panel.show_progress(
                     STAGE_SPANS["displacement"][0],
-                    f"Revision {job.revision}: stage-1 trajectory shown (unverified, stage 1); "
-                    "displacing ...",
+                    f"Revision {job.revision}: first trajectory shown (unverified, stage 1); "
+                    "looking for a verified plan ...",
                 )
                 self.results.show(
                     "**Unverified, stage 1**: the overlap-stage trajectory; the displacement "
@@ -485,6 +489,8 @@ class EditorApp:
             if not view.verified:
                 return  # the planner hands out verified plans only; never show others as such
             before = self.plan_view if self.plan_revision == job.revision else None
+            if before is not None and not before.verified:
+                before = None  # the first trajectory: this is the first plan, not a better one
             notice = improvement_notice(
                 job.settings.objective,
                 before.metrics if before is not None else None,
@@ -493,9 +499,8 @@ class EditorApp:
             self.improvements.append(notice)
             self.plan, self.plan_view, self.plan_revision = plan, view, job.revision
             self.files.export_plan.disabled = False
-            self.view.show_plan(job.world, view)
             self.playback.show_phases(Animator.phase_starts(view))
-            self.animator.load(view, play=True)
+            self._draw_plan(job.world, view)
             self.solve_panel.show_progress(
                 self.solve_panel.progress.value,
                 f"Revision {job.revision}: {notice}; still searching ...",

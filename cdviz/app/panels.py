@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import viser
 from viser._messages import GuiSliderMark
@@ -20,21 +20,18 @@ from cdviz.world import (
     PlannerSettings,
 )
 
-if TYPE_CHECKING:
-    from cdviz.plan import Seed
-
 OBJECTIVE_LABELS: dict[str, str] = {"mcd": "MCD", "mcr": "MCR", "shortest": "Shortest path"}
-STRATEGY_LABELS: dict[str, str] = {"best": "Best (default)", "paper": "Paper's method"}
-"""Strategy dropdown labels by :func:`cdviz.planner.solve` ``strategy``."""
-LABEL_STRATEGIES = {label: key for key, label in STRATEGY_LABELS.items()}
-STEERING_LABELS: dict[Seed, str] = {
-    "off": "Paper's plain MPC",
-    "default": "MCR grid path",
-    "mcr-exact": "Exact MCR route",
-}
-"""Steering dropdown labels by :func:`cdviz.plan.solve` ``seed`` (the paper's method only;
-``off`` is the method as published)."""
-STEERING_SEEDS = {label: seed for seed, label in STEERING_LABELS.items()}
+STRATEGIES: tuple[str, ...] = ("best", "paper", "two-stage", "mcr-route")
+"""The Strategy dropdown's options, spelled as :data:`cdviz.planner.STRATEGIES` (and the
+CLI's ``--strategy``); repeated because importing the planner loads CasADi, and the editor
+starts without it (tests/test_app_planner.py checks the two agree)."""
+STRATEGY_HINT = (
+    "best (default): several global candidate routes, each refined and checked; the best "
+    "verified plan wins and improvements appear as found. paper: the paper's two-stage "
+    "method (plain MPC, then displacement). two-stage: one two-stage run whose MCR stage 1 "
+    "follows a weighted grid path. mcr-route: one two-stage run following the exact grid "
+    "MCR route."
+)
 DEFAULT_TIME_BUDGET_S = 1.8
 """The Time budget field's initial value [s]: :data:`cdviz.planner.DEFAULT_TIME_BUDGET`,
 repeated because importing the planner loads CasADi, and the editor starts without it
@@ -168,12 +165,7 @@ class SolvePanel:
                     "dt", initial_value=settings.dt, min=0.01, max=1.0, step=0.01
                 )
                 self.strategy = gui.add_dropdown(
-                    "Strategy",
-                    tuple(STRATEGY_LABELS.values()),
-                    initial_value=STRATEGY_LABELS["best"],
-                    hint="Best: several global candidate routes, each refined and checked; "
-                    "the best verified plan wins and improvements appear as found. "
-                    "Paper's method: one two-stage run.",
+                    "Strategy", STRATEGIES, initial_value="best", hint=STRATEGY_HINT
                 )
                 self.time_budget = gui.add_number(
                     "Time budget [s]",
@@ -182,14 +174,6 @@ class SolvePanel:
                     max=TIME_BUDGET_RANGE_S[1],
                     step=0.1,
                     hint="Best: no new candidate starts after this many seconds.",
-                )
-                self.steering = gui.add_dropdown(
-                    "Steering",
-                    tuple(STEERING_LABELS.values()),
-                    initial_value=STEERING_LABELS["off"],
-                    disabled=True,
-                    hint="Paper's method only: how stage 1 is steered: the paper's plain "
-                    "MPC, MCR's weighted grid path, or the exact grid MCR route.",
                 )
             self.solve = gui.add_button("Solve", color="blue")
             self.solve_on_edit = gui.add_checkbox("Solve on edit", initial_value=False)
@@ -206,8 +190,7 @@ class SolvePanel:
 
         @self.strategy.on_update
         def _(_event: viser.GuiEvent) -> None:
-            # One spelling per option: Steering means something for the paper's method only.
-            self.steering.disabled = self.strategy_key != "paper"
+            # The single two-stage runs have no time budget: grey it out.
             self.time_budget.disabled = self.strategy_key != "best"
 
         @self.solve.on_click
@@ -231,14 +214,11 @@ class SolvePanel:
         return callback
 
     @property
-    def seed(self) -> Seed:
-        """The chosen steering as :func:`cdviz.plan.solve`'s ``seed``."""
-        return STEERING_SEEDS[self.steering.value]
-
-    @property
     def strategy_key(self) -> str:
-        """The chosen strategy as :func:`cdviz.planner.solve`'s ``strategy``."""
-        return LABEL_STRATEGIES[self.strategy.value]
+        """The chosen strategy, :func:`cdviz.planner.solve`'s ``strategy`` (the dropdown's
+        value is one of :data:`STRATEGIES`: the GUI guard refuses anything else)."""
+        value = str(self.strategy.value)
+        return value if value in STRATEGIES else "best"
 
     @property
     def time_budget_s(self) -> float:
@@ -262,15 +242,11 @@ class SolvePanel:
             self.status.content = text
 
 
-def plan_label(objective: str, strategy: str = "best", seed: Seed = "off") -> str:
-    """How a kept plan is named: its objective, then the paper's method and its steering
-    when that strategy ran (the default strategy adds nothing)."""
+def plan_label(objective: str, strategy: str = "best") -> str:
+    """How a kept plan is named: its objective, then the strategy unless it was the
+    default (``MCD``, ``MCR, mcr-route``), as ``cdviz solve --strategy`` spells it."""
     label = OBJECTIVE_LABELS.get(objective, objective)
-    if strategy != "paper":
-        return label
-    if seed == "off":
-        return f"{label}, {STRATEGY_LABELS['paper']}"
-    return f"{label}, {STRATEGY_LABELS['paper']} + {STEERING_LABELS[seed]}"
+    return label if strategy == "best" else f"{label}, {strategy}"
 
 
 class ResultsPanel:
@@ -286,7 +262,7 @@ class ResultsPanel:
                 "Compare with",
                 (NO_SELECTION,),
                 initial_value=NO_SELECTION,
-                hint="Draw another kept plan (the last one of each objective and steering) "
+                hint="Draw another kept plan (the last one of each objective and strategy) "
                 "beside the shown one, with both plans' numbers in one table.",
             )
             self.comparison = gui.add_markdown("")

@@ -5,10 +5,10 @@ It is generic: it calls ``solve_fn(world, settings, progress=..., cancel=...)``
 flight, and only the newest pending job is kept, so a burst of edits ends in
 one solve of the latest world.
 
-Plans that exist before the solve returns (the anytime planner's improvements,
-the paper's stage-1 trajectory) reach ``on_interim`` through the ``interim``
-keyword the worker passes to ``solve_fn`` when it was given one; they may
-arrive in any thread (the planner's reader thread, too).
+Plans that exist before the solve returns (the run's first trajectory, then
+the anytime planner's verified improvements) reach ``on_interim`` through the
+``interim`` keyword the worker passes to ``solve_fn`` when it was given one;
+they may arrive in any thread (the planner's reader thread, too).
 """
 
 from __future__ import annotations
@@ -19,27 +19,22 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from cdviz.cancel import CancelToken
 from cdviz.errors import CdvizError
 from cdviz.world import PlannerSettings, World
-
-if TYPE_CHECKING:
-    from cdviz.plan import Seed
 
 SolveFn = Callable[..., Any]
 """``solve_fn(world, settings, *, progress, cancel) -> Plan`` (see :func:`default_solve`)."""
 
 Interim = Callable[[Any, str], None]
 """``interim(plan, kind)``: a plan shown before the final one; ``kind`` is
-``"improved"`` (a verified plan better than the last) or ``"motion"`` (the
-unverified stage-1 trajectory of the paper's method)."""
+``"motion"`` (the run's first trajectory: unverified, nothing displaced; it comes
+before any verified plan) or ``"improved"`` (a verified plan better than the last)."""
 
 STRATEGY_BEST = "best"
-STRATEGY_PAPER = "paper"
-PAPER_SEED: Seed = "off"
-"""The paper's method is :func:`cdviz.plan.solve` with this seed."""
+"""The default strategy (:func:`cdviz.planner.solve`'s)."""
 
 
 def default_solve(
@@ -49,46 +44,34 @@ def default_solve(
     progress,
     cancel,
     strategy: str = STRATEGY_BEST,
-    seed: Seed = PAPER_SEED,
     time_budget: float | None = None,
     interim: Interim | None = None,
     cache: Any = None,
 ) -> Any:
-    """Solve one job; the planner is imported when the first solve runs.
+    """Solve one job with :func:`cdviz.planner.solve` (imported when the first solve runs).
 
-    ``best`` runs :func:`cdviz.planner.solve` (its improvements go to ``interim``);
-    ``paper`` runs :func:`cdviz.plan.solve` with ``seed`` (``"off"`` is the paper's
-    method, what ``cdviz.planner.solve(strategy="paper")`` runs) so that its stage-1
-    trajectory reaches ``interim`` before stage 2 (``planner.solve`` offers no
-    ``on_motion``) and the editor's warmed ``cache`` is used.
+    Every strategy hands its first trajectory to ``interim(plan, "motion")`` as soon as
+    it exists (the editor draws it at once), and ``best`` its verified improvements to
+    ``interim(plan, "improved")``; ``cache`` is the editor's warmed solver cache.
     """
-    if strategy == STRATEGY_PAPER:
-        from cdviz.plan import solve as two_stage
+    from cdviz.planner import DEFAULT_TIME_BUDGET, STRATEGIES, solve
 
-        on_motion = (lambda plan: interim(plan, "motion")) if interim is not None else None
-        extra = {"cache": cache} if cache is not None else {}
-        return two_stage(
-            world,
-            settings,
-            progress=progress,
-            cancel=cancel,
-            seed=seed,
-            on_motion=on_motion,
-            **extra,
-        )
-    if strategy != STRATEGY_BEST:
-        raise CdvizError(f"unknown strategy {strategy!r}; the editor offers best and paper")
-    from cdviz.planner import DEFAULT_TIME_BUDGET, solve
+    if strategy not in STRATEGIES:
+        raise CdvizError(f"unknown strategy {strategy!r}; allowed: {', '.join(STRATEGIES)}")
 
-    on_improved = (lambda plan: interim(plan, "improved")) if interim is not None else None
+    def as_interim(kind: str) -> Callable[[Any], None] | None:
+        return None if interim is None else (lambda plan: interim(plan, kind))
+
     return solve(
         world,
         settings,
-        strategy="best",
+        strategy=strategy,  # type: ignore[arg-type]  # checked against STRATEGIES above
         time_budget=time_budget if time_budget is not None else DEFAULT_TIME_BUDGET,
         progress=progress,
-        on_improved=on_improved,
+        on_improved=as_interim("improved"),
+        on_motion=as_interim("motion"),
         cancel=cancel,
+        cache=cache,
     )
 
 
@@ -102,9 +85,7 @@ class SolveJob:
     submitted_at: float = field(default_factory=time.perf_counter)
     """``time.perf_counter()`` when it was submitted."""
     strategy: str = STRATEGY_BEST
-    """``best`` (:func:`cdviz.planner.solve`) or ``paper`` (the two-stage method)."""
-    seed: Seed = PAPER_SEED
-    """How stage 1 is steered (:func:`cdviz.plan.solve`'s ``seed``); ``paper`` only."""
+    """One of :data:`cdviz.planner.STRATEGIES` (:func:`cdviz.planner.solve`'s ``strategy``)."""
     time_budget: float | None = None
     """Seconds the ``best`` search may spend [s]; None: the planner's default."""
 
@@ -114,8 +95,6 @@ class SolveJob:
         extra: dict[str, Any] = {}
         if self.strategy != STRATEGY_BEST:
             extra["strategy"] = self.strategy
-            if self.seed != PAPER_SEED:
-                extra["seed"] = self.seed
         if self.time_budget is not None and self.strategy == STRATEGY_BEST:
             extra["time_budget"] = self.time_budget
         return extra
@@ -278,9 +257,7 @@ class SolverWorker:
 
 
 __all__ = [
-    "PAPER_SEED",
     "STRATEGY_BEST",
-    "STRATEGY_PAPER",
     "CancelToken",
     "Interim",
     "SolveJob",

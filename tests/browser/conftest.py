@@ -113,7 +113,7 @@ def fresh(editor: Editor) -> Editor:
     """The editor with the tutorial world as loaded, nothing selected, solve-on-edit off."""
     app = editor.app
     app.solve_panel.solve_on_edit.value = False
-    app.solve_panel.strategy.value = "Best (default)"
+    app.solve_panel.strategy.value = "best"
     app.solve_panel.time_budget.value = FAST_BUDGET_S
     app.worker.cancel()
     app.worker.wait_idle(60)

@@ -60,16 +60,16 @@ def choose(page, label: str, option: str) -> None:
 
 
 def test_paper_strategy_from_the_browser_shows_stage_1_then_the_verified_plan(fresh):
-    """Choosing "Paper's method" in Advanced enables Steering and makes Solve run the
-    paper's two-stage method; the page shows the stage-1 trajectory marked "unverified,
-    stage 1" first and the verified plan after it."""
+    """Choosing "paper" in Advanced's Strategy (the library's spelling) greys out Time
+    budget and makes Solve run the paper's two-stage method; the page shows the stage-1
+    trajectory marked "unverified, stage 1" first and the verified plan after it."""
     page, app = fresh.page, fresh.app
     open_advanced(page)
-    steering = page.get_by_role("combobox", name="Steering", exact=True)
-    assert steering.is_disabled()
-    choose(page, "Strategy", "Paper's method")
+    budget = page.locator('xpath=//label[normalize-space()="Time budget [s]"]/following::input[1]')
+    assert budget.is_enabled()
+    choose(page, "Strategy", "paper")
     wait_for(lambda: app.solve_panel.strategy_key == "paper", 10, "strategy paper on the server")
-    wait_for(steering.is_enabled, 10, "Steering enabled")
+    wait_for(budget.is_disabled, 10, "Time budget disabled")
     started = []
     app.worker.on_start = started.append
     app.results.show("No plan shown.")
@@ -81,14 +81,15 @@ def test_paper_strategy_from_the_browser_shows_stage_1_then_the_verified_plan(fr
         wait_for(lambda: app.last_outcome is not None, 120, "the solve to end")
     finally:
         app.worker.on_start = None
-    assert started and (started[-1].strategy, started[-1].seed) == ("paper", "off")
+    assert started and started[-1].strategy == "paper"
     assert app.plan is not None and app.plan.verified, app.last_outcome
+    assert app.plan.metrics.extras["seed"] == "off"
     wait_for(lambda: "Verified plan" in seen(page), 10, "the verified plan on the page")
     times = seen(page)
     assert "unverified, stage 1" in times, times
     assert times["unverified, stage 1"] < times["Verified plan"], times
-    choose(page, "Strategy", "Best (default)")
-    wait_for(steering.is_disabled, 10, "Steering disabled again")
+    choose(page, "Strategy", "best")
+    wait_for(budget.is_enabled, 10, "Time budget enabled again")
 
 
 def test_best_strategy_shows_its_first_plan_before_the_search_ends(fresh):
