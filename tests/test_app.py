@@ -755,27 +755,41 @@ def test_mcd_and_mcr_plans_can_be_compared_on_one_scene(server, tutorial):
         app.close()
 
 
-def test_polygon_vertices_can_be_moved_added_and_deleted(server, tutorial):
-    """Selecting polygon p1 puts a handle on each vertex; a vertex drag, an added vertex and a
-    deleted one change its shape; a self-intersecting drag and a 2-vertex polygon are
-    refused with the world's message and the handles stay on the world's vertices."""
-    from cdviz.app.vertices import to_world
+def test_polygon_vertices_can_be_moved_added_on_a_chosen_edge_and_deleted(server, tutorial):
+    """Selecting polygon p1 puts a handle on each vertex and a marker on each edge's
+    midpoint; a vertex drag moves that vertex; the marker of edge 0 (not the longest edge,
+    which is edge 2) splits edge 0 at its midpoint and the new vertex is the one "Delete
+    vertex" removes; a self-intersecting drag and a 2-vertex polygon are refused with the
+    world's message and the handles stay on the world's vertices."""
+    from cdviz.app.vertices import edge_midpoint, obstacle_target, to_world
 
     app = make_app(server, tutorial)
     try:
         vertices = app.editor.vertices
         app.editor.select("p1")
         p1 = app.state.world.obstacle("p1")
-        assert vertices.oid == "p1" and len(vertices._handles) == len(p1.shape.vertices) == 3
-        assert app.edit_panel.vertex.visible
+        assert vertices.oid == "p1" and len(vertices.handles) == len(p1.shape.vertices) == 3
+        assert len(vertices.markers) == 3
+        for k, marker in enumerate(vertices.markers):
+            expected = to_world(p1.pose, *edge_midpoint(p1.shape, k))
+            assert tuple(marker.position[:2]) == pytest.approx(expected)
+        assert app.edit_panel.vertex.visible and app.edit_panel.vertex_hint.visible
         x, y = to_world(p1.pose, 0.8, -0.5)
         assert vertices.drag_end("p1", 1, (x, y), None).accepted
-        moved = app.state.world.obstacle("p1").shape.vertices[1]
-        assert moved == pytest.approx((0.8, -0.5))
-        assert vertices.add_vertex(None).accepted
-        assert len(app.state.world.obstacle("p1").shape.vertices) == 4
-        assert len(vertices._handles) == 4
-        assert vertices.delete_vertex(None).accepted
+        moved = app.state.world.obstacle("p1").shape.vertices
+        assert moved[1] == pytest.approx((0.8, -0.5))
+        # Edge 0 runs from vertex 0 to vertex 1; the longest edge is another one.
+        lengths = [math.dist(moved[k], moved[(k + 1) % 3]) for k in range(3)]
+        assert max(range(3), key=lengths.__getitem__) != 0
+        assert vertices.split_edge(obstacle_target("p1"), 0, None).accepted
+        split = app.state.world.obstacle("p1").shape.vertices
+        assert len(split) == 4 and len(vertices.handles) == 4 and len(vertices.markers) == 4
+        assert split[1] == pytest.approx(((moved[0][0] + 0.8) / 2, (moved[0][1] - 0.5) / 2))
+        assert (split[0], split[2], split[3]) == (moved[0], moved[1], moved[2])
+        assert vertices.active == 1
+        assert vertices.delete_vertex(None).accepted  # the vertex just added
+        assert app.state.world.obstacle("p1").shape.vertices == moved
+        assert vertices.delete_vertex(None) is not None
         revision = app.state.revision
         refused = vertices.delete_vertex(None)  # 2 vertices left: not a polygon
         assert not refused.accepted and "p1.shape" in refused.message, refused.message
@@ -793,9 +807,56 @@ def test_polygon_vertices_can_be_moved_added_and_deleted(server, tutorial):
         assert app.state.revision == revision
         assert app.state.world.obstacle("p1").shape == square
         # The handles stand on the world's vertices (rebuilt after the refusal).
-        corners = [tuple(h.position[:2]) for h in vertices._handles]
+        corners = [tuple(h.position[:2]) for h in vertices.handles]
         expected = [to_world(pose, u, v) for u, v in square.vertices]
         assert corners == pytest.approx(expected)
+    finally:
+        app.close()
+
+
+def test_the_robots_footprint_is_editable_as_a_polygon(server, tutorial):
+    """With the start selected, "Robot shape" polygon turns the box robot into the polygon of
+    its corners, with a handle on each vertex at the start pose; a vertex drag, an edge
+    split and a delete reshape the robot; a self-intersecting footprint is refused with a
+    message naming robot.shape and the handles snap back."""
+    from cdviz.app.editing import set_robot_kind
+    from cdviz.app.vertices import robot_target, to_world
+    from cdviz.world import Box, Polygon
+
+    app = make_app(server, tutorial)
+    try:
+        app.editor.select_robot("start")
+        panel = app.edit_panel
+        assert panel.robot_kind.visible and panel.robot_kind.value == "box"
+        assert not panel.vertex.visible and app.editor.vertices.target is None
+        assert app.editor.commit(set_robot_kind("polygon"), "kind", None).accepted
+        shape = app.state.world.robot.shape
+        assert shape == Polygon(vertices=Box(size=(0.6, 0.4)).vertices)
+        assert panel.robot_kind.value == "polygon" and panel.vertex.visible
+        assert not panel.robot_size.visible
+        vertices = app.editor.vertices
+        start = app.state.world.robot.start
+        assert vertices.target == robot_target("start")
+        corners = [tuple(h.position[:2]) for h in vertices.handles]
+        assert corners == pytest.approx([to_world(start, u, v) for u, v in shape.vertices])
+        target = robot_target("start")
+        assert vertices.drag_end(target, 2, to_world(start, 0.4, 0.3), None).accepted
+        assert app.state.world.robot.shape.vertices[2] == pytest.approx((0.4, 0.3))
+        assert vertices.split_edge(target, 3, None).accepted  # edge 3: vertex 3 -> vertex 0
+        assert len(app.state.world.robot.shape.vertices) == 5
+        assert app.view._robot_shape == app.state.world.robot.shape  # meshes redrawn
+        before = app.state.world.robot.shape
+        revision = app.state.revision
+        crossed = vertices.drag_end(target, 0, to_world(start, 0.0, 0.5), None)
+        assert not crossed.accepted and "robot.shape" in crossed.message, crossed.message
+        assert app.state.revision == revision and app.state.world.robot.shape == before
+        corners = [tuple(h.position[:2]) for h in vertices.handles]
+        assert corners == pytest.approx([to_world(start, u, v) for u, v in before.vertices])
+        assert vertices.delete_vertex(None).accepted
+        assert len(app.state.world.robot.shape.vertices) == 4
+        assert app.editor.commit(set_robot_kind("box"), "kind", None).accepted
+        assert isinstance(app.state.world.robot.shape, Box)
+        assert vertices.target is None and not panel.vertex.visible
     finally:
         app.close()
 

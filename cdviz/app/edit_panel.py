@@ -1,5 +1,9 @@
 """The Edit folder: the selected obstacle's fields and shape, the robot's footprint, add, undo.
 
+Polygons (an obstacle's, or the robot's footprint) are edited in the scene: vertex
+handles and edge markers (:mod:`cdviz.app.vertices`); the panel says how and offers
+"Delete vertex".
+
 Callbacks only hand typed edits (the ``set_*`` functions of :mod:`cdviz.app.editing`)
 to the app; the state's listeners refresh the widgets through :meth:`EditPanel.show`.
 """
@@ -11,7 +15,15 @@ from typing import Any
 
 import viser
 
-from cdviz.app.editing import set_motion, set_movable, set_robot_shape, set_shape, set_weight
+from cdviz.app.editing import (
+    SHAPE_KINDS,
+    set_motion,
+    set_movable,
+    set_robot_kind,
+    set_robot_shape,
+    set_shape,
+    set_weight,
+)
 from cdviz.app.panels import NO_SELECTION, _assign, _from_user
 from cdviz.world import MOTIONS, Box, Circle, Motion, Obstacle, Polygon, Shape, World
 
@@ -21,6 +33,9 @@ RobotEdit = Callable[[Callable[[World], World], str, "viser.ClientHandle | None"
 """``on_robot(edit, label, client)``: apply an edit of the robot."""
 MOTION_OF: dict[str, Motion] = {m: m for m in MOTIONS}
 """The Motion dropdown's labels (checked against its options before they arrive)."""
+VERTEX_HINT = (
+    "Drag a vertex's square to move it; click a dark dot on an edge to add a vertex there."
+)
 
 
 class EditPanel:
@@ -67,10 +82,20 @@ class EditPanel:
                 step=0.05,
                 visible=False,
             )
-            self.vertex = gui.add_button_group(
-                "Vertices", ("Add vertex", "Delete vertex"), visible=False
+            self.vertex_hint = gui.add_markdown(VERTEX_HINT, visible=False)
+            self.vertex = gui.add_button(
+                "Delete vertex",
+                visible=False,
+                hint="Remove the vertex last dragged or added (a polygon keeps at least 3).",
             )
             self.delete = gui.add_button("Delete obstacle", color="red", visible=False)
+            self.robot_kind = gui.add_dropdown(
+                "Robot shape",
+                SHAPE_KINDS,
+                initial_value="box",
+                visible=False,
+                hint="The robot's footprint: a circle, a box, or a polygon with vertex handles.",
+            )
             self.robot_radius = gui.add_number(
                 "Robot radius", initial_value=0.3, min=0.01, max=50.0, step=0.05, visible=False
             )
@@ -153,7 +178,13 @@ class EditPanel:
         @self.vertex.on_click
         def _(event: viser.GuiEvent) -> None:
             if on_vertex is not None:
-                on_vertex(str(event.target.value), event.client)
+                on_vertex("Delete vertex", event.client)
+
+        @self.robot_kind.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if _from_user(event) and on_robot is not None:
+                kind = str(event.target.value)
+                on_robot(set_robot_kind(kind), f"make the robot a {kind}", event.client)
 
     def _wire_buttons(
         self,
@@ -196,7 +227,11 @@ class EditPanel:
         shape = obstacle.shape if obstacle is not None else None
         self.radius.visible = isinstance(shape, Circle)
         self.size.visible = isinstance(shape, Box)
-        self.vertex.visible = isinstance(shape, Polygon)
+        polygon = isinstance(shape, Polygon) or (obstacle is None and isinstance(robot, Polygon))
+        self.vertex.visible = self.vertex_hint.visible = polygon
+        if robot is not None:
+            _assign(self.robot_kind, robot.type)
+        self.robot_kind.visible = robot is not None
         if isinstance(robot, Circle):
             _assign(self.robot_radius, robot.radius)
         if isinstance(robot, Box):

@@ -21,7 +21,7 @@ import viser
 from cdviz.app.meshes import OBSTACLE_HEIGHT, marker_length, wxyz_yaw, yaw_wxyz
 from cdviz.app.scene import SceneView
 from cdviz.app.state import EditorState, EditOutcome
-from cdviz.app.vertices import VertexHandles
+from cdviz.app.vertices import PolygonTarget, VertexHandles, obstacle_target, robot_target
 from cdviz.geometry import footprint
 from cdviz.world import Box, Circle, Motion, Obstacle, Polygon, Pose, Shape, World
 
@@ -76,6 +76,45 @@ def set_robot_shape(shape: Shape) -> Callable[[World], World]:
 
     def edit(world: World) -> World:
         return dataclasses.replace(world, robot=dataclasses.replace(world.robot, shape=shape))
+
+    return edit
+
+
+SHAPE_KINDS: tuple[str, ...] = ("circle", "box", "polygon")
+"""The shape kinds of the world format, as the Robot shape dropdown offers them."""
+
+
+def as_kind(shape: Shape, kind: str) -> Shape:
+    """``shape`` turned into a ``kind`` of about its size (the same shape when it is one).
+
+    A box becomes the polygon of its corners, a circle the octagon around it; a polygon
+    becomes the box of its extents or the circle through its farthest vertex.
+    """
+    if kind == shape.type:
+        return shape
+    if kind == "polygon":
+        if isinstance(shape, Circle):
+            r = shape.radius / math.cos(math.pi / 8)  # the octagon's sides touch the circle
+            corners = [(2 * math.pi * k / 8 + math.pi / 8) for k in range(8)]
+            return Polygon(vertices=tuple((r * math.cos(a), r * math.sin(a)) for a in corners))
+        return Polygon(vertices=tuple(shape.vertices))
+    if kind == "box":
+        if isinstance(shape, Circle):
+            return Box(size=(2 * shape.radius, 2 * shape.radius))
+        xs, ys = [x for x, _ in shape.vertices], [y for _, y in shape.vertices]
+        return Box(size=(max(xs) - min(xs), max(ys) - min(ys)))
+    if kind == "circle":
+        if isinstance(shape, Box):
+            return Circle(radius=max(shape.size) / 2)
+        return Circle(radius=shape.extent)
+    raise ValueError(f"unknown shape kind {kind!r}; allowed: {', '.join(SHAPE_KINDS)}")
+
+
+def set_robot_kind(kind: str) -> Callable[[World], World]:
+    """Turn the robot's footprint into a ``kind`` (see :func:`as_kind`)."""
+
+    def edit(world: World) -> World:
+        return set_robot_shape(as_kind(world.robot.shape, kind))(world)
 
     return edit
 
@@ -202,8 +241,12 @@ class Editor:
         """"start" or "goal" when the robot's start or goal is selected (its gizmo shows)."""
         self.start_gizmo = self._robot_gizmo("start", world)
         self.goal_gizmo = self._robot_gizmo("goal", world)
+        self.on_drag_start: Callable[[], None] | None = None
+        """Called when a gizmo drag starts (the app pauses playback: the plan shown is
+        about to go stale, and its frames cost the browser CPU during the drag)."""
         self.vertices = VertexHandles(server, self.commit)
-        """Handles on the vertices of the selected polygon."""
+        """Handles on the vertices and edges of the selected polygon (an obstacle's, or the
+        robot's footprint while its start or goal is selected)."""
 
     def _gizmo_scale(self, world: World) -> float:
         return max(0.5, 1.5 * marker_length(world))
@@ -239,6 +282,7 @@ class Editor:
             self.robot_selected = which
             self.start_gizmo.visible = which == "start"
             self.goal_gizmo.visible = which == "goal"
+            self.vertices.show(self.polygon_target(), self.state.world)
         self._on_selection()  # the panel shows the robot's footprint fields
 
     def select(self, oid: str | None) -> None:
@@ -265,9 +309,18 @@ class Editor:
                 )
                 self._wire_obstacle_gizmo(gizmo, oid)
                 self.obstacle_gizmo = gizmo
-            self.vertices.show(world.obstacle(oid) if oid is not None else None)
+            self.vertices.show(self.polygon_target(), world)
             self.view.sync(world, oid)
         self._on_selection()
+
+    def polygon_target(self) -> PolygonTarget | None:
+        """Whose polygon gets vertex handles: the selected obstacle, else the robot while
+        its start or goal is selected (None: nothing selected)."""
+        if self.selected is not None:
+            return obstacle_target(self.selected)
+        if self.robot_selected is not None:
+            return robot_target(self.robot_selected)
+        return None
 
     def _wire_obstacle_gizmo(self, gizmo: viser.TransformControlsHandle, oid: str) -> None:
         self._wire_gizmo(
@@ -297,6 +350,8 @@ class Editor:
             pose = _pose_of(event.target)
             if not self._track(key, event.phase):
                 return  # a late live update after the drag ended
+            if event.phase == "start" and self.on_drag_start is not None:
+                self.on_drag_start()
             if event.phase == "end":
                 edit, label = end(pose)
                 self.commit(edit, label, event.client)
@@ -333,9 +388,7 @@ class Editor:
         if not outcome.accepted:
             self._notify(client, "Edit refused", outcome.message)
             self.refresh(self.state.world)
-            world = self.state.world
-            if self.selected is not None and self.selected in {o.id for o in world.obstacles}:
-                self.vertices.show(world.obstacle(self.selected), force=True)
+            self.vertices.show(self.polygon_target(), self.state.world, force=True)
             self._on_selection()  # the panel's widgets go back to the world's values
         return outcome
 
@@ -359,7 +412,7 @@ class Editor:
                 self.obstacle_gizmo.position = (o.pose[0], o.pose[1], OBSTACLE_HEIGHT + 0.02)
                 self.obstacle_gizmo.wxyz = yaw_wxyz(o.pose[2])
             # Rebuilt on every change: a refused vertex drag snaps back this way.
-            self.vertices.show(world.obstacle(self.selected) if self.selected is not None else None)
+            self.vertices.show(self.polygon_target(), world)
             self.view.sync(world, self.selected)
 
     def change_selected(
@@ -402,6 +455,9 @@ __all__ = [
     "free_spot",
     "new_obstacle",
     "set_motion",
+    "SHAPE_KINDS",
+    "as_kind",
+    "set_robot_kind",
     "set_robot_shape",
     "set_movable",
     "set_shape",
