@@ -138,6 +138,7 @@ class EditorApp:
             on_time=self.playback.show_time,
             on_phase=lambda k: self.playback.show_phase(PHASES[k]),
         )
+        self.editor.on_drag_start = self.animator.pause
         self.worker = SolverWorker(
             self._solved, self._progress, solve_fn or self._solve, on_interim=self._interim
         )
@@ -357,9 +358,7 @@ class EditorApp:
         self.editor.commit(edit, label, client)
 
     def _vertex(self, action: str, client: viser.ClientHandle | None) -> None:
-        if action == "Add vertex":
-            self.editor.vertices.add_vertex(client)
-        elif action == "Delete vertex":
+        if action == "Delete vertex":
             self.editor.vertices.delete_vertex(client)
 
     def _set_settings(self, changes: dict[str, Any], origin: int | None = None) -> None:
@@ -415,7 +414,8 @@ class EditorApp:
                 self.last_outcome = outcome
                 return
             if self._is_shown(outcome.plan):
-                view = self.plan_view  # the last improvement: keep its playback going
+                view = self.plan_view  # the last improvement, drawn already: play it
+                self.animator.play()
             else:
                 view = plan_view(job.world, outcome.plan)
                 self.playback.show_phases(Animator.phase_starts(view))
@@ -441,9 +441,17 @@ class EditorApp:
             self.shown_label = label
             self._refresh_comparison()
 
-    def _draw_plan(self, world: World, view: PlanView) -> None:
-        """Draw a plan and play it from the start."""
-        self.animator.load(view, play=True, draw=lambda: self.view.show_plan(world, view))
+    def _draw_plan(self, world: World, view: PlanView, *, play: bool = True) -> None:
+        """Draw a plan and play it from the start (``play``), or show one still frame.
+
+        Plans drawn while the search goes on are stills: in a browser with software
+        WebGL each playback frame costs about a full core (Chromium measured at 1.0 core
+        playing, 0.2 idle), taken from the solver on the same machine. A verified one
+        shows its end (obstacles at their new poses); playback starts when the solve ends.
+        """
+        self.animator.load(view, play=play, draw=lambda: self.view.show_plan(world, view))
+        if not play and view.verified:
+            self.animator.seek(1.0)
 
     def _is_shown(self, plan: Any) -> bool:
         """Whether ``plan`` is the verified plan already on screen: the planner returns its
@@ -475,7 +483,7 @@ class EditorApp:
                 self.plan, self.plan_view, self.plan_revision = None, view, job.revision
                 self.files.export_plan.disabled = True
                 self.playback.show_phases(Animator.phase_starts(view))
-                self._draw_plan(job.world, view)
+                self._draw_plan(job.world, view, play=False)
                 self.solve_panel.show_progress(
                     STAGE_SPANS["displacement"][0],
                     f"Revision {job.revision}: first trajectory shown (unverified, stage 1); "
@@ -500,7 +508,7 @@ class EditorApp:
             self.plan, self.plan_view, self.plan_revision = plan, view, job.revision
             self.files.export_plan.disabled = False
             self.playback.show_phases(Animator.phase_starts(view))
-            self._draw_plan(job.world, view)
+            self._draw_plan(job.world, view, play=False)
             self.solve_panel.show_progress(
                 self.solve_panel.progress.value,
                 f"Revision {job.revision}: {notice}; still searching ...",
