@@ -390,6 +390,37 @@ def test_solve_on_edit_shows_the_plan_of_the_latest_world(server, tutorial):
         app.close()
 
 
+def test_a_failed_solve_takes_its_first_trajectory_off_the_screen(server, tutorial):
+    """A solve that drew its first trajectory and then failed leaves no plan on screen:
+    the unverified path goes, and the results say why the solve failed."""
+    from cdviz.result import Plan
+
+    motion = Plan(
+        world=tutorial.name,
+        objective="mcd",
+        settings={},
+        dt=0.1,
+        states=(tutorial.robot.start, tutorial.robot.goal),
+        controls=((0.0, 0.0, 0.0),),
+        verified=False,
+    )
+    drawn = threading.Event()
+
+    def failing(world, settings, *, progress, cancel, interim):
+        interim(motion, "motion")
+        drawn.set()
+        raise RuntimeError("no verified plan among 1 candidates")
+
+    app = make_app(server, tutorial, solve_fn=failing)
+    try:
+        app.request_solve()
+        assert app.worker.wait_idle(10) and drawn.is_set()
+        assert app.plan_view is None and app.view.plan_robot is None
+        assert "no verified plan among 1 candidates" in app.results.text.content
+    finally:
+        app.close()
+
+
 def test_unverified_plan_is_labelled_with_its_problems(tutorial):
     from cdviz.app.planview import plan_view, results_markdown
     from cdviz.result import Plan

@@ -129,10 +129,12 @@ def test_best_strategy_draws_the_first_trajectory_before_any_verified_plan(serve
     default strategy hands the run's first trajectory to the editor, which draws it at once
     marked "unverified, stage 1" with nothing displaced and no plan to export; the first
     verified plan then replaces it as "first plan: ..." (not as an improvement over the
-    unverified one), and the solve ends on a verified plan."""
+    unverified one), and the solve ends on a verified plan. Plans shown during the search
+    are stills; playback starts when the solve has ended."""
     world = load_world("abcd")
-    app = EditorApp(server, world)
-    app.solve_panel.time_budget.value = 1.0
+    app = EditorApp(server, world, warm_solver=True)  # as serve does: the search process too
+    assert app.solver_ready.wait(300)
+    app.solve_panel.time_budget.value = 2.0
     record = Recorder(app)
     drawn: list[tuple[str, bool]] = []
     load = app.animator.load
@@ -142,10 +144,23 @@ def test_best_strategy_draws_the_first_trajectory_before_any_verified_plan(serve
         drawn.append(("verified" if view.verified else "unverified", bool(view.moves)))
 
     app.animator.load = recording_load  # type: ignore[method-assign]
+    playing: list[bool] = []
+    shown = app.worker.on_interim
+    assert shown is not None
+
+    def interim(job, plan, kind):
+        shown(job, plan, kind)
+        playing.append(app.animator.playing)
+
+    app.worker.on_interim = interim
     try:
         job = app.request_solve()
         assert job.strategy == "best"
         assert app.worker.wait_idle(180)
+        # Stills while searching (playback frames cost the browser a core); the final
+        # plan plays once the solve has ended.
+        assert playing and not any(playing), playing
+        assert app.animator.playing
     finally:
         app.close()
     kinds = [event[0] for event in record.events]

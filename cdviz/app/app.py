@@ -407,6 +407,8 @@ class EditorApp:
                 return  # cancelled by a newer Solve (which reports) or by an edit
             self.solve_panel.progress.animated = False
             if outcome.plan is None:
+                if self.plan is None:  # the first trajectory drawn: nothing came of it
+                    self.clear_plan()
                 self.solve_panel.show_progress(0.0, "Solve failed.")
                 self.results.show(
                     f"**Solver failure** (the edited world is kept):\n\n`{outcome.error}`"
