@@ -136,6 +136,20 @@ def reshape(
 # ---------------------------------------------------------------------- handles
 
 
+def vertex_handle_scale(shape: Polygon) -> float:
+    """The vertex handles' gizmo scale [m]: big enough to grab, small beside the polygon."""
+    return max(0.3, 0.45 * shape.extent)
+
+
+def plane_square_offset(scale: float) -> float:
+    """Where a vertex handle's square is, from its vertex along +x and +y [m].
+
+    viser draws transform controls with drei's PivotControls, whose plane square sits at
+    ``1.7 * scale / 7`` on both axes (its side is ``0.225 * scale``); tests grab it there.
+    """
+    return 1.7 * scale / 7
+
+
 class VertexHandles:
     """The vertex handles and edge markers of the selected polygon (none for other shapes)."""
 
@@ -200,7 +214,7 @@ class VertexHandles:
             assert target is not None and isinstance(shape, Polygon)
             self.target, self.active, self._shown = target, active, shown
             top = (OBSTACLE_HEIGHT if target.kind == "obstacle" else ROBOT_HEIGHT) + 0.03
-            scale = max(0.25, 0.35 * shape.extent)
+            scale = vertex_handle_scale(shape)
             dot = shape_mesh(Circle(radius=0.2 * scale), 0.01)
             with self.server.atomic():
                 for k, (u, v) in enumerate(shape.vertices):
@@ -291,10 +305,12 @@ __all__ = [
     "edge_midpoint",
     "moved_vertex",
     "obstacle_target",
+    "plane_square_offset",
     "reshape",
     "robot_target",
     "to_body",
     "to_world",
     "with_edge_split",
+    "vertex_handle_scale",
     "with_vertex_removed",
 ]
