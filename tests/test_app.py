@@ -421,6 +421,45 @@ def test_a_failed_solve_takes_its_first_trajectory_off_the_screen(server, tutori
         app.close()
 
 
+def test_a_held_drag_is_solved_before_its_end_and_the_end_adopts_that_solve(server, tutorial):
+    """With Solve on edit, a gizmo drag held still starts a solve of the world its pose
+    would commit, before the drag ends; the drag's end (the same pose) adopts that solve:
+    no second solve starts and the plan shown is the committed world's. A drag that moves
+    on instead cancels the held pose's solve and nothing of it stays on screen."""
+    app = make_app(server, tutorial)
+    started: list = []
+    app.worker.on_start = started.append
+    try:
+        app.solve_panel.solve_on_edit.value = True
+        oid = tutorial.movable[0].id
+        x, y, _ = tutorial.obstacle(oid).pose
+        held = move_obstacle(oid, (x, y + 0.1, 0.0))
+        app._live_edit(held)  # what each live update of the gizmo does
+        deadline = time.monotonic() + 10
+        while not started and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert started and started[0].speculative, "the held pose was not solved"
+        assert started[0].world == held(tutorial) and app.state.revision == 0
+        assert app.editor.commit(held, f"move {oid}", None).accepted  # the drag's end
+        assert app.worker.wait_idle(180)
+        assert len(started) == 1, started  # adopted, not restarted
+        assert app.plan is not None and app.plan_revision == app.state.revision == 1
+        assert app.last_outcome is not None and app.last_outcome.job is started[0]
+        # Held, then moved on: the held pose's solve is cancelled, its plan not shown.
+        app._live_edit(move_obstacle(oid, (x, y + 0.3, 0.0)))
+        deadline = time.monotonic() + 10
+        while len(started) < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert len(started) == 2 and started[1].speculative
+        app._live_edit(move_obstacle(oid, (x, y + 0.5, 0.0)))  # moves on, at once
+        app.solve_panel.solve_on_edit.value = False  # no further presolve
+        app._drop_held()
+        assert app.worker.wait_idle(30)
+        assert app.plan_revision != 2 and app.state.revision == 1
+    finally:
+        app.close()
+
+
 def test_unverified_plan_is_labelled_with_its_problems(tutorial):
     from cdviz.app.planview import plan_view, results_markdown
     from cdviz.result import Plan

@@ -58,6 +58,13 @@ STAGE_SPANS: dict[str, tuple[float, float]] = {
 """Where each solver stage's progress lands on the bar [%]."""
 
 
+PRESOLVE_QUIET_S = 0.12
+"""With Solve on edit, a drag held still this long starts a solve of the world its end
+would commit [s]. What it finds is shown while the drag is held (the scene shows that
+very world: the mesh follows the gizmo), and the drag's end adopts it instead of
+starting from nothing; moving on takes it off the screen."""
+
+
 class EditorApp:
     """The cdviz editor on a viser server.
 
@@ -139,6 +146,11 @@ class EditorApp:
             on_phase=lambda k: self.playback.show_phase(PHASES[k]),
         )
         self.editor.on_drag_start = self.animator.pause
+        self.editor.on_live_edit = self._live_edit
+        self._presolve_timer: threading.Timer | None = None
+        self._held: SolveJob | None = None
+        """The speculative solve of the pose a drag holds (None: no drag is held)."""
+        self.editor.on_refused = self._drop_held
         self.worker = SolverWorker(
             self._solved, self._progress, solve_fn or self._solve, on_interim=self._interim
         )
@@ -278,16 +290,19 @@ class EditorApp:
             self.results.show(reason or "No plan shown.")
 
     def _changed(self, snap: Snapshot, label: str, origin: int | None) -> None:
-        self.clear_plan(f"World changed ({label}); the last plan no longer applies.")
         # Listeners of concurrent edits may run out of order: always draw the latest world.
         latest = self.state.snapshot()
+        adopted = self._adopt(latest)  # the held drag's solve, for the world it committed
+        if not adopted:
+            self.clear_plan(f"World changed ({label}); the last plan no longer applies.")
         self.editor.refresh(latest.world)
         self.solve_panel.show_settings(latest.settings)
         self._refresh_edit_panel()
-        self.playback.show_time(0.0)
-        self.solve_panel.show_progress(
-            0.0, f"Revision {latest.revision}: world changed ({label}). Press **Solve**."
-        )
+        if not adopted:
+            self.playback.show_time(0.0)
+            self.solve_panel.show_progress(
+                0.0, f"Revision {latest.revision}: world changed ({label}). Press **Solve**."
+            )
         if latest.world.bounds != self._bounds:  # an import, or an undo past one
             self._bounds = latest.world.bounds
             self._frame_camera(latest.world)
@@ -301,7 +316,9 @@ class EditorApp:
                         color="blue",
                         auto_close_seconds=6.0,
                     )
-        if self.solve_panel.solve_on_edit.value:
+        if adopted:
+            pass  # it runs on (or has ended) for exactly this world
+        elif self.solve_panel.solve_on_edit.value:
             self.request_solve()  # cancels the stale solve in flight
         elif self.worker.busy:
             self.worker.cancel()  # whatever it was solving is stale now
@@ -392,8 +409,92 @@ class EditorApp:
         self.worker.submit(job)
         return job
 
+    def _live_edit(self, edit: Callable[[World], World]) -> None:
+        """A gizmo moved (not yet released): the held pose's plan goes, and with Solve on
+        edit the world this pose would commit is solved once the drag has been still for
+        :data:`PRESOLVE_QUIET_S`."""
+        self._drop_held()
+        if not self.solve_panel.solve_on_edit.value:
+            return
+        with self._plan_lock:
+            timer = threading.Timer(PRESOLVE_QUIET_S, self._presolve, (edit,))
+            timer.daemon = True
+            self._presolve_timer = timer
+        timer.start()
+
+    def _drop_held(self) -> None:
+        """Forget the held drag's solve (the drag moved on, or its end was refused): stop
+        its timer, take its plan off the screen. The next submit cancels the job itself."""
+        with self._plan_lock:
+            if self._presolve_timer is not None:
+                self._presolve_timer.cancel()
+                self._presolve_timer = None
+            held, self._held = self._held, None
+            if held is not None and self.plan_revision == held.revision:
+                self.clear_plan("The drag moved on; its plan no longer applies.")
+            if held is not None and self.worker.current_job is held:
+                self.worker.cancel()
+
+    def _presolve(self, edit: Callable[[World], World]) -> None:
+        snap = self.state.snapshot()
+        world = self.state.preview(edit)
+        if world is None or world == snap.world:
+            return  # the pose would be refused, or changes nothing: no solve to start
+        panel = self.solve_panel
+        job = SolveJob(
+            world,
+            world.planner,
+            snap.revision + 1,  # the revision the drag's end will make
+            strategy=panel.strategy_key,
+            time_budget=panel.time_budget_s,
+            speculative=True,
+        )
+        with self._plan_lock:
+            if self.state.revision != snap.revision:
+                return  # the drag ended meanwhile: its commit solves
+            self._held = job
+            self.improvements = []
+            self.clear_plan("Solving the pose the drag holds ...")
+            self.solve_panel.show_progress(0.0, "Solving the pose the drag holds ...")
+            self.solve_panel.progress.animated = True
+            self.worker.submit(job)
+
+    def _adopt(self, snap: Snapshot) -> bool:
+        """Whether the held drag's solve stands in for a new one: it solves exactly the
+        world just committed, with the chosen strategy. Its plans shown stay."""
+        panel = self.solve_panel
+        with self._plan_lock:
+            if self._presolve_timer is not None:
+                self._presolve_timer.cancel()
+                self._presolve_timer = None
+            job, self._held = self._held, None
+            if job is None:
+                return False
+            fits = (
+                self.solve_panel.solve_on_edit.value
+                and job.revision == snap.revision
+                and (job.world is snap.world or job.world == snap.world)
+                and (job.strategy, job.time_budget) == (panel.strategy_key, panel.time_budget_s)
+                and (self.worker.current_job is job or self.plan_revision == job.revision)
+            )
+            if not fits and self.worker.current_job is job:
+                self.worker.cancel()
+            return bool(fits)
+
+    def _current(self, job: SolveJob) -> bool:
+        """Whether ``job``'s plans are shown: it solves the world as it is, or it is the
+        solve of the pose a drag holds (a speculative one shows while held, and after the
+        drag's end committed exactly the world it solves)."""
+        revision = self.state.revision
+        if job.speculative and job.revision == revision + 1:
+            return self._held is job
+        if job.revision != revision:
+            return False
+        world = self.state.world
+        return not job.speculative or job.world is world or job.world == world
+
     def _progress(self, job: SolveJob, stage: str, fraction: float) -> None:
-        if job.revision != self.state.revision:
+        if not self._current(job):
             return
         low, high = STAGE_SPANS.get(stage, (0.0, 100.0))
         self.solve_panel.show_progress(low + (high - low) * min(max(fraction, 0.0), 1.0))
@@ -401,7 +502,7 @@ class EditorApp:
     def _solved(self, outcome: SolveOutcome) -> None:
         with self._plan_lock:
             job = outcome.job
-            if job.revision != self.state.revision:
+            if not self._current(job):
                 return  # a newer edit exists; its own solve (if any) will report
             if outcome.cancelled:
                 return  # cancelled by a newer Solve (which reports) or by an edit
@@ -478,7 +579,7 @@ class EditorApp:
         displacement; MCR: weighted count).
         """
         with self._plan_lock:
-            if job.revision != self.state.revision:
+            if not self._current(job):
                 return  # an edit made it stale; the cancelled solve reports nothing
             view = plan_view(job.world, plan)
             if kind == "motion":

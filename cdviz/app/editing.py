@@ -241,6 +241,11 @@ class Editor:
         """"start" or "goal" when the robot's start or goal is selected (its gizmo shows)."""
         self.start_gizmo = self._robot_gizmo("start", world)
         self.goal_gizmo = self._robot_gizmo("goal", world)
+        self.on_live_edit: Callable[[Callable[[World], World]], None] | None = None
+        """Called with the edit each live gizmo update would commit (the app may solve its
+        world ahead of the drag's end)."""
+        self.on_refused: Callable[[], None] | None = None
+        """Called after an edit was refused (and the scene put back)."""
         self.on_drag_start: Callable[[], None] | None = None
         """Called when a gizmo drag starts (the app pauses playback: the plan shown is
         about to go stale, and its frames cost the browser CPU during the drag)."""
@@ -357,6 +362,8 @@ class Editor:
                 self.commit(edit, label, event.client)
             else:
                 live(pose)
+                if event.phase == "update" and self.on_live_edit is not None:
+                    self.on_live_edit(end(pose)[0])
 
     def _track(self, key: str, phase: str) -> bool:
         """Whether to act on a gizmo event; drops live updates that arrive after "end".
@@ -389,7 +396,9 @@ class Editor:
             self._notify(client, "Edit refused", outcome.message)
             self.refresh(self.state.world)
             self.vertices.show(self.polygon_target(), self.state.world, force=True)
-            self._on_selection()  # the panel's widgets go back to the world's values
+            self._on_selection()
+            if self.on_refused is not None:
+                self.on_refused()  # the panel's widgets go back to the world's values
         return outcome
 
     def refresh(self, world: World) -> None:

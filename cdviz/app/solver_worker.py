@@ -88,6 +88,9 @@ class SolveJob:
     """One of :data:`cdviz.planner.STRATEGIES` (:func:`cdviz.planner.solve`'s ``strategy``)."""
     time_budget: float | None = None
     """Seconds the ``best`` search may spend [s]; None: the planner's default."""
+    speculative: bool = False
+    """Started during a drag for the world the drag would commit (``revision`` is the one
+    that commit would make); it counts only once the state's world is this ``world``."""
 
     @property
     def solver_kwargs(self) -> dict[str, Any]:
@@ -148,6 +151,12 @@ class SolverWorker:
         self.on_start: Callable[[SolveJob], None] | None = None
         self._thread = threading.Thread(target=self._run, name="cdviz-solver", daemon=True)
         self._thread.start()
+
+    @property
+    def current_job(self) -> SolveJob | None:
+        """The job pending, else the one running (None when idle)."""
+        with self._cond:
+            return self._pending or self._running
 
     @property
     def busy(self) -> bool:

@@ -127,6 +127,17 @@ class EditorState:
         self._notify(snap, label, origin)
         return EditOutcome(True, snap.revision)
 
+    def preview(self, edit: Callable[[World], World]) -> World | None:
+        """The world ``edit`` would make, if :meth:`apply` would accept it (nothing changes)."""
+        with self._lock:
+            old = self._world
+        try:
+            new = edit(old)
+            validate_world(new, "preview")
+        except (WorldError, KeyError, ValueError):
+            return None
+        return new
+
     def replace(
         self, world: World, label: str = "import", origin: int | None = None
     ) -> EditOutcome:
