@@ -25,7 +25,7 @@ from cdviz.displace import run_displacement_stage
 from cdviz.grid import path_motion, route_waypoints
 from cdviz.plan import checked_plan, outcome_metrics, settings_record, solve
 from cdviz.planner.routes import Route, smooth
-from cdviz.result import OverlapSummary, Plan
+from cdviz.result import OverlapSummary, Plan, mcd_cost
 from cdviz.world import PlannerSettings, World
 
 if TYPE_CHECKING:
@@ -61,8 +61,9 @@ def total_displacement(plan: Plan) -> float:
 def score(world: World, plan: Plan, objective: str) -> tuple[float, ...]:
     """Sort key, smaller is better: verified plans first, then by the objective.
 
-    MCD: total displacement, then total rotation (what rotate-only obstacles
-    move), then path length. MCR: weighted count, then displacement, then path
+    MCD: :func:`cdviz.result.mcd_cost` (total displacement plus the weight of
+    removed obstacles), then total rotation (what rotate-only obstacles move), then
+    path length. MCR: weighted count, then displacement, then path
     length. Unverified plans rank by how many problems
     they have (a plan that reached the goal with one unresolved obstacle beats
     one that stalled).
@@ -75,7 +76,7 @@ def score(world: World, plan: Plan, objective: str) -> tuple[float, ...]:
     if objective == "shortest":
         return (0.0, length, total_displacement(plan), 0.0)
     rotation = float(sum(d.rotation for d in plan.displaced))
-    return (0.0, total_displacement(plan), rotation, length)
+    return (0.0, mcd_cost(world, plan), rotation, length)
 
 
 def better(world: World, a: Plan, b: Plan | None, objective: str) -> bool:
@@ -137,8 +138,13 @@ def drive_route(
     route: Route,
     *,
     cancel: Cancel | None = None,
+    cost_bound: float | None = None,
 ) -> Plan:
     """The (shortcut) route driven by the robot's model, displaced and verified.
+
+    ``cost_bound``: the MCD cost (:func:`cdviz.result.mcd_cost`) of the best plan the
+    caller holds; once stage 2 passes it the plan cannot win, so stage 2 stops and the
+    plan is returned unverified, unchecked (``displacement.cut_by_bound``).
 
     Raises:
         CdvizError: when the model cannot follow grid moves (a non-circular unicycle).
@@ -165,14 +171,18 @@ def drive_route(
         limits=dict(world.robot.limits),
     )
     dense = probe.dense_poses()
-    stage2 = run_displacement_stage(world, dense, cancel=cancel)
+    stage2 = run_displacement_stage(world, dense, cancel=cancel, cost_bound=cost_bound)
     metrics = dataclasses.replace(
         outcome_metrics(world, np.asarray(states, dtype=float), dense, stage2),
         overlap_stage_s=route.elapsed_s + smooth_s,
         displacement_stage_s=stage2.elapsed_s,
         extras={"overlap_status": "reached_goal", "overlap_steps": len(controls)},
     )
-    return checked_plan(world, dataclasses.replace(probe, displacement=stage2, metrics=metrics))
+    plan = dataclasses.replace(probe, displacement=stage2, metrics=metrics)
+    if cost_bound is not None and (stage2.cut_by_bound or mcd_cost(world, plan) > cost_bound):
+        why = f"costs more than the best plan so far ({cost_bound:.3f}): not checked"
+        return dataclasses.replace(plan, verified=False, problems=(why,))
+    return checked_plan(world, plan)
 
 
 def can_drive(world: World) -> bool:
