@@ -955,3 +955,69 @@ def test_robot_footprint_fields_edit_the_robot(server, tutorial):
         assert not panel.robot_size.visible
     finally:
         app.close()
+
+
+def curtain_world(motion_of_middle: str = "remove"):
+    """A corridor with three crates wall to wall across it at x = 5 (no way round): the
+    outer two removable, the middle one ``motion_of_middle``."""
+    from cdviz.world import Box, Obstacle, Robot, World
+
+    crates = tuple(
+        Obstacle(
+            f"r{k}",
+            Box((0.6, 5.0 / 3 - 0.03)),
+            (5.0, -2.5 + (k + 0.5) * 5.0 / 3, 0.0),
+            motion="remove" if k != 1 else motion_of_middle,  # type: ignore[arg-type]
+        )
+        for k in range(3)
+    )
+    robot = Robot(shape=Box((0.6, 0.4)), start=(1.0, 0.0, 0.0), goal=(9.0, 0.0, 0.0))
+    return World(name="curtain", bounds=(0.0, -2.5, 10.0, 2.5), robot=robot, obstacles=crates)
+
+
+def test_a_removed_obstacle_fades_out_and_is_counted(server):
+    """Through a curtain of removable crates the editor's solve lifts one away: the plan is
+    verified, the results and the comparison table count the removal, playback fades the
+    removed crate out where it stands (its original hidden, no sliding copy) and the Motion
+    dropdown offers "remove"."""
+    from cdviz.app.compare import KeptPlan, comparison_markdown
+    from cdviz.app.editing import set_motion
+    from cdviz.app.scene import REMOVED_OPACITY
+
+    world = curtain_world()
+    app = make_app(server, world)
+    try:
+        assert "remove" in app.edit_panel.motion.options
+        app.editor.select("r1")
+        assert app.edit_panel.motion.value == "remove"
+        app.request_solve()
+        assert app.worker.wait_idle(180)
+        view = app.plan_view
+        assert view is not None and view.verified, app.last_outcome
+        assert len(view.removed) >= 1 and set(view.removed) <= {"r0", "r1", "r2"}
+        gone = view.removed[0]
+        cell = f"{view.metrics.removed_count} (weight {view.metrics.removed_weight:g})"
+        assert f"| removed | {cell} |" in app.results.text.content
+        kept = KeptPlan("MCD", view, world, 1.0)
+        assert f"| removed | {cell} |" in comparison_markdown(None, kept, False)
+        assert gone not in app.view.displaced and gone in app.view.faded
+        drive = max(1.0, view.steps * view.dt)
+        app.animator.seek((drive + 1.5) / app.animator.duration)  # mid-fade
+        faded = app.view.faded[gone]
+        assert faded.visible and REMOVED_OPACITY[1] < faded.opacity < REMOVED_OPACITY[0]
+        app.animator.seek(1.0)
+        assert faded.visible and faded.opacity == REMOVED_OPACITY[1]
+        assert not app.view._obstacles[gone].handle.visible
+        app.animator.seek(0.0)  # before the fade: the crate stands as it is
+        assert not faded.visible and app.view._obstacles[gone].handle.visible
+        # A motion of "remove" and a max_displacement are refused together.
+        import dataclasses as dc
+
+        capped = world.replace_obstacle(
+            dc.replace(world.obstacle("r1"), motion="rigid", max_displacement=0.5)
+        )
+        assert app.state.replace(capped, "capped").accepted
+        refused = app.editor.commit(set_motion("r1", "remove"), "set motion", None)
+        assert not refused.accepted and "max_displacement" in refused.message, refused.message
+    finally:
+        app.close()

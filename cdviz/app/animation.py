@@ -2,8 +2,9 @@
 
 The timeline has three phases: (1) the robot drives the overlap stage's path
 while the obstacles it overlaps light up; (2) the displaced obstacles slide in
-cyan from their old poses (left as faint ghosts) to their new ones; (3) the
-robot drives the now-clear path. A thread advances the time at about 30 frames
+cyan from their old poses (left as faint ghosts) to their new ones, and removed
+ones (``motion="remove"``) fade out where they stand; (3) the robot drives the
+now-clear path. A thread advances the time at about 30 frames
 per second while playing; :meth:`Animator.seek` renders any instant.
 """
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from cdviz.app.meshes import yaw_wxyz
 from cdviz.app.planview import PlanView
-from cdviz.app.scene import SceneView
+from cdviz.app.scene import REMOVED_OPACITY, SceneView
 
 FPS = 30.0
 """Frames per second of the playback thread."""
@@ -26,7 +27,7 @@ SLIDE_S = 3.0
 """Duration of the displacement phase at speed 1 [s] (long enough not to be missed)."""
 PHASES: tuple[str, ...] = (
     "1 of 3: drive through the overlaps",
-    "2 of 3: the obstacles slide aside",
+    "2 of 3: the obstacles slide aside (removed ones fade out)",
     "3 of 3: drive the clear path",
 )
 """The label of each playback phase."""
@@ -192,10 +193,16 @@ class Animator:
                 after = phase >= 1
                 view.set_originals_visible(ids, not after)
                 for oid in ids:
-                    for group in (view.ghosts, view.displaced, view.lines):
+                    for group in (view.ghosts, view.displaced, view.lines, view.faded):
                         if oid in group:
                             group[oid].visible = after
             robot = view.plan_robot
+            if phase >= 1:  # removed obstacles fade out while the others slide
+                full, gone = REMOVED_OPACITY
+                opacity = round(full + (gone - full) * _ease(f) if phase == 1 else gone, 3)
+                for faded in view.faded.values():
+                    if faded.opacity != opacity:
+                        faded.opacity = opacity
             if phase == 1:
                 view.set_lit(set())
                 for m in plan.moves:

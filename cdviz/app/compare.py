@@ -18,7 +18,7 @@ import numpy as np
 import viser
 
 from cdviz.app.meshes import OBSTACLE_HEIGHT, shape_mesh, yaw_wxyz
-from cdviz.app.planview import PlanView
+from cdviz.app.planview import PlanView, removed_cell
 from cdviz.world import World
 
 COMPARE_COLOR = (200, 40, 160)
@@ -80,6 +80,7 @@ def comparison_markdown(shown: KeptPlan | None, other: KeptPlan, other_stale: bo
         row("reached goal", ["yes" if p.view.metrics.reached_goal else "no" for p in plans])
     )
     lines.append(row("displaced", [str(p.view.metrics.displaced_count) for p in plans]))
+    lines.append(row("removed", [removed_cell(p.view.metrics) for p in plans]))
     lines.append(
         row("total displacement", [f"{p.view.metrics.total_displacement:.2f} m" for p in plans])
     )
@@ -135,6 +136,8 @@ class ComparisonView:
                     )
                 )
             for move in kept.view.moves:
+                if move.removed:
+                    continue  # gone in that plan: nothing to draw at a new pose
                 try:
                     o = kept.world.obstacle(move.id)
                 except KeyError:

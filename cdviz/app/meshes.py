@@ -103,7 +103,8 @@ def scene_glb(world: World, moves: tuple = ()) -> bytes:
     Args:
         world: the world as edited.
         moves: :class:`cdviz.app.planview.Move` items; displaced obstacles are
-            written in cyan at their new poses, with the original kept as a ghost.
+            written in cyan at their new poses, with the original kept as a ghost;
+            removed ones only as a fainter ghost where they stood.
     """
     scene = trimesh.Scene()
     moved = {m.id: m for m in moves}
@@ -116,7 +117,11 @@ def scene_glb(world: World, moves: tuple = ()) -> bytes:
     scene.add_geometry(ground, node_name="ground")
     for o in world.obstacles:
         color = COLORS[role(o)]
-        if o.id in moved:
+        if o.id in moved and moved[o.id].removed:  # lifted away: only a faint ghost stays
+            scene.add_geometry(
+                _placed(o.shape, o.pose, OBSTACLE_HEIGHT, color, 40), node_name=f"removed_{o.id}"
+            )
+        elif o.id in moved:
             scene.add_geometry(
                 _placed(o.shape, o.pose, OBSTACLE_HEIGHT, color, 70), node_name=f"ghost_{o.id}"
             )

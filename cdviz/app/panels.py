@@ -374,6 +374,7 @@ LEGEND: tuple[tuple[str, str], ...] = (
     ("overlapped", "overlapped by the robot"),
     ("displaced", "displaced"),
     ("ghost", "where a displaced one stood"),
+    ("removed", "removed: fades out where it stood"),
 )
 """Legend rows: (colour role in :data:`cdviz.app.meshes.COLORS`, text)."""
 
@@ -382,8 +383,9 @@ def legend_html() -> str:
     """Small coloured squares with the meaning of each obstacle colour."""
     rows = []
     for key, text in LEGEND:
-        r, g, b = COLORS["movable"] if key == "ghost" else COLORS[key]
-        opacity = 0.3 if key == "ghost" else 1.0
+        faint = {"ghost": 0.3, "removed": 0.15}
+        r, g, b = COLORS["movable"] if key in faint else COLORS[key]
+        opacity = faint.get(key, 1.0)
         rows.append(
             f'<div style="display:flex;align-items:center;gap:6px;font-size:12px">'
             f'<span style="width:12px;height:12px;background:rgba({r},{g},{b},{opacity});'

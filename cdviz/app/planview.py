@@ -18,7 +18,7 @@ from cdviz.result import OverlapSummary, Plan, PlanMetrics
 from cdviz.world import World
 
 Move = Displacement
-"""One displaced obstacle (id, from_pose, to_pose, distance, rotation)."""
+"""One displaced obstacle (id, from_pose, to_pose, distance, rotation, removed)."""
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,11 @@ class PlanView:
     problems: tuple[str, ...]
     metrics: PlanMetrics
     overlap: OverlapSummary
+
+    @property
+    def removed(self) -> tuple[str, ...]:
+        """Ids of the obstacles the plan lifts away (``motion="remove"``)."""
+        return tuple(m.id for m in self.moves if m.removed)
 
     @property
     def touched(self) -> frozenset[str]:
@@ -96,6 +101,7 @@ def results_markdown(view: PlanView, stage_times: dict[str, float] | None = None
         "| --- | --- |",
         f"| reached goal | {'yes' if m.reached_goal else 'no'} |",
         f"| displaced | {m.displaced_count} |",
+        f"| removed | {removed_cell(m)} |",
         f"| total displacement | {m.total_displacement:.2f} m |",
         f"| total rotation | {m.total_rotation:.2f} rad |",
         f"| path length | {m.path_length:.2f} m |",
@@ -116,6 +122,24 @@ def results_markdown(view: PlanView, stage_times: dict[str, float] | None = None
     return head + "\n\n" + "\n".join(lines)
 
 
+def removed_cell(m: PlanMetrics) -> str:
+    """How many obstacles a plan removes (counted in "displaced" too), with their weight."""
+    if m.removed_count == 0:
+        return "0"
+    return f"{m.removed_count} (weight {m.removed_weight:g})"
+
+
+def mcd_figure(m: PlanMetrics) -> str:
+    """A plan's MCD cost as the editor says it: total displacement [m], plus the removed
+    obstacles' weight when it removes any (:func:`cdviz.result.mcd_cost`'s sum)."""
+    if m.removed_count == 0:
+        return f"{m.total_displacement:.2f} m"
+    return (
+        f"{m.total_displacement + m.removed_weight:.2f} "
+        f"({m.total_displacement:.2f} m + removed weight {m.removed_weight:g})"
+    )
+
+
 def improvement_notice(objective: str, before: PlanMetrics | None, after: PlanMetrics) -> str:
     """ "improved: 0.96 m -> 0.10 m" (MCD: total displacement; MCR: weighted count), or
     "first plan: 0.96 m" when nothing was shown before."""
@@ -123,7 +147,7 @@ def improvement_notice(objective: str, before: PlanMetrics | None, after: PlanMe
     def figure(metrics: PlanMetrics) -> str:
         if objective == "mcr":
             return f"weighted count {metrics.displaced_weight:g}"
-        return f"{metrics.total_displacement:.2f} m"
+        return mcd_figure(metrics)
 
     if before is None:
         return f"first plan: {figure(after)}"
@@ -135,6 +159,8 @@ __all__ = [
     "PlanView",
     "improvement_notice",
     "overlaps_per_state",
+    "mcd_figure",
     "plan_view",
+    "removed_cell",
     "results_markdown",
 ]

@@ -28,6 +28,9 @@ from cdviz.app.meshes import (
 from cdviz.app.planview import PlanView
 from cdviz.world import Obstacle, Pose, Shape, World
 
+REMOVED_OPACITY = (0.95, 0.15)
+"""Opacity of a removed obstacle when the slide phase starts, and once it has faded out."""
+
 
 def _position(pose: Pose | np.ndarray, z: float = 0.0) -> tuple[float, float, float]:
     return (float(pose[0]), float(pose[1]), z)
@@ -66,6 +69,9 @@ class SceneView:
         self.displaced: dict[str, viser.MeshHandle] = {}
         self.ghosts: dict[str, viser.MeshHandle] = {}
         self.lines: dict[str, viser.LineSegmentsHandle] = {}
+        self.faded: dict[str, viser.MeshHandle] = {}
+        """Removed obstacles (``motion="remove"``): a copy at their pose that playback fades
+        out (see :data:`REMOVED_OPACITY`)."""
         self._world: World | None = None
         self.scene.set_up_direction("+z")
 
@@ -269,6 +275,22 @@ class SceneView:
                 except KeyError:
                     continue
                 ov, of = shape_mesh(o.shape, OBSTACLE_HEIGHT)
+                if move.removed:  # lifted away: it fades out where it stood, nothing slides
+                    faded = self.scene.add_mesh_simple(
+                        f"/plan/removed/{move.id}",
+                        ov,
+                        of,
+                        color=COLORS[role(o)],
+                        opacity=REMOVED_OPACITY[0],  # below 1 from the start: drawn see-through
+                        flat_shading=True,
+                        position=_position(move.from_pose),
+                        wxyz=yaw_wxyz(move.from_pose[2]),
+                        visible=False,
+                    )
+                    self._wire_click(faded, move.id)
+                    self.faded[move.id] = faded
+                    self._plan_nodes.append(faded)
+                    continue
                 ghost = self.scene.add_mesh_simple(
                     f"/plan/ghosts/{move.id}",
                     ov,
@@ -351,6 +373,7 @@ class SceneView:
             self.set_lit(set())
             self._plan_nodes = []
             self.lines = {}
+            self.faded = {}
             self.plan_robot = None
             self.displaced = {}
             self.ghosts = {}
@@ -358,4 +381,4 @@ class SceneView:
                 self.robot.visible = True
 
 
-__all__ = ["SceneView"]
+__all__ = ["REMOVED_OPACITY", "SceneView"]
