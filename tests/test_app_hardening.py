@@ -94,6 +94,7 @@ def test_forged_gui_values_are_refused_and_valid_ones_pass(editor):
         _update(ws, panel.time_budget, -1.0)
         _update(ws, panel.strategy, "evil")
         _update(ws, app.edit_panel.motion, "teleport")
+        _update(ws, app.edit_panel.robot_kind, "hexagon")  # not a shape kind
         _send(
             ws,
             {
@@ -111,6 +112,7 @@ def test_forged_gui_values_are_refused_and_valid_ones_pass(editor):
         assert _wait(lambda: panel.strategy.value == "best")
     assert (panel.strategy.value, panel.m_i.value) == (before[0], before[2]) == ("best", 0.5)
     assert panel.time_budget.value == DEFAULT_TIME_BUDGET_S
+    assert app.state.world.robot.shape == load_world("tutorial").robot.shape
     assert panel.horizon.max == 100
     assert app.state.world.planner.dt == load_world("tutorial").planner.dt
     assert "Horizon: only a value may be set" in app.last_error

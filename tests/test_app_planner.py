@@ -117,7 +117,10 @@ def test_best_strategy_shows_each_improvement_and_ends_on_the_planners_plan(serv
     assert "Verified plan" in first[4]
     for (_, _, before, _, _), (_, _, after, status, _) in zip(improved, improved[1:], strict=False):
         assert after <= before + 1e-9
-        assert f"improved: {before:.2f} m -> {after:.2f} m" in status
+        if f"{before:.2f}" != f"{after:.2f}":
+            assert f"improved: {before:.2f} m -> {after:.2f} m" in status
+        else:  # a tie broken by a shorter path says so, not "0.10 m -> 0.10 m"
+            assert f"improved: {after:.2f} m, path " in status
     assert app.plan_view is not None and app.plan_view.verified
     assert app.plan_view.metrics.total_displacement == pytest.approx(
         final.metrics.total_displacement, abs=1e-9

@@ -141,8 +141,9 @@ def mcd_figure(m: PlanMetrics) -> str:
 
 
 def improvement_notice(objective: str, before: PlanMetrics | None, after: PlanMetrics) -> str:
-    """ "improved: 0.96 m -> 0.10 m" (MCD: total displacement; MCR: weighted count), or
-    "first plan: 0.96 m" when nothing was shown before."""
+    """ "improved: 0.96 m -> 0.10 m" (MCD: total displacement, plus removed weight; MCR:
+    weighted count), "improved: 0.96 m, path 9.10 m -> 8.70 m" when only the path got
+    shorter (the planner's tie-break), or "first plan: 0.96 m" when nothing was shown."""
 
     def figure(metrics: PlanMetrics) -> str:
         if objective == "mcr":
@@ -151,6 +152,11 @@ def improvement_notice(objective: str, before: PlanMetrics | None, after: PlanMe
 
     if before is None:
         return f"first plan: {figure(after)}"
+    if figure(before) == figure(after):  # a tie broken by the path: say what got better
+        return (
+            f"improved: {figure(after)}, path {before.path_length:.2f} m -> "
+            f"{after.path_length:.2f} m"
+        )
     return f"improved: {figure(before)} -> {figure(after)}"
 
 
