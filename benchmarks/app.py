@@ -158,7 +158,8 @@ def browser_drag(
 ) -> tuple[float, float, float]:
     """Drag ``oid``'s gizmo in the browser with Solve on edit; seconds from mouse-up to
     (the page receiving the first new path: stage 1's or the first verified plan's, the
-    server showing the final plan, the server committing the drag's edit).
+    server showing the final plan, the server committing the drag's edit). Negative: it
+    came before mouse-up (the held pose was being solved).
 
     The page's receive time is Playwright's websocket event, seen when the benchmark
     polls Playwright (every 5 ms), so it is an upper bound by about that much.
@@ -202,11 +203,15 @@ def browser_drag(
             and app.last_outcome is not None
             and app.last_outcome.job.revision == app.state.revision
         )
-        if done and log.first_after(t_up, *NEW_PATH) is not None:
+        if done and log.first_after(app.last_outcome.job.submitted_at, *NEW_PATH) is not None:
             break
     else:
         raise TimeoutError("the drag produced no new plan")
-    received = log.first_after(t_up, *NEW_PATH)
+    # With Solve on edit a drag held still is solved before it ends (its path may reach
+    # the page before mouse-up: a negative latency). Count only paths of the solve that
+    # produced the shown plan, so a held pose the drag then left does not count.
+    assert app.last_outcome is not None
+    received = log.first_after(min(t_up, app.last_outcome.job.submitted_at), *NEW_PATH)
     assert received is not None and app.animator.first_frame_at is not None and committed
     app.state._listeners.pop()  # the listener added above
     return received - t_up, app.animator.first_frame_at - t_up, committed[0] - t_up
@@ -264,6 +269,17 @@ def open_editor_page(p, server: viser.ViserServer):
     return context, page
 
 
+def close_notifications(page) -> None:
+    """Close the notices a solve left (e.g. "Better plan"): they would cover the scene."""
+    page.wait_for_timeout(1500)  # the last ones may still be on their way to the page
+    notices = page.locator(".mantine-Notification-root button")
+    for _ in range(notices.count()):
+        try:
+            notices.first.click(timeout=2000)
+        except Exception:  # it closed itself meanwhile
+            pass
+
+
 def screenshot(world_name: str, path: Path, compare: bool = False) -> None:
     """Solve ``world_name`` in the editor, show the plan's last frame, save a 1280x800 PNG.
 
@@ -272,7 +288,11 @@ def screenshot(world_name: str, path: Path, compare: bool = False) -> None:
     from playwright.sync_api import sync_playwright
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    app = EditorApp(server, load_world(world_name))
+    app = EditorApp(server, load_world(world_name), warm_solver=True)
+    # A loaded machine must not leave a picture without a plan (3 x the 1.8 s default
+    # found none for MCR on abcd at load 10).
+    app.solve_panel.time_budget.value = 5.0
+    app.solver_ready.wait(600)
     app.request_solve()  # warm the solver cache, so the panel shows a warm solve time
     app.worker.wait_idle(600)
     try:
@@ -288,6 +308,7 @@ def screenshot(world_name: str, path: Path, compare: bool = False) -> None:
                 wait_for_plan(app, token)
                 app._compare("MCD")
             app.animator.seek(1.0)  # displaced obstacles in cyan, ghosts at the old poses
+            close_notifications(page)
             time.sleep(3.0)
             path.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(path))

@@ -462,8 +462,9 @@ def test_a_held_drag_is_solved_before_its_end_and_the_end_adopts_that_solve(serv
 
 def test_an_improvement_by_path_length_alone_says_so():
     """Two plans with the same displacement (to the cent) and a shorter path: the notice
-    names the path, not "improved: 9.93 m -> 9.93 m"."""
-    from cdviz.app.planview import improvement_notice
+    names the path, not "improved: 9.93 m -> 9.93 m"; a hair's difference in both says
+    "improved slightly"; neither gets a "Better plan" pop-up."""
+    from cdviz.app.planview import improvement_notice, worth_a_notice
     from cdviz.result import PlanMetrics
 
     before = PlanMetrics(total_displacement=9.931, path_length=33.5)
@@ -471,6 +472,11 @@ def test_an_improvement_by_path_length_alone_says_so():
     assert improvement_notice("mcd", before, after) == ("improved: 9.93 m, path 33.50 m -> 33.30 m")
     shorter = PlanMetrics(total_displacement=0.1, path_length=40.0)
     assert improvement_notice("mcd", before, shorter) == "improved: 9.93 m -> 0.10 m"
+    hair = PlanMetrics(total_displacement=9.929, path_length=33.499)
+    assert improvement_notice("mcd", before, hair) == "improved slightly: 9.93 m, path 33.50 m"
+    # Only a change in what the objective counts earns a pop-up.
+    assert worth_a_notice("mcd", before, shorter)
+    assert not worth_a_notice("mcd", before, after) and not worth_a_notice("mcd", before, hair)
 
 
 def test_unverified_plan_is_labelled_with_its_problems(tutorial):

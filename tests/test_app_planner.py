@@ -6,6 +6,7 @@ tests/browser). Small time budgets keep them fast.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 
@@ -120,7 +121,9 @@ def test_best_strategy_shows_each_improvement_and_ends_on_the_planners_plan(serv
         if f"{before:.2f}" != f"{after:.2f}":
             assert f"improved: {before:.2f} m -> {after:.2f} m" in status
         else:  # a tie broken by a shorter path says so, not "0.10 m -> 0.10 m"
-            assert f"improved: {after:.2f} m, path " in status
+            assert f"improved: {after:.2f} m, path " in status or (
+                f"improved slightly: {after:.2f} m" in status
+            )
     assert app.plan_view is not None and app.plan_view.verified
     assert app.plan_view.metrics.total_displacement == pytest.approx(
         final.metrics.total_displacement, abs=1e-9
@@ -128,16 +131,19 @@ def test_best_strategy_shows_each_improvement_and_ends_on_the_planners_plan(serv
 
 
 def test_best_strategy_draws_the_first_trajectory_before_any_verified_plan(server):
-    """On abcd (stage 1 of the paper's MPC ends well before any candidate is verified) the
-    default strategy hands the run's first trajectory to the editor, which draws it at once
+    """On abcd with MCR (the planner's first MPC candidate is the paper's, and its stage 1
+    ends well before any candidate is verified; for MCD the planner now drives depth
+    routes first, which hand out no early trajectory) the default strategy hands the
+    run's first trajectory to the editor, which draws it at once
     marked "unverified, stage 1" with nothing displaced and no plan to export; the first
     verified plan then replaces it as "first plan: ..." (not as an improvement over the
     unverified one), and the solve ends on a verified plan. Plans shown during the search
     are stills; playback starts when the solve has ended."""
     world = load_world("abcd")
+    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
     app = EditorApp(server, world, warm_solver=True)  # as serve does: the search process too
     assert app.solver_ready.wait(300)
-    app.solve_panel.time_budget.value = 2.0
+    app.solve_panel.time_budget.value = 5.0  # at load 10, 3 x 2 s once ended without a plan
     record = Recorder(app)
     drawn: list[tuple[str, bool]] = []
     load = app.animator.load
@@ -175,12 +181,13 @@ def test_best_strategy_draws_the_first_trajectory_before_any_verified_plan(serve
     assert drawn[0] == ("unverified", False) and drawn[1][0] == "verified", drawn
     assert record.events[1][3].startswith(f"Revision {job.revision}: first plan:")
     assert app.plan is not None and app.plan.verified
-    assert app.shown_label == "MCD"
+    assert app.shown_label == "MCR"
 
 
 def test_the_editors_solves_read_its_solver_cache(server, tutorial):
     """The default strategy's MPC runs take their solvers from the cache the editor holds
-    (and warms), not from another one: the editor's cache is asked for solvers."""
+    (and warms), not from another one: the editor's cache is asked for solvers (MCR: the
+    planner runs the paper's MPC among its first candidates)."""
     from cdviz.overlap import SolverCache
 
     class CountingCache(SolverCache):
@@ -193,7 +200,10 @@ def test_the_editors_solves_read_its_solver_cache(server, tutorial):
             return super().get(*args, **kwargs)
 
     cache = CountingCache()
-    app = EditorApp(server, tutorial, solver_cache=cache)
+    mcr = dataclasses.replace(
+        tutorial, planner=dataclasses.replace(tutorial.planner, objective="mcr")
+    )
+    app = EditorApp(server, mcr, solver_cache=cache)
     app.solve_panel.time_budget.value = 1.0
     try:
         app.request_solve()

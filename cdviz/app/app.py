@@ -36,7 +36,13 @@ from cdviz.app.panels import (
     ViewPanel,
     plan_label,
 )
-from cdviz.app.planview import PlanView, improvement_notice, plan_view, results_markdown
+from cdviz.app.planview import (
+    PlanView,
+    improvement_notice,
+    plan_view,
+    results_markdown,
+    worth_a_notice,
+)
 from cdviz.app.problems import read_world
 from cdviz.app.scene import SceneView
 from cdviz.app.solver_worker import SolveFn, SolveJob, SolveOutcome, SolverWorker
@@ -619,7 +625,9 @@ class EditorApp:
             self.results.show(
                 results_markdown(view, {"found after": time.perf_counter() - job.submitted_at})
             )
-            if before is not None and before.verified:
+            if before is not None and worth_a_notice(
+                job.settings.objective, before.metrics, view.metrics
+            ):
                 self.notify(None, "Better plan", notice, error=False)
 
     # ------------------------------------------------------------------ comparing

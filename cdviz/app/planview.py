@@ -153,6 +153,8 @@ def improvement_notice(objective: str, before: PlanMetrics | None, after: PlanMe
     if before is None:
         return f"first plan: {figure(after)}"
     if figure(before) == figure(after):  # a tie broken by the path: say what got better
+        if f"{before.path_length:.2f}" == f"{after.path_length:.2f}":
+            return f"improved slightly: {figure(after)}, path {after.path_length:.2f} m"
         return (
             f"improved: {figure(after)}, path {before.path_length:.2f} m -> "
             f"{after.path_length:.2f} m"
@@ -160,10 +162,18 @@ def improvement_notice(objective: str, before: PlanMetrics | None, after: PlanMe
     return f"improved: {figure(before)} -> {figure(after)}"
 
 
+def worth_a_notice(objective: str, before: PlanMetrics, after: PlanMetrics) -> bool:
+    """Whether an improvement changes what the objective counts, as the editor prints it
+    (a pop-up for a path a millimetre shorter would only distract)."""
+    notice = improvement_notice(objective, before, after)
+    return notice.startswith("improved: ") and ", path " not in notice
+
+
 __all__ = [
     "Move",
     "PlanView",
     "improvement_notice",
+    "worth_a_notice",
     "overlaps_per_state",
     "mcd_figure",
     "plan_view",
