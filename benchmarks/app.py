@@ -371,6 +371,9 @@ def main() -> None:
     parser.add_argument(
         "--time-budget", type=float, default=2.0, help="the default strategy's budget [s]"
     )
+    parser.add_argument(
+        "--objective", choices=("mcd", "mcr", "shortest"), help="default: the world's own"
+    )
     parser.add_argument("--screenshot", type=Path, help="only save a PNG of the solved world")
     parser.add_argument(
         "--phases", type=Path, help="only save a strip of the three playback phases (PNG)"
@@ -390,6 +393,10 @@ def main() -> None:
         return
 
     world = load_world(args.world)
+    if args.objective is not None:
+        world = dataclasses.replace(
+            world, planner=dataclasses.replace(world.planner, objective=args.objective)
+        )
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = EditorApp(server, world)
     app.solve_panel.strategy.value = args.strategy
@@ -482,6 +489,7 @@ def main() -> None:
     results = {
         "world": args.world,
         "strategy": args.strategy,
+        "objective": world.planner.objective,
         "time_budget_s": args.time_budget,
         "browser": browser,
         "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}",
@@ -523,7 +531,8 @@ def main() -> None:
             print(f"{label:<44} {st['median']:8.2f} {st['min']:8.2f} {st['max']:8.2f}")
 
     print(
-        f"cdviz editor on {args.world} ({browser}); strategy {args.strategy}"
+        f"cdviz editor on {args.world} ({browser}); {world.planner.objective.upper()}, "
+        f"strategy {args.strategy}"
         + (f" (budget {args.time_budget:g} s)" if args.strategy == "best" else "")
         + f"; {args.repeats} repeats, warm solver cache"
     )
