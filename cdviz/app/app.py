@@ -323,8 +323,8 @@ class EditorApp:
                         auto_close_seconds=6.0,
                     )
         if adopted:
-            pass  # it runs on (or has ended) for exactly this world
-        elif self.solve_panel.solve_on_edit.value:
+            return  # it runs on (or has ended) for exactly this world
+        if self.solve_panel.solve_on_edit.value:
             self.request_solve()  # cancels the stale solve in flight
         elif self.worker.busy:
             self.worker.cancel()  # whatever it was solving is stale now
@@ -483,9 +483,16 @@ class EditorApp:
                 and (job.strategy, job.time_budget) == (panel.strategy_key, panel.time_budget_s)
                 and (self.worker.current_job is job or self.plan_revision == job.revision)
             )
-            if not fits and self.worker.current_job is job:
-                self.worker.cancel()
-            return bool(fits)
+            if not fits:
+                if self.worker.current_job is job:
+                    self.worker.cancel()
+                return False
+            if self.plan_revision != job.revision:  # nothing of it on screen yet
+                self.solve_panel.show_progress(
+                    self.solve_panel.progress.value,
+                    f"Solving revision {snap.revision} (started while the drag was held) ...",
+                )
+            return True
 
     def _current(self, job: SolveJob) -> bool:
         """Whether ``job``'s plans are shown: it solves the world as it is, or it is the
