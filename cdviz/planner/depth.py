@@ -26,8 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
+from shapely.geometry.base import BaseGeometry
 
 from cdviz.errors import CancelledError
 from cdviz.geometry import default_cover, footprint
@@ -67,15 +68,37 @@ class _Grid:
         return iy, ix
 
 
+SEGMENT_BATCH = 64
+"""Boundary segments measured against all window cells at once (bounds the temporary
+arrays to 64 x cells floats)."""
+
+
 def _signed_distance(geom, grid: _Grid, iy: slice, ix: slice) -> np.ndarray:
     """Signed distance [m] from the cell centres of the window ``iy, ix`` to ``geom``'s
-    boundary (negative inside), exact at the centres."""
+    boundary (negative inside), exact at the centres.
+
+    Point-to-segment distances in numpy over the boundary's segments: building a
+    shapely point per cell cost more than the whole rest of the map.
+    """
     X, Y = grid.centres(iy, ix)
-    points = shapely.points(X, Y)
-    boundary = geom.boundary
-    d = shapely.distance(boundary, points)
-    inside = shapely.contains_xy(geom, X, Y)
-    return np.where(inside, -d, d)
+    px, py = X.ravel(), Y.ravel()
+    rings = [
+        np.asarray(ring.coords)
+        for part in shapely.get_parts(geom)
+        for ring in shapely.get_rings(part)
+    ]
+    a = np.vstack([r[:-1] for r in rings])
+    b = np.vstack([r[1:] for r in rings])
+    best = np.full(px.shape, np.inf)
+    for k in range(0, len(a), SEGMENT_BATCH):
+        ax, ay = a[k : k + SEGMENT_BATCH, :1], a[k : k + SEGMENT_BATCH, 1:]
+        dx, dy = b[k : k + SEGMENT_BATCH, :1] - ax, b[k : k + SEGMENT_BATCH, 1:] - ay
+        length2 = np.maximum(dx * dx + dy * dy, 1e-18)
+        t = np.clip(((px - ax) * dx + (py - ay) * dy) / length2, 0.0, 1.0)
+        ex, ey = px - (ax + t * dx), py - (ay + t * dy)
+        best = np.minimum(best, np.sqrt(ex * ex + ey * ey).min(axis=0))
+    inside = shapely.contains_xy(geom, px, py)
+    return np.where(inside, -best, best).reshape(X.shape)
 
 
 def _window(grid: _Grid, bounds: tuple[float, float, float, float], pad: float):
@@ -100,6 +123,8 @@ class _Robot:
             w = c @ rot.T
             self.offsets.append(np.rint(w[:, ::-1] / grid.res).astype(int))
         self.reach = float(np.max(np.hypot(c[:, 0], c[:, 1]) + self.radii))
+        self.shift = int(max(np.abs(o).max() for o in self.offsets))
+        """The largest whole-cell offset of a circle from the centre."""
 
 
 def _depth_layers(
@@ -122,8 +147,9 @@ def _padded_window(grid: _Grid, iy: slice, ix: slice, pad: int) -> tuple[slice, 
     return slice(iy.start - pad, iy.stop + pad), slice(ix.start - pad, ix.stop + pad)
 
 
-def _field(geom, grid: _Grid, iy: slice, ix: slice, pad: int) -> np.ndarray:
-    """Signed distance on the window grown by ``pad`` cells (cells off the grid too)."""
+def _field(geom, grid: _Grid, iy: slice, ix: slice, pad: int, disk=None) -> np.ndarray:
+    """Signed distance on the window grown by ``pad`` cells (cells off the grid too);
+    ``disk`` = (cx, cy, r) for a circle (exact, not its polygon)."""
     big = _Grid(
         grid.x0 + (ix.start - pad) * grid.res,
         grid.y0 + (iy.start - pad) * grid.res,
@@ -132,7 +158,79 @@ def _field(geom, grid: _Grid, iy: slice, ix: slice, pad: int) -> np.ndarray:
         iy.stop - iy.start + 2 * pad,
         grid.headings,
     )
+    if disk is not None:
+        X, Y = big.centres(slice(None), slice(None))
+        return np.hypot(X - disk[0], Y - disk[1]) - disk[2]
     return _signed_distance(geom, big, slice(None), slice(None))
+
+
+TURNS = tuple(
+    np.deg2rad(a) for a in (15, 30, 45, 60, 90, 120, 150, 180, -15, -30, -45, -60, -90, -120, -150)
+)
+"""Turns [rad] a rotate-only obstacle is tried at, to see which poses it can clear."""
+
+
+@dataclass(frozen=True)
+class _Others:
+    """Every obstacle's footprint and the bounds, to tell which turns are free."""
+
+    geoms: list[BaseGeometry]
+    tree: shapely.STRtree
+    ids: list[str]
+    box: BaseGeometry
+
+    @classmethod
+    def of(cls, world: World) -> _Others:
+        geoms = [footprint(o.shape, o.pose) for o in world.obstacles]
+        box = shapely.box(*world.bounds).buffer(1e-9)
+        return cls(geoms, shapely.STRtree(geoms), [o.id for o in world.obstacles], box)
+
+    def free(self, oid: str, here, there) -> bool:
+        """Whether the obstacle ``oid`` at ``there`` stays in bounds and overlaps nothing
+        more than it did ``here``."""
+        if not self.box.contains(there):
+            return False
+        for q in self.tree.query(there, predicate="intersects"):
+            if self.ids[int(q)] == oid:
+                continue
+            other = self.geoms[int(q)]
+            if there.intersection(other).area > here.intersection(other).area + 1e-9:
+                return False
+        return True
+
+
+def _clearable_by_turning(
+    world: World,
+    o: Obstacle,
+    grid: _Grid,
+    body: _Robot,
+    iy: slice,
+    ix: slice,
+    pad: int,
+    others: _Others,
+) -> list[np.ndarray]:
+    """Per heading, on the window: poses some free turn of ``o`` (:data:`TURNS`) leaves
+    clear. A single pose test: the turn must also clear the rest of the path, which the
+    displacement stage decides (and the feedback learns)."""
+    shape = (iy.stop - iy.start, ix.stop - ix.start)
+    clear = [np.zeros(shape, dtype=bool) for _ in grid.headings]
+    here = footprint(o.shape, o.pose)
+    x, y, th = o.pose
+    for turn in TURNS:
+        there = footprint(o.shape, (x, y, th + float(turn)))
+        if not others.free(o.id, here, there):
+            continue
+        sd = _field(there, grid, iy, ix, pad)
+        for h, d in enumerate(_depth_layers(sd, body, pad, shape)):
+            clear[h] |= d <= 0.0
+    return clear
+
+
+def _disk(o: Obstacle) -> tuple[float, float, float] | None:
+    """(x, y, r) of a circular obstacle, else None."""
+    if isinstance(o.shape, Circle):
+        return (o.pose[0], o.pose[1], o.shape.radius)
+    return None
 
 
 REMOVAL_DEPTH = 0.5
@@ -215,7 +313,7 @@ class DepthMap:
         grid = _Grid(xmin, ymin, res, nx, ny, ths)
         self.grid = grid
         body = _Robot(world, grid)
-        pad = int(math.ceil(body.reach / res)) + 2
+        pad = body.shift + 1  # the fields are sampled at most this many cells off
         stop = cancel or (lambda: False)
 
         # Blocked: a covering circle leaves the bounds or comes near a fixed obstacle.
@@ -234,13 +332,14 @@ class DepthMap:
             iy, ix = _window(grid, geom.bounds, body.reach + 2 * res)
             if iy.stop <= iy.start or ix.stop <= ix.start:
                 continue
-            sd = _field(geom, grid, iy, ix, pad) - FIXED_MARGIN
+            sd = _field(geom, grid, iy, ix, pad, _disk(o)) - FIXED_MARGIN
             shape = (iy.stop - iy.start, ix.stop - ix.start)
             for h, layer in enumerate(_depth_layers(sd, body, pad, shape)):
                 blocked[h, iy, ix] |= layer > 0
             if stop():
                 raise CancelledError("depth route cancelled")
         gaps = _gaps(world)
+        shared = _Others.of(world)
         self.layers: list[_Layer] = []
         for o in world.movable:
             if stop():
@@ -249,7 +348,7 @@ class DepthMap:
             iy, ix = _window(grid, geom.bounds, body.reach + 2 * res)
             if iy.stop <= iy.start or ix.stop <= ix.start:
                 continue
-            sd = _field(geom, grid, iy, ix, pad)
+            sd = _field(geom, grid, iy, ix, pad, _disk(o))
             shape = (iy.stop - iy.start, ix.stop - ix.start)
             depth = [np.maximum(d, 0.0) for d in _depth_layers(sd, body, pad, shape)]
             if o.removable:
@@ -258,9 +357,16 @@ class DepthMap:
                 # Deeper than it may move: that pose cannot be cleared by this obstacle.
                 for h, d in enumerate(depth):
                     blocked[h, iy, ix] |= d > o.max_displacement
+            if o.motion == "rotate" and not isinstance(o.shape, Circle):
+                # A rotate-only obstacle clears a pose only if some turn it can make
+                # (clear of the rest of the world) leaves that pose: else block it.
+                clear = _clearable_by_turning(world, o, grid, body, iy, ix, pad, shared)
+                for h, d in enumerate(depth):
+                    blocked[h, iy, ix] |= (d > 0.0) & ~clear[h]
             gap = math.inf if o.removable else gaps[o.id]  # a removal needs no room
             self.layers.append(_Layer(o.id, iy, ix, depth, gap))
         self.blocked = blocked
+        self.lattice = _Lattice(grid, blocked, world)
         self.build_s = time.perf_counter() - t0
 
     def route(
@@ -270,16 +376,24 @@ class DepthMap:
         crowding: float = CROWDING,
         factors: dict[str, float] | None = None,
         avoid: frozenset[str] = frozenset(),
+        limits: dict[str, float] | None = None,
+        flat: bool = False,
     ) -> DepthRoute | None:
         """The cheapest route under ``length + kappa * integral of sum_i c_i * d_i``, with
         ``d_i`` the depth into obstacle i plus ``crowding`` times what exceeds its gap,
         and ``c_i`` its weight (twice for rotate-only) times ``factors[i]`` (default 1).
-        Poses overlapping an obstacle in ``avoid`` are blocked. None: no route."""
+        Poses overlapping an obstacle in ``avoid`` are blocked, and poses deeper into an
+        obstacle than ``limits[i]`` [m] (where stage 2 found it could not be moved out
+        of the way: the part of it the route may still overlap shrinks). ``flat`` (MCR): every
+        overlap counts :data:`REMOVAL_DEPTH` however deep, so the route pays per obstacle
+        (and still never goes deeper than an obstacle's ``max_displacement``).
+        None: no route."""
         t0 = time.perf_counter()
         world, grid = self.world, self.grid
         factors = factors or {}
+        limits = limits or {}
         cost = np.zeros(self.blocked.shape)
-        blocked = self.blocked.copy() if avoid else self.blocked
+        blocked = self.blocked.copy() if avoid or limits else self.blocked
         for layer in self.layers:
             o = world.obstacle(layer.id)
             c = _cost_of(o) * factors.get(layer.id, 1.0)
@@ -287,8 +401,13 @@ class DepthMap:
                 if layer.id in avoid:
                     blocked[h, layer.iy, layer.ix] |= d > 1e-9
                     continue
+                if layer.id in limits:
+                    blocked[h, layer.iy, layer.ix] |= d > limits[layer.id]
+                if flat:
+                    cost[h, layer.iy, layer.ix] += c * np.where(d > 0.0, REMOVAL_DEPTH, 0.0)
+                    continue
                 cost[h, layer.iy, layer.ix] += c * (d + crowding * np.maximum(d - layer.gap, 0.0))
-        cells = _dijkstra(grid, blocked, 1.0 + kappa * cost, world)
+        cells = self.lattice.path(1.0 + kappa * cost, blocked, blocked is not self.blocked)
         if cells is None:
             return None
         robot = world.robot
@@ -333,69 +452,85 @@ def depth_route(
     return None if found is None else found.route
 
 
-def _dijkstra(
-    grid: _Grid, blocked: np.ndarray, cell_cost: np.ndarray, world: World
-) -> list[tuple[int, int, int]] | None:
-    """Cells (heading, iy, ix) of the cheapest path from the start's cell to the goal's."""
-    H, ny, nx = blocked.shape
-    n = H * ny * nx
-    idx = np.arange(n).reshape(H, ny, nx)
-    free = ~blocked
-    rows, cols, vals = [], [], []
-    res = grid.res
-    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = _offset(ny, nx, 0, 0, dy, dx)
-        b = _offset(ny, nx, dy, dx, dy, dx)
-        ok = free[a] & free[b]
-        if dx and dy:  # a diagonal step also passes the two side cells
-            ok &= free[_offset(ny, nx, dy, 0, dy, dx)] & free[_offset(ny, nx, 0, dx, dy, dx)]
-        step = res * math.hypot(dx, dy)
-        w = step * 0.5 * (cell_cost[a] + cell_cost[b])
-        rows.append(idx[a][ok])
-        cols.append(idx[b][ok])
-        vals.append(w[ok])
-    if H > 1:
-        extent = world.robot.shape.extent
-        turn = extent * 2 * math.pi / H
-        for h in range(H):
-            g = (h + 1) % H
-            ok = free[h] & free[g]
-            w = turn * 0.5 * (cell_cost[h] + cell_cost[g])
-            rows.append(idx[h][ok])
-            cols.append(idx[g][ok])
-            vals.append(w[ok])
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
-    v = np.concatenate(vals)
-    m = coo_matrix(
-        (np.concatenate([v, v]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n)
-    ).tocsr()
-    s_iy, s_ix = grid.cell(*world.robot.start[:2])
-    g_iy, g_ix = grid.cell(*world.robot.goal[:2])
-    s_h = 0
-    g_h = int(
-        np.argmin(
-            [abs(math.remainder(world.robot.goal[2] - t, 2 * math.pi)) for t in grid.headings]
+BLOCKED_STEP = 1e30
+"""The length given to an edge into a pose blocked after the lattice was built."""
+
+
+class _Lattice:
+    """The grid's edges between poses the map leaves free (8 neighbours at one heading,
+    turns to the next heading), built once; each route only sets their lengths."""
+
+    def __init__(self, grid: _Grid, blocked: np.ndarray, world: World):
+        H, ny, nx = blocked.shape
+        self.shape = (H, ny, nx)
+        self.grid, self.world = grid, world
+        n = H * ny * nx
+        idx = np.arange(n).reshape(H, ny, nx)
+        free = ~blocked
+        rows, cols, steps = [], [], []
+        for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            here = _offset(ny, nx, 0, 0, dy, dx)
+            there = _offset(ny, nx, dy, dx, dy, dx)
+            ok = free[here] & free[there]
+            if dx and dy:  # a diagonal step also passes the two side cells
+                ok &= free[_offset(ny, nx, dy, 0, dy, dx)] & free[_offset(ny, nx, 0, dx, dy, dx)]
+            rows.append(idx[here][ok])
+            cols.append(idx[there][ok])
+            steps.append(np.full(int(ok.sum()), grid.res * math.hypot(dx, dy)))
+        if H > 1:
+            turn = world.robot.shape.extent * 2 * math.pi / H
+            for h in range(H):
+                g = (h + 1) % H
+                ok = free[h] & free[g]
+                rows.append(idx[h][ok])
+                cols.append(idx[g][ok])
+                steps.append(np.full(int(ok.sum()), turn))
+        r, c, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(steps)
+        a, b, step = np.concatenate([r, c]), np.concatenate([c, r]), np.concatenate([w, w])
+        order = np.argsort(a, kind="stable")
+        self.a, self.b, self.step = a[order], b[order], step[order]
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(self.a, minlength=n))])
+        self.n = n
+
+    def path(
+        self, cell_cost: np.ndarray, blocked: np.ndarray, extra: bool
+    ) -> list[tuple[int, int, int]] | None:
+        """Cells (heading, iy, ix) of the cheapest path from the start's cell to the
+        goal's; ``blocked``: every blocked pose (``extra``: more than at build time)."""
+        H, ny, nx = self.shape
+        cost = cell_cost.ravel()
+        data = self.step * 0.5 * (cost[self.a] + cost[self.b])
+        if extra:
+            flat = blocked.ravel()
+            data[flat[self.a] | flat[self.b]] = BLOCKED_STEP
+        m = csr_matrix((data, self.b, self.indptr), shape=(self.n, self.n))
+        grid, world = self.grid, self.world
+        free = ~blocked
+        s_iy, s_ix = grid.cell(*world.robot.start[:2])
+        g_iy, g_ix = grid.cell(*world.robot.goal[:2])
+        g_h = int(
+            np.argmin(
+                [abs(math.remainder(world.robot.goal[2] - t, 2 * math.pi)) for t in grid.headings]
+            )
         )
-    )
-    start = _nearest_free(free[s_h], s_iy, s_ix)
-    goal = _nearest_free(free[g_h], g_iy, g_ix)
-    if start is None or goal is None:
-        return None
-    s = int(idx[s_h, start[0], start[1]])
-    t = int(idx[g_h, goal[0], goal[1]])
-    dist, pred = dijkstra(m, indices=s, return_predecessors=True)
-    if not np.isfinite(dist[t]):
-        return None
-    out = []
-    k = t
-    while k != s and k >= 0:
-        out.append(k)
-        k = int(pred[k])
-    out.append(s)
-    out.reverse()
-    hs, ys, xs = np.unravel_index(np.asarray(out), (H, ny, nx))
-    return [(int(h), int(y), int(x)) for h, y, x in zip(hs, ys, xs, strict=True)]
+        start = _nearest_free(free[0], s_iy, s_ix)
+        goal = _nearest_free(free[g_h], g_iy, g_ix)
+        if start is None or goal is None:
+            return None
+        s = int(np.ravel_multi_index((0, *start), self.shape))
+        t = int(np.ravel_multi_index((g_h, *goal), self.shape))
+        dist, pred = dijkstra(m, indices=s, return_predecessors=True)
+        if not dist[t] < BLOCKED_STEP:
+            return None
+        out = []
+        k = t
+        while k != s and k >= 0:
+            out.append(k)
+            k = int(pred[k])
+        out.append(s)
+        out.reverse()
+        hs, ys, xs = np.unravel_index(np.asarray(out), self.shape)
+        return [(int(h), int(y), int(x)) for h, y, x in zip(hs, ys, xs, strict=True)]
 
 
 def _offset(ny: int, nx: int, oy: int, ox: int, dy: int, dx: int) -> tuple[slice, slice, slice]:

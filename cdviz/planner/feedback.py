@@ -14,6 +14,7 @@ verified like every other candidate; the best verified plan wins in
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from cdviz.cancel import Cancel
@@ -35,7 +36,11 @@ obstacle's cost factor by the ratio (at most :data:`MAX_RAISE`)."""
 MAX_RAISE = 4.0
 UNCLEARABLE_RAISE = 8.0
 """An obstacle stage 2 could not clear: its factor grows this much; the second time it
-is avoided altogether."""
+is avoided altogether (one with a ``max_displacement``: first the depth the route may
+go into it halves, see :data:`LIMIT_SHRINK`, and only the third time it is avoided)."""
+LIMIT_SHRINK = 0.5
+"""Each time stage 2 could not clear a bounded obstacle, the depth a route may reach
+into it shrinks by this factor (from its ``max_displacement``)."""
 MIN_DEPTH = 0.05
 """Predicted depths below this count as this much [m] (a graze can still need a push)."""
 
@@ -58,6 +63,7 @@ class FeedbackSearch:
         self.map: DepthMap | None = None
         self.factors: dict[str, float] = {}
         self.unclearable: dict[str, int] = {}
+        self.limits: dict[str, float] = {}
         self.seen: set[tuple[str, ...]] = set()
         self.steps = 0
         self.kappa_index = 0
@@ -71,10 +77,25 @@ class FeedbackSearch:
         if self.map is None:
             stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
             self.map = DepthMap(self.world, one_heading=self.one_heading, cancel=stop)
-        avoid = frozenset(oid for oid, n in self.unclearable.items() if n >= 2)
+        if self.steps == 1:
+            # First a route that overlaps nothing movable, if the map has one: a free
+            # plan costs nothing, and it is found in one Dijkstra.
+            free = self.map.route(avoid=frozenset(o.id for o in self.world.movable))
+            if free is not None:
+                self.seen.add(())
+                return free
+        avoid = frozenset(
+            oid for oid, n in self.unclearable.items() if n >= (3 if oid in self.limits else 2)
+        )
         for _ in range(len(KAPPAS)):
             found = self.map.route(
-                kappa=KAPPAS[self.kappa_index % len(KAPPAS)], factors=self.factors, avoid=avoid
+                kappa=KAPPAS[self.kappa_index % len(KAPPAS)],
+                factors=self.factors,
+                avoid=avoid,
+                limits=self.limits,
+                # MCR: every other route pays per obstacle instead of per metre of depth
+                # (fewer obstacles), the first one by depth (the likeliest to clear).
+                flat=self.settings.objective == "mcr" and self.steps % 2 == 0,
             )
             if found is None:
                 break
@@ -87,12 +108,17 @@ class FeedbackSearch:
         self.exhausted = True
         raise CdvizError(f"{self.name}: no new route")
 
-    def next(self, cancel: Cancel | None = None, cost_bound: float | None = None) -> Plan:
+    def next(
+        self,
+        cancel: Cancel | None = None,
+        cost_bound: float | None = None,
+        on_motion: Callable[[Plan], None] | None = None,
+    ) -> Plan:
         """The next route, refined into a plan (verified or not), and learnt from.
 
         ``cost_bound``: the MCD cost of the best plan so far; a driven route that
         passes it stops early (:func:`refine.drive_route`) and is learnt from as far
-        as stage 2 got.
+        as stage 2 got. ``on_motion``: gets the driven route before stage 2 runs.
 
         Raises:
             CdvizError: no new route (``exhausted`` is then set).
@@ -105,7 +131,12 @@ class FeedbackSearch:
         found = self._next_route(cancel)
         if can_drive(self.world):
             plan = drive_route(
-                self.world, self.settings, found.route, cancel=cancel, cost_bound=cost_bound
+                self.world,
+                self.settings,
+                found.route,
+                cancel=cancel,
+                cost_bound=cost_bound,
+                on_motion=on_motion,
             )
         else:
             plan = follow_route(
@@ -135,6 +166,10 @@ class FeedbackSearch:
                 continue  # not tried: says nothing about the obstacle
             self.unclearable[oid] = self.unclearable.get(oid, 0) + 1
             self.factors[oid] = self.factors.get(oid, 1.0) * UNCLEARABLE_RAISE
+            bound = self.world.obstacle(oid).max_displacement
+            if bound is not None:
+                # Treat it as the region it can be moved out of: shallower overlaps only.
+                self.limits[oid] = LIMIT_SHRINK * self.limits.get(oid, bound)
 
 
 __all__ = ["FeedbackSearch"]
