@@ -130,20 +130,17 @@ def test_best_strategy_shows_each_improvement_and_ends_on_the_planners_plan(serv
     )
 
 
-def test_best_strategy_draws_the_first_trajectory_before_any_verified_plan(server):
-    """On abcd with MCR (the planner's first MPC candidate is the paper's, and its stage 1
-    ends well before any candidate is verified; for MCD the planner now drives depth
-    routes first, which hand out no early trajectory) the default strategy hands the
-    run's first trajectory to the editor, which draws it at once
-    marked "unverified, stage 1" with nothing displaced and no plan to export; the first
-    verified plan then replaces it as "first plan: ..." (not as an improvement over the
-    unverified one), and the solve ends on a verified plan. Plans shown during the search
-    are stills; playback starts when the solve has ended."""
+def test_the_first_trajectory_is_drawn_before_the_verified_plan(server):
+    """Through cdviz.planner.solve's on_motion (strategy two-stage on abcd: one run, its
+    stage-1 motion first) the editor draws the run's first trajectory at once, marked
+    "unverified, stage 1" with nothing displaced, as a still while the solve goes on; the
+    verified plan then replaces it and plays. (Which candidate of the default strategy
+    comes first is the planner's business: test_best_strategy_shows_each_improvement...
+    checks that a first trajectory, when there is one, comes first.)"""
     world = load_world("abcd")
-    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
     app = EditorApp(server, world, warm_solver=True)  # as serve does: the search process too
     assert app.solver_ready.wait(300)
-    app.solve_panel.time_budget.value = 5.0  # at load 10, 3 x 2 s once ended without a plan
+    app.solve_panel.strategy.value = "two-stage"
     record = Recorder(app)
     drawn: list[tuple[str, bool]] = []
     load = app.animator.load
@@ -164,24 +161,22 @@ def test_best_strategy_draws_the_first_trajectory_before_any_verified_plan(serve
     app.worker.on_interim = interim
     try:
         job = app.request_solve()
-        assert job.strategy == "best"
+        assert job.strategy == "two-stage"
         assert app.worker.wait_idle(180)
-        # Stills while searching (playback frames cost the browser a core); the final
+        # A still while searching (playback frames cost the browser a core); the final
         # plan plays once the solve has ended.
-        assert playing and not any(playing), playing
+        assert playing == [False], playing
         assert app.animator.playing
     finally:
         app.close()
-    kinds = [event[0] for event in record.events]
-    assert kinds[0] == "motion" and kinds[1:] and set(kinds[1:]) == {"improved"}, kinds
+    assert [event[0] for event in record.events] == ["motion"]
     _, at, displaced, status, results = record.events[0]
-    assert record.done_at is not None and at < record.events[1][1] < record.done_at
+    assert record.done_at is not None and at < record.done_at
     assert displaced == 0.0
     assert "unverified, stage 1" in status and "Unverified, stage 1" in results
-    assert drawn[0] == ("unverified", False) and drawn[1][0] == "verified", drawn
-    assert record.events[1][3].startswith(f"Revision {job.revision}: first plan:")
+    assert drawn[0] == ("unverified", False) and drawn[-1][0] == "verified", drawn
     assert app.plan is not None and app.plan.verified
-    assert app.shown_label == "MCR"
+    assert app.shown_label == "MCD, two-stage"
 
 
 def test_the_editors_solves_read_its_solver_cache(server, tutorial):
