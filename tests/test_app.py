@@ -434,7 +434,7 @@ def test_a_held_drag_is_solved_before_its_end_and_the_end_adopts_that_solve(serv
         oid = tutorial.movable[0].id
         x, y, _ = tutorial.obstacle(oid).pose
         held = move_obstacle(oid, (x, y + 0.1, 0.0))
-        app._live_edit(held)  # what each live update of the gizmo does
+        app.held.moved(held)  # what each live update of the gizmo does
         deadline = time.monotonic() + 10
         while not started and time.monotonic() < deadline:
             time.sleep(0.01)
@@ -446,14 +446,14 @@ def test_a_held_drag_is_solved_before_its_end_and_the_end_adopts_that_solve(serv
         assert app.plan is not None and app.plan_revision == app.state.revision == 1
         assert app.last_outcome is not None and app.last_outcome.job is started[0]
         # Held, then moved on: the held pose's solve is cancelled, its plan not shown.
-        app._live_edit(move_obstacle(oid, (x, y + 0.3, 0.0)))
+        app.held.moved(move_obstacle(oid, (x, y + 0.3, 0.0)))
         deadline = time.monotonic() + 10
         while len(started) < 2 and time.monotonic() < deadline:
             time.sleep(0.01)
         assert len(started) == 2 and started[1].speculative
-        app._live_edit(move_obstacle(oid, (x, y + 0.5, 0.0)))  # moves on, at once
+        app.held.moved(move_obstacle(oid, (x, y + 0.5, 0.0)))  # moves on, at once
         app.solve_panel.solve_on_edit.value = False  # no further presolve
-        app._drop_held()
+        app.held.drop()
         assert app.worker.wait_idle(30)
         assert app.plan_revision != 2 and app.state.revision == 1
     finally:

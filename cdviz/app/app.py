@@ -27,6 +27,7 @@ from cdviz.app.guard import (
     guard_uploads,
     restrict_origins,
 )
+from cdviz.app.held_drag import HeldDrag
 from cdviz.app.meshes import scene_glb
 from cdviz.app.panels import (
     FilesPanel,
@@ -62,13 +63,6 @@ STAGE_SPANS: dict[str, tuple[float, float]] = {
     "verify": (95.0, 100.0),
 }
 """Where each solver stage's progress lands on the bar [%]."""
-
-
-PRESOLVE_QUIET_S = 0.12
-"""With Solve on edit, a drag held still this long starts a solve of the world its end
-would commit [s]. What it finds is shown while the drag is held (the scene shows that
-very world: the mesh follows the gizmo), and the drag's end adopts it instead of
-starting from nothing; moving on takes it off the screen."""
 
 
 class EditorApp:
@@ -152,11 +146,10 @@ class EditorApp:
             on_phase=lambda k: self.playback.show_phase(PHASES[k]),
         )
         self.editor.on_drag_start = self.animator.pause
-        self.editor.on_live_edit = self._live_edit
-        self._presolve_timer: threading.Timer | None = None
-        self._held: SolveJob | None = None
-        """The speculative solve of the pose a drag holds (None: no drag is held)."""
-        self.editor.on_refused = self._drop_held
+        self.held = HeldDrag(self, self._plan_lock)
+        """With Solve on edit, the solve of the pose a drag holds (see its module)."""
+        self.editor.on_live_edit = self.held.moved
+        self.editor.on_refused = self.held.drop
         self.worker = SolverWorker(
             self._solved, self._progress, solve_fn or self._solve, on_interim=self._interim
         )
@@ -298,7 +291,7 @@ class EditorApp:
     def _changed(self, snap: Snapshot, label: str, origin: int | None) -> None:
         # Listeners of concurrent edits may run out of order: always draw the latest world.
         latest = self.state.snapshot()
-        adopted = self._adopt(latest)  # the held drag's solve, for the world it committed
+        adopted = self.held.adopt(latest)  # the held drag's solve, for the world committed
         if not adopted:
             self.clear_plan(f"World changed ({label}); the last plan no longer applies.")
         self.editor.refresh(latest.world)
@@ -415,92 +408,13 @@ class EditorApp:
         self.worker.submit(job)
         return job
 
-    def _live_edit(self, edit: Callable[[World], World]) -> None:
-        """A gizmo moved (not yet released): the held pose's plan goes, and with Solve on
-        edit the world this pose would commit is solved once the drag has been still for
-        :data:`PRESOLVE_QUIET_S`."""
-        self._drop_held()
-        if not self.solve_panel.solve_on_edit.value:
-            return
-        with self._plan_lock:
-            timer = threading.Timer(PRESOLVE_QUIET_S, self._presolve, (edit,))
-            timer.daemon = True
-            self._presolve_timer = timer
-        timer.start()
-
-    def _drop_held(self) -> None:
-        """Forget the held drag's solve (the drag moved on, or its end was refused): stop
-        its timer, take its plan off the screen. The next submit cancels the job itself."""
-        with self._plan_lock:
-            if self._presolve_timer is not None:
-                self._presolve_timer.cancel()
-                self._presolve_timer = None
-            held, self._held = self._held, None
-            if held is not None and self.plan_revision == held.revision:
-                self.clear_plan("The drag moved on; its plan no longer applies.")
-            if held is not None and self.worker.current_job is held:
-                self.worker.cancel()
-
-    def _presolve(self, edit: Callable[[World], World]) -> None:
-        snap = self.state.snapshot()
-        world = self.state.preview(edit)
-        if world is None or world == snap.world:
-            return  # the pose would be refused, or changes nothing: no solve to start
-        panel = self.solve_panel
-        job = SolveJob(
-            world,
-            world.planner,
-            snap.revision + 1,  # the revision the drag's end will make
-            strategy=panel.strategy_key,
-            time_budget=panel.time_budget_s,
-            speculative=True,
-        )
-        with self._plan_lock:
-            if self.state.revision != snap.revision:
-                return  # the drag ended meanwhile: its commit solves
-            self._held = job
-            self.improvements = []
-            self.clear_plan("Solving the pose the drag holds ...")
-            self.solve_panel.show_progress(0.0, "Solving the pose the drag holds ...")
-            self.solve_panel.progress.animated = True
-            self.worker.submit(job)
-
-    def _adopt(self, snap: Snapshot) -> bool:
-        """Whether the held drag's solve stands in for a new one: it solves exactly the
-        world just committed, with the chosen strategy. Its plans shown stay."""
-        panel = self.solve_panel
-        with self._plan_lock:
-            if self._presolve_timer is not None:
-                self._presolve_timer.cancel()
-                self._presolve_timer = None
-            job, self._held = self._held, None
-            if job is None:
-                return False
-            fits = (
-                self.solve_panel.solve_on_edit.value
-                and job.revision == snap.revision
-                and (job.world is snap.world or job.world == snap.world)
-                and (job.strategy, job.time_budget) == (panel.strategy_key, panel.time_budget_s)
-                and (self.worker.current_job is job or self.plan_revision == job.revision)
-            )
-            if not fits:
-                if self.worker.current_job is job:
-                    self.worker.cancel()
-                return False
-            if self.plan_revision != job.revision:  # nothing of it on screen yet
-                self.solve_panel.show_progress(
-                    self.solve_panel.progress.value,
-                    f"Solving revision {snap.revision} (started while the drag was held) ...",
-                )
-            return True
-
     def _current(self, job: SolveJob) -> bool:
         """Whether ``job``'s plans are shown: it solves the world as it is, or it is the
         solve of the pose a drag holds (a speculative one shows while held, and after the
         drag's end committed exactly the world it solves)."""
         revision = self.state.revision
         if job.speculative and job.revision == revision + 1:
-            return self._held is job
+            return self.held.holds(job)
         if job.revision != revision:
             return False
         world = self.state.world

@@ -57,6 +57,7 @@ def test_solve_removes_a_blocking_crate_and_the_page_shows_it_faded(fresh):
     faded (its pixels turn from crate orange to nearly the ground's colour) while the
     other crates look as before."""
     page, app = fresh.page, fresh.app
+    app.solve_panel.time_budget.value = 5.0  # the suite runs on a loaded machine
     world = curtain()
     assert app.state.replace(world, "curtain").accepted
     wait_for(lambda: sorted(app.view.obstacle_ids()) == ["r0", "r1", "r2"], 10, "the crates")
@@ -74,7 +75,7 @@ def test_solve_removes_a_blocking_crate_and_the_page_shows_it_faded(fresh):
     wait_for(lambda: app.last_outcome is not None, 120, "the solve to end")
     view = app.plan_view
     assert view is not None and view.verified, app.last_outcome
-    assert view.removed, "the plan removes nothing"
+    assert view.removed, f"the plan removes nothing: {view.moves}"
     gone = view.removed[0]
     page.get_by_text(f"{view.metrics.removed_count} (weight", exact=False).first.wait_for(
         timeout=10_000
