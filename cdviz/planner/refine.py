@@ -184,7 +184,8 @@ def drive_route(
         # The route as the grid has it, before the shortcuts (which take longer on a
         # big world): something to draw at once.
         on_motion(_driven(world, settings, route, route.path))
-    path = smooth(*_smoothing(world, settings, route))
+    stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
+    path = smooth(*_smoothing(world, settings, route), cancel=stop)
     _check_drive_length(world, settings, path)
     probe = _driven(world, settings, route, path)
     states = np.asarray(probe.states, dtype=float)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from cdviz.errors import CancelledError
 from cdviz.geometry import footprint, swept_footprint, wrap_angle
 from cdviz.grid import (
     ReferenceResult,
@@ -262,14 +263,23 @@ class _Clearance:
         return True
 
 
-def smooth(world: World, path: np.ndarray, allowed: Sequence[str] = ()) -> np.ndarray:
+def smooth(
+    world: World,
+    path: np.ndarray,
+    allowed: Sequence[str] = (),
+    cancel: Callable[[], bool] | None = None,
+) -> np.ndarray:
     """The grid path with shortcuts: from each kept pose, a far later pose reachable
     by one straight move then a turn in place (what
     :func:`cdviz.grid.path_motion` does between two poses) that overlaps no
     fixed obstacle, no movable obstacle outside ``allowed`` and stays in the bounds.
 
     The route's obstacle set can only shrink; MCD depths may change (the
-    displacement stage measures them, the best verified plan wins).
+    displacement stage measures them, the best verified plan wins). ``cancel`` is
+    polled before each jump (a long route on a big world takes up to a second).
+
+    Raises:
+        CancelledError: ``cancel()`` became true.
     """
     path = np.asarray(path, dtype=float).reshape(-1, 3)
     if len(path) <= 2:
@@ -278,6 +288,8 @@ def smooth(world: World, path: np.ndarray, allowed: Sequence[str] = ()) -> np.nd
     out = [path[0]]
     i, n = 0, len(path)
     while i < n - 1:
+        if cancel is not None and cancel():
+            raise CancelledError("route smoothing cancelled")
         # Doubling then bisection for a far clear pose: clearance is not monotone
         # along the path, so this is a heuristic, but every kept jump is checked.
         best, step = i + 1, 1
