@@ -55,13 +55,11 @@ class FeedbackSearch:
         *,
         one_heading: bool = False,
         cache: SolverCache | None = None,
-        flat_first: bool = False,
     ):
         self.world = world
         self.settings = settings
         self.one_heading = one_heading
         self.cache = cache
-        self.flat_first = flat_first
         self.max_steps = MAX_STEPS
         self.map: DepthMap | None = None
         self.factors: dict[str, float] = {}
@@ -97,10 +95,8 @@ class FeedbackSearch:
                 avoid=avoid,
                 limits=self.limits,
                 # MCR: every other route pays per obstacle instead of per metre of depth
-                # (fewer obstacles); the first one by depth (the likeliest to clear where
-                # motions are limited), or per obstacle with ``flat_first``.
-                flat=self.settings.objective == "mcr"
-                and self.steps % 2 == int(not self.flat_first),
+                # (fewer obstacles), the first one by depth (the likeliest to clear).
+                flat=self.settings.objective == "mcr" and self.steps % 2 == 0,
             )
             if found is None:
                 break

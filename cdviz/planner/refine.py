@@ -135,6 +135,17 @@ def _smoothing(
     return world, route.path, route.obstacle_ids
 
 
+def preview_route(world: World, settings: PlannerSettings, route: Route) -> Plan:
+    """The route as the grid has it, driven by the robot's model: an unverified plan with
+    nothing displaced, to draw while the real candidates run.
+
+    Raises:
+        CdvizError: the drive would take too many steps (:data:`MAX_DRIVE_STEPS`).
+    """
+    _check_drive_length(world, settings, route.path)
+    return _driven(world, settings, route, route.path)
+
+
 def _driven(world: World, settings: PlannerSettings, route: Route, path: np.ndarray) -> Plan:
     """The path driven by the robot's model, as a plan with nothing displaced yet."""
     states, controls = path_motion(world, path, settings.dt)
@@ -179,11 +190,10 @@ def drive_route(
         CancelledError: when cancelled during the displacement stage.
     """
     t0 = time.perf_counter()
-    _check_drive_length(world, settings, route.path)
     if on_motion is not None:
         # The route as the grid has it, before the shortcuts (which take longer on a
         # big world): something to draw at once.
-        on_motion(_driven(world, settings, route, route.path))
+        on_motion(preview_route(world, settings, route))
     stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
     path = smooth(*_smoothing(world, settings, route), cancel=stop)
     _check_drive_length(world, settings, path)
@@ -241,6 +251,7 @@ __all__ = [
     "can_drive",
     "drive_route",
     "follow_route",
+    "preview_route",
     "metric",
     "score",
     "total_displacement",

@@ -20,9 +20,10 @@ from typing import TYPE_CHECKING, Protocol
 from cdviz.cancel import Cancel
 from cdviz.errors import CdvizError
 from cdviz.plan import solve as two_stage
+from cdviz.planner.depth import DepthMap
 from cdviz.planner.feedback import FeedbackSearch
 from cdviz.planner.pool import Found, Searches
-from cdviz.planner.refine import can_drive, drive_route, follow_route
+from cdviz.planner.refine import can_drive, drive_route, follow_route, preview_route
 from cdviz.planner.routes import Route, mcr_route
 from cdviz.result import Plan
 from cdviz.world import Circle, PlannerSettings, World
@@ -54,6 +55,7 @@ class Run(Protocol):
     def first_motion(self, plan: Plan) -> None: ...
     def cost_bound(self) -> float | None: ...
     def wants_repair(self, tag: str) -> bool: ...
+    def wants_motion(self) -> bool: ...
 
     def stop(self) -> bool: ...
     def check_cancel(self) -> None: ...
@@ -184,21 +186,30 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
 
     MCD always; MCR when some obstacle's motion is limited (``max_displacement``,
     translate- or rotate-only): the MCR routes ignore limits, the depth map blocks what
-    no allowed motion clears (and learns what stage 2 could not). Otherwise MCR gets one
-    quick route priced per obstacle: a trajectory to show within a tenth of a second
-    (the MCR searches and the MPC take longer), and a candidate like any."""
+    no allowed motion clears (and learns what stage 2 could not)."""
     if not world.movable:
         return deque(), 0
     if run.objective == "mcr" and not _limited(world):
-        quick = FeedbackSearch(
-            world, run.settings, one_heading=True, cache=run.cache, flat_first=True
-        )
-        quick.max_steps = 1
-        return deque([quick]), 1
+        return deque(), 0
     searches = deque(
         FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache) for oh in _quick(world)
     )
     return searches, DEPTH_FIRST_STEPS if run.objective == "mcd" else 1
+
+
+def _preview(run: Run, world: World) -> None:
+    """A trajectory to show at once when no depth step comes first (MCR): the quick depth
+    route priced per obstacle, driven, nothing displaced (tens of milliseconds; the MCR
+    searches and the MPC take longer). Only drawn, never a candidate."""
+    if not can_drive(world):
+        return
+    stop = run.stop
+    try:
+        found = DepthMap(world, one_heading=True, cancel=stop).route(flat=True)
+        if found is not None:
+            run.first_motion(preview_route(world, run.settings, found.route))
+    except CdvizError:  # a route too long to drive at the robot's limits: no preview
+        pass
 
 
 def run_round(run: Run, world: World, tag: str = "") -> None:
@@ -240,6 +251,8 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     seen: list[Route] = []
     received = 0
     depth, first_depth = _depth_searches(run, world)
+    if not depth and world.movable and run.wants_motion():
+        _preview(run, world)
     depth_steps = 0
 
     def depth_step() -> None:

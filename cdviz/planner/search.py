@@ -172,6 +172,11 @@ class _Run:
         if call is not None and self.accepting and not late:
             call(plan)
 
+    def wants_motion(self) -> bool:
+        """Whether the caller's ``on_motion`` still waits for a first trajectory."""
+        with self.lock:
+            return self._on_motion is not None and self.accepting
+
     def cost_bound(self) -> float | None:
         """MCD: the cost of the best verified plan (a candidate past it cannot win)."""
         with self.lock:
