@@ -51,6 +51,11 @@ OnImproved = Callable[[Plan], None]
 
 NO_PLAN_FACTOR = 3.0
 """Without any verified plan the search still stops at this many times the budget."""
+GRACE_FACTOR = 1.5
+"""A run holding a verified plan still waits, up to this many times the budget, for the
+worker's first grid search (the exact MCR route, or the free one): on a loaded machine
+it can come in just past the budget, and it is often the best plan (abcd-disk MCD:
+6.25 m against a depth route's 16 m)."""
 REPAIR_ROUNDS = 3
 """Rounds of re-planning with unclearable obstacles made fixed."""
 
@@ -60,11 +65,23 @@ class _Budget:
     verified plan exists (before that, a candidate may finish past the budget), or
     :data:`NO_PLAN_FACTOR` times the budget in any case."""
 
-    def __init__(self, outer: Cancel | None, deadline: float, hard_deadline: float):
+    def __init__(
+        self, outer: Cancel | None, deadline: float, hard_deadline: float, grace_deadline: float
+    ):
         self.outer = outer
         self.deadline = deadline
         self.hard_deadline = hard_deadline
+        self.grace_deadline = grace_deadline
         self.have_plan = False
+        self.first_grid_pending = True
+        """The worker's first search (the exact MCR or free route) has not reported: the
+        budget waits for it up to ``grace_deadline``."""
+
+    def past_budget(self, now: float) -> bool:
+        """Whether a run holding a verified plan should stop now."""
+        if now <= self.deadline:
+            return False
+        return not (self.first_grid_pending and now < self.grace_deadline)
 
     @property
     def user(self) -> bool:
@@ -73,7 +90,7 @@ class _Budget:
     @property
     def expired(self) -> bool:
         now = time.perf_counter()
-        return now > self.hard_deadline or (self.have_plan and now > self.deadline)
+        return now > self.hard_deadline or (self.have_plan and self.past_budget(now))
 
     @property
     def cancelled(self) -> bool:
@@ -127,7 +144,12 @@ class _Run:
         self.objective = settings.objective
         self.t0 = time.perf_counter()
         self.budget_s = time_budget
-        self.budget = _Budget(cancel, self.t0 + time_budget, self.t0 + NO_PLAN_FACTOR * time_budget)
+        self.budget = _Budget(
+            cancel,
+            self.t0 + time_budget,
+            self.t0 + NO_PLAN_FACTOR * time_budget,
+            self.t0 + GRACE_FACTOR * time_budget,
+        )
         self.progress = progress
         self.on_improved = on_improved
         self.best: Plan | None = None
@@ -157,7 +179,12 @@ class _Run:
     def out_of_time(self) -> bool:
         if self.elapsed() > NO_PLAN_FACTOR * self.budget_s:
             return True
-        return self.best is not None and self.best.verified and self.elapsed() > self.budget_s
+        verified = self.best is not None and self.best.verified
+        return verified and self.budget.past_budget(time.perf_counter())
+
+    def grid_arrived(self) -> None:
+        """The worker reported a search: the budget no longer waits for the first one."""
+        self.budget.first_grid_pending = False
 
     def stop(self) -> bool:
         return bool(self.budget.cancelled)
