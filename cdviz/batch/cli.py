@@ -19,7 +19,7 @@ from cdviz.world import OBJECTIVES
 EXAMPLES = """\
 examples:
   cdviz generate doorways --count 20 --seed 1 -o gen
-  cdviz batch gen tutorial --objectives mcd,mcr --strategies default,reference --out study.sqlite
+  cdviz batch gen tutorial --objectives mcd,mcr --strategies best,reference --out study.sqlite
   cdviz batch --study study.toml --scheduler tcp://head:8786
   cdviz batch report study.sqlite --plots figures
 
@@ -47,7 +47,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("worlds", nargs="*", metavar="WORLD", help="worlds, or: report RESULTS")
     p.add_argument("--study", metavar="FILE.toml", help="a study file (flags override it)")
     p.add_argument("--objectives", help=f"comma-separated: {', '.join(OBJECTIVES)} (default mcd)")
-    p.add_argument("--strategies", help="comma-separated (default: default); see below")
+    p.add_argument("--strategies", help="comma-separated (default: best); see below")
     p.add_argument("--horizon", help="MPC horizons L, e.g. 11,21 or 11:31:10")
     p.add_argument("--mi", help="overlap weights M_i, e.g. 0.5,0.9 or 0.3:0.9:0.2")
     p.add_argument(

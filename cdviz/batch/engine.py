@@ -217,6 +217,12 @@ class Engine:
                 # The sampling profiler wakes every 10 ms in each worker; solves are
                 # CPU-bound, so it only takes CPU from them.
                 "distributed.worker.profile.enabled": False,
+                # Every server's event loop (scheduler, nannies, workers) also wakes
+                # every 20 ms only to check that it is not blocked: an idle 2-worker
+                # cluster used 72 ms of CPU per second so, 33 with a 1 s tick
+                # (benchmarks/batch.py's notes). On a 2-core machine that CPU comes
+                # out of the solves.
+                "distributed.admin.tick.interval": "1s",
             }
         )
         if self.study.scheduler:

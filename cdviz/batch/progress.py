@@ -8,6 +8,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+REFRESH_PER_S = 2
+"""Progress bar redraws per second."""
+
 
 class StudyProgress:
     """Context manager; call :meth:`update` after every event."""
@@ -42,6 +45,10 @@ class StudyProgress:
                     TextColumn("ETA"),
                     TimeRemainingColumn(),
                     console=console,
+                    # Redrawn twice a second, not rich's default 10: tasks take seconds,
+                    # and at 10 Hz the bar cost 17 ms of CPU per second (4 at 2 Hz),
+                    # taken from the workers when they have every core.
+                    refresh_per_second=REFRESH_PER_S,
                 )
 
     def __enter__(self) -> StudyProgress:
