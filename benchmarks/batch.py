@@ -199,8 +199,8 @@ def run_plain(tasks: Sequence[Task], procs: int) -> tuple[dict[str, Any], list[d
     ]
     for child in children:
         child.start()
-    start = time.monotonic()
     ready.wait()
+    start = time.monotonic()
     rows = [r for _ in children for r in results.get()]
     end = time.monotonic()
     for child in children:
