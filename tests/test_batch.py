@@ -172,6 +172,35 @@ def test_task_over_its_time_limit_becomes_a_failed_row(tmp_path: Path) -> None:
         assert [f["attempt"] for f in store.failures()] == [1, 2]
 
 
+def test_workers_run_the_planner_searches_inline(tmp_path: Path) -> None:
+    """A study's workers have a core each, so the default planner (strategy best) runs its
+    grid searches in the worker process: after a best task no worker has a search process
+    (`cdviz.planner.worker`) as a child, and the task's plan is verified."""
+    worlds = small_worlds(tmp_path / "worlds", count=1, seed=2)
+    s = study(tmp_path, [str(worlds[0])], objectives=("mcr",), strategies=("best",))
+    children: dict[str, list[str]] = {}
+
+    def search_processes() -> list[str]:
+        import psutil
+
+        found = []
+        for child in psutil.Process().children(recursive=True):
+            command = " ".join(child.cmdline())
+            if "cdviz.planner.worker" in command:
+                found.append(command)
+        return found
+
+    def look(row: dict[str, Any], engine: Engine) -> None:
+        assert engine.client is not None
+        children.update(engine.client.run(search_processes))
+
+    outcome = run_study(s, expand(s), show_progress=False, echo=lambda _: None, on_row=look)
+    assert outcome.done == 1 and len(children) == 2
+    assert all(found == [] for found in children.values()), children
+    (row,) = rows(s.out)
+    assert row["verified"] == 1
+
+
 # --------------------------------------------------------------------------- study spec (no cluster)
 
 

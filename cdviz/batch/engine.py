@@ -7,7 +7,8 @@ The engine is a client-side loop over Dask futures:
   cluster at ``study.scheduler``. The dashboard link is printed.
 - **Warm-up.** A worker plugin builds or loads the study's compiled overlap
   solvers when a worker starts (also a worker that was restarted), so tasks
-  find them in the process cache.
+  find them in the process cache, and has the planner run its grid searches
+  inline: each worker has a core, a search process beside it would share it.
 - **Flow.** Two tasks per worker thread are in flight (one running, one in the
   scheduler's queue). A task's deadline runs from its submission and restarts
   while the scheduler still holds it queued (it is in no worker's list).
@@ -53,6 +54,9 @@ AHEAD = 2
 worker that finishes starts the next task without waiting for this client."""
 POLL_S = 0.2
 """How often the loop looks at the futures when none finished [s]."""
+SEARCH_PROCESSES = "CDVIZ_PLANNER_WORKERS"
+"""The planner's switch for its search process (``1``: searches run inline,
+:mod:`cdviz.planner.pool`); study workers set it to 1 unless it is set."""
 
 RowHook = Callable[[dict[str, Any], "Engine"], None]
 
@@ -145,6 +149,13 @@ class WarmUp(WorkerPlugin):
         self.examples = examples
 
     async def setup(self, worker: Any) -> None:
+        # The default planner (strategy best) runs its grid searches in a process of
+        # its own, to use a second core while its MPC runs; a study's workers have a
+        # core each already, so that would be two CPU-bound processes per core. Inline,
+        # 12 best tasks on 2 workers ran 0.80-0.86 tasks/s instead of 0.64 with 0.5 s
+        # of CPU each instead of 0.67, and their plans moved less (benchmarks/batch.py's
+        # notes). A worker started with the variable set keeps its value.
+        os.environ.setdefault(SEARCH_PROCESSES, "1")
         # In a thread: compiling can take seconds and the event loop must keep
         # answering the scheduler's heartbeats meanwhile.
         loop = asyncio.get_running_loop()
