@@ -11,16 +11,19 @@ translates; :func:`routes.grid_size`), then the searches over headings.
 
 from __future__ import annotations
 
+import math
 import queue
 from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Protocol
 
 from cdviz.cancel import Cancel
+from cdviz.errors import CdvizError
 from cdviz.plan import solve as two_stage
+from cdviz.planner.feedback import FeedbackSearch
 from cdviz.planner.pool import Found, Searches
-from cdviz.planner.refine import can_drive, follow_route
-from cdviz.planner.routes import Route
+from cdviz.planner.refine import can_drive, drive_route, follow_route
+from cdviz.planner.routes import Route, mcr_route
 from cdviz.result import Plan
 from cdviz.world import Circle, PlannerSettings, World
 
@@ -49,6 +52,7 @@ class Run(Protocol):
     def cache(self) -> SolverCache | None: ...
 
     def first_motion(self, plan: Plan) -> None: ...
+    def cost_bound(self) -> float | None: ...
 
     def stop(self) -> bool: ...
     def check_cancel(self) -> None: ...
@@ -65,6 +69,43 @@ MIN_SEARCH_S = 0.5
 """A grid search gets at least this long [s] (its greedy pass always finishes)."""
 
 
+DEPTH_FIRST_STEPS = 2
+"""MCD: feedback depth steps run before the paper's MPC and the route followers (a
+driven depth route is verified in a few tenths of a second and usually the best
+candidate; the MPC runs are kept for what the grids miss)."""
+
+
+HEADING_TURNS = (math.pi / 2, math.pi / 4, -math.pi / 4)
+"""MCR, non-circular robot: extra exact searches at these turns from the start heading."""
+
+
+def _heading_thunk(run: Run, world: World, heading: float) -> Thunk:
+    def make() -> Plan:
+        limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
+        route = mcr_route(world, heading=heading, time_limit=limit, cancel=run.stop)
+        if route is None:
+            raise CdvizError("no grid route at this heading")
+        if can_drive(world):
+            return drive_route(world, run.settings, route, cancel=run.budget)
+        return follow_route(world, run.settings, route, cancel=run.budget, cache=run.cache)
+
+    return make
+
+
+def _limited(world: World) -> bool:
+    """Whether some movable obstacle's motion is limited (``max_displacement``, or
+    translate- or rotate-only): then a route that ignores motions may be unclearable."""
+    return any(
+        o.max_displacement is not None or o.motion in ("translate", "rotate") for o in world.movable
+    )
+
+
+def _quick(world: World) -> tuple[bool, ...]:
+    """A non-circular robot is searched at its start heading first (fast), then over
+    headings; a disk has one heading."""
+    return (True, False) if not isinstance(world.robot.shape, Circle) else (False,)
+
+
 def _kind(route: Route) -> str:
     """Routes of one kind and one obstacle set are near-copies (``mcr-count`` of ``mcr``)."""
     return route.name.replace("free", "mcr").replace("-count", "")
@@ -74,21 +115,79 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
     """(label, kind, options) of the round's searches, in the order the worker runs them."""
     limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
     drive = run.settings if can_drive(world) else None
-    quick = (True, False) if not isinstance(world.robot.shape, Circle) else (False,)
-    out: list[tuple[str, str, dict]] = []
+    quick = _quick(world)
+    mcr: list[tuple[str, str, dict]] = []
+    mcd: list[tuple[str, str, dict]] = []
     for one_heading in quick:
         common = {"one_heading": one_heading, "time_limit": limit, "drive": drive}
-        mcr = [("MCR", "mcr", common)]
+        mcr.append(("MCR", "mcr", common))
         if run.objective == "mcr" and len({o.weight for o in world.movable}) > 1:
             mcr.append(("MCR count", "mcr", {**common, "count": True}))
         # MCR too: only the displacement search knows each obstacle's motion and
         # limits (an exact MCR route through a rotate-only door may be unclearable).
-        mcd = [("MCD", "mcd", common)]
-        # A non-circular robot's searches over headings are slow, and the quick MCR
-        # search already looked for a free route: for MCD, its own search goes first.
-        full_mcd_first = not one_heading and len(quick) == 2 and run.objective == "mcd"
-        out.extend(mcd + mcr if full_mcd_first else mcr + mcd)
-    return out
+        mcd.append(("MCD", "mcd", common))
+    if run.objective == "mcd":
+        # The quick MCR search looks for a free route first (it is fast); then the
+        # displacement searches, then MCR over headings.
+        return mcr[:1] + mcd + mcr[1:]
+    if _limited(world):
+        # Only the displacement search knows motions and limits: right after the quick
+        # MCR search (rotate-only doors: the MCR routes go through where no turn clears).
+        return mcr[:1] + mcd[:1] + mcr[1:] + mcd[1:]
+    # MCR: every MCR search (quick, then over headings) before the displacement ones.
+    return mcr + mcd
+
+
+def _local_candidates(run: Run, world: World) -> list[tuple[str, Thunk]]:
+    """What this process runs besides depth steps and route followers, in order: the
+    paper's MPC; for MCR first the default weighted-grid steering and, for a
+    non-circular robot, exact searches at other fixed headings."""
+    mpc: list[tuple[str, Thunk]] = [
+        (
+            "paper",
+            lambda: two_stage(
+                world,
+                run.settings,
+                cancel=run.budget,
+                seed="off",
+                cache=run.cache,
+                on_motion=run.first_motion,
+            ),
+        )
+    ]
+    if run.objective != "mcr":
+        return mpc
+    default = (
+        "default",
+        lambda: two_stage(world, run.settings, cancel=run.budget, cache=run.cache),
+    )
+    headings: list[tuple[str, Thunk]] = []
+    if not isinstance(world.robot.shape, Circle):
+        # Exact MCR at other fixed headings, here (each a few tenths of a second): a box
+        # that fits a gap only sideways, while the worker searches all headings.
+        headings = [
+            (
+                f"mcr-h{round(math.degrees(turn))}",
+                _heading_thunk(run, world, world.robot.start[2] + turn),
+            )
+            for turn in HEADING_TURNS
+        ]
+    return [default, *headings, *mpc]
+
+
+def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]:
+    """The round's feedback depth searches (start heading, then all headings) and how
+    many of their steps run before anything else here.
+
+    MCD always; MCR when some obstacle's motion is limited (``max_displacement``,
+    translate- or rotate-only): the MCR routes ignore limits, the depth map blocks what
+    no allowed motion clears (and learns what stage 2 could not)."""
+    if not world.movable or not (run.objective == "mcd" or _limited(world)):
+        return deque(), 0
+    searches = deque(
+        FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache) for oh in _quick(world)
+    )
+    return searches, DEPTH_FIRST_STEPS if run.objective == "mcd" else 1
 
 
 def run_round(run: Run, world: World, tag: str = "") -> None:
@@ -125,26 +224,25 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         searches.submit(kind, world, on_done(label), **options)
     searches.run_inline()  # no worker: the searches run here first
 
-    mpc: list[tuple[str, Thunk]] = [
-        (
-            "paper",
-            lambda: two_stage(
-                world,
-                run.settings,
-                cancel=run.budget,
-                seed="off",
-                cache=run.cache,
-                on_motion=run.first_motion,
-            ),
-        )
-    ]
-    if run.objective == "mcr":
-        mpc.append(
-            ("default", lambda: two_stage(world, run.settings, cancel=run.budget, cache=run.cache))
-        )
+    mpc = _local_candidates(run, world)
     work: deque[tuple[str, Thunk]] = deque()
     seen: list[Route] = []
     received = 0
+    depth, first_depth = _depth_searches(run, world)
+    depth_steps = 0
+
+    def depth_step() -> None:
+        nonlocal depth_steps
+        search = depth.popleft()
+        depth_steps += 1
+        label = f"{search.name}#{search.steps + 1}{tag}"
+        run.attempt(
+            label,
+            lambda: search.next(run.budget, run.cost_bound(), on_motion=run.first_motion),
+            repaired,
+        )
+        if not search.exhausted:
+            depth.append(search)  # take turns: start heading, then all headings
 
     def take(item: tuple[str, Found, BaseException | None]) -> None:
         nonlocal received
@@ -180,12 +278,16 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
                 take(arrived.get_nowait())
             except queue.Empty:
                 break
-        if work:
-            label, make = work.popleft()
-            run.attempt(label, make, repaired)
+        if depth and run.displaces_nothing():
+            depth.clear()  # a free route won: nothing can beat displacing nothing
+        if depth and (depth_steps < first_depth or not mpc):
+            depth_step()
         elif mpc:
             label, make = mpc.pop(0)
             run.attempt(label + tag, make, repaired)
+        elif work:
+            label, make = work.popleft()
+            run.attempt(label, make, repaired)
         elif received < len(planned):
             try:
                 take(arrived.get(timeout=0.05))
