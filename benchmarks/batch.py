@@ -31,6 +31,27 @@ Prints a table and writes JSON to ``benchmarks/results/batch.json``.
 - **Same results.** Per task key, the 1- and 2-worker rows (and the plain
   processes') agree on status, verified, displaced count and the plan digest (a
   hash of states, controls and final obstacle poses).
+
+Notes: measured once with probes, not rerun here (2026-12-18, shared machine, load 5-7):
+
+- An idle 2-worker local cluster used 72 ms of CPU per second (37 in this
+  process, 35 in the workers); most of it is every server's event loop waking
+  every 20 ms to check it is not blocked. With a 1 s tick (the engine's
+  setting) 33 ms/s. The system monitor, memory monitor and work-stealing
+  intervals changed nothing measurable.
+- The default planner (``best``) starts a grid-search process beside each
+  worker. 12 best tasks (6 generated worlds x mcd, mcr) on 2 workers, alternating
+  runs: with a search process per worker 0.66 tasks/s and 0.71 s of CPU per
+  task (worker and search process); inline (the engine's setting) 0.86 tasks/s
+  and 0.53 s, summed MCR weight 12 instead of 14, summed MCD displacement
+  10.46 m instead of 10.32.
+- ``worker-saturation`` 2 (a second task waits on each worker) cut the median
+  gap between tasks from 13-26 ms to 4-7 ms (mean 40-48 -> 6-7 ms) at load 7-8,
+  but a worker then holds a task it may not start before the other worker runs
+  dry (tails of up to two tasks), and a worker's death fails its queued task
+  too; the engine keeps 1.
+- A SQLite row write costs 0.2 ms of CPU; the rich progress bar 17 ms of CPU
+  per second at its default 10 redraws per second, 4 at the engine's 2.
 """
 
 from __future__ import annotations

@@ -152,9 +152,9 @@ class WarmUp(WorkerPlugin):
         # The default planner (strategy best) runs its grid searches in a process of
         # its own, to use a second core while its MPC runs; a study's workers have a
         # core each already, so that would be two CPU-bound processes per core. Inline,
-        # 12 best tasks on 2 workers ran 0.80-0.86 tasks/s instead of 0.64 with 0.5 s
-        # of CPU each instead of 0.67, and their plans moved less (benchmarks/batch.py's
-        # notes). A worker started with the variable set keeps its value.
+        # 12 best tasks on 2 workers ran 0.86 tasks/s instead of 0.66, with 0.53 s of
+        # CPU each instead of 0.71 (benchmarks/batch.py's notes). A worker started with
+        # the variable set keeps its value.
         os.environ.setdefault(SEARCH_PROCESSES, "1")
         # In a thread: compiling can take seconds and the event loop must keep
         # answering the scheduler's heartbeats meanwhile.
