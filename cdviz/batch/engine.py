@@ -234,6 +234,10 @@ class Engine:
                 # (benchmarks/batch.py's notes). On a 2-core machine that CPU comes
                 # out of the solves.
                 "distributed.admin.tick.interval": "1s",
+                # Dask's nannies start workers with MALLOC_TRIM_THRESHOLD_=65536 (hand
+                # freed memory back to the system early); the solves allocate and free
+                # all the time, and a task took 1.47 s of CPU so, 1.39 s without.
+                "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
             }
         )
         if self.study.scheduler:
