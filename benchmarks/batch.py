@@ -50,6 +50,9 @@ Notes: measured once with probes, not rerun here (2026-12-18, shared machine, lo
   but a worker then holds a task it may not start before the other worker runs
   dry (tails of up to two tasks), and a worker's death fails its queued task
   too; the engine keeps 1.
+- Dask's nannies start workers with ``MALLOC_TRIM_THRESHOLD_=65536``; with it
+  8 tasks in one process took 1.46-1.48 s of CPU each, 1.38-1.40 s without
+  (load 1.2); the engine's local workers start without it.
 - A SQLite row write costs 0.2 ms of CPU; the rich progress bar 17 ms of CPU
   per second at its default 10 redraws per second, 4 at the engine's 2.
 """
