@@ -390,6 +390,95 @@ def test_solve_on_edit_shows_the_plan_of_the_latest_world(server, tutorial):
         app.close()
 
 
+def test_a_failed_solve_takes_its_first_trajectory_off_the_screen(server, tutorial):
+    """A solve that drew its first trajectory and then failed leaves no plan on screen:
+    the unverified path goes, and the results say why the solve failed."""
+    from cdviz.result import Plan
+
+    motion = Plan(
+        world=tutorial.name,
+        objective="mcd",
+        settings={},
+        dt=0.1,
+        states=(tutorial.robot.start, tutorial.robot.goal),
+        controls=((0.0, 0.0, 0.0),),
+        verified=False,
+    )
+    drawn = threading.Event()
+
+    def failing(world, settings, *, progress, cancel, interim):
+        interim(motion, "motion")
+        drawn.set()
+        raise RuntimeError("no verified plan among 1 candidates")
+
+    app = make_app(server, tutorial, solve_fn=failing)
+    try:
+        app.request_solve()
+        assert app.worker.wait_idle(10) and drawn.is_set()
+        assert app.plan_view is None and app.view.plan_robot is None
+        assert "no verified plan among 1 candidates" in app.results.text.content
+    finally:
+        app.close()
+
+
+def test_a_held_drag_is_solved_before_its_end_and_the_end_adopts_that_solve(server, tutorial):
+    """With Solve on edit, a gizmo drag held still starts a solve of the world its pose
+    would commit, before the drag ends; the drag's end (the same pose) adopts that solve:
+    no second solve starts and the plan shown is the committed world's. A drag that moves
+    on instead cancels the held pose's solve and nothing of it stays on screen."""
+    app = make_app(server, tutorial)
+    started: list = []
+    app.worker.on_start = started.append
+    try:
+        app.solve_panel.solve_on_edit.value = True
+        oid = tutorial.movable[0].id
+        x, y, _ = tutorial.obstacle(oid).pose
+        held = move_obstacle(oid, (x, y + 0.1, 0.0))
+        app.held.moved(held)  # what each live update of the gizmo does
+        deadline = time.monotonic() + 10
+        while not started and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert started and started[0].speculative, "the held pose was not solved"
+        assert started[0].world == held(tutorial) and app.state.revision == 0
+        assert app.editor.commit(held, f"move {oid}", None).accepted  # the drag's end
+        assert app.worker.wait_idle(180)
+        assert len(started) == 1, started  # adopted, not restarted
+        assert app.plan is not None and app.plan_revision == app.state.revision == 1
+        assert app.last_outcome is not None and app.last_outcome.job is started[0]
+        # Held, then moved on: the held pose's solve is cancelled, its plan not shown.
+        app.held.moved(move_obstacle(oid, (x, y + 0.3, 0.0)))
+        deadline = time.monotonic() + 10
+        while len(started) < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert len(started) == 2 and started[1].speculative
+        app.held.moved(move_obstacle(oid, (x, y + 0.5, 0.0)))  # moves on, at once
+        app.solve_panel.solve_on_edit.value = False  # no further presolve
+        app.held.drop()
+        assert app.worker.wait_idle(30)
+        assert app.plan_revision != 2 and app.state.revision == 1
+    finally:
+        app.close()
+
+
+def test_an_improvement_by_path_length_alone_says_so():
+    """Two plans with the same displacement (to the cent) and a shorter path: the notice
+    names the path, not "improved: 9.93 m -> 9.93 m"; a hair's difference in both says
+    "improved slightly"; neither gets a "Better plan" pop-up."""
+    from cdviz.app.planview import improvement_notice, worth_a_notice
+    from cdviz.result import PlanMetrics
+
+    before = PlanMetrics(total_displacement=9.931, path_length=33.5)
+    after = PlanMetrics(total_displacement=9.929, path_length=33.3)
+    assert improvement_notice("mcd", before, after) == ("improved: 9.93 m, path 33.50 m -> 33.30 m")
+    shorter = PlanMetrics(total_displacement=0.1, path_length=40.0)
+    assert improvement_notice("mcd", before, shorter) == "improved: 9.93 m -> 0.10 m"
+    hair = PlanMetrics(total_displacement=9.929, path_length=33.499)
+    assert improvement_notice("mcd", before, hair) == "improved slightly: 9.93 m, path 33.50 m"
+    # Only a change in what the objective counts earns a pop-up.
+    assert worth_a_notice("mcd", before, shorter)
+    assert not worth_a_notice("mcd", before, after) and not worth_a_notice("mcd", before, hair)
+
+
 def test_unverified_plan_is_labelled_with_its_problems(tutorial):
     from cdviz.app.planview import plan_view, results_markdown
     from cdviz.result import Plan
@@ -476,30 +565,35 @@ def test_a_second_solve_replaces_the_first_without_a_failure(server, tutorial):
         app.close()
 
 
-def test_steering_dropdown_reaches_the_paper_method(server, tutorial):
-    """Steering is greyed out for the default strategy; with "Paper's method" chosen it is
-    live, and "Exact MCR route" makes the next solve run plan.solve with seed='mcr-exact'
-    (the paper's plain MPC, seed 'off', is its default)."""
-    from cdviz.app.panels import STEERING_LABELS, STRATEGY_LABELS
+def test_one_strategy_dropdown_runs_each_of_the_planners_strategies(server, tutorial):
+    """The Strategy dropdown offers exactly cdviz.planner.STRATEGIES (no Steering dropdown);
+    Time budget is live for best only; "mcr-route" makes the next solve the single run
+    steered by the exact MCR route (seed 'mcr-exact'), "paper" the paper's plain MPC (seed
+    'off'), and each kept plan is labelled with the strategy as the CLI spells it."""
+    from cdviz.planner import STRATEGIES
 
     app = make_app(server, tutorial)
     panel = app.solve_panel
     try:
-        assert panel.steering.disabled and not panel.time_budget.disabled
-        panel.strategy.value = STRATEGY_LABELS["paper"]
-        assert not panel.steering.disabled and panel.time_budget.disabled
-        panel.steering.value = STEERING_LABELS["mcr-exact"]
+        assert tuple(panel.strategy.options) == STRATEGIES
+        assert panel.strategy.value == "best" and not panel.time_budget.disabled
+        assert not hasattr(panel, "steering")
+        panel.strategy.value = "mcr-route"
+        assert panel.time_budget.disabled
         job = app.request_solve()
-        assert (job.strategy, job.seed) == ("paper", "mcr-exact")
+        assert job.strategy == "mcr-route"
         assert app.worker.wait_idle(180)
         assert app.plan is not None, app.last_outcome
         assert app.plan.metrics.extras["seed"] == "mcr-exact"
-        assert app.shown_label == "MCD, Paper's method + Exact MCR route"
-        panel.steering.value = STEERING_LABELS["off"]
-        assert app.request_solve().seed == "off"
+        assert app.shown_label == "MCD, mcr-route"
+        panel.strategy.value = "paper"
+        assert app.request_solve().strategy == "paper"
         assert app.worker.wait_idle(180)
         assert app.plan is not None and app.plan.metrics.extras["seed"] == "off"
-        assert app.shown_label == "MCD, Paper's method"
+        assert app.shown_label == "MCD, paper"
+        assert app.kept.labels() == ["MCD, mcr-route", "MCD, paper"]
+        panel.strategy.value = "best"
+        assert not panel.time_budget.disabled
     finally:
         app.close()
 
@@ -750,27 +844,41 @@ def test_mcd_and_mcr_plans_can_be_compared_on_one_scene(server, tutorial):
         app.close()
 
 
-def test_polygon_vertices_can_be_moved_added_and_deleted(server, tutorial):
-    """Selecting polygon p1 puts a handle on each vertex; a vertex drag, an added vertex and a
-    deleted one change its shape; a self-intersecting drag and a 2-vertex polygon are
-    refused with the world's message and the handles stay on the world's vertices."""
-    from cdviz.app.vertices import to_world
+def test_polygon_vertices_can_be_moved_added_on_a_chosen_edge_and_deleted(server, tutorial):
+    """Selecting polygon p1 puts a handle on each vertex and a marker on each edge's
+    midpoint; a vertex drag moves that vertex; the marker of edge 0 (not the longest edge,
+    which is edge 2) splits edge 0 at its midpoint and the new vertex is the one "Delete
+    vertex" removes; a self-intersecting drag and a 2-vertex polygon are refused with the
+    world's message and the handles stay on the world's vertices."""
+    from cdviz.app.vertices import edge_midpoint, obstacle_target, to_world
 
     app = make_app(server, tutorial)
     try:
         vertices = app.editor.vertices
         app.editor.select("p1")
         p1 = app.state.world.obstacle("p1")
-        assert vertices.oid == "p1" and len(vertices._handles) == len(p1.shape.vertices) == 3
-        assert app.edit_panel.vertex.visible
+        assert vertices.oid == "p1" and len(vertices.handles) == len(p1.shape.vertices) == 3
+        assert len(vertices.markers) == 3
+        for k, marker in enumerate(vertices.markers):
+            expected = to_world(p1.pose, *edge_midpoint(p1.shape, k))
+            assert tuple(marker.position[:2]) == pytest.approx(expected)
+        assert app.edit_panel.vertex.visible and app.edit_panel.vertex_hint.visible
         x, y = to_world(p1.pose, 0.8, -0.5)
         assert vertices.drag_end("p1", 1, (x, y), None).accepted
-        moved = app.state.world.obstacle("p1").shape.vertices[1]
-        assert moved == pytest.approx((0.8, -0.5))
-        assert vertices.add_vertex(None).accepted
-        assert len(app.state.world.obstacle("p1").shape.vertices) == 4
-        assert len(vertices._handles) == 4
-        assert vertices.delete_vertex(None).accepted
+        moved = app.state.world.obstacle("p1").shape.vertices
+        assert moved[1] == pytest.approx((0.8, -0.5))
+        # Edge 0 runs from vertex 0 to vertex 1; the longest edge is another one.
+        lengths = [math.dist(moved[k], moved[(k + 1) % 3]) for k in range(3)]
+        assert max(range(3), key=lengths.__getitem__) != 0
+        assert vertices.split_edge(obstacle_target("p1"), 0, None).accepted
+        split = app.state.world.obstacle("p1").shape.vertices
+        assert len(split) == 4 and len(vertices.handles) == 4 and len(vertices.markers) == 4
+        assert split[1] == pytest.approx(((moved[0][0] + 0.8) / 2, (moved[0][1] - 0.5) / 2))
+        assert (split[0], split[2], split[3]) == (moved[0], moved[1], moved[2])
+        assert vertices.active == 1
+        assert vertices.delete_vertex(None).accepted  # the vertex just added
+        assert app.state.world.obstacle("p1").shape.vertices == moved
+        assert vertices.delete_vertex(None) is not None
         revision = app.state.revision
         refused = vertices.delete_vertex(None)  # 2 vertices left: not a polygon
         assert not refused.accepted and "p1.shape" in refused.message, refused.message
@@ -788,9 +896,56 @@ def test_polygon_vertices_can_be_moved_added_and_deleted(server, tutorial):
         assert app.state.revision == revision
         assert app.state.world.obstacle("p1").shape == square
         # The handles stand on the world's vertices (rebuilt after the refusal).
-        corners = [tuple(h.position[:2]) for h in vertices._handles]
+        corners = [tuple(h.position[:2]) for h in vertices.handles]
         expected = [to_world(pose, u, v) for u, v in square.vertices]
         assert corners == pytest.approx(expected)
+    finally:
+        app.close()
+
+
+def test_the_robots_footprint_is_editable_as_a_polygon(server, tutorial):
+    """With the start selected, "Robot shape" polygon turns the box robot into the polygon of
+    its corners, with a handle on each vertex at the start pose; a vertex drag, an edge
+    split and a delete reshape the robot; a self-intersecting footprint is refused with a
+    message naming robot.shape and the handles snap back."""
+    from cdviz.app.editing import set_robot_kind
+    from cdviz.app.vertices import robot_target, to_world
+    from cdviz.world import Box, Polygon
+
+    app = make_app(server, tutorial)
+    try:
+        app.editor.select_robot("start")
+        panel = app.edit_panel
+        assert panel.robot_kind.visible and panel.robot_kind.value == "box"
+        assert not panel.vertex.visible and app.editor.vertices.target is None
+        assert app.editor.commit(set_robot_kind("polygon"), "kind", None).accepted
+        shape = app.state.world.robot.shape
+        assert shape == Polygon(vertices=Box(size=(0.6, 0.4)).vertices)
+        assert panel.robot_kind.value == "polygon" and panel.vertex.visible
+        assert not panel.robot_size.visible
+        vertices = app.editor.vertices
+        start = app.state.world.robot.start
+        assert vertices.target == robot_target("start")
+        corners = [tuple(h.position[:2]) for h in vertices.handles]
+        assert corners == pytest.approx([to_world(start, u, v) for u, v in shape.vertices])
+        target = robot_target("start")
+        assert vertices.drag_end(target, 2, to_world(start, 0.4, 0.3), None).accepted
+        assert app.state.world.robot.shape.vertices[2] == pytest.approx((0.4, 0.3))
+        assert vertices.split_edge(target, 3, None).accepted  # edge 3: vertex 3 -> vertex 0
+        assert len(app.state.world.robot.shape.vertices) == 5
+        assert app.view._robot_shape == app.state.world.robot.shape  # meshes redrawn
+        before = app.state.world.robot.shape
+        revision = app.state.revision
+        crossed = vertices.drag_end(target, 0, to_world(start, 0.0, 0.5), None)
+        assert not crossed.accepted and "robot.shape" in crossed.message, crossed.message
+        assert app.state.revision == revision and app.state.world.robot.shape == before
+        corners = [tuple(h.position[:2]) for h in vertices.handles]
+        assert corners == pytest.approx([to_world(start, u, v) for u, v in before.vertices])
+        assert vertices.delete_vertex(None).accepted
+        assert len(app.state.world.robot.shape.vertices) == 4
+        assert app.editor.commit(set_robot_kind("box"), "kind", None).accepted
+        assert isinstance(app.state.world.robot.shape, Box)
+        assert vertices.target is None and not panel.vertex.visible
     finally:
         app.close()
 
@@ -817,5 +972,71 @@ def test_robot_footprint_fields_edit_the_robot(server, tutorial):
         assert app.state.revision == revision
         app.editor.select("c1")
         assert not panel.robot_size.visible
+    finally:
+        app.close()
+
+
+def curtain_world(motion_of_middle: str = "remove"):
+    """A corridor with three crates wall to wall across it at x = 5 (no way round): the
+    outer two removable, the middle one ``motion_of_middle``."""
+    from cdviz.world import Box, Obstacle, Robot, World
+
+    crates = tuple(
+        Obstacle(
+            f"r{k}",
+            Box((0.6, 5.0 / 3 - 0.03)),
+            (5.0, -2.5 + (k + 0.5) * 5.0 / 3, 0.0),
+            motion="remove" if k != 1 else motion_of_middle,  # type: ignore[arg-type]
+        )
+        for k in range(3)
+    )
+    robot = Robot(shape=Box((0.6, 0.4)), start=(1.0, 0.0, 0.0), goal=(9.0, 0.0, 0.0))
+    return World(name="curtain", bounds=(0.0, -2.5, 10.0, 2.5), robot=robot, obstacles=crates)
+
+
+def test_a_removed_obstacle_fades_out_and_is_counted(server):
+    """Through a curtain of removable crates the editor's solve lifts one away: the plan is
+    verified, the results and the comparison table count the removal, playback fades the
+    removed crate out where it stands (its original hidden, no sliding copy) and the Motion
+    dropdown offers "remove"."""
+    from cdviz.app.compare import KeptPlan, comparison_markdown
+    from cdviz.app.editing import set_motion
+    from cdviz.app.scene import REMOVED_OPACITY
+
+    world = curtain_world()
+    app = make_app(server, world)
+    try:
+        assert "remove" in app.edit_panel.motion.options
+        app.editor.select("r1")
+        assert app.edit_panel.motion.value == "remove"
+        app.request_solve()
+        assert app.worker.wait_idle(180)
+        view = app.plan_view
+        assert view is not None and view.verified, app.last_outcome
+        assert len(view.removed) >= 1 and set(view.removed) <= {"r0", "r1", "r2"}
+        gone = view.removed[0]
+        cell = f"{view.metrics.removed_count} (weight {view.metrics.removed_weight:g})"
+        assert f"| removed | {cell} |" in app.results.text.content
+        kept = KeptPlan("MCD", view, world, 1.0)
+        assert f"| removed | {cell} |" in comparison_markdown(None, kept, False)
+        assert gone not in app.view.displaced and gone in app.view.faded
+        drive = max(1.0, view.steps * view.dt)
+        app.animator.seek((drive + 1.5) / app.animator.duration)  # mid-fade
+        faded = app.view.faded[gone]
+        assert faded.visible and REMOVED_OPACITY[1] < faded.opacity < REMOVED_OPACITY[0]
+        app.animator.seek(1.0)
+        assert faded.visible and faded.opacity == REMOVED_OPACITY[1]
+        assert not app.view._obstacles[gone].handle.visible
+        app.animator.seek(0.0)  # before the fade: the crate stands as it is
+        assert not faded.visible and app.view._obstacles[gone].handle.visible
+        # A motion of "remove" and a max_displacement are refused together.
+        import dataclasses as dc
+
+        capped = world.replace_obstacle(
+            dc.replace(world.obstacle("r1"), motion="rigid", max_displacement=0.5)
+        )
+        assert app.state.replace(capped, "capped").accepted
+        refused = app.editor.commit(set_motion("r1", "remove"), "set motion", None)
+        assert not refused.accepted and "max_displacement" in refused.message, refused.message
     finally:
         app.close()

@@ -27,6 +27,7 @@ from cdviz.app.guard import (
     guard_uploads,
     restrict_origins,
 )
+from cdviz.app.held_drag import HeldDrag
 from cdviz.app.meshes import scene_glb
 from cdviz.app.panels import (
     FilesPanel,
@@ -36,7 +37,13 @@ from cdviz.app.panels import (
     ViewPanel,
     plan_label,
 )
-from cdviz.app.planview import PlanView, improvement_notice, plan_view, results_markdown
+from cdviz.app.planview import (
+    PlanView,
+    improvement_notice,
+    plan_view,
+    results_markdown,
+    worth_a_notice,
+)
 from cdviz.app.problems import read_world
 from cdviz.app.scene import SceneView
 from cdviz.app.solver_worker import SolveFn, SolveJob, SolveOutcome, SolverWorker
@@ -65,11 +72,10 @@ class EditorApp:
         server: a running viser server; the scene and GUI are shared by all its clients.
         world: the world to start with.
         solve_fn: the solver, ``solve_fn(world, settings, *, progress, cancel) -> Plan``
-            (it may also take ``strategy``, ``seed``, ``time_budget`` and ``interim``; see
+            (it may also take ``strategy``, ``time_budget`` and ``interim``; see
             :class:`cdviz.app.solver_worker.SolverWorker`); when None,
-            :func:`cdviz.app.solver_worker.default_solve` with the editor's solver cache:
-            :func:`cdviz.planner.solve` for the default strategy, the paper's two-stage
-            :func:`cdviz.plan.solve` for "Paper's method".
+            :func:`cdviz.app.solver_worker.default_solve` with the editor's solver cache
+            (:func:`cdviz.planner.solve` with the Strategy dropdown's strategy).
     """
 
     def __init__(
@@ -119,7 +125,7 @@ class EditorApp:
         )
         self.results = ResultsPanel(server, self._compare)
         self.kept = PlanStore()
-        """The last plan of each objective and steering, for comparison."""
+        """The last plan of each objective and strategy, for comparison."""
         self.comparison = ComparisonView(server)
         self.playback = PlaybackPanel(server, self._play, self._pause, self._set_speed, self._seek)
         self.edit_panel = EditPanel(
@@ -139,6 +145,11 @@ class EditorApp:
             on_time=self.playback.show_time,
             on_phase=lambda k: self.playback.show_phase(PHASES[k]),
         )
+        self.editor.on_drag_start = self.animator.pause
+        self.held = HeldDrag(self, self._plan_lock)
+        """With Solve on edit, the solve of the pose a drag holds (see its module)."""
+        self.editor.on_live_edit = self.held.moved
+        self.editor.on_refused = self.held.drop
         self.worker = SolverWorker(
             self._solved, self._progress, solve_fn or self._solve, on_interim=self._interim
         )
@@ -167,7 +178,8 @@ class EditorApp:
         self.animator.close()
 
     def warm_solver(self, world: World) -> threading.Thread:
-        """Build or load the overlap-stage solvers for ``world`` in a background thread.
+        """Build or load the overlap-stage solvers for ``world`` and start the planner's
+        search process, in a background thread.
 
         The first Solve in the browser then does not pay the build (seconds with gcc).
         :attr:`solver_ready` is set when it is done (also when it failed: the solve
@@ -176,8 +188,10 @@ class EditorApp:
 
         def warm() -> None:
             try:
+                from cdviz.planner import warm_up
                 from cdviz.world import OBJECTIVES
 
+                warm_up()  # the planner's search process: about a second of imports
                 self.solver_cache.prepare(world, objectives=OBJECTIVES)
             except Exception as error:  # never fatal: the solve reports real errors
                 self.warm_error = f"{type(error).__name__}: {error}"
@@ -275,16 +289,19 @@ class EditorApp:
             self.results.show(reason or "No plan shown.")
 
     def _changed(self, snap: Snapshot, label: str, origin: int | None) -> None:
-        self.clear_plan(f"World changed ({label}); the last plan no longer applies.")
         # Listeners of concurrent edits may run out of order: always draw the latest world.
         latest = self.state.snapshot()
+        adopted = self.held.adopt(latest)  # the held drag's solve, for the world committed
+        if not adopted:
+            self.clear_plan(f"World changed ({label}); the last plan no longer applies.")
         self.editor.refresh(latest.world)
         self.solve_panel.show_settings(latest.settings)
         self._refresh_edit_panel()
-        self.playback.show_time(0.0)
-        self.solve_panel.show_progress(
-            0.0, f"Revision {latest.revision}: world changed ({label}). Press **Solve**."
-        )
+        if not adopted:
+            self.playback.show_time(0.0)
+            self.solve_panel.show_progress(
+                0.0, f"Revision {latest.revision}: world changed ({label}). Press **Solve**."
+            )
         if latest.world.bounds != self._bounds:  # an import, or an undo past one
             self._bounds = latest.world.bounds
             self._frame_camera(latest.world)
@@ -298,6 +315,8 @@ class EditorApp:
                         color="blue",
                         auto_close_seconds=6.0,
                     )
+        if adopted:
+            return  # it runs on (or has ended) for exactly this world
         if self.solve_panel.solve_on_edit.value:
             self.request_solve()  # cancels the stale solve in flight
         elif self.worker.busy:
@@ -355,9 +374,7 @@ class EditorApp:
         self.editor.commit(edit, label, client)
 
     def _vertex(self, action: str, client: viser.ClientHandle | None) -> None:
-        if action == "Add vertex":
-            self.editor.vertices.add_vertex(client)
-        elif action == "Delete vertex":
+        if action == "Delete vertex":
             self.editor.vertices.delete_vertex(client)
 
     def _set_settings(self, changes: dict[str, Any], origin: int | None = None) -> None:
@@ -380,7 +397,6 @@ class EditorApp:
             snap.settings,
             snap.revision,
             strategy=panel.strategy_key,
-            seed=panel.seed,
             time_budget=panel.time_budget_s,
         )
         with self._plan_lock:
@@ -392,8 +408,20 @@ class EditorApp:
         self.worker.submit(job)
         return job
 
+    def _current(self, job: SolveJob) -> bool:
+        """Whether ``job``'s plans are shown: it solves the world as it is, or it is the
+        solve of the pose a drag holds (a speculative one shows while held, and after the
+        drag's end committed exactly the world it solves)."""
+        revision = self.state.revision
+        if job.speculative and job.revision == revision + 1:
+            return self.held.holds(job)
+        if job.revision != revision:
+            return False
+        world = self.state.world
+        return not job.speculative or job.world is world or job.world == world
+
     def _progress(self, job: SolveJob, stage: str, fraction: float) -> None:
-        if job.revision != self.state.revision:
+        if not self._current(job):
             return
         low, high = STAGE_SPANS.get(stage, (0.0, 100.0))
         self.solve_panel.show_progress(low + (high - low) * min(max(fraction, 0.0), 1.0))
@@ -401,12 +429,14 @@ class EditorApp:
     def _solved(self, outcome: SolveOutcome) -> None:
         with self._plan_lock:
             job = outcome.job
-            if job.revision != self.state.revision:
+            if not self._current(job):
                 return  # a newer edit exists; its own solve (if any) will report
             if outcome.cancelled:
                 return  # cancelled by a newer Solve (which reports) or by an edit
             self.solve_panel.progress.animated = False
             if outcome.plan is None:
+                if self.plan is None:  # the first trajectory drawn: nothing came of it
+                    self.clear_plan()
                 self.solve_panel.show_progress(0.0, "Solve failed.")
                 self.results.show(
                     f"**Solver failure** (the edited world is kept):\n\n`{outcome.error}`"
@@ -414,12 +444,12 @@ class EditorApp:
                 self.last_outcome = outcome
                 return
             if self._is_shown(outcome.plan):
-                view = self.plan_view  # the last improvement: keep its playback going
+                view = self.plan_view  # the last improvement, drawn already: play it
+                self.animator.play()
             else:
                 view = plan_view(job.world, outcome.plan)
-                self.view.show_plan(job.world, view)
                 self.playback.show_phases(Animator.phase_starts(view))
-                self.animator.load(view, play=True)
+                self._draw_plan(job.world, view)
             assert view is not None
             # last_outcome is published with the plan, never before it: readers that see
             # a successful outcome can rely on plan_view being the plan it produced.
@@ -436,10 +466,22 @@ class EditorApp:
             self.results.show(
                 results_markdown(view, {"wall time (solve + editor)": outcome.elapsed_s})
             )
-            label = plan_label(job.settings.objective, job.strategy, job.seed)
+            label = plan_label(job.settings.objective, job.strategy)
             self.kept.keep(KeptPlan(label, view, job.world, outcome.elapsed_s))
             self.shown_label = label
             self._refresh_comparison()
+
+    def _draw_plan(self, world: World, view: PlanView, *, play: bool = True) -> None:
+        """Draw a plan and play it from the start (``play``), or show one still frame.
+
+        Plans drawn while the search goes on are stills: in a browser with software
+        WebGL each playback frame costs about a full core (Chromium measured at 1.0 core
+        playing, 0.2 idle), taken from the solver on the same machine. A verified one
+        shows its end (obstacles at their new poses); playback starts when the solve ends.
+        """
+        self.animator.load(view, play=play, draw=lambda: self.view.show_plan(world, view))
+        if not play and view.verified:
+            self.animator.seek(1.0)
 
     def _is_shown(self, plan: Any) -> bool:
         """Whether ``plan`` is the verified plan already on screen: the planner returns its
@@ -457,25 +499,25 @@ class EditorApp:
     def _interim(self, job: SolveJob, plan: Any, kind: str) -> None:
         """Show a plan that exists before the solve returns (any thread; see the worker).
 
-        ``improved``: a verified plan better than the last; it replaces the shown one with
-        a notice "improved: 0.96 m -> 0.10 m" (MCD: total displacement; MCR: weighted
-        count). ``motion``: the paper's stage-1 trajectory, shown marked unverified while
-        stage 2 runs (it is not kept, compared or exported).
+        ``motion``: the run's first trajectory (stage 1's, nothing displaced), drawn the
+        moment it exists and marked unverified while the search goes on (it is not kept,
+        compared or exported). ``improved``: a verified plan better than the last; it
+        replaces the shown one with a notice "improved: 0.96 m -> 0.10 m" (MCD: total
+        displacement; MCR: weighted count).
         """
         with self._plan_lock:
-            if job.revision != self.state.revision:
+            if not self._current(job):
                 return  # an edit made it stale; the cancelled solve reports nothing
             view = plan_view(job.world, plan)
             if kind == "motion":
                 self.plan, self.plan_view, self.plan_revision = None, view, job.revision
                 self.files.export_plan.disabled = True
-                self.view.show_plan(job.world, view)
                 self.playback.show_phases(Animator.phase_starts(view))
-                self.animator.load(view, play=True)
+                self._draw_plan(job.world, view, play=False)
                 self.solve_panel.show_progress(
                     STAGE_SPANS["displacement"][0],
-                    f"Revision {job.revision}: stage-1 trajectory shown (unverified, stage 1); "
-                    "displacing ...",
+                    f"Revision {job.revision}: first trajectory shown (unverified, stage 1); "
+                    "looking for a verified plan ...",
                 )
                 self.results.show(
                     "**Unverified, stage 1**: the overlap-stage trajectory; the displacement "
@@ -485,6 +527,8 @@ class EditorApp:
             if not view.verified:
                 return  # the planner hands out verified plans only; never show others as such
             before = self.plan_view if self.plan_revision == job.revision else None
+            if before is not None and not before.verified:
+                before = None  # the first trajectory: this is the first plan, not a better one
             notice = improvement_notice(
                 job.settings.objective,
                 before.metrics if before is not None else None,
@@ -493,9 +537,8 @@ class EditorApp:
             self.improvements.append(notice)
             self.plan, self.plan_view, self.plan_revision = plan, view, job.revision
             self.files.export_plan.disabled = False
-            self.view.show_plan(job.world, view)
             self.playback.show_phases(Animator.phase_starts(view))
-            self.animator.load(view, play=True)
+            self._draw_plan(job.world, view, play=False)
             self.solve_panel.show_progress(
                 self.solve_panel.progress.value,
                 f"Revision {job.revision}: {notice}; still searching ...",
@@ -503,7 +546,9 @@ class EditorApp:
             self.results.show(
                 results_markdown(view, {"found after": time.perf_counter() - job.submitted_at})
             )
-            if before is not None and before.verified:
+            if before is not None and worth_a_notice(
+                job.settings.objective, before.metrics, view.metrics
+            ):
                 self.notify(None, "Better plan", notice, error=False)
 
     # ------------------------------------------------------------------ comparing

@@ -60,6 +60,7 @@ class FeedbackSearch:
         self.settings = settings
         self.one_heading = one_heading
         self.cache = cache
+        self.max_steps = MAX_STEPS
         self.map: DepthMap | None = None
         self.factors: dict[str, float] = {}
         self.unclearable: dict[str, int] = {}
@@ -124,9 +125,9 @@ class FeedbackSearch:
             CdvizError: no new route (``exhausted`` is then set).
             CancelledError: cancelled while building the map or refining.
         """
-        if self.steps >= MAX_STEPS:
+        if self.steps >= self.max_steps:
             self.exhausted = True
-            raise CdvizError(f"{self.name}: {MAX_STEPS} routes tried")
+            raise CdvizError(f"{self.name}: {self.max_steps} routes tried")
         self.steps += 1
         found = self._next_route(cancel)
         if can_drive(self.world):
@@ -143,6 +144,7 @@ class FeedbackSearch:
                 self.world, self.settings, found.route, cancel=cancel, cache=self.cache
             )
         self.learn(found, plan)
+        self.exhausted = self.steps >= self.max_steps
         return plan
 
     def learn(self, found: DepthRoute, plan: Plan) -> None:

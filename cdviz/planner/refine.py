@@ -23,6 +23,7 @@ import numpy as np
 
 from cdviz.cancel import Cancel
 from cdviz.displace import run_displacement_stage
+from cdviz.errors import CdvizError
 from cdviz.grid import path_motion, route_waypoints
 from cdviz.plan import checked_plan, outcome_metrics, settings_record, solve
 from cdviz.planner.routes import Route, smooth
@@ -134,6 +135,38 @@ def _smoothing(
     return world, route.path, route.obstacle_ids
 
 
+def preview_route(world: World, settings: PlannerSettings, route: Route) -> Plan:
+    """The route as the grid has it, driven by the robot's model: an unverified plan with
+    nothing displaced, to draw while the real candidates run.
+
+    Raises:
+        CdvizError: the drive would take too many steps (:data:`MAX_DRIVE_STEPS`).
+    """
+    _check_drive_length(world, settings, route.path)
+    return _driven(world, settings, route, route.path)
+
+
+def _driven(world: World, settings: PlannerSettings, route: Route, path: np.ndarray) -> Plan:
+    """The path driven by the robot's model, as a plan with nothing displaced yet."""
+    states, controls = path_motion(world, path, settings.dt)
+    return Plan(
+        world=world.name,
+        objective=settings.objective,
+        settings=settings_record(settings),
+        dt=settings.dt,
+        states=tuple((float(s[0]), float(s[1]), float(s[2])) for s in states),
+        controls=tuple(tuple(float(v) for v in u) for u in controls),
+        overlap=OverlapSummary(
+            status="reached_goal",
+            message=f"grid route ({route.name}, {route.status}) driven by the robot's model",
+            obstacle_ids=tuple(o.id for o in world.movable),
+            touched=route.obstacle_ids,
+        ),
+        model=world.robot.model,
+        limits=dict(world.robot.limits),
+    )
+
+
 def drive_route(
     world: World,
     settings: PlannerSettings,
@@ -157,27 +190,17 @@ def drive_route(
         CancelledError: when cancelled during the displacement stage.
     """
     t0 = time.perf_counter()
-    path = smooth(*_smoothing(world, settings, route))
-    states, controls = path_motion(world, path, settings.dt)
-    smooth_s = time.perf_counter() - t0
-    probe = Plan(
-        world=world.name,
-        objective=settings.objective,
-        settings=settings_record(settings),
-        dt=settings.dt,
-        states=tuple((float(s[0]), float(s[1]), float(s[2])) for s in states),
-        controls=tuple(tuple(float(v) for v in u) for u in controls),
-        overlap=OverlapSummary(
-            status="reached_goal",
-            message=f"grid route ({route.name}, {route.status}) driven by the robot's model",
-            obstacle_ids=tuple(o.id for o in world.movable),
-            touched=route.obstacle_ids,
-        ),
-        model=world.robot.model,
-        limits=dict(world.robot.limits),
-    )
     if on_motion is not None:
-        on_motion(probe)
+        # The route as the grid has it, before the shortcuts (which take longer on a
+        # big world): something to draw at once.
+        on_motion(preview_route(world, settings, route))
+    stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
+    path = smooth(*_smoothing(world, settings, route), cancel=stop)
+    _check_drive_length(world, settings, path)
+    probe = _driven(world, settings, route, path)
+    states = np.asarray(probe.states, dtype=float)
+    controls = probe.controls
+    smooth_s = time.perf_counter() - t0
     dense = probe.dense_poses()
     stage2 = run_displacement_stage(world, dense, cancel=cancel, cost_bound=cost_bound)
     metrics = dataclasses.replace(
@@ -193,6 +216,29 @@ def drive_route(
     return checked_plan(world, plan)
 
 
+MAX_DRIVE_STEPS = 4000
+"""Most steps a driven route may take: a robot slowed to its floor limits would need
+hundreds of thousands, and stage 2 sweeps every one of them."""
+
+
+def _check_drive_length(world: World, settings: PlannerSettings, path: np.ndarray) -> None:
+    """Refuse a route whose drive at the robot's speed limit takes too many steps.
+
+    Raises:
+        CdvizError: naming the step count and the limit.
+    """
+    from cdviz.dynamics import robot_model  # CasADi: already loaded by the planner
+
+    model = robot_model(world.robot.model, settings.dt, world.robot.limits)
+    length = float(np.sum(np.hypot(*np.diff(path[:, :2], axis=0).T)))
+    steps = length / max(model.max_step_distance, 1e-12)
+    if steps > MAX_DRIVE_STEPS:
+        raise CdvizError(
+            f"driving this route ({length:.1f} m) takes about {steps:.0f} steps at the "
+            f"robot's speed limit, more than {MAX_DRIVE_STEPS}: not driven"
+        )
+
+
 def can_drive(world: World) -> bool:
     """Whether :func:`drive_route` can follow grid moves with this robot."""
     from cdviz.world import Circle
@@ -205,6 +251,7 @@ __all__ = [
     "can_drive",
     "drive_route",
     "follow_route",
+    "preview_route",
     "metric",
     "score",
     "total_displacement",

@@ -172,6 +172,11 @@ class _Run:
         if call is not None and self.accepting and not late:
             call(plan)
 
+    def wants_motion(self) -> bool:
+        """Whether the caller's ``on_motion`` still waits for a first trajectory."""
+        with self.lock:
+            return self._on_motion is not None and self.accepting
+
     def cost_bound(self) -> float | None:
         """MCD: the cost of the best verified plan (a candidate past it cannot win)."""
         with self.lock:
@@ -179,6 +184,14 @@ class _Run:
         if self.objective != "mcd" or best is None or not best.verified:
             return None
         return mcd_cost(self.world, best)
+
+    def wants_repair(self, tag: str) -> bool:
+        """Whether a repair round should start now: no verified plan yet, stage 2 found
+        obstacles it cannot clear, and this is not the last round."""
+        with self.lock:
+            verified = self.best is not None and self.best.verified
+            stuck = bool(self.unclearable)
+        return stuck and not verified and not tag.endswith(f"+repair{REPAIR_ROUNDS}")
 
     def displaces_nothing(self) -> bool:
         return self.best is not None and self.best.verified and not self.best.displaced
