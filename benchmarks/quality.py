@@ -266,6 +266,18 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             s["below_exact"] = sum(
                 1 for r in ex if r["ours"]["verified"] and r["ours"]["weight"] < r["exact"] - 1e-9
             )
+            # The exact grid MCR ignores motions and max_displacement: where its own plan
+            # does not verify, its count is a bound no plan reaches. Also counted apart.
+            vx = [r for r in ex if r["reference"].get("verified")]
+            s["exact_verified_known"] = len(vx)
+            s["equal_to_verified_exact"] = sum(
+                1
+                for r in vx
+                if r["ours"]["verified"] and abs(r["ours"]["weight"] - r["exact"]) < 1e-9
+            )
+            s["at_most_verified_exact_plus_1"] = sum(
+                1 for r in vx if r["ours"]["verified"] and r["ours"]["weight"] <= r["exact"] + 1
+            )
         out[objective] = s
     return out
 
