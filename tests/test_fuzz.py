@@ -282,4 +282,9 @@ def test_solve_on_mutated_valid_worlds_never_shows_a_traceback(
     assert "Traceback" not in out + err
     # stderr holds one-line errors, and the planner's improvements as they arrive
     assert all(line.startswith(("error: ", "improved: ")) for line in err.splitlines()), err
-    assert "verified" in out
+    # A plan (verified or not) prints its summary; no plan at all (every candidate refused
+    # or cut, e.g. a robot at its floor limits with a cold solver cache) says why instead.
+    assert "verified" in out or (code == 1 and err.startswith("error: no verified plan")), (
+        out,
+        err,
+    )

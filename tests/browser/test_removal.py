@@ -55,7 +55,7 @@ def test_solve_removes_a_blocking_crate_and_the_page_shows_it_faded(fresh):
     middle crate removable too; Solve then gives a verified plan that lifts a crate away,
     the results on the page count it, and at the end of playback the page shows that crate
     faded (its pixels turn from crate orange to nearly the ground's colour) while the
-    other crates look as before."""
+    crates it neither removes nor pushes look as before."""
     page, app = fresh.page, fresh.app
     app.solve_panel.time_budget.value = 5.0  # the suite runs on a loaded machine
     world = curtain()
@@ -87,5 +87,8 @@ def test_solve_removes_a_blocking_crate_and_the_page_shows_it_faded(fresh):
     after = {oid: patch(page, xy) for oid, xy in centres.items()}
     # Crate orange has little blue; faded over the light ground it is mostly ground.
     assert after[gone][2] > before[gone][2] + 80, (before[gone], after[gone])
-    for oid in set(centres) - set(view.removed):
+    # Crates the plan neither removes nor pushes look as they did (a pushed one may
+    # leave its old place: the planner may also push a crate when that costs less).
+    pushed = {m.id for m in view.moves if not m.removed}
+    for oid in set(centres) - set(view.removed) - pushed:
         assert np.abs(after[oid] - before[oid]).max() < 40, (oid, before[oid], after[oid])
