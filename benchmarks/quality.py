@@ -213,6 +213,15 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _against_exact(rows: list[dict[str, Any]], kind: str) -> dict[str, int]:
+    """How many of ``rows`` (MCR, exact count known) ours matches, or stays within +1 of."""
+    ours = [(r["ours"]["weight"], r["exact"]) for r in rows if r["ours"]["verified"]]
+    return {
+        f"equal_to_{kind}exact": sum(1 for w, e in ours if abs(w - e) < 1e-9),
+        f"at_most_{kind}exact_plus_1": sum(1 for w, e in ours if w <= e + 1),
+    }
+
+
 def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for objective in ("mcd", "mcr"):
@@ -255,14 +264,7 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         else:
             ex = [r for r in rs if r.get("exact") is not None]
             s["exact_known"] = len(ex)
-            s["equal_to_exact"] = sum(
-                1
-                for r in ex
-                if r["ours"]["verified"] and abs(r["ours"]["weight"] - r["exact"]) < 1e-9
-            )
-            s["at_most_exact_plus_1"] = sum(
-                1 for r in ex if r["ours"]["verified"] and r["ours"]["weight"] <= r["exact"] + 1
-            )
+            s.update(_against_exact(ex, ""))
             s["below_exact"] = sum(
                 1 for r in ex if r["ours"]["verified"] and r["ours"]["weight"] < r["exact"] - 1e-9
             )
@@ -270,14 +272,7 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             # does not verify, its count is a bound no plan reaches. Also counted apart.
             vx = [r for r in ex if r["reference"].get("verified")]
             s["exact_verified_known"] = len(vx)
-            s["equal_to_verified_exact"] = sum(
-                1
-                for r in vx
-                if r["ours"]["verified"] and abs(r["ours"]["weight"] - r["exact"]) < 1e-9
-            )
-            s["at_most_verified_exact_plus_1"] = sum(
-                1 for r in vx if r["ours"]["verified"] and r["ours"]["weight"] <= r["exact"] + 1
-            )
+            s.update(_against_exact(vx, "verified_"))
         out[objective] = s
     return out
 

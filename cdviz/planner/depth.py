@@ -437,21 +437,6 @@ class DepthMap:
         return DepthRoute(route, depths)
 
 
-def depth_route(
-    world: World,
-    *,
-    kappa: float = KAPPAS[0],
-    crowding: float = 0.0,
-    one_heading: bool = False,
-    cancel: Callable[[], bool] | None = None,
-) -> Route | None:
-    """One depth route (see :class:`DepthMap`); None when the goal is unreachable."""
-    found = DepthMap(world, one_heading=one_heading, cancel=cancel).route(
-        kappa=kappa, crowding=crowding
-    )
-    return None if found is None else found.route
-
-
 BLOCKED_STEP = 1e30
 """The length given to an edge into a pose blocked after the lattice was built."""
 
@@ -554,4 +539,4 @@ def _nearest_free(free: np.ndarray, iy: int, ix: int, reach: int = 3) -> tuple[i
     return None if best is None else (best[1], best[2])
 
 
-__all__ = ["CROWDING", "KAPPAS", "DepthMap", "DepthRoute", "depth_route"]
+__all__ = ["CROWDING", "KAPPAS", "DepthMap", "DepthRoute"]

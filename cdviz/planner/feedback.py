@@ -60,7 +60,6 @@ class FeedbackSearch:
         self.settings = settings
         self.one_heading = one_heading
         self.cache = cache
-        self.max_steps = MAX_STEPS
         self.map: DepthMap | None = None
         self.factors: dict[str, float] = {}
         self.unclearable: dict[str, int] = {}
@@ -125,9 +124,9 @@ class FeedbackSearch:
             CdvizError: no new route (``exhausted`` is then set).
             CancelledError: cancelled while building the map or refining.
         """
-        if self.steps >= self.max_steps:
+        if self.steps >= MAX_STEPS:
             self.exhausted = True
-            raise CdvizError(f"{self.name}: {self.max_steps} routes tried")
+            raise CdvizError(f"{self.name}: {MAX_STEPS} routes tried")
         self.steps += 1
         found = self._next_route(cancel)
         if can_drive(self.world):
@@ -144,7 +143,7 @@ class FeedbackSearch:
                 self.world, self.settings, found.route, cancel=cancel, cache=self.cache
             )
         self.learn(found, plan)
-        self.exhausted = self.steps >= self.max_steps
+        self.exhausted = self.steps >= MAX_STEPS
         return plan
 
     def learn(self, found: DepthRoute, plan: Plan) -> None:
