@@ -84,7 +84,11 @@ def test_solve_removes_a_blocking_crate_and_the_page_shows_it_faded(fresh):
     app.animator.seek(1.0)  # the end of playback: the removed crate has faded out
     wait_for(lambda: app.view.faded[gone].opacity == REMOVED_OPACITY[1], 10, "faded out")
     time.sleep(2.0)
-    after = {oid: patch(page, xy) for oid, xy in centres.items()}
+    # Projected again: the view may have been re-framed since (the same world points).
+    after = {
+        o.id: patch(page, fresh.project((o.pose[0], o.pose[1], OBSTACLE_HEIGHT)))
+        for o in world.obstacles
+    }
     # Crate orange has little blue; faded over the light ground it is mostly ground.
     assert after[gone][2] > before[gone][2] + 80, (before[gone], after[gone])
     # Crates the plan neither removes nor pushes look as they did (a pushed one may
