@@ -1029,6 +1029,12 @@ def test_a_removed_obstacle_fades_out_and_is_counted(server):
         assert not app.view._obstacles[gone].handle.visible
         app.animator.seek(0.0)  # before the fade: the crate stands as it is
         assert not faded.visible and app.view._obstacles[gone].handle.visible
+        # A plan replaced at the end of playback (an anytime improvement, an edit) leaves
+        # no removed crate hidden: the next plan may not remove it.
+        app.animator.seek(1.0)
+        assert not app.view._obstacles[gone].handle.visible
+        app.view.show_plan(world, dataclasses.replace(view, moves=()))
+        assert app.view._obstacles[gone].handle.visible and not app.view.faded
         # A motion of "remove" and a max_displacement are refused together.
         import dataclasses as dc
 

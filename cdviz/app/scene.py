@@ -369,7 +369,9 @@ class SceneView:
         with self._lock:
             for node in self._plan_nodes:
                 node.remove()
-            self.set_originals_visible(list(self.displaced), True)
+            # Playback hid the originals of every moved obstacle, pushed or removed: show
+            # them all again (a removed one left hidden would vanish from the next plan).
+            self.set_originals_visible([*self.displaced, *self.faded], True)
             self.set_lit(set())
             self._plan_nodes = []
             self.lines = {}
