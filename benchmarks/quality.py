@@ -57,7 +57,7 @@ def _load() -> float:
         return float("nan")
 
 
-def suite(per_family: int, shipped: bool = True) -> list[World]:
+def suite(per_family: int, shipped: bool = True, seed: int = SEED) -> list[World]:
     """The shipped worlds, then ``per_family`` generated worlds of every family."""
     worlds = [load_world(n) for n in shipped_worlds()] if shipped else []
     for family in FAMILIES:
@@ -65,7 +65,7 @@ def suite(per_family: int, shipped: bool = True) -> list[World]:
             kwargs: dict[str, Any] = {}
             if family == "circles-sparse" and index % 2:
                 kwargs["robot"] = "circle"  # the issue's disk robot in a random field
-            worlds.append(generate_world(family, SEED, index, **kwargs))
+            worlds.append(generate_world(family, seed, index, **kwargs))
     return worlds
 
 
@@ -287,6 +287,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="2 worlds per family")
     parser.add_argument("--only", nargs="*", help="world names to run")
     parser.add_argument("--objectives", nargs="*", default=["mcd", "mcr"])
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=SEED,
+        help="seed of the generated suite (another: unseen worlds)",
+    )
+    parser.add_argument("--no-shipped", action="store_true", help="generated worlds only")
     parser.add_argument("-o", "--output", type=Path, default=RESULTS)
     parser.add_argument(
         "--cache",
@@ -296,7 +303,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     cache: dict[str, Any] = json.loads(args.cache.read_text()) if args.cache.exists() else {}
-    worlds = suite(2 if args.quick else args.per_family)
+    worlds = suite(2 if args.quick else args.per_family, not args.no_shipped, args.seed)
     if args.only:
         worlds = [w for w in worlds if w.name in set(args.only)]
     rows: list[dict[str, Any]] = []
@@ -306,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         "cpus": os.cpu_count(),
         "budget_s": args.budget,
         "ref_limit_s": args.ref_limit,
-        "seed": SEED,
+        "seed": args.seed,
         "started": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
     for n, world in enumerate(worlds):

@@ -367,7 +367,53 @@ class DepthMap:
             self.layers.append(_Layer(o.id, iy, ix, depth, gap))
         self.blocked = blocked
         self.lattice = _Lattice(grid, blocked, world)
+        self._body, self._pad = body, pad
         self.build_s = time.perf_counter() - t0
+
+    def route_past(
+        self,
+        poses: dict[str, tuple[float, float, float]],
+        gone: frozenset[str] = frozenset(),
+        *,
+        slack: float = 0.0,
+        kappa: float = KAPPAS[0],
+    ) -> DepthRoute | None:
+        """A route past the movable obstacles with those in ``poses`` standing there
+        instead of where the world has them, and those in ``gone`` taken away: it
+        reaches at most ``slack`` [m] into any of them (the robot's covering circles
+        stand out of its footprint: a path stage 2 cleared exactly needs some), and
+        pays ``kappa`` per metre of depth per metre as :meth:`route` does. The local
+        improvement of a plan (:mod:`cdviz.planner.shrink`) asks this with its pushed
+        obstacles pulled back part of the way. None: no such route on the grid."""
+        t0 = time.perf_counter()
+        world, grid = self.world, self.grid
+        blocked = self.blocked.copy()
+        cost = np.zeros(blocked.shape)
+
+        def add(h: int, iy: slice, ix: slice, d: np.ndarray) -> None:
+            blocked[h, iy, ix] |= d > slack
+            cost[h, iy, ix] += np.maximum(d, 0.0)
+
+        for layer in self.layers:
+            if layer.id in poses or layer.id in gone:
+                continue
+            for h, d in enumerate(layer.depth):
+                add(h, layer.iy, layer.ix, d)
+        for oid, pose in poses.items():
+            o = world.obstacle(oid)
+            geom = footprint(o.shape, pose)
+            iy, ix = _window(grid, geom.bounds, self._body.reach + 2 * grid.res)
+            if iy.stop <= iy.start or ix.stop <= ix.start:
+                continue
+            disk = (pose[0], pose[1], o.shape.radius) if isinstance(o.shape, Circle) else None
+            sd = _field(geom, grid, iy, ix, self._pad, disk)
+            shape = (iy.stop - iy.start, ix.stop - ix.start)
+            for h, d in enumerate(_depth_layers(sd, self._body, self._pad, shape)):
+                add(h, iy, ix, d)
+        cells = self.lattice.path(1.0 + kappa * cost, blocked, True)
+        if cells is None:
+            return None
+        return self._route(cells, {}, "shrink", t0)
 
     def route(
         self,
@@ -389,7 +435,7 @@ class DepthMap:
         (and still never goes deeper than an obstacle's ``max_displacement``).
         None: no route."""
         t0 = time.perf_counter()
-        world, grid = self.world, self.grid
+        world = self.world
         factors = factors or {}
         limits = limits or {}
         cost = np.zeros(self.blocked.shape)
@@ -410,6 +456,18 @@ class DepthMap:
         cells = self.lattice.path(1.0 + kappa * cost, blocked, blocked is not self.blocked)
         if cells is None:
             return None
+        depths = {}
+        for layer in self.layers:
+            deepest = max(layer.at(h, iy, ix) for h, iy, ix in cells)
+            if deepest > 1e-9:
+                depths[layer.id] = deepest
+        return self._route(cells, depths, "depth-1h" if self.one_heading else "depth", t0)
+
+    def _route(
+        self, cells: list[tuple[int, int, int]], depths: dict[str, float], name: str, t0: float
+    ) -> DepthRoute:
+        """The lattice path as a route from the start to the goal."""
+        world, grid = self.world, self.grid
         robot = world.robot
         poses = [robot.start]
         for h, iy, ix in cells:
@@ -420,13 +478,8 @@ class DepthMap:
         path = np.asarray(poses, dtype=float)
         if len(grid.headings) == 1 and isinstance(robot.shape, Circle):
             path[1:-1, 2] = robot.start[2]
-        depths = {}
-        for layer in self.layers:
-            deepest = max(layer.at(h, iy, ix) for h, iy, ix in cells)
-            if deepest > 1e-9:
-                depths[layer.id] = deepest
         route = Route(
-            name="depth-1h" if self.one_heading else "depth",
+            name=name,
             path=path,
             obstacle_ids=tuple(depths),
             cost=float(sum(depths.values())),

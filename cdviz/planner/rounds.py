@@ -25,6 +25,7 @@ from cdviz.planner.feedback import FeedbackSearch
 from cdviz.planner.pool import Found, Searches
 from cdviz.planner.refine import can_drive, drive_route, follow_route, preview_route
 from cdviz.planner.routes import Route, mcr_route
+from cdviz.planner.shrink import Shrink
 from cdviz.result import Plan
 from cdviz.world import Circle, PlannerSettings, World
 
@@ -53,6 +54,7 @@ class Run(Protocol):
     def cache(self) -> SolverCache | None: ...
 
     def first_motion(self, plan: Plan) -> None: ...
+    def verified_plans(self) -> list[Plan]: ...
     def cost_bound(self) -> float | None: ...
     def wants_repair(self, tag: str) -> bool: ...
     def wants_motion(self) -> bool: ...
@@ -253,9 +255,21 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     seen: list[Route] = []
     received = 0
     depth, first_depth = _depth_searches(run, world)
+    maps = list(depth)  # their depth maps, once built, serve the shrink too
     if not depth and world.movable and run.wants_motion():
         _preview(run, world)
     depth_steps = 0
+    # MCD, first round: the best verified plan so far, its pushes pulled back.
+    shrink = Shrink(world, run.settings) if run.objective == "mcd" and not tag else None
+
+    def shrink_step(best: Plan) -> None:
+        assert shrink is not None
+        for search in maps:
+            if search.map is not None:
+                shrink.maps.setdefault(search.one_heading, search.map)
+        run.attempt(
+            f"shrink{tag}", lambda: shrink.next(best, run.budget, run.cost_bound()), repaired
+        )
 
     def depth_step() -> None:
         nonlocal depth_steps
@@ -311,7 +325,12 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             # Every grid and depth route ran into an obstacle stage 2 cannot clear; the MPC
             # runs left seldom do better: re-plan with it fixed now (they run there too).
             break
-        if depth and (depth_steps < first_depth or not mpc):
+        shrinkable = shrink.pick(run.verified_plans()) if shrink is not None else None
+        if depth and depth_steps < first_depth:
+            depth_step()
+        elif shrinkable is not None and can_drive(world):
+            shrink_step(shrinkable)
+        elif depth and not mpc:
             depth_step()
         elif mpc:
             label, make = mpc.pop(0)

@@ -154,6 +154,9 @@ class _Run:
         self.on_improved = on_improved
         self.best: Plan | None = None
         self.best_name = ""
+        self.verified: list[Plan] = []
+        """Every verified plan so far, on the original world (the shrink starts from
+        the cheapest ones, not only the best: each pulls back differently)."""
         self.first_verified_s: float | None = None
         self.tried: list[_Tried] = []
         self.unclearable: Counter[str] = Counter()
@@ -203,6 +206,12 @@ class _Run:
         """Whether the caller's ``on_motion`` still waits for a first trajectory."""
         with self.lock:
             return self._on_motion is not None and self.accepting
+
+    def verified_plans(self) -> list[Plan]:
+        """The verified plans so far, cheapest first by the objective."""
+        with self.lock:
+            plans = list(self.verified)
+        return sorted(plans, key=lambda p: score(self.world, p, self.objective))
 
     def cost_bound(self) -> float | None:
         """MCD: the cost of the best verified plan (a candidate past it cannot win)."""
@@ -278,6 +287,8 @@ class _Run:
                     "" if plan.verified else (plan.problems[0] if plan.problems else ""),
                 )
             )
+            if plan.verified:
+                self.verified.append(plan)
             if not better(self.world, plan, self.best, self.objective):
                 return
             self.best, self.best_name = plan, name

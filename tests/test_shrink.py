@@ -1,0 +1,96 @@
+"""The shrink (cdviz.planner.shrink): a verified MCD plan's pushes pulled back.
+
+Real depth map, real drive, real displacement stage, real exact verification: a plan
+that shoves a crate out of a straight path is replaced by one that goes past it and
+pays a fraction of the push.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import shapely
+
+from cdviz.geometry import footprint, swept_path
+from cdviz.plan import verify_plan
+from cdviz.planner.depth import DepthMap
+from cdviz.planner.refine import drive_route
+from cdviz.planner.routes import Route
+from cdviz.planner.shrink import Shrink
+from cdviz.result import mcd_cost
+from cdviz.world import Box, Circle, Obstacle, PlannerSettings, Robot, World
+
+SETTINGS = PlannerSettings(objective="mcd")
+
+
+def hall() -> World:
+    """A corridor 3 m high, a crate (1 x 2 m) in its middle: 0.5 m above and below it, too
+    little for the disk robot (0.6 m across), so the crate must move."""
+    crate = Obstacle("crate", Box((1.0, 2.0)), pose=(5.0, 0.0, 0.0))
+    return World(
+        name="hall",
+        bounds=(0.0, -1.5, 10.0, 1.5),
+        robot=Robot(shape=Circle(0.3), start=(1.0, -0.85, 0.0), goal=(9.0, -0.85, 0.0)),
+        obstacles=(crate,),
+        planner=SETTINGS,
+    )
+
+
+def straight_along(world: World):
+    """The straight route at y = -0.85, driven and displaced: a real, verified plan that
+    pushes the crate up ~0.45 m, where hugging the wall needs ~0.15 m."""
+    path = np.array([[x, -0.85, 0.0] for x in np.linspace(1.0, 9.0, 81)])
+    route = Route("straight", path, ("crate",), 0.0, "heuristic", 0.1, 0.0)
+    plan = drive_route(world, SETTINGS, route)
+    assert plan.verified, plan.problems
+    return plan
+
+
+def test_route_past_goes_through_the_gap_the_pulled_back_crate_leaves():
+    """With the crate given a pose 0.3 m up, the gap below it (0.8 m) lets the robot
+    pass: a route exists and keeps clear of the crate there; with the crate where it
+    stands (0.5 m gaps) there is none."""
+    world = hall()
+    depth_map = DepthMap(world)
+    assert depth_map.route_past({}) is None  # the crate at its pose closes both gaps
+    found = depth_map.route_past({"crate": (5.0, 0.3, 0.0)})
+    assert found is not None
+    moved = footprint(world.obstacle("crate").shape, (5.0, 0.3, 0.0))
+    path = shapely.LineString(found.route.path[:, :2])
+    assert path.distance(moved) >= 0.3 - depth_map.grid.res
+
+
+def test_shrink_pulls_a_needless_push_back_and_the_plan_still_verifies():
+    """A plan that pushes the crate ~0.45 m is shrunk to a verified plan that pushes it
+    at most half as far (hugging the wall needs ~0.15 m). The exact check agrees."""
+    world = hall()
+    plan = straight_along(world)
+    before = mcd_cost(world, plan)
+    assert before > 0.4
+    shrink = Shrink(world, SETTINGS)
+    assert shrink.wants(plan)
+    shrunk = shrink.next(plan)
+    assert shrunk.verified, shrunk.problems
+    assert not verify_plan(world, shrunk)
+    assert 0.0 < mcd_cost(world, shrunk) < before / 2
+    # Between samples too: the swept robot misses the crate where the plan leaves it.
+    crate = next(d for d in shrunk.displaced if d.id == "crate")
+    swept = shapely.union_all(swept_path(world.robot.shape, np.asarray(shrunk.states)))
+    moved = footprint(world.obstacle("crate").shape, crate.to_pose)
+    assert swept.intersection(moved).area < 1e-9
+    # The same plan is not shrunk twice.
+    assert not shrink.wants(plan)
+
+
+def test_shrink_picks_the_cheapest_plan_not_shrunk_and_ignores_unverified_ones():
+    """``pick`` takes the cheapest verified plan it has not shrunk, skips unverified
+    ones, and gives up on plans far dearer than the best."""
+    world = hall()
+    plan = straight_along(world)
+    shrink = Shrink(world, SETTINGS)
+    unverified = dataclasses.replace(plan, verified=False)
+    assert shrink.pick([unverified]) is None
+    assert shrink.pick([plan]) is plan
+    shrink.tried.add(shrink._key(plan))
+    assert shrink.pick([plan]) is None
