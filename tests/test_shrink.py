@@ -69,8 +69,8 @@ def test_shrink_pulls_a_needless_push_back_and_the_plan_still_verifies():
     before = mcd_cost(world, plan)
     assert before > 0.4
     shrink = Shrink(world, SETTINGS)
-    assert shrink.wants(plan)
-    shrunk = shrink.next(plan)
+    assert shrink.level(plan) == 0
+    shrunk = shrink.next(plan, 0)
     assert shrunk.verified, shrunk.problems
     assert not verify_plan(world, shrunk)
     assert 0.0 < mcd_cost(world, shrunk) < before / 2
@@ -79,18 +79,20 @@ def test_shrink_pulls_a_needless_push_back_and_the_plan_still_verifies():
     swept = shapely.union_all(swept_path(world.robot.shape, np.asarray(shrunk.states)))
     moved = footprint(world.obstacle("crate").shape, crate.to_pose)
     assert swept.intersection(moved).area < 1e-9
-    # The same plan is not shrunk twice.
-    assert not shrink.wants(plan)
+    # The same plan is not shrunk twice at one level.
+    assert shrink.level(plan) == 1
 
 
 def test_shrink_picks_the_cheapest_plan_not_shrunk_and_ignores_unverified_ones():
-    """``pick`` takes the cheapest verified plan it has not shrunk, skips unverified
-    ones, and gives up on plans far dearer than the best."""
+    """``pick`` takes the cheapest verified plan with a shrink level left (and that
+    level), skips unverified ones."""
     world = hall()
     plan = straight_along(world)
     shrink = Shrink(world, SETTINGS)
     unverified = dataclasses.replace(plan, verified=False)
     assert shrink.pick([unverified]) is None
-    assert shrink.pick([plan]) is plan
-    shrink.tried.add(shrink._key(plan))
+    assert shrink.pick([plan]) == (plan, 0)
+    shrink.done[shrink._key(plan)] = 1
+    assert shrink.pick([plan]) == (plan, 1)
+    shrink.done[shrink._key(plan)] = 2
     assert shrink.pick([plan]) is None

@@ -557,7 +557,9 @@ class _Lattice:
             return None
         s = int(np.ravel_multi_index((0, *start), self.shape))
         t = int(np.ravel_multi_index((g_h, *goal), self.shape))
-        dist, pred = dijkstra(m, indices=s, return_predecessors=True)
+        # Limited: nothing is settled through a blocked edge (a far cheaper search on a
+        # map with much blocked).
+        dist, pred = dijkstra(m, indices=s, return_predecessors=True, limit=0.5 * BLOCKED_STEP)
         if not dist[t] < BLOCKED_STEP:
             return None
         out = []

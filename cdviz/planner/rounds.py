@@ -55,6 +55,7 @@ class Run(Protocol):
 
     def first_motion(self, plan: Plan) -> None: ...
     def verified_plans(self) -> list[Plan]: ...
+    def time_left(self) -> float: ...
     def cost_bound(self) -> float | None: ...
     def wants_repair(self, tag: str) -> bool: ...
     def wants_motion(self) -> bool: ...
@@ -262,13 +263,19 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     # MCD, first round: the best verified plan so far, its pushes pulled back.
     shrink = Shrink(world, run.settings) if run.objective == "mcd" and not tag else None
 
-    def shrink_step(best: Plan) -> None:
+    shrunk_last = False  # a shrink ran last: a depth step, if any is left, goes next
+
+    def shrink_step(best: Plan, level: int) -> None:
+        nonlocal shrunk_last
         assert shrink is not None
+        shrunk_last = True
         for search in maps:
             if search.map is not None:
                 shrink.maps.setdefault(search.one_heading, search.map)
         run.attempt(
-            f"shrink{tag}", lambda: shrink.next(best, run.budget, run.cost_bound()), repaired
+            f"shrink{level}{tag}",
+            lambda: shrink.next(best, level, run.budget, run.cost_bound()),
+            repaired,
         )
 
     def depth_step() -> None:
@@ -325,12 +332,15 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             # Every grid and depth route ran into an obstacle stage 2 cannot clear; the MPC
             # runs left seldom do better: re-plan with it fixed now (they run there too).
             break
-        shrinkable = shrink.pick(run.verified_plans()) if shrink is not None else None
+        shrinkable = None
+        if shrink is not None and can_drive(world) and not (shrunk_last and depth):
+            shrinkable = shrink.pick(run.verified_plans(), run.time_left())
         if depth and depth_steps < first_depth:
             depth_step()
-        elif shrinkable is not None and can_drive(world):
-            shrink_step(shrinkable)
-        elif depth and not mpc:
+        elif shrinkable is not None:
+            shrink_step(*shrinkable)
+        elif depth and (shrunk_last or not mpc):
+            shrunk_last = False
             depth_step()
         elif mpc:
             label, make = mpc.pop(0)

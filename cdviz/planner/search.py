@@ -207,6 +207,10 @@ class _Run:
         with self.lock:
             return self._on_motion is not None and self.accepting
 
+    def time_left(self) -> float:
+        """Seconds until the budget's deadline (negative past it)."""
+        return self.budget.deadline - time.perf_counter()
+
     def verified_plans(self) -> list[Plan]:
         """The verified plans so far, cheapest first by the objective."""
         with self.lock:

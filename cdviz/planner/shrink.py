@@ -37,8 +37,17 @@ BIG_PUSH = 0.1
 """Pushes longer than this [m] are also pulled back one obstacle at a time."""
 MAX_SINGLE = 4
 """At most this many obstacles are pulled back one at a time (the longest pushes)."""
-WITHIN = 2.5
+WITHIN = 1.5
 """Plans costing up to this many times the best are shrunk too (after the cheaper)."""
+TURNS_NEED_S = 0.5
+"""Budget left [s] a level-1 shrink needs to start (it takes 0.2-0.8 s here)."""
+MAX_TURNED = 2
+"""The longest this many pushes are also tried along each of :data:`DIRECTIONS`."""
+DIRECTIONS = 8
+"""Push directions tried for a long push (a door blocked across the route is often
+cheaper to slide along it, the route going round the end it leaves)."""
+FIRST_PULL = 0.8
+"""Another direction is tried first at this fraction of the push it would replace."""
 MIN_GAIN = 0.01
 """A shrunk plan cheaper by less than this share is not shrunk again."""
 MIN_PUSH = 0.02
@@ -54,6 +63,18 @@ def _between(a: Pose, b: Pose, alpha: float) -> Pose:
     )
 
 
+LEVELS = 2
+"""Shrinks per plan: 0 pulls the pushes back along themselves on the cheapest map (a
+few milliseconds a route); 1 also pushes the longest ones along other directions, on
+every map (a door slid along the wall instead of across the route)."""
+
+
+def _along(here: Pose, push: float, angle: float) -> Callable[[float], Pose]:
+    """Poses ``f * push`` [m] from ``here`` in direction ``angle``, not turned."""
+    ux, uy = math.cos(angle), math.sin(angle)
+    return lambda f: (here[0] + f * push * ux, here[1] + f * push * uy, here[2])
+
+
 class Shrink:
     """Shrinks plans on one world (its depth maps are built once, on first use)."""
 
@@ -61,95 +82,65 @@ class Shrink:
         self.world = world
         self.settings = settings
         self.maps: dict[bool, DepthMap] = {}
-        """By ``one_heading``: a non-circular robot is tried at its start heading first
-        (a finer grid: gaps the all-headings grid closes), then turning."""
-        self.tried: set[tuple[tuple[str, float], ...]] = set()
+        """By ``one_heading``: a non-circular robot is tried at its start heading (a
+        finer grid, a route in a few milliseconds), then turning."""
+        self.done: dict[tuple[tuple[str, float], ...], int] = {}
+        """Shrink levels run per plan (by its pushes)."""
 
-    def wants(self, plan: Plan | None) -> bool:
-        """Whether ``plan`` is a verified plan with pushes this has not shrunk yet."""
+    def level(self, plan: Plan | None) -> int | None:
+        """The next shrink level of ``plan``: None if it is unverified, pushes next to
+        nothing, or had every level."""
         if plan is None or not plan.verified:
-            return False
+            return None
         pushed = [d for d in plan.displaced if not d.removed]
         if sum(d.distance for d in pushed) < MIN_PUSH:
-            return False
-        return self._key(plan) not in self.tried
+            return None
+        level = self.done.get(self._key(plan), 0)
+        return level if level < LEVELS else None
 
-    def pick(self, plans: list[Plan]) -> Plan | None:
-        """The plan to shrink next among verified ``plans`` (cheapest first): the
-        cheapest one not shrunk yet, if it costs at most :data:`WITHIN` times the best
-        (one a little dearer may pull back much further: another side, another gap)."""
+    def pick(self, plans: list[Plan], time_left: float = math.inf) -> tuple[Plan, int] | None:
+        """The plan to shrink next among verified ``plans`` (cheapest first) and its
+        level: the cheapest one with a level left, if it costs at most :data:`WITHIN`
+        times the best (one a little dearer may pull back much further). Level 1 only
+        with :data:`TURNS_NEED_S` left (cut by the deadline it would be time lost)."""
         if not plans:
             return None
         limit = WITHIN * mcd_cost(self.world, plans[0])
         for plan in plans:
             if mcd_cost(self.world, plan) > limit:
                 return None
-            if self.wants(plan):
-                return plan
+            level = self.level(plan)
+            if level is not None and (level == 0 or time_left >= TURNS_NEED_S):
+                return plan, level
         return None
 
     @staticmethod
     def _key(plan: Plan) -> tuple[tuple[str, float], ...]:
         return tuple(sorted((d.id, round(d.distance, 3)) for d in plan.displaced))
 
-    def route(self, plan: Plan, stop: Callable[[], bool] | None = None) -> DepthRoute | None:
-        """The route past the plan's pushed obstacles pulled back the furthest a grid
-        allows (None: none pulled back at all)."""
-        kinds = (False,) if isinstance(self.world.robot.shape, Circle) else (True, False)
-        for one_heading in kinds:
-            if one_heading not in self.maps:
-                self.maps[one_heading] = DepthMap(self.world, one_heading=one_heading, cancel=stop)
-            found = self._route_on(self.maps[one_heading], plan, stop)
-            if found is not None:
-                return found
-        return None
+    def _map(self, one_heading: bool, stop: Callable[[], bool] | None) -> DepthMap:
+        if one_heading not in self.maps:
+            self.maps[one_heading] = DepthMap(self.world, one_heading=one_heading, cancel=stop)
+        return self.maps[one_heading]
 
-    def _route_on(
-        self, depth_map: DepthMap, plan: Plan, stop: Callable[[], bool] | None
+    def route(
+        self, plan: Plan, level: int = LEVELS - 1, stop: Callable[[], bool] | None = None
     ) -> DepthRoute | None:
-        slack = depth_map.grid.res
-        moves = {d.id: (d.from_pose, d.to_pose) for d in plan.displaced if not d.removed}
-        pushes = {d.id: d.distance for d in plan.displaced if not d.removed}
-        # A removed obstacle stays removed: nothing of it to avoid (the plan pays for it).
-        gone = frozenset(d.id for d in plan.displaced if d.removed)
-        alphas = dict.fromkeys(moves, 1.0)
-
-        def past(trial: dict[str, float]) -> DepthRoute | None:
-            poses = {oid: _between(*moves[oid], a) for oid, a in trial.items()}
-            return depth_map.route_past(poses, gone, slack=slack)
-
-        def bisect(ids: list[str]) -> DepthRoute | None:
-            """Pull ``ids`` back together as far as a route stays open."""
-            lo, hi, found = 0.0, 1.0, None
-            for _ in range(BISECTIONS):
-                if stop is not None and stop():
-                    break
-                mid = 0.5 * (lo + hi)
-                route = past({**alphas, **dict.fromkeys(ids, mid * alphas[ids[0]])})
-                if route is None:
-                    lo = mid
-                else:
-                    hi, found = mid, route
-            if found is not None:
-                for oid in ids:
-                    alphas[oid] *= hi
-            return found
-
-        best = bisect(list(moves))  # all together: the cheapest to find
-        # Then the biggest pushes one by one (a graze elsewhere cannot be pulled back).
-        big = sorted((oid for oid in moves if pushes[oid] > BIG_PUSH), key=lambda o: -pushes[o])
-        for oid in big[:MAX_SINGLE]:
-            best = bisect([oid]) or best
-        if best is None:
-            return None
-        # The shortcuts the drive takes stay clear of the obstacles where the route was
-        # found clear of them (:func:`refine._smoothing`).
-        targets = tuple((oid, _between(*moves[oid], a)) for oid, a in alphas.items())
-        return dataclasses.replace(best, route=dataclasses.replace(best.route, targets=targets))
+        """The route past the plan's pushed obstacles moved the least a grid allows at
+        this level (None: no cheaper poses found)."""
+        circle = isinstance(self.world.robot.shape, Circle)
+        kinds = (False,) if circle else ((True,) if level == 0 else (True, False))
+        found: list[tuple[float, DepthRoute]] = []
+        for one_heading in kinds:
+            result = _Pulls(self._map(one_heading, stop), plan, stop).run(turn=level > 0)
+            if result is not None:
+                found.append(result)
+        return min(found, key=lambda f: f[0])[1] if found else None
 
     def next(
         self,
         plan: Plan,
+        level: int = LEVELS - 1,
         cancel: Cancel | None = None,
         cost_bound: float | None = None,
     ) -> Plan:
@@ -159,17 +150,114 @@ class Shrink:
             CdvizError: no route past the obstacles pulled back.
             CancelledError: cancelled while refining.
         """
-        self.tried.add(self._key(plan))
+        self.done[self._key(plan)] = level + 1
         stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
-        found = self.route(plan, stop)
+        found = self.route(plan, level, stop)
         if found is None:
             raise CdvizError("shrink: no route past the pushed obstacles pulled back")
         shrunk = drive_route(
             self.world, self.settings, found.route, cancel=cancel, cost_bound=cost_bound
         )
         if mcd_cost(self.world, shrunk) > (1.0 - MIN_GAIN) * mcd_cost(self.world, plan):
-            self.tried.add(self._key(shrunk))  # no gain: shrinking it again would repeat this
+            # No gain: shrinking it again would repeat this.
+            self.done[self._key(shrunk)] = LEVELS
         return shrunk
+
+
+class _Pulls:
+    """The search for cheaper poses of one plan's pushed obstacles on one depth map."""
+
+    def __init__(self, depth_map: DepthMap, plan: Plan, stop: Callable[[], bool] | None):
+        self.map = depth_map
+        self.stop = stop or (lambda: False)
+        self.world = depth_map.world
+        self.start = {d.id: d.from_pose for d in plan.displaced if not d.removed}
+        self.poses = {d.id: d.to_pose for d in plan.displaced if not d.removed}
+        # A removed obstacle stays removed: nothing of it to avoid (the plan pays for it).
+        self.gone = frozenset(d.id for d in plan.displaced if d.removed)
+        self.route: DepthRoute | None = None
+
+    def push(self, oid: str, pose: Pose) -> float:
+        a = self.start[oid]
+        return math.hypot(pose[0] - a[0], pose[1] - a[1])
+
+    def past(self, trial: dict[str, Pose]) -> DepthRoute | None:
+        return self.map.route_past(trial, self.gone, slack=self.map.grid.res)
+
+    def smallest(
+        self, pose_at: Callable[[float], Pose], oid: str, top: float
+    ) -> tuple[float, DepthRoute] | None:
+        """The smallest fraction ``f`` in (0, ``top``] (to within the bisections) whose
+        ``pose_at(f)`` for ``oid`` leaves a route open, and that route."""
+        found = self.past({**self.poses, oid: pose_at(top)})
+        if found is None:
+            return None
+        lo, hi = 0.0, top
+        for _ in range(BISECTIONS - 1):
+            if self.stop():
+                break
+            mid = 0.5 * (lo + hi)
+            route = self.past({**self.poses, oid: pose_at(mid)})
+            if route is None:
+                lo = mid
+            else:
+                hi, found = mid, route
+        return hi, found
+
+    def together(self) -> None:
+        """All pushes pulled back along themselves by one fraction."""
+        lo, hi = 0.0, 1.0
+        for _ in range(BISECTIONS):
+            if self.stop():
+                return
+            mid = 0.5 * (lo + hi)
+            trial = {oid: _between(self.start[oid], p, mid) for oid, p in self.poses.items()}
+            route = self.past(trial)
+            if route is None:
+                lo = mid
+            else:
+                hi, self.route = mid, route
+        if hi < 1.0:
+            self.poses = {oid: _between(self.start[oid], p, hi) for oid, p in self.poses.items()}
+
+    def one(self, oid: str, turn: bool) -> None:
+        """``oid`` pulled back along its push; with ``turn``, also pushed instead along
+        each of :data:`DIRECTIONS` (clear of the route on another side): the least push
+        that leaves a route open wins."""
+        now = self.push(oid, self.poses[oid])
+        here, there = self.start[oid], self.poses[oid]
+        options: list[Callable[[float], Pose]] = [lambda f: _between(here, there, f)]
+        o = self.world.obstacle(oid)
+        if turn and o.motion in ("translate", "rigid"):
+            options += [_along(here, now, 2 * math.pi * k / DIRECTIONS) for k in range(DIRECTIONS)]
+        best: tuple[float, Pose, DepthRoute] | None = None
+        for pose_at in options:
+            if self.stop():
+                break
+            top = FIRST_PULL if best is None else min(FIRST_PULL, best[0])
+            found = self.smallest(pose_at, oid, top)
+            if found is not None and (best is None or found[0] < best[0]):
+                best = (found[0], pose_at(found[0]), found[1])
+        if best is not None:
+            self.poses[oid] = best[1]
+            self.route = best[2]
+
+    def run(self, turn: bool) -> tuple[float, DepthRoute] | None:
+        """(Predicted total push [m], the route), or None when nothing was pulled back.
+        ``turn``: the longest pushes are also tried along other directions."""
+        self.together()
+        longest = sorted(self.poses, key=lambda oid: -self.push(oid, self.poses[oid]))
+        big = [oid for oid in longest if self.push(oid, self.poses[oid]) > BIG_PUSH]
+        for k, oid in enumerate(big[:MAX_SINGLE]):
+            self.one(oid, turn=turn and k < MAX_TURNED)
+        if self.route is None:
+            return None
+        # The shortcuts the drive takes stay clear of the obstacles where the route was
+        # found clear of them (:func:`refine._smoothing`).
+        targets = tuple(self.poses.items())
+        route = dataclasses.replace(self.route.route, targets=targets)
+        total = sum(self.push(oid, p) for oid, p in self.poses.items())
+        return total, dataclasses.replace(self.route, route=route)
 
 
 __all__ = ["Shrink"]
