@@ -96,3 +96,40 @@ def test_shrink_picks_the_cheapest_plan_not_shrunk_and_ignores_unverified_ones()
     assert shrink.pick([plan]) == (plan, 1)
     shrink.done[shrink._key(plan)] = 2
     assert shrink.pick([plan]) is None
+
+
+def door() -> World:
+    """A wall at x = 5 with a 1.2 m opening; a tall crate (0.4 x 3 m) stands right
+    behind it, across the opening. Pushed down out of a straight path it moves ~1.75 m;
+    slid right, away from the wall, ~0.5 m opens a way down the gap and under it."""
+    walls = [
+        Obstacle("wall-top", Box((0.2, 3.4)), pose=(5.0, 2.3, 0.0), movable=False),
+        Obstacle("wall-low", Box((0.2, 3.4)), pose=(5.0, -2.3, 0.0), movable=False),
+    ]
+    crate = Obstacle("crate", Box((0.4, 3.0)), pose=(5.35, 0.0, 0.0))
+    return World(
+        name="door",
+        bounds=(0.0, -4.0, 10.0, 4.0),
+        robot=Robot(shape=Circle(0.25), start=(2.0, 0.0, 0.0), goal=(8.0, 0.0, 0.0)),
+        obstacles=(*walls, crate),
+        planner=SETTINGS,
+    )
+
+
+def test_level_one_slides_a_door_along_its_wall_where_pulling_back_cannot():
+    """The straight plan pushes the crate down ~1.75 m. Pulled back along that push
+    (level 0) it still needs well over a metre (the robot must pass the opening below
+    the crate's end); level 1 tries other directions and slides it ~0.5 m right
+    instead: a verified plan costing less than half of level 0's."""
+    world = door()
+    path = np.array([[x, 0.0, 0.0] for x in np.linspace(2.0, 8.0, 61)])
+    plan = drive_route(
+        world, SETTINGS, Route("straight", path, ("crate",), 0.0, "heuristic", 0.1, 0.0)
+    )
+    assert plan.verified and mcd_cost(world, plan) > 1.5
+    back = Shrink(world, SETTINGS).next(plan, 0)
+    slid = Shrink(world, SETTINGS).next(plan, 1)
+    assert back.verified and slid.verified, (back.problems, slid.problems)
+    assert mcd_cost(world, back) > 1.0
+    assert mcd_cost(world, slid) < 0.5 * mcd_cost(world, back)
+    assert not verify_plan(world, slid)
