@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from scipy.ndimage import distance_transform_edt
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from shapely.geometry.base import BaseGeometry
@@ -377,17 +378,22 @@ class DepthMap:
         *,
         slack: float = 0.0,
         kappa: float = KAPPAS[0],
+        within: np.ndarray | None = None,
     ) -> DepthRoute | None:
         """A route past the movable obstacles with those in ``poses`` standing there
         instead of where the world has them, and those in ``gone`` taken away: it
         reaches at most ``slack`` [m] into any of them (the robot's covering circles
         stand out of its footprint: a path stage 2 cleared exactly needs some), and
-        pays ``kappa`` per metre of depth per metre as :meth:`route` does. The local
+        pays ``kappa`` per metre of depth per metre as :meth:`route` does. ``within``:
+        a (ny, nx) mask of the cells the route may use (:meth:`band`: a search near a
+        known path settles a fraction of the grid). The local
         improvement of a plan (:mod:`cdviz.planner.shrink`) asks this with its pushed
         obstacles pulled back part of the way. None: no such route on the grid."""
         t0 = time.perf_counter()
         world, grid = self.world, self.grid
         blocked = self.blocked.copy()
+        if within is not None:
+            blocked |= ~within[None, :, :]
         cost = np.zeros(blocked.shape)
 
         def add(h: int, iy: slice, ix: slice, d: np.ndarray) -> None:
@@ -414,6 +420,16 @@ class DepthMap:
         if cells is None:
             return None
         return self._route(cells, {}, "shrink", t0)
+
+    def band(self, path: np.ndarray, width: float) -> np.ndarray:
+        """The (ny, nx) mask of cells within ``width`` [m] of the poses ``path`` (N, 2+)
+        passes through, and of the start's and the goal's cells."""
+        grid = self.grid
+        near = np.zeros((grid.ny, grid.nx), dtype=bool)
+        for x, y in np.asarray(path, dtype=float)[:, :2]:
+            near[grid.cell(x, y)] = True
+        reach = distance_transform_edt(~near) * grid.res
+        return reach <= width
 
     def route(
         self,

@@ -19,6 +19,8 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from cdviz.cancel import Cancel
 from cdviz.errors import CdvizError
 from cdviz.planner.depth import DepthMap
@@ -41,13 +43,19 @@ WITHIN = 1.5
 """Plans costing up to this many times the best are shrunk too (after the cheaper)."""
 TURNS_NEED_S = 0.5
 """Budget left [s] a level-1 shrink needs to start (it takes 0.2-0.8 s here)."""
+SEARCH_LAYERS = 192
+"""Route searches one shrink may run per map, in map layers: 192 on a one-heading map
+(a few milliseconds each), 24 on a map of 8 headings (each costs about 8 times as much)."""
+BAND = 2.0
+"""Routes are searched within this distance [m] of the plan's path."""
 MAX_TURNED = 2
 """The longest this many pushes are also tried along each of :data:`DIRECTIONS`."""
 DIRECTIONS = 8
 """Push directions tried for a long push (a door blocked across the route is often
 cheaper to slide along it, the route going round the end it leaves)."""
 FIRST_PULL = 0.8
-"""Another direction is tried first at this fraction of the push it would replace."""
+"""An option is tried first at this fraction of the push it would replace (or of the
+best option's so far)."""
 MIN_GAIN = 0.01
 """A shrunk plan cheaper by less than this share is not shrunk again."""
 MIN_PUSH = 0.02
@@ -132,7 +140,12 @@ class Shrink:
         kinds = (False,) if circle else ((True,) if level == 0 else (True, False))
         found: list[tuple[float, DepthRoute]] = []
         for one_heading in kinds:
-            result = _Pulls(self._map(one_heading, stop), plan, stop).run(turn=level > 0)
+            depth_map = self._map(one_heading, stop)
+            pulls = _Pulls(depth_map, plan, stop, SEARCH_LAYERS)
+            # The all-headings map of a non-circular robot is 8 times the size: there
+            # only the turned pushes (what a turning robot adds: a gap it fits sideways).
+            turned_only = not circle and not one_heading
+            result = pulls.run(turn=level > 0, pull_back=not turned_only)
             if result is not None:
                 found.append(result)
         return min(found, key=lambda f: f[0])[1] if found else None
@@ -167,8 +180,17 @@ class Shrink:
 class _Pulls:
     """The search for cheaper poses of one plan's pushed obstacles on one depth map."""
 
-    def __init__(self, depth_map: DepthMap, plan: Plan, stop: Callable[[], bool] | None):
+    def __init__(
+        self,
+        depth_map: DepthMap,
+        plan: Plan,
+        stop: Callable[[], bool] | None,
+        work: int = 10**9,
+    ):
         self.map = depth_map
+        self.work = work
+        """Route searches left, in map layers (an all-headings map's search costs its
+        headings): the search ends, keeping what it found, when they run out."""
         self.stop = stop or (lambda: False)
         self.world = depth_map.world
         self.start = {d.id: d.from_pose for d in plan.displaced if not d.removed}
@@ -176,13 +198,19 @@ class _Pulls:
         # A removed obstacle stays removed: nothing of it to avoid (the plan pays for it).
         self.gone = frozenset(d.id for d in plan.displaced if d.removed)
         self.route: DepthRoute | None = None
+        # Routes past obstacles pulled back stay near the plan's path: searched there.
+        self.within = depth_map.band(np.asarray(plan.states), BAND)
 
     def push(self, oid: str, pose: Pose) -> float:
         a = self.start[oid]
         return math.hypot(pose[0] - a[0], pose[1] - a[1])
 
     def past(self, trial: dict[str, Pose]) -> DepthRoute | None:
-        return self.map.route_past(trial, self.gone, slack=self.map.grid.res)
+        layers = len(self.map.grid.headings)
+        if self.work < layers:
+            return None  # out of searches: as if closed
+        self.work -= layers
+        return self.map.route_past(trial, self.gone, slack=self.map.grid.res, within=self.within)
 
     def smallest(
         self, pose_at: Callable[[float], Pose], oid: str, top: float
@@ -234,7 +262,8 @@ class _Pulls:
         for pose_at in options:
             if self.stop():
                 break
-            top = FIRST_PULL if best is None else min(FIRST_PULL, best[0])
+            # Each further option must beat the best so far by a step (prunes most).
+            top = FIRST_PULL * (1.0 if best is None else best[0])
             found = self.smallest(pose_at, oid, top)
             if found is not None and (best is None or found[0] < best[0]):
                 best = (found[0], pose_at(found[0]), found[1])
@@ -242,14 +271,17 @@ class _Pulls:
             self.poses[oid] = best[1]
             self.route = best[2]
 
-    def run(self, turn: bool) -> tuple[float, DepthRoute] | None:
+    def run(self, turn: bool, pull_back: bool = True) -> tuple[float, DepthRoute] | None:
         """(Predicted total push [m], the route), or None when nothing was pulled back.
-        ``turn``: the longest pushes are also tried along other directions."""
-        self.together()
+        ``turn``: the longest pushes are also tried along other directions; without
+        ``pull_back`` only that (not the pulls along the pushes themselves)."""
+        if pull_back:
+            self.together()
         longest = sorted(self.poses, key=lambda oid: -self.push(oid, self.poses[oid]))
         big = [oid for oid in longest if self.push(oid, self.poses[oid]) > BIG_PUSH]
         for k, oid in enumerate(big[:MAX_SINGLE]):
-            self.one(oid, turn=turn and k < MAX_TURNED)
+            if pull_back or (turn and k < MAX_TURNED):
+                self.one(oid, turn=turn and k < MAX_TURNED)
         if self.route is None:
             return None
         # The shortcuts the drive takes stay clear of the obstacles where the route was
