@@ -70,7 +70,7 @@ class Run(Protocol):
     def consider(self, name: str, plan: Plan, seconds: float, world: World | None) -> None: ...
 
 
-SEARCH_SHARE = 0.25
+SEARCH_SHARE = 0.35
 """Share of the time budget one grid search may use (at least MIN_SEARCH_S)."""
 MIN_SEARCH_S = 0.5
 """A grid search gets at least this long [s] (its greedy pass always finishes)."""
