@@ -6,8 +6,9 @@ the revision that commit will make). What it finds is shown while the drag is he
 the scene already shows that very world, since the mesh follows the gizmo. The drag's
 end adopts the solve when it commits exactly that world, instead of starting from
 nothing; moving on, or an end that is refused, cancels it and takes its plan off the
-screen. In Chromium with software WebGL the drag's end reached the server 0.4-1.1 s
-after mouse-up while its last live update had arrived 0.3-1.0 s before it.
+screen. In headless Chromium with software WebGL the drag's end reached the server
+up to 0.7 s after mouse-up (median 0.4-0.56 s, benchmarks/app.py) while its last live
+update had arrived well before it.
 """
 
 from __future__ import annotations

@@ -213,7 +213,7 @@ def drive_route(
     if cost_bound is not None and (stage2.cut_by_bound or mcd_cost(world, plan) > cost_bound):
         why = f"costs more than the best plan so far ({cost_bound:.3f}): not checked"
         return dataclasses.replace(plan, verified=False, problems=(why,))
-    return checked_plan(world, plan)
+    return checked_plan(world, plan, cancel)  # the exact check takes up to 0.7 s on abcd
 
 
 MAX_DRIVE_STEPS = 4000
