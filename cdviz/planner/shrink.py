@@ -10,6 +10,14 @@ one the grid finds (a bisection, a few Dijkstras) is driven and displaced like a
 candidate. Stage 2 then pays at most about ``alpha`` of each push (often less: it
 is free to push another way), and the exact check decides. A better plan is shrunk
 again.
+
+Two levels per plan (:data:`LEVELS`): level 0 pulls back along the pushes, all
+together and then the longest one by one, on the cheapest map; level 1 also tries
+the two longest pushes along :data:`DIRECTIONS` other directions, on the
+all-headings map of a non-circular robot too (a crate across a doorway is often
+cheaper slid along the wall, the robot turned through the gap it leaves). The
+searches stay near the plan's path (:data:`BAND`) and are capped per map
+(:data:`SEARCH_LAYERS`), so a shrink costs a few tenths of a second.
 """
 
 from __future__ import annotations
@@ -33,6 +41,10 @@ if TYPE_CHECKING:
 
 Pose = tuple[float, float, float]
 
+LEVELS = 2
+"""Shrinks per plan: 0 pulls the pushes back along themselves on the cheapest map (a
+few milliseconds a route); 1 also pushes the longest ones along other directions, on
+every map (a door slid along the wall instead of across the route)."""
 BISECTIONS = 3
 """Halvings of the interval of ``alpha`` per pull (the last open one is within 1/8)."""
 BIG_PUSH = 0.1
@@ -69,12 +81,6 @@ def _between(a: Pose, b: Pose, alpha: float) -> Pose:
         a[1] + alpha * (b[1] - a[1]),
         a[2] + alpha * turn,
     )
-
-
-LEVELS = 2
-"""Shrinks per plan: 0 pulls the pushes back along themselves on the cheapest map (a
-few milliseconds a route); 1 also pushes the longest ones along other directions, on
-every map (a door slid along the wall instead of across the route)."""
 
 
 def _along(here: Pose, push: float, angle: float) -> Callable[[float], Pose]:
