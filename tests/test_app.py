@@ -55,6 +55,23 @@ def server():
     server.stop()
 
 
+def straight_plan(world, **fields):
+    """An unverified one-step plan from the start straight to the goal (what a solve
+    shows before anything is checked); ``fields`` override the Plan's."""
+    from cdviz.result import Plan
+
+    return Plan(
+        world=world.name,
+        objective="mcd",
+        settings={},
+        dt=0.1,
+        states=(world.robot.start, world.robot.goal),
+        controls=((0.0, 0.0, 0.0),),
+        verified=False,
+        **fields,
+    )
+
+
 FAST_BUDGET_S = 1.0
 """Time budget of the default strategy in these tests [s]: keeps them fast."""
 
@@ -393,17 +410,7 @@ def test_solve_on_edit_shows_the_plan_of_the_latest_world(server, tutorial):
 def test_a_failed_solve_takes_its_first_trajectory_off_the_screen(server, tutorial):
     """A solve that drew its first trajectory and then failed leaves no plan on screen:
     the unverified path goes, and the results say why the solve failed."""
-    from cdviz.result import Plan
-
-    motion = Plan(
-        world=tutorial.name,
-        objective="mcd",
-        settings={},
-        dt=0.1,
-        states=(tutorial.robot.start, tutorial.robot.goal),
-        controls=((0.0, 0.0, 0.0),),
-        verified=False,
-    )
+    motion = straight_plan(tutorial)
     drawn = threading.Event()
 
     def failing(world, settings, *, progress, cancel, interim):
@@ -481,18 +488,8 @@ def test_an_improvement_by_path_length_alone_says_so():
 
 def test_unverified_plan_is_labelled_with_its_problems(tutorial):
     from cdviz.app.planview import plan_view, results_markdown
-    from cdviz.result import Plan
 
-    plan = Plan(
-        world=tutorial.name,
-        objective="mcd",
-        settings={},
-        dt=0.1,
-        states=(tutorial.robot.start, tutorial.robot.goal),
-        controls=((0.0, 0.0, 0.0),),
-        verified=False,
-        problems=("robot overlaps c1 at step 3",),
-    )
+    plan = straight_plan(tutorial, problems=("robot overlaps c1 at step 3",))
     text = results_markdown(plan_view(tutorial, plan))
     assert "Unverified plan" in text and "robot overlaps c1 at step 3" in text
     assert "| reached goal | no |" in text

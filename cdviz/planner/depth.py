@@ -369,6 +369,7 @@ class DepthMap:
         self.blocked = blocked
         self.lattice = _Lattice(grid, blocked, world)
         self._body, self._pad = body, pad
+        self._posed: dict[tuple[str, tuple[float, float, float]], _Posed | None] = {}
         self.build_s = time.perf_counter() - t0
 
     def route_past(
@@ -377,20 +378,18 @@ class DepthMap:
         gone: frozenset[str] = frozenset(),
         *,
         slack: float = 0.0,
-        kappa: float = KAPPAS[0],
         within: np.ndarray | None = None,
     ) -> DepthRoute | None:
         """A route past the movable obstacles with those in ``poses`` standing there
         instead of where the world has them, and those in ``gone`` taken away: it
         reaches at most ``slack`` [m] into any of them (the robot's covering circles
         stand out of its footprint: a path stage 2 cleared exactly needs some), and
-        pays ``kappa`` per metre of depth per metre as :meth:`route` does. ``within``:
+        pays for depth as :meth:`route` does at its first ``kappa``. ``within``:
         a (ny, nx) mask of the cells the route may use (:meth:`band`: a search near a
         known path settles a fraction of the grid). The local
         improvement of a plan (:mod:`cdviz.planner.shrink`) asks this with its pushed
         obstacles pulled back part of the way. None: no such route on the grid."""
         t0 = time.perf_counter()
-        world, grid = self.world, self.grid
         blocked = self.blocked.copy()
         if within is not None:
             blocked |= ~within[None, :, :]
@@ -406,20 +405,36 @@ class DepthMap:
             for h, d in enumerate(layer.depth):
                 add(h, layer.iy, layer.ix, d)
         for oid, pose in poses.items():
-            o = world.obstacle(oid)
-            geom = footprint(o.shape, pose)
-            iy, ix = _window(grid, geom.bounds, self._body.reach + 2 * grid.res)
-            if iy.stop <= iy.start or ix.stop <= ix.start:
-                continue
-            disk = (pose[0], pose[1], o.shape.radius) if isinstance(o.shape, Circle) else None
-            sd = _field(geom, grid, iy, ix, self._pad, disk)
-            shape = (iy.stop - iy.start, ix.stop - ix.start)
-            for h, d in enumerate(_depth_layers(sd, self._body, self._pad, shape)):
-                add(h, iy, ix, d)
-        cells = self.lattice.path(1.0 + kappa * cost, blocked, True)
+            posed = self._posed_depth(oid, pose)
+            if posed is not None:
+                iy, ix, layers = posed
+                for h, d in enumerate(layers):
+                    add(h, iy, ix, d)
+        cells = self.lattice.path(1.0 + KAPPAS[0] * cost, blocked, True)
         if cells is None:
             return None
         return self._route(cells, {}, "shrink", t0)
+
+    def _posed_depth(self, oid: str, pose: tuple[float, float, float]) -> _Posed | None:
+        """(window rows, window columns, depth per heading) of obstacle ``oid`` standing
+        at ``pose``; None off the grid. Kept per pose: a shrink asks for the same poses
+        of the obstacles it is not moving in every search."""
+        key = (oid, pose)
+        if key not in self._posed:
+            if len(self._posed) >= POSED_KEPT:
+                self._posed.clear()
+            grid = self.grid
+            o = self.world.obstacle(oid)
+            geom = footprint(o.shape, pose)
+            iy, ix = _window(grid, geom.bounds, self._body.reach + 2 * grid.res)
+            if iy.stop <= iy.start or ix.stop <= ix.start:
+                self._posed[key] = None
+            else:
+                disk = (pose[0], pose[1], o.shape.radius) if isinstance(o.shape, Circle) else None
+                sd = _field(geom, grid, iy, ix, self._pad, disk)
+                shape = (iy.stop - iy.start, ix.stop - ix.start)
+                self._posed[key] = (iy, ix, _depth_layers(sd, self._body, self._pad, shape))
+        return self._posed[key]
 
     def band(self, path: np.ndarray, width: float) -> np.ndarray:
         """The (ny, nx) mask of cells within ``width`` [m] of the poses ``path`` (N, 2+)
@@ -505,6 +520,11 @@ class DepthMap:
         )
         return DepthRoute(route, depths)
 
+
+POSED_KEPT = 64
+"""Obstacle poses whose depth :meth:`DepthMap.route_past` keeps, then it starts over
+(each is a window of the grid per heading: a bound on the memory it holds)."""
+_Posed = tuple[slice, slice, list[np.ndarray]]
 
 BLOCKED_STEP = 1e30
 """The length given to an edge into a pose blocked after the lattice was built."""

@@ -261,7 +261,11 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         _preview(run, world)
     depth_steps = 0
     # MCD, first round: the best verified plan so far, its pushes pulled back.
-    shrink = Shrink(world, run.settings) if run.objective == "mcd" and not tag else None
+    shrink = (
+        Shrink(world, run.settings)
+        if run.objective == "mcd" and not tag and can_drive(world)
+        else None
+    )
 
     shrunk_last = False  # a shrink ran last: a depth step, if any is left, goes next
 
@@ -333,7 +337,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             # runs left seldom do better: re-plan with it fixed now (they run there too).
             break
         shrinkable = None
-        if shrink is not None and can_drive(world) and not (shrunk_last and depth):
+        if shrink is not None and not (shrunk_last and depth):
             shrinkable = shrink.pick(run.verified_plans(), run.time_left())
         if depth and depth_steps < first_depth:
             depth_step()
