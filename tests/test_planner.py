@@ -6,6 +6,7 @@ takes a few seconds. Budgets are generous so no result depends on machine load.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -88,9 +89,10 @@ def test_free_path_world_displaces_nothing_for_mcd():
 
 
 def test_only_a_repair_round_finds_the_plan():
-    """Every first-round candidate runs into the rotate-only circle, which stage 2 cannot
-    clear; made fixed, the next round slides the two bars out of the channel."""
+    """MCD: every first-round candidate runs into the rotate-only circle, which stage 2
+    cannot clear; made fixed, the next round slides the two bars out of the channel."""
     world = channel_world()
+    world = dataclasses.replace(world, planner=PlannerSettings(objective="mcd"))
     plan = solve(world, time_budget=20.0)  # no verified plan in round 1: nothing is cut
     assert plan.verified, plan.problems
     assert "+repair" in metric(plan, "candidate")
@@ -98,6 +100,21 @@ def test_only_a_repair_round_finds_the_plan():
     first_round = [c for c in metric(plan, "candidates") if "+repair" not in c["name"]]
     assert first_round and not any(c["verified"] for c in first_round)
     assert not two_stage(world, seed="off").verified
+
+
+def test_mcr_fixes_what_stage_two_could_not_clear_within_the_round():
+    """MCR on the same world: once stage 2 reports the circle unclearable, an exact search
+    with it fixed runs in the first round (no repair round needed) and slides the bars;
+    before it, every candidate had failed."""
+    world = channel_world()
+    plan = solve(world, time_budget=20.0)
+    assert plan.verified, plan.problems
+    assert verify_plan(world, plan) == ()
+    assert metric(plan, "candidate").startswith("mcr-fixed")
+    assert {d.id for d in plan.displaced} == {"bar-1", "bar-2"}
+    names = [c["name"] for c in metric(plan, "candidates")]
+    fixed = next(k for k, n in enumerate(names) if n.startswith("mcr-fixed"))
+    assert not any(c["verified"] for c in metric(plan, "candidates")[:fixed])
 
 
 def test_no_plan_says_which_obstacle_and_which_limit():

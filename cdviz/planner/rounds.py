@@ -11,6 +11,7 @@ translates; :func:`routes.grid_size`), then the searches over headings.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import queue
 from collections import deque
@@ -59,6 +60,7 @@ class Run(Protocol):
     def cost_bound(self) -> float | None: ...
     def wants_repair(self, tag: str) -> bool: ...
     def wants_motion(self) -> bool: ...
+    def unclearable_ids(self) -> frozenset[str]: ...
     def grid_arrived(self) -> None: ...
 
     def stop(self) -> bool: ...
@@ -80,6 +82,14 @@ DEPTH_FIRST_STEPS = 2
 """MCD: feedback depth steps run before the paper's MPC and the route followers (a
 driven depth route is verified in a few tenths of a second and usually the best
 candidate; the MPC runs are kept for what the grids miss)."""
+
+
+LIMIT_FIXES = 4
+"""MCR, some motion limited: quick exact searches run here with the obstacles stage 2
+could not clear so far made fixed (one each time that set grows, at most this many).
+The MCR routes ignore ``motion`` and ``max_displacement``; a few tenths of a second
+each, this finds the fewest obstacles among those that can be cleared long before a
+repair round would start (which waits until no verified plan exists at all)."""
 
 
 MPC_LABELS = frozenset({"paper", "default"})
@@ -201,6 +211,29 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
     return searches, DEPTH_FIRST_STEPS if run.objective == "mcd" else 1
 
 
+def _fixed(world: World, ids: frozenset[str]) -> World:
+    """``world`` with the obstacles ``ids`` made fixed."""
+    for oid in sorted(ids):
+        world = world.replace_obstacle(dataclasses.replace(world.obstacle(oid), movable=False))
+    return world
+
+
+def _limit_fix(run: Run, fixed: World) -> Thunk:
+    """An exact MCR search at the start heading on ``fixed`` (a world with the obstacles
+    stage 2 could not clear made fixed), driven (or followed by the MPC) into a plan."""
+
+    def make() -> Plan:
+        limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
+        route = mcr_route(fixed, one_heading=True, time_limit=limit, cancel=run.stop)
+        if route is None:
+            raise CdvizError("no grid route with the unclearable obstacles fixed")
+        if can_drive(fixed):
+            return drive_route(fixed, run.settings, route, cancel=run.budget)
+        return follow_route(fixed, run.settings, route, cancel=run.budget, cache=run.cache)
+
+    return make
+
+
 def _preview(run: Run, world: World) -> None:
     """A trajectory to show at once when no depth step comes first (MCR): the quick depth
     route priced per obstacle, driven, nothing displaced (tens of milliseconds; the MCR
@@ -268,6 +301,15 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     )
 
     shrunk_last = False  # a shrink ran last: a depth step, if any is left, goes next
+    fixes = LIMIT_FIXES if run.objective == "mcr" and _limited(world) else 0
+    fixed_for: set[frozenset[str]] = set()  # unclearable sets searched with fixed
+
+    def fixable() -> frozenset[str] | None:
+        """The unclearable obstacles of this world, if a search with them fixed is due."""
+        if len(fixed_for) >= fixes:
+            return None
+        ids = frozenset(oid for oid in run.unclearable_ids() if world.obstacle(oid).movable)
+        return ids if ids and ids not in fixed_for else None
 
     def shrink_step(best: Plan, level: int) -> None:
         nonlocal shrunk_last
@@ -339,8 +381,14 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         shrinkable = None
         if shrink is not None and not (shrunk_last and depth):
             shrinkable = shrink.pick(run.verified_plans(), run.time_left())
+        unclearable = fixable() if fixes else None
         if depth and depth_steps < first_depth:
             depth_step()
+        elif unclearable is not None:
+            fixed_for.add(unclearable)
+            name = f"mcr-fixed{len(fixed_for)}{tag}/drive"
+            fixed = _fixed(world, unclearable)
+            run.attempt(name, _limit_fix(run, fixed), fixed)
         elif shrinkable is not None:
             shrink_step(*shrinkable)
         elif depth and (shrunk_last or not mpc):

@@ -233,6 +233,11 @@ class _Run:
             stuck = bool(self.unclearable)
         return stuck and not verified and not tag.endswith(f"+repair{REPAIR_ROUNDS}")
 
+    def unclearable_ids(self) -> frozenset[str]:
+        """Movable obstacles stage 2 could not clear in some candidate so far."""
+        with self.lock:
+            return frozenset(self.unclearable)
+
     def displaces_nothing(self) -> bool:
         return self.best is not None and self.best.verified and not self.best.displaced
 
