@@ -555,3 +555,23 @@ def test_cost_bound_stops_once_the_plan_costs_more():
     assert sum(d.distance for d in cut.displacements) > 1.0
     loose = run_displacement_stage(w, poses, cost_bound=10.0)
     assert not loose.cut_by_bound and loose.displacements == full.displacements
+
+
+def test_a_bound_that_tightens_while_the_stage_runs_stops_it():
+    """The bound may be a callable (the planner's best plan improves while a stage
+    runs): asked before each obstacle, it is loose for the first and drops to 0.5 m
+    after, so the stage places the first circle (0.6 m), then stops and says so."""
+    from cdviz.displace import BOUND_REASON
+
+    w = world(*(Obstacle(f"c{k}", Circle(0.5), (3.0 + 2 * k, 0.1, 0.0)) for k in range(3)))
+    asked: list[float] = []
+
+    def bound() -> float:
+        asked.append(10.0 if not asked else 0.5)
+        return asked[-1]
+
+    cut = run_displacement_stage(w, straight(), cost_bound=bound)
+    assert cut.cut_by_bound
+    assert [d.id for d in cut.displacements] == ["c0"]
+    assert cut.unresolved == (("c1", BOUND_REASON), ("c2", BOUND_REASON))
+    assert asked[:2] == [10.0, 0.5]

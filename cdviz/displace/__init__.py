@@ -33,15 +33,19 @@ from cdviz.displace.results import BOUND_REASON as BOUND_REASON
 from cdviz.displace.results import Displacement as Displacement
 from cdviz.displace.results import DisplacementResult as DisplacementResult
 from cdviz.displace.scene import MARGIN as MARGIN
+from cdviz.displace.stage import CostBound as CostBound
+from cdviz.displace.stage import bound_now as bound_now
 from cdviz.displace.stage import run_displacement_stage as run_displacement_stage
 from cdviz.displace.swept import swept_pieces as swept_pieces
 
 __all__ = [
     "BOUND_REASON",
     "CIRCLE_PIECE_SEGMENTS",
+    "CostBound",
     "MARGIN",
     "Displacement",
     "DisplacementResult",
     "run_displacement_stage",
+    "bound_now",
     "swept_pieces",
 ]

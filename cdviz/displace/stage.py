@@ -37,6 +37,15 @@ from cdviz.errors import CancelledError
 from cdviz.tolerances import OVERLAP_AREA
 from cdviz.world import Circle, Obstacle, Pose, World
 
+CostBound = float | Callable[[], float | None] | None
+"""A cost bound, or a callable giving the current one (a planner's best plan may
+improve while a stage runs: the stage stops as soon as it is beaten)."""
+
+
+def bound_now(bound: CostBound) -> float | None:
+    """The bound's value now."""
+    return bound() if callable(bound) else bound
+
 
 def run_displacement_stage(
     world: World,
@@ -45,7 +54,7 @@ def run_displacement_stage(
     cancel: Cancel | None = None,
     progress: Callable[[int, int], None] | None = None,
     chord_slack: np.ndarray | float = 0.0,
-    cost_bound: float | None = None,
+    cost_bound: CostBound = None,
 ) -> DisplacementResult:
     """Displace every movable obstacle the swept trajectory overlaps, as little as possible.
 
@@ -60,7 +69,7 @@ def run_displacement_stage(
         cost_bound: stop once the removed weight plus the summed displacement passes
             this (a planner that holds a cheaper plan needs no more of this one); the
             obstacles not tried are unresolved with :data:`BOUND_REASON` and the result
-            says ``cut_by_bound``.
+            says ``cut_by_bound``. A callable is asked before each obstacle.
 
     Returns:
         The displacements, and (id, reason) for every overlapped obstacle that
@@ -100,7 +109,11 @@ def run_displacement_stage(
     setup_s = time.perf_counter() - started
 
     removed_cost = sum(world.obstacle(d.id).weight for d in removals)
-    room = None if cost_bound is None else cost_bound - removed_cost
+
+    def room() -> float | None:
+        bound = bound_now(cost_bound)
+        return None if bound is None else bound - removed_cost
+
     placed, failed = runs.attempt(order, room)
     cut = any(why == BOUND_REASON for _, why in failed)
     if failed and len(order) > 1 and not cut:
@@ -218,17 +231,18 @@ class _Sequencer:
             self.tick()
 
     def attempt(
-        self, sequence: list[str], room: float | None = None
+        self, sequence: list[str], room: Callable[[], float | None] | None = None
     ) -> tuple[list[Displacement], list[tuple[str, str]]]:
         """Place each obstacle in ``sequence`` order; (placed, (id, reason) of the failed).
 
-        ``room``: once the summed displacement passes it, the rest are not tried (each
-        gets :data:`BOUND_REASON`)."""
+        ``room``: gives the displacement allowed now; once the summed displacement
+        passes it, the rest are not tried (each gets :data:`BOUND_REASON`)."""
         scene = self.new_scene(sequence)
         placed: list[Displacement] = []
         failed: list[tuple[str, str]] = []
         for k, oid in enumerate(sequence):
-            if room is not None and sum(d.distance for d in placed) > room:
+            allowed = room() if room is not None else None
+            if allowed is not None and sum(d.distance for d in placed) > allowed:
                 failed.extend((rest, BOUND_REASON) for rest in sequence[k:])
                 break
             self.tick()

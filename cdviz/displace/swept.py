@@ -164,7 +164,13 @@ def merge_pieces(
             check_cancel()
         i = np.arange(round_ % 2, len(geoms) - 1, 2)
         a, b = geoms[i], geoms[i + 1]
-        hull = shapely.convex_hull(shapely.union(a, b))
+        # The hull of the pair as one multipolygon: the same hull as of their union,
+        # without the overlay (four times faster).
+        pair = np.empty(2 * len(i), dtype=object)
+        pair[0::2], pair[1::2] = a, b
+        hull = shapely.convex_hull(
+            shapely.multipolygons(pair, indices=np.repeat(np.arange(len(i)), 2))
+        )
         union_area = shapely.area(a) + shapely.area(b) - shapely.area(shapely.intersection(a, b))
         excess = np.maximum(0.0, shapely.area(hull) - union_area)
         ok = added[i] + added[i + 1] + excess <= slack

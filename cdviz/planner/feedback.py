@@ -18,7 +18,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from cdviz.cancel import Cancel
-from cdviz.displace import BOUND_REASON
+from cdviz.displace import BOUND_REASON, CostBound
 from cdviz.errors import CdvizError
 from cdviz.planner.depth import KAPPAS, DepthMap, DepthRoute
 from cdviz.planner.refine import can_drive, drive_route, follow_route
@@ -111,13 +111,13 @@ class FeedbackSearch:
     def next(
         self,
         cancel: Cancel | None = None,
-        cost_bound: float | None = None,
+        cost_bound: CostBound = None,
         on_motion: Callable[[Plan], None] | None = None,
     ) -> Plan:
         """The next route, refined into a plan (verified or not), and learnt from.
 
-        ``cost_bound``: the MCD cost of the best plan so far; a driven route that
-        passes it stops early (:func:`refine.drive_route`) and is learnt from as far
+        ``cost_bound``: the MCD cost of the best plan so far (or a callable giving
+        it as it improves); a driven route that passes it stops early (:func:`refine.drive_route`) and is learnt from as far
         as stage 2 got. ``on_motion``: gets the driven route before stage 2 runs.
 
         Raises:

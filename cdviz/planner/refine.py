@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cdviz.cancel import Cancel
-from cdviz.displace import run_displacement_stage
+from cdviz.displace import CostBound, bound_now, run_displacement_stage
 from cdviz.errors import CdvizError
 from cdviz.grid import path_motion, route_waypoints
 from cdviz.plan import checked_plan, outcome_metrics, settings_record, solve
@@ -173,7 +173,7 @@ def drive_route(
     route: Route,
     *,
     cancel: Cancel | None = None,
-    cost_bound: float | None = None,
+    cost_bound: CostBound = None,
     on_motion: Callable[[Plan], None] | None = None,
 ) -> Plan:
     """The (shortcut) route driven by the robot's model, displaced and verified.
@@ -183,7 +183,9 @@ def drive_route(
 
     ``cost_bound``: the MCD cost (:func:`cdviz.result.mcd_cost`) of the best plan the
     caller holds; once stage 2 passes it the plan cannot win, so stage 2 stops and the
-    plan is returned unverified, unchecked (``displacement.cut_by_bound``).
+    plan is returned unverified, unchecked (``displacement.cut_by_bound``). A callable
+    is asked as stage 2 goes and before the exact check (a better plan may arrive
+    from the search process meanwhile).
 
     Raises:
         CdvizError: when the model cannot follow grid moves (a non-circular unicycle).
@@ -210,8 +212,9 @@ def drive_route(
         extras={"overlap_status": "reached_goal", "overlap_steps": len(controls)},
     )
     plan = dataclasses.replace(probe, displacement=stage2, metrics=metrics)
-    if cost_bound is not None and (stage2.cut_by_bound or mcd_cost(world, plan) > cost_bound):
-        why = f"costs more than the best plan so far ({cost_bound:.3f}): not checked"
+    bound = bound_now(cost_bound)
+    if bound is not None and (stage2.cut_by_bound or mcd_cost(world, plan) > bound):
+        why = f"costs more than the best plan so far ({bound:.3f}): not checked"
         return dataclasses.replace(plan, verified=False, problems=(why,))
     return checked_plan(world, plan, cancel)  # the exact check takes up to 0.7 s on abcd
 

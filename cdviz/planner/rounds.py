@@ -320,7 +320,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
                 shrink.maps.setdefault(search.one_heading, search.map)
         run.attempt(
             f"shrink{level}{tag}",
-            lambda: shrink.next(best, level, run.budget, run.cost_bound()),
+            lambda: shrink.next(best, level, run.budget, run.cost_bound),
             repaired,
         )
 
@@ -331,7 +331,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         label = f"{search.name}#{search.steps + 1}{tag}"
         run.attempt(
             label,
-            lambda: search.next(run.budget, run.cost_bound(), on_motion=run.first_motion),
+            lambda: search.next(run.budget, run.cost_bound, on_motion=run.first_motion),
             repaired,
         )
         if not search.exhausted:

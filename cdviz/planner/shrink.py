@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cdviz.cancel import Cancel
+from cdviz.displace import CostBound
 from cdviz.errors import CdvizError
 from cdviz.planner.depth import DepthMap
 from cdviz.planner.refine import drive_route
@@ -161,7 +162,7 @@ class Shrink:
         plan: Plan,
         level: int = LEVELS - 1,
         cancel: Cancel | None = None,
-        cost_bound: float | None = None,
+        cost_bound: CostBound = None,
     ) -> Plan:
         """A plan on the shrunk route of ``plan`` (verified or not).
 
