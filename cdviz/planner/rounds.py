@@ -16,7 +16,7 @@ import math
 import queue
 from collections import deque
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from cdviz.cancel import Cancel
 from cdviz.errors import CdvizError
@@ -98,12 +98,16 @@ HEADING_TURNS = (math.pi / 2, math.pi / 4, -math.pi / 4)
 """MCR, non-circular robot: extra exact searches at these turns from the start heading."""
 
 
-def _heading_thunk(run: Run, world: World, heading: float) -> Thunk:
+def _mcr_thunk(run: Run, world: World, none: str, **search: Any) -> Thunk:
+    """An exact MCR search here (``search``: :func:`mcr_route`'s heading options), its
+    route driven (or followed by the MPC) into a plan; ``none``: the error when the
+    grid has no route."""
+
     def make() -> Plan:
         limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
-        route = mcr_route(world, heading=heading, time_limit=limit, cancel=run.stop)
+        route = mcr_route(world, time_limit=limit, cancel=run.stop, **search)
         if route is None:
-            raise CdvizError("no grid route at this heading")
+            raise CdvizError(none)
         if can_drive(world):
             return drive_route(world, run.settings, route, cancel=run.budget)
         return follow_route(world, run.settings, route, cancel=run.budget, cache=run.cache)
@@ -187,7 +191,9 @@ def _local_candidates(run: Run, world: World) -> list[tuple[str, Thunk]]:
         headings = [
             (
                 f"mcr-h{round(math.degrees(turn))}",
-                _heading_thunk(run, world, world.robot.start[2] + turn),
+                _mcr_thunk(
+                    run, world, "no grid route at this heading", heading=world.robot.start[2] + turn
+                ),
             )
             for turn in HEADING_TURNS
         ]
@@ -216,22 +222,6 @@ def _fixed(world: World, ids: frozenset[str]) -> World:
     for oid in sorted(ids):
         world = world.replace_obstacle(dataclasses.replace(world.obstacle(oid), movable=False))
     return world
-
-
-def _limit_fix(run: Run, fixed: World) -> Thunk:
-    """An exact MCR search at the start heading on ``fixed`` (a world with the obstacles
-    stage 2 could not clear made fixed), driven (or followed by the MPC) into a plan."""
-
-    def make() -> Plan:
-        limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
-        route = mcr_route(fixed, one_heading=True, time_limit=limit, cancel=run.stop)
-        if route is None:
-            raise CdvizError("no grid route with the unclearable obstacles fixed")
-        if can_drive(fixed):
-            return drive_route(fixed, run.settings, route, cancel=run.budget)
-        return follow_route(fixed, run.settings, route, cancel=run.budget, cache=run.cache)
-
-    return make
 
 
 def _preview(run: Run, world: World) -> None:
@@ -388,7 +378,9 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             fixed_for.add(unclearable)
             name = f"mcr-fixed{len(fixed_for)}{tag}/drive"
             fixed = _fixed(world, unclearable)
-            run.attempt(name, _limit_fix(run, fixed), fixed)
+            # At the start heading: a few tenths of a second (a repair round does more).
+            none = "no grid route with the unclearable obstacles fixed"
+            run.attempt(name, _mcr_thunk(run, fixed, none, one_heading=True), fixed)
         elif shrinkable is not None:
             shrink_step(*shrinkable)
         elif depth and (shrunk_last or not mpc):
