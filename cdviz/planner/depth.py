@@ -227,11 +227,25 @@ def _clearable_by_turning(
     return clear
 
 
-def _disk(o: Obstacle) -> tuple[float, float, float] | None:
-    """(x, y, r) of a circular obstacle, else None."""
+def _disk(o: Obstacle, pose: tuple[float, float, float]) -> tuple[float, float, float] | None:
+    """(x, y, r) of a circular obstacle standing at ``pose``, else None."""
     if isinstance(o.shape, Circle):
-        return (o.pose[0], o.pose[1], o.shape.radius)
+        return (pose[0], pose[1], o.shape.radius)
     return None
+
+
+def _reach(
+    grid: _Grid, body: _Robot, pad: int, o: Obstacle, pose: tuple[float, float, float]
+) -> tuple[slice, slice, list[np.ndarray]] | None:
+    """(window rows, window columns, per heading how deep the robot reaches into ``o``
+    standing at ``pose``, negative where clear) on the window of the grid it can
+    touch; None when that window is off the grid."""
+    geom = footprint(o.shape, pose)
+    iy, ix = _window(grid, geom.bounds, body.reach + 2 * grid.res)
+    if iy.stop <= iy.start or ix.stop <= ix.start:
+        return None
+    sd = _field(geom, grid, iy, ix, pad, _disk(o, pose))
+    return iy, ix, _depth_layers(sd, body, pad, (iy.stop - iy.start, ix.stop - ix.start))
 
 
 REMOVAL_DEPTH = 0.5
@@ -333,7 +347,7 @@ class DepthMap:
             iy, ix = _window(grid, geom.bounds, body.reach + 2 * res)
             if iy.stop <= iy.start or ix.stop <= ix.start:
                 continue
-            sd = _field(geom, grid, iy, ix, pad, _disk(o)) - FIXED_MARGIN
+            sd = _field(geom, grid, iy, ix, pad, _disk(o, o.pose)) - FIXED_MARGIN
             shape = (iy.stop - iy.start, ix.stop - ix.start)
             for h, layer in enumerate(_depth_layers(sd, body, pad, shape)):
                 blocked[h, iy, ix] |= layer > 0
@@ -345,13 +359,11 @@ class DepthMap:
         for o in world.movable:
             if stop():
                 raise CancelledError("depth route cancelled")
-            geom = footprint(o.shape, o.pose)
-            iy, ix = _window(grid, geom.bounds, body.reach + 2 * res)
-            if iy.stop <= iy.start or ix.stop <= ix.start:
+            reach = _reach(grid, body, pad, o, o.pose)
+            if reach is None:
                 continue
-            sd = _field(geom, grid, iy, ix, pad, _disk(o))
-            shape = (iy.stop - iy.start, ix.stop - ix.start)
-            depth = [np.maximum(d, 0.0) for d in _depth_layers(sd, body, pad, shape)]
+            iy, ix, raw = reach
+            depth = [np.maximum(d, 0.0) for d in raw]
             if o.removable:
                 depth = [np.where(d > 0.0, REMOVAL_DEPTH, 0.0) for d in depth]
             if o.max_displacement is not None:
@@ -423,17 +435,8 @@ class DepthMap:
         if key not in self._posed:
             if len(self._posed) >= POSED_KEPT:
                 self._posed.clear()
-            grid = self.grid
             o = self.world.obstacle(oid)
-            geom = footprint(o.shape, pose)
-            iy, ix = _window(grid, geom.bounds, self._body.reach + 2 * grid.res)
-            if iy.stop <= iy.start or ix.stop <= ix.start:
-                self._posed[key] = None
-            else:
-                disk = (pose[0], pose[1], o.shape.radius) if isinstance(o.shape, Circle) else None
-                sd = _field(geom, grid, iy, ix, self._pad, disk)
-                shape = (iy.stop - iy.start, ix.stop - ix.start)
-                self._posed[key] = (iy, ix, _depth_layers(sd, self._body, self._pad, shape))
+            self._posed[key] = _reach(self.grid, self._body, self._pad, o, pose)
         return self._posed[key]
 
     def band(self, path: np.ndarray, width: float) -> np.ndarray:

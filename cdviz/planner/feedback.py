@@ -117,8 +117,9 @@ class FeedbackSearch:
         """The next route, refined into a plan (verified or not), and learnt from.
 
         ``cost_bound``: the MCD cost of the best plan so far (or a callable giving
-        it as it improves); a driven route that passes it stops early (:func:`refine.drive_route`) and is learnt from as far
-        as stage 2 got. ``on_motion``: gets the driven route before stage 2 runs.
+        it as it improves); a driven route that passes it stops early
+        (:func:`refine.drive_route`) and is learnt from as far as stage 2 got.
+        ``on_motion``: gets the driven route before stage 2 runs.
 
         Raises:
             CdvizError: no new route (``exhausted`` is then set).

@@ -217,7 +217,7 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
     return searches, DEPTH_FIRST_STEPS if run.objective == "mcd" else 1
 
 
-def _fixed(world: World, ids: frozenset[str]) -> World:
+def with_fixed(world: World, ids: frozenset[str]) -> World:
     """``world`` with the obstacles ``ids`` made fixed."""
     for oid in sorted(ids):
         world = world.replace_obstacle(dataclasses.replace(world.obstacle(oid), movable=False))
@@ -377,7 +377,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         elif unclearable is not None:
             fixed_for.add(unclearable)
             name = f"mcr-fixed{len(fixed_for)}{tag}/drive"
-            fixed = _fixed(world, unclearable)
+            fixed = with_fixed(world, unclearable)
             # At the start heading: a few tenths of a second (a repair round does more).
             none = "no grid route with the unclearable obstacles fixed"
             run.attempt(name, _mcr_thunk(run, fixed, none, one_heading=True), fixed)
@@ -401,4 +401,4 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             break
 
 
-__all__ = ["run_round"]
+__all__ = ["run_round", "with_fixed"]
