@@ -116,11 +116,13 @@ def swept_footprint(
     b = np.asarray(pose_b, dtype=float)
     dtheta = wrap_angle(float(b[2] - a[2]))
     pieces = max(1, math.ceil(abs(dtheta) / max_angle))
+    parts = convex_parts(shape)
+    if pieces * len(parts) >= BATCHED_PIECES:  # many pieces: built at once, the same ones
+        return swept_footprints(shape, a.reshape(1, 3), b.reshape(1, 3), max_angle, slack)[0]
     step_angle = abs(dtheta) / pieces
     geoms: list[BaseGeometry] = []
-    quad_segs = 2
-    corner = 1.0 / math.cos(math.pi / (4 * quad_segs))  # inscribed buffer arcs -> circumscribed
-    for part in convex_parts(shape):
+    corner = 1.0 / math.cos(math.pi / (4 * SWEPT_QUAD_SEGS))  # inscribed arcs -> circumscribed
+    for part in parts:
         radius = float(np.max(np.linalg.norm(part, axis=1)))
         # |R(s d) p - ((1 - s) p + s R(d) p)| <= s (1 - s) / 2 * |p| d^2 <= |p| d^2 / 8
         grow = (radius * step_angle**2 / 8 + max(float(slack), 0.0)) * corner
@@ -133,9 +135,80 @@ def swept_footprint(
             ).convex_hull
             # GEOS returns an empty buffer for distances near 1e-21, so tiny growths
             # (below 1e-12 m) are skipped; a buffer that lost area is never used.
-            grown = hull.buffer(grow, quad_segs=quad_segs) if grow > 1e-12 else hull
+            grown = hull.buffer(grow, quad_segs=SWEPT_QUAD_SEGS) if grow > 1e-12 else hull
             geoms.append(grown if grown.area >= hull.area else hull)
-    return shapely.union_all(geoms)
+    return geoms[0] if len(geoms) == 1 else shapely.union_all(geoms)
+
+
+SWEPT_QUAD_SEGS = 2
+"""Segments per quarter circle of the grown hulls' rounded corners."""
+BATCHED_PIECES = 4
+"""From this many pieces on, :func:`swept_footprint` builds them with the array
+functions of :func:`swept_footprints` (fewer, it is faster one by one)."""
+
+
+def swept_footprints(
+    shape: Shape,
+    poses_a: np.ndarray,
+    poses_b: np.ndarray,
+    max_angle: float = SWEPT_MAX_ANGLE,
+    slack: np.ndarray | float = 0.0,
+) -> list[BaseGeometry]:
+    """:func:`swept_footprint` of many moves at once, poses_a[k] -> poses_b[k] (T, 3):
+    the same construction, built with shapely's array functions (a verification of a
+    few hundred intervals spent most of its time building them one by one; for one
+    move the scalar function is faster)."""
+    a = np.asarray(poses_a, dtype=float).reshape(-1, 3)
+    b = np.asarray(poses_b, dtype=float).reshape(-1, 3)
+    T = len(a)
+    slacks = np.maximum(np.broadcast_to(np.asarray(slack, dtype=float), (T,)), 0.0)
+    dtheta = (b[:, 2] - a[:, 2] + math.pi) % (2 * math.pi) - math.pi  # wrap_angle
+    count = np.maximum(1, np.ceil(np.abs(dtheta) / max_angle)).astype(int)  # pieces per move
+    of = np.repeat(np.arange(T), count)  # the move of each piece (M,)
+    k = np.arange(len(of)) - np.repeat(np.cumsum(count) - count, count)
+    n = count[of].astype(float)
+    s0, s1 = k / n, (k + 1) / n
+    d = np.column_stack([b[:, 0] - a[:, 0], b[:, 1] - a[:, 1], dtheta])[of]
+    p0 = a[of] + s0[:, None] * d
+    p1 = a[of] + s1[:, None] * d
+    step_angle = np.abs(dtheta[of]) / n
+    corner = 1.0 / math.cos(math.pi / (4 * SWEPT_QUAD_SEGS))  # inscribed arcs -> circumscribed
+    geoms, owner = [], []
+    for part in convex_parts(shape):
+        radius = float(np.max(np.linalg.norm(part, axis=1)))
+        # |R(s d) p - ((1 - s) p + s R(d) p)| <= s (1 - s) / 2 * |p| d^2 <= |p| d^2 / 8
+        grow = (radius * step_angle**2 / 8 + slacks[of]) * corner
+        points = np.concatenate([_at_poses(part, p0), _at_poses(part, p1)], axis=1)
+        hulls = shapely.convex_hull(shapely.multipoints(points))
+        # GEOS returns an empty buffer for distances near 1e-21, so tiny growths
+        # (below 1e-12 m) are skipped; a buffer that lost area is never used.
+        grown = hulls.copy()
+        big = grow > 1e-12
+        if np.any(big):
+            buffered = shapely.buffer(hulls[big], grow[big], quad_segs=SWEPT_QUAD_SEGS)
+            keep = shapely.area(buffered) >= shapely.area(hulls[big])
+            grown[np.flatnonzero(big)[keep]] = buffered[keep]
+        geoms.append(grown)
+        owner.append(of)
+    pieces = np.concatenate(geoms)
+    move = np.concatenate(owner)
+    if len(pieces) == T:  # one part, one piece per move: nothing to join
+        return list(pieces)
+    order = np.argsort(move, kind="stable")
+    bounds = np.searchsorted(move[order], np.arange(T + 1))
+    return [
+        pieces[order[bounds[t]]]
+        if bounds[t + 1] - bounds[t] == 1
+        else shapely.union_all(pieces[order[bounds[t] : bounds[t + 1]]])
+        for t in range(T)
+    ]
+
+
+def _at_poses(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Body points (V, 2) at many poses (M, 3): world points (M, V, 2)."""
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    x, y = points[:, 0], points[:, 1]
+    return np.stack([c * x - s * y + poses[:, 0:1], s * x + c * y + poses[:, 1:2]], axis=2)
 
 
 def swept_path(
@@ -152,11 +225,7 @@ def swept_path(
     poses = np.asarray(poses, dtype=float)
     if len(poses) == 1:
         return [footprint(shape, poses[0])]
-    slacks = np.broadcast_to(np.asarray(slack, dtype=float), (len(poses) - 1,))
-    return [
-        swept_footprint(shape, poses[k], poses[k + 1], max_angle, float(slacks[k]))
-        for k in range(len(poses) - 1)
-    ]
+    return swept_footprints(shape, poses[:-1], poses[1:], max_angle, slack)
 
 
 # --------------------------------------------------------------------------- circle covers

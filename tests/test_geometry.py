@@ -352,6 +352,33 @@ def test_swept_footprint_contains_the_interpolated_motion(
         assert placed.difference(swept).area <= 1e-9 * placed.area
 
 
+@settings(max_examples=20, deadline=None)
+@given(
+    shape=shapes,
+    pose_a=poses,
+    steps=st.lists(
+        st.tuples(
+            st.floats(-1, 1), st.floats(-1, 1), st.floats(-3.1, 3.1), st.sampled_from([0.0, 0.02])
+        ),
+        min_size=1,
+        max_size=6,
+    ),
+)
+def test_swept_footprints_build_the_same_areas_as_one_by_one(
+    shape: Shape, pose_a: tuple, steps: list
+) -> None:
+    """The batched sweep (verification's) gives, move for move, the area the one-move
+    function gives (the same construction), turns, slack and multi-part shapes included."""
+    a = np.array([pose_a] * len(steps), dtype=float)
+    b = a + np.array([s[:3] for s in steps])
+    slack = np.array([s[3] for s in steps])
+    batched = G.swept_footprints(shape, a, b, slack=slack)
+    assert len(batched) == len(steps)
+    for k, area in enumerate(batched):
+        one = G.swept_footprint(shape, a[k], b[k], slack=float(slack[k]))
+        assert area.symmetric_difference(one).area <= 1e-9 * max(one.area, 1.0)
+
+
 def test_swept_footprint_with_a_tiny_turn_is_not_empty() -> None:
     """Regression: a 1e-9 rad turn once grew the hull by ~1e-21 m, which GEOS buffers to empty."""
     shape = Box(size=(0.1, 0.02))
