@@ -90,6 +90,12 @@ class Pairs:
             self.Bn[p] = pad(pieces[j].normals, vb)
         self.Bt = self.B.transpose(0, 2, 1).copy()  # (P, 2, Vb)
         self.NB = -self.Bn  # (P, Vb, 2) fixed axes: the inward normals of B
+        # A's support along its own normals and B's along its own are the same in any
+        # pose (A's normals turn with it), so those projections are taken once:
+        # max_a n_k.a = An_k.A_k in A's frame, max_b m_l.b = Bn_l.B_l.
+        self.hA = np.einsum("pvi,pvi->pv", self.An, self.A)  # (P, Va)
+        self.hB = np.einsum("pvi,pvi->pv", self.Bn, self.B)  # (P, Vb)
+        self.Bnt = self.Bn.transpose(0, 2, 1).copy()  # (P, 2, Vb)
         self.va = va
         self.rows = np.arange(P)
 
@@ -121,33 +127,36 @@ class Pairs:
         return sd, (np.concatenate([q[1] for q in parts]) if grad else None)
 
     def _distance(self, sl: slice, R: np.ndarray, c: np.ndarray, grad: bool):
-        """:meth:`distance` over the pairs ``sl``."""
+        """:meth:`distance` over the pairs ``sl``.
+
+        A's axes n = R An: gap = min_b n.b - (hA + n.c); B's outward normals m:
+        gap = min_a m.a - hB (the inward axis -m of the class docstring). Only the
+        cross projections depend on the pose.
+        """
+        nA = self.An[sl] @ R.T  # (P, Va, 2) A's normals, turned
         A = self.A[sl] @ R.T + c  # (P, Va, 2)
-        N = np.concatenate([self.An[sl] @ R.T, self.NB[sl]], axis=1)  # (P, K, 2)
-        rows = np.arange(len(A))
-        B = self.B[sl]
-        projB = N @ self.Bt[sl]  # (P, K, Vb)
-        projA = N @ A.transpose(0, 2, 1)  # (P, K, Va)
-        ib = projB.argmin(axis=2)  # (P, K)
-        ia = projA.argmax(axis=2)
-        # (argmin and a gather: faster than min() over a short last axis)
-        gap = (
-            np.take_along_axis(projB, ib[..., None], 2)[..., 0]
-            - np.take_along_axis(projA, ia[..., None], 2)[..., 0]
-        )  # (P, K)
-        k = gap.argmax(axis=1)
-        sd = gap[rows, k]
+        cross_a = nA @ self.Bt[sl]  # (P, Va, Vb): A's axes on B's vertices
+        cross_b = A @ self.Bnt[sl]  # (P, Va, Vb): A's vertices on B's normals
+        gap_a = cross_a.min(axis=2) - self.hA[sl] - nA @ c  # (P, Va)
+        gap_b = cross_b.min(axis=1) - self.hB[sl]  # (P, Vb)
+        rows = self.rows[: len(A)]
+        ka, kb = gap_a.argmax(axis=1), gap_b.argmax(axis=1)
+        sa, sb = gap_a[rows, ka], gap_b[rows, kb]
+        use_a = sa >= sb  # ties go to A's axis
+        sd = np.where(use_a, sa, sb)
         if not grad:
             return sd, None
-        n = N[rows, k]  # (P, 2)
-        b_star = B[rows, ib[rows, k]]
-        a_star = A[rows, ia[rows, k]]
+        # The axis n (pointing from A to B), the support point b* of B on a turning
+        # axis, a* of A on a fixed one.
+        n = np.where(use_a[:, None], nA[rows, ka], -self.Bn[sl][rows, kb])
+        b_star = self.B[sl][rows, cross_a[rows, ka].argmin(axis=1)]
+        a_star = A[rows, cross_b[rows, :, kb].argmin(axis=1)]
         g = np.empty((len(rows), 3))
         g[:, :2] = -n
         # A turning axis: d gap / d theta = (J n).(b* - c); a fixed one: -n . J (a* - c).
         turning = -n[:, 1] * (b_star[:, 0] - c[0]) + n[:, 0] * (b_star[:, 1] - c[1])
         fixed = -(-n[:, 0] * (a_star[:, 1] - c[1]) + n[:, 1] * (a_star[:, 0] - c[0]))
-        g[:, 2] = np.where(k < self.va, turning, fixed)
+        g[:, 2] = np.where(use_a, turning, fixed)
         return sd, g
 
 
