@@ -47,6 +47,34 @@ def straight_along(world: World):
     return plan
 
 
+def test_a_band_search_finds_the_route_the_whole_lattice_finds_in_that_band():
+    """route_past within a band (searched on the band's own, smaller lattice) returns
+    the path the whole lattice returns with everything outside the band blocked; it
+    stays in the band, and a band that leaves out the goal's end gives no route."""
+    world = hall()
+    depth_map = DepthMap(world)
+    poses = {"crate": (5.0, 0.3, 0.0)}
+    wide = depth_map.route_past(poses)
+    assert wide is not None
+    band = depth_map.band(wide.route.path, 0.4)
+    assert band.mean() < 0.8  # a real restriction of the grid
+    found = depth_map.route_past(poses, within=band)
+    assert found is not None
+    lattice = depth_map.lattice
+    cost = np.ones(depth_map.blocked.shape)
+    blocked = depth_map.blocked | ~band[None]
+    cells = lattice.path(cost, blocked, True)
+    sub = lattice.within(band)
+    assert sub.n < 0.8 * lattice.n
+    assert sub.path(cost, blocked, True) == cells
+    grid = depth_map.grid
+    for x, y in found.route.path[1:-1, :2]:
+        assert band[grid.cell(x, y)]
+    no_goal = band.copy()
+    no_goal[:, grid.cell(8.0, 0.0)[1] :] = False  # nothing within 1 m of the goal (x = 9 m)
+    assert depth_map.route_past(poses, within=no_goal) is None
+
+
 def test_route_past_goes_through_the_gap_the_pulled_back_crate_leaves():
     """With the crate given a pose 0.3 m up, the gap below it (0.8 m) lets the robot
     pass: a route exists and keeps clear of the crate there; with the crate where it

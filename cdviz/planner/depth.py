@@ -422,7 +422,8 @@ class DepthMap:
                 iy, ix, layers = posed
                 for h, d in enumerate(layers):
                     add(h, iy, ix, d)
-        cells = self.lattice.path(1.0 + KAPPAS[0] * cost, blocked, True)
+        lattice = self.lattice if within is None else self.lattice.within(within)
+        cells = lattice.path(1.0 + KAPPAS[0] * cost, blocked, True)
         if cells is None:
             return None
         return self._route(cells, {}, "shrink", t0)
@@ -529,6 +530,8 @@ POSED_KEPT = 64
 (each is a window of the grid per heading: a bound on the memory it holds)."""
 _Posed = tuple[slice, slice, list[np.ndarray]]
 
+WITHIN_KEPT = 4
+"""Band lattices (:meth:`_Lattice.within`) a map keeps, then it starts over."""
 BLOCKED_STEP = 1e30
 """The length given to an edge into a pose blocked after the lattice was built."""
 
@@ -565,20 +568,49 @@ class _Lattice:
         r, c, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(steps)
         a, b, step = np.concatenate([r, c]), np.concatenate([c, r]), np.concatenate([w, w])
         order = np.argsort(a, kind="stable")
-        self.a, self.b, self.step = a[order], b[order], step[order]
-        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(self.a, minlength=n))])
-        self.n = n
+        self._edges(a[order], b[order], step[order], None)
+        self._within: dict[bytes, _Lattice] = {}
+
+    def _edges(self, a: np.ndarray, b: np.ndarray, step: np.ndarray, nodes: np.ndarray | None):
+        """Edges a -> b (sorted by a) of length ``step`` between the lattice's nodes:
+        every pose (``nodes`` None), or those poses (flat indices) numbered 0, 1, ..."""
+        self.a, self.b, self.step, self.nodes = a, b, step, nodes
+        self.n = int(np.prod(self.shape)) if nodes is None else len(nodes)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=self.n))])
+
+    def within(self, mask: np.ndarray) -> _Lattice:
+        """The lattice of the poses whose cell is in ``mask`` (ny, nx): a search asked
+        only within a band of cells (:meth:`DepthMap.band`) settles the same paths on
+        a fraction of the edges. Kept for the last few masks (a shrink asks with one)."""
+        key = mask.tobytes()
+        if key not in self._within:
+            if len(self._within) >= WITHIN_KEPT:
+                self._within.clear()
+            keep = np.broadcast_to(mask[None], self.shape).ravel()
+            number = np.cumsum(keep) - 1  # new index of each kept pose
+            inside = keep[self.a] & keep[self.b]
+            sub = object.__new__(_Lattice)
+            sub.shape, sub.grid, sub.world, sub._within = self.shape, self.grid, self.world, {}
+            sub._edges(
+                number[self.a[inside]],
+                number[self.b[inside]],
+                self.step[inside],
+                np.flatnonzero(keep),
+            )
+            self._within[key] = sub
+        return self._within[key]
 
     def path(
         self, cell_cost: np.ndarray, blocked: np.ndarray, extra: bool
     ) -> list[tuple[int, int, int]] | None:
         """Cells (heading, iy, ix) of the cheapest path from the start's cell to the
         goal's; ``blocked``: every blocked pose (``extra``: more than at build time)."""
-        H, ny, nx = self.shape
         cost = cell_cost.ravel()
+        flat = blocked.ravel()
+        if self.nodes is not None:
+            cost, flat = cost[self.nodes], flat[self.nodes]
         data = self.step * 0.5 * (cost[self.a] + cost[self.b])
         if extra:
-            flat = blocked.ravel()
             data[flat[self.a] | flat[self.b]] = BLOCKED_STEP
         m = csr_matrix((data, self.b, self.indptr), shape=(self.n, self.n))
         grid, world = self.grid, self.world
@@ -596,6 +628,11 @@ class _Lattice:
             return None
         s = int(np.ravel_multi_index((0, *start), self.shape))
         t = int(np.ravel_multi_index((g_h, *goal), self.shape))
+        if self.nodes is not None:  # the start's and goal's poses in this lattice's numbering
+            at = np.searchsorted(self.nodes, [s, t])
+            if np.any(at >= self.n) or np.any(self.nodes[np.minimum(at, self.n - 1)] != [s, t]):
+                return None  # outside the band (the caller blocks what is outside it)
+            s, t = int(at[0]), int(at[1])
         # Limited: nothing is settled through a blocked edge (a far cheaper search on a
         # map with much blocked).
         dist, pred = dijkstra(m, indices=s, return_predecessors=True, limit=0.5 * BLOCKED_STEP)
@@ -608,7 +645,8 @@ class _Lattice:
             k = int(pred[k])
         out.append(s)
         out.reverse()
-        hs, ys, xs = np.unravel_index(np.asarray(out), self.shape)
+        poses = np.asarray(out) if self.nodes is None else self.nodes[np.asarray(out)]
+        hs, ys, xs = np.unravel_index(poses, self.shape)
         return [(int(h), int(y), int(x)) for h, y, x in zip(hs, ys, xs, strict=True)]
 
 
