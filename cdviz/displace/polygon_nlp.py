@@ -31,6 +31,10 @@ SLSQP_ITERATIONS = 20
 """Iterations per SLSQP solve; a start that needs more is not worth its time."""
 SLSQP_EVALUATIONS = 60
 """Constraint evaluations per SLSQP solve (caps line searches stuck at kinks of the bound)."""
+SLSQP_FTOL = 1e-6
+"""SLSQP stops when the objective (summed squared vertex displacement [m^2]) changes by
+less than this: a millimetre-scale change of the push. 1e-10 cost about 15 % more of
+stage 2's time on room and polygon worlds for pushes equal to within 3 mm."""
 
 
 class _OutOfBudget(Exception):
@@ -213,7 +217,7 @@ class PolygonProblem:
                         "jac": lambda z: evaluate(z)[1],
                     }
                 ],
-                options={"maxiter": SLSQP_ITERATIONS, "ftol": 1e-10},
+                options={"maxiter": SLSQP_ITERATIONS, "ftol": SLSQP_FTOL},
             )
         except _OutOfBudget:
             return np.asarray(best[2], dtype=float)
