@@ -58,12 +58,17 @@ def compose(T_a_b: Pose | Sequence[float], T_b_c: Pose | Sequence[float]) -> Pos
 # --------------------------------------------------------------------------- footprints
 
 
+@lru_cache(maxsize=1024)
 def body_vertices(shape: Shape) -> np.ndarray:
     """Vertices of the shape's polygon in the body frame (N, 2), counter-clockwise.
 
-    A circle gives its circumscribing polygon (so it contains the true disk).
+    A circle gives its circumscribing polygon (so it contains the true disk). Cached
+    and read-only: every footprint starts here (building the shape's polygon each
+    time was most of a footprint's cost).
     """
-    return np.asarray(shape.body_polygon().exterior.coords[:-1], dtype=float)
+    vertices = np.asarray(shape.body_polygon().exterior.coords[:-1], dtype=float)
+    vertices.setflags(write=False)
+    return vertices
 
 
 def footprint(shape: Shape, pose: Pose | Sequence[float]) -> ShapelyPolygon:

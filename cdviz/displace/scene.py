@@ -60,11 +60,12 @@ class Scene:
         """Merged pieces (``MERGE_SLACK``), their tree and vertices (computed once)."""
         if "coarse" not in self.shared:
             merged, _ = merge_pieces(self.pieces, self.steps, MERGE_SLACK, self.check_cancel)
-            self.shared["coarse"] = (
-                merged,
-                shapely.STRtree(merged),
-                [polygon_convex(p).vertices for p in merged],
-            )
+            # Each hull's ring without its closing point, all read at once (the users
+            # take hulls of these points or re-orient them: order does not matter).
+            coords, owner = shapely.get_coordinates(merged, return_index=True)
+            ends = np.searchsorted(owner, np.arange(1, len(merged) + 1))
+            rings = np.split(coords, ends[:-1])
+            self.shared["coarse"] = (merged, shapely.STRtree(merged), [r[:-1] for r in rings])
         return self.shared["coarse"]
 
     def sweep_union(self) -> BaseGeometry:

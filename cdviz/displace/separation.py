@@ -75,19 +75,19 @@ class Pairs:
     """
 
     def __init__(self, parts: Sequence[Convex], pieces: Sequence[Convex], pair_index):
-        va = max(len(parts[i].vertices) for i, _ in pair_index)
-        vb = max(len(pieces[j].vertices) for _, j in pair_index)
+        ii = np.array([i for i, _ in pair_index], dtype=int)
+        jj = np.array([j for _, j in pair_index], dtype=int)
+        va = max(len(parts[i].vertices) for i in set(ii.tolist()))
+        vb = max(len(pieces[j].vertices) for j in set(jj.tolist()))
         P = len(pair_index)
-        self.A = np.empty((P, va, 2))
-        self.An = np.empty((P, va, 2))
-        self.B = np.empty((P, vb, 2))
-        self.Bn = np.empty((P, vb, 2))
-        for p, (i, j) in enumerate(pair_index):
-            # Padding repeats the first vertex / normal: supports and gaps are unchanged.
-            self.A[p] = pad(parts[i].vertices, va)
-            self.An[p] = pad(parts[i].normals, va)
-            self.B[p] = pad(pieces[j].vertices, vb)
-            self.Bn[p] = pad(pieces[j].normals, vb)
+        # Each part and piece padded once, then gathered per pair. Padding repeats the
+        # first vertex / normal: supports and gaps are unchanged.
+        used_a, at_a = np.unique(ii, return_inverse=True)
+        used_b, at_b = np.unique(jj, return_inverse=True)
+        self.A = np.stack([pad(parts[i].vertices, va) for i in used_a])[at_a]
+        self.An = np.stack([pad(parts[i].normals, va) for i in used_a])[at_a]
+        self.B = np.stack([pad(pieces[j].vertices, vb) for j in used_b])[at_b]
+        self.Bn = np.stack([pad(pieces[j].normals, vb) for j in used_b])[at_b]
         self.Bt = self.B.transpose(0, 2, 1).copy()  # (P, 2, Vb)
         self.NB = -self.Bn  # (P, Vb, 2) fixed axes: the inward normals of B
         # A's support along its own normals and B's along its own are the same in any
