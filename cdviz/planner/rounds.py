@@ -383,7 +383,10 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             run.attempt(name, _mcr_thunk(run, fixed, none, one_heading=True), fixed)
         elif shrinkable is not None:
             shrink_step(*shrinkable)
-        elif depth and (shrunk_last or not mpc):
+        elif depth and (shrunk_last or not mpc or run.objective == "mcd"):
+            # MCD: every depth step before the paper's MPC (on 204 generated worlds it
+            # never gave the best MCD plan, while a depth step or the shrink it feeds
+            # did; it still runs once they are done).
             shrunk_last = False
             depth_step()
         elif mpc:
