@@ -138,6 +138,23 @@ def test_no_plan_says_which_obstacle_and_which_limit():
     assert "'door'" in line and "motion rotate" in line
 
 
+def test_mcd_starts_no_mpc_run_it_has_no_time_for():
+    """MCD on a world whose grid routes the robot drives: with less budget left than
+    MCD_MPC_NEEDS_S, neither the paper's MPC nor a route follower is started (one step
+    of it may outlast the budget), while the depth steps run; with a large budget the
+    paper's MPC does run (the rule is about time, not about dropping it)."""
+    from cdviz.planner.rounds import MCD_MPC_NEEDS_S
+
+    world = load_world("tutorial")
+    assert world.planner.objective == "mcd"
+    budget = 0.8 * MCD_MPC_NEEDS_S
+    names = [c["name"] for c in metric(solve(world, time_budget=budget), "candidates")]
+    assert any(n.startswith("depth") for n in names), names
+    assert not any(n.startswith("paper") or n.endswith("/follow") for n in names), names
+    roomy = [c["name"] for c in metric(solve(world, time_budget=BUDGET), "candidates")]
+    assert "paper" in roomy, roomy
+
+
 def test_best_of_candidates_beats_the_two_stage_plan_on_tutorial():
     """On tutorial (MCD) the best candidate displaces far less than the paper's method."""
     world = load_world("tutorial")

@@ -84,6 +84,12 @@ driven depth route is verified in a few tenths of a second and usually the best
 candidate; the MPC runs are kept for what the grids miss)."""
 
 
+MCD_MPC_NEEDS_S = 0.6
+"""MCD: an MPC run (the paper's, a route follower) starts only with this much of the
+budget left (when the grid routes can be driven). One MPC step on a crowded world can take longer than that, so a late
+start ran up to 0.7 s past the budget, and for MCD these runs did not give the best
+plan on any of 204 generated worlds."""
+
 LIMIT_FIXES = 4
 """MCR, some motion limited: quick exact searches run here with the obstacles stage 2
 could not clear so far made fixed (one each time that set grows, at most this many).
@@ -301,6 +307,11 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         ids = frozenset(oid for oid in run.unclearable_ids() if world.obstacle(oid).movable)
         return ids if ids and ids not in fixed_for else None
 
+    def late_for_mpc() -> bool:
+        # A robot the grid routes cannot drive gets its plans from MPC runs: never late.
+        mcd = run.objective == "mcd" and can_drive(world)
+        return mcd and run.time_left() < MCD_MPC_NEEDS_S
+
     def shrink_step(best: Plan, level: int) -> None:
         nonlocal shrunk_last
         assert shrink is not None
@@ -389,6 +400,9 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             # did; it still runs once they are done).
             shrunk_last = False
             depth_step()
+        elif (mpc or work) and late_for_mpc():
+            mpc.clear()  # too late for an MPC run (below): wait for the worker's routes
+            work.clear()
         elif mpc:
             label, make = mpc.pop(0)
             run.attempt(label + tag, make, repaired)
