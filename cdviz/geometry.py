@@ -167,23 +167,14 @@ def swept_footprints(
     b = np.asarray(poses_b, dtype=float).reshape(-1, 3)
     T = len(a)
     slacks = np.maximum(np.broadcast_to(np.asarray(slack, dtype=float), (T,)), 0.0)
-    dtheta = (b[:, 2] - a[:, 2] + math.pi) % (2 * math.pi) - math.pi  # wrap_angle
-    count = np.maximum(1, np.ceil(np.abs(dtheta) / max_angle)).astype(int)  # pieces per move
-    of = np.repeat(np.arange(T), count)  # the move of each piece (M,)
-    k = np.arange(len(of)) - np.repeat(np.cumsum(count) - count, count)
-    n = count[of].astype(float)
-    s0, s1 = k / n, (k + 1) / n
-    d = np.column_stack([b[:, 0] - a[:, 0], b[:, 1] - a[:, 1], dtheta])[of]
-    p0 = a[of] + s0[:, None] * d
-    p1 = a[of] + s1[:, None] * d
-    step_angle = np.abs(dtheta[of]) / n
+    of, p0, p1, step_angle = split_moves(a, b, max_angle)
     corner = 1.0 / math.cos(math.pi / (4 * SWEPT_QUAD_SEGS))  # inscribed arcs -> circumscribed
     geoms, owner = [], []
     for part in convex_parts(shape):
         radius = float(np.max(np.linalg.norm(part, axis=1)))
         # |R(s d) p - ((1 - s) p + s R(d) p)| <= s (1 - s) / 2 * |p| d^2 <= |p| d^2 / 8
         grow = (radius * step_angle**2 / 8 + slacks[of]) * corner
-        points = np.concatenate([_at_poses(part, p0), _at_poses(part, p1)], axis=1)
+        points = np.concatenate([place_points(part, p0), place_points(part, p1)], axis=1)
         hulls = shapely.convex_hull(shapely.multipoints(points))
         # GEOS returns an empty buffer for distances near 1e-21, so tiny growths
         # (below 1e-12 m) are skipped; a buffer that lost area is never used.
@@ -209,7 +200,24 @@ def swept_footprints(
     ]
 
 
-def _at_poses(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
+def split_moves(
+    a: np.ndarray, b: np.ndarray, max_angle: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The moves a[k] -> b[k] (T, 3) cut into pieces that turn at most ``max_angle``
+    (x, y and theta interpolated, theta the shorter way): (the move of each piece
+    (M,), its start and end poses (M, 3), its turn [rad] (M,))."""
+    dtheta = (b[:, 2] - a[:, 2] + math.pi) % (2 * math.pi) - math.pi  # wrap_angle
+    count = np.maximum(1, np.ceil(np.abs(dtheta) / max_angle)).astype(int)  # pieces per move
+    of = np.repeat(np.arange(len(a)), count)
+    k = np.arange(len(of)) - np.repeat(np.cumsum(count) - count, count)  # piece within move
+    n = count[of].astype(float)
+    d = np.column_stack([b[:, 0] - a[:, 0], b[:, 1] - a[:, 1], dtheta])[of]
+    p0 = a[of] + (k / n)[:, None] * d
+    p1 = a[of] + ((k + 1) / n)[:, None] * d
+    return of, p0, p1, np.abs(dtheta[of]) / n
+
+
+def place_points(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """Body points (V, 2) at many poses (M, 3): world points (M, V, 2)."""
     c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
     x, y = points[:, 0], points[:, 1]

@@ -18,7 +18,7 @@ from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
 from cdviz.displace.parts import merged_parts
-from cdviz.geometry import body_vertices, transform_points
+from cdviz.geometry import body_vertices, place_points, split_moves, transform_points
 from cdviz.tolerances import SWEPT_MAX_ANGLE
 from cdviz.world import Pose, Shape
 
@@ -93,18 +93,8 @@ def sweep(
             len(parts), dtype=int
         )
     # Split each step into sub-steps turning at most max_angle (as swept_footprint does).
-    a, b = poses[:-1], poses[1:]
-    dtheta = (b[:, 2] - a[:, 2] + math.pi) % (2 * math.pi) - math.pi
-    count = np.maximum(1, np.ceil(np.abs(dtheta) / max_angle)).astype(int)  # (T,)
-    step_of = np.repeat(np.arange(len(a)), count)  # (M,)
-    j = np.arange(len(step_of)) - np.repeat(np.cumsum(count) - count, count)  # sub-step index
-    n = count[step_of].astype(float)
-    s0, s1 = j / n, (j + 1) / n
-    d = np.column_stack([b[:, 0] - a[:, 0], b[:, 1] - a[:, 1], dtheta])[step_of]
-    p0 = a[step_of] + s0[:, None] * d  # (M, 3)
-    p1 = a[step_of] + s1[:, None] * d
-    sub_angle = np.abs(dtheta[step_of]) / n  # (M,)
-    stray = np.broadcast_to(np.asarray(chord_slack, dtype=float), (len(a),))[step_of]  # (M,)
+    step_of, p0, p1, sub_angle = split_moves(poses[:-1], poses[1:], max_angle)
+    stray = np.broadcast_to(np.asarray(chord_slack, dtype=float), (len(poses) - 1,))[step_of]
     pieces: list[BaseGeometry] = []
     steps: list[np.ndarray] = []
     for part in parts:
@@ -112,7 +102,7 @@ def sweep(
         # geometry.swept_footprint's bound on the stray from the chord, r d^2 / 8,
         # circumscribed the same way, so these pieces contain its result.
         grow = (radius * sub_angle**2 / 8 + np.maximum(stray, 0.0)) / math.cos(math.pi / 8)
-        ends = np.concatenate([_place_points(part, p0), _place_points(part, p1)], axis=1)
+        ends = np.concatenate([place_points(part, p0), place_points(part, p1)], axis=1)
         # Each end point grown by an octagon circumscribing the sagitta disk: the hull
         # contains the rounded buffer and keeps few vertices.
         grown = ends[:, :, None, :] + grow[:, None, None, None] * _OCTAGON[None, None]
@@ -122,19 +112,6 @@ def sweep(
         pieces.extend(hulls)
         steps.append(step_of)
     return pieces, np.concatenate(steps)
-
-
-def _place_points(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """Body points (V, 2) at many poses (M, 3): world points (M, V, 2)."""
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    x, y = points[:, 0], points[:, 1]
-    return np.stack(
-        [
-            c[:, None] * x - s[:, None] * y + poses[:, 0:1],
-            s[:, None] * x + c[:, None] * y + poses[:, 1:2],
-        ],
-        axis=2,
-    )
 
 
 def merge_pieces(
