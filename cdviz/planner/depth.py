@@ -379,7 +379,7 @@ class DepthMap:
             gap = math.inf if o.removable else gaps[o.id]  # a removal needs no room
             self.layers.append(_Layer(o.id, iy, ix, depth, gap))
         self.blocked = blocked
-        self.lattice = _Lattice(grid, blocked, world)
+        self.lattice = _Lattice.of(grid, blocked, world)
         self._body, self._pad = body, pad
         self._posed: dict[tuple[str, tuple[float, float, float]], _Posed | None] = {}
         self.build_s = time.perf_counter() - t0
@@ -538,14 +538,32 @@ BLOCKED_STEP = 1e30
 
 class _Lattice:
     """The grid's edges between poses the map leaves free (8 neighbours at one heading,
-    turns to the next heading), built once; each route only sets their lengths."""
+    turns to the next heading), built once; each route only sets their lengths.
 
-    def __init__(self, grid: _Grid, blocked: np.ndarray, world: World):
+    Edges a -> b (sorted by a) of length ``step`` join the lattice's nodes: every pose
+    of the (heading, y, x) ``shape`` (``nodes`` None), or only the poses ``nodes``
+    (flat indices), numbered 0, 1, ... in that order (:meth:`within`)."""
+
+    def __init__(
+        self,
+        grid: _Grid,
+        world: World,
+        shape: tuple[int, int, int],
+        edges: tuple[np.ndarray, np.ndarray, np.ndarray],
+        nodes: np.ndarray | None = None,
+    ):
+        self.grid, self.world, self.shape = grid, world, shape
+        self.a, self.b, self.step = edges
+        self.nodes = nodes
+        self.n = int(np.prod(shape)) if nodes is None else len(nodes)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(self.a, minlength=self.n))])
+        self._within: dict[bytes, _Lattice] = {}
+
+    @classmethod
+    def of(cls, grid: _Grid, blocked: np.ndarray, world: World) -> _Lattice:
+        """The lattice of every pose ``blocked`` (heading, y, x) leaves free."""
         H, ny, nx = blocked.shape
-        self.shape = (H, ny, nx)
-        self.grid, self.world = grid, world
-        n = H * ny * nx
-        idx = np.arange(n).reshape(H, ny, nx)
+        idx = np.arange(H * ny * nx).reshape(H, ny, nx)
         free = ~blocked
         rows, cols, steps = [], [], []
         for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
@@ -568,15 +586,7 @@ class _Lattice:
         r, c, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(steps)
         a, b, step = np.concatenate([r, c]), np.concatenate([c, r]), np.concatenate([w, w])
         order = np.argsort(a, kind="stable")
-        self._edges(a[order], b[order], step[order], None)
-        self._within: dict[bytes, _Lattice] = {}
-
-    def _edges(self, a: np.ndarray, b: np.ndarray, step: np.ndarray, nodes: np.ndarray | None):
-        """Edges a -> b (sorted by a) of length ``step`` between the lattice's nodes:
-        every pose (``nodes`` None), or those poses (flat indices) numbered 0, 1, ..."""
-        self.a, self.b, self.step, self.nodes = a, b, step, nodes
-        self.n = int(np.prod(self.shape)) if nodes is None else len(nodes)
-        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=self.n))])
+        return cls(grid, world, (H, ny, nx), (a[order], b[order], step[order]))
 
     def within(self, mask: np.ndarray) -> _Lattice:
         """The lattice of the poses whose cell is in ``mask`` (ny, nx): a search asked
@@ -589,15 +599,10 @@ class _Lattice:
             keep = np.broadcast_to(mask[None], self.shape).ravel()
             number = np.cumsum(keep) - 1  # new index of each kept pose
             inside = keep[self.a] & keep[self.b]
-            sub = object.__new__(_Lattice)
-            sub.shape, sub.grid, sub.world, sub._within = self.shape, self.grid, self.world, {}
-            sub._edges(
-                number[self.a[inside]],
-                number[self.b[inside]],
-                self.step[inside],
-                np.flatnonzero(keep),
+            edges = (number[self.a[inside]], number[self.b[inside]], self.step[inside])
+            self._within[key] = _Lattice(
+                self.grid, self.world, self.shape, edges, np.flatnonzero(keep)
             )
-            self._within[key] = sub
         return self._within[key]
 
     def path(

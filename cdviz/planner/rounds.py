@@ -86,9 +86,9 @@ candidate; the MPC runs are kept for what the grids miss)."""
 
 MCD_MPC_NEEDS_S = 0.6
 """MCD: an MPC run (the paper's, a route follower) starts only with this much of the
-budget left (when the grid routes can be driven). One MPC step on a crowded world can take longer than that, so a late
-start ran up to 0.7 s past the budget, and for MCD these runs did not give the best
-plan on any of 204 generated worlds."""
+budget left (when the grid routes can be driven). One MPC step on a crowded world
+can take longer than that, so a late start ran up to 0.7 s past the budget, and for
+MCD these runs did not give the best plan on any of 204 generated worlds."""
 
 LIMIT_FIXES = 4
 """MCR, some motion limited: quick exact searches run here with the obstacles stage 2
