@@ -8,7 +8,7 @@ circles). A cover always contains its shape.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING
@@ -224,21 +224,38 @@ def place_points(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return np.stack([c * x - s * y + poses[:, 0:1], s * x + c * y + poses[:, 1:2]], axis=2)
 
 
+SWEEP_BATCH = 256
+"""Intervals :func:`swept_path` sweeps at once (a bound on its temporaries: a batch of
+half turns is 256 x 63 pieces), with a look at ``check`` before each batch."""
+
+
 def swept_path(
     shape: Shape,
     poses: np.ndarray,
     max_angle: float = SWEPT_MAX_ANGLE,
     slack: np.ndarray | float = 0.0,
+    check: Callable[[], None] | None = None,
 ) -> list[BaseGeometry]:
     """Swept footprints between consecutive poses (T + 1, 3): a list of T geometries.
 
     ``slack``: the chord deviation of each interval (T,) or one for all [m]
-    (see :func:`swept_footprint`).
+    (see :func:`swept_footprint`). ``check``: called before each batch of
+    :data:`SWEEP_BATCH` intervals (it raises to stop, e.g. on a cancel).
     """
     poses = np.asarray(poses, dtype=float)
     if len(poses) == 1:
         return [footprint(shape, poses[0])]
-    return swept_footprints(shape, poses[:-1], poses[1:], max_angle, slack)
+    T = len(poses) - 1
+    slacks = np.broadcast_to(np.asarray(slack, dtype=float), (T,))
+    sweeps: list[BaseGeometry] = []
+    for k in range(0, T, SWEEP_BATCH):
+        if check is not None:
+            check()
+        end = min(k + SWEEP_BATCH, T)
+        sweeps += swept_footprints(
+            shape, poses[k:end], poses[k + 1 : end + 1], max_angle, slacks[k:end]
+        )
+    return sweeps
 
 
 # --------------------------------------------------------------------------- circle covers

@@ -33,7 +33,7 @@ import shapely
 from cdviz.cancel import Cancel
 from cdviz.dynamics import RobotModel, robot_model
 from cdviz.errors import CancelledError
-from cdviz.geometry import footprint, swept_footprints, swept_path, wrap_angle
+from cdviz.geometry import footprint, swept_path, wrap_angle
 from cdviz.result import Plan
 from cdviz.tolerances import AREA_TOLERANCE, DYNAMICS_TOLERANCE
 from cdviz.world import Obstacle, World
@@ -171,24 +171,15 @@ def _stop_if_cancelled(cancel: Cancel | None) -> None:
         raise CancelledError("verification cancelled")
 
 
-SWEEP_BATCH = 256
-"""Intervals swept at once between two looks at the cancel token."""
-
-
 def _swept(world: World, plan: Plan, dense: np.ndarray, cancel: Cancel | None) -> list[Any]:
-    """:func:`cdviz.geometry.swept_path` in batches, looking at the cancel token."""
-    if len(dense) == 1:
-        return swept_path(world.robot.shape, dense)
-    # grown by the chord deviation: the real path between samples is an arc
-    slack = np.broadcast_to(np.asarray(plan.chord_slack(), dtype=float), (len(dense) - 1,))
-    sweeps: list[Any] = []
-    for k in range(0, len(dense) - 1, SWEEP_BATCH):
-        _stop_if_cancelled(cancel)
-        end = min(k + SWEEP_BATCH, len(dense) - 1)
-        sweeps += swept_footprints(
-            world.robot.shape, dense[k:end], dense[k + 1 : end + 1], slack=slack[k:end]
-        )
-    return sweeps
+    """:func:`cdviz.geometry.swept_path`, grown by the chord deviation (the real path
+    between samples is an arc), looking at the cancel token between batches."""
+    return swept_path(
+        world.robot.shape,
+        dense,
+        slack=plan.chord_slack() if len(dense) > 1 else 0.0,
+        check=lambda: _stop_if_cancelled(cancel),
+    )
 
 
 def check_sweep(
