@@ -94,6 +94,13 @@ def convex_parts(shape: Shape) -> tuple[np.ndarray, ...]:
     return tuple(parts)
 
 
+SWEPT_QUAD_SEGS = 2
+"""Segments per quarter circle of the grown hulls' rounded corners."""
+BATCHED_PIECES = 4
+"""From this many pieces on, :func:`swept_footprint` builds them with the array
+functions of :func:`swept_footprints` (fewer, it is faster one by one)."""
+
+
 def swept_footprint(
     shape: Shape,
     pose_a: Pose | Sequence[float],
@@ -143,13 +150,6 @@ def swept_footprint(
             grown = hull.buffer(grow, quad_segs=SWEPT_QUAD_SEGS) if grow > 1e-12 else hull
             geoms.append(grown if grown.area >= hull.area else hull)
     return geoms[0] if len(geoms) == 1 else shapely.union_all(geoms)
-
-
-SWEPT_QUAD_SEGS = 2
-"""Segments per quarter circle of the grown hulls' rounded corners."""
-BATCHED_PIECES = 4
-"""From this many pieces on, :func:`swept_footprint` builds them with the array
-functions of :func:`swept_footprints` (fewer, it is faster one by one)."""
 
 
 def swept_footprints(

@@ -75,15 +75,13 @@ class Pairs:
     """
 
     def __init__(self, parts: Sequence[Convex], pieces: Sequence[Convex], pair_index):
-        ii = np.array([i for i, _ in pair_index], dtype=int)
-        jj = np.array([j for _, j in pair_index], dtype=int)
-        va = max(len(parts[i].vertices) for i in set(ii.tolist()))
-        vb = max(len(pieces[j].vertices) for j in set(jj.tolist()))
-        P = len(pair_index)
         # Each part and piece padded once, then gathered per pair. Padding repeats the
         # first vertex / normal: supports and gaps are unchanged.
-        used_a, at_a = np.unique(ii, return_inverse=True)
-        used_b, at_b = np.unique(jj, return_inverse=True)
+        used_a, at_a = np.unique([i for i, _ in pair_index], return_inverse=True)
+        used_b, at_b = np.unique([j for _, j in pair_index], return_inverse=True)
+        va = max(len(parts[i].vertices) for i in used_a)
+        vb = max(len(pieces[j].vertices) for j in used_b)
+        P = len(pair_index)
         self.A = np.stack([pad(parts[i].vertices, va) for i in used_a])[at_a]
         self.An = np.stack([pad(parts[i].normals, va) for i in used_a])[at_a]
         self.B = np.stack([pad(pieces[j].vertices, vb) for j in used_b])[at_b]
@@ -96,7 +94,6 @@ class Pairs:
         self.hA = np.einsum("pvi,pvi->pv", self.An, self.A)  # (P, Va)
         self.hB = np.einsum("pvi,pvi->pv", self.Bn, self.B)  # (P, Vb)
         self.Bnt = self.Bn.transpose(0, 2, 1).copy()  # (P, 2, Vb)
-        self.va = va
         self.rows = np.arange(P)
 
     @classmethod
