@@ -308,6 +308,7 @@ def main(argv: list[str] | None = None) -> int:
         worlds = [w for w in worlds if w.name in set(args.only)]
     rows: list[dict[str, Any]] = []
     args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.cache.parent.mkdir(parents=True, exist_ok=True)  # a fresh clone has no results/
     meta = {
         "python": platform.python_version(),
         "cpus": os.cpu_count(),
