@@ -42,13 +42,13 @@ def rasterise(
         indexing="ij",
     )
     pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
-    inside = np.zeros(len(pts), dtype=bool)
+    flat_inside = np.zeros(len(pts), dtype=bool)
     # Chunks keep the (n, P, m) temporaries small on long fixed walls.
     chunk = max(1, 200_000 // (stack.V.shape[0] * stack.V.shape[1]))
     for a in range(0, len(pts), chunk):
         stop_if_cancelled()
-        inside[a : a + chunk] = stack.contains(pts[a : a + chunk])
-    inside = inside.reshape(gx.shape)
+        flat_inside[a : a + chunk] = stack.contains(pts[a : a + chunk])
+    inside = flat_inside.reshape(gx.shape)
     crossing: list[tuple[int, int, int]] = []
     if edges:
         # An edge meeting a piece has an end within half a diagonal of it.
