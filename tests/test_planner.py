@@ -155,6 +155,28 @@ def test_mcd_starts_no_mpc_run_it_has_no_time_for():
     assert "paper" in roomy, roomy
 
 
+def test_mcd_searches_over_headings_before_the_start_heading_search():
+    """MCD with a box robot: the worker's queue is the quick free-route (MCR) search,
+    then the displacement search over headings, then the one at the start heading, then
+    MCR over headings (third, the search over headings often came in after the budget,
+    and it is the only displacement search that plans turns). A disk has one heading:
+    MCR, then MCD."""
+    from types import SimpleNamespace
+
+    from cdviz.planner.rounds import _searches
+
+    world = load_world("tutorial")
+    assert not isinstance(world.robot.shape, Circle)
+    run = SimpleNamespace(budget_s=BUDGET, settings=world.planner, objective="mcd")
+    order = [(kind, options["one_heading"]) for _, kind, options in _searches(run, world)]
+    assert order == [("mcr", True), ("mcd", False), ("mcd", True), ("mcr", False)]
+    disk = dataclasses.replace(
+        world, robot=dataclasses.replace(world.robot, shape=Circle(radius=0.25))
+    )
+    order = [(kind, options["one_heading"]) for _, kind, options in _searches(run, disk)]
+    assert order == [("mcr", False), ("mcd", False)]
+
+
 def test_best_of_candidates_beats_the_two_stage_plan_on_tutorial():
     """On tutorial (MCD) the best candidate displaces far less than the paper's method."""
     world = load_world("tutorial")
