@@ -11,6 +11,7 @@ import math
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from cdviz.cancel import CancelToken
@@ -155,26 +156,44 @@ def test_mcd_starts_no_mpc_run_it_has_no_time_for():
     assert "paper" in roomy, roomy
 
 
-def test_mcd_searches_over_headings_before_the_start_heading_search():
+def test_mcd_searches_a_coarse_grid_over_headings_first():
     """MCD with a box robot: the worker's queue is the quick free-route (MCR) search,
-    then the displacement search over headings, then the one at the start heading, then
-    MCR over headings (third, the search over headings often came in after the budget,
-    and it is the only displacement search that plans turns). A disk has one heading:
-    MCR, then MCD."""
+    a coarse displacement search over headings (4 headings, half the nodes, its route
+    named ``mcd-c``), the one at the start heading, the full one over headings, then MCR
+    over headings (third, the full search over headings often came in after the budget,
+    and only searches over headings plan turns). A disk has one heading: MCR, then MCD.
+    The coarse route is a real search: it reaches the goal on tutorial."""
     from types import SimpleNamespace
 
     from cdviz.planner.rounds import _searches
+    from cdviz.planner.routes import COARSE_MCD_HEADINGS, mcd_route
 
     world = load_world("tutorial")
     assert not isinstance(world.robot.shape, Circle)
     run = SimpleNamespace(budget_s=BUDGET, settings=world.planner, objective="mcd")
-    order = [(kind, options["one_heading"]) for _, kind, options in _searches(run, world)]
-    assert order == [("mcr", True), ("mcd", False), ("mcd", True), ("mcr", False)]
+    order = [
+        (kind, options["one_heading"], options.get("coarse", False))
+        for _, kind, options in _searches(run, world)
+    ]
+    assert order == [
+        ("mcr", True, False),
+        ("mcd", False, True),
+        ("mcd", True, False),
+        ("mcd", False, False),
+        ("mcr", False, False),
+    ]
     disk = dataclasses.replace(
         world, robot=dataclasses.replace(world.robot, shape=Circle(radius=0.25))
     )
     order = [(kind, options["one_heading"]) for _, kind, options in _searches(run, disk)]
     assert order == [("mcr", False), ("mcd", False)]
+    coarse = mcd_route(world, coarse=True, time_limit=BUDGET)
+    full = mcd_route(world, time_limit=BUDGET)
+    assert coarse is not None and full is not None
+    assert coarse.name == "mcd-c"
+    assert coarse.resolution >= full.resolution
+    assert len(set(np.round(coarse.path[1:-1, 2], 6))) <= COARSE_MCD_HEADINGS
+    assert np.allclose(coarse.path[-1], world.robot.goal)
 
 
 def test_best_of_candidates_beats_the_two_stage_plan_on_tutorial():

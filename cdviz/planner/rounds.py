@@ -157,11 +157,16 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         mcd.append(("MCD", "mcd", common))
     if run.objective == "mcd":
         # The quick MCR search looks for a free route first (it is fast); then the
-        # displacement searches, the one over headings first: this process's depth steps
-        # search at the start heading too, and run third the search over headings came
-        # in within the budget on only 34 of 60 worlds (seed 13; rooms-s11-005: 1.64-2.08
-        # m after it, 1.13 m first); then MCR over headings.
-        return mcr[:1] + mcd[::-1] + mcr[1:]
+        # displacement searches, then MCR over headings. A non-circular robot gets a
+        # coarse displacement search over headings first (half the nodes, 4 headings:
+        # about 0.8 s where the full one takes 1.1-1.6 s), then the one at the start
+        # heading, then the full one: third in this queue the full search came in
+        # within the budget on only 34 of 60 worlds (seed 13), and it is the only
+        # displacement search that plans turns.
+        if len(mcd) > 1:
+            coarse = ("MCD coarse", "mcd", {**mcd[1][2], "coarse": True})
+            return mcr[:1] + [coarse, *mcd] + mcr[1:]
+        return mcr[:1] + mcd + mcr[1:]
     if _limited(world):
         # Only the displacement search knows motions and limits: right after the quick
         # MCR search (rotate-only doors: the MCR routes go through where no turn clears).

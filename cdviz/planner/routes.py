@@ -47,6 +47,8 @@ TURNING_NODE_BUDGET = 60_000
 """The same for a non-circular robot (each node's rasters cost more: headings, turns)."""
 MCD_NODE_BUDGET = 40_000
 """Grid nodes for the displacement search (each node carries many more items)."""
+COARSE_MCD_HEADINGS = 4
+"""Headings of the coarse displacement search (``mcd_route(coarse=True)``)."""
 MEMORY_BUDGET = 400e6
 """Bytes the item bitsets of one graph may take (nodes x words x 8 x 3 arrays)."""
 ITEM_BUDGET = 3000
@@ -202,21 +204,25 @@ def mcd_route(
     world: World,
     *,
     one_heading: bool = False,
+    coarse: bool = False,
     time_limit: float = 1.0,
     cancel: Callable[[], bool] | None = None,
 ) -> Route | None:
     """The displacement-cost route (:func:`cdviz.grid.solve_mcd`); None when none.
 
     ``one_heading``: at the start heading only (:func:`grid_size`), named ``mcd-1h``.
+    ``coarse``: over :data:`COARSE_MCD_HEADINGS` headings on half the nodes, named
+    ``mcd-c`` (built in about half the time: a route sooner, and a different one).
     """
     started = time.perf_counter()
     if not world.movable:
         return None
     distances = _mcd_distances(world)
     items = len(world.movable) * (1 + 8 * len(distances))
-    res, headings = grid_size(
-        world, node_budget=MCD_NODE_BUDGET, items=items, one_heading=one_heading
-    )
+    budget = MCD_NODE_BUDGET // 2 if coarse else MCD_NODE_BUDGET
+    res, headings = grid_size(world, node_budget=budget, items=items, one_heading=one_heading)
+    if coarse:
+        headings = min(headings, COARSE_MCD_HEADINGS)
     result = solve_mcd(
         world,
         res,
@@ -225,7 +231,8 @@ def mcd_route(
         time_limit=time_limit,
         cancel=cancel,
     )
-    return _route("mcd-1h" if one_heading else "mcd", result, started)
+    name = "mcd-1h" if one_heading else ("mcd-c" if coarse else "mcd")
+    return _route(name, result, started)
 
 
 # --------------------------------------------------------------------------- smoothing
