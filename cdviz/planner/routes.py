@@ -84,13 +84,18 @@ class Route:
 
 
 def grid_size(
-    world: World, *, node_budget: int | None = None, items: int = 0, one_heading: bool = False
+    world: World,
+    *,
+    node_budget: int | None = None,
+    items: int = 0,
+    one_heading: bool = False,
+    max_headings: int = PLANNER_HEADINGS,
 ) -> tuple[float, int]:
     """Resolution [m] and headings for a search on this world within the budgets.
 
     Starts from the references' resolution (0.05 m for a robot smaller than
     0.25 m, else 0.1 m; headings as :func:`cdviz.grid.seed_resolution`, at
-    most :data:`PLANNER_HEADINGS`, or 1 with ``one_heading``: the robot keeps its
+    most ``max_headings`` (default :data:`PLANNER_HEADINGS`), or 1 with ``one_heading``: the robot keeps its
     start heading and only translates, exact for that motion, many times faster
     to build and blind only to passages that need a turn) and coarsens until
     ``width * height / res^2 * headings`` fits ``node_budget`` (default
@@ -100,7 +105,7 @@ def grid_size(
     _, headings = seed_resolution(world)
     # Half the reference's headings: the routes only steer the refinement, which
     # is checked exactly; the grid build is linear in the headings.
-    headings = 1 if one_heading else max(1, min(headings, PLANNER_HEADINGS))
+    headings = 1 if one_heading else max(1, min(headings, max_headings))
     if node_budget is None:
         node_budget = NODE_BUDGET if headings == 1 else TURNING_NODE_BUDGET
     res = 0.05 if world.robot.shape.extent < 0.25 else 0.1
@@ -220,9 +225,13 @@ def mcd_route(
     distances = _mcd_distances(world)
     items = len(world.movable) * (1 + 8 * len(distances))
     budget = MCD_NODE_BUDGET // 2 if coarse else MCD_NODE_BUDGET
-    res, headings = grid_size(world, node_budget=budget, items=items, one_heading=one_heading)
-    if coarse:
-        headings = min(headings, COARSE_MCD_HEADINGS)
+    res, headings = grid_size(
+        world,
+        node_budget=budget,
+        items=items,
+        one_heading=one_heading,
+        max_headings=COARSE_MCD_HEADINGS if coarse else PLANNER_HEADINGS,
+    )
     result = solve_mcd(
         world,
         res,
