@@ -38,10 +38,10 @@ from cdviz.overlap.options import OverlapOptions
 from cdviz.world import Objective, PlannerSettings, World
 
 CACHE_ENTRIES = 192
-"""Compiled solvers kept on disk (about 0.8 MB each, so at most about 150 MB); older ones
-are deleted. With 48 the test suite alone (over 48 structures: robot shapes x models x
-horizons x steering) evicted what it needed next and recompiled it on every run: 608 s
-on a clean clone against 398 s with everything cached."""
+"""Compiled solvers kept on disk (about 0.85 MB each, so at most about 160 MB); older
+ones are deleted. With 48 the test suite alone (94 structures: robot shapes x models x
+horizons x steering) evicted what it needed next and recompiled it on every run: 608-674
+s on a clean clone against 458 s with everything cached."""
 
 # Which translation unit each function goes to, and its optimisation level: the
 # per-iteration functions get -O1; nlp_grad (only there so the library is complete,

@@ -163,9 +163,9 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         # heading, then the full one: third in this queue the full search came in
         # within the budget on only 34 of 60 worlds (seed 13), and it is the only
         # displacement search that plans turns.
-        if len(mcd) > 1:
-            coarse = ("MCD coarse", "mcd", {**mcd[1][2], "coarse": True})
-            return mcr[:1] + [coarse, *mcd] + mcr[1:]
+        if len(quick) > 1:  # searched at the start heading, then over headings
+            over_headings = mcd[-1][2]
+            mcd.insert(0, ("MCD coarse", "mcd", {**over_headings, "coarse": True}))
         return mcr[:1] + mcd + mcr[1:]
     if _limited(world):
         # Only the displacement search knows motions and limits: right after the quick

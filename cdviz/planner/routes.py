@@ -95,9 +95,10 @@ def grid_size(
 
     Starts from the references' resolution (0.05 m for a robot smaller than
     0.25 m, else 0.1 m; headings as :func:`cdviz.grid.seed_resolution`, at
-    most ``max_headings`` (default :data:`PLANNER_HEADINGS`), or 1 with ``one_heading``: the robot keeps its
-    start heading and only translates, exact for that motion, many times faster
-    to build and blind only to passages that need a turn) and coarsens until
+    most ``max_headings`` (default :data:`PLANNER_HEADINGS`), or 1 with
+    ``one_heading``: the robot keeps its start heading and only translates, exact
+    for that motion, many times faster to build and blind only to passages that
+    need a turn) and coarsens until
     ``width * height / res^2 * headings`` fits ``node_budget`` (default
     :data:`NODE_BUDGET`, :data:`TURNING_NODE_BUDGET` with several headings)
     and the bitsets of ``items`` items fit :data:`MEMORY_BUDGET`.
