@@ -318,6 +318,25 @@ def test_in_process_cache_is_keyed_by_structure():
     assert structure_for(moved, moved.planner, FAST) == structure_for(world, world.planner, FAST)
 
 
+def test_solver_key_ignores_docstrings_and_comments_but_not_code():
+    """Rewording a docstring or comment in the solver's source keeps every compiled
+    library; a change to the code (or an attribute's type) does not."""
+    from pathlib import Path
+
+    import cdviz.overlap.nlp as nlp
+
+    source = Path(nlp.__file__).read_text()
+    reworded = source.replace('"""', '"""Reworded. ', 1) + "\n# a new comment\n"
+    assert reworded != source
+    assert nlp.code_fingerprint(reworded) == nlp.code_fingerprint(source)
+    changed = source.replace("SQRT_EPS = 1e-9", "SQRT_EPS = 1e-8", 1)
+    assert changed != source
+    assert nlp.code_fingerprint(changed) != nlp.code_fingerprint(source)
+    attribute = "class A:\n    x: int\n    \"\"\"the x\"\"\"\n"
+    assert nlp.code_fingerprint(attribute) == nlp.code_fingerprint("class A:\n    x: int\n")
+    assert nlp.code_fingerprint(attribute) != nlp.code_fingerprint("class A:\n    x: float\n")
+
+
 def test_compiled_cache_on_disk_is_keyed_and_not_reused_across_structures(tmp_path):
     """A compiled solver is saved and reloaded; another structure's file is never used."""
     options = OverlapOptions(cache_dir=str(tmp_path), obstacle_budget=2, fixed_budget=2)

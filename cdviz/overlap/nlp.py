@@ -11,6 +11,7 @@ derivatives for code generation (see :mod:`.codegen`).
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import functools
 import hashlib
@@ -75,15 +76,41 @@ class SolverStructure:
 @functools.lru_cache(maxsize=1)
 def _source_hash() -> str:
     """Hash of the code the generated C depends on: the formulation, its code
-    generation and the robot models (read once, so it describes the running code)."""
+    generation and the robot models (read once, so it describes the running code).
+
+    Only the code is hashed, not its comments and docstrings: a cold compile of every
+    structure takes the test suite about four minutes, too much for a reworded line."""
     from cdviz import dynamics
 
     here = Path(__file__)
-    digest = hashlib.sha256(here.read_bytes())
+    digest = hashlib.sha256()
     # read, not imported: codegen builds on this module
-    digest.update(here.with_name("codegen.py").read_bytes())
-    digest.update(Path(dynamics.__file__).read_bytes())
+    for path in (here, here.with_name("codegen.py"), Path(dynamics.__file__)):
+        digest.update(code_fingerprint(path.read_text()).encode())
     return digest.hexdigest()
+
+
+def code_fingerprint(source: str) -> str:
+    """The module's syntax tree without its bare strings (docstrings, attribute
+    docstrings): equal for sources that differ only in those, comments or layout."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        for field in ("body", "orelse", "finalbody"):
+            statements = getattr(node, field, None)
+            if not isinstance(statements, list) or not statements:
+                continue
+            kept = [s for s in statements if not _is_bare_string(s)]
+            setattr(node, field, kept or [ast.Pass()])
+    return ast.dump(tree, annotate_fields=False)
+
+
+def _is_bare_string(statement: ast.AST) -> bool:
+    """A string expression statement: a docstring, which does nothing when run."""
+    return (
+        isinstance(statement, ast.Expr)
+        and isinstance(statement.value, ast.Constant)
+        and isinstance(statement.value.value, str)
+    )
 
 
 def structure_for(
