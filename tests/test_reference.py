@@ -567,6 +567,20 @@ def test_mcd_lower_bound_never_above_the_proven_optimum(name):
         assert cut.cost >= full.cost - 1e-9  # and nothing claims to beat the optimum
 
 
+def test_mcd_without_late_bound_returns_the_greedy_path_when_time_is_up():
+    """A route search (``late_bound=False``) whose time is up after the greedy pass
+    returns that pass's path and claims no bound; with time left it searches as usual."""
+    world = MCD_SMALL_WORLDS["clutter32"]()
+    kwargs = {"directions": 8, "distances": (0.3, 0.6, 1.2)}
+    late = solve_mcd(world, 0.2, time_limit=0.0, late_bound=False, **kwargs)
+    assert late.feasible and late.status == "time_limit" and not late.optimal
+    assert late.lower_bound == 0.0 and late.cost == pytest.approx(late.greedy_cost)
+    bounded = solve_mcd(world, 0.2, time_limit=0.0, **kwargs)
+    assert bounded.lower_bound > 0  # the reference still states its bound
+    timely = solve_mcd(world, 0.2, late_bound=False, **kwargs)
+    assert timely.optimal and timely.cost < late.cost - 1e-6  # the rounds still run
+
+
 def test_mcd_default_grids_of_the_shipped_worlds_stay_in_budget():
     """The references' own grid choice (reference_grid) keeps every shipped world within
     the node budgets, finer where the world is small."""

@@ -180,6 +180,7 @@ def solve_mcd(
     time_limit: float = 60.0,
     build_time_limit: float = BUILD_TIME_LIMIT,
     cancel: Callable[[], bool] | None = None,
+    late_bound: bool = True,
 ) -> ReferenceResult:
     """Least summed displacement over grid paths and candidate poses (resolution-optimal MCD).
 
@@ -202,6 +203,9 @@ def solve_mcd(
         build_time_limit: wall time the rasters may take [s]; past it a CdvizError says
             what to change (many obstacles or candidates on a fine grid).
         cancel: a callable returning True to stop early.
+        late_bound: when the greedy path comes in past ``time_limit``, still compute a
+            lower bound (the reference states one); False returns the path at once with
+            the trivial bound 0 (a planner's route, which needs no bound).
     """
     t0 = time.perf_counter()
     if method not in ("exact", "greedy"):
@@ -247,6 +251,7 @@ def solve_mcd(
         cost_kind="distance",
         decode=decode,
         cancel=cancel,
+        late_bound=late_bound,
         layout=Layout(
             base=base, sizes=[len(g) for g in groups], costs=[[c.cost for c in g] for g in groups]
         ),

@@ -53,9 +53,14 @@ def _run_searches(
     deadline: float,
     cancel: Callable[[], bool] | None,
     layout: Layout | None = None,
+    late_bound: bool = True,
 ) -> _Searched:
     """The greedy pass, then (``exact``) best-first with the greedy cost as upper bound
-    (with a ``layout``, MCD's candidate groups: rounds of :func:`cdviz.grid.lazy.lazy_search`)."""
+    (with a ``layout``, MCD's candidate groups: rounds of :func:`cdviz.grid.lazy.lazy_search`).
+
+    ``late_bound``: with a layout, still compute the lower bound when the greedy pass
+    ends past the deadline (a linear pass over the graph, 0.3-0.5 s on a dense field);
+    without it such a search returns the greedy path with the trivial bound 0."""
     # The greedy pass is one label per region (cheap) and always runs to the end, so
     # a time limit still returns a cover when one exists.
     g = search(graph, cost_of, greedy=True, deadline=math.inf, cancel=cancel)
@@ -67,6 +72,8 @@ def _run_searches(
     if method == "exact" and layout is not None:
         if not g.found and g.exhausted:
             best, lower, optimal = g, math.inf, True
+        elif not late_bound and time.perf_counter() > deadline:
+            pass  # the greedy path, no bound: nothing more fits the time
         else:
             lz = lazy_search(graph, cost_of, layout, g, deadline=deadline, cancel=cancel)
             expanded += lz.expanded
@@ -110,6 +117,7 @@ def finish(
     decode: Decode,
     cancel: Callable[[], bool] | None,
     layout: Layout | None = None,
+    late_bound: bool = True,
 ) -> ReferenceResult:
     """Search the graph and package the answer (or why there is none).
 
@@ -125,8 +133,9 @@ def finish(
         cancel: a callable returning True to stop early.
         layout: MCD's candidate groups in the item bitset (the exact search then tracks
             candidate poses lazily, :mod:`cdviz.grid.lazy`).
+        late_bound: see :func:`_run_searches`.
     """
-    run = _run_searches(graph, cost_of, method, t0 + time_limit, cancel, layout)
+    run = _run_searches(graph, cost_of, method, t0 + time_limit, cancel, layout, late_bound)
     common: dict[str, Any] = dict(
         objective=objective,
         method=method,

@@ -240,6 +240,8 @@ def mcd_route(
         distances=distances,
         time_limit=time_limit,
         cancel=cancel,
+        # A route needs no lower bound: past the time limit, return the greedy path.
+        late_bound=False,
     )
     name = "mcd-1h" if one_heading else ("mcd-c" if coarse else "mcd")
     return _route(name, result, started)
