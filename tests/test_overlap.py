@@ -323,7 +323,7 @@ def test_solver_key_ignores_docstrings_and_comments_but_not_code():
     library; a change to the code (or an attribute's type) does not."""
     from pathlib import Path
 
-    import cdviz.overlap.nlp as nlp
+    from cdviz.overlap import nlp
 
     source = Path(nlp.__file__).read_text()
     reworded = source.replace('"""', '"""Reworded. ', 1) + "\n# a new comment\n"
@@ -332,7 +332,7 @@ def test_solver_key_ignores_docstrings_and_comments_but_not_code():
     changed = source.replace("SQRT_EPS = 1e-9", "SQRT_EPS = 1e-8", 1)
     assert changed != source
     assert nlp.code_fingerprint(changed) != nlp.code_fingerprint(source)
-    attribute = "class A:\n    x: int\n    \"\"\"the x\"\"\"\n"
+    attribute = 'class A:\n    x: int\n    """the x"""\n'
     assert nlp.code_fingerprint(attribute) == nlp.code_fingerprint("class A:\n    x: int\n")
     assert nlp.code_fingerprint(attribute) != nlp.code_fingerprint("class A:\n    x: float\n")
 
