@@ -575,3 +575,50 @@ def test_a_bound_that_tightens_while_the_stage_runs_stops_it():
     assert [d.id for d in cut.displacements] == ["c0"]
     assert cut.unresolved == (("c1", BOUND_REASON), ("c2", BOUND_REASON))
     assert asked[:2] == [10.0, 0.5]
+
+
+def test_hints_from_a_grid_route_give_a_cheaper_joint_placement():
+    """Stage 2 places obstacles one at a time, so in a dense field a push lands where the
+    next obstacle stands and that one goes further. Given the grid search's joint
+    targets as hints it keeps the better of both, here strictly cheaper, and clear."""
+    from cdviz.generate import generate_world
+    from cdviz.planner.refine import drive_route
+    from cdviz.planner.routes import mcd_route
+
+    w = generate_world("circles-dense", 14, 0)  # a box robot in 45 circles 0.05 m apart
+    route = mcd_route(w, coarse=True, time_limit=0.0)  # the greedy pass: deterministic
+    assert route is not None and route.targets
+    poses = drive_route(w, w.planner, route).dense_poses()
+    plain = run_displacement_stage(w, poses)
+    hinted = run_displacement_stage(w, poses, hints=dict(route.targets))
+    assert not plain.unresolved and not hinted.unresolved
+    total = sum(d.distance for d in plain.displacements)
+    assert sum(d.distance for d in hinted.displacements) < total - 0.1
+    assert_clear(w, poses, hinted)
+
+
+def test_a_hint_past_an_obstacles_limits_or_on_the_path_is_refused():
+    """A hint is a proposal: a clear one is taken, one past max_displacement or on the
+    path is refused (a circle may be nudged only a little, and never past its limit)."""
+    from cdviz.displace.stage import _hinted
+
+    w = world(Obstacle("c", Circle(0.5), (5.0, 0.1, 0.0), max_displacement=1.0))
+    poses = straight()
+    pieces, steps = sweep(w.robot.shape, poses)
+    scene = Scene(
+        world=w,
+        pieces=pieces,
+        piece_tree=shapely.STRtree(pieces),
+        piece_convex={},
+        poses=poses,
+        current={o.id: o.pose for o in w.obstacles},
+        pending=set(),
+        bounds_box=shapely.box(*w.bounds),
+        steps=steps,
+    )
+    c = w.obstacle("c")
+    assert _hinted(scene, c, (5.0, -0.75, 0.0)) == (5.0, -0.75, 0.0)  # clear, 0.85 m
+    assert _hinted(scene, c, (5.0, 1.5, 0.0)) is None  # 1.4 m > 1.0 m
+    assert _hinted(scene, c, (5.0, 0.3, 0.0)) is None  # on the path, beyond a nudge
+    nudged = _hinted(scene, c, (5.0, 0.68, 0.0))  # 2 cm short of clear: nudged up
+    assert nudged is not None and 0.70 <= nudged[1] <= 0.72

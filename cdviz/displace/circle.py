@@ -73,3 +73,42 @@ def place_circle(scene: Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
     if bad_pieces or bad_ids or outside:
         return None, "placement failed the exact check (numerical trouble)"
     return pose, ""
+
+
+def nudge_circle(scene: Scene, obstacle: Obstacle, hint: Pose, reach: float) -> Pose | None:
+    """The place nearest ``hint`` within ``reach`` [m] of it that is clear of everything
+    (and within ``max_displacement`` of the obstacle's own pose); None if there is none.
+
+    A grid search's target for a circle can miss the real path by a sliver (the path is
+    smoothed and driven, not the grid's): a small nudge keeps the joint choice."""
+    shape = obstacle.shape
+    assert isinstance(shape, Circle)
+    if obstacle.motion == "rotate":
+        return None
+    r_poly = shape.radius / math.cos(math.pi / CIRCLE_SEGMENTS)
+    r_eff = (r_poly + MARGIN) / math.cos(math.pi / (4 * CIRCLE_QUAD_SEGS))
+    xmin, ymin, xmax, ymax = scene.world.bounds
+    inner = r_poly + 1e-6
+    if xmax - xmin <= 2 * inner or ymax - ymin <= 2 * inner:
+        return None
+    here = Point(hint[0], hint[1])
+    window = here.buffer(reach, quad_segs=16).intersection(
+        shapely.box(xmin + inner, ymin + inner, xmax - inner, ymax - inner)
+    )
+    if obstacle.max_displacement is not None:
+        own = Point(obstacle.pose[0], obstacle.pose[1])
+        window = window.intersection(own.buffer(obstacle.max_displacement, quad_segs=16))
+    if window.is_empty:
+        return None
+    hx, hy = hint[0], hint[1]
+    box = reach + r_eff + 0.01
+    near = [shapely.clip_by_rect(scene.sweep_union(), hx - box, hy - box, hx + box, hy + box)]
+    near += [scene.footprints[k] for k in scene.blockers_near(here, box, obstacle.id)]
+    forbidden = shapely.union_all(near).buffer(r_eff, quad_segs=CIRCLE_QUAD_SEGS)
+    allowed = window.difference(forbidden)
+    if allowed.is_empty or allowed.area <= 0:
+        return None
+    target = shapely.shortest_line(allowed, here).coords[0]
+    pose: Pose = (float(target[0]), float(target[1]), obstacle.pose[2])
+    bad_pieces, bad_ids, outside = violations(scene, obstacle, pose)
+    return None if bad_pieces or bad_ids or outside else pose

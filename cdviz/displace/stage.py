@@ -5,14 +5,16 @@ Every movable obstacle whose exact footprint overlaps a swept piece is removed
 moved, one at a time in the order the path meets them, to its least displacement
 (:mod:`cdviz.displace.circle`, :mod:`cdviz.displace.polygon`). If some obstacle
 fails, the whole sequence is tried once more with the failed ones first, and the
-better outcome kept. What cannot be cleared is returned in ``unresolved`` with a
-reason, never dropped.
+better outcome kept. Given ``hints`` (poses a grid search chose for the obstacles
+together), the sequence is also tried with each obstacle at its hint where that pose
+passes the exact check, and kept if it is better. What cannot be cleared is returned
+in ``unresolved`` with a reason, never dropped.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,7 +23,7 @@ import shapely
 from shapely.geometry.base import BaseGeometry
 
 from cdviz.cancel import Cancel
-from cdviz.displace.circle import place_circle
+from cdviz.displace.circle import nudge_circle, place_circle
 from cdviz.displace.polygon import place_polygon
 from cdviz.displace.results import (
     BOUND_REASON,
@@ -30,7 +32,7 @@ from cdviz.displace.results import (
     displacement_of,
     removal_of,
 )
-from cdviz.displace.scene import Scene
+from cdviz.displace.scene import Scene, violations
 from cdviz.displace.separation import Convex
 from cdviz.displace.swept import footprint_at, sweep
 from cdviz.errors import CancelledError
@@ -55,6 +57,7 @@ def run_displacement_stage(
     progress: Callable[[int, int], None] | None = None,
     chord_slack: np.ndarray | float = 0.0,
     cost_bound: CostBound = None,
+    hints: Mapping[str, Pose] | None = None,
 ) -> DisplacementResult:
     """Displace every movable obstacle the swept trajectory overlaps, as little as possible.
 
@@ -70,6 +73,13 @@ def run_displacement_stage(
             this (a planner that holds a cheaper plan needs no more of this one); the
             obstacles not tried are unresolved with :data:`BOUND_REASON` and the result
             says ``cut_by_bound``. A callable is asked before each obstacle.
+        hints: obstacle id -> a pose chosen for it jointly with the others (an MCD grid
+            route's targets). Each obstacle is placed on its own, nearest first, so in
+            a dense field one push can land where the next obstacle stands and that
+            one must then go further (circles-dense-s14-000: 8.0 m where the grid's
+            joint choice costs 3.3 m). A further attempt puts every obstacle at its
+            hint where the hint is clear, the others placed as usual; the better of
+            the attempts (fewer failures, then less displacement) is kept.
 
     Returns:
         The displacements, and (id, reason) for every overlapped obstacle that
@@ -126,6 +136,13 @@ def run_displacement_stage(
         if (len(failed2), total2) < (len(failed), total):
             placed, failed = placed2, failed2
             cut = any(why == BOUND_REASON for _, why in failed)
+    if hints and order:
+        placed3, failed3 = runs.attempt(order, room, hints)
+        total = sum(d.distance for d in placed)
+        total3 = sum(d.distance for d in placed3)
+        if (len(failed3), total3) < (len(failed), total - 1e-9):
+            placed, failed = placed3, failed3
+            cut = any(why == BOUND_REASON for _, why in failed)
     runs.tick()
     return DisplacementResult(
         displacements=(*removals, *placed),
@@ -171,6 +188,38 @@ def _first_touch_steps(
             step = int(steps[j])
             first_touch[oid] = min(first_touch.get(oid, step), step)
     return first_touch
+
+
+HINT_NUDGE = 0.25
+"""How far from its hint a circle may be nudged to clear the real path, in robot
+extents (the grid and the driven path differ by a fraction of a grid step)."""
+
+
+def _hinted(scene: Scene, obstacle: Obstacle, hint: Pose | None) -> Pose | None:
+    """The hint if it is clear, else (a circle) the clear place nearest it within
+    :data:`HINT_NUDGE` robot extents; None when neither."""
+    if hint is None:
+        return None
+    if _clear_at(scene, obstacle, hint):
+        return hint
+    if isinstance(obstacle.shape, Circle):
+        reach = HINT_NUDGE * scene.world.robot.shape.extent
+        return nudge_circle(scene, obstacle, hint, reach)
+    return None
+
+
+def _clear_at(scene: Scene, obstacle: Obstacle, pose: Pose) -> bool:
+    """Whether ``pose`` passes the placements' exact check (path, obstacles in the way,
+    bounds) and the obstacle's own limits (a hint comes from elsewhere: check them)."""
+    move = displacement_of(obstacle, pose)
+    if obstacle.motion == "translate" and move.rotation > 1e-9:
+        return False
+    if obstacle.motion == "rotate" and move.distance > 1e-9:
+        return False
+    if obstacle.max_displacement is not None and move.distance > obstacle.max_displacement:
+        return False
+    bad_pieces, bad_ids, outside = violations(scene, obstacle, pose)
+    return not (bad_pieces or bad_ids or outside)
 
 
 def _place(scene: Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
@@ -231,12 +280,17 @@ class _Sequencer:
             self.tick()
 
     def attempt(
-        self, sequence: list[str], room: Callable[[], float | None] | None = None
+        self,
+        sequence: list[str],
+        room: Callable[[], float | None] | None = None,
+        hints: Mapping[str, Pose] | None = None,
     ) -> tuple[list[Displacement], list[tuple[str, str]]]:
         """Place each obstacle in ``sequence`` order; (placed, (id, reason) of the failed).
 
         ``room``: gives the displacement allowed now; once the summed displacement
-        passes it, the rest are not tried (each gets :data:`BOUND_REASON`)."""
+        passes it, the rest are not tried (each gets :data:`BOUND_REASON`).
+        ``hints``: an obstacle goes to its hinted pose when that pose passes the exact
+        check in the scene as it is then (else it is placed as usual)."""
         scene = self.new_scene(sequence)
         placed: list[Displacement] = []
         failed: list[tuple[str, str]] = []
@@ -249,7 +303,11 @@ class _Sequencer:
             t0, c0 = time.perf_counter(), time.process_time()
             obstacle = self.world.obstacle(oid)
             scene.pending.discard(oid)
-            pose, reason = _place(scene, obstacle)
+            hint = _hinted(scene, obstacle, hints.get(oid)) if hints else None
+            if hint is not None:
+                pose, reason = hint, ""
+            else:
+                pose, reason = _place(scene, obstacle)
             self.wall_ms[oid] = self.wall_ms.get(oid, 0.0) + 1e3 * (time.perf_counter() - t0)
             self.cpu_ms[oid] = self.cpu_ms.get(oid, 0.0) + 1e3 * (time.process_time() - c0)
             if pose is None:

@@ -204,7 +204,11 @@ def drive_route(
     controls = probe.controls
     smooth_s = time.perf_counter() - t0
     dense = probe.dense_poses()
-    stage2 = run_displacement_stage(world, dense, cancel=cancel, cost_bound=cost_bound)
+    # The search's targets clear the route together: stage 2 tries them as well.
+    hints = {oid: pose for oid, pose in route.targets}
+    stage2 = run_displacement_stage(
+        world, dense, cancel=cancel, cost_bound=cost_bound, hints=hints or None
+    )
     metrics = dataclasses.replace(
         outcome_metrics(world, np.asarray(states, dtype=float), dense, stage2),
         overlap_stage_s=route.elapsed_s + smooth_s,
