@@ -304,9 +304,9 @@ class _Sequencer:
             obstacle = self.world.obstacle(oid)
             scene.pending.discard(oid)
             hint = _hinted(scene, obstacle, hints.get(oid)) if hints else None
-            if hint is not None:
-                pose, reason = hint, ""
-            else:
+            pose: Pose | None = hint
+            reason = ""
+            if pose is None:
                 pose, reason = _place(scene, obstacle)
             self.wall_ms[oid] = self.wall_ms.get(oid, 0.0) + 1e3 * (time.perf_counter() - t0)
             self.cpu_ms[oid] = self.cpu_ms.get(oid, 0.0) + 1e3 * (time.process_time() - c0)
