@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from cdviz import __version__
 from cdviz.commands import info, solve
@@ -177,10 +178,9 @@ def _add_experiments(subparsers: argparse._SubParsersAction) -> None:
 def _cmd_experiments(args: argparse.Namespace) -> int:
     from cdviz.experiments import main as experiments_main
 
-    options = list(args.options)
-    if not any(o in ("--out", "-h", "--help") or o.startswith("--out=") for o in options):
-        options = ["--out", "experiments", *options]
-    return experiments_main(options)
+    return experiments_main(
+        list(args.options), prog="cdviz experiments", default_out=Path("experiments")
+    )
 
 
 # --------------------------------------------------------------------------- gap

@@ -259,8 +259,8 @@ def test_info_lists_each_obstacle_with_its_motion(
 
 def test_every_command_has_help(capsys: pytest.CaptureFixture[str]) -> None:
     """`cdviz COMMAND --help` exits 0 for every registered command and prints its usage
-    line and its description ('experiments' forwards --help to its own parser, so its
-    usage names that parser)."""
+    line and its description ('experiments' forwards --help to its own parser, which
+    is told the program name, and whose --out has a default there)."""
     parser = cli.build_parser()
     commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     assert {"validate", "info", "solve", "serve", "render", "gap"} <= set(commands.choices)
@@ -269,7 +269,8 @@ def test_every_command_has_help(capsys: pytest.CaptureFixture[str]) -> None:
             cli.main([name, "--help"])
         assert info.value.code == 0, name
         out = capsys.readouterr().out
-        usage = "usage: " if name == "experiments" else f"usage: cdviz {name} "
-        assert out.startswith(usage), (name, out[:80])
+        assert out.startswith(f"usage: cdviz {name} "), (name, out[:80])
+        if name == "experiments":
+            assert "[--out OUT]" in out and "(default: experiments)" in out
         first_words = " ".join((subparser.description or "").split()[:4])
         assert name == "experiments" or first_words in " ".join(out.split()), name

@@ -13,14 +13,31 @@ from cdviz.experiments.rows import FULL, QUICK, Experiment
 from cdviz.experiments.runner import rewrite_report, run_experiments
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(
+    argv: Sequence[str] | None = None,
+    *,
+    prog: str = "python -m cdviz.experiments",
+    default_out: Path | None = None,
+) -> int:
     """``python -m cdviz.experiments --out DIR [--quick] [--worlds DIR] [--only KEY ...]
-    [--repeats N] [--report-only]``; exit 0 when every row gave a verified plan, 1 otherwise."""
+    [--repeats N] [--report-only]``; exit 0 when every row gave a verified plan, 1 otherwise.
+
+    ``prog``: the program name its help and errors show (``cdviz experiments`` from the
+    CLI); ``default_out``: where to write without ``--out`` (else ``--out`` is required).
+    """
     parser = argparse.ArgumentParser(
-        prog="python -m cdviz.experiments",
+        prog=prog,
         description="Run the paper's experiments on the shipped worlds; write a report.",
     )
-    parser.add_argument("--out", required=True, type=Path, help="output directory")
+    if default_out is None:
+        parser.add_argument("--out", required=True, type=Path, help="output directory")
+    else:
+        parser.add_argument(
+            "--out",
+            type=Path,
+            default=default_out,
+            help=f"output directory (default: {default_out})",
+        )
     parser.add_argument("--quick", action="store_true", help="one small experiment only")
     parser.add_argument("--worlds", type=Path, default=None, help="read worlds from this dir")
     parser.add_argument(
