@@ -76,10 +76,12 @@ def run_displacement_stage(
         hints: obstacle id -> a pose chosen for it jointly with the others (an MCD grid
             route's targets). Each obstacle is placed on its own, nearest first, so in
             a dense field one push can land where the next obstacle stands and that
-            one must then go further (circles-dense-s14-000: 8.0 m where the grid's
-            joint choice costs 3.3 m). A further attempt puts every obstacle at its
+            one must then go further. A further attempt puts every obstacle at its
             hint where the hint is clear, the others placed as usual; the better of
-            the attempts (fewer failures, then less displacement) is kept.
+            the attempts (fewer failures, then less displacement) is kept
+            (circles-dense-s14-000's coarse route: 5.07 -> 4.90 m; where the driven
+            path meets obstacles the route did not, few hints are clear and the
+            attempt seldom wins).
 
     Returns:
         The displacements, and (id, reason) for every overlapped obstacle that
