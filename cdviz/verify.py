@@ -76,19 +76,7 @@ def check_displacements(world: World, plan: Plan) -> list[str]:
         if d.removed:
             problems += _check_removal(d.id, o, distance, turn)
             continue
-        if o.motion == "remove":
-            problems.append(
-                f"obstacle {d.id!r} may only be removed (motion 'remove') but was moved"
-            )
-        if o.motion == "translate" and turn > 1e-9:
-            problems.append(f"obstacle {d.id!r} may only translate but turned {turn:.3g} rad")
-        if o.motion == "rotate" and distance > 1e-9:
-            problems.append(f"obstacle {d.id!r} may only rotate but moved {distance:.3g} m")
-        if o.max_displacement is not None and distance > o.max_displacement + 1e-9:
-            problems.append(
-                f"obstacle {d.id!r} moved {distance:.3f} m, more than its "
-                f"max_displacement {o.max_displacement:g} m"
-            )
+        problems += o.move_problems(distance, turn)
     return problems
 
 

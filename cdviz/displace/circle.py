@@ -12,6 +12,7 @@ import math
 
 import shapely
 from shapely.geometry import Point
+from shapely.geometry.base import BaseGeometry
 
 from cdviz.displace.scene import MARGIN, Scene, violations
 from cdviz.tolerances import CIRCLE_SEGMENTS
@@ -29,15 +30,11 @@ def place_circle(scene: Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
         return None, "a circle that may only rotate cannot clear the path"
     x0, y0, theta0 = obstacle.pose
     centre = Point(x0, y0)
-    # The checks use the circle's circumscribed polygon; grow by its circumradius,
-    # plus the margin, circumscribed again by the buffer's own segments.
-    r_poly = shape.radius / math.cos(math.pi / CIRCLE_SEGMENTS)
-    r_eff = (r_poly + MARGIN) / math.cos(math.pi / (4 * CIRCLE_QUAD_SEGS))
-    xmin, ymin, xmax, ymax = scene.world.bounds
-    inner = r_poly + 1e-6
-    if xmax - xmin <= 2 * inner or ymax - ymin <= 2 * inner:
+    r_eff = _grown_radius(shape)
+    inside = _centres_inside(scene, shape)
+    if inside is None:
         return None, "the circle does not fit inside the world bounds"
-    inside = shapely.box(xmin + inner, ymin + inner, xmax - inner, ymax - inner)
+    xmin, ymin, xmax, ymax = scene.world.bounds
     limit = (
         obstacle.max_displacement
         if obstacle.max_displacement is not None
@@ -47,15 +44,7 @@ def place_circle(scene: Scene, obstacle: Obstacle) -> tuple[Pose | None, str]:
     while True:
         scene.check_cancel()
         window = centre.buffer(radius, quad_segs=16)  # inscribed: stays within the limit
-        # What lies within reach of the window; clipping further out cannot change it.
-        reach = radius + r_eff + 0.01
-        near = [
-            shapely.clip_by_rect(
-                scene.sweep_union(), x0 - reach, y0 - reach, x0 + reach, y0 + reach
-            )
-        ]
-        near += [scene.footprints[k] for k in scene.blockers_near(centre, reach, obstacle.id)]
-        forbidden = shapely.union_all(near).buffer(r_eff, quad_segs=CIRCLE_QUAD_SEGS)
+        forbidden = _forbidden_near(scene, obstacle, centre, radius, r_eff)
         allowed = window.intersection(inside).difference(forbidden)
         if not allowed.is_empty and allowed.area > 0:
             break
@@ -83,32 +72,53 @@ def nudge_circle(scene: Scene, obstacle: Obstacle, hint: Pose, reach: float) -> 
     smoothed and driven, not the grid's): a small nudge keeps the joint choice."""
     shape = obstacle.shape
     assert isinstance(shape, Circle)
-    if obstacle.motion == "rotate":
-        return None
-    r_poly = shape.radius / math.cos(math.pi / CIRCLE_SEGMENTS)
-    r_eff = (r_poly + MARGIN) / math.cos(math.pi / (4 * CIRCLE_QUAD_SEGS))
-    xmin, ymin, xmax, ymax = scene.world.bounds
-    inner = r_poly + 1e-6
-    if xmax - xmin <= 2 * inner or ymax - ymin <= 2 * inner:
+    inside = _centres_inside(scene, shape)
+    if obstacle.motion == "rotate" or inside is None:
         return None
     here = Point(hint[0], hint[1])
-    window = here.buffer(reach, quad_segs=16).intersection(
-        shapely.box(xmin + inner, ymin + inner, xmax - inner, ymax - inner)
-    )
+    window = here.buffer(reach, quad_segs=16).intersection(inside)
     if obstacle.max_displacement is not None:
         own = Point(obstacle.pose[0], obstacle.pose[1])
         window = window.intersection(own.buffer(obstacle.max_displacement, quad_segs=16))
     if window.is_empty:
         return None
-    hx, hy = hint[0], hint[1]
-    box = reach + r_eff + 0.01
-    near = [shapely.clip_by_rect(scene.sweep_union(), hx - box, hy - box, hx + box, hy + box)]
-    near += [scene.footprints[k] for k in scene.blockers_near(here, box, obstacle.id)]
-    forbidden = shapely.union_all(near).buffer(r_eff, quad_segs=CIRCLE_QUAD_SEGS)
-    allowed = window.difference(forbidden)
+    r_eff = _grown_radius(shape)
+    allowed = window.difference(_forbidden_near(scene, obstacle, here, reach, r_eff))
     if allowed.is_empty or allowed.area <= 0:
         return None
     target = shapely.shortest_line(allowed, here).coords[0]
     pose: Pose = (float(target[0]), float(target[1]), obstacle.pose[2])
     bad_pieces, bad_ids, outside = violations(scene, obstacle, pose)
     return None if bad_pieces or bad_ids or outside else pose
+
+
+def _polygon_radius(shape: Circle) -> float:
+    """The circumradius of the polygon the exact checks use for the circle."""
+    return shape.radius / math.cos(math.pi / CIRCLE_SEGMENTS)
+
+
+def _grown_radius(shape: Circle) -> float:
+    """How far a centre keeps from what it must avoid: the checks' polygon's circumradius
+    plus the margin, circumscribed again by the buffer's own segments."""
+    return (_polygon_radius(shape) + MARGIN) / math.cos(math.pi / (4 * CIRCLE_QUAD_SEGS))
+
+
+def _centres_inside(scene: Scene, shape: Circle) -> BaseGeometry | None:
+    """Where the centre may be for the circle to stay in the bounds; None if it cannot."""
+    xmin, ymin, xmax, ymax = scene.world.bounds
+    inner = _polygon_radius(shape) + 1e-6
+    if xmax - xmin <= 2 * inner or ymax - ymin <= 2 * inner:
+        return None
+    return shapely.box(xmin + inner, ymin + inner, xmax - inner, ymax - inner)
+
+
+def _forbidden_near(
+    scene: Scene, obstacle: Obstacle, centre: Point, radius: float, r_eff: float
+) -> BaseGeometry:
+    """Centres within ``radius`` of ``centre`` that would touch the path or an obstacle in
+    the way (both grown by ``r_eff``); what lies further out cannot change that."""
+    reach = radius + r_eff + 0.01
+    x, y = centre.x, centre.y
+    near = [shapely.clip_by_rect(scene.sweep_union(), x - reach, y - reach, x + reach, y + reach)]
+    near += [scene.footprints[k] for k in scene.blockers_near(centre, reach, obstacle.id)]
+    return shapely.union_all(near).buffer(r_eff, quad_segs=CIRCLE_QUAD_SEGS)

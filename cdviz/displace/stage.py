@@ -127,24 +127,13 @@ def run_displacement_stage(
         return None if bound is None else bound - removed_cost
 
     placed, failed = runs.attempt(order, room)
-    cut = any(why == BOUND_REASON for _, why in failed)
-    if failed and len(order) > 1 and not cut:
+    if failed and len(order) > 1 and not _cut(failed):
         # Another order: the obstacles that failed go first, before others take their room.
         failed_ids = [oid for oid, _ in failed]
         retry_order = failed_ids + [oid for oid in order if oid not in failed_ids]
-        placed2, failed2 = runs.attempt(retry_order, room)
-        total = sum(d.distance for d in placed)
-        total2 = sum(d.distance for d in placed2)
-        if (len(failed2), total2) < (len(failed), total):
-            placed, failed = placed2, failed2
-            cut = any(why == BOUND_REASON for _, why in failed)
-    if hints and order:
-        placed3, failed3 = runs.attempt(order, room, hints)
-        total = sum(d.distance for d in placed)
-        total3 = sum(d.distance for d in placed3)
-        if (len(failed3), total3) < (len(failed), total - 1e-9):
-            placed, failed = placed3, failed3
-            cut = any(why == BOUND_REASON for _, why in failed)
+        placed, failed = _better(placed, failed, *runs.attempt(retry_order, room))
+    if hints and any(oid in hints for oid in order):
+        placed, failed = _better(placed, failed, *runs.attempt(order, room, hints))
     runs.tick()
     return DisplacementResult(
         displacements=(*removals, *placed),
@@ -155,8 +144,32 @@ def run_displacement_stage(
         overlapped=overlapped,
         setup_s=setup_s,
         per_obstacle_cpu_ms=tuple(runs.cpu_ms.get(oid, 0.0) for oid in order),
-        cut_by_bound=cut,
+        cut_by_bound=_cut(failed),
     )
+
+
+Attempt = tuple[list[Displacement], list[tuple[str, str]]]
+"""What one placement sequence gives: the placed, and (id, reason) of the failed."""
+
+
+def _better(
+    placed: list[Displacement],
+    failed: list[tuple[str, str]],
+    other_placed: list[Displacement],
+    other_failed: list[tuple[str, str]],
+) -> Attempt:
+    """The better of two attempts: fewer failures, then less displacement (the first on
+    a tie)."""
+    total = sum(d.distance for d in placed)
+    other = sum(d.distance for d in other_placed)
+    if (len(other_failed), other) < (len(failed), total):
+        return other_placed, other_failed
+    return placed, failed
+
+
+def _cut(failed: list[tuple[str, str]]) -> bool:
+    """Whether the attempt stopped at its cost bound."""
+    return any(why == BOUND_REASON for _, why in failed)
 
 
 TOUCH_BATCH = 32
@@ -214,11 +227,7 @@ def _clear_at(scene: Scene, obstacle: Obstacle, pose: Pose) -> bool:
     """Whether ``pose`` passes the placements' exact check (path, obstacles in the way,
     bounds) and the obstacle's own limits (a hint comes from elsewhere: check them)."""
     move = displacement_of(obstacle, pose)
-    if obstacle.motion == "translate" and move.rotation > 1e-9:
-        return False
-    if obstacle.motion == "rotate" and move.distance > 1e-9:
-        return False
-    if obstacle.max_displacement is not None and move.distance > obstacle.max_displacement:
+    if obstacle.move_problems(move.distance, move.rotation):
         return False
     bad_pieces, bad_ids, outside = violations(scene, obstacle, pose)
     return not (bad_pieces or bad_ids or outside)
@@ -286,7 +295,7 @@ class _Sequencer:
         sequence: list[str],
         room: Callable[[], float | None] | None = None,
         hints: Mapping[str, Pose] | None = None,
-    ) -> tuple[list[Displacement], list[tuple[str, str]]]:
+    ) -> Attempt:
         """Place each obstacle in ``sequence`` order; (placed, (id, reason) of the failed).
 
         ``room``: gives the displacement allowed now; once the summed displacement

@@ -205,9 +205,8 @@ def drive_route(
     smooth_s = time.perf_counter() - t0
     dense = probe.dense_poses()
     # The search's targets clear the route together: stage 2 tries them as well.
-    hints = {oid: pose for oid, pose in route.targets}
     stage2 = run_displacement_stage(
-        world, dense, cancel=cancel, cost_bound=cost_bound, hints=hints or None
+        world, dense, cancel=cancel, cost_bound=cost_bound, hints=dict(route.targets)
     )
     metrics = dataclasses.replace(
         outcome_metrics(world, np.asarray(states, dtype=float), dense, stage2),

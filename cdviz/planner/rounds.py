@@ -147,8 +147,9 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
     quick = _quick(world)
     mcr: list[tuple[str, str, dict]] = []
     mcd: list[tuple[str, str, dict]] = []
+    over_headings = {"one_heading": False, "time_limit": limit, "drive": drive}
     for one_heading in quick:
-        common = {"one_heading": one_heading, "time_limit": limit, "drive": drive}
+        common = {**over_headings, "one_heading": one_heading}
         mcr.append(("MCR", "mcr", common))
         if run.objective == "mcr" and len({o.weight for o in world.movable}) > 1:
             mcr.append(("MCR count", "mcr", {**common, "count": True}))
@@ -164,7 +165,6 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         # within the budget on only 34 of 60 worlds (seed 13), and it is the only
         # displacement search that plans turns.
         if len(quick) > 1:  # searched at the start heading, then over headings
-            over_headings = mcd[-1][2]
             mcd.insert(0, ("MCD coarse", "mcd", {**over_headings, "coarse": True}))
         return mcr[:1] + mcd + mcr[1:]
     if _limited(world):

@@ -187,6 +187,26 @@ class Obstacle:
         """Whether the planner may lift it away (movable, ``motion="remove"``)."""
         return self.movable and self.motion == "remove"
 
+    def move_problems(self, distance: float, turn: float) -> list[str]:
+        """What a move of its pose origin by ``distance`` [m], turning by ``turn`` [rad],
+        breaks of its ``motion`` and ``max_displacement`` (empty: allowed). A removal is
+        not a move: it is checked apart."""
+        problems: list[str] = []
+        if self.motion == "remove":
+            problems.append(
+                f"obstacle {self.id!r} may only be removed (motion 'remove') but was moved"
+            )
+        if self.motion == "translate" and turn > 1e-9:
+            problems.append(f"obstacle {self.id!r} may only translate but turned {turn:.3g} rad")
+        if self.motion == "rotate" and distance > 1e-9:
+            problems.append(f"obstacle {self.id!r} may only rotate but moved {distance:.3g} m")
+        if self.max_displacement is not None and distance > self.max_displacement + 1e-9:
+            problems.append(
+                f"obstacle {self.id!r} moved {distance:.3f} m, more than its "
+                f"max_displacement {self.max_displacement:g} m"
+            )
+        return problems
+
 
 SETTINGS_SOURCE = "<settings>"
 """What errors call planner settings built in Python (not read from a file)."""
