@@ -327,6 +327,33 @@ def test_path_motion_follows_the_path_under_each_model(model):
     assert np.allclose(states[-1, :2], world.robot.goal[:2])
 
 
+@pytest.mark.parametrize("model", ["omni", "dct"])
+def test_path_motion_keeps_a_turn_after_a_merged_straight_move(model):
+    """A smoothed jump is a move then a turn; when its move continues the previous one
+    straight on, the two moves merge and the turn must still happen. (It was dropped: the
+    robot drove on a grid heading off, and a box robot swept what the route had cleared.)"""
+    robot = Robot(shape=Box((0.6, 0.4)), model=model, start=(1.0, 2.0, 0.0), goal=(4.0, 2.0, 0.0))
+    world = dataclasses.replace(_world([]), robot=robot)
+    quarter = math.pi / 4
+    path = np.array(
+        [
+            (1.0, 2.0, 0.0),
+            (2.0, 2.0, 0.0),
+            (3.0, 2.0, quarter),  # straight on from the last move, then a turn
+            (4.0, 2.0, 0.0),  # straight on again, then the turn back
+        ]
+    )
+    states, _ = path_motion(world, path)
+    # The robot stops where it turns: there it reaches that pose's heading.
+    for pose in path[[0, 2, 3]]:
+        at = np.hypot(states[:, 0] - pose[0], states[:, 1] - pose[1]) < 1e-9
+        assert np.any(np.abs(states[at, 2] - pose[2]) < 1e-9), (pose, states[at, 2])
+    # The merged move from (1, 2) to (3, 2) keeps heading 0: the turn comes after it.
+    moving = (states[:, 0] > 1.0 + 1e-9) & (states[:, 0] < 3.0 - 1e-9)
+    assert moving.any() and np.allclose(states[moving, 2], 0.0)
+    assert np.allclose(states[-1], path[-1])
+
+
 def test_gap_report_agrees_with_the_plans_it_reads():
     """Given plans, the report's numbers are theirs and gap = (ours - ref) / ref."""
     world = weighted_world(heavy=1.5)

@@ -87,13 +87,18 @@ def _segments(path: np.ndarray) -> list[Segment]:
         dxy = b[:2] - a[:2]
         dth = float(b[2] - a[2])
         if np.hypot(*dxy) > 1e-12:
-            if segments and segments[-1][0] == "move":
-                prev = np.asarray(segments[-1][1])
-                cross = prev[0] * dxy[1] - prev[1] * dxy[0]
-                if abs(cross) < 1e-12 * max(1.0, float(np.hypot(*prev))) and prev @ dxy > 0:
-                    segments[-1] = ("move", prev + dxy)
-                    continue
-            segments.append(("move", dxy))
+            prev = np.asarray(segments[-1][1]) if segments and segments[-1][0] == "move" else None
+            if (
+                prev is not None
+                and abs(prev[0] * dxy[1] - prev[1] * dxy[0])
+                < 1e-12 * max(1.0, float(np.hypot(*prev)))
+                and prev @ dxy > 0
+            ):
+                segments[-1] = ("move", prev + dxy)
+            else:
+                segments.append(("move", dxy))
+        # The pair's turn comes after its move, merged or not (a smoothed jump is a move
+        # then a turn: dropping the turn left the robot a grid heading off from there on).
         if abs(dth) > 1e-12:
             segments.append(("turn", dth))
     return segments
