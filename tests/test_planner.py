@@ -363,6 +363,35 @@ def test_removal_lifts_away_the_fewest_lightest_crates(objective):
     assert weight == 1.0, plan.removed
 
 
+def test_a_weight_priced_displacement_route_moves_fewer_obstacles_for_mcr():
+    """MCR on a world whose obstacles may move only so far (``max_displacement``): the
+    exact MCR search ignores those limits, the displacement search keeps them. Priced
+    by distance it pushes three obstacles a little (0.77 m in all); priced by weight,
+    the MCR objective, it moves two, and both routes drive into verified plans with
+    those counts (exact shapely checks). The MCR queue asks for the weight price."""
+    from types import SimpleNamespace
+
+    from cdviz.generate import generate_world
+    from cdviz.planner.refine import drive_route, weighted_count
+    from cdviz.planner.rounds import _searches
+    from cdviz.planner.routes import mcd_route
+
+    world = generate_world("bounded", 13, 1)
+    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
+    assert all(o.max_displacement is not None for o in world.movable)
+    counts = {}
+    for price in ("distance", "weight"):
+        route = mcd_route(world, one_heading=True, time_limit=10.0, price=price)
+        assert route is not None and route.status == "optimal"
+        plan = drive_route(world, world.planner, route)
+        assert plan.verified, plan.problems
+        counts[price] = weighted_count(world, plan)
+    assert counts == {"distance": 3.0, "weight": 2.0}
+    run = SimpleNamespace(budget_s=BUDGET, settings=world.planner, objective="mcr")
+    prices = [options.get("price") for _, kind, options in _searches(run, world) if kind == "mcd"]
+    assert prices and set(prices) == {"weight"}
+
+
 def test_a_fixed_heading_route_finds_the_gap_a_box_fits_only_lengthwise():
     """A 0.8 x 0.3 m box robot starts and ends turned across its way (heading 90 deg).
     A fixed wall at x = 5 has a 0.5 m slot it passes only lengthwise, and a 1 m opening

@@ -354,6 +354,27 @@ def test_path_motion_keeps_a_turn_after_a_merged_straight_move(model):
     assert np.allclose(states[-1], path[-1])
 
 
+def test_weight_priced_candidates_are_the_same_places_ranked_by_weight():
+    """``price="weight"``: the same candidate poses; a move costs the obstacle's weight
+    plus a thousandth of its distance (the nearest place of an obstacle still first), so
+    a heavy obstacle's smallest push costs more than a light one's longest."""
+    from cdviz.grid.mcd import WEIGHT_TIE
+
+    light = Obstacle("light", Circle(0.3), pose=(4.0, 2.0, 0.0), weight=1.0)
+    heavy = Obstacle("heavy", Circle(0.3), pose=(6.0, 2.0, 0.0), weight=3.0)
+    world = _world([light, heavy])
+    for o in (light, heavy):
+        by_distance = candidates(world, o, resolution=0.1)
+        by_weight = candidates(world, o, resolution=0.1, price="weight")
+        assert [c.pose for c in by_weight] == [c.pose for c in by_distance]
+        assert by_weight[0].cost == 0.0
+        for d, w in zip(by_distance[1:], by_weight[1:], strict=True):
+            assert w.cost == pytest.approx(o.weight + WEIGHT_TIE * d.cost)
+    light_max = max(c.cost for c in candidates(world, light, resolution=0.1, price="weight"))
+    heavy_min = min(c.cost for c in candidates(world, heavy, resolution=0.1, price="weight")[1:])
+    assert light_max < heavy_min
+
+
 def test_gap_report_agrees_with_the_plans_it_reads():
     """Given plans, the report's numbers are theirs and gap = (ours - ref) / ref."""
     world = weighted_world(heavy=1.5)

@@ -21,6 +21,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import shapely
@@ -37,6 +38,12 @@ from cdviz.grid.result import Method, ReferenceResult
 from cdviz.grid.search import bits
 from cdviz.tolerances import OVERLAP_AREA
 from cdviz.world import Circle, Obstacle, World
+
+Price = Literal["distance", "weight"]
+"""What a candidate costs: its displacement (MCD), or its obstacle's weight (MCR)."""
+WEIGHT_TIE = 1e-3
+"""With ``price="weight"``: cost per metre of a move on top of the weight, so among
+places of one obstacle the nearest wins and the total still ranks by weight first."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +90,7 @@ def candidates(
     distances: Sequence[float] | None = None,
     angles: Sequence[float] = (math.pi / 8, math.pi / 4, math.pi / 2),
     footprints: Footprints | None = None,
+    price: Price = "distance",
 ) -> list[Candidate]:
     """The candidate poses of one movable obstacle, cheapest first; the first is its own.
 
@@ -94,6 +102,9 @@ def candidates(
     stays in bounds, respects ``max_displacement`` and adds no overlap with fixed
     obstacles or other obstacles at their original poses. ``footprints``: the world's
     obstacle footprints and their tree, built once for all obstacles (else here).
+    ``price="weight"``: a move costs the obstacle's weight (plus :data:`WEIGHT_TIE` per
+    metre, so the nearest place still comes first), the MCR objective with each
+    obstacle's motion limits kept.
     """
     if obstacle.motion == "remove":
         # Stays, or is lifted away at the cost of its weight: nothing else to try.
@@ -162,11 +173,17 @@ def candidates(
         allowed = np.array([before.get(int(q), 0.0) for q in other]) + OVERLAP_AREA
         ok[cand[grown > allowed]] = False
     out.extend(
-        Candidate(pose=pose, cost=cost)
+        Candidate(pose=pose, cost=_priced(obstacle, cost, price))
         for (pose, cost), good in zip(ranked, ok, strict=True)
         if good
     )
     return out
+
+
+def _priced(obstacle: Obstacle, distance: float, price: Price) -> float:
+    if price == "weight":
+        return float(obstacle.weight) + WEIGHT_TIE * distance
+    return distance
 
 
 def solve_mcd(
@@ -181,6 +198,7 @@ def solve_mcd(
     build_time_limit: float = BUILD_TIME_LIMIT,
     cancel: Callable[[], bool] | None = None,
     late_bound: bool = True,
+    price: Price = "distance",
 ) -> ReferenceResult:
     """Least summed displacement over grid paths and candidate poses (resolution-optimal MCD).
 
@@ -206,6 +224,9 @@ def solve_mcd(
         late_bound: when the greedy path comes in past ``time_limit``, still compute a
             lower bound (the reference states one); False returns the path at once with
             the trivial bound 0 (a planner's route, which needs no bound).
+        price: ``distance`` (MCD), or ``weight``: the least summed weight of the obstacles
+            moved, each within its motion limits (an MCR route for a world whose
+            obstacles cannot all be pushed anywhere); see :func:`candidates`.
     """
     t0 = time.perf_counter()
     if method not in ("exact", "greedy"):
@@ -231,6 +252,7 @@ def solve_mcd(
                 directions=directions,
                 distances=distances,
                 footprints=shared,
+                price=price,
             )
         )
     grid = make_grid(world, resolution, k, sum(len(g) for g in groups))

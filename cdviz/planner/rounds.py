@@ -154,8 +154,12 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         if run.objective == "mcr" and len({o.weight for o in world.movable}) > 1:
             mcr.append(("MCR count", "mcr", {**common, "count": True}))
         # MCR too: only the displacement search knows each obstacle's motion and
-        # limits (an exact MCR route through a rotate-only door may be unclearable).
-        mcd.append(("MCD", "mcd", common))
+        # limits (an exact MCR route through a rotate-only door may be unclearable);
+        # for MCR it prices a move by the obstacle's weight, the objective.
+        if run.objective == "mcr":
+            mcd.append(("MCD by weight", "mcd", {**common, "price": "weight"}))
+        else:
+            mcd.append(("MCD", "mcd", common))
     if run.objective == "mcd":
         # The quick MCR search looks for a free route first (it is fast); then the
         # displacement searches, then MCR over headings. A non-circular robot gets a

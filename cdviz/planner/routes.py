@@ -38,6 +38,7 @@ from cdviz.grid import (
     solve_mcd,
     solve_mcr,
 )
+from cdviz.grid.mcd import Price
 from cdviz.tolerances import OVERLAP_AREA
 from cdviz.world import World
 
@@ -213,12 +214,15 @@ def mcd_route(
     coarse: bool = False,
     time_limit: float = 1.0,
     cancel: Callable[[], bool] | None = None,
+    price: Price = "distance",
 ) -> Route | None:
     """The displacement-cost route (:func:`cdviz.grid.solve_mcd`); None when none.
 
     ``one_heading``: at the start heading only (:func:`grid_size`), named ``mcd-1h``.
     ``coarse``: over :data:`COARSE_MCD_HEADINGS` headings on half the nodes, named
     ``mcd-c`` (built in about half the time: a route sooner, and a different one).
+    ``price="weight"``: the same search priced by the weight of what moves (``mcdw``):
+    MCR within each obstacle's motion limits, which the exact MCR search ignores.
     """
     started = time.perf_counter()
     if not world.movable:
@@ -242,8 +246,10 @@ def mcd_route(
         cancel=cancel,
         # A route needs no lower bound: past the time limit, return the greedy path.
         late_bound=False,
+        price=price,
     )
-    name = "mcd-1h" if one_heading else ("mcd-c" if coarse else "mcd")
+    base = "mcdw" if price == "weight" else "mcd"
+    name = f"{base}-1h" if one_heading else (f"{base}-c" if coarse else base)
     return _route(name, result, started)
 
 
