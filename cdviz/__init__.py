@@ -55,6 +55,13 @@ def __getattr__(name: str) -> Any:
     if name in _LAZY:
         import importlib
 
+        if name == "solve":
+            # Whoever asks for solve will solve: the planner's search process starts now
+            # and does its second of imports while this one imports the planner.
+            from cdviz.search_process import start
+
+            start()
+
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value
         return value

@@ -104,6 +104,17 @@ def run(args: argparse.Namespace) -> int:
     _check_strategy_flags(args)
     world = load_world(args.world)
     settings = planner_settings(world, args)
+    if (
+        args.stage == "all"
+        and args.strategy == "best"
+        and args.objective not in REFERENCE_OBJECTIVES
+    ):
+        # The planner's search process spends about a second importing: started now, that
+        # overlaps this process importing the planner, instead of eating the first second
+        # of the time budget (where the routes that come in last were missed).
+        from cdviz.search_process import start
+
+        start()
     if args.stage == "overlap":
         return _solve_overlap_only(world, settings, args)
     plan = _run_planner(world, settings, args)

@@ -2,53 +2,30 @@
 
 The searches are Python and numpy over bitsets and the MPC is CasADi; both hold
 the GIL, so threads would take turns. A worker process uses the second core.
-It is a plain ``python -m cdviz.planner.worker`` child speaking pickled frames
-over its stdin and stdout (not :mod:`multiprocessing`, whose spawned workers
-re-import the caller's ``__main__`` script), started on first use and kept
-for later calls. A search of a cancelled or finished run is told to stop and
+The process itself (starting it, the frames) is :mod:`cdviz.search_process`, which
+imports nothing of the planner so a command can start it before its own imports;
+this module is what runs in it and what the planner sends. A search of a cancelled or finished run is told to stop and
 polls that flag every few hundred node expansions. When no worker can be
 started, or ``CDVIZ_PLANNER_WORKERS=1``, the searches run inline.
 """
 
 from __future__ import annotations
 
-import os
-import pickle
 import queue
-import struct
-import subprocess
 import sys
 import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
-from typing import IO, Any
+from typing import Any
 
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.planner.refine import can_drive, drive_route
 from cdviz.planner.routes import Route, mcd_route, mcr_route
 from cdviz.result import Plan
+from cdviz.search_process import receive_frame, send_frame, shared_process, start
 from cdviz.world import PlannerSettings, World
-
-_HEADER = struct.Struct("<Q")
-
-
-def _send(stream: IO[bytes], message: Any) -> None:
-    data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
-    stream.write(_HEADER.pack(len(data)) + data)
-    stream.flush()
-
-
-def _receive(stream: IO[bytes]) -> Any:
-    head = stream.read(_HEADER.size)
-    if len(head) < _HEADER.size:
-        raise EOFError
-    (size,) = _HEADER.unpack(head)
-    data = stream.read(size)
-    if len(data) < size:
-        raise EOFError
-    return pickle.loads(data)
 
 
 @dataclass(frozen=True)
@@ -100,95 +77,13 @@ def _run_search(kind: str, world: World, kwargs: dict[str, Any], stop: Callable[
 # --------------------------------------------------------------------------- parent side
 
 
-class _Worker:
-    """The child process and the futures of the searches sent to it."""
-
-    def __init__(self) -> None:
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "cdviz.planner.worker"],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            env=os.environ.copy(),
-        )
-        self.lock = threading.Lock()
-        self.futures: dict[int, Future] = {}
-        self.next_id = 0
-        self.alive = True
-        self.reader = threading.Thread(target=self._read, name="cdviz-planner-pool", daemon=True)
-        self.reader.start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        try:
-            while True:
-                _, job, found, error = _receive(self.proc.stdout)
-                with self.lock:
-                    fut = self.futures.pop(job, None)
-                if fut is not None:
-                    if error is not None:
-                        fut.set_exception(CdvizError(error))
-                    else:
-                        fut.set_result(found)
-        except (EOFError, OSError, pickle.UnpicklingError):
-            pass
-        with self.lock:
-            self.alive = False
-            pending, self.futures = self.futures, {}
-        for fut in pending.values():
-            fut.set_exception(RuntimeError("the planner's search process ended"))
-
-    def submit(self, kind: str, world: World, kwargs: dict[str, Any]) -> tuple[int, Future]:
-        fut: Future = Future()
-        with self.lock:
-            if not self.alive:
-                raise RuntimeError("the planner's search process ended")
-            job = self.next_id
-            self.next_id += 1
-            self.futures[job] = fut
-            assert self.proc.stdin is not None
-            _send(self.proc.stdin, ("search", job, kind, world, kwargs))
-        return job, fut
-
-    def cancel(self, job: int) -> None:
-        with self.lock:
-            if not self.alive:
-                return
-            try:
-                assert self.proc.stdin is not None
-                _send(self.proc.stdin, ("cancel", job))
-            except OSError:
-                self.alive = False
-
-
-class _Shared:
-    """The one worker of this process, started on first use."""
-
-    lock = threading.Lock()
-    worker: _Worker | None = None
-
-
-def _get_worker() -> _Worker | None:
-    if os.environ.get("CDVIZ_PLANNER_WORKERS", "2") == "1":
-        return None
-    with _Shared.lock:
-        if _Shared.worker is not None and not _Shared.worker.alive:
-            _Shared.worker = None
-        if _Shared.worker is None:
-            try:
-                _Shared.worker = _Worker()
-            except OSError:
-                _Shared.worker = None
-        return _Shared.worker
-
-
 def warm_up() -> bool:
-    """Start the search process now (it takes about a second to import the grid code),
-    e.g. when the editor opens, so the first solve does not wait for it.
+    """Start the search process now (:func:`cdviz.search_process.start`).
 
     Returns:
         Whether a worker is running (False: searches will run inline).
     """
-    return _get_worker() is not None
+    return start()
 
 
 def _outcome(fut: Future) -> Found:
@@ -207,7 +102,7 @@ class Searches:
 
     def __init__(self, stop: Callable[[], bool]):
         self.stop = stop
-        self.worker = _get_worker()
+        self.worker = shared_process()
         self.jobs: list[int] = []
         self.inline: list[tuple[str, World, dict[str, Any], Callable[[Found], None]]] = []
 
@@ -260,7 +155,7 @@ def serve() -> None:
     def read() -> None:
         try:
             while True:
-                message = _receive(stdin)
+                message = receive_frame(stdin)
                 if message[0] == "cancel":
                     cancelled.add(message[1])
                 else:
@@ -287,7 +182,7 @@ def serve() -> None:
             except MemoryError:
                 error = "the grid search ran out of memory"
         try:
-            _send(stdout, ("done", job, found, error))
+            send_frame(stdout, ("done", job, found, error))
         except (BrokenPipeError, OSError):
             return  # the planner exited (a CLI run ends): nobody is listening
 
