@@ -20,6 +20,8 @@ LAYERS: dict[str, int] = {
     "errors": 0,
     "cancel": 0,
     "tolerances": 0,
+    # the planner's search process: spawning it and its frames (errors only)
+    "search_process": 1,
     # the problem
     "world": 1,
     "schema": 1,
