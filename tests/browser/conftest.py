@@ -10,6 +10,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Iterator
 
+import numpy as np
 import pytest
 import viser
 
@@ -73,12 +74,23 @@ class Editor:
     def look_at(self, target: tuple[float, float], distance: float) -> None:
         """Put the camera above ``target``, tilted a little, and wait until the browser reports it."""
         camera = self.client().camera
-        before = camera.update_timestamp
         # Setting the position moves look_at along with it: position first.
-        camera.position = (target[0], target[1] - 0.35 * distance, distance)
-        camera.look_at = (target[0], target[1], 0.0)
-        wait_for(lambda: self.client().camera.update_timestamp > before, 10, "camera update")
-        time.sleep(1.0)
+        position = (target[0], target[1] - 0.35 * distance, distance)
+        look_at = (target[0], target[1], 0.0)
+        camera.position = position
+        camera.look_at = look_at
+
+        def arrived() -> bool:
+            # The browser reports its camera back: both set values must have landed there
+            # (the first report after the position alone came too early under load).
+            now = self.client().camera
+            return bool(
+                np.allclose(now.position, position, atol=1e-3)
+                and np.allclose(now.look_at, look_at, atol=1e-3)
+            )
+
+        wait_for(arrived, 10, "the camera at its new pose")
+        time.sleep(0.5)
 
 
 def open_page(context, url: str, server: viser.ViserServer, clients: int = 1):
