@@ -3,10 +3,11 @@
 The searches are Python and numpy over bitsets and the MPC is CasADi; both hold
 the GIL, so threads would take turns. A worker process uses the second core.
 The process itself (starting it, the frames) is :mod:`cdviz.search_process`, which
-imports nothing of the planner so a command can start it before its own imports;
-this module is what runs in it and what the planner sends. A search of a cancelled or finished run is told to stop and
-polls that flag every few hundred node expansions. When no worker can be
-started, or ``CDVIZ_PLANNER_WORKERS=1``, the searches run inline.
+imports nothing of the planner, so a command can start it before its own imports;
+this module is what runs in it and what the planner sends it. A search of a
+cancelled or finished run is told to stop and polls that flag every few hundred
+node expansions. When no worker can be started, or ``CDVIZ_PLANNER_WORKERS=1``,
+the searches run inline.
 """
 
 from __future__ import annotations

@@ -66,7 +66,8 @@ class Route:
     """A candidate route from a grid search."""
 
     name: str
-    """Which search proposed it: ``free``, ``mcr``, ``mcr-count`` or ``mcd``."""
+    """Which search proposed it: ``free``, ``mcr``, ``mcr-count``, ``mcd`` or ``mcdw``
+    (the displacement search priced by weight), with ``-1h``, ``-c`` or ``-h<turn>``."""
     path: np.ndarray
     """Grid poses start .. goal (N, 3); consecutive poses are grid edges."""
     obstacle_ids: tuple[str, ...]
