@@ -104,17 +104,6 @@ def run(args: argparse.Namespace) -> int:
     _check_strategy_flags(args)
     world = load_world(args.world)
     settings = planner_settings(world, args)
-    if (
-        args.stage == "all"
-        and args.strategy == "best"
-        and args.objective not in REFERENCE_OBJECTIVES
-    ):
-        # The planner's search process spends about a second importing: started now, that
-        # overlaps this process importing the planner, instead of eating the first second
-        # of the time budget (where the routes that come in last were missed).
-        from cdviz.search_process import start
-
-        start()
     if args.stage == "overlap":
         return _solve_overlap_only(world, settings, args)
     plan = _run_planner(world, settings, args)
@@ -181,6 +170,12 @@ def _run_planner(world: World, settings: PlannerSettings, args: argparse.Namespa
 
         seed = SEED_OF[args.strategy]
         return two_stage(world, settings, progress=progress, verbose=args.verbose, seed=seed)
+    from cdviz.search_process import start
+
+    # The planner's search process spends about a second importing: started before this
+    # process imports the planner, the two overlap, instead of that second eating the
+    # start of the time budget (where the routes that come in last were missed).
+    start()
     from cdviz.planner import DEFAULT_TIME_BUDGET, solve
 
     budget = args.time_budget if args.time_budget is not None else DEFAULT_TIME_BUDGET

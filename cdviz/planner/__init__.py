@@ -19,9 +19,9 @@ from cdviz.cancel import Cancel
 from cdviz.errors import CdvizError
 from cdviz.plan import Seed
 from cdviz.plan import solve as two_stage
-from cdviz.planner.pool import warm_up
 from cdviz.planner.search import OnImproved, Progress, run_best
 from cdviz.result import Plan
+from cdviz.search_process import start as warm_up
 from cdviz.world import PlannerSettings, World
 
 if TYPE_CHECKING:  # CasADi loads with the first solve, not with this module

@@ -25,7 +25,7 @@ from cdviz.errors import CancelledError, CdvizError
 from cdviz.planner.refine import can_drive, drive_route
 from cdviz.planner.routes import Route, mcd_route, mcr_route
 from cdviz.result import Plan
-from cdviz.search_process import receive_frame, send_frame, shared_process, start
+from cdviz.search_process import receive_frame, send_frame, shared_process
 from cdviz.world import PlannerSettings, World
 
 
@@ -76,15 +76,6 @@ def _run_search(kind: str, world: World, kwargs: dict[str, Any], stop: Callable[
 
 
 # --------------------------------------------------------------------------- parent side
-
-
-def warm_up() -> bool:
-    """Start the search process now (:func:`cdviz.search_process.start`).
-
-    Returns:
-        Whether a worker is running (False: searches will run inline).
-    """
-    return start()
 
 
 def _outcome(fut: Future) -> Found:
@@ -188,4 +179,4 @@ def serve() -> None:
             return  # the planner exited (a CLI run ends): nobody is listening
 
 
-__all__ = ["Found", "Searches", "serve", "warm_up"]
+__all__ = ["Found", "Searches", "serve"]
