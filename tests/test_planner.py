@@ -156,26 +156,34 @@ def test_mcd_starts_no_mpc_run_it_has_no_time_for():
     assert "paper" in roomy, roomy
 
 
+def _queue(world: World, objective: str) -> list[tuple[str, bool, bool]]:
+    """The search process's queue for ``world``: (kind, one_heading, coarse) in order."""
+    from types import SimpleNamespace
+
+    from cdviz.planner.rounds import _searches
+
+    run = SimpleNamespace(budget_s=BUDGET, settings=world.planner, objective=objective)
+    return [
+        (kind, options["one_heading"], options.get("coarse", False))
+        for _, kind, options in _searches(run, world)
+    ]
+
+
 def test_mcd_searches_a_coarse_grid_over_headings_first():
     """MCD with a box robot: the worker's queue is the quick free-route (MCR) search,
     a coarse displacement search over headings (4 headings, half the nodes, its route
     named ``mcd-c``), the one at the start heading, the full one over headings, then MCR
     over headings (third, the full search over headings often came in after the budget,
-    and only searches over headings plan turns). A disk has one heading: MCR, then MCD.
+    and only searches over headings plan turns). With limited motions (rotate-only
+    doors) the quick one at the start heading comes before the coarse one. A disk has
+    one heading: MCR, then MCD.
     The coarse route is a real search: it reaches the goal on tutorial."""
-    from types import SimpleNamespace
-
-    from cdviz.planner.rounds import _searches
+    from cdviz.generate import generate_world
     from cdviz.planner.routes import COARSE_MCD_HEADINGS, mcd_route
 
     world = load_world("tutorial")
     assert not isinstance(world.robot.shape, Circle)
-    run = SimpleNamespace(budget_s=BUDGET, settings=world.planner, objective="mcd")
-    order = [
-        (kind, options["one_heading"], options.get("coarse", False))
-        for _, kind, options in _searches(run, world)
-    ]
-    assert order == [
+    assert _queue(world, "mcd") == [
         ("mcr", True, False),
         ("mcd", False, True),
         ("mcd", True, False),
@@ -185,8 +193,17 @@ def test_mcd_searches_a_coarse_grid_over_headings_first():
     disk = dataclasses.replace(
         world, robot=dataclasses.replace(world.robot, shape=Circle(radius=0.25))
     )
-    order = [(kind, options["one_heading"]) for _, kind, options in _searches(run, disk)]
-    assert order == [("mcr", False), ("mcd", False)]
+    assert _queue(disk, "mcd") == [("mcr", False, False), ("mcd", False, False)]
+    # Rotate-only doors (limited motions): the quick search at the start heading first.
+    doors = generate_world("doors-rotate", 13, 0)
+    assert not isinstance(doors.robot.shape, Circle)
+    assert _queue(doors, "mcd") == [
+        ("mcr", True, False),
+        ("mcd", True, False),
+        ("mcd", False, True),
+        ("mcd", False, False),
+        ("mcr", False, False),
+    ]
     coarse = mcd_route(world, coarse=True, time_limit=BUDGET)
     full = mcd_route(world, time_limit=BUDGET)
     assert coarse is not None and full is not None
@@ -390,6 +407,37 @@ def test_a_weight_priced_displacement_route_moves_fewer_obstacles_for_mcr():
     run = SimpleNamespace(budget_s=BUDGET, settings=world.planner, objective="mcr")
     prices = [options.get("price") for _, kind, options in _searches(run, world) if kind == "mcd"]
     assert prices and set(prices) == {"weight"}
+
+
+def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_verifies():
+    """MCR on a world of bounded pushes (bounded-s13-002): every exact MCR route runs
+    into an obstacle stage 2 cannot move far enough. Until some plan verifies, every
+    other run in this process is a step of the depth search (it knows each limit and
+    learns from stage 2) rather than one exact search after another with one more
+    obstacle fixed; the worker runs both displacement searches before MCR over
+    headings. The plan verifies (exact shapely checks)."""
+    from cdviz.generate import generate_world
+
+    world = generate_world("bounded", 13, 2)
+    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
+    order = [(kind, one_heading) for kind, one_heading, _ in _queue(world, "mcr")]
+    assert order == [("mcr", True), ("mcd", True), ("mcd", False), ("mcr", False)]
+
+    # Past the budget the run goes on until a plan verifies (up to NO_PLAN_FACTOR times).
+    plan = solve(world, time_budget=2.0)
+    assert plan.verified, plan.problems
+    assert verify_plan(world, plan) == ()
+    tried = metric(plan, "candidates")
+    first = next(k for k, c in enumerate(tried) if c["verified"])
+    # This process's runs (the worker's routes arrive as "<route>/drive").
+    here = [
+        c["name"]
+        for c in tried[: first + 1]
+        if not c["name"].endswith("/drive") or c["name"].startswith("mcr-fixed")
+    ]
+    assert here and here[0].startswith("depth"), here
+    for a, b in zip(here[:-1], here[1:], strict=True):
+        assert a.startswith("depth") or b.startswith("depth"), here
 
 
 def test_a_fixed_heading_route_finds_the_gap_a_box_fits_only_lengthwise():

@@ -145,6 +145,7 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
     limit = max(MIN_SEARCH_S, SEARCH_SHARE * run.budget_s)
     drive = run.settings if can_drive(world) else None
     quick = _quick(world)
+    limited = _limited(world)
     mcr: list[tuple[str, str, dict]] = []
     mcd: list[tuple[str, str, dict]] = []
     over_headings = {"one_heading": False, "time_limit": limit, "drive": drive}
@@ -160,21 +161,24 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
             mcd.append(("MCD by weight", "mcd", {**common, "price": "weight"}))
         else:
             mcd.append(("MCD", "mcd", common))
-    if run.objective == "mcd":
-        # The quick MCR search looks for a free route first (it is fast); then the
-        # displacement searches, then MCR over headings. A non-circular robot gets a
-        # coarse displacement search over headings first (half the nodes, 4 headings:
-        # about 0.8 s where the full one takes 1.1-1.6 s), then the one at the start
-        # heading, then the full one: third in this queue the full search came in
-        # within the budget on only 34 of 60 worlds (seed 13), and it is the only
-        # displacement search that plans turns.
-        if len(quick) > 1:  # searched at the start heading, then over headings
-            mcd.insert(0, ("MCD coarse", "mcd", {**over_headings, "coarse": True}))
+    if run.objective == "mcd" and len(quick) > 1:
+        # A non-circular robot gets a coarse displacement search over headings first
+        # (half the nodes, 4 headings: about 0.8 s where the full one takes 1.1-1.6 s),
+        # then the one at the start heading, then the full one: third in this queue the
+        # full search came in within the budget on only 34 of 60 worlds (seed 13), and
+        # it is the only displacement search that plans turns. With limited motions
+        # the one at the start heading goes first: there the depth routes often meet
+        # a door no turn clears, and that search takes about 0.1 s where the coarse one
+        # takes 0.5 s (first verified plan on doors-rotate, seeds 13-16: worst 0.87 ->
+        # 0.35 s; the plans' cost unchanged within run-to-run noise).
+        mcd.insert(1 if limited else 0, ("MCD coarse", "mcd", {**over_headings, "coarse": True}))
+    if run.objective == "mcd" or limited:
+        # The quick MCR search first (for MCD it finds a free route fast), then every
+        # displacement search, then MCR over headings. With limited motions only the
+        # displacement search knows them: the MCR routes go where no allowed motion
+        # clears (rotate-only doors, bounded pushes), and on bounded worlds its route
+        # over headings was the first to verify, ahead of the MCR one (seeds 13-15).
         return mcr[:1] + mcd + mcr[1:]
-    if _limited(world):
-        # Only the displacement search knows motions and limits: right after the quick
-        # MCR search (rotate-only doors: the MCR routes go through where no turn clears).
-        return mcr[:1] + mcd[:1] + mcr[1:] + mcd[1:]
     # MCR: every MCR search (quick, then over headings) before the displacement ones.
     return mcr + mcd
 
@@ -309,6 +313,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     )
 
     shrunk_last = False  # a shrink ran last: a depth step, if any is left, goes next
+    depth_last = False  # the last run here was a depth step
     fixes = LIMIT_FIXES if run.objective == "mcr" and _limited(world) else 0
     fixed_for: set[frozenset[str]] = set()  # unclearable sets searched with fixed
 
@@ -338,9 +343,10 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         )
 
     def depth_step() -> None:
-        nonlocal depth_steps
+        nonlocal depth_steps, depth_last
         search = depth.popleft()
         depth_steps += 1
+        depth_last = True
         label = f"{search.name}#{search.steps + 1}{tag}"
         run.attempt(
             label,
@@ -377,6 +383,15 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             )
         )
 
+    def depth_turn() -> bool:
+        # MCR: while no plan verifies, every other run here is a depth step (the depth
+        # map knows each motion limit and learns what stage 2 could not clear; the MCR
+        # routes and the MPC runs ignore limits, and on a world of bounded obstacles
+        # may fail for seconds).
+        return (
+            run.objective == "mcr" and bool(depth) and not depth_last and not run.verified_plans()
+        )
+
     while not run.out_of_time():
         run.check_cancel()
         while True:
@@ -395,9 +410,11 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         if shrink is not None and not (shrunk_last and depth):
             shrinkable = shrink.pick(run.verified_plans(), run.time_left())
         unclearable = fixable() if fixes else None
-        if depth and depth_steps < first_depth:
+        if depth and depth_steps < first_depth or depth_turn():
             depth_step()
-        elif unclearable is not None:
+            continue
+        depth_last = False
+        if unclearable is not None:
             fixed_for.add(unclearable)
             name = f"mcr-fixed{len(fixed_for)}{tag}/drive"
             fixed = with_fixed(world, unclearable)
