@@ -214,10 +214,13 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 
 def _against_exact(rows: list[dict[str, Any]], kind: str) -> dict[str, int]:
-    """How many of ``rows`` (MCR, exact count known) ours matches, or stays within +1 of."""
+    """How many of ``rows`` (MCR, exact count known) ours matches, does not exceed (the
+    exact search is exact at its resolution: a finer route or a turn can beat it), or
+    stays within +1 of."""
     ours = [(r["ours"]["weight"], r["exact"]) for r in rows if r["ours"]["verified"]]
     return {
         f"equal_to_{kind}exact": sum(1 for w, e in ours if abs(w - e) < 1e-9),
+        f"at_most_{kind}exact": sum(1 for w, e in ours if w <= e + 1e-9),
         f"at_most_{kind}exact_plus_1": sum(1 for w, e in ours if w <= e + 1),
     }
 
