@@ -11,6 +11,7 @@ import pytest
 import shapely
 
 from cdviz.compare import gap_report, gap_table, reference_plan
+from cdviz.errors import CdvizError
 from cdviz.geometry import footprint, swept_footprint
 from cdviz.grid import candidates, path_motion, solve_mcd, solve_mcr
 from cdviz.grid.cspace import Item
@@ -815,3 +816,30 @@ def test_half_turn_symmetric_robots_copy_half_their_rasters(monkeypatch):
         assert np.array_equal(getattr(mirrored, name), getattr(full, name)), name
     assert mirrored.blocked_edges == full.blocked_edges
     assert mirrored.extras == full.extras
+
+
+def test_grid_hulls_are_the_convex_hull_counter_clockwise():
+    """hull_ccw (the c-space pieces' hulls) gives the vertices qhull gives, in
+    counter-clockwise order, on random clouds and on Minkowski sums of boxes (repeated
+    and collinear points included); a single point stays a point; a flat set is refused
+    with a clear error rather than a degenerate piece."""
+    from scipy.spatial import ConvexHull
+
+    from cdviz.grid.cspace import hull_ccw
+
+    rng = np.random.default_rng(7)
+    box = np.array([[-0.3, -0.2], [0.3, -0.2], [0.3, 0.2], [-0.3, 0.2]])
+    clouds = [rng.normal(size=(n, 2)) for n in (3, 5, 16, 40)]
+    clouds += [(box[:, None, :] + (0.5 * box)[None, :, :]).reshape(-1, 2)]  # collinear
+    clouds += [np.vstack([box, box, [[0.0, -0.2]]])]  # repeated, and one on an edge
+    for pts in clouds:
+        hull = hull_ccw(pts)
+        expected = pts[ConvexHull(pts).vertices]
+        assert sorted(map(tuple, hull)) == sorted(map(tuple, expected))
+        x, y = hull[:, 0], hull[:, 1]
+        signed = np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) / 2
+        assert signed > 0  # counter-clockwise
+        assert math.isclose(signed, ConvexHull(pts).volume)
+    assert hull_ccw(np.array([[1.0, 2.0], [1.0, 2.0]])).tolist() == [[1.0, 2.0]]
+    with pytest.raises(CdvizError, match="collinear"):
+        hull_ccw(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]))

@@ -14,10 +14,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull
 from shapely.geometry.base import BaseGeometry
 
 from cdviz.displace.parts import EXACT_MERGE_PARTS, merged_parts
+from cdviz.errors import CdvizError
 from cdviz.geometry import convex_parts, footprint, transform_points
 from cdviz.grid.lattice import Grid
 from cdviz.tolerances import CIRCLE_SEGMENTS, SWEPT_MAX_ANGLE
@@ -37,11 +37,40 @@ def circumscribed_radius(shape: Circle) -> float:
 
 
 def hull_ccw(points: np.ndarray) -> np.ndarray:
-    """Convex hull vertices (m, 2), counter-clockwise; m >= 3 or a single point."""
-    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
-    if len(pts) == 1:
-        return pts
-    return pts[ConvexHull(pts).vertices]
+    """Convex hull vertices (m, 2), counter-clockwise; m >= 3 or a single point.
+
+    Andrew's monotone chain in plain Python: the hulls here have a few dozen points
+    (a robot part plus an obstacle part), where qhull's set-up cost a quarter of the
+    rasters' time."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    ordered = pts[np.lexsort((pts[:, 1], pts[:, 0]))].tolist()
+    unique = [ordered[0]]
+    for p in ordered[1:]:
+        if p != unique[-1]:
+            unique.append(p)
+    if len(unique) == 1:
+        return np.array(unique)
+
+    def chain(seq: list[list[float]]) -> list[list[float]]:
+        out: list[list[float]] = []
+        for p in seq:
+            # Pop while the last two and p do not turn left (collinear points go too).
+            while (
+                len(out) >= 2
+                and (
+                    (out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
+                    - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])
+                )
+                <= 0.0
+            ):
+                out.pop()
+            out.append(p)
+        return out
+
+    hull = chain(unique)[:-1] + chain(unique[::-1])[:-1]
+    if len(hull) < 3:
+        raise CdvizError("a c-space piece is flat: its points are collinear")
+    return np.array(hull)
 
 
 @dataclass(frozen=True)
@@ -75,6 +104,9 @@ class Pieces:
         self.L2 = np.maximum(np.sum(self.E**2, axis=2), 1e-300)  # (P, m)
         self.len = np.sqrt(self.L2)  # (P, m)
         self.rho = np.array([p.rho for p in pieces]) + grow  # (P,)
+        # Pieces with no rounding (a polygon robot against a polygon obstacle) need no
+        # distances: inside is the edge test alone, about half the work.
+        self.rounded = bool(np.any(self.rho > TOUCH))
         self.polygon = np.array([len(p.verts) >= 3 for p in pieces])  # (P,)
         lo = self.V.min(axis=1) - self.rho[:, None]
         hi = self.V.max(axis=1) + self.rho[:, None]
@@ -85,13 +117,18 @@ class Pieces:
             float(hi[:, 1].max()),
         )
 
+    def _inside(self, rel: np.ndarray) -> np.ndarray:
+        """Inside flags (n, P) of points given relative to the vertices (n, P, m, 2)."""
+        ex, ey = self.E[..., 0], self.E[..., 1]
+        cross = ex * rel[..., 1] - ey * rel[..., 0]  # (n, P, m)
+        # Contact within TOUCH does not count: float noise must not decide touching.
+        return np.all((cross > TOUCH * self.len) | ~self.valid, axis=2) & self.polygon
+
     def _dist(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Inside flags and distances (n, P) of points (n, 2) to each piece's polygon."""
         rel = pts[:, None, None, :] - self.V[None]  # (n, P, m, 2)
         ex, ey = self.E[..., 0], self.E[..., 1]
-        cross = ex * rel[..., 1] - ey * rel[..., 0]  # (n, P, m)
-        # Contact within TOUCH does not count: float noise must not decide touching.
-        inside = np.all((cross > TOUCH * self.len) | ~self.valid, axis=2) & self.polygon
+        inside = self._inside(rel)
         t = np.clip((rel[..., 0] * ex + rel[..., 1] * ey) / self.L2, 0.0, 1.0)
         d = np.hypot(rel[..., 0] - t * ex, rel[..., 1] - t * ey)
         d = np.where(self.valid, d, np.inf).min(axis=2)
@@ -101,6 +138,8 @@ class Pieces:
         """Points (n, 2) strictly inside the union of the pieces."""
         if len(pts) == 0:
             return np.zeros(0, dtype=bool)
+        if not self.rounded:
+            return np.any(self._inside(pts[:, None, None, :] - self.V[None]), axis=1)
         inside, d = self._dist(pts)
         return np.any(inside | (d < self.rho - TOUCH), axis=1)
 
@@ -122,6 +161,8 @@ class Pieces:
         neg = np.all((side < stol) | ~self.valid, axis=2)
         separated |= pos | neg
         hit = ~separated  # (E, P)
+        if not self.rounded:  # a distance below rho <= TOUCH cannot occur
+            return np.any(hit, axis=1)
         # Disjoint convex sets: the closest pair has a vertex of one of them.
         _, d0 = self._dist(p0)
         _, d1 = self._dist(p1)
