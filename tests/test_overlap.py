@@ -684,3 +684,43 @@ def test_option_defaults_are_unchanged():
         "route_release": (o.steering.route_release, ()),
     }
     assert {k: v[0] for k, v in flat.items()} == {k: v[1] for k, v in flat.items()}
+
+
+class _CancelInStep:
+    """A cancel flag that turns on inside MPC step ``k``: after ``k`` steps have been
+    reported (the progress callback), its first read is the loop's check before step
+    ``k`` (still off) and every later read is inside that step."""
+
+    def __init__(self, k: int):
+        self.k = k
+        self.steps = 0
+        self.reads_in_step = 0
+
+    def progress(self, step: int, max_steps: int) -> None:
+        self.steps += 1
+
+    @property
+    def cancelled(self) -> bool:
+        if self.steps < self.k:
+            return False
+        self.reads_in_step += 1
+        return self.reads_in_step > 1
+
+
+def test_a_cancel_inside_a_stalled_step_skips_the_ipopt_retry():
+    """On sliders-s16-003 the paper's MPC stalls from step 3 on: fatrop fails, and
+    without a cancel the step retries with IPOPT (300 iterations, about 1 s) and solves
+    again. A cancel that comes during step 3 stops the run after that step's first
+    fatrop solve (at most fatrop's 100 iterations more than the first three steps),
+    instead of after the whole step (300 IPOPT iterations more)."""
+    from cdviz.generate import generate_world
+
+    world = generate_world("sliders", 16, 3)
+    three = run_overlap_stage(world, max_steps=3)
+    four = run_overlap_stage(world, max_steps=4)
+    assert four.iterations >= three.iterations + 300, "step 3 no longer stalls here"
+    token = _CancelInStep(3)
+    cut = run_overlap_stage(world, cancel=token, progress=token.progress)
+    assert cut.status == "cancelled"
+    assert len(cut.step_ms) == 4
+    assert cut.iterations <= three.iterations + 100

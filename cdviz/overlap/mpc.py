@@ -93,7 +93,7 @@ def run_overlap_stage(
             if cancel is not None and cancel.cancelled:
                 state.status, state.message = "cancelled", f"cancelled after {step} MPC steps"
                 break
-            if _mpc_step(run, state, step, progress):
+            if _mpc_step(run, state, step, progress, cancel):
                 break
         solve_s = time.perf_counter() - t_loop
         return _finish(run, state, build_s, solve_s)
@@ -102,12 +102,14 @@ def run_overlap_stage(
 # --------------------------------------------------------------------------- one MPC step
 
 
-def _mpc_step(run: Run, state: LoopState, step: int, progress: Progress | None) -> bool:
+def _mpc_step(
+    run: Run, state: LoopState, step: int, progress: Progress | None, cancel: Cancel | None = None
+) -> bool:
     """One MPC step from ``state.x``; True when the run ends here."""
     t_step = time.perf_counter()
     c_step = time.process_time()
     predicted = _set_parameters(run, state)
-    solve = _solve_culled(run, state, predicted, step)
+    solve = _solve_culled(run, state, predicted, step, cancel)
     _accept(run, state, solve)
     if state.consecutive_failures > run.options.stall.max_failures:
         _record_time(state, t_step, c_step)
@@ -189,9 +191,20 @@ def _movable_slots(run: Run, predicted: np.ndarray, weights: np.ndarray) -> np.n
     return slots
 
 
-def _solve_culled(run: Run, state: LoopState, predicted: np.ndarray, step: int) -> Solve:
+def _solve_culled(
+    run: Run, state: LoopState, predicted: np.ndarray, step: int, cancel: Cancel | None = None
+) -> Solve:
     """Solve; if the plan runs into a fixed circle that culling left out, add the
-    circles it violates to the slots and solve again (up to three solves)."""
+    circles it violates to the slots and solve again (up to three solves).
+
+    ``cancel`` is looked at after each solve: a cancelled run neither retries a failed
+    fatrop solve with IPOPT nor solves again. A stalled step took two fatrop solves and
+    two 300-iteration IPOPT retries, 2.2-2.6 s on sliders-s16-003, and a cancel waited
+    for all of them (the planner's budget ran 1.6 s over)."""
+
+    def cancelled() -> bool:
+        return cancel is not None and bool(cancel.cancelled)
+
     s = run.solver.structure
     lay = run.solver.problem.layout
     x = state.x
@@ -212,9 +225,9 @@ def _solve_culled(run: Run, state: LoopState, predicted: np.ndarray, step: int) 
             state.p[lay.i_fix : lay.i_fix + fslots.size] = fslots.ravel()
         solve = _solve_once(run, state, step)
         state.iterations += int(solve.stats.get("iter_count", 0))
-        if not solve.usable and run.cache is not None:
+        if not solve.usable and run.cache is not None and not cancelled():
             solve = _solve_fallback(run, state, step, solve)
-        if not run.fixed or not np.all(np.isfinite(solve.w)):
+        if not run.fixed or not np.all(np.isfinite(solve.w)) or cancelled():
             break
         new_x, _ = unpack(solve.w, s.horizon, s.nu)
         planned = interpolate(np.vstack([x[None, :], new_x[1:]]), s.interpolation)
