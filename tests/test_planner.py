@@ -20,7 +20,7 @@ from cdviz.overlap import DEFAULT_CACHE
 from cdviz.plan import solve as two_stage
 from cdviz.plan import verify_plan
 from cdviz.planner import solve, warm_up
-from cdviz.planner.refine import metric, score
+from cdviz.planner.refine import metric, score, weighted_count
 from cdviz.planner.routes import NODE_BUDGET, grid_size, mcr_route
 from cdviz.world import Box, Circle, Obstacle, PlannerSettings, Robot, World, load_world
 
@@ -389,7 +389,7 @@ def test_a_weight_priced_displacement_route_moves_fewer_obstacles_for_mcr():
     from types import SimpleNamespace
 
     from cdviz.generate import generate_world
-    from cdviz.planner.refine import drive_route, weighted_count
+    from cdviz.planner.refine import drive_route
     from cdviz.planner.rounds import _searches
     from cdviz.planner.routes import mcd_route
 
@@ -438,6 +438,31 @@ def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_veri
     assert here and here[0].startswith("depth"), here
     for a, b in zip(here[:-1], here[1:], strict=True):
         assert a.startswith("depth") or b.startswith("depth"), here
+
+
+def test_mcr_in_a_crowded_field_starts_from_a_depth_route_and_fixes_what_had_no_room():
+    """MCR in a dense field of circles (circles-dense-s16-001, no motion limits): the
+    exact MCR routes cross two circles that have no free place to go. The first run in
+    this process is a depth step (the depth map knows room); it verifies. Stage 2's
+    "no free place" is fed back as for a motion limit: an exact search with those
+    circles fixed runs in the first round and verifies with fewer obstacles than the
+    depth route. The returned plan is at least as good and verifies (exact checks)."""
+    from cdviz.generate import generate_world
+
+    world = generate_world("circles-dense", 16, 1)
+    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
+    plan = solve(world, time_budget=5.0)
+    assert plan.verified, plan.problems
+    assert verify_plan(world, plan) == ()
+    tried = metric(plan, "candidates")
+    assert tried[0]["name"] == "depth-1h#1" and tried[0]["verified"], tried[0]
+    assert any(
+        not c["verified"] and "no free place" in c["note"] for c in tried if c["name"] != "paper"
+    )
+    fixed = [c for c in tried if c["name"].startswith("mcr-fixed") and c["verified"]]
+    assert fixed, [c["name"] for c in tried]
+    assert min(c["weight"] for c in fixed) < tried[0]["weight"]
+    assert weighted_count(world, plan) <= min(c["weight"] for c in fixed)
 
 
 def test_a_fixed_heading_route_finds_the_gap_a_box_fits_only_lengthwise():

@@ -91,11 +91,14 @@ can take longer than that, so a late start ran up to 0.7 s past the budget, and 
 MCD these runs did not give the best plan on any of 204 generated worlds."""
 
 LIMIT_FIXES = 4
-"""MCR, some motion limited: quick exact searches run here with the obstacles stage 2
-could not clear so far made fixed (one each time that set grows, at most this many).
-The MCR routes ignore ``motion`` and ``max_displacement``; a few tenths of a second
-each, this finds the fewest obstacles among those that can be cleared long before a
-repair round would start (which waits until no verified plan exists at all)."""
+"""MCR: quick exact searches run here with the obstacles stage 2 could not clear so far
+made fixed (one each time that set grows, at most this many). The MCR routes ignore
+``motion``, ``max_displacement`` and room (in a dense field an obstacle may have no free
+place to go); a few tenths of a second each, this finds the fewest obstacles among
+those that can be cleared long before a repair round would start (which waits until no
+verified plan exists at all). On circles-dense-s16-001 it gave 4 obstacles at 0.2 s,
+where the first plan otherwise came from the paper's MPC (7) or, past 1.5 s, from the
+displacement search priced by weight (4)."""
 
 
 MPC_LABELS = frozenset({"paper", "default"})
@@ -228,11 +231,18 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
 
     MCD always; MCR when some obstacle's motion is limited (``max_displacement``,
     translate- or rotate-only): the MCR routes ignore limits, the depth map blocks what
-    no allowed motion clears (and learns what stage 2 could not)."""
+    no allowed motion clears (and learns what stage 2 could not); else, for MCR, one
+    search at the start heading, stepped while no plan verifies and once the MPC runs
+    are done."""
     if not world.movable:
         return deque(), 0
     if run.objective == "mcr" and not _limited(world):
-        return deque(), 0
+        # MCR, no motion limits: one depth search at the start heading, stepped while
+        # no plan verifies (``depth_turn``). The MCR routes know nothing of room: in a
+        # crowded field their obstacles may have nowhere to go, and the displacement
+        # search that prices the push can take a second; a depth route knows room and
+        # is driven and verified in about 0.1 s.
+        return deque([FeedbackSearch(world, run.settings, one_heading=True, cache=run.cache)]), 0
     searches = deque(
         FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache) for oh in _quick(world)
     )
@@ -314,7 +324,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
 
     shrunk_last = False  # a shrink ran last: a depth step, if any is left, goes next
     depth_last = False  # the last run here was a depth step
-    fixes = LIMIT_FIXES if run.objective == "mcr" and _limited(world) else 0
+    fixes = LIMIT_FIXES if run.objective == "mcr" else 0
     fixed_for: set[frozenset[str]] = set()  # unclearable sets searched with fixed
 
     def fixable() -> frozenset[str] | None:
