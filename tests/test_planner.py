@@ -410,12 +410,13 @@ def test_a_weight_priced_displacement_route_moves_fewer_obstacles_for_mcr():
 
 
 def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_verifies():
-    """MCR on a world of bounded pushes (bounded-s13-002): every exact MCR route runs
-    into an obstacle stage 2 cannot move far enough. Until some plan verifies, every
-    other run in this process is a step of the depth search (it knows each limit and
-    learns from stage 2) rather than one exact search after another with one more
-    obstacle fixed; the worker runs both displacement searches before MCR over
-    headings. The plan verifies (exact shapely checks)."""
+    """MCR on a world of bounded pushes (bounded-s13-002): the MCR routes and the MPC
+    ignore the bounds, and most run into an obstacle stage 2 cannot move far enough.
+    Until some plan verifies, every other run in this process is a step of the depth
+    search (it knows each limit and learns from stage 2) rather than one exact search
+    after another with one more obstacle fixed; the first run here is a depth step. The
+    worker runs both displacement searches before MCR over headings. The plan verifies
+    (exact shapely checks)."""
     from cdviz.generate import generate_world
 
     world = generate_world("bounded", 13, 2)
@@ -423,21 +424,42 @@ def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_veri
     order = [(kind, one_heading) for kind, one_heading, _ in _queue(world, "mcr")]
     assert order == [("mcr", True), ("mcd", True), ("mcd", False), ("mcr", False)]
 
-    # Past the budget the run goes on until a plan verifies (up to NO_PLAN_FACTOR times).
     plan = solve(world, time_budget=2.0)
     assert plan.verified, plan.problems
     assert verify_plan(world, plan) == ()
     tried = metric(plan, "candidates")
+
+    def here(c: dict) -> bool:  # this process's runs (the worker's arrive as "<route>/drive")
+        return not c["name"].endswith("/drive") or c["name"].startswith("mcr-fixed")
+
+    # The worker's first route takes longer than a depth step: nothing has verified yet.
+    assert next(c["name"] for c in tried if here(c)).startswith("depth"), tried
     first = next(k for k, c in enumerate(tried) if c["verified"])
-    # This process's runs (the worker's routes arrive as "<route>/drive").
-    here = [
-        c["name"]
-        for c in tried[: first + 1]
-        if not c["name"].endswith("/drive") or c["name"].startswith("mcr-fixed")
-    ]
-    assert here and here[0].startswith("depth"), here
-    for a, b in zip(here[:-1], here[1:], strict=True):
-        assert a.startswith("depth") or b.startswith("depth"), here
+    runs = [c["name"] for c in tried[: first + 1] if here(c)]
+    for a, b in zip(runs[:-1], runs[1:], strict=True):
+        assert a.startswith("depth") or b.startswith("depth"), runs
+
+
+def test_an_mcr_route_whose_shortcut_cut_too_deep_is_driven_again_clear_of_obstacles():
+    """bounded-s13-002, MCR: the exact route at the start heading crosses 2 bounded
+    circles. MCR shortcuts may cut into the route's obstacles, and here the cut is deeper
+    than c2-4's max_displacement lets it clear; the drive then runs once more with the
+    shortcuts kept out of every obstacle, and the plan with those 2 verifies (exact
+    checks), each push within its bound."""
+    from cdviz.generate import generate_world
+    from cdviz.planner.refine import drive_route
+
+    world = generate_world("bounded", 13, 2)
+    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
+    route = mcr_route(world, one_heading=True, time_limit=BUDGET)
+    assert route is not None and len(route.obstacle_ids) == 2
+    plan = drive_route(world, world.planner, route)
+    assert plan.verified, plan.problems
+    assert verify_plan(world, plan) == ()
+    assert weighted_count(world, plan) == 2.0
+    for d in plan.displaced:
+        bound = world.obstacle(d.id).max_displacement
+        assert bound is None or d.distance <= bound + 1e-6
 
 
 def test_mcr_in_a_crowded_field_starts_from_a_depth_route_and_fixes_what_had_no_room():

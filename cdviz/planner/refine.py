@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cdviz.cancel import Cancel
-from cdviz.displace import CostBound, bound_now, run_displacement_stage
+from cdviz.displace import BOUND_REASON, CostBound, bound_now, run_displacement_stage
 from cdviz.errors import CdvizError
 from cdviz.grid import path_motion, route_waypoints
 from cdviz.plan import checked_plan, outcome_metrics, settings_record, solve
@@ -196,8 +196,46 @@ def drive_route(
         # The route as the grid has it, before the shortcuts (which take longer on a
         # big world): something to draw at once.
         on_motion(preview_route(world, settings, route))
+    moved, path, through = _smoothing(world, settings, route)
+    plan = _drive(
+        world,
+        settings,
+        route,
+        smooth_in=(moved, path, through),
+        t0=t0,
+        cancel=cancel,
+        cost_bound=cost_bound,
+    )
+    if through and any(why != BOUND_REASON for _, why in plan.unresolved):
+        # MCR shortcuts cut into the route's obstacles (they are moved anyway), and a
+        # deeper cut needs a longer push: past a ``max_displacement``, or where there is
+        # no room. Once more with the shortcuts kept out of every obstacle, as for MCD
+        # (bounded-s13-002: the exact route's 2 obstacles then clear).
+        plan = _drive(
+            world,
+            settings,
+            route,
+            smooth_in=(moved, path, ()),
+            t0=time.perf_counter(),
+            cancel=cancel,
+            cost_bound=cost_bound,
+        )
+    return plan
+
+
+def _drive(
+    world: World,
+    settings: PlannerSettings,
+    route: Route,
+    *,
+    smooth_in: tuple[World, np.ndarray, tuple[str, ...]],
+    t0: float,
+    cancel: Cancel | None,
+    cost_bound: CostBound,
+) -> Plan:
+    """:func:`drive_route` for one choice of where the shortcuts may go."""
     stop = (lambda: bool(cancel.cancelled)) if cancel is not None else None
-    path = smooth(*_smoothing(world, settings, route), cancel=stop)
+    path = smooth(*smooth_in, cancel=stop)
     _check_drive_length(world, settings, path)
     probe = _driven(world, settings, route, path)
     states = np.asarray(probe.states, dtype=float)
