@@ -462,13 +462,15 @@ def test_an_mcr_route_whose_shortcut_cut_too_deep_is_driven_again_clear_of_obsta
         assert bound is None or d.distance <= bound + 1e-6
 
 
-def test_mcr_in_a_crowded_field_starts_from_a_depth_route_and_fixes_what_had_no_room():
+def test_mcr_in_a_crowded_field_turns_to_depth_routes_and_fixes_what_had_no_room():
     """MCR in a dense field of circles (circles-dense-s16-001, no motion limits): the
-    exact MCR routes cross two circles that have no free place to go. The first run in
-    this process is a depth step (the depth map knows room); it verifies. Stage 2's
-    "no free place" is fed back as for a motion limit: an exact search with those
-    circles fixed runs in the first round and verifies with fewer obstacles than the
-    depth route. The returned plan is at least as good and verifies (exact checks)."""
+    exact MCR routes cross circles that have no free place to go. Once stage 2 has said
+    so ("no free place"), the next run in this process is a depth step (the depth map
+    knows room), and it verifies; before any such failure no depth step runs (on an open
+    world it would only delay the MPC). The failure is fed back as for a motion limit:
+    an exact search with those circles fixed runs in the first round and verifies with
+    fewer obstacles than the depth route. The returned plan is at least as good and
+    verifies (exact checks)."""
     from cdviz.generate import generate_world
 
     world = generate_world("circles-dense", 16, 1)
@@ -477,14 +479,28 @@ def test_mcr_in_a_crowded_field_starts_from_a_depth_route_and_fixes_what_had_no_
     assert plan.verified, plan.problems
     assert verify_plan(world, plan) == ()
     tried = metric(plan, "candidates")
-    assert tried[0]["name"] == "depth-1h#1" and tried[0]["verified"], tried[0]
-    assert any(
-        not c["verified"] and "no free place" in c["note"] for c in tried if c["name"] != "paper"
-    )
+    depth = next(k for k, c in enumerate(tried) if c["name"].startswith("depth"))
+    assert tried[depth]["name"] == "depth-1h#1" and tried[depth]["verified"], tried[depth]
+    assert any("no free place" in c["note"] for c in tried[:depth]), tried[: depth + 1]
     fixed = [c for c in tried if c["name"].startswith("mcr-fixed") and c["verified"]]
     assert fixed, [c["name"] for c in tried]
-    assert min(c["weight"] for c in fixed) < tried[0]["weight"]
+    assert min(c["weight"] for c in fixed) < tried[depth]["weight"]
     assert weighted_count(world, plan) <= min(c["weight"] for c in fixed)
+
+
+def test_mcr_on_an_open_world_runs_no_depth_step_before_stage_two_fails():
+    """MCR on roomba (no motion limits): a depth step runs only after stage 2 left some
+    obstacle unresolved ("not displaced"), so on this world, where the routes clear, the
+    default MPC run is not delayed behind one (its drive took 0.98 s here) and verifies."""
+    world = load_world("roomba")
+    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
+    plan = solve(world, time_budget=5.0)
+    assert plan.verified, plan.problems
+    tried = metric(plan, "candidates")
+    depth = [k for k, c in enumerate(tried) if c["name"].startswith("depth")]
+    if depth:
+        assert any("not displaced" in c["note"] for c in tried[: depth[0]]), tried
+    assert any(c["name"] == "default" and c["verified"] for c in tried), tried
 
 
 def test_a_fixed_heading_route_finds_the_gap_a_box_fits_only_lengthwise():

@@ -232,13 +232,13 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
     MCD always; MCR when some obstacle's motion is limited (``max_displacement``,
     translate- or rotate-only): the MCR routes ignore limits, the depth map blocks what
     no allowed motion clears (and learns what stage 2 could not); else, for MCR, one
-    search at the start heading, stepped while no plan verifies and once the MPC runs
-    are done."""
+    search at the start heading, stepped once stage 2 could not clear some obstacle:
+    while no plan verifies, and once the MPC runs are done."""
     if not world.movable:
         return deque(), 0
     if run.objective == "mcr" and not _limited(world):
-        # MCR, no motion limits: one depth search at the start heading, stepped while
-        # no plan verifies (``depth_turn``). The MCR routes know nothing of room: in a
+        # MCR, no motion limits: one depth search at the start heading, stepped once
+        # stage 2 could not clear some obstacle, while no plan verifies (``depth_turn``). The MCR routes know nothing of room: in a
         # crowded field their obstacles may have nowhere to go, and the displacement
         # search that prices the push can take a second; a depth route knows room and
         # is driven and verified in about 0.1 s.
@@ -312,7 +312,15 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     received = 0
     depth, first_depth = _depth_searches(run, world)
     maps = list(depth)  # their depth maps, once built, serve the shrink too
-    if not depth and world.movable and run.wants_motion():
+    # MCR without motion limits: the depth search waits until stage 2 found an obstacle
+    # it could not clear (no room). Before, it only delays the MPC run that often wins
+    # (roomba: the depth route's drive took 0.98 s and the default run was cut).
+    wait_for_failure = run.objective == "mcr" and not _limited(world)
+
+    def depth_ready() -> bool:
+        return bool(depth) and (not wait_for_failure or bool(run.unclearable_ids()))
+
+    if not depth_ready() and world.movable and run.wants_motion():
         _preview(run, world)
     depth_steps = 0
     # MCD, first round: the best verified plan so far, its pushes pulled back.
@@ -399,7 +407,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         # routes and the MPC runs ignore limits, and on a world of bounded obstacles
         # may fail for seconds).
         return (
-            run.objective == "mcr" and bool(depth) and not depth_last and not run.verified_plans()
+            run.objective == "mcr" and depth_ready() and not depth_last and not run.verified_plans()
         )
 
     while not run.out_of_time():
@@ -412,7 +420,12 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         if depth and run.displaces_nothing():
             depth.clear()  # a free route won: nothing can beat displacing nothing
         only_mpc_left = all(label in MPC_LABELS for label, _ in mpc)
-        if not depth and received == len(planned) and only_mpc_left and run.wants_repair(tag):
+        if (
+            not depth_ready()
+            and received == len(planned)
+            and only_mpc_left
+            and run.wants_repair(tag)
+        ):
             # Every grid and depth route ran into an obstacle stage 2 cannot clear; the MPC
             # runs left seldom do better: re-plan with it fixed now (they run there too).
             break
@@ -433,7 +446,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             run.attempt(name, _mcr_thunk(run, fixed, none, one_heading=True), fixed)
         elif shrinkable is not None:
             shrink_step(*shrinkable)
-        elif depth and (shrunk_last or not mpc or run.objective == "mcd"):
+        elif depth_ready() and (shrunk_last or not mpc or run.objective == "mcd"):
             # MCD: every depth step before the paper's MPC (on 204 generated worlds it
             # never gave the best MCD plan, while a depth step or the shrink it feeds
             # did; it still runs once they are done).
