@@ -284,9 +284,11 @@ class Editor:
             raise ValueError(f"which must be 'start', 'goal' or None, got {which!r}")
         self.select(None)
         with self._lock:
-            self.robot_selected = which
+            # The gizmos first: a reader that sees the selection (the panel, a test
+            # polling it without the lock) sees its gizmo already shown.
             self.start_gizmo.visible = which == "start"
             self.goal_gizmo.visible = which == "goal"
+            self.robot_selected = which
             self.vertices.show(self.polygon_target(), self.state.world)
         self._on_selection()  # the panel shows the robot's footprint fields
 
