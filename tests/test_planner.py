@@ -38,6 +38,11 @@ def disk_world(name: str, obstacles: list[Obstacle], objective: str, **robot) ->
     )
 
 
+def for_mcr(world: World) -> World:
+    """``world`` with its planner's objective set to MCR."""
+    return dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
+
+
 CHANNEL = 0.34
 """Height of the channel under the wall [m]: a 0.2 m thin box robot passes it, the depth
 map's covering circles (0.36 m across, plus its margin to fixed obstacles) do not."""
@@ -394,7 +399,7 @@ def test_a_weight_priced_displacement_route_moves_fewer_obstacles_for_mcr():
     from cdviz.planner.routes import mcd_route
 
     world = generate_world("bounded", 13, 1)
-    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
+    world = for_mcr(world)
     assert all(o.max_displacement is not None for o in world.movable)
     counts = {}
     for price in ("distance", "weight"):
@@ -420,7 +425,7 @@ def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_veri
     from cdviz.generate import generate_world
 
     world = generate_world("bounded", 13, 2)
-    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
+    world = for_mcr(world)
     order = [(kind, one_heading) for kind, one_heading, _ in _queue(world, "mcr")]
     assert order == [("mcr", True), ("mcd", True), ("mcd", False), ("mcr", False)]
 
@@ -450,7 +455,7 @@ def test_an_mcr_route_whose_shortcut_cut_too_deep_is_driven_again_clear_of_obsta
     from cdviz.planner.refine import drive_route
 
     world = generate_world("bounded", 13, 2)
-    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
+    world = for_mcr(world)
     route = mcr_route(world, one_heading=True, time_limit=BUDGET)
     assert route is not None and len(route.obstacle_ids) == 2
     plan = drive_route(world, world.planner, route)
@@ -474,7 +479,7 @@ def test_mcr_in_a_crowded_field_turns_to_depth_routes_and_fixes_what_had_no_room
     from cdviz.generate import generate_world
 
     world = generate_world("circles-dense", 16, 1)
-    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
+    world = for_mcr(world)
     plan = solve(world, time_budget=5.0)
     assert plan.verified, plan.problems
     assert verify_plan(world, plan) == ()
@@ -493,7 +498,7 @@ def test_mcr_on_an_open_world_runs_no_depth_step_before_stage_two_fails():
     obstacle unresolved ("not displaced"), so on this world, where the routes clear, the
     default MPC run is not delayed behind one (its drive took 0.98 s here) and verifies."""
     world = load_world("roomba")
-    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcr"))
+    world = for_mcr(world)
     plan = solve(world, time_budget=5.0)
     assert plan.verified, plan.problems
     tried = metric(plan, "candidates")

@@ -225,6 +225,13 @@ def _local_candidates(run: Run, world: World) -> list[tuple[str, Thunk]]:
     return [default, *headings, *mpc]
 
 
+def _depth_waits_for_failure(run: Run, world: World) -> bool:
+    """MCR without motion limits: its depth search steps only once stage 2 found an
+    obstacle it could not clear (no room). Before that it only delays the MPC run that
+    often wins (roomba: the depth route's drive took 0.98 s and the default run was cut)."""
+    return run.objective == "mcr" and not _limited(world)
+
+
 def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]:
     """The round's feedback depth searches (start heading, then all headings) and how
     many of their steps run before anything else here.
@@ -236,12 +243,12 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
     while no plan verifies, and once the MPC runs are done."""
     if not world.movable:
         return deque(), 0
-    if run.objective == "mcr" and not _limited(world):
-        # MCR, no motion limits: one depth search at the start heading, stepped once
-        # stage 2 could not clear some obstacle, while no plan verifies (``depth_turn``). The MCR routes know nothing of room: in a
-        # crowded field their obstacles may have nowhere to go, and the displacement
-        # search that prices the push can take a second; a depth route knows room and
-        # is driven and verified in about 0.1 s.
+    if _depth_waits_for_failure(run, world):
+        # One depth search at the start heading, stepped while no plan verifies
+        # (``depth_turn``). The MCR routes know nothing of room: in a crowded field
+        # their obstacles may have nowhere to go, and the displacement search that
+        # prices the push can take a second; a depth route knows room and is driven
+        # and verified in about 0.1 s.
         return deque([FeedbackSearch(world, run.settings, one_heading=True, cache=run.cache)]), 0
     searches = deque(
         FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache) for oh in _quick(world)
@@ -312,10 +319,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     received = 0
     depth, first_depth = _depth_searches(run, world)
     maps = list(depth)  # their depth maps, once built, serve the shrink too
-    # MCR without motion limits: the depth search waits until stage 2 found an obstacle
-    # it could not clear (no room). Before, it only delays the MPC run that often wins
-    # (roomba: the depth route's drive took 0.98 s and the default run was cut).
-    wait_for_failure = run.objective == "mcr" and not _limited(world)
+    wait_for_failure = _depth_waits_for_failure(run, world)
 
     def depth_ready() -> bool:
         return bool(depth) and (not wait_for_failure or bool(run.unclearable_ids()))
