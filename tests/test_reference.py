@@ -726,6 +726,48 @@ def removal_world(weight: float, push_room: bool = True) -> World:
     )
 
 
+def door_or_disk_world() -> World:
+    """A 4 m corridor closed at x = 5: between two fixed posts a rotate-only bar (2 m,
+    turned about its middle) closes a 2 m gap; below the lower post a rigid disk closes
+    the other gap and can be pushed along the corridor out of it."""
+    return _world(
+        [
+            Obstacle("post-top", Box((0.4, 0.5)), (5.0, 3.75, 0.0), movable=False),
+            Obstacle("post-mid", Box((0.4, 0.5)), (5.0, 1.25, 0.0), movable=False),
+            Obstacle("door", Box((0.2, 2.0)), (5.0, 2.5, 0.0), motion="rotate"),
+            Obstacle("disk", Circle(0.45), (5.0, 0.5, 0.0)),
+        ],
+        start=(1.0, 2.5, 0.0),
+        goal=(9.0, 2.5, 0.0),
+    )
+
+
+def test_mcd_swings_a_door_rather_than_push_a_disk_since_turns_cost_nothing():
+    """The MCD objective (`mcd_cost`) sums translations only, so the search prices a
+    turn of a rotate-only obstacle at TURN_TIE x its arc: the door's candidates rank by
+    angle at a thousandth of their arc, and the optimum swings the door (cost about
+    0.002) where pricing the full arc (1.58 m for a quarter turn) pushed the disk about
+    1.1 m. The reference plan built from it verifies and displaces 0 m."""
+    from cdviz.grid.mcd import TURN_TIE
+    from cdviz.result import mcd_cost
+
+    world = door_or_disk_world()
+    door = world.obstacle("door")
+    group = candidates(world, door, resolution=0.1)
+    assert group[0].cost == 0.0 and len(group) == 7
+    for c in group[1:]:
+        turn = abs(c.pose[2] - door.pose[2])
+        assert c.pose[:2] == door.pose[:2]
+        assert c.cost == pytest.approx(TURN_TIE * door.shape.extent * turn)
+    result = solve_mcd(world, 0.1)
+    assert result.optimal and result.obstacle_ids == ("door",)
+    assert result.cost < 0.01
+    plan = reference_plan(world, "mcd-reference", 0.1)
+    assert plan.verified, plan.problems
+    assert mcd_cost(world, plan) == 0.0
+    assert [d.id for d in plan.displaced] == ["door"] and plan.displaced[0].rotation > 0.3
+
+
 def test_mcr_counts_a_removable_obstacle_like_any_movable_one():
     """MCR: a removable obstacle is removed at its weight exactly as a movable one is;
     a heavy gate makes the exact MCR take the pushable disk instead."""

@@ -44,6 +44,12 @@ Price = Literal["distance", "weight"]
 WEIGHT_TIE = 1e-3
 """With ``price="weight"``: cost per metre of a move on top of the weight, so among
 places of one obstacle the nearest wins and the total still ranks by weight first."""
+TURN_TIE = 1e-3
+"""With ``price="distance"``: cost per metre of arc (extent x angle) of a turn of a
+rotate-only obstacle. The MCD objective (:func:`cdviz.result.mcd_cost`) sums
+translations only, so a turn about the pose origin costs nothing there; pricing it at
+its full arc made the search push a rigid obstacle (0.135 m) rather than swing a door
+(0 m). The tie keeps the smaller turn first and fewer turns ahead of more."""
 
 
 @dataclass(frozen=True)
@@ -53,7 +59,8 @@ class Candidate:
     pose: tuple[float, float, float]
     """The obstacle's pose there (x [m], y [m], theta [rad])."""
     cost: float
-    """Its displacement: |dxy| [m], or extent * |dtheta| [m] for rotations; for a
+    """Its displacement: |dxy| [m]; for a turn of a rotate-only obstacle
+    :data:`TURN_TIE` x extent x |dtheta| (the MCD objective counts no turns); for a
     removal the obstacle's weight (a removal of weight w costs as much as a w m push)."""
     removed: bool = False
     """Lifted away (``motion="remove"``): no footprint, no room needed; ``pose`` is the
@@ -181,8 +188,12 @@ def candidates(
 
 
 def _priced(obstacle: Obstacle, distance: float, price: Price) -> float:
+    """A candidate's cost from its displacement (``distance``: |dxy|, or the arc of a
+    turn of a rotate-only obstacle)."""
     if price == "weight":
         return float(obstacle.weight) + WEIGHT_TIE * distance
+    if obstacle.motion == "rotate":
+        return TURN_TIE * distance
     return distance
 
 
