@@ -180,8 +180,8 @@ def test_mcd_searches_a_coarse_grid_over_headings_first():
     named ``mcd-c``), the one at the start heading, the full one over headings, then MCR
     over headings (third, the full search over headings often came in after the budget,
     and only searches over headings plan turns). With limited motions (rotate-only
-    doors) the quick one at the start heading comes before the coarse one. A disk has
-    one heading: MCR, then MCD.
+    doors) the quick one at the start heading comes first, then the full one, then the
+    coarse one. A disk has one heading: MCR, then MCD.
     The coarse route is a real search: it reaches the goal on tutorial."""
     from cdviz.generate import generate_world
     from cdviz.planner.routes import COARSE_MCD_HEADINGS, mcd_route
@@ -199,14 +199,15 @@ def test_mcd_searches_a_coarse_grid_over_headings_first():
         world, robot=dataclasses.replace(world.robot, shape=Circle(radius=0.25))
     )
     assert _queue(disk, "mcd") == [("mcr", False, False), ("mcd", False, False)]
-    # Rotate-only doors (limited motions): the quick search at the start heading first.
+    # Rotate-only doors (limited motions): the quick search at the start heading, then
+    # the full one over headings, then the coarse one.
     doors = generate_world("doors-rotate", 13, 0)
     assert not isinstance(doors.robot.shape, Circle)
     assert _queue(doors, "mcd") == [
         ("mcr", True, False),
         ("mcd", True, False),
-        ("mcd", False, True),
         ("mcd", False, False),
+        ("mcd", False, True),
         ("mcr", False, False),
     ]
     coarse = mcd_route(world, coarse=True, time_limit=BUDGET)

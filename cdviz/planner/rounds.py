@@ -173,8 +173,12 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         # the one at the start heading goes first: there the depth routes often meet
         # a door no turn clears, and that search takes about 0.1 s where the coarse one
         # takes 0.5 s (first verified plan on doors-rotate, seeds 13-16: worst 0.87 ->
-        # 0.35 s; the plans' cost unchanged within run-to-run noise).
-        mcd.insert(1 if limited else 0, ("MCD coarse", "mcd", {**over_headings, "coarse": True}))
+        # 0.35 s; the plans' cost unchanged within run-to-run noise). Then the full one
+        # (0.45-0.6 s on doors-rotate), ahead of the coarse one: only it found the
+        # doors-only plan on doors-rotate-s13-004 (0 m, where the coarse route pushes a
+        # disk 0.135 m), and on 54 limited worlds (seeds 13, 16, 17) it was 4 better,
+        # 1 worse (+0.01 m), with the worst first verified plan unchanged.
+        mcd.insert(2 if limited else 0, ("MCD coarse", "mcd", {**over_headings, "coarse": True}))
     if run.objective == "mcd" or limited:
         # The quick MCR search first (for MCD it finds a free route fast), then every
         # displacement search, then MCR over headings. With limited motions only the
