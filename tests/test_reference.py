@@ -885,3 +885,27 @@ def test_grid_hulls_are_the_convex_hull_counter_clockwise():
     assert hull_ccw(np.array([[1.0, 2.0], [1.0, 2.0]])).tolist() == [[1.0, 2.0]]
     with pytest.raises(CdvizError, match="collinear"):
         hull_ccw(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]))
+
+
+@pytest.mark.parametrize("world", [small_wall_world(), door_or_disk_world()], ids=["wall", "door"])
+def test_mcd_hands_over_its_greedy_path_before_the_exact_search(world):
+    """``on_greedy`` is called once, before the exact search, with the greedy pass's
+    answer: status ``greedy``, no bound, its cost the final result's ``greedy_cost``
+    and never below the exact optimum; its targets clear its own path (shapely), so it
+    is a route a planner can use while the exact search runs. A greedy search (no
+    exact one follows) calls nothing."""
+    seen = []
+    result = solve_mcd(world, 0.1, on_greedy=seen.append)
+    assert result.optimal and len(seen) == 1
+    greedy = seen[0]
+    assert greedy.status == "greedy" and not greedy.optimal and greedy.lower_bound == 0.0
+    assert greedy.cost == pytest.approx(result.greedy_cost)
+    assert greedy.cost >= result.cost - 1e-9
+    moved = world
+    for oid, pose in greedy.targets:
+        moved = moved.replace_obstacle(dataclasses.replace(moved.obstacle(oid), pose=pose))
+    hit, inside = path_overlaps(moved, greedy.path)
+    assert inside and not hit
+    seen.clear()
+    solve_mcd(world, 0.1, method="greedy", on_greedy=seen.append)
+    assert seen == []

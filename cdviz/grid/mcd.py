@@ -210,6 +210,7 @@ def solve_mcd(
     cancel: Callable[[], bool] | None = None,
     late_bound: bool = True,
     price: Price = "distance",
+    on_greedy: Callable[[ReferenceResult], None] | None = None,
 ) -> ReferenceResult:
     """Least summed displacement over grid paths and candidate poses (resolution-optimal MCD).
 
@@ -238,6 +239,8 @@ def solve_mcd(
         price: ``distance`` (MCD), or ``weight``: the least summed weight of the obstacles
             moved, each within its motion limits (an MCR route for a world whose
             obstacles cannot all be pushed anywhere); see :func:`candidates`.
+        on_greedy: with ``exact``, called with the greedy pass's answer (status
+            ``greedy``) before the exact search starts: a route to use meanwhile.
     """
     t0 = time.perf_counter()
     if method not in ("exact", "greedy"):
@@ -285,6 +288,9 @@ def solve_mcd(
         decode=decode,
         cancel=cancel,
         late_bound=late_bound,
+        on_greedy=None
+        if on_greedy is None
+        else lambda greedy: on_greedy(_repriced(greedy, movable, groups)),
         layout=Layout(
             base=base, sizes=[len(g) for g in groups], costs=[[c.cost for c in g] for g in groups]
         ),

@@ -54,17 +54,24 @@ def _run_searches(
     cancel: Callable[[], bool] | None,
     layout: Layout | None = None,
     late_bound: bool = True,
+    on_greedy: Callable[[SearchOut], None] | None = None,
 ) -> _Searched:
     """The greedy pass, then (``exact``) best-first with the greedy cost as upper bound
     (with a ``layout``, MCD's candidate groups: rounds of :func:`cdviz.grid.lazy.lazy_search`).
 
     ``late_bound``: with a layout, still compute the lower bound when the greedy pass
     ends past the deadline (a linear pass over the graph, 0.3-0.5 s on a dense field);
-    without it such a search returns the greedy path with the trivial bound 0."""
+    without it such a search returns the greedy path with the trivial bound 0.
+
+    ``on_greedy``: called with the greedy pass's path when an exact search follows it
+    (an anytime caller can use that path while the exact one runs)."""
     # The greedy pass is one label per region (cheap) and always runs to the end, so
     # a time limit still returns a cover when one exists.
     g = search(graph, cost_of, greedy=True, deadline=math.inf, cancel=cancel)
     expanded, created = g.expanded, g.created
+    late = not late_bound and time.perf_counter() > deadline
+    if on_greedy is not None and method == "exact" and g.found and not late:
+        on_greedy(g)
     best = g
     status = "greedy"
     lower = 0.0
@@ -72,7 +79,7 @@ def _run_searches(
     if method == "exact" and layout is not None:
         if not g.found and g.exhausted:
             best, lower, optimal = g, math.inf, True
-        elif not late_bound and time.perf_counter() > deadline:
+        elif late:
             pass  # the greedy path, no bound: nothing more fits the time
         else:
             lz = lazy_search(graph, cost_of, layout, g, deadline=deadline, cancel=cancel)
@@ -118,6 +125,7 @@ def finish(
     cancel: Callable[[], bool] | None,
     layout: Layout | None = None,
     late_bound: bool = True,
+    on_greedy: Callable[[ReferenceResult], None] | None = None,
 ) -> ReferenceResult:
     """Search the graph and package the answer (or why there is none).
 
@@ -134,20 +142,55 @@ def finish(
         layout: MCD's candidate groups in the item bitset (the exact search then tracks
             candidate poses lazily, :mod:`cdviz.grid.lazy`).
         late_bound: see :func:`_run_searches`.
+        on_greedy: with ``exact``, called with the greedy pass's answer (status
+            ``greedy``, no bound) before the exact search starts.
     """
-    run = _run_searches(graph, cost_of, method, t0 + time_limit, cancel, layout, late_bound)
-    common: dict[str, Any] = dict(
-        objective=objective,
-        method=method,
-        nodes_expanded=run.expanded,
-        labels=run.created,
-        build_s=graph.build_s,
-        resolution=graph.grid.h,
-        headings=len(graph.grid.thetas),
-        grid_nodes=graph.grid.size,
-        regions=graph.n_regions,
-        cost_kind=cost_kind,
-        greedy_cost=run.greedy.cost,
+
+    def common(expanded: int, created: int, greedy_cost: float) -> dict[str, Any]:
+        return dict(
+            objective=objective,
+            method=method,
+            nodes_expanded=expanded,
+            labels=created,
+            build_s=graph.build_s,
+            resolution=graph.grid.h,
+            headings=len(graph.grid.thetas),
+            grid_nodes=graph.grid.size,
+            regions=graph.n_regions,
+            cost_kind=cost_kind,
+            greedy_cost=greedy_cost,
+        )
+
+    def greedy_found(g: SearchOut) -> None:
+        assert on_greedy is not None
+        path = node_path(graph, g.labels_path)
+        ids, targets, conflicts, removed = decode(g.items)
+        on_greedy(
+            ReferenceResult(
+                status="greedy",
+                message=f"greedy: cost {g.cost:g} (an exact search follows)",
+                path=path,
+                obstacle_ids=ids,
+                cost=g.cost,
+                lower_bound=0.0,
+                optimal=False,
+                elapsed_s=time.perf_counter() - t0,
+                targets=targets,
+                conflicts=conflicts,
+                removed=removed,
+                **common(g.expanded, g.created, g.cost),
+            )
+        )
+
+    run = _run_searches(
+        graph,
+        cost_of,
+        method,
+        t0 + time_limit,
+        cancel,
+        layout,
+        late_bound,
+        greedy_found if on_greedy is not None else None,
     )
     best = run.best
     if not best.found:
@@ -165,7 +208,7 @@ def finish(
             lower_bound=run.lower if method == "exact" else 0.0,
             optimal=status == "infeasible",
             elapsed_s=time.perf_counter() - t0,
-            **common,
+            **common(run.expanded, run.created, run.greedy.cost),
         )
     path = node_path(graph, best.labels_path)
     ids, targets, conflicts, removed = decode(best.items)
@@ -187,5 +230,5 @@ def finish(
         targets=targets,
         conflicts=conflicts,
         removed=removed,
-        **common,
+        **common(run.expanded, run.created, run.greedy.cost),
     )
