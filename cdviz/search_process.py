@@ -17,6 +17,7 @@ import struct
 import subprocess
 import sys
 import threading
+from collections.abc import Callable
 from concurrent.futures import Future
 from typing import IO, Any
 
@@ -60,6 +61,7 @@ class SearchProcess:
         )
         self.lock = threading.Lock()
         self.futures: dict[int, Future] = {}
+        self.early: dict[int, Callable[[Any], None]] = {}
         self.next_id = 0
         self.alive = True
         self.reader = threading.Thread(target=self._read, name="cdviz-planner-pool", daemon=True)
@@ -69,9 +71,16 @@ class SearchProcess:
         assert self.proc.stdout is not None
         try:
             while True:
-                _, job, found, error = receive_frame(self.proc.stdout)
+                tag, job, found, error = receive_frame(self.proc.stdout)
+                if tag == "early":  # a search's result ahead of its end
+                    with self.lock:
+                        ahead = self.early.get(job)
+                    if ahead is not None:
+                        ahead(found)
+                    continue
                 with self.lock:
                     fut = self.futures.pop(job, None)
+                    self.early.pop(job, None)
                 if fut is not None:
                     if error is not None:
                         fut.set_exception(CdvizError(error))
@@ -82,11 +91,20 @@ class SearchProcess:
         with self.lock:
             self.alive = False
             pending, self.futures = self.futures, {}
+            self.early.clear()
         for fut in pending.values():
             fut.set_exception(RuntimeError("the planner's search process ended"))
 
-    def submit(self, kind: str, world: Any, kwargs: dict[str, Any]) -> tuple[int, Future]:
-        """Send a search (``kind``, the world, its options); its job id and future."""
+    def submit(
+        self,
+        kind: str,
+        world: Any,
+        kwargs: dict[str, Any],
+        on_early: Callable[[Any], None] | None = None,
+    ) -> tuple[int, Future]:
+        """Send a search (``kind``, the world, its options); its job id and future.
+        ``on_early`` gets what the search sends ahead of its end (an ``early`` frame),
+        on the reader thread."""
         fut: Future = Future()
         with self.lock:
             if not self.alive:
@@ -94,18 +112,27 @@ class SearchProcess:
             job = self.next_id
             self.next_id += 1
             self.futures[job] = fut
+            if on_early is not None:
+                self.early[job] = on_early
             assert self.proc.stdin is not None
             send_frame(self.proc.stdin, ("search", job, kind, world, kwargs))
         return job, fut
 
+    def settle(self, job: int) -> None:
+        """Tell the child that the run of ``job`` has a verified plan already."""
+        self._tell(("settle", job))
+
     def cancel(self, job: int) -> None:
         """Tell the child to stop (or skip) the search ``job``."""
+        self._tell(("cancel", job))
+
+    def _tell(self, message: tuple[str, int]) -> None:
         with self.lock:
             if not self.alive:
                 return
             try:
                 assert self.proc.stdin is not None
-                send_frame(self.proc.stdin, ("cancel", job))
+                send_frame(self.proc.stdin, message)
             except OSError:
                 self.alive = False
 

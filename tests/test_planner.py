@@ -538,3 +538,91 @@ def test_a_fixed_heading_route_finds_the_gap_a_box_fits_only_lengthwise():
     plan = solve(world, time_budget=10.0)  # the free plan verifies in well under 10 s
     assert plan.verified, plan.problems
     assert plan.displaced == ()
+
+
+def test_the_first_displacement_search_drives_its_greedy_route_ahead_of_the_exact_one():
+    """bounded-s17-004 (bounded pushes): the quick MCR route is unclearable there, so the
+    first plan that can verify comes from the displacement search at the start heading,
+    whose exact search runs many times as long as its greedy pass. The round marks that
+    search (and only it) to send its greedy route ahead; run, the greedy route (named
+    ``-g``) is driven and handed over before the search ends, its plan verifies (exact
+    shapely checks), and the exact route, ending on the same path, is not driven again.
+    On bounded-s17-003 the exact search finds a cheaper path, which is driven too."""
+    from types import SimpleNamespace
+
+    from cdviz.generate import generate_world
+    from cdviz.planner.pool import Found, _run_search
+    from cdviz.planner.rounds import _early_search, _searches
+
+    world = generate_world("bounded", 17, 4)
+    run = SimpleNamespace(budget_s=BUDGET, settings=world.planner, objective="mcd")
+    planned = _searches(run, world)
+    ahead = _early_search(planned)
+    assert ahead is not None
+    first_mcd = next(k for k, (_, kind, _) in enumerate(planned) if kind == "mcd")
+    assert ahead == first_mcd and planned[ahead][2]["one_heading"]
+    options = {"one_heading": True, "time_limit": 10.0, "drive": world.planner, "early": True}
+    early: list[Found] = []
+    found = _run_search("mcd", world, options, lambda: False, early.append)
+    assert len(early) == 1
+    greedy = early[0]
+    assert greedy.route is not None and greedy.route.name == "mcd-1h-g"
+    assert greedy.drive is not None and greedy.drive.verified, greedy.drive
+    assert verify_plan(world, greedy.drive) == ()
+    assert found.route is not None and found.route.name == "mcd-1h"
+    assert found.route.status == "optimal"
+    assert np.array_equal(found.route.path, greedy.route.path)
+    assert found.drive is None and "greedy pass" in found.note
+    # Without the mark, or once the run has a verified plan, the search sends nothing
+    # ahead and drives its own route.
+    for marked, settled in ((False, False), (True, True)):
+        early.clear()
+        plain = _run_search(
+            "mcd",
+            world,
+            {**options, "early": marked},
+            lambda: False,
+            early.append,
+            lambda settled=settled: settled,
+        )
+        assert early == [] and plain.drive is not None and plain.drive.verified
+    cheaper = generate_world("bounded", 17, 3)
+    early.clear()
+    better = _run_search("mcd", cheaper, options, lambda: False, early.append)
+    assert len(early) == 1 and early[0].route is not None and better.route is not None
+    assert better.route.cost < early[0].route.cost - 0.1
+    assert better.drive is not None
+
+
+def test_a_greedy_route_sent_ahead_arrives_from_the_search_process_before_its_search_ends():
+    """The real search process: a displacement search marked ``early`` sends an
+    ``early`` frame (the greedy route driven) before its ``done`` frame, and the parent
+    hands it to the job's ``on_early`` on its reader thread. A job the parent settles
+    (its run has a verified plan) before its greedy pass ends sends nothing ahead."""
+    from cdviz.generate import generate_world
+    from cdviz.search_process import shared_process
+
+    world = generate_world("bounded", 17, 4)
+    process = shared_process()
+    assert process is not None
+    order: list[str] = []
+    arrived = threading.Event()
+
+    def on_early(found) -> None:
+        order.append(f"early {found.route.name}")
+
+    options = {"one_heading": True, "time_limit": 10.0, "drive": world.planner, "early": True}
+    _, fut = process.submit("mcd", world, options, on_early)
+    fut.add_done_callback(lambda f: (order.append(f"done {f.result().route.name}"), arrived.set()))
+    assert arrived.wait(120)
+    assert order == ["early mcd-1h-g", "done mcd-1h"]
+    assert process.early == {}  # the callback is dropped once its job is done
+    # Settled right after it is sent: the worker's reader thread records that long
+    # before the search's greedy pass ends (the grid alone takes about 0.1 s).
+    order.clear()
+    arrived.clear()
+    job, fut = process.submit("mcd", world, options, on_early)
+    process.settle(job)
+    fut.add_done_callback(lambda f: (order.append(f"done {f.result().route.name}"), arrived.set()))
+    assert arrived.wait(120)
+    assert order == ["done mcd-1h"] and fut.result().drive is not None

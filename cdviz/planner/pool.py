@@ -21,6 +21,8 @@ from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.planner.refine import can_drive, drive_route
 from cdviz.planner.routes import Route, mcd_route, mcr_route
@@ -56,15 +58,52 @@ class _Flag:
         return bool(self.stop())
 
 
-def _run_search(kind: str, world: World, kwargs: dict[str, Any], stop: Callable[[], bool]) -> Found:
+def _run_search(
+    kind: str,
+    world: World,
+    kwargs: dict[str, Any],
+    stop: Callable[[], bool],
+    on_early: Callable[[Found], None] | None = None,
+    settled: Callable[[], bool] = lambda: False,
+) -> Found:
     """One grid search, and (with ``kwargs["drive"]``: the planner settings) the route
-    driven by the robot's model into a verified plan, all without CasADi."""
+    driven by the robot's model into a verified plan, all without CasADi.
+
+    ``kwargs["early"]`` (a displacement search that drives): its greedy route is driven
+    as soon as the greedy pass ends and handed to ``on_early``, before the exact search
+    runs (on bounded-s17-004 the greedy pass took 0.02 s, the exact one 0.34 s to end
+    on the same path), unless ``settled()`` says the run has a verified plan already:
+    then the drive would only delay the searches that improve on it (driving every
+    greedy route made 6 of 66 seed-17 MCD plans worse and none better). An exact route
+    on a driven greedy route's path is not driven again."""
     kwargs = dict(kwargs)
     settings: PlannerSettings | None = kwargs.pop("drive", None)
+    early = kwargs.pop("early", False)
+    drives = settings is not None and can_drive(world)
+    ahead: list[Route] = []
+    if early and drives and kind == "mcd" and on_early is not None:
+        assert settings is not None
+
+        def greedy(route: Route) -> None:
+            if not settled():
+                ahead.append(route)
+                on_early(_driven(world, settings, route, stop))
+
+        kwargs["on_greedy"] = greedy
     search = mcd_route if kind == "mcd" else mcr_route
     route = search(world, cancel=stop, **kwargs)
-    if route is None or settings is None or not can_drive(world):
+    if route is None or not drives:
         return Found(route)
+    assert settings is not None
+    if ahead and np.array_equal(route.path, ahead[0].path):
+        return Found(route, note=f"the path of its greedy pass, driven as {ahead[0].name}")
+    return _driven(world, settings, route, stop)
+
+
+def _driven(
+    world: World, settings: PlannerSettings, route: Route, stop: Callable[[], bool]
+) -> Found:
+    """``route`` driven, displaced and verified (or why not)."""
     t0 = time.perf_counter()
     try:
         plan = drive_route(world, settings, route, cancel=_Flag(stop))
@@ -96,32 +135,55 @@ class Searches:
         self.stop = stop
         self.worker = shared_process()
         self.jobs: list[int] = []
-        self.inline: list[tuple[str, World, dict[str, Any], Callable[[Found], None]]] = []
+        self.settled = False
+        self.inline: list[
+            tuple[
+                str,
+                World,
+                dict[str, Any],
+                Callable[[Found], None],
+                Callable[[Found], None] | None,
+            ]
+        ] = []
 
     def submit(
-        self, kind: str, world: World, on_done: Callable[[Found], None], **kwargs: Any
+        self,
+        kind: str,
+        world: World,
+        on_done: Callable[[Found], None],
+        on_early: Callable[[Found], None] | None = None,
+        **kwargs: Any,
     ) -> None:
-        """Start a search (``mcr`` or ``mcd``; ``drive=settings`` to drive the route too).
+        """Start a search (``mcr`` or ``mcd``; ``drive=settings`` to drive the route too;
+        ``early=True``: drive its greedy route ahead of the exact one).
 
-        ``on_done(found)`` is called when it ends: from the worker's reader thread,
-        or, inline, from :meth:`run_inline`.
+        ``on_done(found)`` is called when it ends, ``on_early(found)`` with the greedy
+        route driven: from the worker's reader thread, or, inline, from
+        :meth:`run_inline`.
         """
         if self.worker is not None:
             try:
-                job, fut = self.worker.submit(kind, world, kwargs)
+                job, fut = self.worker.submit(kind, world, kwargs, on_early)
                 self.jobs.append(job)
                 fut.add_done_callback(lambda f: on_done(_outcome(f)))
                 return
             except (RuntimeError, OSError):
                 self.worker = None
-        self.inline.append((kind, world, kwargs, on_done))
+        self.inline.append((kind, world, kwargs, on_done, on_early))
+
+    def settle(self) -> None:
+        """The run has a verified plan: its searches drive no greedy route ahead."""
+        self.settled = True
+        if self.worker is not None:
+            for job in self.jobs:
+                self.worker.settle(job)
 
     def run_inline(self) -> None:
         """Run the searches no worker took, here and now, in submission order."""
         while self.inline:
-            kind, world, kwargs, on_done = self.inline.pop(0)
+            kind, world, kwargs, on_done, on_early = self.inline.pop(0)
             try:
-                found = _run_search(kind, world, kwargs, self.stop)
+                found = _run_search(kind, world, kwargs, self.stop, on_early, lambda: self.settled)
             except CdvizError as error:
                 found = Found(None, error=str(error))
             on_done(found)
@@ -143,6 +205,7 @@ def serve() -> None:
     sys.stdout = sys.stderr  # nothing else may write into the frame stream
     jobs: queue.Queue = queue.Queue()
     cancelled: set[int] = set()
+    settled: set[int] = set()  # jobs whose run has a verified plan (no early drive)
 
     def read() -> None:
         try:
@@ -150,6 +213,8 @@ def serve() -> None:
                 message = receive_frame(stdin)
                 if message[0] == "cancel":
                     cancelled.add(message[1])
+                elif message[0] == "settle":
+                    settled.add(message[1])
                 else:
                     jobs.put(message)
         except (EOFError, OSError):
@@ -166,9 +231,15 @@ def serve() -> None:
         def stop(job: int = job) -> bool:
             return job in cancelled
 
+        def early(found: Found, job: int = job) -> None:
+            send_frame(stdout, ("early", job, found, None))
+
+        def has_plan(job: int = job) -> bool:
+            return job in settled
+
         if job not in cancelled:
             try:
-                found = _run_search(kind, world, kwargs, stop)
+                found = _run_search(kind, world, kwargs, stop, early, has_plan)
             except CdvizError as exc:
                 error = str(exc)
             except MemoryError:

@@ -190,6 +190,20 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
     return mcr + mcd
 
 
+def _early_search(planned: list[tuple[str, str, dict]]) -> int | None:
+    """Which of the round's searches sends its greedy route ahead: the first
+    displacement search that drives its routes (None: none does).
+
+    Its exact search often takes several times as long as the greedy pass and ends on
+    the same path, and where the quick MCR route is unclearable (bounded pushes) this
+    is the first route that can verify: bounded-s17-004's first verified plan came
+    0.5 s after the start, for a greedy route the search had after 0.12 s."""
+    for k, (_, kind, options) in enumerate(planned):
+        if kind == "mcd" and options.get("drive") is not None:
+            return k
+    return None
+
+
 def _local_candidates(run: Run, world: World) -> list[tuple[str, Thunk]]:
     """What this process runs besides depth steps and route followers, in order: the
     paper's MPC; for MCR first the default weighted-grid steering and, for a
@@ -295,16 +309,29 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     repaired = world if world is not run.world else None
     arrived: queue.Queue[tuple[str, Found, BaseException | None]] = queue.Queue()
 
+    def driven(found: Found) -> None:
+        if found.route is not None:
+            name = f"{found.route.name}{tag}/drive"
+            if found.drive is not None:
+                run.consider(name, found.drive, found.drive_s, repaired)
+                settle()
+            elif found.note:
+                run.note(name, found.note)
+
+    settled = False
+
+    def settle() -> None:
+        # Once a plan verifies, the searches drive no greedy route ahead (pool).
+        nonlocal settled
+        if not settled and run.verified_plans():
+            settled = True
+            searches.settle()
+
     def on_done(label: str) -> Callable[[Found], None]:
         def done(found: Found) -> None:
             error: BaseException | None = None
             try:
-                if found.route is not None:
-                    name = f"{found.route.name}{tag}/drive"
-                    if found.drive is not None:
-                        run.consider(name, found.drive, found.drive_s, repaired)
-                    elif found.note:
-                        run.note(name, found.note)
+                driven(found)
             except BaseException as exc:  # e.g. the caller's on_improved: raise it there
                 error = exc
             run.grid_arrived()
@@ -312,9 +339,20 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
 
         return done
 
+    def on_early(label: str) -> Callable[[Found], None]:
+        def early(found: Found) -> None:
+            try:
+                driven(found)
+            except BaseException as exc:  # raised here by take(), like a search's
+                arrived.put((label, Found(None), exc))
+
+        return early
+
     planned = _searches(run, world)
-    for label, kind, options in planned:
-        searches.submit(kind, world, on_done(label), **options)
+    ahead = _early_search(planned)
+    for k, (label, kind, options) in enumerate(planned):
+        early = on_early(label) if k == ahead else None
+        searches.submit(kind, world, on_done(label), early, **options, early=k == ahead)
     searches.run_inline()  # no worker: the searches run here first
 
     mpc = _local_candidates(run, world)
@@ -420,6 +458,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
 
     while not run.out_of_time():
         run.check_cancel()
+        settle()
         while True:
             try:
                 take(arrived.get_nowait())

@@ -67,7 +67,8 @@ class Route:
 
     name: str
     """Which search proposed it: ``free``, ``mcr``, ``mcr-count``, ``mcd`` or ``mcdw``
-    (the displacement search priced by weight), with ``-1h``, ``-c`` or ``-h<turn>``."""
+    (the displacement search priced by weight), with ``-1h``, ``-c`` or ``-h<turn>``,
+    then ``-g`` for the greedy pass of a displacement search sent ahead of its exact one."""
     path: np.ndarray
     """Grid poses start .. goal (N, 3); consecutive poses are grid edges."""
     obstacle_ids: tuple[str, ...]
@@ -216,6 +217,7 @@ def mcd_route(
     time_limit: float = 1.0,
     cancel: Callable[[], bool] | None = None,
     price: Price = "distance",
+    on_greedy: Callable[[Route], None] | None = None,
 ) -> Route | None:
     """The displacement-cost route (:func:`cdviz.grid.solve_mcd`); None when none.
 
@@ -224,12 +226,17 @@ def mcd_route(
     ``mcd-c`` (built in about half the time: a route sooner, and a different one).
     ``price="weight"``: the same search priced by the weight of what moves (``mcdw``):
     MCR within each obstacle's motion limits, which the exact MCR search ignores.
+    ``on_greedy``: called with the search's greedy route (its name ending ``-g``) before
+    the exact search starts, which may take several times as long and often ends on
+    the same path.
     """
     started = time.perf_counter()
     if not world.movable:
         return None
     distances = _mcd_distances(world)
     items = len(world.movable) * (1 + 8 * len(distances))
+    base = "mcdw" if price == "weight" else "mcd"
+    name = f"{base}-1h" if one_heading else (f"{base}-c" if coarse else base)
     budget = MCD_NODE_BUDGET // 2 if coarse else MCD_NODE_BUDGET
     res, headings = grid_size(
         world,
@@ -248,10 +255,19 @@ def mcd_route(
         # A route needs no lower bound: past the time limit, return the greedy path.
         late_bound=False,
         price=price,
+        on_greedy=None
+        if on_greedy is None
+        else lambda greedy: _greedy_route(on_greedy, f"{name}-g", greedy, started),
     )
-    base = "mcdw" if price == "weight" else "mcd"
-    name = f"{base}-1h" if one_heading else (f"{base}-c" if coarse else base)
     return _route(name, result, started)
+
+
+def _greedy_route(
+    on_greedy: Callable[[Route], None], name: str, result: ReferenceResult, started: float
+) -> None:
+    route = _route(name, result, started)
+    if route is not None:
+        on_greedy(route)
 
 
 # --------------------------------------------------------------------------- smoothing
