@@ -94,6 +94,35 @@ def convex_parts(shape: Shape) -> tuple[np.ndarray, ...]:
     return tuple(parts)
 
 
+def turn_growth(shape: Shape, part: np.ndarray, step_angle: np.ndarray | float) -> np.ndarray:
+    """How far a convex part (body frame) can stray outside the hull of its placements
+    at the two ends of a piece of motion that turns by ``step_angle`` [rad] [m].
+
+    In general ``r * d**2 / 8`` (r: the part's largest distance from the body origin):
+    |R(s d) p - ((1 - s) p + s R(d) p)| <= s (1 - s) / 2 * |p| d^2 <= |p| d^2 / 8.
+    A circle's polygon is centred on the body origin and contains the disk of its
+    inradius, so the hull of its two end placements contains that disk swept along the
+    chord at any turn; turned, the polygon stays within its circumradius. So a circle
+    strays by circumradius - inradius (a few millimetres), whatever the turn, and its
+    motion needs no pieces per turn (:func:`turn_pieces_angle`): a unicycle disk robot
+    turning on the spot was swept as dozens of pieces, and their unions took most of
+    its drive's time."""
+    angle = np.abs(np.asarray(step_angle, dtype=float))
+    radius = float(np.max(np.linalg.norm(part, axis=1)))
+    if not isinstance(shape, Circle):
+        return radius * angle**2 / 8
+    edges = np.roll(part, -1, axis=0) - part
+    cross = part[:, 0] * edges[:, 1] - part[:, 1] * edges[:, 0]  # |p x e| / |e|: edge distance
+    inner = float(np.min(np.abs(cross) / np.maximum(np.linalg.norm(edges, axis=1), 1e-300)))
+    return np.where(angle > 0.0, radius - inner, 0.0)
+
+
+def turn_pieces_angle(shape: Shape, max_angle: float) -> float:
+    """The largest turn [rad] one piece of a sweep may make: ``max_angle``, or for a
+    circle any turn (see :func:`turn_growth`)."""
+    return math.inf if isinstance(shape, Circle) else max_angle
+
+
 SWEPT_QUAD_SEGS = 2
 """Segments per quarter circle of the grown hulls' rounded corners."""
 BATCHED_PIECES = 4
@@ -127,6 +156,7 @@ def swept_footprint(
     a = np.asarray(pose_a, dtype=float)
     b = np.asarray(pose_b, dtype=float)
     dtheta = wrap_angle(float(b[2] - a[2]))
+    max_angle = turn_pieces_angle(shape, max_angle)
     pieces = max(1, math.ceil(abs(dtheta) / max_angle))
     parts = convex_parts(shape)
     if pieces * len(parts) >= BATCHED_PIECES:  # many pieces: built at once, the same ones
@@ -135,9 +165,7 @@ def swept_footprint(
     geoms: list[BaseGeometry] = []
     corner = 1.0 / math.cos(math.pi / (4 * SWEPT_QUAD_SEGS))  # inscribed arcs -> circumscribed
     for part in parts:
-        radius = float(np.max(np.linalg.norm(part, axis=1)))
-        # |R(s d) p - ((1 - s) p + s R(d) p)| <= s (1 - s) / 2 * |p| d^2 <= |p| d^2 / 8
-        grow = (radius * step_angle**2 / 8 + max(float(slack), 0.0)) * corner
+        grow = (float(turn_growth(shape, part, step_angle)) + max(float(slack), 0.0)) * corner
         for k in range(pieces):
             s0, s1 = k / pieces, (k + 1) / pieces
             p0 = (a[0] + s0 * (b[0] - a[0]), a[1] + s0 * (b[1] - a[1]), a[2] + s0 * dtheta)
@@ -167,13 +195,11 @@ def swept_footprints(
     b = np.asarray(poses_b, dtype=float).reshape(-1, 3)
     T = len(a)
     slacks = np.maximum(np.broadcast_to(np.asarray(slack, dtype=float), (T,)), 0.0)
-    of, p0, p1, step_angle = split_moves(a, b, max_angle)
+    of, p0, p1, step_angle = split_moves(a, b, turn_pieces_angle(shape, max_angle))
     corner = 1.0 / math.cos(math.pi / (4 * SWEPT_QUAD_SEGS))  # inscribed arcs -> circumscribed
     geoms, owner = [], []
     for part in convex_parts(shape):
-        radius = float(np.max(np.linalg.norm(part, axis=1)))
-        # |R(s d) p - ((1 - s) p + s R(d) p)| <= s (1 - s) / 2 * |p| d^2 <= |p| d^2 / 8
-        grow = (radius * step_angle**2 / 8 + slacks[of]) * corner
+        grow = (turn_growth(shape, part, step_angle) + slacks[of]) * corner
         points = np.concatenate([place_points(part, p0), place_points(part, p1)], axis=1)
         hulls = shapely.convex_hull(shapely.multipoints(points))
         # GEOS returns an empty buffer for distances near 1e-21, so tiny growths

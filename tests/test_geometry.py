@@ -444,3 +444,26 @@ def test_tight_cover_contains_the_shape_and_hugs_it(shape):
     # Up to 64 circles; the 14 m wall needs all of them and gets within 0.11 m.
     assert overhang <= 0.11 or cover.count == 64
     assert overhang <= G.default_cover(shape).union().hausdorff_distance(polygon) + 1e-9
+
+
+def test_a_disk_turning_on_the_spot_sweeps_one_hull_a_few_millimetres_wide() -> None:
+    """A circle's polygon is centred on the body origin and turned stays within its
+    circumradius, so its sweep needs no piece per turn: a half turn on the spot with a
+    move gives one convex area (a box's gives a union of pieces), the hull of the two
+    end footprints grown by at most circumradius - inradius (x the buffer's corner
+    factor), and it contains the footprint at 49 headings on the way."""
+    disk = Circle(0.3)
+    a, b = (1.0, 2.0, 0.0), (1.4, 2.1, 3.0)
+    swept = G.swept_footprint(disk, a, b, max_angle=0.05)
+    assert swept.geom_type == "Polygon"
+    assert swept.equals(swept.convex_hull)
+    hull = G.footprint(disk, a).union(G.footprint(disk, b)).convex_hull
+    (part,) = G.convex_parts(disk)
+    gap = float(np.max(np.linalg.norm(part, axis=1))) - disk.radius
+    assert 0.0 < gap < 0.003
+    assert hull.buffer(1.1 * gap).contains(swept) and swept.contains(hull)
+    for s in np.linspace(0.0, 1.0, 49):
+        pose = (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]), s * 3.0)
+        assert G.footprint(disk, pose).difference(swept).area <= 1e-12
+    box = G.swept_footprint(Box((0.6, 0.4)), a, b, max_angle=0.05)
+    assert not box.equals(box.convex_hull)

@@ -18,7 +18,14 @@ from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
 from cdviz.displace.parts import merged_parts
-from cdviz.geometry import body_vertices, place_points, split_moves, transform_points
+from cdviz.geometry import (
+    body_vertices,
+    place_points,
+    split_moves,
+    transform_points,
+    turn_growth,
+    turn_pieces_angle,
+)
 from cdviz.tolerances import SWEPT_MAX_ANGLE
 from cdviz.world import Pose, Shape
 
@@ -93,15 +100,18 @@ def sweep(
             len(parts), dtype=int
         )
     # Split each step into sub-steps turning at most max_angle (as swept_footprint does).
-    step_of, p0, p1, sub_angle = split_moves(poses[:-1], poses[1:], max_angle)
+    step_of, p0, p1, sub_angle = split_moves(
+        poses[:-1], poses[1:], turn_pieces_angle(shape, max_angle)
+    )
     stray = np.broadcast_to(np.asarray(chord_slack, dtype=float), (len(poses) - 1,))[step_of]
     pieces: list[BaseGeometry] = []
     steps: list[np.ndarray] = []
     for part in parts:
-        radius = float(np.max(np.linalg.norm(part, axis=1)))
-        # geometry.swept_footprint's bound on the stray from the chord, r d^2 / 8,
+        # geometry.swept_footprint's bound on the stray from the chord,
         # circumscribed the same way, so these pieces contain its result.
-        grow = (radius * sub_angle**2 / 8 + np.maximum(stray, 0.0)) / math.cos(math.pi / 8)
+        grow = (turn_growth(shape, part, sub_angle) + np.maximum(stray, 0.0)) / math.cos(
+            math.pi / 8
+        )
         ends = np.concatenate([place_points(part, p0), place_points(part, p1)], axis=1)
         # Each end point grown by an octagon circumscribing the sagitta disk: the hull
         # contains the rounded buffer and keeps few vertices.
