@@ -197,7 +197,11 @@ def _early_search(planned: list[tuple[str, str, dict]]) -> int | None:
     Its exact search often takes several times as long as the greedy pass and ends on
     the same path, and where the quick MCR route is unclearable (bounded pushes) this
     is the first route that can verify: bounded-s17-004's first verified plan came
-    0.5 s after the start, for a greedy route the search had after 0.12 s."""
+    0.71 s after the start (MCR 0.67 s), for a greedy route the search had after
+    0.12 s; driven ahead, 0.39 s (MCR 0.49 s). Only while no plan verifies (the round
+    settles its searches then): on seeds 13 and 17, both objectives, the plans were
+    then the same but for 3 of 264 within suite noise; driven always, 6 of 66 seed-17
+    MCD plans were worse and none better."""
     for k, (_, kind, options) in enumerate(planned):
         if kind == "mcd" and options.get("drive") is not None:
             return k
