@@ -357,6 +357,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     for k, (label, kind, options) in enumerate(planned):
         early = on_early(label) if k == ahead else None
         searches.submit(kind, world, on_done(label), early, **options, early=k == ahead)
+    settle()  # a repair round after a verified plan drives no greedy route ahead
     searches.run_inline()  # no worker: the searches run here first
 
     mpc = _local_candidates(run, world)
