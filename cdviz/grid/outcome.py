@@ -161,26 +161,31 @@ def finish(
             greedy_cost=greedy_cost,
         )
 
+    def answer(
+        out: SearchOut, status: str, message: str, lower: float, optimal: bool, **counts: Any
+    ) -> ReferenceResult:
+        """A found path ``out`` packaged (the final answer, or the greedy one ahead)."""
+        ids, targets, conflicts, removed = decode(out.items)
+        return ReferenceResult(
+            status=status,
+            message=message,
+            path=node_path(graph, out.labels_path),
+            obstacle_ids=ids,
+            cost=out.cost,
+            lower_bound=lower,
+            optimal=optimal,
+            elapsed_s=time.perf_counter() - t0,
+            targets=targets,
+            conflicts=conflicts,
+            removed=removed,
+            **common(**counts),
+        )
+
     def greedy_found(g: SearchOut) -> None:
         assert on_greedy is not None
-        path = node_path(graph, g.labels_path)
-        ids, targets, conflicts, removed = decode(g.items)
-        on_greedy(
-            ReferenceResult(
-                status="greedy",
-                message=f"greedy: cost {g.cost:g} (an exact search follows)",
-                path=path,
-                obstacle_ids=ids,
-                cost=g.cost,
-                lower_bound=0.0,
-                optimal=False,
-                elapsed_s=time.perf_counter() - t0,
-                targets=targets,
-                conflicts=conflicts,
-                removed=removed,
-                **common(g.expanded, g.created, g.cost),
-            )
-        )
+        message = f"greedy: cost {g.cost:g} (an exact search follows)"
+        counts = {"expanded": g.expanded, "created": g.created, "greedy_cost": g.cost}
+        on_greedy(answer(g, "greedy", message, 0.0, False, **counts))
 
     run = _run_searches(
         graph,
@@ -210,25 +215,11 @@ def finish(
             elapsed_s=time.perf_counter() - t0,
             **common(run.expanded, run.created, run.greedy.cost),
         )
-    path = node_path(graph, best.labels_path)
-    ids, targets, conflicts, removed = decode(best.items)
     if run.status == "optimal":
         message = f"optimal on this grid: cost {best.cost:g}"
     elif run.status == "time_limit":
         message = f"time limit: best cost {best.cost:g}, lower bound {run.lower:g}"
     else:
         message = f"greedy: cost {best.cost:g} (no optimality claim)"
-    return ReferenceResult(
-        status=run.status,
-        message=message,
-        path=path,
-        obstacle_ids=ids,
-        cost=best.cost,
-        lower_bound=run.lower,
-        optimal=run.optimal,
-        elapsed_s=time.perf_counter() - t0,
-        targets=targets,
-        conflicts=conflicts,
-        removed=removed,
-        **common(run.expanded, run.created, run.greedy.cost),
-    )
+    counts = {"expanded": run.expanded, "created": run.created, "greedy_cost": run.greedy.cost}
+    return answer(best, run.status, message, run.lower, run.optimal, **counts)

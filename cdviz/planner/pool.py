@@ -79,28 +79,28 @@ def _run_search(
     kwargs = dict(kwargs)
     settings: PlannerSettings | None = kwargs.pop("drive", None)
     early = kwargs.pop("early", False)
-    drives = settings is not None and can_drive(world)
+    if settings is not None and not can_drive(world):
+        settings = None  # nothing drives here: the route alone
     ahead: list[Route] = []
-    if early and drives and kind == "mcd" and on_early is not None:
-        assert settings is not None
+    if early and settings is not None and kind == "mcd" and on_early is not None:
+        drive = settings
 
         def greedy(route: Route) -> None:
             if not settled():
                 ahead.append(route)
-                on_early(_driven(world, settings, route, stop))
+                on_early(_drive_found(world, drive, route, stop))
 
         kwargs["on_greedy"] = greedy
     search = mcd_route if kind == "mcd" else mcr_route
     route = search(world, cancel=stop, **kwargs)
-    if route is None or not drives:
+    if route is None or settings is None:
         return Found(route)
-    assert settings is not None
     if ahead and np.array_equal(route.path, ahead[0].path):
         return Found(route, note=f"the path of its greedy pass, driven as {ahead[0].name}")
-    return _driven(world, settings, route, stop)
+    return _drive_found(world, settings, route, stop)
 
 
-def _driven(
+def _drive_found(
     world: World, settings: PlannerSettings, route: Route, stop: Callable[[], bool]
 ) -> Found:
     """``route`` driven, displaced and verified (or why not)."""
@@ -154,13 +154,13 @@ class Searches:
         on_early: Callable[[Found], None] | None = None,
         **kwargs: Any,
     ) -> None:
-        """Start a search (``mcr`` or ``mcd``; ``drive=settings`` to drive the route too;
-        ``early=True``: drive its greedy route ahead of the exact one).
+        """Start a search (``mcr`` or ``mcd``; ``drive=settings`` to drive the route too).
 
-        ``on_done(found)`` is called when it ends, ``on_early(found)`` with the greedy
-        route driven: from the worker's reader thread, or, inline, from
-        :meth:`run_inline`.
+        ``on_done(found)`` is called when it ends; with ``on_early``, the search drives
+        its greedy route ahead of the exact one and ``on_early(found)`` gets it. Both
+        are called from the worker's reader thread, or, inline, from :meth:`run_inline`.
         """
+        kwargs = {**kwargs, "early": on_early is not None}
         if self.worker is not None:
             try:
                 job, fut = self.worker.submit(kind, world, kwargs, on_early)

@@ -313,7 +313,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     repaired = world if world is not run.world else None
     arrived: queue.Queue[tuple[str, Found, BaseException | None]] = queue.Queue()
 
-    def driven(found: Found) -> None:
+    def consider_drive(found: Found) -> None:
         if found.route is not None:
             name = f"{found.route.name}{tag}/drive"
             if found.drive is not None:
@@ -335,7 +335,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         def done(found: Found) -> None:
             error: BaseException | None = None
             try:
-                driven(found)
+                consider_drive(found)
             except BaseException as exc:  # e.g. the caller's on_improved: raise it there
                 error = exc
             run.grid_arrived()
@@ -346,7 +346,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     def on_early(label: str) -> Callable[[Found], None]:
         def early(found: Found) -> None:
             try:
-                driven(found)
+                consider_drive(found)
             except BaseException as exc:  # raised here by take(), like a search's
                 arrived.put((label, Found(None), exc))
 
@@ -356,7 +356,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
     ahead = _early_search(planned)
     for k, (label, kind, options) in enumerate(planned):
         early = on_early(label) if k == ahead else None
-        searches.submit(kind, world, on_done(label), early, **options, early=k == ahead)
+        searches.submit(kind, world, on_done(label), early, **options)
     settle()  # a repair round after a verified plan drives no greedy route ahead
     searches.run_inline()  # no worker: the searches run here first
 
