@@ -19,6 +19,7 @@ from shapely.geometry import MultiPoint
 from shapely.geometry import Polygon as ShapelyPolygon
 from shapely.geometry.base import BaseGeometry
 
+from cdviz.convex_merge import merge_neighbours
 from cdviz.tolerances import SWEPT_MAX_ANGLE
 from cdviz.world import Box, Circle, Pose, Shape
 
@@ -94,6 +95,28 @@ def convex_parts(shape: Shape) -> tuple[np.ndarray, ...]:
     return tuple(parts)
 
 
+SWEEP_MERGE_PARTS = 64
+"""Shapes of more triangles than this are swept triangle by triangle: the merge is
+superlinear (0.37 s for a 256-vertex star's 254 triangles, which merge only to 129)."""
+
+
+@lru_cache(maxsize=256)
+def sweep_parts(shape: Shape) -> tuple[np.ndarray, ...]:
+    """Convex parts (body frame) for sweeps: :func:`convex_parts` with neighbouring
+    triangles merged while their union stays convex (to 1e-12 of its area, so the
+    parts still contain the shape). Every swept piece, hull and union multiplies with
+    the part count: an L-shaped robot sweeps as two rectangles, not four triangles,
+    which took a third off its route's drive (smoothing checks, verification)."""
+    triangles = convex_parts(shape)
+    if len(triangles) < 2 or len(triangles) > SWEEP_MERGE_PARTS:
+        return triangles
+    merged, _ = merge_neighbours(triangles)
+    parts = [shapely.get_coordinates(p.exterior)[:-1] for p in merged]
+    for part in parts:
+        part.setflags(write=False)  # cached and shared: callers must not mutate them
+    return tuple(parts)
+
+
 def turn_growth(shape: Shape, part: np.ndarray, step_angle: np.ndarray | float) -> np.ndarray:
     """How far a convex part (body frame) can stray outside the hull of its placements
     at the two ends of a piece of motion that turns by ``step_angle`` [rad] [m].
@@ -153,14 +176,29 @@ def swept_footprint(
     that its polygonal corners still circumscribe the exact offset. So the result
     contains the true swept area.
     """
+    geoms = swept_pieces(shape, pose_a, pose_b, max_angle, slack)
+    return geoms[0] if len(geoms) == 1 else shapely.union_all(geoms)
+
+
+def swept_pieces(
+    shape: Shape,
+    pose_a: Pose | Sequence[float],
+    pose_b: Pose | Sequence[float],
+    max_angle: float = SWEPT_MAX_ANGLE,
+    slack: float = 0.0,
+) -> list[BaseGeometry]:
+    """The convex pieces whose union is :func:`swept_footprint` (not joined: a caller
+    that only tests them against obstacles seldom needs the union, which cost as much
+    as building them)."""
     a = np.asarray(pose_a, dtype=float)
     b = np.asarray(pose_b, dtype=float)
     dtheta = wrap_angle(float(b[2] - a[2]))
     max_angle = turn_pieces_angle(shape, max_angle)
     pieces = max(1, math.ceil(abs(dtheta) / max_angle))
-    parts = convex_parts(shape)
+    parts = sweep_parts(shape)
     if pieces * len(parts) >= BATCHED_PIECES:  # many pieces: built at once, the same ones
-        return swept_footprints(shape, a.reshape(1, 3), b.reshape(1, 3), max_angle, slack)[0]
+        built, _ = _pieces_of_moves(shape, a.reshape(1, 3), b.reshape(1, 3), max_angle, slack)
+        return list(built)
     step_angle = abs(dtheta) / pieces
     geoms: list[BaseGeometry] = []
     corner = 1.0 / math.cos(math.pi / (4 * SWEPT_QUAD_SEGS))  # inscribed arcs -> circumscribed
@@ -177,7 +215,7 @@ def swept_footprint(
             # (below 1e-12 m) are skipped; a buffer that lost area is never used.
             grown = hull.buffer(grow, quad_segs=SWEPT_QUAD_SEGS) if grow > 1e-12 else hull
             geoms.append(grown if grown.area >= hull.area else hull)
-    return geoms[0] if len(geoms) == 1 else shapely.union_all(geoms)
+    return geoms
 
 
 def swept_footprints(
@@ -194,11 +232,34 @@ def swept_footprints(
     a = np.asarray(poses_a, dtype=float).reshape(-1, 3)
     b = np.asarray(poses_b, dtype=float).reshape(-1, 3)
     T = len(a)
+    pieces, move = _pieces_of_moves(shape, a, b, max_angle, slack)
+    if len(pieces) == T:  # one part, one piece per move: nothing to join
+        return list(pieces)
+    order = np.argsort(move, kind="stable")
+    bounds = np.searchsorted(move[order], np.arange(T + 1))
+    return [
+        pieces[order[bounds[t]]]
+        if bounds[t + 1] - bounds[t] == 1
+        else shapely.union_all(pieces[order[bounds[t] : bounds[t + 1]]])
+        for t in range(T)
+    ]
+
+
+def _pieces_of_moves(
+    shape: Shape,
+    a: np.ndarray,
+    b: np.ndarray,
+    max_angle: float,
+    slack: np.ndarray | float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The swept pieces of the moves a[k] -> b[k] (T, 3), built with shapely's array
+    functions: (the pieces (M,), the move each belongs to (M,))."""
+    T = len(a)
     slacks = np.maximum(np.broadcast_to(np.asarray(slack, dtype=float), (T,)), 0.0)
     of, p0, p1, step_angle = split_moves(a, b, turn_pieces_angle(shape, max_angle))
     corner = 1.0 / math.cos(math.pi / (4 * SWEPT_QUAD_SEGS))  # inscribed arcs -> circumscribed
     geoms, owner = [], []
-    for part in convex_parts(shape):
+    for part in sweep_parts(shape):
         grow = (turn_growth(shape, part, step_angle) + slacks[of]) * corner
         points = np.concatenate([place_points(part, p0), place_points(part, p1)], axis=1)
         hulls = shapely.convex_hull(shapely.multipoints(points))
@@ -212,18 +273,7 @@ def swept_footprints(
             grown[np.flatnonzero(big)[keep]] = buffered[keep]
         geoms.append(grown)
         owner.append(of)
-    pieces = np.concatenate(geoms)
-    move = np.concatenate(owner)
-    if len(pieces) == T:  # one part, one piece per move: nothing to join
-        return list(pieces)
-    order = np.argsort(move, kind="stable")
-    bounds = np.searchsorted(move[order], np.arange(T + 1))
-    return [
-        pieces[order[bounds[t]]]
-        if bounds[t + 1] - bounds[t] == 1
-        else shapely.union_all(pieces[order[bounds[t] : bounds[t + 1]]])
-        for t in range(T)
-    ]
+    return np.concatenate(geoms), np.concatenate(owner)
 
 
 def split_moves(
@@ -517,6 +567,8 @@ __all__ = [
     "pair_depths",
     "rotation",
     "swept_footprint",
+    "swept_pieces",
+    "sweep_parts",
     "tight_cover",
     "swept_path",
     "transform_points",

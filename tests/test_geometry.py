@@ -319,6 +319,39 @@ def test_convex_parts_union_is_the_shape(shape: Shape) -> None:
         assert part.convex_hull.area == pytest.approx(part.area, rel=1e-9, abs=1e-15)
 
 
+@settings(max_examples=40, deadline=None)
+@given(shape=non_circles)
+def test_sweep_parts_are_fewer_convex_parts_that_make_up_the_shape(shape: Shape) -> None:
+    """The sweeps' parts are convex, no more than the triangles, and their union is the
+    shape (the merge only joins neighbours whose union is convex)."""
+    polygon = shape.body_polygon()
+    parts = [shapely.geometry.Polygon(p) for p in G.sweep_parts(shape)]
+    assert len(parts) <= len(G.convex_parts(shape))
+    union = shapely.union_all(parts)
+    assert union.symmetric_difference(polygon).area <= 1e-9 * polygon.area
+    for part in parts:
+        assert part.convex_hull.area == pytest.approx(part.area, rel=1e-9, abs=1e-15)
+
+
+def test_an_l_shaped_robot_sweeps_as_two_rectangles_not_four_triangles() -> None:
+    """abcd's L-shaped robot triangulates into four parts; two rectangles make it up."""
+    shape = Polygon(
+        vertices=(
+            (-0.35, -0.35),
+            (0.65, -0.35),
+            (0.65, -0.05),
+            (-0.05, -0.05),
+            (-0.05, 0.65),
+            (-0.35, 0.65),
+        )
+    )
+    assert len(G.convex_parts(shape)) == 4
+    parts = [shapely.geometry.Polygon(p) for p in G.sweep_parts(shape)]
+    assert len(parts) == 2
+    assert all(len(p.exterior.coords) == 5 for p in parts)  # four corners each
+    assert sum(p.area for p in parts) == pytest.approx(shape.body_polygon().area)
+
+
 def test_convex_parts_are_read_only() -> None:
     """convex_parts is cached; its arrays cannot be changed by a caller by accident."""
     (part,) = G.convex_parts(Box(size=(1.0, 2.0)))

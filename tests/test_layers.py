@@ -25,6 +25,9 @@ LAYERS: dict[str, int] = {
     # the problem
     "world": 1,
     "schema": 1,
+    # merging a triangulation's convex parts (imports nothing of cdviz): for geometry's
+    # sweeps and stage 2's parts
+    "convex_merge": 1,
     "geometry": 2,
     "dynamics": 3,
     # the two stages and the grid searches, side by side
