@@ -446,6 +446,45 @@ def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_veri
         assert a.startswith("depth") or b.startswith("depth"), runs
 
 
+def test_a_shortcut_test_of_the_pieces_decides_as_the_test_of_their_union():
+    """Smoothing tests a shortcut's swept pieces one by one and joins them only when
+    that cannot decide. On abcd (an L-shaped robot, 2 parts), for 300 random moves with
+    and without a turn, that gives the answer of the union's test: in the bounds, and
+    no blocked obstacle overlapped by more than OVERLAP_AREA."""
+    from cdviz.geometry import swept_footprint
+    from cdviz.planner.routes import _Clearance
+    from cdviz.tolerances import OVERLAP_AREA
+
+    world = load_world("abcd")
+    allowed = [o.id for o in world.movable][::2]
+    check = _Clearance(world, allowed)
+
+    def by_union(a: np.ndarray, b: np.ndarray) -> bool:
+        mid = (float(b[0]), float(b[1]), float(a[2]))
+        swept = swept_footprint(world.robot.shape, tuple(a), mid)
+        if abs(float(b[2]) - float(a[2])) > 1e-12:
+            swept = swept.union(swept_footprint(world.robot.shape, mid, tuple(b)))
+        if not check.box.contains(swept):
+            return False
+        return all(
+            swept.intersection(blocked).area <= OVERLAP_AREA
+            for blocked in check.blocked
+            if swept.intersects(blocked)
+        )
+
+    rng = np.random.default_rng(3)
+    x0, y0, x1, y1 = world.bounds
+    answers = []
+    for k in range(300):
+        a = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(-3, 3)])
+        step = rng.normal(scale=1.5, size=2)
+        turn = rng.uniform(-3, 3) if k % 2 else 0.0
+        b = np.array([a[0] + step[0], a[1] + step[1], a[2] + turn])
+        assert check.clear(a, b) == by_union(a, b), (a, b)
+        answers.append(by_union(a, b))
+    assert 30 < sum(answers) < 270  # both answers occur often: the comparison means something
+
+
 def test_an_mcr_route_whose_shortcut_cut_too_deep_is_driven_again_clear_of_obstacles():
     """bounded-s13-002, MCR: the exact route at the start heading crosses 2 bounded
     circles. MCR shortcuts may cut into the route's obstacles, and here the cut is deeper

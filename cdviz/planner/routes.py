@@ -30,7 +30,7 @@ import numpy as np
 import shapely
 
 from cdviz.errors import CancelledError
-from cdviz.geometry import footprint, swept_footprint, wrap_angle
+from cdviz.geometry import footprint, swept_pieces, wrap_angle
 from cdviz.grid import (
     ReferenceResult,
     default_distances,
@@ -292,16 +292,27 @@ class _Clearance:
     def clear(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether moving a -> (b's x, y at a's heading) -> b touches nothing blocked."""
         mid = (float(b[0]), float(b[1]), float(a[2]))
-        swept = swept_footprint(self.shape, tuple(a), mid)
+        pieces = swept_pieces(self.shape, tuple(a), mid)
         if abs(float(b[2]) - float(a[2])) > 1e-12:
-            swept = swept.union(swept_footprint(self.shape, mid, tuple(b)))
-        if not self.box.contains(swept):
+            pieces += swept_pieces(self.shape, mid, tuple(b))
+        if not all(self.box.contains(p) for p in pieces):
             return False
         if self.tree is None:
             return True
-        for q in self.tree.query(swept, predicate="intersects"):
-            if swept.intersection(self.blocked[int(q)]).area > OVERLAP_AREA:
+        # The pieces are tested one by one and joined only when that cannot decide:
+        # the union's overlap is at least the largest piece's and at most their sum
+        # (joining them cost as much as the rest of the test).
+        hits = self.tree.query(pieces, predicate="intersects")
+        swept = None
+        for q in np.unique(hits[1]):
+            blocked = self.blocked[int(q)]
+            areas = [pieces[int(k)].intersection(blocked).area for k in hits[0][hits[1] == q]]
+            if max(areas) > OVERLAP_AREA:
                 return False
+            if sum(areas) > OVERLAP_AREA:
+                swept = shapely.union_all(pieces) if swept is None else swept
+                if swept.intersection(blocked).area > OVERLAP_AREA:
+                    return False
         return True
 
 
