@@ -219,6 +219,44 @@ def test_mcd_searches_a_coarse_grid_over_headings_first():
     assert np.allclose(coarse.path[-1], world.robot.goal)
 
 
+def test_mcr_searches_a_coarser_grid_over_headings_too_which_can_see_what_the_fine_one_misses():
+    """MCR with a box robot: after the quick and the full MCR searches, one over headings
+    at a spacing of at least 0.2 m (``mcr-c``). A grid sees a passage only where its
+    nodes and headings fall right: on circles-dense-s17-002 the planner's grid (0.106 m,
+    8 headings) removes 4 obstacles, the coarse one 3, and that plan verifies (shapely,
+    whole trajectory), so the planner's best plan removes 3. A disk robot has no such
+    search (one heading, and its grid is fine enough); neither has MCD."""
+    from cdviz.generate import generate_world
+    from cdviz.planner.refine import drive_route
+    from cdviz.planner.routes import COARSE_MCR_SPACING
+
+    world = for_mcr(generate_world("circles-dense", 17, 2))
+    assert not isinstance(world.robot.shape, Circle)
+    assert _queue(world, "mcr") == [
+        ("mcr", True, False),
+        ("mcr", False, False),
+        ("mcr", False, True),
+        ("mcd", True, False),
+        ("mcd", False, False),
+    ]
+    assert ("mcr", False, True) not in _queue(world, "mcd")
+    disk = dataclasses.replace(
+        world, robot=dataclasses.replace(world.robot, shape=Circle(radius=0.25))
+    )
+    assert ("mcr", False, True) not in _queue(disk, "mcr")
+    fine = mcr_route(world, time_limit=BUDGET)
+    coarse = mcr_route(world, coarse=True, time_limit=BUDGET)
+    assert fine is not None and coarse is not None
+    assert coarse.name == "mcr-c" and coarse.resolution >= COARSE_MCR_SPACING
+    assert fine.status == coarse.status == "optimal"
+    assert (fine.cost, coarse.cost) == (4.0, 3.0)
+    plan = drive_route(world, world.planner, coarse)
+    assert plan.verified and verify_plan(world, plan) == ()
+    assert weighted_count(world, plan) == 3
+    best = solve(world, time_budget=BUDGET)
+    assert best.verified and weighted_count(world, best) <= 3
+
+
 def test_best_of_candidates_beats_the_two_stage_plan_on_tutorial():
     """On tutorial (MCD) the best candidate displaces far less than the paper's method."""
     world = load_world("tutorial")
@@ -421,14 +459,20 @@ def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_veri
     Until some plan verifies, every other run in this process is a step of the depth
     search (it knows each limit and learns from stage 2) rather than one exact search
     after another with one more obstacle fixed; the first run here is a depth step. The
-    worker runs both displacement searches before MCR over headings. The plan verifies
-    (exact shapely checks)."""
+    worker runs both displacement searches before MCR over headings (fine, then coarse).
+    The plan verifies (exact shapely checks)."""
     from cdviz.generate import generate_world
 
     world = generate_world("bounded", 13, 2)
     world = for_mcr(world)
-    order = [(kind, one_heading) for kind, one_heading, _ in _queue(world, "mcr")]
-    assert order == [("mcr", True), ("mcd", True), ("mcd", False), ("mcr", False)]
+    order = _queue(world, "mcr")
+    assert order == [
+        ("mcr", True, False),
+        ("mcd", True, False),
+        ("mcd", False, False),
+        ("mcr", False, False),
+        ("mcr", False, True),
+    ]
 
     plan = solve(world, time_budget=2.0)
     assert plan.verified, plan.problems

@@ -25,7 +25,7 @@ from cdviz.planner.depth import DepthMap
 from cdviz.planner.feedback import FeedbackSearch
 from cdviz.planner.pool import Found, Searches
 from cdviz.planner.refine import can_drive, drive_route, follow_route, preview_route
-from cdviz.planner.routes import Route, mcr_route
+from cdviz.planner.routes import COARSE_MCR_SPACING, Route, grid_size, mcr_route
 from cdviz.planner.shrink import Shrink
 from cdviz.result import Plan
 from cdviz.world import Circle, PlannerSettings, World
@@ -138,9 +138,21 @@ def _quick(world: World) -> tuple[bool, ...]:
     return (True, False) if not isinstance(world.robot.shape, Circle) else (False,)
 
 
+def _coarse_differs(world: World) -> bool:
+    """Whether the coarse MCR search over headings (``mcr_route(coarse=True)``) is a
+    grid of its own: a non-circular robot (a disk has one heading, and its grid is
+    fine enough) on a grid finer than :data:`COARSE_MCR_SPACING` / 1.5."""
+    if isinstance(world.robot.shape, Circle):
+        return False
+    res, _ = grid_size(world, items=len(world.movable))
+    return res < COARSE_MCR_SPACING / 1.5
+
+
 def _kind(route: Route) -> str:
-    """Routes of one kind and one obstacle set are near-copies (``mcr-count`` of ``mcr``)."""
-    return route.name.replace("free", "mcr").replace("-count", "")
+    """Routes of one kind and one obstacle set are near-copies (``mcr-count`` and
+    ``mcr-c`` of ``mcr``)."""
+    kind = route.name.replace("free", "mcr").replace("-count", "")
+    return "mcr" if kind == "mcr-c" else kind
 
 
 def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
@@ -164,6 +176,12 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
             mcd.append(("MCD by weight", "mcd", {**common, "price": "weight"}))
         else:
             mcd.append(("MCD", "mcd", common))
+    if run.objective == "mcr" and _coarse_differs(world):
+        # A second grid for MCR over headings: which passages a grid sees depends on
+        # where its nodes and headings fall (circles-dense-s17-002: 4 at the planner's
+        # spacing, 3 at 0.2 m). Right after the fine one, ahead of the displacement
+        # searches it delays by its 0.3-0.4 s.
+        mcr.append(("MCR coarse", "mcr", {**over_headings, "coarse": True}))
     if run.objective == "mcd" and len(quick) > 1:
         # A non-circular robot gets a coarse displacement search over headings first
         # (half the nodes, 4 headings: about 0.8 s where the full one takes 1.1-1.6 s),

@@ -56,6 +56,9 @@ ITEM_BUDGET = 3000
 """Candidate poses the displacement search may carry over all obstacles."""
 PLANNER_HEADINGS = 8
 """Headings per grid point for a non-circular robot (the reference uses 16)."""
+COARSE_MCR_SPACING = 0.2
+"""Grid spacing [m] of the coarse MCR search over headings (``mcr_route(coarse=True)``),
+the references' for a non-circular robot."""
 SMOOTH_MARGIN = 0.01
 """Clearance a shortcut keeps from what it must not touch [m] (the check is exact
 geometry, the later verification samples: keep a little room)."""
@@ -143,6 +146,7 @@ def mcr_route(
     count: bool = False,
     one_heading: bool = False,
     heading: float | None = None,
+    coarse: bool = False,
     time_limit: float = 1.0,
     cancel: Callable[[], bool] | None = None,
 ) -> Route | None:
@@ -153,11 +157,18 @@ def mcr_route(
     only (see :func:`grid_size`) and appends ``-1h`` to the name. ``heading`` [rad]:
     at that one heading instead (a box that fits a gap only sideways), the route
     turning in place at the start and the goal; the name ends ``-h<degrees>``.
+    ``coarse``: at a spacing of at least :data:`COARSE_MCR_SPACING`, named ``-c``.
+    A grid sees a passage only where its nodes and headings happen to line up with it
+    (its occupancy is conservative), so a coarser grid is not a worse one but another
+    one: on circles-dense-s17-002 the box robot's count is 4 at the planner's 0.106 m
+    over 8 or 16 headings and at 0.18 m, 3 at 0.2 m.
     """
     started = time.perf_counter()
     if heading is not None:
         return _at_heading(world, heading, count=count, time_limit=time_limit, cancel=cancel)
     res, headings = grid_size(world, items=len(world.movable), one_heading=one_heading)
+    if coarse:
+        res = max(res, COARSE_MCR_SPACING)
     result = solve_mcr(
         world,
         res,
@@ -169,7 +180,7 @@ def mcr_route(
     name = "mcr-count" if count else "mcr"
     if result.feasible and not result.obstacle_ids:
         name = "free"
-    return _route(name + ("-1h" if one_heading else ""), result, started)
+    return _route(name + ("-1h" if one_heading else "-c" if coarse else ""), result, started)
 
 
 def _at_heading(
