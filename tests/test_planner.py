@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import threading
 import time
 
@@ -551,6 +552,11 @@ def test_an_mcr_route_whose_shortcut_cut_too_deep_is_driven_again_clear_of_obsta
         assert bound is None or d.distance <= bound + 1e-6
 
 
+@pytest.mark.skipif(
+    os.environ.get("CDVIZ_PLANNER_WORKERS") == "1",
+    reason="asserts the order of runs with the search process beside this one; inline, "
+    "every grid search runs before the first depth step and no step fits the budget",
+)
 def test_mcr_in_a_crowded_field_turns_to_depth_routes_and_fixes_what_had_no_room():
     """MCR in a dense field of circles (circles-dense-s16-001, no motion limits): the
     exact MCR routes cross circles that have no free place to go. Once stage 2 has said
