@@ -26,6 +26,12 @@ from cdviz.planner.routes import NODE_BUDGET, grid_size, mcr_route
 from cdviz.world import Box, Circle, Obstacle, PlannerSettings, Robot, World, load_world
 
 BUDGET = 60.0  # [s] large: every candidate runs, so results do not depend on load
+needs_worker = pytest.mark.skipif(
+    os.environ.get("CDVIZ_PLANNER_WORKERS") == "1",
+    reason="asserts what the search process beside this one does, or the order of runs "
+    "with it; inline, every grid search runs before the first depth step or MPC run",
+)
+"""For tests of the worker's part: ``CDVIZ_PLANNER_WORKERS=1`` runs no search process."""
 
 
 def disk_world(name: str, obstacles: list[Obstacle], objective: str, **robot) -> World:
@@ -145,6 +151,7 @@ def test_no_plan_says_which_obstacle_and_which_limit():
     assert "'door'" in line and "motion rotate" in line
 
 
+@needs_worker
 def test_mcd_starts_no_mpc_run_it_has_no_time_for():
     """MCD on a world whose grid routes the robot drives: with less budget left than
     MCD_MPC_NEEDS_S, neither the paper's MPC nor a route follower is started (one step
@@ -454,6 +461,7 @@ def test_a_weight_priced_displacement_route_moves_fewer_obstacles_for_mcr():
     assert prices and set(prices) == {"weight"}
 
 
+@needs_worker
 def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_verifies():
     """MCR on a world of bounded pushes (bounded-s13-002): the MCR routes and the MPC
     ignore the bounds, and most run into an obstacle stage 2 cannot move far enough.
@@ -552,11 +560,7 @@ def test_an_mcr_route_whose_shortcut_cut_too_deep_is_driven_again_clear_of_obsta
         assert bound is None or d.distance <= bound + 1e-6
 
 
-@pytest.mark.skipif(
-    os.environ.get("CDVIZ_PLANNER_WORKERS") == "1",
-    reason="asserts the order of runs with the search process beside this one; inline, "
-    "every grid search runs before the first depth step and no step fits the budget",
-)
+@needs_worker
 def test_mcr_in_a_crowded_field_turns_to_depth_routes_and_fixes_what_had_no_room():
     """MCR in a dense field of circles (circles-dense-s16-001, no motion limits): the
     exact MCR routes cross circles that have no free place to go. Once stage 2 has said
@@ -683,6 +687,7 @@ def test_the_first_displacement_search_drives_its_greedy_route_ahead_of_the_exac
     assert better.drive is not None
 
 
+@needs_worker
 def test_a_greedy_route_sent_ahead_arrives_from_the_search_process_before_its_search_ends():
     """The real search process: a displacement search marked ``early`` sends an
     ``early`` frame (the greedy route driven) before its ``done`` frame, and the parent
