@@ -57,3 +57,22 @@ def test_asking_for_cdviz_solve_starts_the_search_process() -> None:
     """``cdviz.solve`` (loaded on first use) starts the search process before it imports
     the planner, so a script's first solve does not wait a second for it."""
     assert _run(LAZY).strip().endswith("ok")
+
+
+def test_the_workers_job_marks_are_kept_only_for_jobs_not_yet_done():
+    """The worker keeps cancel and settle marks per job id; jobs run in id order, so once
+    job k is done its marks and earlier ones go, and a late mark for a done job (a round
+    cancels all its jobs at its end) is not kept: an editor's many solves leave nothing."""
+    from cdviz.planner.pool import _Marks
+
+    marks = _Marks()
+    for job in range(5):
+        marks.add(job)
+    assert 3 in marks and 4 in marks
+    marks.finish(3)
+    assert all(job not in marks for job in range(4)) and 4 in marks
+    marks.add(2)  # late, for a job already done
+    assert 2 not in marks and marks.ids == {4}
+    marks.finish(4)
+    marks.add(5)  # a job still to come is marked
+    assert marks.ids == {5}

@@ -204,8 +204,8 @@ def serve() -> None:
     stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr  # nothing else may write into the frame stream
     jobs: queue.Queue = queue.Queue()
-    cancelled: set[int] = set()
-    settled: set[int] = set()  # jobs whose run has a verified plan (no early drive)
+    cancelled = _Marks()
+    settled = _Marks()  # jobs whose run has a verified plan (no early drive)
 
     def read() -> None:
         try:
@@ -244,10 +244,39 @@ def serve() -> None:
                 error = str(exc)
             except MemoryError:
                 error = "the grid search ran out of memory"
+        cancelled.finish(job)
+        settled.finish(job)
         try:
             send_frame(stdout, ("done", job, found, error))
         except (BrokenPipeError, OSError):
             return  # the planner exited (a CLI run ends): nobody is listening
+
+
+class _Marks:
+    """Job ids marked by the parent (cancelled, settled), kept only for jobs not yet done.
+
+    Jobs run in the order of their ids, so once job k is done no mark for an id up to k
+    matters; a round cancels all its jobs at its end, finished ones too, and the marks
+    of an editor's many solves would otherwise pile up for its lifetime."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.ids: set[int] = set()
+        self.done_through = -1
+
+    def add(self, job: int) -> None:
+        with self.lock:
+            if job > self.done_through:
+                self.ids.add(job)
+
+    def __contains__(self, job: object) -> bool:
+        return job in self.ids
+
+    def finish(self, job: int) -> None:
+        """Job ``job`` (and so every earlier one) is done: forget their marks."""
+        with self.lock:
+            self.done_through = max(self.done_through, job)
+            self.ids = {k for k in self.ids if k > self.done_through}
 
 
 __all__ = ["Found", "Searches", "serve"]
