@@ -265,6 +265,40 @@ def test_mcr_searches_a_coarser_grid_over_headings_too_which_can_see_what_the_fi
     assert best.verified and weighted_count(world, best) <= 3
 
 
+def test_the_coarse_mcr_grid_has_more_headings_which_can_see_what_eight_miss():
+    """The coarse MCR grid is finer in heading than the planner's (16 against 8): on
+    boxes-s23-004 (a box robot in a box field) every 8-heading grid removes 3 obstacles,
+    the coarse one 2, and that plan verifies (shapely, whole trajectory). A disk keeps
+    its one heading."""
+    from cdviz.generate import generate_world
+    from cdviz.planner.refine import drive_route
+    from cdviz.planner.routes import COARSE_MCR_HEADINGS, PLANNER_HEADINGS
+
+    world = for_mcr(generate_world("boxes", 23, 4))
+    assert not isinstance(world.robot.shape, Circle)
+    fine = mcr_route(world, time_limit=BUDGET)
+    coarse = mcr_route(world, coarse=True, time_limit=BUDGET)
+    assert fine is not None and coarse is not None
+    assert fine.status == coarse.status == "optimal"
+    assert (fine.cost, coarse.cost) == (3.0, 2.0)
+    # Every heading the coarse route takes is one of 16, some of them none of the 8.
+    sixteenths = np.asarray(coarse.path[1:-1, 2] - world.robot.start[2]) / (
+        2 * np.pi / COARSE_MCR_HEADINGS
+    )
+    assert np.allclose(sixteenths, np.round(sixteenths), atol=1e-6)
+    eighths = sixteenths * PLANNER_HEADINGS / COARSE_MCR_HEADINGS
+    assert not np.allclose(eighths, np.round(eighths), atol=1e-6)
+    plan = drive_route(world, world.planner, coarse)
+    assert plan.verified and verify_plan(world, plan) == ()
+    assert weighted_count(world, plan) == 2
+    disk = dataclasses.replace(
+        world, robot=dataclasses.replace(world.robot, shape=Circle(radius=0.2))
+    )
+    on_disk = mcr_route(disk, coarse=True, time_limit=BUDGET)
+    assert on_disk is not None
+    assert len(set(np.round(on_disk.path[1:-1, 2], 9))) == 1
+
+
 def test_best_of_candidates_beats_the_two_stage_plan_on_tutorial():
     """On tutorial (MCD) the best candidate displaces far less than the paper's method."""
     world = load_world("tutorial")

@@ -179,9 +179,10 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
     if run.objective == "mcr" and _coarse_differs(world):
         # A second grid for MCR over headings: which passages a grid sees depends on
         # where its nodes and headings fall (circles-dense-s17-002: 4 at the planner's
-        # spacing, 3 at 0.2 m). Right after the fine one (0.3-0.4 s): at the end of
-        # the queue it never came within the budget. With limited motions both come
-        # after the displacement searches (below).
+        # spacing, 3 at 0.2 m; boxes-s23-004: 3 over 8 headings, 2 over 16, which this
+        # grid has). Right after the fine one (0.3-0.4 s): at the end of the queue it
+        # never came within the budget. With limited motions both come after the
+        # displacement searches (below).
         mcr.append(("MCR coarse", "mcr", {**over_headings, "coarse": True}))
     if run.objective == "mcd" and len(quick) > 1:
         # A non-circular robot gets a coarse displacement search over headings first

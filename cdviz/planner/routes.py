@@ -59,6 +59,9 @@ PLANNER_HEADINGS = 8
 COARSE_MCR_SPACING = 0.2
 """Grid spacing [m] of the coarse MCR search over headings (``mcr_route(coarse=True)``),
 the references' for a non-circular robot."""
+COARSE_MCR_HEADINGS = 16
+"""Headings of the coarse MCR search, at least: coarser in position than the planner's
+grid, finer in heading (the references' 16)."""
 SMOOTH_MARGIN = 0.01
 """Clearance a shortcut keeps from what it must not touch [m] (the check is exact
 geometry, the later verification samples: keep a little room)."""
@@ -157,11 +160,13 @@ def mcr_route(
     only (see :func:`grid_size`) and appends ``-1h`` to the name. ``heading`` [rad]:
     at that one heading instead (a box that fits a gap only sideways), the route
     turning in place at the start and the goal; the name ends ``-h<degrees>``.
-    ``coarse``: at a spacing of at least :data:`COARSE_MCR_SPACING`, named ``-c``.
-    A grid sees a passage only where its nodes and headings happen to line up with it
-    (its occupancy is conservative), so a coarser grid is not a worse one but another
-    one: on circles-dense-s17-002 the box robot's count is 4 at the planner's 0.106 m
-    over 8 or 16 headings and at 0.18 m, 3 at 0.2 m.
+    ``coarse``: at a spacing of at least :data:`COARSE_MCR_SPACING` and at least
+    :data:`COARSE_MCR_HEADINGS` headings, named ``-c``. A grid sees a passage only where
+    its nodes and headings happen to line up with it (its occupancy is conservative),
+    so a coarser grid is not a worse one but another one: on circles-dense-s17-002 the
+    box robot's count is 4 at the planner's 0.106 m over 8 or 16 headings and at
+    0.18 m, 3 at 0.2 m; on boxes-s23-004 it is 3 over 8 headings at 0.106, 0.15 or
+    0.2 m, and 2 over 16 at 0.13, 0.15 or 0.2 m.
     """
     started = time.perf_counter()
     if heading is not None:
@@ -169,6 +174,8 @@ def mcr_route(
     res, headings = grid_size(world, items=len(world.movable), one_heading=one_heading)
     if coarse:
         res = max(res, COARSE_MCR_SPACING)
+        if headings > 1:  # a disk, or the start heading only: one heading stays one
+            headings = max(headings, COARSE_MCR_HEADINGS)
     result = solve_mcr(
         world,
         res,
