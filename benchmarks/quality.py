@@ -12,9 +12,9 @@ displacement [m]; MCR: displaced weight) and, for MCR, with the exact reference'
 cost when it is proven optimal on its grid. Worlds: the shipped ones plus a seeded
 generated suite (``cdviz.generate``, every family, ``--per-family`` each).
 
-Prints a per-world table and a summary (median and worst ratio to the best known,
-exact 0 where a free path exists, MCR equal to exact, verified share, time, first
-verified time) and writes ``benchmarks/results/quality.json`` after every world.
+Prints a per-world table and a summary (median, 90th percentile and worst ratio to
+the best known, exact 0 where a free path exists, MCR equal to exact, verified share,
+time, first verified time) and writes ``benchmarks/results/quality.json`` after every world.
 Timings are wall clock on a shared 2-core machine (the load average is recorded);
 nothing here asserts speed. Not timed: compiling a robot's MPC the first time (cached on
 disk in normal use) and starting the planner's search process. Bound it from the shell, e.g.
@@ -225,6 +225,15 @@ def _against_exact(rows: list[dict[str, Any]], kind: str) -> dict[str, int]:
     }
 
 
+def _nearest_rank(values: list[float], q: float) -> float | None:
+    """The value at rank ``floor(q * (n - 1))`` of the sorted values (no interpolation:
+    a ratio some world really had), None for none."""
+    if not values:
+        return None
+    ordered = sorted(values)
+    return ordered[math.floor(q * (len(ordered) - 1))]
+
+
 def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for objective in ("mcd", "mcr"):
@@ -240,6 +249,7 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "solvable": len(solvable),
             "verified_where_solvable": sum(r["ours"]["verified"] for r in solvable),
             "ratio_median": statistics.median(ratios) if ratios else None,
+            "ratio_p90": _nearest_rank(ratios, 0.9),
             "ratio_worst": max(ratios) if ratios else None,
             "at_best_known": sum(1 for x in ratios if x <= 1.0 + 1e-9),
             "time_median_s": statistics.median(times),
