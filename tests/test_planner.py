@@ -269,10 +269,16 @@ def test_the_coarse_mcr_grid_has_more_headings_which_can_see_what_eight_miss():
     """The coarse MCR grid is finer in heading than the planner's (16 against 8): on
     boxes-s23-004 (a box robot in a box field) every 8-heading grid removes 3 obstacles,
     the coarse one 2, and that plan verifies (shapely, whole trajectory). A disk keeps
-    its one heading."""
+    its one heading, and the coarse grid never has more nodes than the fine one."""
     from cdviz.generate import generate_world
     from cdviz.planner.refine import drive_route
-    from cdviz.planner.routes import COARSE_MCR_HEADINGS, PLANNER_HEADINGS
+    from cdviz.planner.routes import COARSE_MCR_HEADINGS, PLANNER_HEADINGS, coarse_mcr_grid
+
+    assert coarse_mcr_grid(0.106, 8) == (0.2, 16)
+    assert coarse_mcr_grid(0.15, 8) == (0.2, 14)  # 8 x (0.2 / 0.15)^2 = 14.2 nodes' worth
+    assert coarse_mcr_grid(0.2, 8) == (0.2, 8)  # a large world: no more nodes
+    assert coarse_mcr_grid(0.3, 8) == (0.3, 8)
+    assert coarse_mcr_grid(0.05, 1) == (0.2, 1)
 
     world = for_mcr(generate_world("boxes", 23, 4))
     assert not isinstance(world.robot.shape, Circle)
@@ -291,8 +297,11 @@ def test_the_coarse_mcr_grid_has_more_headings_which_can_see_what_eight_miss():
     plan = drive_route(world, world.planner, coarse)
     assert plan.verified and verify_plan(world, plan) == ()
     assert weighted_count(world, plan) == 2
+    # A goal turned a quarter: a grid of several headings would turn on the way there.
+    turned_goal = (*world.robot.goal[:2], world.robot.start[2] + np.pi / 2)
     disk = dataclasses.replace(
-        world, robot=dataclasses.replace(world.robot, shape=Circle(radius=0.2))
+        world,
+        robot=dataclasses.replace(world.robot, shape=Circle(radius=0.2), goal=turned_goal),
     )
     on_disk = mcr_route(disk, coarse=True, time_limit=BUDGET)
     assert on_disk is not None

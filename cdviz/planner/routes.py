@@ -60,8 +60,8 @@ COARSE_MCR_SPACING = 0.2
 """Grid spacing [m] of the coarse MCR search over headings (``mcr_route(coarse=True)``),
 the references' for a non-circular robot."""
 COARSE_MCR_HEADINGS = 16
-"""Headings of the coarse MCR search, at least: coarser in position than the planner's
-grid, finer in heading (the references' 16)."""
+"""Headings of the coarse MCR search, at most (the references' 16): coarser in position
+than the planner's grid, finer in heading, with no more nodes than it."""
 SMOOTH_MARGIN = 0.01
 """Clearance a shortcut keeps from what it must not touch [m] (the check is exact
 geometry, the later verification samples: keep a little room)."""
@@ -160,8 +160,9 @@ def mcr_route(
     only (see :func:`grid_size`) and appends ``-1h`` to the name. ``heading`` [rad]:
     at that one heading instead (a box that fits a gap only sideways), the route
     turning in place at the start and the goal; the name ends ``-h<degrees>``.
-    ``coarse``: at a spacing of at least :data:`COARSE_MCR_SPACING` and at least
-    :data:`COARSE_MCR_HEADINGS` headings, named ``-c``. A grid sees a passage only where
+    ``coarse``: at a spacing of at least :data:`COARSE_MCR_SPACING` and up to
+    :data:`COARSE_MCR_HEADINGS` headings (as many as keep the nodes within the fine
+    grid's), named ``-c``. A grid sees a passage only where
     its nodes and headings happen to line up with it (its occupancy is conservative),
     so a coarser grid is not a worse one but another one: on circles-dense-s17-002 the
     box robot's count is 4 at the planner's 0.106 m over 8 or 16 headings and at
@@ -173,9 +174,7 @@ def mcr_route(
         return _at_heading(world, heading, count=count, time_limit=time_limit, cancel=cancel)
     res, headings = grid_size(world, items=len(world.movable), one_heading=one_heading)
     if coarse:
-        res = max(res, COARSE_MCR_SPACING)
-        if headings > 1:  # a disk, or the start heading only: one heading stays one
-            headings = max(headings, COARSE_MCR_HEADINGS)
+        res, headings = coarse_mcr_grid(res, headings)
     result = solve_mcr(
         world,
         res,
@@ -188,6 +187,19 @@ def mcr_route(
     if result.feasible and not result.obstacle_ids:
         name = "free"
     return _route(name + ("-1h" if one_heading else "-c" if coarse else ""), result, started)
+
+
+def coarse_mcr_grid(res: float, headings: int) -> tuple[float, int]:
+    """The coarse MCR grid's (spacing [m], headings) for a fine grid of ``res`` and
+    ``headings``: at least :data:`COARSE_MCR_SPACING`, and more headings (up to
+    :data:`COARSE_MCR_HEADINGS`) only as far as the coarser spacing pays for them, so
+    it never has more nodes than the fine grid (a large world already at 0.2 m keeps
+    its headings). One heading (a disk, or the start heading only) stays one."""
+    coarse = max(res, COARSE_MCR_SPACING)
+    if headings <= 1:
+        return coarse, headings
+    affordable = math.floor(headings * (coarse / res) ** 2 + 1e-9)
+    return coarse, max(headings, min(COARSE_MCR_HEADINGS, affordable))
 
 
 def _at_heading(
