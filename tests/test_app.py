@@ -710,7 +710,8 @@ def test_a_refused_upload_names_several_problems(server, tutorial):
 
 def test_solver_warm_up_runs_at_start(server, tutorial):
     """warm_solver=True (what serve uses) fills the editor's solver cache for every objective
-    in the background, and the editor's solves read that cache (no build at the first)."""
+    (fatrop and the IPOPT solver that retries its failed steps) in the background, and the
+    editor's solves read that cache (no build at the first)."""
     import dataclasses as dc
 
     from cdviz.overlap import DEFAULT_CACHE, SolverCache, structure_for
@@ -721,14 +722,14 @@ def test_solver_warm_up_runs_at_start(server, tutorial):
     try:
         assert app.solver_ready.wait(300)
         assert app.warm_error is None
-        assert cache.builds == len(OBJECTIVES)
+        assert cache.builds == 2 * len(OBJECTIVES)
         for objective in OBJECTIVES:
             settings = dc.replace(tutorial.planner, objective=objective)
             _solver, built = cache.get(structure_for(tutorial, settings))
             assert not built, f"{objective} was not warmed"
         app.request_solve()  # the editor's solves use the cache it warmed: no new build
         assert app.worker.wait_idle(180) and app.plan is not None
-        assert cache.builds == len(OBJECTIVES)
+        assert cache.builds == 2 * len(OBJECTIVES)
     finally:
         app.close()
     # Without one given, the editor warms the cache plan.solve reads.

@@ -30,6 +30,7 @@ from cdviz.overlap import (
     run_overlap_stage,
     structure_for,
 )
+from cdviz.overlap.codegen import fallback_structure
 from cdviz.world import Circle, Obstacle, PlannerSettings, Robot, World
 
 FAST = OverlapOptions(compile=False, obstacle_budget=4, fixed_budget=4)
@@ -422,15 +423,63 @@ def test_shipped_worlds_quality():
 
 
 def test_prepare_builds_every_requested_objective():
-    """SolverCache.prepare warms one solver per objective structure it is asked for."""
+    """SolverCache.prepare warms one solver per objective structure it is asked for, and
+    with fatrop the IPOPT solver that retries its failed calls."""
     world = _world((_disk("a", 3.0, 0.0, 0.5),), horizon=5)
     cache = SolverCache()
     cache.prepare(world, options=FAST, objectives=("mcd", "mcr", "shortest"))
-    assert cache.builds == 3
+    assert cache.builds == 6
     for objective in ("mcd", "mcr", "shortest"):
         settings = dataclasses.replace(world.planner, objective=objective)
-        _, built = cache.get(structure_for(world, settings, FAST), FAST)
+        structure = structure_for(world, settings, FAST)
+        assert structure.solver == "fatrop"
+        _, built = cache.get(structure, FAST)
         assert not built, objective
+        fallback, built = cache.get(fallback_structure(structure), FAST)
+        assert not built and fallback.structure.solver == "ipopt", objective
+
+
+def test_prepare_builds_no_fallback_where_none_is_used():
+    """Without the fallback option, or with IPOPT itself, prepare builds one solver."""
+    world = _world((_disk("a", 3.0, 0.0, 0.5),), horizon=5)
+    for options in (
+        OverlapOptions(compile=False, fallback=False),
+        OverlapOptions(compile=False, solver="ipopt"),
+    ):
+        cache = SolverCache()
+        cache.prepare(world, options=options)
+        assert cache.builds == 1 and len(cache) == 1
+
+
+class _CancelAfterReads:
+    """A cancel flag that is off for its first ``n`` reads and on from then on."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.reads = 0
+
+    @property
+    def cancelled(self) -> bool:
+        self.reads += 1
+        return self.reads > self.n
+
+
+def test_a_cancel_stops_an_ipopt_call_after_its_current_iteration():
+    """IPOPT asks the run's cancel after every iteration (its iteration callback), so a
+    cancel that turns on inside a solver call ends that call, not only the run at the
+    next step: a call's own cap is 5 s, far past a planner's budget."""
+    world = _world((_disk("a", 3.0, 0.0, 0.5),), horizon=5)
+    options = OverlapOptions(compile=False, solver="ipopt", obstacle_budget=4, fixed_budget=4)
+    whole = run_overlap_stage(world, options=options, max_steps=1)
+    assert whole.iterations >= 5, "the first step converges too fast to cut"
+    # Read 1 is the loop's check before step 0 (off); read 2 is IPOPT's first iteration.
+    token = _CancelAfterReads(1)
+    cut = run_overlap_stage(world, options=options, cancel=token)
+    assert cut.status == "cancelled"
+    assert len(cut.step_ms) == 1 and cut.iterations <= 2
+    # Off throughout, the callback changes nothing.
+    again = run_overlap_stage(world, options=options, max_steps=1, cancel=_CancelAfterReads(10**9))
+    assert again.iterations == whole.iterations
 
 
 @hypothesis_settings(max_examples=40, deadline=None)
@@ -613,7 +662,7 @@ def test_separate_caches_do_not_share_solvers():
     a, b = SolverCache(), SolverCache()
     sa = a.prepare(world, options=FAST)
     sb = b.prepare(world, options=FAST)
-    assert sa is not sb and a.builds == b.builds == 1
+    assert sa is not sb and a.builds == b.builds == 2  # fatrop and its IPOPT fallback
 
 
 def test_verbose_prints_the_solver_log(capfd):

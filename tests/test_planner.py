@@ -17,7 +17,8 @@ import pytest
 
 from cdviz.cancel import CancelToken
 from cdviz.errors import CancelledError, CdvizError
-from cdviz.overlap import DEFAULT_CACHE
+from cdviz.overlap import DEFAULT_CACHE, SolverCache, structure_for
+from cdviz.overlap.codegen import fallback_structure
 from cdviz.plan import solve as two_stage
 from cdviz.plan import verify_plan
 from cdviz.planner import solve, warm_up
@@ -391,6 +392,19 @@ def test_cancel_stops_promptly():
     with pytest.raises(CancelledError):
         solve(world, time_budget=BUDGET, cancel=token)
     assert time.perf_counter() - t0 < 10.0
+
+
+def test_the_mpc_solvers_are_ready_before_the_budget_starts():
+    """planner.solve builds or loads the MPC's solver and the IPOPT solver that retries a
+    failed fatrop step before its clock starts: built inside a run, a first-time compile
+    (5-6 s) took world19's MCR run to 7.2 s for a 1.8 s budget."""
+    world = load_world("tutorial")
+    cache = SolverCache()
+    solve(world, time_budget=0.3, cache=cache)
+    structure = structure_for(world, world.planner)
+    assert cache.get(structure) == (cache.get(structure)[0], False)
+    fallback, built = cache.get(fallback_structure(structure))
+    assert not built and fallback.structure.solver == "ipopt"
 
 
 def test_cancelled_before_start_raises():

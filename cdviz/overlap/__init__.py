@@ -69,8 +69,9 @@ Where the goal parameter points (the goal, a grid guide round fixed walls, MCR's
 weighted route, or a given route) is :mod:`cdviz.overlap.steering`.
 
 **Bounded.** Every solver call is capped (``NlpSolver.max_iter``; IPOPT also by
-``max_wall_time`` of wall and CPU time), a step that hits a cap is a failed step,
-and the steering grids are sized from the world within ``steering.GUIDE_CELLS``.
+``max_wall_time`` of wall and CPU time, and it stops after the iteration in which
+the run's cancel turns true), a step that hits a cap is a failed step, and the
+steering grids are sized from the world within ``steering.GUIDE_CELLS``.
 
 **Build once, solve many.** The NLP depends only on a :class:`SolverStructure`
 (robot model and dt, robot cover, horizon, obstacle budgets, interpolation,

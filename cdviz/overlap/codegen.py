@@ -20,7 +20,8 @@ import tempfile
 import threading
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +54,55 @@ _UNITS = (
 )
 
 
+def fallback_structure(structure: SolverStructure) -> SolverStructure:
+    """The IPOPT solver that retries a failed fatrop call (``NlpSolver.fallback``): the
+    same NLP, three times the iterations (IPOPT needs more than fatrop from a cold
+    start: 68-150 at step 0 of the worlds that need it)."""
+    return dataclasses.replace(structure, solver="ipopt", max_iter=3 * structure.max_iter)
+
+
+class StopCheck(cs.Callback):
+    """IPOPT's iteration callback: it asks the running call's ``stop()`` after every
+    iteration and ends the call when it says so (IPOPT's ``User_Requested_Stop``).
+
+    Why: a call is capped by ``max_wall_time`` (5 s), far past a planner's budget. A
+    fatrop step that failed near the deadline was retried with IPOPT for 124
+    iterations (0.45-0.84 s on world19, MCR), and the planner returned that much past
+    its budget. fatrop ignores iteration callbacks; its 100 iterations are its cap."""
+
+    def __init__(self, n_w: int, n_g: int):
+        cs.Callback.__init__(self)
+        self.n_w, self.n_g = n_w, n_g
+        self.stop: Callable[[], bool] | None = None
+        self.construct("cdviz_stop_check", {})
+
+    def get_n_in(self) -> int:
+        return int(cs.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return str(cs.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> cs.Sparsity:
+        name = cs.nlpsol_out(i)
+        if name == "f":
+            return cs.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return cs.Sparsity.dense(self.n_w)
+        if name in ("g", "lam_g"):
+            return cs.Sparsity.dense(self.n_g)
+        return cs.Sparsity(0, 0)  # p, lam_p: not passed
+
+    def eval(self, arg: Sequence[Any]) -> list[int]:
+        stop = self.stop
+        return [1 if stop is not None and stop() else 0]
+
+
 class OverlapSolver:
     """A built (or loaded) NLP solver for one :class:`SolverStructure`, reused across runs.
 
@@ -65,6 +115,7 @@ class OverlapSolver:
         library: the shared library it was loaded from, if compiled.
         verbose: whether the solver prints its iteration log.
         build_s: time building or loading it [s].
+        stop_check: IPOPT's iteration callback (None for fatrop); see :meth:`stopping`.
     """
 
     def __init__(self, structure: SolverStructure, options: OverlapOptions, verbose: bool = False):
@@ -75,12 +126,31 @@ class OverlapSolver:
         self.verbose = verbose
         t0 = time.perf_counter()
         self.problem: NlpProblem = build_problem(structure)
+        self.stop_check = (
+            StopCheck(self.problem.n_w, self.problem.n_g) if structure.solver == "ipopt" else None
+        )
         self.solver = self._make_solver(options, verbose)
         self.build_s = time.perf_counter() - t0
+
+    @contextmanager
+    def stopping(self, stop: Callable[[], bool] | None) -> Iterator[None]:
+        """Calls of ``solver`` inside end early once ``stop()`` is true (IPOPT: after
+        the iteration under way; fatrop: at its iteration cap)."""
+        if self.stop_check is None:
+            yield
+            return
+        self.stop_check.stop = stop
+        try:
+            yield
+        finally:
+            self.stop_check.stop = None
 
     def _make_solver(self, options: OverlapOptions, verbose: bool) -> cs.Function:
         s = self.structure
         opts = solver_options(self.problem, verbose)
+        if self.stop_check is not None:
+            # Not part of the library's key: the compiled functions are the same.
+            opts["iteration_callback"] = self.stop_check
         uncompiled = {**opts, "expand": True}
         if not options.nlp.compile or shutil.which("gcc") is None:
             return cs.nlpsol("cdviz_overlap", s.solver, self.problem.nlp, uncompiled)
@@ -259,7 +329,8 @@ class SolverCache:
         *,
         objectives: Sequence[Objective] | None = None,
     ) -> OverlapSolver:
-        """Build or load the solvers this world needs, so a later run starts warm.
+        """Build or load the solvers this world needs, so a later run starts warm (with
+        fatrop, the IPOPT fallback too).
 
         Args:
             world: the world (its robot, horizon and which obstacle kinds it has matter).
@@ -275,8 +346,16 @@ class SolverCache:
         for objective in objectives or ():
             if objective != settings.objective:
                 other = dataclasses.replace(settings, objective=objective)
-                self.get(structure_for(world, other, options), options)
-        solver, _ = self.get(structure_for(world, settings, options), options)
+                self._prepare(structure_for(world, other, options), options)
+        return self._prepare(structure_for(world, settings, options), options)
+
+    def _prepare(self, structure: SolverStructure, options: OverlapOptions | None) -> OverlapSolver:
+        """The structure's solver and, for fatrop, the IPOPT one that retries its failed
+        calls: built in a run, that one took 5 s (a compile) in the middle of an MPC
+        step, which no budget or cancel could cut short."""
+        solver, _ = self.get(structure, options)
+        if structure.solver == "fatrop" and (options or OverlapOptions()).nlp.fallback:
+            self.get(fallback_structure(structure), options)
         return solver
 
     def clear(self) -> None:

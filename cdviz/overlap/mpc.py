@@ -17,7 +17,6 @@ the executed trajectory and checks it against the fixed obstacles with shapely.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
@@ -37,7 +36,7 @@ from cdviz.overlap.circles import (
     segment_clearance,
     subset,
 )
-from cdviz.overlap.codegen import DEFAULT_CACHE, OverlapSolver, SolverCache
+from cdviz.overlap.codegen import DEFAULT_CACHE, OverlapSolver, SolverCache, fallback_structure
 from cdviz.overlap.nlp import MOVABLE_FIELDS, pack, shift_multipliers, structure_for, unpack
 from cdviz.overlap.options import OverlapOptions, OverlapResult
 from cdviz.overlap.run_state import LoopState, Run, Solve, set_up
@@ -223,10 +222,10 @@ def _solve_culled(
                 run.slot_margin,
             )
             state.p[lay.i_fix : lay.i_fix + fslots.size] = fslots.ravel()
-        solve = _solve_once(run, state, step)
+        solve = _solve_once(run, state, step, stop=cancelled)
         state.iterations += int(solve.stats.get("iter_count", 0))
         if not solve.usable and run.cache is not None and not cancelled():
-            solve = _solve_fallback(run, state, step, solve)
+            solve = _solve_fallback(run, state, step, solve, cancelled)
         if not run.fixed or not np.all(np.isfinite(solve.w)) or cancelled():
             break
         new_x, _ = unpack(solve.w, s.horizon, s.nu)
@@ -242,27 +241,27 @@ def _solve_culled(
     return solve
 
 
-def _solve_fallback(run: Run, state: LoopState, step: int, failed: Solve) -> Solve:
+def _solve_fallback(
+    run: Run, state: LoopState, step: int, failed: Solve, stop: Callable[[], bool]
+) -> Solve:
     """Retry a failed fatrop solve with IPOPT on the same NLP and parameters.
 
     fatrop's interior point can stall from the standing start when a small fixed
     obstacle lies ahead (issue 14.7: a ``dct`` robot failed at step 0) where IPOPT,
     with its restoration phase, converges. The IPOPT solver is built on first use
-    (from the run's cache) and capped in iterations and wall time like any call.
+    (from the run's cache) and capped in iterations and wall time like any call, and
+    ends after the iteration in which ``stop()`` turns true (a cancel or the planner's
+    deadline, :class:`cdviz.overlap.codegen.StopCheck`).
     The retry's result is kept only if it is usable; else the fatrop one is.
     (A shorter horizon also avoids the stall: the long ``dct`` horizon reaches
     far past the goal, and its 21 stacked states start as one point.)
     """
     assert run.cache is not None
-    # IPOPT needs more iterations than fatrop from a cold start (measured: 68-150 at
-    # step 0 of such worlds); its wall-time cap still bounds the call.
-    primary = run.solver.structure
-    structure = dataclasses.replace(primary, solver="ipopt", max_iter=3 * primary.max_iter)
-    fallback, _ = run.cache.get(structure, run.options)
+    fallback, _ = run.cache.get(fallback_structure(run.solver.structure), run.options)
     if not fallback.lock.acquire(blocking=False):
         return failed  # another run holds it; the usual failure handling applies
     try:
-        solve = _solve_once(run, state, step, fallback, warm_multipliers=False)
+        solve = _solve_once(run, state, step, fallback, warm_multipliers=False, stop=stop)
     finally:
         fallback.lock.release()
     state.iterations += int(solve.stats.get("iter_count", 0))
@@ -277,9 +276,10 @@ def _solve_once(
     step: int,
     solver: OverlapSolver | None = None,
     warm_multipliers: bool | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> Solve:
     """One call of the NLP solver (default the run's) with the current parameters
-    and warm start."""
+    and warm start; an IPOPT call ends early once ``stop()`` is true."""
     solver = run.solver if solver is None else solver
     problem = solver.problem
     lbx, ubx, lbg, ubg = run.bounds
@@ -287,7 +287,8 @@ def _solve_once(
     if run.warm_multipliers if warm_multipliers is None else warm_multipliers:
         arguments.update(lam_g0=state.lam_g0, lam_x0=state.lam_x0)
     try:
-        result = solver.solver(**arguments, lbg=lbg, ubg=ubg)
+        with solver.stopping(stop):
+            result = solver.solver(**arguments, lbg=lbg, ubg=ubg)
     except RuntimeError as error:  # e.g. a NaN in an evaluation: a failed step
         if run.verbose:
             print(f"step {step}: solver error {error}")

@@ -16,7 +16,8 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Literal, TypeAlias
 
 from cdviz.cancel import Cancel
-from cdviz.errors import CdvizError
+from cdviz.errors import CancelledError, CdvizError
+from cdviz.overlap import DEFAULT_CACHE
 from cdviz.plan import Seed
 from cdviz.plan import solve as two_stage
 from cdviz.planner.search import OnImproved, Progress, run_best
@@ -77,7 +78,9 @@ def solve(
             plan: stage 1's motion, nothing displaced), as soon as it exists, so an
             editor can draw a path before any plan is verified; from this thread.
         cache: the compiled-solver cache the MPC runs use (the editor holds one, warmed
-            at start-up); default ``cdviz.overlap.DEFAULT_CACHE``.
+            at start-up); default ``cdviz.overlap.DEFAULT_CACHE``. The solvers the
+            world needs are built or loaded first (:meth:`SolverCache.prepare`; a
+            compile the first time on a machine, seconds), before the time budget starts.
 
     Returns:
         The best plan found; ``plan.verified`` says whether it passed the exact
@@ -94,6 +97,13 @@ def solve(
         raise CdvizError(f"unknown strategy {strategy!r}; allowed: {', '.join(STRATEGIES)}")
     if not time_budget > 0:
         raise CdvizError(f"time_budget must be > 0 [s], got {time_budget!r}")
+    # Build (or load) the MPC's solvers before any clock starts: the first build of a
+    # robot's solver compiles for about 5 s, once per machine (then cached on disk),
+    # and inside a run it ran past the budget by that much (world19, MCR: 7.2 s for a
+    # 1.8 s budget, building the IPOPT solver that retries a failed fatrop step).
+    if cancel is not None and cancel.cancelled:
+        raise CancelledError("planner cancelled")
+    (DEFAULT_CACHE if cache is None else cache).prepare(world, settings)
     # The shortest path ignores movable obstacles: nothing to trade off.
     single = SEED_OF.get(strategy) or ("off" if settings.objective == "shortest" else None)
     if single is not None:
