@@ -402,22 +402,29 @@ def min_enclosing_circle(points: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def _kmeans_centres(points: np.ndarray, count: int, iterations: int = 30) -> np.ndarray:
-    """Deterministic k-means (farthest-point start) over sample points (N, 2)."""
+    """Deterministic k-means (farthest-point start) over sample points (N, 2).
+
+    The farthest-point start keeps each point's distance to the nearest centre so far
+    (one new centre a step, not all of them again), and a step's means come from one
+    sort of the labels: the same centres, to the bit, as the plain loops, which took 4-5 s for the
+    shipped worlds' covers (64-circle covers of long walls), paid by the first MPC run
+    of a process, inside its budget."""
     centres = [points[np.argmin(points[:, 0] + 1e-3 * points[:, 1])]]
+    dist = np.linalg.norm(points - centres[0], axis=1)
     for _ in range(1, count):
-        dist = np.min(
-            np.linalg.norm(points[:, None, :] - np.asarray(centres)[None], axis=2), axis=1
-        )
         centres.append(points[int(np.argmax(dist))])
+        dist = np.minimum(dist, np.linalg.norm(points - centres[-1], axis=1))
     c = np.asarray(centres, dtype=float)
+    px, py = points[:, :1], points[:, 1:2]
     for _ in range(iterations):
-        labels = np.argmin(np.linalg.norm(points[:, None, :] - c[None], axis=2), axis=1)
-        moved = np.array(
-            [
-                points[labels == k].mean(axis=0) if np.any(labels == k) else c[k]
-                for k in range(count)
-            ]
-        )
+        # |p - c| as np.linalg.norm computes it (sqrt of dx^2 + dy^2), so ties break alike.
+        dx, dy = px - c[:, 0], py - c[:, 1]
+        labels = np.argmin(np.sqrt(dx * dx + dy * dy), axis=1)
+        order = np.argsort(labels, kind="stable")
+        bounds = np.searchsorted(labels[order], np.arange(count + 1))
+        moved = c.copy()
+        for k in np.flatnonzero(bounds[1:] > bounds[:-1]):
+            moved[k] = points[order[bounds[k] : bounds[k + 1]]].mean(axis=0)
         if np.allclose(moved, c, atol=1e-9):
             break
         c = moved

@@ -500,3 +500,40 @@ def test_a_disk_turning_on_the_spot_sweeps_one_hull_a_few_millimetres_wide() -> 
         assert G.footprint(disk, pose).difference(swept).area <= 1e-12
     box = G.swept_footprint(Box((0.6, 0.4)), a, b, max_angle=0.05)
     assert not box.equals(box.convex_hull)
+
+
+def _plain_kmeans(points: np.ndarray, count: int, iterations: int = 30) -> np.ndarray:
+    """The k-means of the covers as first written: every distance again each step."""
+    centres = [points[np.argmin(points[:, 0] + 1e-3 * points[:, 1])]]
+    for _ in range(1, count):
+        dist = np.min(
+            np.linalg.norm(points[:, None, :] - np.asarray(centres)[None], axis=2), axis=1
+        )
+        centres.append(points[int(np.argmax(dist))])
+    c = np.asarray(centres, dtype=float)
+    for _ in range(iterations):
+        labels = np.argmin(np.linalg.norm(points[:, None, :] - c[None], axis=2), axis=1)
+        moved = np.array(
+            [
+                points[labels == k].mean(axis=0) if np.any(labels == k) else c[k]
+                for k in range(count)
+            ]
+        )
+        if np.allclose(moved, c, atol=1e-9):
+            break
+        c = moved
+    return c
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_fast_kmeans_gives_the_plain_loops_centres_to_the_bit(seed):
+    """The covers' k-means keeps running distances and sorts labels once a step (about
+    twice as fast on the shipped worlds' wall covers); its centres are exactly those of
+    the plain loops, so every cover, and every solve that uses one, is unchanged. Grid
+    samples (ties between equidistant points) and random ones, 2 to 64 centres."""
+    rng = np.random.default_rng(seed)
+    gx, gy = np.meshgrid(np.linspace(0.0, 3.0 + seed, 40), np.linspace(0.0, 0.2 + 0.3 * seed, 40))
+    for points in (np.column_stack([gx.ravel(), gy.ravel()]), rng.normal(size=(700, 2))):
+        for count in (2, 3, 8, 24, 64):
+            fast = G._kmeans_centres(points, count)
+            assert np.array_equal(fast, _plain_kmeans(points, count)), (seed, count)
