@@ -266,6 +266,35 @@ def test_mcr_searches_a_coarser_grid_over_headings_too_which_can_see_what_the_fi
     assert best.verified and weighted_count(world, best) <= 3
 
 
+def test_with_weights_the_coarse_mcr_search_comes_before_the_count_search_over_headings():
+    """Where weights differ, MCR also searches by count; the coarse search over headings
+    comes right after the fine one, ahead of the count search over headings (on
+    rooms-s29-001 the coarse route is the best and, behind the count search, came in
+    at 1.63 s of 1.8). The coarse route there is a real, better route: its count is below
+    the fine one's weighted count."""
+    from types import SimpleNamespace
+
+    from cdviz.generate import generate_world
+    from cdviz.planner.rounds import _searches
+
+    world = generate_world("rooms", 29, 1)
+    assert len({o.weight for o in world.movable}) > 1
+    assert not isinstance(world.robot.shape, Circle)
+    run = SimpleNamespace(budget_s=BUDGET, settings=world.planner, objective="mcr")
+    labels = [(label, options["one_heading"]) for label, kind, options in _searches(run, world)]
+    assert labels[:5] == [
+        ("MCR", True),
+        ("MCR count", True),
+        ("MCR", False),
+        ("MCR coarse", False),
+        ("MCR count", False),
+    ]
+    fine = mcr_route(world, time_limit=BUDGET)
+    coarse = mcr_route(world, coarse=True, time_limit=BUDGET)
+    assert fine is not None and coarse is not None
+    assert coarse.cost < fine.cost
+
+
 def test_the_coarse_mcr_grid_has_more_headings_which_can_see_what_eight_miss():
     """The coarse MCR grid is finer in heading than the planner's (16 against 8): on
     boxes-s23-004 (a box robot in a box field) every 8-heading grid removes 3 obstacles,
