@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import shapely
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from cdviz import geometry as G
@@ -268,12 +268,20 @@ def test_touching_circles_have_zero_depth(
 
 @settings(max_examples=50, deadline=None)
 @given(a=shapes, b=shapes, pose_a=poses, pose_b=poses)
+@example(a=Circle(0.5), b=Circle(0.5), pose_a=(0.0, 0.0, 0.0), pose_b=(0.0, 1.0, 0.0))  # tangent
 def test_overlapping_shapes_have_positive_depth(
     a: Shape, b: Shape, pose_a: tuple, pose_b: tuple
 ) -> None:
-    """Covers contain their shapes, so footprints that share area always give L > 0."""
+    """Covers contain their shapes, so shapes that share area always give L > 0.
+
+    A circle's footprint is a polygon drawn round it (0.12 % of the radius outside), so
+    two tangent circles' footprints share a sliver (1.5e-5 m^2 at radius 0.5) while the
+    circles themselves do not: the footprints are shrunk by 0.2 % of each shape's extent
+    first, which keeps them inside the shapes."""
     pose_b = (pose_a[0] + (pose_b[0] % 2.0), pose_a[1] + (pose_b[1] % 2.0), pose_b[2])
-    shared = G.footprint(a, pose_a).intersection(G.footprint(b, pose_b)).area
+    inner_a = G.footprint(a, pose_a).buffer(-2e-3 * a.extent)
+    inner_b = G.footprint(b, pose_b).buffer(-2e-3 * b.extent)
+    shared = inner_a.intersection(inner_b).area
     assume(shared > 1e-6)
     assert G.overlap_depth(G.default_cover(a), pose_a, G.default_cover(b), pose_b) > 0.0
 
