@@ -164,9 +164,23 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
     mcr: list[tuple[str, str, dict]] = []
     mcd: list[tuple[str, str, dict]] = []
     over_headings = {"one_heading": False, "time_limit": limit, "drive": drive}
+    coarse_mcr = run.objective == "mcr" and _coarse_differs(world)
     for one_heading in quick:
         common = {**over_headings, "one_heading": one_heading}
         mcr.append(("MCR", "mcr", common))
+        if coarse_mcr and not one_heading:
+            # A second grid for MCR over headings: which passages a grid sees depends on
+            # where its nodes and headings fall (circles-dense-s17-002: 4 at the planner's
+            # spacing, 3 at 0.2 m; boxes-s23-004: 3 over 8 headings, 2 over 16, which this
+            # grid has). Right after the fine one (0.3-0.4 s): at the end of the queue it
+            # never came within the budget. With limited motions both come after the
+            # displacement searches (below). Ahead of the count search over headings, if any:
+            # on rooms-s29-001 (weights differ) the coarse route is the best (6.59 against
+            # 9.59) and came in at 1.63 s, so it missed the budget in 2 of 6 runs; ahead of
+            # the count search it came in both runs, and on 72 MCR worlds of seeds 29 and 31
+            # (two runs each, alternating) no count route over headings won and no weighted
+            # count got worse.
+            mcr.append(("MCR coarse", "mcr", {**over_headings, "coarse": True}))
         if run.objective == "mcr" and len({o.weight for o in world.movable}) > 1:
             mcr.append(("MCR count", "mcr", {**common, "count": True}))
         # MCR too: only the displacement search knows each obstacle's motion and
@@ -176,21 +190,6 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
             mcd.append(("MCD by weight", "mcd", {**common, "price": "weight"}))
         else:
             mcd.append(("MCD", "mcd", common))
-    if run.objective == "mcr" and _coarse_differs(world):
-        # A second grid for MCR over headings: which passages a grid sees depends on
-        # where its nodes and headings fall (circles-dense-s17-002: 4 at the planner's
-        # spacing, 3 at 0.2 m; boxes-s23-004: 3 over 8 headings, 2 over 16, which this
-        # grid has). Right after the fine one (0.3-0.4 s): at the end of the queue it
-        # never came within the budget. With limited motions both come after the
-        # displacement searches (below). Ahead of the count search over headings, if any:
-        # on rooms-s29-001 (weights differ) the coarse route is the best (6.59 against
-        # 9.59) and came in at 1.63 s, so it missed the budget in 2 of 6 runs; ahead of
-        # the count search it came in both runs, and on 72 MCR worlds of seeds 29 and 31
-        # (two runs each, alternating) no count route over headings won and no weighted
-        # count got worse.
-        coarse_item = ("MCR coarse", "mcr", {**over_headings, "coarse": True})
-        count_last = bool(mcr) and mcr[-1][0] == "MCR count"
-        mcr.insert(len(mcr) - 1 if count_last else len(mcr), coarse_item)
     if run.objective == "mcd" and len(quick) > 1:
         # A non-circular robot gets a coarse displacement search over headings first
         # (half the nodes, 4 headings: about 0.8 s where the full one takes 1.1-1.6 s),
