@@ -688,6 +688,28 @@ def test_mcr_on_an_open_world_runs_no_depth_step_before_stage_two_fails():
     assert any(c["name"] == "default" and c["verified"] for c in tried), tried
 
 
+def test_mcr_stops_its_weighted_grid_mpc_run_at_its_share_of_the_budget():
+    """On rooms-s37-002 (MCR, a box robot among heavy crates in rooms) the weighted-grid
+    MPC run is stiff: its fatrop steps fail and each IPOPT retry runs 300 iterations,
+    19 s for the run alone. It is stopped at its share of the budget
+    (``DEFAULT_MPC_SHARE``), so the exact searches at other headings queued behind it
+    in this process run within the budget; before, it held this process to the end."""
+    from cdviz.generate import generate_world
+
+    world = for_mcr(generate_world("rooms", 37, 2))
+    budget = 4.0
+    started = time.perf_counter()
+    plan = solve(world, time_budget=budget)
+    assert time.perf_counter() - started < 3 * budget
+    assert plan.verified, plan.problems
+    tried = metric(plan, "candidates")
+    default = [c for c in tried if c["name"] == "default"]
+    assert len(default) == 1 and not default[0]["verified"], tried
+    assert default[0]["note"] == "stopped at its limit", tried
+    headings = [c["name"] for c in tried if c["name"].startswith("mcr-h")]
+    assert headings, tried
+
+
 def test_a_fixed_heading_route_finds_the_gap_a_box_fits_only_lengthwise():
     """A 0.8 x 0.3 m box robot starts and ends turned across its way (heading 90 deg).
     A fixed wall at x = 5 has a 0.5 m slot it passes only lengthwise, and a 1 m opening

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import queue
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol
@@ -99,6 +100,31 @@ those that can be cleared long before a repair round would start (which waits un
 verified plan exists at all). On circles-dense-s16-001 it gave 4 obstacles at 0.2 s,
 where the first plan otherwise came from the paper's MPC (7) or, past 1.5 s, from the
 displacement search priced by weight (4)."""
+
+
+DEFAULT_MPC_SHARE = 0.5
+"""MCR: share of the budget the weighted-grid MPC run (``default``, first here) may
+use. On a stiff world its fatrop steps fail and each IPOPT retry runs its 300
+iterations (rooms-s37-002: 1.6-2.4 s per step, 19 s for the run alone), so it held
+this process until the budget was gone on 6-10 of the 66 MCR worlds of each of three
+benchmark runs (seeds 29 and 37), and the exact searches at other headings, queued
+behind it, never ran. Where it gave a verified plan it took at most 1.46 s, and
+where it won at most 0.69 s. With the cap, on the 132 MCR worlds of seeds 29 and 37
+(two runs each, alternating with runs without it) every weighted count stayed the
+same and the tie-break, the displacement, was lower on 9 and 11 worlds, higher on 4
+and 4 (geometric mean of the ratios 0.98)."""
+
+
+class _Capped:
+    """A cancel flag: the run's budget, or ``seconds`` after it was made."""
+
+    def __init__(self, budget: Cancel, seconds: float):
+        self.budget = budget
+        self.until = time.perf_counter() + seconds
+
+    @property
+    def cancelled(self) -> bool:
+        return bool(self.budget.cancelled) or time.perf_counter() > self.until
 
 
 MPC_LABELS = frozenset({"paper", "default"})
@@ -255,7 +281,12 @@ def _local_candidates(run: Run, world: World) -> list[tuple[str, Thunk]]:
         return mpc
     default = (
         "default",
-        lambda: two_stage(world, run.settings, cancel=run.budget, cache=run.cache),
+        lambda: two_stage(
+            world,
+            run.settings,
+            cancel=_Capped(run.budget, DEFAULT_MPC_SHARE * run.budget_s),
+            cache=run.cache,
+        ),
     )
     headings: list[tuple[str, Thunk]] = []
     if not isinstance(world.robot.shape, Circle):

@@ -253,7 +253,10 @@ class _Run:
             plan = make()
         except CancelledError:
             self.check_cancel()  # the caller's cancel propagates; the deadline does not
-            self.note(name, "cut by the budget")
+            # A candidate may have a shorter limit of its own (the MCR weighted-grid run).
+            self.note(
+                name, "cut by the budget" if self.budget.cancelled else "stopped at its limit"
+            )
             return
         except CdvizError as error:
             self.note(name, str(error))
