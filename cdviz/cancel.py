@@ -8,6 +8,8 @@ the grid searches poll ``token.cancelled`` inside their loops.
 from __future__ import annotations
 
 import threading
+import time
+from collections.abc import Callable
 from typing import Protocol
 
 
@@ -34,4 +36,22 @@ class CancelToken:
         return self._event.is_set()
 
 
-__all__ = ["Cancel", "CancelToken"]
+class CancelWhen:
+    """A :class:`Cancel` whose flag is a callable's answer (a stop function, a deadline)."""
+
+    def __init__(self, stop: Callable[[], bool]):
+        self.stop = stop
+
+    @property
+    def cancelled(self) -> bool:
+        return bool(self.stop())
+
+
+def with_deadline(base: Cancel, seconds: float) -> CancelWhen:
+    """A flag that turns on with ``base``, or ``seconds`` from now, whichever comes first
+    (the clock starts here: make it when the run it caps starts)."""
+    until = time.perf_counter() + seconds
+    return CancelWhen(lambda: base.cancelled or time.perf_counter() > until)
+
+
+__all__ = ["Cancel", "CancelToken", "CancelWhen", "with_deadline"]

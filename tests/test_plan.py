@@ -6,12 +6,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import time
 
 import numpy as np
 import pytest
 import shapely
 
-from cdviz.cancel import CancelToken
+from cdviz.cancel import CancelToken, with_deadline
 from cdviz.displace import Displacement, DisplacementResult
 from cdviz.dynamics import robot_model
 from cdviz.errors import CancelledError, CdvizError
@@ -286,6 +287,18 @@ def test_cancel_raises():
     token.cancel()
     with pytest.raises(CancelledError):
         solve(load_world("tutorial"), cancel=token)
+
+
+def test_a_deadline_flag_turns_on_with_its_base_or_after_its_seconds():
+    """with_deadline: off at first; on once its seconds pass; on at once when its base is."""
+    base = CancelToken()
+    capped = with_deadline(base, 0.05)
+    assert not capped.cancelled
+    time.sleep(0.06)
+    assert capped.cancelled and not base.cancelled
+    early = with_deadline(base, 60.0)
+    base.cancel()
+    assert early.cancelled
 
 
 def test_unreachable_goal_gives_an_unverified_plan_saying_why():

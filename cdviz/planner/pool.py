@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from cdviz.cancel import CancelWhen
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.planner.refine import can_drive, drive_route
 from cdviz.planner.routes import Route, mcd_route, mcr_route
@@ -45,17 +46,6 @@ class Found:
     """Why there is no drive plan, when it was tried."""
     error: str = ""
     """Why the search gave nothing (it refused the world, or the worker died)."""
-
-
-class _Flag:
-    """A :class:`cdviz.cancel.Cancel` over a stop callable."""
-
-    def __init__(self, stop: Callable[[], bool]):
-        self.stop = stop
-
-    @property
-    def cancelled(self) -> bool:
-        return bool(self.stop())
 
 
 def _run_search(
@@ -106,7 +96,7 @@ def _drive_found(
     """``route`` driven, displaced and verified (or why not)."""
     t0 = time.perf_counter()
     try:
-        plan = drive_route(world, settings, route, cancel=_Flag(stop))
+        plan = drive_route(world, settings, route, cancel=CancelWhen(stop))
     except CancelledError:
         return Found(route, note="cut by the budget")
     except CdvizError as error:

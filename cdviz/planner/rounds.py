@@ -14,12 +14,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import queue
-import time
 from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol
 
-from cdviz.cancel import Cancel
+from cdviz.cancel import Cancel, with_deadline
 from cdviz.errors import CdvizError
 from cdviz.plan import solve as two_stage
 from cdviz.planner.depth import DepthMap
@@ -113,18 +112,6 @@ where it won at most 0.69 s. With the cap, on the 132 MCR worlds of seeds 29 and
 (two runs each, alternating with runs without it) every weighted count stayed the
 same and the tie-break, the displacement, was lower on 9 and 11 worlds, higher on 4
 and 4 (geometric mean of the ratios 0.98)."""
-
-
-class _Capped:
-    """A cancel flag: the run's budget, or ``seconds`` after it was made."""
-
-    def __init__(self, budget: Cancel, seconds: float):
-        self.budget = budget
-        self.until = time.perf_counter() + seconds
-
-    @property
-    def cancelled(self) -> bool:
-        return bool(self.budget.cancelled) or time.perf_counter() > self.until
 
 
 MPC_LABELS = frozenset({"paper", "default"})
@@ -284,7 +271,7 @@ def _local_candidates(run: Run, world: World) -> list[tuple[str, Thunk]]:
         lambda: two_stage(
             world,
             run.settings,
-            cancel=_Capped(run.budget, DEFAULT_MPC_SHARE * run.budget_s),
+            cancel=with_deadline(run.budget, DEFAULT_MPC_SHARE * run.budget_s),
             cache=run.cache,
         ),
     )
