@@ -622,3 +622,51 @@ def test_a_hint_past_an_obstacles_limits_or_on_the_path_is_refused():
     assert _hinted(scene, c, (5.0, 0.3, 0.0)) is None  # on the path, beyond a nudge
     nudged = _hinted(scene, c, (5.0, 0.68, 0.0))  # 2 cm short of clear: nudged up
     assert nudged is not None and 0.70 <= nudged[1] <= 0.72
+
+
+def test_the_region_a_circle_may_not_centre_in_is_the_path_and_its_neighbours_grown():
+    """``_forbidden_near`` (where a displaced circle's centre may not go): in a ring of
+    circles round one on the path, every sampled point within the grown radius of the
+    swept path or of a neighbour is inside it, and every point farther from all of them
+    than that radius is outside it (its buffers are polygons: a sliver of 0.2 % of the
+    radius either side is not sampled)."""
+    from shapely.geometry import Point
+
+    from cdviz.displace.circle import _forbidden_near, _grown_radius
+
+    ring = [
+        Obstacle(f"n{k}", Circle(0.4), (5.0 + 1.1 * math.cos(a), 1.1 * math.sin(a), 0.0))
+        for k, a in enumerate(np.linspace(0.0, 2 * math.pi, 7)[:-1])
+    ]
+    me = Obstacle("c", Circle(0.4), (5.0, 0.0, 0.0))
+    w = world(me, *ring)
+    poses = straight()
+    pieces, steps = sweep(w.robot.shape, poses)
+    scene = Scene(
+        w,
+        pieces,
+        shapely.STRtree(pieces),
+        {},
+        poses,
+        {o.id: o.pose for o in w.obstacles},
+        set(),
+        shapely.box(*w.bounds),
+        steps=steps,
+    )
+    r_eff = _grown_radius(me.shape)
+    centre = Point(5.0, 0.0)
+    forbidden = _forbidden_near(scene, me, centre, 2.0, r_eff)
+    avoid = shapely.union_all([*pieces, *(footprint(o.shape, o.pose) for o in ring)])
+    rng = np.random.default_rng(3)
+    inside = outside = 0
+    for x, y in rng.uniform((3.5, -1.5), (6.5, 1.5), size=(3000, 2)):
+        if math.hypot(x - 5.0, y) > 2.0:
+            continue  # past the search window: not decided there
+        gap = avoid.distance(Point(x, y))
+        if gap <= 0.998 * r_eff:
+            assert forbidden.covers(Point(x, y)), (x, y, gap)
+            inside += 1
+        elif gap >= 1.002 * r_eff:
+            assert not forbidden.intersects(Point(x, y)), (x, y, gap)
+            outside += 1
+    assert inside > 500 and outside > 20

@@ -121,4 +121,7 @@ def _forbidden_near(
     x, y = centre.x, centre.y
     near = [shapely.clip_by_rect(scene.sweep_union(), x - reach, y - reach, x + reach, y + reach)]
     near += [scene.footprints[k] for k in scene.blockers_near(centre, reach, obstacle.id)]
-    return shapely.union_all(near).buffer(r_eff, quad_segs=CIRCLE_QUAD_SEGS)
+    # Grown one by one, then joined: the same region (growing distributes over a union)
+    # in about 0.58 of the time of growing the union, whose outline in a dense field is
+    # one long ring (circles-dense-s37-001: 54 calls, 0.19 s -> 0.11 s).
+    return shapely.union_all(shapely.buffer(near, r_eff, quad_segs=CIRCLE_QUAD_SEGS))
