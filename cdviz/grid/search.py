@@ -151,6 +151,8 @@ def search(
         s = lab_set[lab]
         raw = lab_raw[lab]
         for nxt, extra, na, nb in adj[region]:
+            if greedy and nxt in closed:
+                continue  # settled: its one label stays (checked before pricing the set)
             if relax is None:
                 s2 = s | comp_mask[nxt] | extra
             else:
@@ -165,8 +167,6 @@ def search(
             if labs is None:
                 labs = front[nxt] = []
             elif greedy:
-                if nxt in closed:
-                    continue
                 old = labs[0]
                 oc = lab_raw[old]
                 if oc < c2 or (oc == c2 and lab_set[old] & ~s2 == 0):
