@@ -909,3 +909,34 @@ def test_mcd_hands_over_its_greedy_path_before_the_exact_search(world):
     seen.clear()
     solve_mcd(world, 0.1, method="greedy", on_greedy=seen.append)
     assert seen == []
+
+
+def test_the_grid_searches_run_with_the_cycle_collector_paused_and_switch_it_back_on():
+    """solve_mcr and solve_mcd pause Python's cycle collector while they run (their many
+    small containers form no cycles) and switch it back on after, also when the search
+    ends in an error; a caller that had it off finds it off."""
+    import gc
+
+    from cdviz.errors import CancelledError
+
+    world = load_world("tutorial")
+    seen: list[bool] = []
+
+    def watch() -> bool:
+        seen.append(gc.isenabled())
+        return False
+
+    assert gc.isenabled()
+    assert solve_mcr(world, 0.2, cancel=watch).feasible
+    assert solve_mcd(world, 0.2, headings=1, cancel=watch, time_limit=5.0).feasible
+    assert seen and not any(seen)
+    assert gc.isenabled()
+    with pytest.raises(CancelledError):
+        solve_mcr(world, 0.2, cancel=lambda: True)
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        solve_mcr(world, 0.2)
+        assert not gc.isenabled()
+    finally:
+        gc.enable()

@@ -30,6 +30,7 @@ from shapely.geometry.base import BaseGeometry
 from cdviz.errors import CancelledError, CdvizError
 from cdviz.geometry import footprint
 from cdviz.grid.cspace import Item
+from cdviz.grid.gc_pause import with_gc_paused
 from cdviz.grid.graph import build_graph
 from cdviz.grid.lattice import BUILD_TIME_LIMIT, default_headings, make_grid
 from cdviz.grid.lazy import Layout
@@ -197,6 +198,7 @@ def _priced(obstacle: Obstacle, distance: float, price: Price) -> float:
     return distance
 
 
+@with_gc_paused
 def solve_mcd(
     world: World,
     resolution: float = 0.1,

@@ -7,6 +7,7 @@ from collections.abc import Callable
 
 from cdviz.errors import CdvizError
 from cdviz.grid.cspace import Item
+from cdviz.grid.gc_pause import with_gc_paused
 from cdviz.grid.graph import build_graph
 from cdviz.grid.lattice import BUILD_TIME_LIMIT, default_headings, make_grid
 from cdviz.grid.outcome import finish
@@ -20,6 +21,7 @@ def movable_items(world: World) -> list[Item]:
     return [Item(o, o.pose) for o in world.movable]
 
 
+@with_gc_paused
 def solve_mcr(
     world: World,
     resolution: float = 0.1,
