@@ -53,6 +53,23 @@ def world(*obstacles: Obstacle, bounds=(0.0, -4.0, 10.0, 4.0), robot=ROBOT) -> W
     )
 
 
+def scene_of(w: World, poses: np.ndarray) -> Scene:
+    """The displacement stage's scene for robot poses through ``w``, every obstacle at
+    its own pose and none pending."""
+    pieces, steps = sweep(w.robot.shape, poses)
+    return Scene(
+        world=w,
+        pieces=pieces,
+        piece_tree=shapely.STRtree(pieces),
+        piece_convex={},
+        poses=poses,
+        current={o.id: o.pose for o in w.obstacles},
+        pending=set(),
+        bounds_box=shapely.box(*w.bounds),
+        steps=steps,
+    )
+
+
 def displaced(w: World, result) -> World:
     for d in result.displacements:
         w = w.replace_obstacle(dataclasses.replace(w.obstacle(d.id), pose=d.to_pose))
@@ -433,19 +450,7 @@ def test_objective_is_the_summed_squared_vertex_displacement(dx, dy, dtheta, the
     shape = Polygon(((-0.5, -0.3), (0.6, -0.4), (0.2, 0.1), (0.5, 0.6), (-0.4, 0.4)))
     obstacle = Obstacle("p", shape, (3.0, 1.0, theta0))
     w = world(obstacle)
-    poses = straight()
-    pieces, steps = sweep(w.robot.shape, poses)
-    scene = Scene(
-        w,
-        pieces,
-        shapely.STRtree(pieces),
-        {},
-        poses,
-        {obstacle.id: obstacle.pose},
-        set(),
-        shapely.box(*w.bounds),
-        steps=steps,
-    )
+    scene = scene_of(w, straight())
     problem = PolygonProblem(scene, obstacle)
     z = np.array([dx, dy, dtheta])
     value, grad = problem.objective(z)
@@ -603,19 +608,7 @@ def test_a_hint_past_an_obstacles_limits_or_on_the_path_is_refused():
     from cdviz.displace.stage import _hinted
 
     w = world(Obstacle("c", Circle(0.5), (5.0, 0.1, 0.0), max_displacement=1.0))
-    poses = straight()
-    pieces, steps = sweep(w.robot.shape, poses)
-    scene = Scene(
-        world=w,
-        pieces=pieces,
-        piece_tree=shapely.STRtree(pieces),
-        piece_convex={},
-        poses=poses,
-        current={o.id: o.pose for o in w.obstacles},
-        pending=set(),
-        bounds_box=shapely.box(*w.bounds),
-        steps=steps,
-    )
+    scene = scene_of(w, straight())
     c = w.obstacle("c")
     assert _hinted(scene, c, (5.0, -0.75, 0.0)) == (5.0, -0.75, 0.0)  # clear, 0.85 m
     assert _hinted(scene, c, (5.0, 1.5, 0.0)) is None  # 1.4 m > 1.0 m
@@ -641,18 +634,8 @@ def test_the_region_a_circle_may_not_centre_in_is_the_path_and_its_neighbours_gr
     me = Obstacle("c", Circle(0.4), (5.0, 0.0, 0.0))
     w = world(me, *ring)
     poses = straight()
-    pieces, steps = sweep(w.robot.shape, poses)
-    scene = Scene(
-        w,
-        pieces,
-        shapely.STRtree(pieces),
-        {},
-        poses,
-        {o.id: o.pose for o in w.obstacles},
-        set(),
-        shapely.box(*w.bounds),
-        steps=steps,
-    )
+    pieces, _ = sweep(w.robot.shape, poses)
+    scene = scene_of(w, poses)
     r_eff = _grown_radius(me.shape)
     centre = Point(5.0, 0.0)
     forbidden = _forbidden_near(scene, me, centre, 2.0, r_eff)
