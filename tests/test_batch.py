@@ -376,7 +376,18 @@ def test_ctrl_c_stops_cleanly_and_keeps_finished_rows(tmp_path: Path) -> None:
         str(out),
         "--no-progress",
     ]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # A shell without job control starts background jobs with SIGINT ignored, and a
+    # child inherits that (Python then installs no KeyboardInterrupt handler): run from
+    # such a job, the study ignored the signal and ended with 0. Ctrl-C at a terminal is
+    # SIGINT at its default disposition, so the study starts with that: a handled signal
+    # (not an ignored one) is reset to the default in a child.
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        process = subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
+    finally:
+        signal.signal(signal.SIGINT, before)
     try:
         deadline = time.monotonic() + 240
         stored: list[tuple[str, str]] = []
@@ -392,6 +403,7 @@ def test_ctrl_c_stops_cleanly_and_keeps_finished_rows(tmp_path: Path) -> None:
                 except sqlite3.OperationalError:  # the table is being created
                     stored = []
         assert stored, "no row was stored before the deadline"
+        assert process.poll() is None, "the study ended before the signal could be sent"
         process.send_signal(signal.SIGINT)
         output, _ = process.communicate(timeout=120)
     finally:
