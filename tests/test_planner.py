@@ -171,14 +171,19 @@ def test_mcd_starts_no_mpc_run_it_has_no_time_for():
 
 
 def _queue(world: World, objective: str) -> list[tuple[str, bool, bool]]:
-    """The search process's queue for ``world``: (kind, one_heading, coarse) in order."""
+    """The search process's queue for ``world``: (kind, one_heading, coarse) in order,
+    kind ``turns`` for a displacement search with only the rotate-only obstacles free."""
     from types import SimpleNamespace
 
     from cdviz.planner.rounds import _searches
 
     run = SimpleNamespace(budget_s=BUDGET, settings=world.planner, objective=objective)
     return [
-        (kind, options["one_heading"], options.get("coarse", False))
+        (
+            "turns" if options.get("turns_only") else kind,
+            options["one_heading"],
+            options.get("coarse", False),
+        )
         for _, kind, options in _searches(run, world)
     ]
 
@@ -208,17 +213,23 @@ def test_mcd_searches_a_coarse_grid_over_headings_first():
         world, robot=dataclasses.replace(world.robot, shape=Circle(radius=0.25))
     )
     assert _queue(disk, "mcd") == [("mcr", False, False), ("mcd", False, False)]
-    # Rotate-only doors (limited motions): the quick search at the start heading, then
-    # the full one over headings, then the coarse one.
+    # Rotate-only doors (limited motions): the quick search at the start heading, the
+    # two with only the doors free to move (planner grid, coarse MCR grid), then the
+    # full one over headings, then the coarse one.
     doors = generate_world("doors-rotate", 13, 0)
     assert not isinstance(doors.robot.shape, Circle)
     assert _queue(doors, "mcd") == [
         ("mcr", True, False),
         ("mcd", True, False),
+        ("turns", False, False),
+        ("turns", False, True),
         ("mcd", False, False),
         ("mcd", False, True),
         ("mcr", False, False),
     ]
+    # Bounded pushes, no doors: no such search.
+    bounded = generate_world("bounded", 13, 0)
+    assert not any(kind == "turns" for kind, _, _ in _queue(bounded, "mcd"))
     coarse = mcd_route(world, coarse=True, time_limit=BUDGET)
     full = mcd_route(world, time_limit=BUDGET)
     assert coarse is not None and full is not None
@@ -226,6 +237,41 @@ def test_mcd_searches_a_coarse_grid_over_headings_first():
     assert coarse.resolution >= full.resolution
     assert len(set(np.round(coarse.path[1:-1, 2], 6))) <= COARSE_MCD_HEADINGS
     assert np.allclose(coarse.path[-1], world.robot.goal)
+
+
+@pytest.mark.parametrize(("seed", "index", "coarse"), [(23, 1, False), (43, 5, True)])
+def test_a_route_only_the_doors_clear_is_searched_and_driven_it_displaces_nothing(
+    seed: int, index: int, coarse: bool
+) -> None:
+    """MCD counts no turns. On these doors-rotate worlds (rotate-only doors, pushable
+    disks) a route exists that the doors' turns alone clear: the displacement search
+    with every pushable obstacle held fixed finds it (s23-001 on the planner's grid,
+    s43-005 on the coarse MCR grid, whose nodes see that passage). Its route overlaps
+    only doors, and driven in the original world it is a verified plan (exact check,
+    the whole trajectory) that pushes nothing: total displacement 0. Where its grid
+    sees no such passage it has no route at all (it never pushes)."""
+    from cdviz.generate import generate_world
+    from cdviz.planner.refine import drive_route
+    from cdviz.planner.routes import mcd_route
+    from cdviz.result import mcd_cost
+
+    world = generate_world("doors-rotate", seed, index)
+    doors = {o.id for o in world.movable if o.motion == "rotate"}
+    assert doors and len(doors) < len(world.movable)  # pushable obstacles too
+    route = mcd_route(world, turns_only=True, coarse=coarse, time_limit=BUDGET)
+    assert route is not None
+    assert route.name == ("mcd-turns-c" if coarse else "mcd-turns")
+    assert set(route.obstacle_ids) <= doors
+    plan = drive_route(world, world.planner, route)
+    assert plan.verified and verify_plan(world, plan) == ()
+    assert {d.id for d in plan.displaced} <= doors
+    assert mcd_cost(world, plan) == 0.0
+    # It never pushes: on the other grid of s43-005 no doors-only passage lines up, so
+    # it has no route, where the search free to push everything has one that pushes.
+    if coarse:
+        assert mcd_route(world, turns_only=True, time_limit=BUDGET) is None
+        pushing = mcd_route(world, time_limit=BUDGET)
+        assert pushing is not None and not set(pushing.obstacle_ids) <= doors
 
 
 def test_mcr_searches_a_coarser_grid_over_headings_too_which_can_see_what_the_fine_one_misses():

@@ -955,3 +955,21 @@ def test_subnormal_coordinates_read_as_zero():
     data["obstacles"][0]["pose"] = [2.2e-313 + 4.0, 2.2e-313, 1e-9]
     world = _parse(_json.loads(_json.dumps(data)), "noise.json")
     assert world.obstacles[0].pose == (4.0, 0.0, 1e-9)
+
+
+def test_with_fixed_holds_exactly_the_named_obstacles_and_leaves_the_world_as_it_was() -> None:
+    """``World.with_fixed`` (a planner holding obstacles where they are: the repair
+    rounds, the search with only the doors free) makes the named movable obstacles fixed,
+    changes nothing else about them or the others, and returns a copy."""
+    world = W.load_world("abcd")
+    named = {o.id for o in world.movable[:3]}
+    held = world.with_fixed(named)
+    assert [o.id for o in held.obstacles] == [o.id for o in world.obstacles]
+    for before, after in zip(world.obstacles, held.obstacles, strict=True):
+        if before.id in named:
+            assert before.movable and not after.movable
+            assert dataclasses.replace(after, movable=True) == before
+        else:
+            assert after == before
+    assert {o.id for o in world.movable} - {o.id for o in held.movable} == named
+    assert all(o.movable for o in world.obstacles if o.id in named)  # the original as it was

@@ -11,7 +11,6 @@ translates; :func:`routes.grid_size`), then the searches over headings.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import queue
 from collections import deque
@@ -25,7 +24,7 @@ from cdviz.planner.depth import DepthMap
 from cdviz.planner.feedback import FeedbackSearch
 from cdviz.planner.pool import Found, Searches
 from cdviz.planner.refine import can_drive, drive_route, follow_route, preview_route
-from cdviz.planner.routes import COARSE_MCR_SPACING, Route, grid_size, mcr_route
+from cdviz.planner.routes import COARSE_MCR_SPACING, Route, grid_size, mcr_route, turns_in_place
 from cdviz.planner.shrink import Shrink
 from cdviz.result import Plan
 from cdviz.world import Circle, PlannerSettings, World
@@ -151,6 +150,14 @@ def _quick(world: World) -> tuple[bool, ...]:
     return (True, False) if not isinstance(world.robot.shape, Circle) else (False,)
 
 
+def _turns_can_clear(world: World) -> bool:
+    """Whether some movable obstacle moves only by turning (a rotate-only door) and some
+    other must otherwise be pushed: then a route the turns alone clear is a search of its
+    own (:func:`routes.mcd_route` ``turns_only``)."""
+    turning = [turns_in_place(o) for o in world.movable]
+    return any(turning) and not all(turning)
+
+
 def _coarse_differs(world: World) -> bool:
     """Whether the coarse MCR search over headings (``mcr_route(coarse=True)``) is a
     grid of its own: a non-circular robot (a disk has one heading, and its grid is
@@ -218,6 +225,21 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         # disk 0.135 m), and on 54 limited worlds (seeds 13, 16, 17) it was 4 better,
         # 1 worse (+0.01 m), with the worst first verified plan unchanged.
         mcd.insert(2 if limited else 0, ("MCD coarse", "mcd", {**over_headings, "coarse": True}))
+    if run.objective == "mcd" and _turns_can_clear(world):
+        # Turns cost nothing in MCD: a search with only the rotate-only obstacles free
+        # to move (the rest held fixed) finds a route the doors alone clear, if its
+        # grid sees one, in 0.03-0.4 s (two items, not six), on the planner's grid and
+        # the coarse MCR one. Right after the first displacement search (the quick one
+        # at the start heading, the first verified plan on doors-rotate), ahead of the
+        # full one over headings that finds the same route only when its exact search
+        # ends within its limit (doors-rotate-s23-001: 0.65-0.7 s in the planner, with
+        # 0.63 s allowed, so it returned a route pushing a disk 0.086 m in 2 of 3
+        # benchmark runs; doors-rotate-s43-005: no doors-only route on its grid).
+        turns = {**over_headings, "turns_only": True}
+        mcd[1:1] = [
+            ("MCD turns", "mcd", turns),
+            ("MCD turns coarse", "mcd", {**turns, "coarse": True}),
+        ]
     if run.objective == "mcd" or limited:
         # The quick MCR search first (for MCD it finds a free route fast), then every
         # displacement search, then MCR over headings. With limited motions only the
@@ -320,13 +342,6 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
         FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache) for oh in _quick(world)
     )
     return searches, DEPTH_FIRST_STEPS if run.objective == "mcd" else 1
-
-
-def with_fixed(world: World, ids: frozenset[str]) -> World:
-    """``world`` with the obstacles ``ids`` made fixed."""
-    for oid in sorted(ids):
-        world = world.replace_obstacle(dataclasses.replace(world.obstacle(oid), movable=False))
-    return world
 
 
 def _preview(run: Run, world: World) -> None:
@@ -536,7 +551,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         if unclearable is not None:
             fixed_for.add(unclearable)
             name = f"mcr-fixed{len(fixed_for)}{tag}/drive"
-            fixed = with_fixed(world, unclearable)
+            fixed = world.with_fixed(unclearable)
             # At the start heading: a few tenths of a second (a repair round does more).
             none = "no grid route with the unclearable obstacles fixed"
             run.attempt(name, _mcr_thunk(run, fixed, none, one_heading=True), fixed)
@@ -566,4 +581,4 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             break
 
 
-__all__ = ["run_round", "with_fixed"]
+__all__ = ["run_round"]

@@ -40,7 +40,7 @@ from cdviz.grid import (
 )
 from cdviz.grid.mcd import Price
 from cdviz.tolerances import OVERLAP_AREA
-from cdviz.world import World
+from cdviz.world import Circle, Obstacle, World
 
 NODE_BUDGET = 120_000
 """Grid nodes (x, y, heading) an MCR search may use; the resolution grows to fit."""
@@ -229,6 +229,11 @@ def _at_heading(
     )
 
 
+def turns_in_place(obstacle: Obstacle) -> bool:
+    """A rotate-only obstacle a turn can move (not a circle): what MCD moves for free."""
+    return obstacle.motion == "rotate" and not isinstance(obstacle.shape, Circle)
+
+
 def _mcd_distances(world: World) -> tuple[float, ...]:
     """Push distances for the displacement search, fewer when there are many obstacles."""
     full = default_distances(world)
@@ -244,6 +249,7 @@ def mcd_route(
     *,
     one_heading: bool = False,
     coarse: bool = False,
+    turns_only: bool = False,
     time_limit: float = 1.0,
     cancel: Callable[[], bool] | None = None,
     price: Price = "distance",
@@ -254,6 +260,16 @@ def mcd_route(
     ``one_heading``: at the start heading only (:func:`grid_size`), named ``mcd-1h``.
     ``coarse``: over :data:`COARSE_MCD_HEADINGS` headings on half the nodes, named
     ``mcd-c`` (built in about half the time: a route sooner, and a different one).
+    ``turns_only``: only the rotate-only obstacles may move, every other movable one is
+    held fixed, named ``mcd-turns``. MCD counts no turns, so where turning the doors
+    clears a route that plan displaces nothing; with their few candidates alone the
+    search takes a fraction of the full one's time (doors-rotate-s23-001: 0.2 s, where
+    the full search over headings needs 0.45-0.7 s and, cut by its limit, returns a
+    route that pushes a disk). With ``coarse`` it runs on the coarse MCR grid
+    (:func:`coarse_mcr_grid`: 0.2 m, up to 16 headings), named ``mcd-turns-c``: which
+    passages past the doors a grid sees depends on where its nodes fall
+    (doors-rotate-s43-005 has a doors-only route at 0.2 m over 16 headings and none at
+    the planner's 0.13 m over 8; doors-rotate-s23-001 the other way round).
     ``price="weight"``: the same search priced by the weight of what moves (``mcdw``):
     MCR within each obstacle's motion limits, which the exact MCR search ignores.
     ``on_greedy``: called with the search's greedy route (its name ending ``-g``) before
@@ -261,20 +277,28 @@ def mcd_route(
     the same path.
     """
     started = time.perf_counter()
+    if turns_only:
+        world = world.with_fixed(o.id for o in world.movable if not turns_in_place(o))
     if not world.movable:
         return None
     distances = _mcd_distances(world)
     items = len(world.movable) * (1 + 8 * len(distances))
-    base = "mcdw" if price == "weight" else "mcd"
+    base = "mcdw" if price == "weight" else "mcd-turns" if turns_only else "mcd"
     name = f"{base}-1h" if one_heading else (f"{base}-c" if coarse else base)
-    budget = MCD_NODE_BUDGET // 2 if coarse else MCD_NODE_BUDGET
-    res, headings = grid_size(
-        world,
-        node_budget=budget,
-        items=items,
-        one_heading=one_heading,
-        max_headings=COARSE_MCD_HEADINGS if coarse else PLANNER_HEADINGS,
-    )
+    if turns_only:
+        res, headings = grid_size(
+            world, node_budget=MCD_NODE_BUDGET, items=items, one_heading=one_heading
+        )
+        if coarse:
+            res, headings = coarse_mcr_grid(res, headings)
+    else:
+        res, headings = grid_size(
+            world,
+            node_budget=MCD_NODE_BUDGET // 2 if coarse else MCD_NODE_BUDGET,
+            items=items,
+            one_heading=one_heading,
+            max_headings=COARSE_MCD_HEADINGS if coarse else PLANNER_HEADINGS,
+        )
     result = solve_mcd(
         world,
         res,

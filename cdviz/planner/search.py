@@ -37,7 +37,7 @@ from cdviz.planner.refine import (
     weighted_count,
     with_extras,
 )
-from cdviz.planner.rounds import run_round, with_fixed
+from cdviz.planner.rounds import run_round
 from cdviz.result import Plan, mcd_cost
 from cdviz.tolerances import OVERLAP_AREA
 from cdviz.verify import verify_plan
@@ -331,7 +331,7 @@ class _Run:
                 break
             fixed |= new
             rounds += 1
-            self.candidates(with_fixed(self.world, frozenset(fixed)), f"+repair{rounds}")
+            self.candidates(self.world.with_fixed(fixed), f"+repair{rounds}")
         return rounds
 
     # ------------------------------------------------------------ result

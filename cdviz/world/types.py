@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, TypeAlias
 
@@ -305,4 +305,14 @@ class World:
         """A copy with the obstacle of the same id replaced."""
         return dataclasses.replace(
             self, obstacles=tuple(obstacle if o.id == obstacle.id else o for o in self.obstacles)
+        )
+
+    def with_fixed(self, ids: Iterable[str]) -> World:
+        """A copy with the obstacles ``ids`` made fixed (a planner holds them where they are)."""
+        held = frozenset(ids)
+        return dataclasses.replace(
+            self,
+            obstacles=tuple(
+                dataclasses.replace(o, movable=False) if o.id in held else o for o in self.obstacles
+            ),
         )
