@@ -227,6 +227,15 @@ def test_mcd_searches_a_coarse_grid_over_headings_first():
         ("mcd", False, True),
         ("mcr", False, False),
     ]
+    # MCR searches the doors-only route too, priced by weight (it moves only doors).
+    from types import SimpleNamespace
+
+    from cdviz.planner.rounds import _searches
+
+    run = SimpleNamespace(budget_s=BUDGET, settings=doors.planner, objective="mcr")
+    turns = [o for _, _, o in _searches(run, doors) if o.get("turns_only")]
+    assert [o.get("coarse", False) for o in turns] == [False, True]
+    assert {o["price"] for o in turns} == {"weight"}
     # Bounded pushes, no doors: no such search.
     bounded = generate_world("bounded", 13, 0)
     assert not any(kind == "turns" for kind, _, _ in _queue(bounded, "mcd"))
@@ -266,6 +275,10 @@ def test_a_route_only_the_doors_clear_is_searched_and_driven_it_displaces_nothin
     assert plan.verified and verify_plan(world, plan) == ()
     assert {d.id for d in plan.displaced} <= doors
     assert mcd_cost(world, plan) == 0.0
+    # The MCR search of it (priced by weight) is the same route, moving only doors.
+    by_weight = mcd_route(world, turns_only=True, coarse=coarse, price="weight", time_limit=BUDGET)
+    assert by_weight is not None and by_weight.name.startswith("mcdw-turns")
+    assert set(by_weight.obstacle_ids) <= doors
     # It never pushes: on the other grid of s43-005 no doors-only passage lines up, so
     # it has no route, where the search free to push everything has one that pushes.
     if coarse:

@@ -225,17 +225,22 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         # disk 0.135 m), and on 54 limited worlds (seeds 13, 16, 17) it was 4 better,
         # 1 worse (+0.01 m), with the worst first verified plan unchanged.
         mcd.insert(2 if limited else 0, ("MCD coarse", "mcd", {**over_headings, "coarse": True}))
-    if run.objective == "mcd" and _turns_can_clear(world):
-        # Turns cost nothing in MCD: a search with only the rotate-only obstacles free
-        # to move (the rest held fixed) finds a route the doors alone clear, if its
-        # grid sees one, in 0.03-0.4 s (two items, not six), on the planner's grid and
-        # the coarse MCR one. Right after the first displacement search (the quick one
-        # at the start heading, the first verified plan on doors-rotate), ahead of the
-        # full one over headings that finds the same route only when its exact search
-        # ends within its limit (doors-rotate-s23-001: 0.65-0.7 s in the planner, with
-        # 0.63 s allowed, so it returned a route pushing a disk 0.086 m in 2 of 3
-        # benchmark runs; doors-rotate-s43-005: no doors-only route on its grid).
-        turns = {**over_headings, "turns_only": True}
+    if _turns_can_clear(world):
+        # A search with only the rotate-only obstacles free to move (the rest held
+        # fixed) finds a route the doors alone clear, if its grid sees one, in 0.03-0.4 s
+        # (two items, not six), on the planner's grid and on the coarse MCR one. For MCD
+        # such a route displaces nothing (turns cost nothing there); for MCR it moves only
+        # doors, priced by weight. Right after the first displacement search (the quick
+        # one at the start heading, the first verified plan on doors-rotate), ahead of the
+        # full one over headings, which finds the same route only when its exact search
+        # ends within its limit (doors-rotate-s23-001: 0.65-0.7 s in the planner with
+        # 0.63 s allowed, so it returned a route pushing a disk 0.086 m in 2 of 3 benchmark
+        # runs) and its grid sees it (doors-rotate-s43-005: no doors-only route on the
+        # planner's grid, one on the coarse MCR grid). On the 30 doors-rotate worlds of
+        # seeds 23, 29, 37, 41 and 43 (two runs each, alternating): MCD 27 -> 30 at 0 m,
+        # MCR 3 better (3 -> 2), none worse in either.
+        price = "weight" if run.objective == "mcr" else "distance"
+        turns = {**over_headings, "turns_only": True, "price": price}
         mcd[1:1] = [
             ("MCD turns", "mcd", turns),
             ("MCD turns coarse", "mcd", {**turns, "coarse": True}),

@@ -261,7 +261,8 @@ def mcd_route(
     ``coarse``: over :data:`COARSE_MCD_HEADINGS` headings on half the nodes, named
     ``mcd-c`` (built in about half the time: a route sooner, and a different one).
     ``turns_only``: only the rotate-only obstacles may move, every other movable one is
-    held fixed, named ``mcd-turns``. MCD counts no turns, so where turning the doors
+    held fixed, named ``mcd-turns`` (``mcdw-turns`` by weight: an MCR route that moves
+    only doors). MCD counts no turns, so where turning the doors
     clears a route that plan displaces nothing; with their few candidates alone the
     search takes a fraction of the full one's time (doors-rotate-s23-001: 0.2 s, where
     the full search over headings needs 0.45-0.7 s and, cut by its limit, returns a
@@ -283,7 +284,7 @@ def mcd_route(
         return None
     distances = _mcd_distances(world)
     items = len(world.movable) * (1 + 8 * len(distances))
-    base = "mcdw" if price == "weight" else "mcd-turns" if turns_only else "mcd"
+    base = ("mcdw" if price == "weight" else "mcd") + ("-turns" if turns_only else "")
     name = f"{base}-1h" if one_heading else (f"{base}-c" if coarse else base)
     if turns_only:
         res, headings = grid_size(
