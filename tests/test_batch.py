@@ -351,6 +351,64 @@ def test_experiments_on_the_cluster_match_the_serial_run(tmp_path: Path) -> None
     assert _without_timings(again["experiments"]) == _without_timings(parallel["experiments"])
 
 
+def test_ctrl_c_while_the_cluster_starts_exits_130_with_no_traceback(tmp_path: Path) -> None:
+    """SIGINT while the local cluster is still starting (its worker processes are being
+    spawned): `cdviz batch` exits 130 with no traceback, and leaves no process behind.
+    Interrupted inside ``LocalCluster(...)``, the half-started cluster was closed by
+    distributed's exit hook, which failed with ``AssertionError: Status.init`` and a
+    traceback after the clean summary (failed so twice before the fix)."""
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    small_worlds(tmp_path / "worlds", count=2, seed=9)
+    command = [
+        sys.executable,
+        "-m",
+        "cdviz",
+        "batch",
+        str(tmp_path / "worlds"),
+        "--objectives",
+        "mcd",
+        "--workers",
+        "2",
+        "--out",
+        str(tmp_path / "r.sqlite"),
+        "--no-progress",
+    ]
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # see below
+    try:
+        process = subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
+    finally:
+        signal.signal(signal.SIGINT, before)
+    spawned: list[psutil.Process] = []
+    try:
+        parent = psutil.Process(process.pid)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not spawned and process.poll() is None:
+            # The cluster's worker processes are multiprocessing children.
+            spawned = [
+                child
+                for child in parent.children(recursive=True)
+                if "multiprocessing" in " ".join(child.cmdline())
+            ]
+            time.sleep(0.02)
+        assert spawned, "no worker process was started before the deadline"
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=120)
+    finally:
+        process.kill()
+    assert process.returncode == 130, output
+    assert "tasks to run" not in output, output  # the signal came before the cluster was up
+    assert "Traceback" not in output and "Exception ignored" not in output, output
+    time.sleep(1.0)
+    assert not [p for p in spawned if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+
+
 def test_ctrl_c_stops_cleanly_and_keeps_finished_rows(tmp_path: Path) -> None:
     """SIGINT to a running `cdviz batch` exits 130 soon, says so, and every row stored
     before the signal is still in the file; the rest run on the next invocation."""

@@ -30,7 +30,8 @@ import logging
 import os
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -166,6 +167,31 @@ def _warm_up_report(dask_worker: Any) -> dict[str, Any]:
     return dict(getattr(dask_worker, "cdviz_warm_up", {}))
 
 
+@contextmanager
+def _closing_clusters_left_half_started() -> Iterator[None]:
+    """Close the clusters the block started if it ends with an exception.
+
+    A Ctrl-C inside ``LocalCluster(...)`` returns no object to close, but the cluster is
+    already in distributed's registry; at exit distributed's hook closes it and fails
+    with a traceback (``AssertionError: Status.init``) after the clean "interrupted"
+    line. Clusters that existed before the block (a caller's own) are left alone; the
+    ones closed here are marked closed, so the hook passes them by.
+    """
+    from distributed.core import Status
+    from distributed.deploy.spec import SpecCluster
+
+    registry = getattr(SpecCluster, "_instances", ())
+    before = set(registry)
+    try:
+        yield
+    except BaseException:
+        for cluster in [c for c in list(registry) if c not in before]:
+            with suppress(Exception):
+                cluster.close(timeout=5)
+            cluster.status = Status.closed
+        raise
+
+
 class Engine:
     """One run: the client, the store, the queue; :meth:`run` does the work."""
 
@@ -244,13 +270,14 @@ class Engine:
             self.client = Client(self.study.scheduler, timeout=30)
         else:
             workers = self.study.workers or default_workers()
-            self.cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=":0",
-                silence_logs=logging.ERROR,
-            )
+            with _closing_clusters_left_half_started():
+                self.cluster = LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=":0",
+                    silence_logs=logging.ERROR,
+                )
             self.client = Client(self.cluster)
         self.outcome.dashboard = self.client.dashboard_link
         examples = warm_up_examples(self.todo) if self.warm is None else self.warm
