@@ -11,6 +11,8 @@ import json
 import os
 import signal
 import sqlite3
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -351,40 +353,40 @@ def test_experiments_on_the_cluster_match_the_serial_run(tmp_path: Path) -> None
     assert _without_timings(again["experiments"]) == _without_timings(parallel["experiments"])
 
 
+def start_batch(worlds: Path, out: Path, *options: str) -> subprocess.Popen[str]:
+    """`cdviz batch worlds --out out --no-progress *options` in a child process, its
+    output piped, with SIGINT at its default disposition as at a terminal.
+
+    A shell without job control starts background jobs with SIGINT ignored, and a child
+    inherits that (Python then installs no KeyboardInterrupt handler): run from such a
+    job, the study ignored the signal and ended with 0. A handled signal (not an ignored
+    one) is reset to the default in a child, so the handler is set just around the start.
+    """
+    command = [sys.executable, "-m", "cdviz", "batch", str(worlds), *options]
+    command += ["--out", str(out), "--no-progress"]
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
 def test_ctrl_c_while_the_cluster_starts_exits_130_with_no_traceback(tmp_path: Path) -> None:
     """SIGINT while the local cluster is still starting (its worker processes are being
     spawned): `cdviz batch` exits 130 with no traceback, and leaves no process behind.
     Interrupted inside ``LocalCluster(...)``, the half-started cluster was closed by
     distributed's exit hook, which failed with ``AssertionError: Status.init`` and a
-    traceback after the clean summary (failed so twice before the fix)."""
-    import subprocess
-    import sys
+    traceback after the clean summary (failed so 4 of 4 times before the fix)."""
     import time
 
     import psutil
 
     small_worlds(tmp_path / "worlds", count=2, seed=9)
-    command = [
-        sys.executable,
-        "-m",
-        "cdviz",
-        "batch",
-        str(tmp_path / "worlds"),
-        "--objectives",
-        "mcd",
-        "--workers",
-        "2",
-        "--out",
-        str(tmp_path / "r.sqlite"),
-        "--no-progress",
-    ]
-    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # see below
-    try:
-        process = subprocess.Popen(
-            command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-        )
-    finally:
-        signal.signal(signal.SIGINT, before)
+    process = start_batch(
+        tmp_path / "worlds", tmp_path / "r.sqlite", "--objectives", "mcd", "--workers", "2"
+    )
     spawned: list[psutil.Process] = []
     try:
         parent = psutil.Process(process.pid)
@@ -412,40 +414,20 @@ def test_ctrl_c_while_the_cluster_starts_exits_130_with_no_traceback(tmp_path: P
 def test_ctrl_c_stops_cleanly_and_keeps_finished_rows(tmp_path: Path) -> None:
     """SIGINT to a running `cdviz batch` exits 130 soon, says so, and every row stored
     before the signal is still in the file; the rest run on the next invocation."""
-    import subprocess
-    import sys
     import time
 
     worlds = small_worlds(tmp_path / "worlds", count=6, seed=9)
     out = tmp_path / "r.sqlite"
-    command = [
-        sys.executable,
-        "-m",
-        "cdviz",
-        "batch",
-        str(tmp_path / "worlds"),
+    process = start_batch(
+        tmp_path / "worlds",
+        out,
         "--objectives",
         "mcd,mcr",
         "--horizon",
         "11,15",
         "--workers",
         "2",
-        "--out",
-        str(out),
-        "--no-progress",
-    ]
-    # A shell without job control starts background jobs with SIGINT ignored, and a
-    # child inherits that (Python then installs no KeyboardInterrupt handler): run from
-    # such a job, the study ignored the signal and ended with 0. Ctrl-C at a terminal is
-    # SIGINT at its default disposition, so the study starts with that: a handled signal
-    # (not an ignored one) is reset to the default in a child.
-    before = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        process = subprocess.Popen(
-            command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-        )
-    finally:
-        signal.signal(signal.SIGINT, before)
+    )
     try:
         deadline = time.monotonic() + 240
         stored: list[tuple[str, str]] = []

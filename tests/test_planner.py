@@ -170,21 +170,26 @@ def test_mcd_starts_no_mpc_run_it_has_no_time_for():
     assert "paper" in roomy, roomy
 
 
-def _queue(world: World, objective: str) -> list[tuple[str, bool, bool]]:
-    """The search process's queue for ``world``: (kind, one_heading, coarse) in order,
-    kind ``turns`` for a displacement search with only the rotate-only obstacles free."""
+def _planned(world: World, objective: str) -> list[tuple[str, str, dict]]:
+    """The round's searches for ``world``, (label, kind, options) in the worker's order."""
     from types import SimpleNamespace
 
     from cdviz.planner.rounds import _searches
 
     run = SimpleNamespace(budget_s=BUDGET, settings=world.planner, objective=objective)
+    return _searches(run, world)
+
+
+def _queue(world: World, objective: str) -> list[tuple[str, bool, bool]]:
+    """The search process's queue for ``world``: (kind, one_heading, coarse) in order,
+    kind ``turns`` for a displacement search with only the rotate-only obstacles free."""
     return [
         (
             "turns" if options.get("turns_only") else kind,
             options["one_heading"],
             options.get("coarse", False),
         )
-        for _, kind, options in _searches(run, world)
+        for _, kind, options in _planned(world, objective)
     ]
 
 
@@ -228,12 +233,7 @@ def test_mcd_searches_a_coarse_grid_over_headings_first():
         ("mcr", False, False),
     ]
     # MCR searches the doors-only route too, priced by weight (it moves only doors).
-    from types import SimpleNamespace
-
-    from cdviz.planner.rounds import _searches
-
-    run = SimpleNamespace(budget_s=BUDGET, settings=doors.planner, objective="mcr")
-    turns = [o for _, _, o in _searches(run, doors) if o.get("turns_only")]
+    turns = [o for _, _, o in _planned(doors, "mcr") if o.get("turns_only")]
     assert [o.get("coarse", False) for o in turns] == [False, True]
     assert {o["price"] for o in turns} == {"weight"}
     # Bounded pushes, no doors: no such search.
