@@ -611,10 +611,10 @@ def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_veri
     """MCR on a world of bounded pushes (bounded-s13-002): the MCR routes and the MPC
     ignore the bounds, and most run into an obstacle stage 2 cannot move far enough.
     Until some plan verifies, every other run in this process is a step of the depth
-    search (it knows each limit and learns from stage 2), but for the exact searches
-    with the unclearable obstacles fixed, which go first when due (the next test); the
-    first run here is a depth step. The worker runs both displacement searches before
-    MCR over headings (fine, then coarse). The plan verifies (exact shapely checks)."""
+    search (it knows each limit and learns from stage 2) rather than one exact search
+    after another with one more obstacle fixed; the first run here is a depth step. The
+    worker runs both displacement searches before MCR over headings (fine, then coarse).
+    The plan verifies (exact shapely checks)."""
     from cdviz.generate import generate_world
 
     world = generate_world("bounded", 13, 2)
@@ -641,37 +641,7 @@ def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_veri
     first = next(k for k, c in enumerate(tried) if c["verified"])
     runs = [c["name"] for c in tried[: first + 1] if here(c)]
     for a, b in zip(runs[:-1], runs[1:], strict=True):
-        assert a.startswith("depth") or b.startswith(("depth", "mcr-fixed")), runs
-
-
-@needs_worker
-def test_mcr_runs_the_search_with_the_unclearable_obstacles_fixed_as_soon_as_one_is_found():
-    """MCR on bounded-s43-005 (bounded pushes, clustered obstacles with little room):
-    the first depth route runs into an obstacle stage 2 cannot clear, and so does each
-    exact MCR route in turn. Each time a search with those obstacles fixed fails on a
-    new one, the next run in this process is the search with that one fixed too, not a
-    depth step first (one takes 0.1-0.2 s; here such a search gave the first verified
-    plan, at 0.46-0.49 s where alternating with depth steps took 0.67-1.0 s). The plan
-    verifies (exact checks), each push within its bound."""
-    from cdviz.generate import generate_world
-    from cdviz.planner.rounds import LIMIT_FIXES
-
-    world = for_mcr(generate_world("bounded", 43, 5))
-    plan = solve(world, time_budget=2.0)
-    assert plan.verified, plan.problems
-    assert verify_plan(world, plan) == ()
-    for d in plan.displaced:
-        assert d.distance <= world.obstacle(d.id).max_displacement + 1e-6
-    tried = metric(plan, "candidates")
-    first = next(k for k, c in enumerate(tried) if c["verified"])
-    runs = [c for c in tried if not c["name"].endswith("/drive") or "fixed" in c["name"]]
-    assert runs[0]["name"].startswith("depth") and not runs[0]["verified"], runs[0]
-    assert tried[first]["name"].startswith("mcr-fixed"), [c["name"] for c in tried]
-    for a, b in zip(runs[:-1], runs[1:], strict=False):
-        fixed = a["name"].startswith("mcr-fixed")
-        if fixed and "not displaced" in a["note"] and f"fixed{LIMIT_FIXES}/" not in a["name"]:
-            # it fixed every obstacle known unclearable when it started: this one is new
-            assert b["name"].startswith("mcr-fixed"), [c["name"] for c in runs]
+        assert a.startswith("depth") or b.startswith("depth"), runs
 
 
 def test_a_shortcut_test_of_the_pieces_decides_as_the_test_of_their_union():

@@ -520,8 +520,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         # MCR: while no plan verifies, every other run here is a depth step (the depth
         # map knows each motion limit and learns what stage 2 could not clear; the MCR
         # routes and the MPC runs ignore limits, and on a world of bounded obstacles
-        # may fail for seconds). A search with the unclearable obstacles fixed, when one
-        # is due, still goes first (below).
+        # may fail for seconds).
         return (
             run.objective == "mcr" and depth_ready() and not depth_last and not run.verified_plans()
         )
@@ -550,16 +549,7 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         if shrink is not None and not (shrunk_last and depth):
             shrinkable = shrink.pick(run.verified_plans(), run.time_left())
         unclearable = fixable() if fixes else None
-        # A fixed search that is due (stage 2 found a new unclearable obstacle) runs ahead
-        # of a depth turn: one exact search at the start heading fixing each obstacle as
-        # it is found takes 0.1-0.2 s, and such a run often verifies where a depth step,
-        # learning the same thing one route at a time, does not yet (bounded-s43-005:
-        # first verified plan 0.67-1.0 s, ahead of the depth step 0.46-0.49 s). On the
-        # 204 MCR worlds of seeds 13, 17, 29 (limited motions) and 37, 43 (every family),
-        # two runs each alternating, no weighted count changed and the worst first
-        # verified plan per suite went 1.00, 0.67, 0.32, 0.41 -> 0.76, 0.46, 0.44, 0.35 s
-        # (LIMIT_FIXES bounds how many run).
-        if depth and depth_steps < first_depth or (unclearable is None and depth_turn()):
+        if depth and depth_steps < first_depth or depth_turn():
             depth_step()
             continue
         depth_last = False
