@@ -71,6 +71,32 @@ def test_feedback_avoids_what_stage_two_could_not_clear():
     assert verify_plan(world, second) == ()
 
 
+def test_a_search_starts_from_the_depth_limits_another_search_learnt():
+    """The lower gap's disk may move only 0.1 m and lies against the wall: the robot
+    grazes it 0.05 m deep, within the bound, but there is no room to push it clear, so
+    the first route fails and the search limits how deep a route may go into it. A second
+    search started from that search's limits (MCD's search over headings after the quick
+    one) takes the upper gap at once and verifies, pushing the plug; one started afresh
+    runs into the same disk. Only the limits carry over, not the cost factors."""
+    world = two_gaps(
+        Obstacle("plug", Circle(0.5), pose=(5.0, 1.5, 0.0)),
+        Obstacle("graze", Circle(0.225), pose=(5.0, -1.225, 0.0), max_displacement=0.1),
+    )
+    quick = FeedbackSearch(world, world.planner, one_heading=True)
+    failed = quick.next()
+    assert [oid for oid, _ in failed.unresolved] == ["graze"]
+    assert quick.limits == {"graze": pytest.approx(0.05)}
+
+    taught = FeedbackSearch(world, world.planner, limits_from=quick)
+    plan = taught.next()
+    assert plan.verified, plan.problems
+    assert verify_plan(world, plan) == ()
+    assert [d.id for d in plan.displaced] == ["plug"]
+    assert taught.factors.keys() <= {"plug"}  # graze's raised factor stayed with quick
+    fresh = FeedbackSearch(world, world.planner).next()
+    assert [oid for oid, _ in fresh.unresolved] == ["graze"]
+
+
 def test_feedback_search_ends_when_no_new_route_exists():
     """With one way through, the search proposes it once and then says it has no new
     route (it never repeats an obstacle set)."""

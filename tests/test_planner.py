@@ -193,6 +193,26 @@ def _queue(world: World, objective: str) -> list[tuple[str, bool, bool]]:
     ]
 
 
+@pytest.mark.parametrize("objective", ["mcd", "mcr"])
+def test_mcd_depth_search_over_headings_starts_from_the_quick_ones_limits(objective):
+    """A box robot on a world of bounded pushes gets two depth searches, at the start
+    heading and over headings. For MCD the second starts from the depth limits the first
+    learnt (:class:`FeedbackSearch` ``limits_from``); for MCR each learns alone."""
+    from types import SimpleNamespace
+
+    from cdviz.generate import generate_world
+    from cdviz.planner.rounds import _depth_searches
+
+    world = generate_world("bounded", 43, 5)
+    assert not isinstance(world.robot.shape, Circle)
+    run = SimpleNamespace(settings=world.planner, objective=objective, cache=None)
+    searches, _ = _depth_searches(run, world)
+    quick, over = searches
+    assert quick.one_heading and not over.one_heading
+    assert quick.limits_from is None
+    assert over.limits_from is (quick if objective == "mcd" else None)
+
+
 def test_mcd_searches_a_coarse_grid_over_headings_first():
     """MCD with a box robot: the worker's queue is the quick free-route (MCR) search,
     a coarse displacement search over headings (4 headings, half the nodes, its route

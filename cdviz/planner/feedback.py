@@ -55,6 +55,7 @@ class FeedbackSearch:
         *,
         one_heading: bool = False,
         cache: SolverCache | None = None,
+        limits_from: FeedbackSearch | None = None,
     ):
         self.world = world
         self.settings = settings
@@ -64,6 +65,8 @@ class FeedbackSearch:
         self.factors: dict[str, float] = {}
         self.unclearable: dict[str, int] = {}
         self.limits: dict[str, float] = {}
+        self.limits_from = limits_from
+        """A search whose depth limits this one starts from (:meth:`next`)."""
         self.seen: set[tuple[str, ...]] = set()
         self.steps = 0
         self.kappa_index = 0
@@ -128,6 +131,12 @@ class FeedbackSearch:
         if self.steps >= MAX_STEPS:
             self.exhausted = True
             raise CdvizError(f"{self.name}: {MAX_STEPS} routes tried")
+        if self.steps == 0 and self.limits_from is not None:
+            # A bounded obstacle the other search found stage 2 could not move far enough
+            # is as shallow a limit here; only the limits: its cost factors and the
+            # obstacles it avoids stay its own (shared, the two searches found the same
+            # routes, and MCD got worse on 23 of 132 worlds of seeds 37 and 43).
+            self.limits = dict(self.limits_from.limits)
         self.steps += 1
         found = self._next_route(cancel)
         if can_drive(self.world):

@@ -343,9 +343,23 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
         # prices the push can take a second; a depth route knows room and is driven
         # and verified in about 0.1 s.
         return deque([FeedbackSearch(world, run.settings, one_heading=True, cache=run.cache)]), 0
-    searches = deque(
-        FeedbackSearch(world, run.settings, one_heading=oh, cache=run.cache) for oh in _quick(world)
-    )
+    searches: deque[FeedbackSearch] = deque()
+    for one_heading in _quick(world):
+        # MCD: the search over headings starts from the depth limits the quick one has
+        # learnt by then (bounded obstacles stage 2 could not move far enough). On
+        # bounded-s43-005 its first route otherwise went as deep into the clustered
+        # obstacle the quick route had just failed on, and the first verified plan came
+        # only at the fourth depth step (0.66-1.09 s; with the limits 0.28 s, and 0.585 ->
+        # 0.508 m). On the 72 bounded MCD worlds of seeds 13-59 (two runs each, alternating)
+        # the rest moved within run-to-run noise (5 / 5, 2 / 1, 2 / 2, 1 / 1 better /
+        # worse); for MCR (the same worlds) the summed counts came 108 -> 109, 106 -> 108,
+        # 56 -> 58, 59 -> 58, so it keeps its own.
+        teacher = searches[0] if searches and run.objective == "mcd" else None
+        searches.append(
+            FeedbackSearch(
+                world, run.settings, one_heading=one_heading, cache=run.cache, limits_from=teacher
+            )
+        )
     return searches, DEPTH_FIRST_STEPS if run.objective == "mcd" else 1
 
 
