@@ -973,3 +973,14 @@ def test_with_fixed_holds_exactly_the_named_obstacles_and_leaves_the_world_as_it
             assert after == before
     assert {o.id for o in world.movable} - {o.id for o in held.movable} == named
     assert all(o.movable for o in world.obstacles if o.id in named)  # the original as it was
+
+
+def test_only_a_movable_non_circular_rotate_only_obstacle_turns_in_place() -> None:
+    """``turns_in_place`` (what the doors-only search frees and what gets turn candidates):
+    a movable rotate-only box does; a rotate-only disk (a turn about its centre moves
+    nothing), a fixed rotate-only box and a rigid box do not."""
+    door = Obstacle("door", Box((1.0, 0.1)), pose=(0.0, 0.0, 0.0), motion="rotate")
+    assert door.turns_in_place
+    assert not Obstacle("disk", Circle(0.3), pose=(0.0, 0.0, 0.0), motion="rotate").turns_in_place
+    assert not dataclasses.replace(door, movable=False).turns_in_place
+    assert not dataclasses.replace(door, motion="rigid").turns_in_place

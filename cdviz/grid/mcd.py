@@ -38,7 +38,7 @@ from cdviz.grid.outcome import Decode, finish
 from cdviz.grid.result import Method, ReferenceResult
 from cdviz.grid.search import bits
 from cdviz.tolerances import OVERLAP_AREA
-from cdviz.world import Circle, Obstacle, World
+from cdviz.world import Obstacle, World
 
 Price = Literal["distance", "weight"]
 """What a candidate costs: its displacement (MCD), or its obstacle's weight (MCR)."""
@@ -133,7 +133,7 @@ def candidates(
                     continue
                 dx, dy = mx * resolution, my * resolution
                 raw.setdefault((x + dx, y + dy, th), math.hypot(dx, dy))
-    elif obstacle.motion == "rotate" and not isinstance(obstacle.shape, Circle):
+    elif obstacle.turns_in_place:
         for a in angles:
             for sgn in (1.0, -1.0):
                 raw.setdefault((x, y, th + sgn * a), obstacle.shape.extent * a)

@@ -370,7 +370,7 @@ class DepthMap:
                 # Deeper than it may move: that pose cannot be cleared by this obstacle.
                 for h, d in enumerate(depth):
                     blocked[h, iy, ix] |= d > o.max_displacement
-            if o.motion == "rotate" and not isinstance(o.shape, Circle):
+            if o.turns_in_place:
                 # A rotate-only obstacle clears a pose only if some turn it can make
                 # (clear of the rest of the world) leaves that pose: else block it.
                 clear = _clearable_by_turning(world, o, grid, body, iy, ix, pad, shared)

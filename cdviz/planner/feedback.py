@@ -132,10 +132,10 @@ class FeedbackSearch:
             self.exhausted = True
             raise CdvizError(f"{self.name}: {MAX_STEPS} routes tried")
         if self.steps == 0 and self.limits_from is not None:
-            # A bounded obstacle the other search found stage 2 could not move far enough
-            # is as shallow a limit here; only the limits: its cost factors and the
-            # obstacles it avoids stay its own (shared, the two searches found the same
-            # routes, and MCD got worse on 23 of 132 worlds of seeds 37 and 43).
+            # What stage 2 could not move far enough there, it cannot here either. Only the
+            # limits: the cost factors and avoided obstacles stay each search's own (shared
+            # too, the two searches found the same routes, and MCD got worse on 14-23 of
+            # 132 worlds of seeds 37 and 43).
             self.limits = dict(self.limits_from.limits)
         self.steps += 1
         found = self._next_route(cancel)

@@ -24,7 +24,7 @@ from cdviz.planner.depth import DepthMap
 from cdviz.planner.feedback import FeedbackSearch
 from cdviz.planner.pool import Found, Searches
 from cdviz.planner.refine import can_drive, drive_route, follow_route, preview_route
-from cdviz.planner.routes import COARSE_MCR_SPACING, Route, grid_size, mcr_route, turns_in_place
+from cdviz.planner.routes import COARSE_MCR_SPACING, Route, grid_size, mcr_route
 from cdviz.planner.shrink import Shrink
 from cdviz.result import Plan
 from cdviz.world import Circle, PlannerSettings, World
@@ -154,7 +154,7 @@ def _turns_can_clear(world: World) -> bool:
     """Whether some movable obstacle moves only by turning (a rotate-only door) and some
     other must otherwise be pushed: then a route the turns alone clear is a search of its
     own (:func:`routes.mcd_route` ``turns_only``)."""
-    turning = [turns_in_place(o) for o in world.movable]
+    turning = [o.turns_in_place for o in world.movable]
     return any(turning) and not all(turning)
 
 
@@ -354,10 +354,14 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
         # the rest moved within run-to-run noise (5 / 5, 2 / 1, 2 / 2, 1 / 1 better /
         # worse); for MCR (the same worlds) the summed counts came 108 -> 109, 106 -> 108,
         # 56 -> 58, 59 -> 58, so it keeps its own.
-        teacher = searches[0] if searches and run.objective == "mcd" else None
+        limits_from = searches[0] if searches and run.objective == "mcd" else None
         searches.append(
             FeedbackSearch(
-                world, run.settings, one_heading=one_heading, cache=run.cache, limits_from=teacher
+                world,
+                run.settings,
+                one_heading=one_heading,
+                cache=run.cache,
+                limits_from=limits_from,
             )
         )
     return searches, DEPTH_FIRST_STEPS if run.objective == "mcd" else 1

@@ -40,7 +40,7 @@ from cdviz.grid import (
 )
 from cdviz.grid.mcd import Price
 from cdviz.tolerances import OVERLAP_AREA
-from cdviz.world import Circle, Obstacle, World
+from cdviz.world import World
 
 NODE_BUDGET = 120_000
 """Grid nodes (x, y, heading) an MCR search may use; the resolution grows to fit."""
@@ -229,11 +229,6 @@ def _at_heading(
     )
 
 
-def turns_in_place(obstacle: Obstacle) -> bool:
-    """A rotate-only obstacle a turn can move (not a circle): what MCD moves for free."""
-    return obstacle.motion == "rotate" and not isinstance(obstacle.shape, Circle)
-
-
 def _mcd_distances(world: World) -> tuple[float, ...]:
     """Push distances for the displacement search, fewer when there are many obstacles."""
     full = default_distances(world)
@@ -260,8 +255,8 @@ def mcd_route(
     ``one_heading``: at the start heading only (:func:`grid_size`), named ``mcd-1h``.
     ``coarse``: over :data:`COARSE_MCD_HEADINGS` headings on half the nodes, named
     ``mcd-c`` (built in about half the time: a route sooner, and a different one).
-    ``turns_only``: only the rotate-only obstacles may move, every other movable one is
-    held fixed, named ``mcd-turns`` (``mcdw-turns`` by weight: an MCR route that moves
+    ``turns_only``: only the obstacles that turn in place may move
+    (:attr:`~cdviz.world.Obstacle.turns_in_place`), every other movable one is held fixed, named ``mcd-turns`` (``mcdw-turns`` by weight: an MCR route that moves
     only doors). MCD counts no turns, so where turning the doors
     clears a route that plan displaces nothing; with their few candidates alone the
     search takes a fraction of the full one's time (doors-rotate-s23-001: 0.2 s, where
@@ -279,27 +274,23 @@ def mcd_route(
     """
     started = time.perf_counter()
     if turns_only:
-        world = world.with_fixed(o.id for o in world.movable if not turns_in_place(o))
+        world = world.with_fixed(o.id for o in world.movable if not o.turns_in_place)
     if not world.movable:
         return None
     distances = _mcd_distances(world)
     items = len(world.movable) * (1 + 8 * len(distances))
     base = ("mcdw" if price == "weight" else "mcd") + ("-turns" if turns_only else "")
     name = f"{base}-1h" if one_heading else (f"{base}-c" if coarse else base)
-    if turns_only:
-        res, headings = grid_size(
-            world, node_budget=MCD_NODE_BUDGET, items=items, one_heading=one_heading
-        )
-        if coarse:
-            res, headings = coarse_mcr_grid(res, headings)
-    else:
-        res, headings = grid_size(
-            world,
-            node_budget=MCD_NODE_BUDGET // 2 if coarse else MCD_NODE_BUDGET,
-            items=items,
-            one_heading=one_heading,
-            max_headings=COARSE_MCD_HEADINGS if coarse else PLANNER_HEADINGS,
-        )
+    coarse_mcd = coarse and not turns_only  # turns only: its coarse grid is the MCR one
+    res, headings = grid_size(
+        world,
+        node_budget=MCD_NODE_BUDGET // 2 if coarse_mcd else MCD_NODE_BUDGET,
+        items=items,
+        one_heading=one_heading,
+        max_headings=COARSE_MCD_HEADINGS if coarse_mcd else PLANNER_HEADINGS,
+    )
+    if coarse and turns_only:
+        res, headings = coarse_mcr_grid(res, headings)
     result = solve_mcd(
         world,
         res,

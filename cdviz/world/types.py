@@ -187,6 +187,12 @@ class Obstacle:
         """Whether the planner may lift it away (movable, ``motion="remove"``)."""
         return self.movable and self.motion == "remove"
 
+    @property
+    def turns_in_place(self) -> bool:
+        """Whether the planner may move it only by turning it in place (movable,
+        ``motion="rotate"``, not a circle: turning a disk about its centre moves nothing)."""
+        return self.movable and self.motion == "rotate" and not isinstance(self.shape, Circle)
+
     def move_problems(self, distance: float, turn: float) -> list[str]:
         """What a move of its pose origin by ``distance`` [m], turning by ``turn`` [rad],
         breaks of its ``motion`` and ``max_displacement`` (empty: allowed). A removal is
