@@ -213,14 +213,15 @@ def test_mcd_depth_search_over_headings_starts_from_the_quick_ones_limits(object
     assert over.limits_from is (quick if objective == "mcd" else None)
 
 
-def test_mcd_searches_a_coarse_grid_over_headings_first():
+def test_mcd_searches_the_full_grid_over_headings_first():
     """MCD with a box robot: the worker's queue is the quick free-route (MCR) search,
-    a coarse displacement search over headings (4 headings, half the nodes, its route
-    named ``mcd-c``), the one at the start heading, the full one over headings, then MCR
-    over headings (third, the full search over headings often came in after the budget,
-    and only searches over headings plan turns). With limited motions (rotate-only
-    doors) the quick one at the start heading comes first, then the full one, then the
-    coarse one. A disk has one heading: MCR, then MCD.
+    the full displacement search over headings (the only one that plans turns on the
+    planner's grid: queued behind the others it came in after the budget on dense
+    fields, where its route was the best), the one at the start heading, a coarse one
+    over headings (4 headings, half the nodes, its route named ``mcd-c``), then MCR over
+    headings. With limited motions (rotate-only doors) the quick one at the start
+    heading comes first, then the full one, then the coarse one. A disk has one
+    heading: MCR, then MCD.
     The coarse route is a real search: it reaches the goal on tutorial."""
     from cdviz.generate import generate_world
     from cdviz.planner.routes import COARSE_MCD_HEADINGS, mcd_route
@@ -229,9 +230,9 @@ def test_mcd_searches_a_coarse_grid_over_headings_first():
     assert not isinstance(world.robot.shape, Circle)
     assert _queue(world, "mcd") == [
         ("mcr", True, False),
-        ("mcd", False, True),
-        ("mcd", True, False),
         ("mcd", False, False),
+        ("mcd", True, False),
+        ("mcd", False, True),
         ("mcr", False, False),
     ]
     disk = dataclasses.replace(

@@ -211,20 +211,38 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         else:
             mcd.append(("MCD", "mcd", common))
     if run.objective == "mcd" and len(quick) > 1:
-        # A non-circular robot gets a coarse displacement search over headings first
-        # (half the nodes, 4 headings: about 0.8 s where the full one takes 1.1-1.6 s),
-        # then the one at the start heading, then the full one: third in this queue the
-        # full search came in within the budget on only 34 of 60 worlds (seed 13), and
-        # it is the only displacement search that plans turns. With limited motions
-        # the one at the start heading goes first: there the depth routes often meet
-        # a door no turn clears, and that search takes about 0.1 s where the coarse one
-        # takes 0.5 s (first verified plan on doors-rotate, seeds 13-16: worst 0.87 ->
-        # 0.35 s; the plans' cost unchanged within run-to-run noise). Then the full one
-        # (0.45-0.6 s on doors-rotate), ahead of the coarse one: only it found the
-        # doors-only plan on doors-rotate-s13-004 (0 m, where the coarse route pushes a
-        # disk 0.135 m), and on 54 limited worlds (seeds 13, 16, 17) it was 4 better,
-        # 1 worse (+0.01 m), with the worst first verified plan unchanged.
-        mcd.insert(2 if limited else 0, ("MCD coarse", "mcd", {**over_headings, "coarse": True}))
+        # A non-circular robot also gets a coarse displacement search over headings
+        # (half the nodes, 4 headings: about 0.8 s where the full one takes 1.0-1.2 s).
+        # Without limited motions the full one goes first, then the one at the start
+        # heading, then the coarse one: it is the only displacement search that plans
+        # turns on the planner's grid, and behind the coarse and quick ones (0.6-0.8 s
+        # and 0.2-0.75 s on dense fields) it came in after the 1.8 s budget on dense
+        # circle fields, rooms and boxes, where its route was the best
+        # (circles-dense-s43-005: 5.52 -> 3.39 m, s43-002: 4.91 -> 3.33 m; the coarse
+        # grid sees no route on s43-005). This process's depth searches already cover
+        # the start heading and every heading. On the 72 MCD worlds of seeds 41 and 43
+        # with box robots and no limited motions (circle and box fields, polygons,
+        # doorways, rooms, robots; two runs each, alternating): 14 / 5 and 18 / 2 better
+        # / worse (the old order against itself: 2 / 6), summed displacement 78.3 ->
+        # 73.0 m and 79.7 -> 74.6 m, the worst first verified plan 0.38-0.48 s ->
+        # 0.43-0.45 s. (The coarse one second instead: 13 / 5 and 18 / 4.) On the same
+        # families of seeds 29 and 37: 9 / 10 and 14 / 6 (geometric mean of the ratios
+        # 1.01 and 0.99), within noise; there the coarse route was the best on some rooms
+        # (rooms-s37-004: 1.02 -> 1.29 m) and now comes in late.
+        # With limited motions the one at the start heading goes first: there the depth
+        # routes often meet a door no turn clears, and that search takes about 0.1 s
+        # where the coarse one takes 0.5 s (first verified plan on doors-rotate, seeds
+        # 13-16: worst 0.87 -> 0.35 s; the plans' cost unchanged within run-to-run
+        # noise). Then the full one (0.45-0.6 s on doors-rotate), ahead of the coarse one:
+        # only it found the doors-only plan on doors-rotate-s13-004 (0 m, where the coarse
+        # route pushes a disk 0.135 m), and on 54 limited worlds (seeds 13, 16, 17) it was
+        # 4 better, 1 worse (+0.01 m), with the worst first verified plan unchanged.
+        quick_mcd, full_mcd = mcd
+        coarse_mcd = ("MCD coarse", "mcd", {**over_headings, "coarse": True})
+        if limited:
+            mcd[:] = [quick_mcd, full_mcd, coarse_mcd]
+        else:
+            mcd[:] = [full_mcd, quick_mcd, coarse_mcd]
     if _turns_can_clear(world):
         # A search with only the rotate-only obstacles free to move (the rest held
         # fixed) finds a route the doors alone clear, if its grid sees one, in 0.03-0.4 s
