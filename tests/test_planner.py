@@ -269,6 +269,31 @@ def test_mcd_searches_the_full_grid_over_headings_first():
     assert np.allclose(coarse.path[-1], world.robot.goal)
 
 
+def test_the_mcd_queue_cuts_each_exact_search_short_after_its_greedy_pass():
+    """MCD with a box robot and no limited motions: each of the worker's displacement
+    searches runs its exact search for at most ``EXACT_AFTER_GREEDY_S`` after its greedy
+    pass (the searches behind it wait for it); with limited motions (rotate-only doors)
+    they keep their whole limit. ``exact_s`` is a real cut: on polygons-s43-001, at the
+    start heading, the exact search turns the greedy route (0.907 m) into the optimal one
+    (0.624 m) given time; cut at once, the route is the greedy one, not proved optimal."""
+    from cdviz.generate import generate_world
+    from cdviz.planner.rounds import EXACT_AFTER_GREEDY_S
+    from cdviz.planner.routes import mcd_route
+
+    cuts = [o.get("exact_s") for _, kind, o in _planned(load_world("tutorial"), "mcd")]
+    assert cuts == [None, EXACT_AFTER_GREEDY_S, EXACT_AFTER_GREEDY_S, EXACT_AFTER_GREEDY_S, None]
+    doors = generate_world("doors-rotate", 13, 0)
+    assert all("exact_s" not in o for _, _, o in _planned(doors, "mcd"))
+
+    world = generate_world("polygons", 43, 1)
+    greedy = []
+    cut = mcd_route(world, one_heading=True, time_limit=10.0, exact_s=0.0, on_greedy=greedy.append)
+    full = mcd_route(world, one_heading=True, time_limit=10.0)
+    assert cut is not None and full is not None and len(greedy) == 1
+    assert np.array_equal(cut.path, greedy[0].path) and cut.status == "time_limit"
+    assert full.status == "optimal" and full.cost < cut.cost - 0.1
+
+
 @pytest.mark.parametrize(("seed", "index", "coarse"), [(23, 1, False), (43, 5, True)])
 def test_a_route_only_the_doors_clear_is_searched_and_driven_it_displaces_nothing(
     seed: int, index: int, coarse: bool

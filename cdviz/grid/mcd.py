@@ -213,6 +213,7 @@ def solve_mcd(
     late_bound: bool = True,
     price: Price = "distance",
     on_greedy: Callable[[ReferenceResult], None] | None = None,
+    exact_s: float | None = None,
 ) -> ReferenceResult:
     """Least summed displacement over grid paths and candidate poses (resolution-optimal MCD).
 
@@ -243,6 +244,8 @@ def solve_mcd(
             obstacles cannot all be pushed anywhere); see :func:`candidates`.
         on_greedy: with ``exact``, called with the greedy pass's answer (status
             ``greedy``) before the exact search starts: a route to use meanwhile.
+        exact_s: the exact search gets at most this long [s] after the greedy pass
+            (within ``time_limit``); None: the whole of ``time_limit``.
     """
     t0 = time.perf_counter()
     if method not in ("exact", "greedy"):
@@ -290,6 +293,7 @@ def solve_mcd(
         decode=decode,
         cancel=cancel,
         late_bound=late_bound,
+        exact_s=exact_s,
         on_greedy=None
         if on_greedy is None
         else lambda greedy: on_greedy(_repriced(greedy, movable, groups)),

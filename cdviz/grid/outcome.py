@@ -55,6 +55,7 @@ def _run_searches(
     layout: Layout | None = None,
     late_bound: bool = True,
     on_greedy: Callable[[SearchOut], None] | None = None,
+    exact_s: float | None = None,
 ) -> _Searched:
     """The greedy pass, then (``exact``) best-first with the greedy cost as upper bound
     (with a ``layout``, MCD's candidate groups: rounds of :func:`cdviz.grid.lazy.lazy_search`).
@@ -64,12 +65,17 @@ def _run_searches(
     without it such a search returns the greedy path with the trivial bound 0.
 
     ``on_greedy``: called with the greedy pass's path when an exact search follows it
-    (an anytime caller can use that path while the exact one runs)."""
+    (an anytime caller can use that path while the exact one runs).
+
+    ``exact_s``: the exact search gets at most this long [s] after the greedy pass
+    (and never past ``deadline``); None: until ``deadline``."""
     # The greedy pass is one label per region (cheap) and always runs to the end, so
     # a time limit still returns a cover when one exists.
     g = search(graph, cost_of, greedy=True, deadline=math.inf, cancel=cancel)
     expanded, created = g.expanded, g.created
     late = not late_bound and time.perf_counter() > deadline
+    if exact_s is not None:
+        deadline = min(deadline, time.perf_counter() + exact_s)
     if on_greedy is not None and method == "exact" and g.found and not late:
         on_greedy(g)
     best = g
@@ -126,6 +132,7 @@ def finish(
     layout: Layout | None = None,
     late_bound: bool = True,
     on_greedy: Callable[[ReferenceResult], None] | None = None,
+    exact_s: float | None = None,
 ) -> ReferenceResult:
     """Search the graph and package the answer (or why there is none).
 
@@ -144,6 +151,7 @@ def finish(
         late_bound: see :func:`_run_searches`.
         on_greedy: with ``exact``, called with the greedy pass's answer (status
             ``greedy``, no bound) before the exact search starts.
+        exact_s: see :func:`_run_searches`.
     """
 
     def common(expanded: int, created: int, greedy_cost: float) -> dict[str, Any]:
@@ -196,6 +204,7 @@ def finish(
         layout,
         late_bound,
         greedy_found if on_greedy is not None else None,
+        exact_s,
     )
     best = run.best
     if not best.found:

@@ -77,6 +77,20 @@ MIN_SEARCH_S = 0.5
 """A grid search gets at least this long [s] (its greedy pass always finishes)."""
 
 
+EXACT_AFTER_GREEDY_S = 0.1
+"""MCD, non-circular robot, no limited motions: how long [s] each of the worker's
+displacement searches may run its exact search after its greedy pass. Of 152 such
+searches (seeds 37 and 43, run alone) whose greedy pass ended within the search's limit,
+the exact search changed the route on 4 (three at the start heading, one over headings);
+the rest of its 0.63 s went to proving the greedy route optimal (53) or to nothing,
+while the searches queued behind it waited: with the full search first, the coarse one
+came in late on rooms where its route was the best. ``planner.solve`` on the 144 MCD
+worlds of seeds 29, 37, 41 and 43 this applies to (box robots, no limited motions), the
+cut against the same order uncut, alternating: 9 / 4, 12 / 9 and (seeds 29 and 37) 8 / 2
+better / worse, geometric mean of the ratios 0.991, 1.007 and 0.974 (rooms-s37-004 1.29
+-> 1.02 m, the coarse route again)."""
+
+
 DEPTH_FIRST_STEPS = 2
 """MCD: feedback depth steps run before the paper's MPC and the route followers (a
 driven depth route is verified in a few tenths of a second and usually the best
@@ -228,7 +242,8 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         # 0.43-0.45 s. (The coarse one second instead: 13 / 5 and 18 / 4.) On the same
         # families of seeds 29 and 37: 9 / 10 and 14 / 6 (geometric mean of the ratios
         # 1.01 and 0.99), within noise; there the coarse route was the best on some rooms
-        # (rooms-s37-004: 1.02 -> 1.29 m) and now comes in late.
+        # (rooms-s37-004: 1.02 -> 1.29 m) and now comes in late (but see
+        # :data:`EXACT_AFTER_GREEDY_S`).
         # With limited motions the one at the start heading goes first: there the depth
         # routes often meet a door no turn clears, and that search takes about 0.1 s
         # where the coarse one takes 0.5 s (first verified plan on doors-rotate, seeds
@@ -242,7 +257,7 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         if limited:
             mcd[:] = [quick_mcd, full_mcd, coarse_mcd]
         else:
-            mcd[:] = [full_mcd, quick_mcd, coarse_mcd]
+            mcd[:] = [_exact_capped(s) for s in (full_mcd, quick_mcd, coarse_mcd)]
     if _turns_can_clear(world):
         # A search with only the rotate-only obstacles free to move (the rest held
         # fixed) finds a route the doors alone clear, if its grid sees one, in 0.03-0.4 s
@@ -272,6 +287,12 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         return mcr[:1] + mcd + mcr[1:]
     # MCR: every MCR search (quick, then over headings) before the displacement ones.
     return mcr + mcd
+
+
+def _exact_capped(search: tuple[str, str, dict]) -> tuple[str, str, dict]:
+    """The search with its exact part cut to :data:`EXACT_AFTER_GREEDY_S`."""
+    label, kind, options = search
+    return label, kind, {**options, "exact_s": EXACT_AFTER_GREEDY_S}
 
 
 def _early_search(planned: list[tuple[str, str, dict]]) -> int | None:

@@ -249,6 +249,7 @@ def mcd_route(
     cancel: Callable[[], bool] | None = None,
     price: Price = "distance",
     on_greedy: Callable[[Route], None] | None = None,
+    exact_s: float | None = None,
 ) -> Route | None:
     """The displacement-cost route (:func:`cdviz.grid.solve_mcd`); None when none.
 
@@ -271,6 +272,8 @@ def mcd_route(
     ``on_greedy``: called with the search's greedy route (its name ending ``-g``) before
     the exact search starts, which may take several times as long and often ends on
     the same path.
+    ``exact_s``: the exact search gets at most this long [s] after the greedy pass
+    (:func:`cdviz.grid.solve_mcd`); None: until ``time_limit``.
     """
     started = time.perf_counter()
     if turns_only:
@@ -301,6 +304,7 @@ def mcd_route(
         # A route needs no lower bound: past the time limit, return the greedy path.
         late_bound=False,
         price=price,
+        exact_s=exact_s,
         on_greedy=None
         if on_greedy is None
         else lambda greedy: _greedy_route(on_greedy, f"{name}-g", greedy, started),
