@@ -228,8 +228,8 @@ def _searches(run: Run, world: World) -> list[tuple[str, str, dict]]:
         # A non-circular robot also gets a coarse displacement search over headings
         # (half the nodes, 4 headings: about 0.8 s where the full one takes 1.0-1.2 s).
         # Without limited motions the full one goes first, then the one at the start
-        # heading, then the coarse one: it is the only displacement search that plans
-        # turns on the planner's grid, and behind the coarse and quick ones (0.6-0.8 s
+        # heading, then the coarse one: the full one is the only displacement search that
+        # plans turns on the planner's grid, and behind the coarse and quick ones (0.6-0.8 s
         # and 0.2-0.75 s on dense fields) it came in after the 1.8 s budget on dense
         # circle fields, rooms and boxes, where its route was the best
         # (circles-dense-s43-005: 5.52 -> 3.39 m, s43-002: 4.91 -> 3.33 m; the coarse

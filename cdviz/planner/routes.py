@@ -257,9 +257,10 @@ def mcd_route(
     ``coarse``: over :data:`COARSE_MCD_HEADINGS` headings on half the nodes, named
     ``mcd-c`` (built in about half the time: a route sooner, and a different one).
     ``turns_only``: only the obstacles that turn in place may move
-    (:attr:`~cdviz.world.Obstacle.turns_in_place`), every other movable one is held fixed, named ``mcd-turns`` (``mcdw-turns`` by weight: an MCR route that moves
-    only doors). MCD counts no turns, so where turning the doors
-    clears a route that plan displaces nothing; with their few candidates alone the
+    (:attr:`~cdviz.world.Obstacle.turns_in_place`), every other movable one is held
+    fixed, named ``mcd-turns`` (``mcdw-turns`` by weight: an MCR route that moves only
+    doors). MCD counts no turns, so where turning the doors clears a route that plan
+    displaces nothing; with their few candidates alone the
     search takes a fraction of the full one's time (doors-rotate-s23-001: 0.2 s, where
     the full search over headings needs 0.45-0.7 s and, cut by its limit, returns a
     route that pushes a disk). With ``coarse`` it runs on the coarse MCR grid
