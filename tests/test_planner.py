@@ -657,9 +657,8 @@ def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_veri
     """MCR on a world of bounded pushes (bounded-s13-002): the MCR routes and the MPC
     ignore the bounds, and most run into an obstacle stage 2 cannot move far enough.
     Until some plan verifies, every other run in this process is a step of the depth
-    search (it knows each limit and learns from stage 2), the first run here one; only
-    an exact search with the unclearables fixed that failed on yet another obstacle is
-    followed at once by the next such search (see the test after this one). The
+    search (it knows each limit and learns from stage 2) rather than one exact search
+    after another with one more obstacle fixed; the first run here is a depth step. The
     worker runs both displacement searches before MCR over headings (fine, then coarse).
     The plan verifies (exact shapely checks)."""
     from cdviz.generate import generate_world
@@ -688,34 +687,7 @@ def test_mcr_with_limited_motions_takes_turns_with_depth_steps_until_a_plan_veri
     first = next(k for k, c in enumerate(tried) if c["verified"])
     runs = [c["name"] for c in tried[: first + 1] if here(c)]
     for a, b in zip(runs[:-1], runs[1:], strict=True):
-        fixes = a.startswith("mcr-fixed") and b.startswith("mcr-fixed")
-        assert a.startswith("depth") or b.startswith("depth") or fixes, runs
-
-
-@needs_worker
-def test_mcr_fixes_again_at_once_when_a_fixed_search_fails_on_another_obstacle():
-    """MCR on bounded-s43-005: the first depth route runs into a bounded obstacle stage 2
-    cannot push far enough, and the exact search with it fixed into another. The next
-    search with both fixed runs right after it, ahead of the depth step that would come
-    in turn (it took 0.3-0.4 s and failed again, so the first verified plan came at
-    0.99 s in the benchmark), and it verifies with two obstacles moved."""
-    from cdviz.generate import generate_world
-
-    world = for_mcr(generate_world("bounded", 43, 5))
-    plan = solve(world, time_budget=5.0)
-    assert plan.verified, plan.problems
-    assert verify_plan(world, plan) == ()
-    tried = metric(plan, "candidates")
-    here = [
-        c for c in tried if not c["name"].endswith("/drive") or c["name"].startswith("mcr-fixed")
-    ]
-    names = [c["name"] for c in here]
-    first, second = names.index("mcr-fixed1/drive"), names.index("mcr-fixed2/drive")
-    assert names[:first] == ["depth-1h#1"] and not here[0]["verified"], names
-    assert not here[first]["verified"] and here[first]["note"], here[first]
-    assert second == first + 1, names
-    assert here[second]["verified"] and here[second]["weight"] == 2.0, here[second]
-    assert weighted_count(world, plan) <= 2.0
+        assert a.startswith("depth") or b.startswith("depth"), runs
 
 
 def test_a_shortcut_test_of_the_pieces_decides_as_the_test_of_their_union():

@@ -504,7 +504,6 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
 
     shrunk_last = False  # a shrink ran last: a depth step, if any is left, goes next
     depth_last = False  # the last run here was a depth step
-    fixed_last = False  # the last run here was a search with unclearables fixed
     fixes = LIMIT_FIXES if run.objective == "mcr" else 0
     fixed_for: set[frozenset[str]] = set()  # unclearable sets searched with fixed
 
@@ -578,21 +577,9 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         # MCR: while no plan verifies, every other run here is a depth step (the depth
         # map knows each motion limit and learns what stage 2 could not clear; the MCR
         # routes and the MPC runs ignore limits, and on a world of bounded obstacles
-        # may fail for seconds). Except right after a search with the unclearables
-        # fixed that failed on yet another one: the next such search goes first. On
-        # bounded-s43-005 the depth step between them (0.3-0.4 s) failed on the
-        # obstacle the first depth route had, and the first verified plan came only
-        # from that next search (0.99 s in the benchmark). On the 96 MCR worlds of
-        # seeds 41 and 43 (limited and dense families; two runs each, alternating): the
-        # weighted counts the same but for circles-dense-s43-002 in one run (3 -> 4,
-        # it moves between runs of either), the worst first verified plan 0.70 ->
-        # 0.36 and 0.52 s (bounded-s43-005).
+        # may fail for seconds).
         return (
-            run.objective == "mcr"
-            and depth_ready()
-            and not depth_last
-            and not run.verified_plans()
-            and not (fixed_last and fixable() is not None)
+            run.objective == "mcr" and depth_ready() and not depth_last and not run.verified_plans()
         )
 
     while not run.out_of_time():
@@ -623,7 +610,6 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             depth_step()
             continue
         depth_last = False
-        fixed_last = unclearable is not None
         if unclearable is not None:
             fixed_for.add(unclearable)
             name = f"mcr-fixed{len(fixed_for)}{tag}/drive"
