@@ -194,10 +194,10 @@ def _queue(world: World, objective: str) -> list[tuple[str, bool, bool]]:
 
 
 @pytest.mark.parametrize("objective", ["mcd", "mcr"])
-def test_mcd_depth_search_over_headings_starts_from_the_quick_ones_limits(objective):
+def test_depth_search_over_headings_starts_from_the_quick_ones_limits(objective):
     """A box robot on a world of bounded pushes gets two depth searches, at the start
-    heading and over headings. For MCD the second starts from the depth limits the first
-    learnt (:class:`FeedbackSearch` ``limits_from``); for MCR each learns alone."""
+    heading and over headings. For either objective the second starts from the depth
+    limits the first learnt (:class:`FeedbackSearch` ``limits_from``)."""
     from types import SimpleNamespace
 
     from cdviz.generate import generate_world
@@ -210,7 +210,25 @@ def test_mcd_depth_search_over_headings_starts_from_the_quick_ones_limits(object
     quick, over = searches
     assert quick.one_heading and not over.one_heading
     assert quick.limits_from is None
-    assert over.limits_from is (quick if objective == "mcd" else None)
+    assert over.limits_from is quick
+
+
+@needs_worker
+def test_mcr_depth_search_over_headings_avoids_what_the_quick_one_could_not_clear():
+    """MCR on bounded-s43-005: the first depth route (start heading) goes into a bounded
+    obstacle stage 2 cannot push far enough. The depth search over headings starts from
+    the limit that taught, so its first route keeps out of that depth and verifies; it
+    used to run into the same obstacle. The returned plan verifies (exact checks)."""
+    from cdviz.generate import generate_world
+
+    world = for_mcr(generate_world("bounded", 43, 5))
+    plan = solve(world, time_budget=5.0)
+    assert plan.verified, plan.problems
+    assert verify_plan(world, plan) == ()
+    tried = {c["name"]: c for c in metric(plan, "candidates")}
+    quick, over = tried["depth-1h#1"], tried["depth#1"]
+    assert not quick["verified"] and "max_displacement" in quick["note"], quick
+    assert over["verified"], over
 
 
 def test_mcd_searches_the_full_grid_over_headings_first():

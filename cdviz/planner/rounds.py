@@ -384,16 +384,22 @@ def _depth_searches(run: Run, world: World) -> tuple[deque[FeedbackSearch], int]
         return deque([FeedbackSearch(world, run.settings, one_heading=True, cache=run.cache)]), 0
     searches: deque[FeedbackSearch] = deque()
     for one_heading in _quick(world):
-        # MCD: the search over headings starts from the depth limits the quick one has
+        # The search over headings starts from the depth limits the quick one has
         # learnt by then (bounded obstacles stage 2 could not move far enough). On
         # bounded-s43-005 its first route otherwise went as deep into the clustered
         # obstacle the quick route had just failed on, and the first verified plan came
-        # only at the fourth depth step (0.66-1.09 s; with the limits 0.28 s, and 0.585 ->
-        # 0.508 m). On the 72 bounded MCD worlds of seeds 13-59 (two runs each, alternating)
-        # the rest moved within run-to-run noise (5 / 5, 2 / 1, 2 / 2, 1 / 1 better /
-        # worse); for MCR (the same worlds) the summed counts came 108 -> 109, 106 -> 108,
-        # 56 -> 58, 59 -> 58, so it keeps its own.
-        limits_from = searches[0] if searches and run.objective == "mcd" else None
+        # only at the fourth depth step (MCD: 0.66-1.09 s; with the limits 0.28 s, and
+        # 0.585 -> 0.508 m). On the 72 bounded MCD worlds of seeds 13-59 (two runs each,
+        # alternating) the rest moved within run-to-run noise (5 / 5, 2 / 1, 2 / 2, 1 / 1
+        # better / worse). MCR too: there its first depth step over headings failed on
+        # that obstacle as well, and the first verified plan waited for the second
+        # search with the unclearables fixed (0.79-1.18 s; with the limits the depth step
+        # verifies, 0.41-0.79 s). On the 90 limited MCR worlds of seeds 13, 17, 19, 41
+        # and 43 (bounded, sliders, doors-rotate; two runs each, alternating) the summed
+        # weighted counts came 197 -> 193 and 190 -> 193, within the noise of two runs of
+        # the same code (197 and 190; 108 -> 109, 106 -> 108, 56 -> 58, 59 -> 58 on the
+        # bounded worlds of seeds 13-59 when this was first measured).
+        limits_from = searches[0] if searches else None
         searches.append(
             FeedbackSearch(
                 world,
