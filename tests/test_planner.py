@@ -951,3 +951,54 @@ def test_a_greedy_route_sent_ahead_arrives_from_the_search_process_before_its_se
     fut.add_done_callback(lambda f: (order.append(f"done {f.result().route.name}"), arrived.set()))
     assert arrived.wait(120)
     assert order == ["done mcd-1h"] and fut.result().drive is not None
+
+
+def test_an_mcr_route_driven_through_its_obstacles_pushes_less_for_mcd():
+    """boxes-s41-000, the quick MCR route, driven for MCD: with the shortcuts kept out of
+    every obstacle the drive leaves a deep pass into one box (over 1.5 m of push in
+    all); cutting through the route's obstacles as MCR does (``through``) needs a
+    fraction of that. Both plans verify (exact checks)."""
+    from cdviz.generate import generate_world
+    from cdviz.planner.refine import drive_route, total_displacement
+
+    world = generate_world("boxes", 41, 0)
+    settings = dataclasses.replace(world.planner, objective="mcd")
+    route = mcr_route(world, one_heading=True, time_limit=5.0)
+    assert route is not None and route.obstacle_ids
+    kept_out = drive_route(world, settings, route)
+    through = drive_route(world, settings, route, through=True)
+    for plan in (kept_out, through):
+        assert plan.verified, plan.problems
+        assert verify_plan(world, plan) == ()
+    assert total_displacement(through) < 0.5 * total_displacement(kept_out)
+
+
+@needs_worker
+def test_mcd_drives_the_workers_mcr_route_through_its_obstacles_too():
+    """MCD on boxes-s41-000: the MCR route from the worker is driven here once more,
+    through its obstacles, and that plan verifies and is at least as cheap as the
+    worker's drive of the same route; the returned plan is no dearer. Not on a world of
+    rotate-only doors (a deeper cut there needs the retry, the worker's drive again)."""
+    from types import SimpleNamespace
+
+    from cdviz.generate import generate_world
+    from cdviz.planner.refine import total_displacement
+    from cdviz.planner.rounds import _drive_through
+
+    world = generate_world("boxes", 41, 0)
+    world = dataclasses.replace(world, planner=dataclasses.replace(world.planner, objective="mcd"))
+    plan = solve(world, time_budget=5.0)
+    assert plan.verified, plan.problems
+    assert verify_plan(world, plan) == ()
+    tried = {c["name"]: c for c in metric(plan, "candidates")}
+    through, kept_out = tried["mcr-1h/through"], tried["mcr-1h/drive"]
+    assert through["verified"], through
+    assert through["displacement"] < kept_out["displacement"], (through, kept_out)
+    assert total_displacement(plan) <= through["displacement"] + 1e-9
+
+    doors = generate_world("doors-rotate", 41, 0)
+    run = SimpleNamespace(objective="mcd")
+    route = mcr_route(doors, one_heading=True, time_limit=5.0)
+    assert route is not None and route.obstacle_ids  # the doors: a route it would drive
+    assert not _drive_through(run, doors, route)
+    assert _drive_through(run, world, mcr_route(world, one_heading=True, time_limit=5.0))
