@@ -117,20 +117,19 @@ def follow_route(
 
 
 def _smoothing(
-    world: World, settings: PlannerSettings, route: Route, through: bool = False
+    world: World, settings: PlannerSettings, route: Route
 ) -> tuple[World, np.ndarray, tuple[str, ...]]:
     """Where shortcuts may go: for an MCD route, clear of every obstacle at the pose
     the search moves it to (so the displacement it priced still clears the path);
     for MCD otherwise, and for a depth route, clear of every obstacle (overlaps stay
     where the grid route has them: cutting deeper would cost displacement, or pass a
-    ``max_displacement``); for MCR, and with ``through`` for any route without targets,
-    anywhere in the obstacles the route removes anyway."""
+    ``max_displacement``); for MCR, anywhere in the obstacles the route removes anyway."""
     if route.targets:
         moved = world
         for oid, pose in route.targets:
             moved = moved.replace_obstacle(dataclasses.replace(moved.obstacle(oid), pose=pose))
         return moved, route.path, ()
-    if not through and (settings.objective == "mcd" or route.name.startswith("depth")):
+    if settings.objective == "mcd" or route.name.startswith("depth"):
         # A depth route chose how deep it goes into each obstacle: keep that.
         return world, route.path, ()
     return world, route.path, route.obstacle_ids
@@ -176,12 +175,8 @@ def drive_route(
     cancel: Cancel | None = None,
     cost_bound: CostBound = None,
     on_motion: Callable[[Plan], None] | None = None,
-    through: bool = False,
 ) -> Plan:
     """The (shortcut) route driven by the robot's model, displaced and verified.
-
-    ``through``: the shortcuts may cut into the route's obstacles whatever the
-    objective (as for MCR), with the retry kept out of them if stage 2 fails.
 
     ``on_motion``: called with the driven trajectory (nothing displaced yet) before
     stage 2 runs, as :func:`cdviz.plan.solve` does with stage 1's.
@@ -201,17 +196,17 @@ def drive_route(
         # The route as the grid has it, before the shortcuts (which take longer on a
         # big world): something to draw at once.
         on_motion(preview_route(world, settings, route))
-    moved, path, through_ids = _smoothing(world, settings, route, through)
+    moved, path, through = _smoothing(world, settings, route)
     plan = _drive(
         world,
         settings,
         route,
-        smooth_in=(moved, path, through_ids),
+        smooth_in=(moved, path, through),
         t0=t0,
         cancel=cancel,
         cost_bound=cost_bound,
     )
-    if through_ids and any(why != BOUND_REASON for _, why in plan.unresolved):
+    if through and any(why != BOUND_REASON for _, why in plan.unresolved):
         # MCR shortcuts cut into the route's obstacles (they are moved anyway), and a
         # deeper cut needs a longer push: past a ``max_displacement``, or where there is
         # no room. Once more with the shortcuts kept out of every obstacle, as for MCD

@@ -357,33 +357,6 @@ def _local_candidates(run: Run, world: World) -> list[tuple[str, Thunk]]:
     return [default, *headings, *mpc]
 
 
-def _drive_through(run: Run, world: World, route: Route) -> bool:
-    """MCD: whether to drive an MCR route that arrived from the worker once more here,
-    its shortcuts cutting into the route's obstacles as MCR's do (``drive_route``
-    ``through``), besides the worker's drive with them kept out of every obstacle.
-
-    Kept out, a shortcut may leave a deep pass into an obstacle: on boxes-s41-000 the
-    quick MCR route, driven so, pushed b1-1 1.89 m (2.07 m in all), driven through, 0.24 m
-    (0.42 m in all, where our best plan had been 0.65-0.78 m). One drive of a few
-    hundredths of a second, after the first depth steps. In the worker it delayed the
-    full displacement search behind it (5 / 18 better / worse on seeds 41 and 43).
-    Here, on the 96 MCD worlds of seeds 41 and 43 without limited motions or with
-    bounded pushes (circle and box fields, polygons, doorways, rooms, robots, bounded;
-    three runs each, alternating): 10 / 4, 6 / 8 and 12 / 3 better / worse, summed
-    displacement 84.4 -> 85.2, 83.7 -> 85.2 and 80.6 -> 77.6 m (dense fields swing by
-    metres between runs of either code); boxes-s41-000 0.42 m in all three. Not with
-    other limited motions (doors, sliders: unmeasured; a cut deeper into a door more
-    often needs the retry with the shortcuts kept out, the worker's drive again)."""
-    return (
-        run.objective == "mcd"
-        and route.name.startswith("mcr")
-        and bool(route.obstacle_ids)
-        and not route.targets
-        and can_drive(world)
-        and not any(o.motion in ("translate", "rotate") for o in world.movable)
-    )
-
-
 def _depth_waits_for_failure(run: Run, world: World) -> bool:
     """MCR without motion limits: its depth search steps only once stage 2 found an
     obstacle it could not clear (no room). Before that it only delays the MPC run that
@@ -516,7 +489,6 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
 
     mpc = _local_candidates(run, world)
     work: deque[tuple[str, Thunk]] = deque()
-    drives: deque[tuple[str, Thunk]] = deque()  # MCD: MCR routes driven MCR's way
     seen: list[Route] = []
     received = 0
     depth, first_depth = _depth_searches(run, world)
@@ -598,20 +570,6 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
         seen.append(route)
         if run.objective == "mcd" and run.displaces_nothing():
             return  # a plan already displaces nothing: following cannot beat it
-        if _drive_through(run, world, route):
-            drives.append(
-                (
-                    f"{route.name}{tag}/through",
-                    lambda: drive_route(
-                        world,
-                        run.settings,
-                        route,
-                        cancel=run.budget,
-                        cost_bound=run.cost_bound,
-                        through=True,
-                    ),
-                )
-            )
         work.append(
             (
                 f"{route.name}{tag}/follow",
@@ -665,9 +623,6 @@ def _run(run: Run, world: World, tag: str, searches: Searches) -> None:
             # At the start heading: a few tenths of a second (a repair round does more).
             none = "no grid route with the unclearable obstacles fixed"
             run.attempt(name, _mcr_thunk(run, fixed, none, one_heading=True), fixed)
-        elif drives:  # MCD: an MCR route driven through its obstacles (_drive_through)
-            label, make = drives.popleft()
-            run.attempt(label, make, repaired)
         elif shrinkable is not None:
             shrink_step(*shrinkable)
         elif depth_ready() and (shrunk_last or not mpc or run.objective == "mcd"):
